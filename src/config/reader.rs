@@ -1,0 +1,221 @@
+//! A JSON walker that records every problem with its field path, so that a config
+//! reports all of its violations at once (`agents[2].radius: must be > 0, got -1`).
+
+use serde_json::{Map, Value};
+
+use super::ConfigIssue;
+
+pub(crate) type Obj = Map<String, Value>;
+
+pub(crate) fn join(path: &str, key: &str) -> String {
+    if path.is_empty() {
+        key.to_string()
+    } else {
+        format!("{path}.{key}")
+    }
+}
+
+pub(crate) fn index(path: &str, i: usize) -> String {
+    format!("{path}[{i}]")
+}
+
+/// Levenshtein distance, for "did you mean" suggestions on unknown fields.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.chars().collect();
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    let mut cur = vec![0; b.len() + 1];
+    for i in 1..=a.len() {
+        cur[0] = i;
+        for j in 1..=b.len() {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            cur[j] = (prev[j] + 1).min(cur[j - 1] + 1).min(prev[j - 1] + cost);
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    prev[b.len()]
+}
+
+pub(crate) fn suggestion(unknown: &str, known: &[&str]) -> Option<String> {
+    let best = known.iter().map(|k| (edit_distance(unknown, k), *k)).min_by_key(|(d, _)| *d)?;
+    let limit = (unknown.len().max(best.1.len()) / 2).max(2);
+    if best.0 <= limit {
+        Some(best.1.to_string())
+    } else {
+        None
+    }
+}
+
+fn type_name(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+#[derive(Default)]
+pub(crate) struct Reader {
+    pub issues: Vec<ConfigIssue>,
+}
+
+impl Reader {
+    pub fn err(&mut self, path: impl Into<String>, message: impl Into<String>) {
+        self.issues.push(ConfigIssue { path: path.into(), message: message.into() });
+    }
+
+    /// `v` as an object whose keys are all in `known` (unknown keys are reported with a
+    /// suggestion and otherwise ignored).
+    pub fn object<'a>(&mut self, v: &'a Value, path: &str, known: &[&str]) -> Option<&'a Obj> {
+        match v {
+            Value::Object(m) => {
+                for key in m.keys() {
+                    if !known.contains(&key.as_str()) {
+                        let p = join(path, key);
+                        match suggestion(key, known) {
+                            Some(s) => self.err(p, format!("unknown field; did you mean `{s}`?")),
+                            None => self.err(p, format!("unknown field; expected one of: {}", known.join(", "))),
+                        }
+                    }
+                }
+                Some(m)
+            }
+            other => {
+                self.err(path, format!("must be an object, got {}", type_name(other)));
+                None
+            }
+        }
+    }
+
+    pub fn number(&mut self, v: &Value, path: &str) -> Option<f64> {
+        match v.as_f64() {
+            Some(x) if x.is_finite() => Some(x),
+            _ => {
+                self.err(path, format!("must be a finite number, got {}", type_name(v)));
+                None
+            }
+        }
+    }
+
+    /// Optional number with a default; a present but mistyped value is reported and
+    /// the default is returned so that validation can go on.
+    pub fn f64_or(&mut self, m: &Obj, path: &str, key: &str, default: f64) -> f64 {
+        match m.get(key) {
+            None => default,
+            Some(v) => self.number(v, &join(path, key)).unwrap_or(default),
+        }
+    }
+
+    pub fn f64_req(&mut self, m: &Obj, path: &str, key: &str) -> Option<f64> {
+        match m.get(key) {
+            None => {
+                self.err(join(path, key), "is required");
+                None
+            }
+            Some(v) => self.number(v, &join(path, key)),
+        }
+    }
+
+    pub fn uint_or(&mut self, m: &Obj, path: &str, key: &str, default: u64) -> u64 {
+        match m.get(key) {
+            None => default,
+            Some(v) => match v.as_u64() {
+                Some(x) => x,
+                None => {
+                    self.err(join(path, key), format!("must be a non-negative integer, got {v}"));
+                    default
+                }
+            },
+        }
+    }
+
+    pub fn string_or(&mut self, m: &Obj, path: &str, key: &str, default: &str) -> String {
+        match m.get(key) {
+            None => default.to_string(),
+            Some(Value::String(s)) => s.clone(),
+            Some(v) => {
+                self.err(join(path, key), format!("must be a string, got {}", type_name(v)));
+                default.to_string()
+            }
+        }
+    }
+
+    pub fn bool_or(&mut self, m: &Obj, path: &str, key: &str, default: bool) -> bool {
+        match m.get(key) {
+            None => default,
+            Some(Value::Bool(b)) => *b,
+            Some(v) => {
+                self.err(join(path, key), format!("must be true or false, got {}", type_name(v)));
+                default
+            }
+        }
+    }
+
+    /// A numeric array; `lens` lists the accepted lengths (empty: any length).
+    pub fn vector(&mut self, v: &Value, path: &str, lens: &[usize]) -> Option<Vec<f64>> {
+        let Value::Array(items) = v else {
+            self.err(path, format!("must be an array of numbers, got {}", type_name(v)));
+            return None;
+        };
+        if !lens.is_empty() && !lens.contains(&items.len()) {
+            let want: Vec<String> = lens.iter().map(|l| l.to_string()).collect();
+            self.err(path, format!("must have {} elements, got {}", want.join(" or "), items.len()));
+            return None;
+        }
+        let mut out = Vec::with_capacity(items.len());
+        let mut ok = true;
+        for (i, x) in items.iter().enumerate() {
+            match self.number(x, &index(path, i)) {
+                Some(x) => out.push(x),
+                None => ok = false,
+            }
+        }
+        ok.then_some(out)
+    }
+
+    pub fn vector_req(&mut self, m: &Obj, path: &str, key: &str, lens: &[usize]) -> Option<Vec<f64>> {
+        match m.get(key) {
+            None => {
+                self.err(join(path, key), "is required");
+                None
+            }
+            Some(v) => self.vector(v, &join(path, key), lens),
+        }
+    }
+
+    pub fn vec3_or(&mut self, m: &Obj, path: &str, key: &str, default: [f64; 3]) -> [f64; 3] {
+        match m.get(key) {
+            None => default,
+            Some(v) => match self.vector(v, &join(path, key), &[3]) {
+                Some(x) => [x[0], x[1], x[2]],
+                None => default,
+            },
+        }
+    }
+
+    pub fn array<'a>(&mut self, v: &'a Value, path: &str) -> Option<&'a Vec<Value>> {
+        match v {
+            Value::Array(a) => Some(a),
+            other => {
+                self.err(path, format!("must be an array, got {}", type_name(other)));
+                None
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn suggests_close_names_only() {
+        let known = ["radius", "sensing_range", "detection_range"];
+        assert_eq!(suggestion("raduis", &known).as_deref(), Some("radius"));
+        assert_eq!(suggestion("sensing_rang", &known).as_deref(), Some("sensing_range"));
+        assert_eq!(suggestion("colour", &known), None);
+    }
+}

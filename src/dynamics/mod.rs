@@ -1,0 +1,192 @@
+//! Nominal dynamics models f(z, u) of the paper, with analytic Jacobians.
+//!
+//! One file per model; adding a model is adding a file, one `mod` line and one arm in
+//! [`DynamicsModel`]. The same trait serves the world (plant-vs-model checks, state
+//! conversion) and the MPC (prediction and linearisation).
+
+pub mod rigid_body;
+pub mod unicycle;
+
+pub use rigid_body::RigidBody;
+pub use unicycle::Unicycle;
+
+/// Largest state / input dimension of any model (stack buffers use it).
+pub const MAX_STATE: usize = 12;
+pub const MAX_INPUT: usize = 6;
+
+/// A continuous-time nominal model ż = f(z, u) in the paper's coordinates.
+///
+/// Matrices are dense row-major slices: `a` is n_state × n_state, `b` is
+/// n_state × n_input.
+pub trait Dynamics: Send + Sync + std::fmt::Debug {
+    /// Registry name used in configs (`dynamics.model`).
+    fn name(&self) -> &'static str;
+    fn n_state(&self) -> usize;
+    fn n_input(&self) -> usize;
+    /// True when the model lives in the plane z = 0 (positions have z = 0).
+    fn planar(&self) -> bool;
+    /// ż = f(z, u).
+    fn f(&self, z: &[f64], u: &[f64], dz: &mut [f64]);
+    /// ∂f/∂z and ∂f/∂u at (z, u).
+    fn jacobians(&self, z: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]);
+    /// Indices of the position components p (2 for planar models, 3 otherwise).
+    fn position_indices(&self) -> &'static [usize];
+    /// Indices of angle components that are wrapped to (−π, π] in errors.
+    fn wrapped_angle_indices(&self) -> &'static [usize];
+    /// Index of the pitch θ whose |θ| < π/2 keeps J(q) well defined, if the model has one.
+    fn pitch_index(&self) -> Option<usize>;
+    /// Dimension of the additive disturbance, and where it enters ż.
+    /// The disturbance vector w (length `disturbance_dim`) is added to ż at
+    /// `state_offset_of_disturbance() ..`.
+    fn disturbance_dim(&self) -> usize;
+    fn disturbance_offset(&self) -> usize;
+
+    /// Position p as a 3-vector (z = 0 for planar models).
+    fn position(&self, z: &[f64]) -> [f64; 3] {
+        let idx = self.position_indices();
+        let mut p = [0.0; 3];
+        for (k, &i) in idx.iter().enumerate() {
+            p[k] = z[i];
+        }
+        p
+    }
+
+    /// Error e = z − z_des with the wrapped angles mapped to (−π, π].
+    fn error(&self, z: &[f64], z_des: &[f64], e: &mut [f64]) {
+        for i in 0..self.n_state() {
+            e[i] = z[i] - z_des[i];
+        }
+        for &i in self.wrapped_angle_indices() {
+            e[i] = wrap_angle(e[i]);
+        }
+    }
+}
+
+/// Wrap an angle to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    if a > -PI && a <= PI {
+        return a;
+    }
+    let two_pi = 2.0 * PI;
+    let mut r = (a + PI).rem_euclid(two_pi) - PI;
+    if r <= -PI {
+        r += two_pi;
+    }
+    r
+}
+
+/// The models available to configs, as a closed enum so that worlds and controllers
+/// can dispatch without boxing in the hot loop.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DynamicsModel {
+    Unicycle(Unicycle),
+    RigidBody(RigidBody),
+}
+
+impl DynamicsModel {
+    pub fn as_dyn(&self) -> &dyn Dynamics {
+        match self {
+            DynamicsModel::Unicycle(m) => m,
+            DynamicsModel::RigidBody(m) => m,
+        }
+    }
+}
+
+/// One classical RK4 step of ż = f(z, u) + w with u, w held constant over `h`
+/// (zero-order hold). `w` is in disturbance coordinates (see [`Dynamics::disturbance_dim`]).
+pub fn rk4_step(model: &dyn Dynamics, z: &[f64], u: &[f64], w: Option<&[f64]>, h: f64, out: &mut [f64]) {
+    let n = model.n_state();
+    debug_assert!(n <= MAX_STATE);
+    let mut k1 = [0.0; MAX_STATE];
+    let mut k2 = [0.0; MAX_STATE];
+    let mut k3 = [0.0; MAX_STATE];
+    let mut k4 = [0.0; MAX_STATE];
+    let mut tmp = [0.0; MAX_STATE];
+    let add_w = |k: &mut [f64]| {
+        if let Some(w) = w {
+            let off = model.disturbance_offset();
+            for (j, wj) in w.iter().enumerate() {
+                k[off + j] += wj;
+            }
+        }
+    };
+    model.f(&z[..n], u, &mut k1[..n]);
+    add_w(&mut k1[..n]);
+    for i in 0..n {
+        tmp[i] = z[i] + 0.5 * h * k1[i];
+    }
+    model.f(&tmp[..n], u, &mut k2[..n]);
+    add_w(&mut k2[..n]);
+    for i in 0..n {
+        tmp[i] = z[i] + 0.5 * h * k2[i];
+    }
+    model.f(&tmp[..n], u, &mut k3[..n]);
+    add_w(&mut k3[..n]);
+    for i in 0..n {
+        tmp[i] = z[i] + h * k3[i];
+    }
+    model.f(&tmp[..n], u, &mut k4[..n]);
+    add_w(&mut k4[..n]);
+    for i in 0..n {
+        out[i] = z[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod test_util {
+    use super::*;
+
+    /// Max abs difference between analytic Jacobians and central finite differences.
+    pub fn jacobian_fd_error(m: &dyn Dynamics, z: &[f64], u: &[f64]) -> f64 {
+        let n = m.n_state();
+        let k = m.n_input();
+        let mut a = vec![0.0; n * n];
+        let mut b = vec![0.0; n * k];
+        m.jacobians(z, u, &mut a, &mut b);
+        let eps = 1e-6;
+        let mut worst: f64 = 0.0;
+        let mut fp = vec![0.0; n];
+        let mut fm = vec![0.0; n];
+        for j in 0..n {
+            let mut zp = z.to_vec();
+            let mut zm = z.to_vec();
+            zp[j] += eps;
+            zm[j] -= eps;
+            m.f(&zp, u, &mut fp);
+            m.f(&zm, u, &mut fm);
+            for i in 0..n {
+                let fd = (fp[i] - fm[i]) / (2.0 * eps);
+                worst = worst.max((fd - a[i * n + j]).abs());
+            }
+        }
+        for j in 0..k {
+            let mut up = u.to_vec();
+            let mut um = u.to_vec();
+            up[j] += eps;
+            um[j] -= eps;
+            m.f(z, &up, &mut fp);
+            m.f(z, &um, &mut fm);
+            for i in 0..n {
+                let fd = (fp[i] - fm[i]) / (2.0 * eps);
+                worst = worst.max((fd - b[i * k + j]).abs());
+            }
+        }
+        worst
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn wrap_angle_maps_to_half_open_interval() {
+        assert_eq!(wrap_angle(0.3), 0.3);
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(2.0 * PI + 0.1) - 0.1).abs() < 1e-12);
+        assert!((wrap_angle(-2.0 * PI - 0.1) + 0.1).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,14 @@
+//! swarmpc: spherical rigid-body agents among spherical obstacles in a spherical
+//! workspace (Rapier), exact safety metrics, and the paper's decentralized NMPC.
+//!
+//! The pure core has no Python dependency; `src/python/` (feature `python`) is the
+//! binding layer only.
+
+pub mod config;
+pub mod dynamics;
+pub mod geometry;
+pub mod rng;
+
+pub use config::{ConfigError, ConfigIssue, Scenario};
+pub mod mpc;
+pub mod world;

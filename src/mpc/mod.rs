@@ -1,0 +1,1 @@
+//! The paper's robust decentralized NMPC (issue "DNMPC"). Owned by src/mpc/.
