@@ -8,6 +8,7 @@ pub mod config;
 pub mod dynamics;
 pub mod geometry;
 pub mod rng;
+pub mod safety;
 
 pub use config::{ConfigError, ConfigIssue, Scenario};
 pub mod mpc;

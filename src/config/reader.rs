@@ -143,17 +143,6 @@ impl Reader {
         }
     }
 
-    pub fn bool_or(&mut self, m: &Obj, path: &str, key: &str, default: bool) -> bool {
-        match m.get(key) {
-            None => default,
-            Some(Value::Bool(b)) => *b,
-            Some(v) => {
-                self.err(join(path, key), format!("must be true or false, got {}", type_name(v)));
-                default
-            }
-        }
-    }
-
     /// A numeric array; `lens` lists the accepted lengths (empty: any length).
     pub fn vector(&mut self, v: &Value, path: &str, lens: &[usize]) -> Option<Vec<f64>> {
         let Value::Array(items) = v else {

@@ -1,5 +1,605 @@
-//! The simulated world (Rapier): agents, obstacles, boundary, disturbances, contacts,
-//! sensing.
+//! The simulated world: agents, obstacles and the workspace boundary in Rapier, with
+//! disturbances, model mismatch, contact reporting, ray-cast obstacle sensing and the
+//! exact safety monitor.
+//!
+//! ```no_run
+//! use swarmpc::{Scenario, world::World};
+//! let scenario = Scenario::from_path("configs/scenarios/paper_unicycle.json".as_ref()).unwrap();
+//! let mut world = World::new(scenario).unwrap();
+//! world.reset(Some(0));
+//! let actions = vec![0.0; world.n_agents() * world.n_input()];
+//! let report = world.step(&actions).unwrap();
+//! println!("t = {}, min obstacle clearance of agent 0: {}", report.time,
+//!     report.margins.get(swarmpc::safety::Kind::Obstacle, 0));
+//! ```
 
+pub mod boundary;
+pub mod contacts;
+pub mod disturbance;
+pub mod sensing;
 pub mod view;
+
+use std::collections::BTreeMap;
+
+use rapier3d_f64::prelude::*;
+use serde_json::{json, Value};
+
+pub use contacts::{ContactEvent, ContactInterval, ContactKind};
 pub use view::{LocalView, ReconstructedObstacle, SensedAgent};
+
+use crate::config::Scenario;
+use crate::dynamics::rigid_body::{euler_from_quaternion, quaternion_from_euler};
+use crate::dynamics::{Dynamics, DynamicsModel, MAX_STATE};
+use crate::geometry::{dist, fibonacci_directions, ring_directions};
+use crate::rng::Rng;
+use crate::safety::{Kind, Margins, SafetyMonitor, SafetySpec, KINDS};
+use contacts::{ColliderKind, EventCollector};
+use sensing::SphereFit;
+
+/// Why a step was refused. The world is unchanged when a step returns an error.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ActionError {
+    #[error("actions must have {expected} values (n_agents × n_input = {n_agents} × {n_input}), got {got}")]
+    Shape { expected: usize, got: usize, n_agents: usize, n_input: usize },
+    #[error("actions[{agent}][{component}] is {value}: inputs must be finite")]
+    NonFinite { agent: usize, component: usize, value: f64 },
+}
+
+/// What one control step did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepReport {
+    /// Time at the end of the step.
+    pub time: f64,
+    /// Index of the step (1 for the first step after reset).
+    pub step: usize,
+    /// Inputs actually applied (after projection onto ‖u‖ ≤ ū), row-major.
+    pub applied: Vec<f64>,
+    pub saturated: Vec<bool>,
+    /// Minimum over this step's substeps of each agent's margin per kind.
+    pub margins: Margins,
+    /// `violations[kind][i]`: a hard limit of Problem 1 was violated at some substep.
+    pub violations: [Vec<bool>; 5],
+    /// Same against the ε-tightened set Z_i.
+    pub violations_tight: [Vec<bool>; 5],
+    pub contacts: Vec<ContactEvent>,
+}
+
+/// Per-agent plant data that Rapier does not hold.
+#[derive(Clone, Debug)]
+struct Plant {
+    body: RigidBodyHandle,
+    /// Unwrapped heading of a unicycle (Rapier's rotation gives it modulo 2π).
+    heading: f64,
+    true_mass: f64,
+    true_inertia: [f64; 3],
+}
+
+/// The world façade: the one type users step.
+pub struct World {
+    scenario: Scenario,
+    model: DynamicsModel,
+    physics: PhysicsWorld,
+    plants: Vec<Plant>,
+    boundary: boundary::BoundaryShape,
+    events: EventCollector,
+    seed: u64,
+    time: f64,
+    step_count: usize,
+    disturbance_rngs: Vec<Rng>,
+    sensing_rngs: Vec<Rng>,
+    directions: Vec<[f64; 3]>,
+    /// `fits[i][l]`: agent i's reconstruction of obstacle l.
+    fits: Vec<Vec<SphereFit>>,
+    last_scan: Vec<Vec<[f64; 3]>>,
+    monitor: SafetyMonitor,
+    open_contacts: BTreeMap<(ContactKind, usize, usize), f64>,
+    contact_log: Vec<ContactInterval>,
+    effort: Vec<f64>,
+    saturation_count: Vec<u64>,
+    settled_since: Vec<Option<f64>>,
+    positions: Vec<[f64; 3]>,
+    pitches: Vec<f64>,
+}
+
+impl World {
+    /// Build a world from a validated scenario and reset it with the scenario's seed.
+    pub fn new(scenario: Scenario) -> World {
+        let model = scenario.agents[0].dynamics.clone();
+        let thickness = scenario.workspace.radius.max(1.0);
+        let boundary = boundary::BoundaryShape::new(scenario.workspace.radius, thickness);
+        let n = scenario.n_agents();
+        let directions = if model.as_dyn().planar() {
+            ring_directions(scenario.sensing.rays as usize)
+        } else {
+            fibonacci_directions(scenario.sensing.rays as usize)
+        };
+        let seed = scenario.seed;
+        let mut w = World {
+            monitor: SafetyMonitor::new(SafetySpec::from_scenario(&scenario)),
+            model,
+            physics: PhysicsWorld::new(),
+            plants: Vec::new(),
+            boundary,
+            events: EventCollector::default(),
+            seed,
+            time: 0.0,
+            step_count: 0,
+            disturbance_rngs: Vec::new(),
+            sensing_rngs: Vec::new(),
+            directions,
+            fits: Vec::new(),
+            last_scan: vec![Vec::new(); n],
+            open_contacts: BTreeMap::new(),
+            contact_log: Vec::new(),
+            effort: vec![0.0; n],
+            saturation_count: vec![0; n],
+            settled_since: vec![None; n],
+            positions: vec![[0.0; 3]; n],
+            pitches: vec![0.0; n],
+            scenario,
+        };
+        w.reset(None);
+        w
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+    pub fn model(&self) -> &dyn Dynamics {
+        self.model.as_dyn()
+    }
+    pub fn n_agents(&self) -> usize {
+        self.scenario.n_agents()
+    }
+    pub fn n_state(&self) -> usize {
+        self.model().n_state()
+    }
+    pub fn n_input(&self) -> usize {
+        self.model().n_input()
+    }
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    pub fn step_count(&self) -> usize {
+        self.step_count
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// The physical boundary's worst inward deviation from the exact sphere [m].
+    pub fn boundary_sagitta(&self) -> f64 {
+        self.boundary.sagitta
+    }
+
+    /// Rebuild the world at t = 0 from the scenario. Same seed ⇒ bit-identical replay.
+    pub fn reset(&mut self, seed: Option<u64>) {
+        let s = &self.scenario;
+        let seed = seed.unwrap_or(s.seed);
+        self.seed = seed;
+        let n = s.n_agents();
+        let substep = s.timing.control_period / s.timing.substeps as f64;
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::ZERO; // gravity is per agent (dynamics.gravity), applied as a force
+        physics.integration_parameters.dt = substep;
+
+        // Fixed obstacles.
+        for (l, o) in s.obstacles.iter().enumerate() {
+            let body = physics.insert_body(RigidBodyBuilder::fixed().translation(v3(o.center)));
+            let col = ColliderBuilder::ball(o.radius).user_data(ColliderKind::Obstacle(l).encode()).friction(0.0);
+            physics.insert_collider(col, Some(body));
+        }
+        // Workspace boundary: thick convex tiles (see boundary.rs).
+        let wb = physics.insert_body(RigidBodyBuilder::fixed().translation(v3(s.workspace.center)));
+        let col = ColliderBuilder::new(self.boundary.shape.clone()).user_data(ColliderKind::Boundary.encode()).friction(0.0);
+        physics.insert_collider(col, Some(wb));
+
+        // Agents.
+        let mut plants = Vec::with_capacity(n);
+        for (i, a) in s.agents.iter().enumerate() {
+            let z = &a.initial;
+            let (builder, mass, inertia) = match &a.dynamics {
+                DynamicsModel::Unicycle(_) => {
+                    let rot = Rotation::from_rotation_z(z[2]);
+                    let b = RigidBodyBuilder::kinematic_velocity_based()
+                        .pose(Pose::from_parts(Vector::new(z[0], z[1], 0.0), rot));
+                    (b, 0.0, [0.0; 3])
+                }
+                DynamicsModel::RigidBody(rb) => {
+                    let q = quaternion_from_euler(z[3], z[4], z[5]);
+                    let rot = Rotation::from_xyzw(q[1], q[2], q[3], q[0]).normalize();
+                    let mass = rb.mass * a.mismatch.mass_scale;
+                    let inertia = rb.inertia.map(|x| x * a.mismatch.inertia_scale);
+                    let w_world = rot * Vector::new(z[9], z[10], z[11]);
+                    let b = RigidBodyBuilder::dynamic()
+                        .pose(Pose::from_parts(Vector::new(z[0], z[1], z[2]), rot))
+                        .linvel(Vector::new(z[6], z[7], z[8]))
+                        .angvel(w_world)
+                        .additional_mass_properties(MassProperties::new(Vector::ZERO, mass, v3(inertia)))
+                        .linear_damping(a.mismatch.linear_damping)
+                        .angular_damping(a.mismatch.angular_damping)
+                        .ccd_enabled(true)
+                        .can_sleep(false);
+                    (b, mass, inertia)
+                }
+            };
+            let body = physics.insert_body(builder.user_data(i as u128));
+            let col = ColliderBuilder::ball(a.radius)
+                .density(0.0)
+                .friction(0.0)
+                .restitution(0.0)
+                .active_collision_types(ActiveCollisionTypes::all())
+                .active_events(ActiveEvents::COLLISION_EVENTS)
+                .user_data(ColliderKind::Agent(i).encode());
+            physics.insert_collider(col, Some(body));
+            let heading = if matches!(a.dynamics, DynamicsModel::Unicycle(_)) { z[2] } else { 0.0 };
+            plants.push(Plant { body, heading, true_mass: mass, true_inertia: inertia });
+        }
+        // Populate the broad phase (ray casts at t = 0) without integrating.
+        physics.detect_collisions(&(), &self.events);
+        self.events.events.lock().map(|mut v| v.clear()).ok();
+
+        self.physics = physics;
+        self.plants = plants;
+        self.time = 0.0;
+        self.step_count = 0;
+        self.disturbance_rngs = (0..n).map(|i| Rng::derive(seed, 1_000 + i as u64)).collect();
+        self.sensing_rngs = (0..n).map(|i| Rng::derive(seed, 2_000 + i as u64)).collect();
+        let planar = self.model.as_dyn().planar();
+        let cap = s.sensing.max_points as usize;
+        self.fits = (0..n).map(|_| (0..s.obstacles.len()).map(|_| SphereFit::new(planar, cap)).collect()).collect();
+        self.monitor = SafetyMonitor::new(SafetySpec::from_scenario(s));
+        self.open_contacts.clear();
+        self.contact_log.clear();
+        self.effort = vec![0.0; n];
+        self.saturation_count = vec![0; n];
+        self.settled_since = vec![None; n];
+        self.refresh_geometry();
+        self.scan();
+        self.update_goal_status();
+    }
+
+    /// z_i(t) of every agent, row-major (n_agents × n_state), in the paper's coordinates.
+    pub fn states(&self) -> Vec<f64> {
+        let ns = self.n_state();
+        let mut out = vec![0.0; self.n_agents() * ns];
+        for i in 0..self.n_agents() {
+            self.state_into(i, &mut out[i * ns..(i + 1) * ns]);
+        }
+        out
+    }
+
+    pub fn state(&self, i: usize) -> Vec<f64> {
+        let mut z = vec![0.0; self.n_state()];
+        self.state_into(i, &mut z);
+        z
+    }
+
+    /// Convert Rapier's pose and world-frame velocities to the paper's z_i.
+    fn state_into(&self, i: usize, z: &mut [f64]) {
+        let p = &self.plants[i];
+        let b = &self.physics.bodies[p.body];
+        let t = b.translation();
+        match &self.model {
+            DynamicsModel::Unicycle(_) => {
+                z[0] = t.x;
+                z[1] = t.y;
+                z[2] = p.heading;
+            }
+            DynamicsModel::RigidBody(_) => {
+                let r = *b.rotation();
+                let e = euler_from_quaternion(r.w, r.x, r.y, r.z);
+                let v = b.linvel();
+                let wb = r.inverse() * b.angvel(); // body rate ω = Rᵀ ω_world
+                z[..12].copy_from_slice(&[t.x, t.y, t.z, e[0], e[1], e[2], v.x, v.y, v.z, wb.x, wb.y, wb.z]);
+            }
+        }
+    }
+
+    pub fn positions(&self) -> &[[f64; 3]] {
+        &self.positions
+    }
+
+    fn refresh_geometry(&mut self) {
+        for (i, p) in self.plants.iter().enumerate() {
+            let b = &self.physics.bodies[p.body];
+            let t = b.translation();
+            self.positions[i] = [t.x, t.y, t.z];
+            if let DynamicsModel::RigidBody(_) = self.model {
+                let r = *b.rotation();
+                self.pitches[i] = euler_from_quaternion(r.w, r.x, r.y, r.z)[1];
+            }
+        }
+    }
+
+    /// Advance one control period h with `actions` (row-major n_agents × n_input) held
+    /// constant (zero-order hold) over `timing.substeps` physics substeps.
+    pub fn step(&mut self, actions: &[f64]) -> Result<StepReport, ActionError> {
+        let n = self.n_agents();
+        let m = self.n_input();
+        if actions.len() != n * m {
+            return Err(ActionError::Shape { expected: n * m, got: actions.len(), n_agents: n, n_input: m });
+        }
+        if let Some(k) = actions.iter().position(|x| !x.is_finite()) {
+            return Err(ActionError::NonFinite { agent: k / m, component: k % m, value: actions[k] });
+        }
+        // Project onto ‖u‖ ≤ ū (the input set U_i).
+        let mut applied = actions.to_vec();
+        let mut saturated = vec![false; n];
+        for i in 0..n {
+            let u = &mut applied[i * m..(i + 1) * m];
+            let norm = u.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let bound = self.scenario.agents[i].input_bound;
+            if norm > bound {
+                let s = bound / norm;
+                u.iter_mut().for_each(|x| *x *= s);
+                saturated[i] = true;
+                self.saturation_count[i] += 1;
+            }
+        }
+        let h = self.scenario.timing.control_period;
+        let substeps = self.scenario.timing.substeps as usize;
+        let dt = h / substeps as f64;
+        for i in 0..n {
+            self.effort[i] += applied[i * m..(i + 1) * m].iter().map(|x| x * x).sum::<f64>() * h;
+        }
+        let mut step_margins = Margins::new(n);
+        let mut violations: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
+        let mut violations_tight: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
+        let mut contacts = Vec::new();
+        let t0 = self.step_count as f64 * h;
+        let eps = self.scenario.epsilon;
+        let mut w = [0.0; MAX_STATE];
+        for s in 0..substeps {
+            let t_start = t0 + s as f64 * dt;
+            let t_mid = t_start + 0.5 * dt;
+            for i in 0..n {
+                let u = &applied[i * m..(i + 1) * m];
+                let dist_model = self.scenario.disturbance_of(i);
+                let dim = self.model.as_dyn().disturbance_dim();
+                disturbance::sample(dist_model, t_mid, dim, &mut self.disturbance_rngs[i], &mut w);
+                self.apply_input(i, u, &w[..dim], dt);
+            }
+            self.physics.step_with_events(&(), &self.events);
+            let t_end = t0 + (s + 1) as f64 * dt;
+            self.drain_events(t_end, &mut contacts);
+            self.refresh_geometry();
+            let pitches = matches!(self.model, DynamicsModel::RigidBody(_)).then_some(self.pitches.as_slice());
+            let cur = self.monitor.record(&self.positions, pitches, t_end, dt);
+            for kind in KINDS {
+                let k = kind as usize;
+                for i in 0..n {
+                    let v = cur.per_agent[k][i];
+                    if v < step_margins.per_agent[k][i] {
+                        step_margins.per_agent[k][i] = v;
+                    }
+                    violations[k][i] |= v <= 0.0;
+                    violations_tight[k][i] |= v < eps;
+                }
+            }
+        }
+        self.step_count += 1;
+        self.time = self.step_count as f64 * h;
+        self.scan();
+        self.update_goal_status();
+        Ok(StepReport {
+            time: self.time,
+            step: self.step_count,
+            applied,
+            saturated,
+            margins: step_margins,
+            violations,
+            violations_tight,
+            contacts,
+        })
+    }
+
+    /// Apply one agent's input and disturbance for one substep of length `dt`.
+    fn apply_input(&mut self, i: usize, u: &[f64], w: &[f64], dt: f64) {
+        let plant = &mut self.plants[i];
+        let body = &mut self.physics.bodies[plant.body];
+        match &self.model {
+            DynamicsModel::Unicycle(_) => {
+                // ẋ = v cos θ + w₁, ẏ = v sin θ + w₂, θ̇ = ω + w₃, as a velocity-based kinematic
+                // body. The heading of the linear velocity is taken at the substep midpoint
+                // (θ + θ̇ dt/2), which makes Rapier's straight-line position update
+                // second-order accurate along the arc.
+                let omega = u[1] + w[2];
+                let mid = plant.heading + 0.5 * omega * dt;
+                let (s, c) = mid.sin_cos();
+                body.set_linvel(Vector::new(u[0] * c + w[0], u[0] * s + w[1], 0.0), true);
+                body.set_angvel(Vector::new(0.0, 0.0, omega), true);
+                plant.heading += omega * dt;
+            }
+            DynamicsModel::RigidBody(rb) => {
+                // v̇ = M⁻¹(u − C v − g) + w̃: world force f, body torque τ; w̃ scaled by the
+                // true mass/inertia so it enters v̇ as specified.
+                let rot = *body.rotation();
+                let m = plant.true_mass;
+                let inn = plant.true_inertia;
+                let force = Vector::new(
+                    u[0] + m * (w[0] + rb.gravity[0]),
+                    u[1] + m * (w[1] + rb.gravity[1]),
+                    u[2] + m * (w[2] + rb.gravity[2]),
+                );
+                let torque_body = Vector::new(u[3] + inn[0] * w[3], u[4] + inn[1] * w[4], u[5] + inn[2] * w[5]);
+                body.reset_forces(false);
+                body.reset_torques(false);
+                body.add_force(force, true);
+                body.add_torque(rot * torque_body, true);
+            }
+        }
+    }
+
+    fn drain_events(&mut self, t: f64, out: &mut Vec<ContactEvent>) {
+        let events: Vec<CollisionEvent> = match self.events.events.lock() {
+            Ok(mut v) => std::mem::take(&mut *v),
+            Err(_) => Vec::new(),
+        };
+        for e in events {
+            if let Some(c) = contacts::classify(&self.physics.colliders, &e, t) {
+                let key = (c.kind, c.a, c.b);
+                if c.started {
+                    self.open_contacts.entry(key).or_insert(t);
+                    self.contact_log.push(ContactInterval { kind: c.kind, a: c.a, b: c.b, start: t, stop: None });
+                } else if self.open_contacts.remove(&key).is_some() {
+                    if let Some(iv) = self.contact_log.iter_mut().rev().find(|iv| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none()) {
+                        iv.stop = Some(t);
+                    }
+                }
+                out.push(c);
+            }
+        }
+    }
+
+    /// Ray-cast obstacle sensing of every agent (once per control step).
+    fn scan(&mut self) {
+        let n = self.n_agents();
+        let noise = self.scenario.sensing.noise_std;
+        let planar = self.model.as_dyn().planar();
+        let pred = |_h: ColliderHandle, c: &Collider| ColliderKind::is_obstacle(c.user_data);
+        let qp = self.physics.query_pipeline_with_filter(QueryFilter::default().predicate(&pred));
+        for i in 0..n {
+            self.last_scan[i].clear();
+            let b = self.scenario.agents[i].detection_range;
+            let origin = v3(self.positions[i]);
+            for d in &self.directions {
+                let ray = Ray::new(origin, v3(*d));
+                // solid = false: an agent inside an obstacle still sees its surface.
+                if let Some((h, toi)) = qp.cast_ray(&ray, b, false) {
+                    let Some(ColliderKind::Obstacle(l)) = self.physics.colliders.get(h).and_then(|c| ColliderKind::decode(c.user_data)) else {
+                        continue;
+                    };
+                    let mut p = [origin.x + d[0] * toi, origin.y + d[1] * toi, origin.z + d[2] * toi];
+                    if noise > 0.0 {
+                        let rng = &mut self.sensing_rngs[i];
+                        p[0] += noise * rng.normal();
+                        p[1] += noise * rng.normal();
+                        if !planar {
+                            p[2] += noise * rng.normal();
+                        }
+                    }
+                    self.fits[i][l].add(p);
+                    self.last_scan[i].push(p);
+                }
+            }
+        }
+    }
+
+    /// "Goal reached" bookkeeping: the time since which agent i has stayed within the
+    /// goal tolerances (position, wrapped angles, speed), checked at control steps.
+    fn update_goal_status(&mut self) {
+        let ep = self.scenario.episode.clone();
+        for i in 0..self.n_agents() {
+            let z = self.state(i);
+            let a = &self.scenario.agents[i];
+            let within = self.within_goal(&z, &a.goal, &ep);
+            match (within, self.settled_since[i]) {
+                (true, None) => self.settled_since[i] = Some(self.time),
+                (false, _) => self.settled_since[i] = None,
+                _ => {}
+            }
+        }
+    }
+
+    fn within_goal(&self, z: &[f64], goal: &[f64], ep: &crate::config::Episode) -> bool {
+        let m = self.model();
+        let mut e = [0.0; MAX_STATE];
+        m.error(z, goal, &mut e);
+        let pe = m.position_indices().iter().map(|&k| e[k] * e[k]).sum::<f64>().sqrt();
+        let ang_ok = m.wrapped_angle_indices().iter().chain(m.pitch_index().iter()).all(|&k| e[k].abs() <= ep.goal_angle_tolerance);
+        let speed_ok = match self.model {
+            DynamicsModel::RigidBody(_) => (z[6] * z[6] + z[7] * z[7] + z[8] * z[8]).sqrt() <= ep.goal_speed_tolerance,
+            DynamicsModel::Unicycle(_) => true,
+        };
+        pe <= ep.goal_position_tolerance && ang_ok && speed_ok
+    }
+
+    /// The local view of agent i: all a decentralised controller may read.
+    pub fn local_view(&self, i: usize) -> LocalView {
+        let a = &self.scenario.agents[i];
+        let neighbours = self.scenario.neighbours[i].clone();
+        let mut sensed = Vec::new();
+        for (j, b) in self.scenario.agents.iter().enumerate() {
+            if j == i {
+                continue;
+            }
+            let in_range = dist(self.positions[i], self.positions[j]) < a.sensing_range;
+            let is_neighbour = neighbours.contains(&j);
+            if in_range || is_neighbour {
+                sensed.push(SensedAgent { index: j, radius: b.radius, state: self.state(j), position: self.positions[j], is_neighbour, in_range });
+            }
+        }
+        let obstacles = self.fits[i].iter().enumerate().filter_map(|(l, f)| f.reconstruct(l)).collect();
+        LocalView {
+            agent: i,
+            time: self.time,
+            state: self.state(i),
+            goal: a.goal.clone(),
+            radius: a.radius,
+            sensing_range: a.sensing_range,
+            detection_range: a.detection_range,
+            input_bound: a.input_bound,
+            epsilon: self.scenario.epsilon,
+            neighbours,
+            sensed,
+            obstacles,
+            workspace: self.scenario.workspace.clone(),
+        }
+    }
+
+    /// Surface points agent i sensed in the last scan.
+    pub fn sensed_points(&self, i: usize) -> &[[f64; 3]] {
+        &self.last_scan[i]
+    }
+
+    pub fn contacts(&self) -> &[ContactInterval] {
+        &self.contact_log
+    }
+
+    pub fn monitor(&self) -> &SafetyMonitor {
+        &self.monitor
+    }
+
+    /// Episode metrics so far (see the README's metrics table).
+    pub fn episode_metrics(&self) -> Value {
+        let safety = self.monitor.to_json();
+        let agents: Vec<Value> = (0..self.n_agents())
+            .map(|i| {
+                json!({
+                    "name": self.scenario.agents[i].name,
+                    "goal_reached": self.settled_since[i].is_some(),
+                    "time_to_goal": self.settled_since[i],
+                    "control_effort": self.effort[i],
+                    "saturation_count": self.saturation_count[i],
+                    "margins": safety["agents"][i],
+                })
+            })
+            .collect();
+        let contacts: Vec<Value> = self
+            .contact_log
+            .iter()
+            .map(|c| json!({"kind": c.kind.name(), "a": c.a, "b": c.b, "start": c.start, "stop": c.stop}))
+            .collect();
+        json!({
+            "time": self.time,
+            "steps": self.step_count,
+            "substeps": self.monitor.substeps,
+            "epsilon": self.scenario.epsilon,
+            "agents": agents,
+            "totals": safety["totals"],
+            "pairs": safety["pairs"],
+            "contacts": contacts,
+            "all_goals_reached": self.settled_since.iter().all(|s| s.is_some()),
+        })
+    }
+}
+
+#[inline]
+fn v3(a: [f64; 3]) -> Vector {
+    Vector::new(a[0], a[1], a[2])
+}
+
+/// Convenience: kinds of margins as names, in the order of [`KINDS`].
+pub fn kind_names() -> [&'static str; 5] {
+    KINDS.map(Kind::name)
+}

@@ -1,0 +1,374 @@
+//! Exact safety margins of the paper's Problem 1, evaluated in f64 from exact geometry at
+//! every physics substep, and their aggregation per control step and per episode.
+//!
+//! A margin is positive when the specification holds. Each kind is judged against two
+//! limits: the hard limit of Problem 1 (violation: margin ≤ 0, since Problem 1's
+//! inequalities are strict) and the ε-tightened set Z_i (violation: margin < ε).
+
+use std::f64::consts::FRAC_PI_2;
+
+use serde_json::{json, Value};
+
+use crate::config::Scenario;
+use crate::geometry::dist;
+
+/// The specifications of Problem 1 that have a geometric margin.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Kind {
+    /// Spec. 2: ‖p_i − p_j‖ − (r_i + r_j), all j ≠ i.
+    Collision = 0,
+    /// Spec. 3: d_i − ‖p_i − p_j‖, j ∈ N_i.
+    Connectivity = 1,
+    /// Spec. 4: ‖p_i − p_O‖ − (r_i + r_O).
+    Obstacle = 2,
+    /// Spec. 5: r_W − r_i − ‖p_i − p_W‖.
+    Boundary = 3,
+    /// Spec. 6: π/2 − |θ_i| (rigid bodies; absent for the unicycle).
+    Singularity = 4,
+}
+
+pub const KINDS: [Kind; 5] = [Kind::Collision, Kind::Connectivity, Kind::Obstacle, Kind::Boundary, Kind::Singularity];
+
+impl Kind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Collision => "collision",
+            Kind::Connectivity => "connectivity",
+            Kind::Obstacle => "obstacle",
+            Kind::Boundary => "boundary",
+            Kind::Singularity => "singularity",
+        }
+    }
+}
+
+/// Counts for one limit (hard or tightened).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ViolationStats {
+    pub violating_substeps: u64,
+    pub violation_time: f64,
+    pub first_violation_time: Option<f64>,
+}
+
+impl ViolationStats {
+    fn record(&mut self, violated: bool, t: f64, dt: f64) {
+        if violated {
+            self.violating_substeps += 1;
+            self.violation_time += dt;
+            if self.first_violation_time.is_none() {
+                self.first_violation_time = Some(t);
+            }
+        }
+    }
+    fn to_json(&self) -> Value {
+        json!({"violating_substeps": self.violating_substeps, "violation_time": self.violation_time,
+               "first_violation_time": self.first_violation_time})
+    }
+}
+
+/// Episode statistics of one margin (an agent's kind, or one pair).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MarginStats {
+    pub min: f64,
+    pub hard: ViolationStats,
+    pub tight: ViolationStats,
+}
+
+impl Default for MarginStats {
+    fn default() -> Self {
+        MarginStats { min: f64::INFINITY, hard: ViolationStats::default(), tight: ViolationStats::default() }
+    }
+}
+
+impl MarginStats {
+    fn record(&mut self, margin: f64, eps: f64, t: f64, dt: f64) {
+        if margin < self.min {
+            self.min = margin;
+        }
+        self.hard.record(margin <= 0.0, t, dt);
+        self.tight.record(margin < eps, t, dt);
+    }
+    fn to_json(&self) -> Value {
+        json!({"min": finite_or_null(self.min), "hard": self.hard.to_json(), "tight": self.tight.to_json()})
+    }
+}
+
+fn finite_or_null(x: f64) -> Value {
+    if x.is_finite() {
+        json!(x)
+    } else {
+        Value::Null
+    }
+}
+
+/// Margins of one substep, per agent and kind (min over the agent's partners), with
+/// +∞ where a kind has no partner (no neighbours, no obstacles, no pitch).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Margins {
+    /// `per_agent[kind][i]`.
+    pub per_agent: [Vec<f64>; 5],
+}
+
+impl Margins {
+    pub fn new(n: usize) -> Self {
+        Margins { per_agent: std::array::from_fn(|_| vec![f64::INFINITY; n]) }
+    }
+    pub fn fill(&mut self, v: f64) {
+        for k in self.per_agent.iter_mut() {
+            k.iter_mut().for_each(|x| *x = v);
+        }
+    }
+    pub fn get(&self, kind: Kind, i: usize) -> f64 {
+        self.per_agent[kind as usize][i]
+    }
+}
+
+/// Static geometry the margins need, extracted once from the scenario.
+#[derive(Clone, Debug)]
+pub struct SafetySpec {
+    pub radii: Vec<f64>,
+    pub sensing_ranges: Vec<f64>,
+    pub neighbours: Vec<Vec<usize>>,
+    pub obstacles: Vec<([f64; 3], f64)>,
+    pub workspace_center: [f64; 3],
+    pub workspace_radius: f64,
+    pub epsilon: f64,
+}
+
+impl SafetySpec {
+    pub fn from_scenario(s: &Scenario) -> Self {
+        SafetySpec {
+            radii: s.agents.iter().map(|a| a.radius).collect(),
+            sensing_ranges: s.agents.iter().map(|a| a.sensing_range).collect(),
+            neighbours: s.neighbours.clone(),
+            obstacles: s.obstacles.iter().map(|o| (o.center, o.radius)).collect(),
+            workspace_center: s.workspace.center,
+            workspace_radius: s.workspace.radius,
+            epsilon: s.epsilon,
+        }
+    }
+}
+
+/// Per-pair index of the upper triangle (i < j) of an n × n matrix.
+#[inline]
+pub fn pair_index(n: usize, i: usize, j: usize) -> usize {
+    debug_assert!(i < j && j < n);
+    i * n - i * (i + 1) / 2 + (j - i - 1)
+}
+
+/// Episode accumulator: the metrics of `World::episode_metrics`.
+#[derive(Clone, Debug)]
+pub struct SafetyMonitor {
+    spec: SafetySpec,
+    n: usize,
+    /// `agents[kind][i]`.
+    pub agents: [Vec<MarginStats>; 5],
+    /// Agent–agent pairs (i < j), indexed by [`pair_index`].
+    pub collision_pairs: Vec<MarginStats>,
+    /// (i, j, stats) for j ∈ N_i.
+    pub connectivity_pairs: Vec<(usize, usize, MarginStats)>,
+    /// `obstacle_pairs[i * L + l]`.
+    pub obstacle_pairs: Vec<MarginStats>,
+    pub substeps: u64,
+    /// Scratch for the current substep.
+    current: Margins,
+}
+
+impl SafetyMonitor {
+    pub fn new(spec: SafetySpec) -> Self {
+        let n = spec.radii.len();
+        let connectivity_pairs = spec
+            .neighbours
+            .iter()
+            .enumerate()
+            .flat_map(|(i, set)| set.iter().map(move |&j| (i, j, MarginStats::default())))
+            .collect();
+        let l = spec.obstacles.len();
+        SafetyMonitor {
+            n,
+            agents: std::array::from_fn(|_| vec![MarginStats::default(); n]),
+            collision_pairs: vec![MarginStats::default(); n * n.saturating_sub(1) / 2],
+            connectivity_pairs,
+            obstacle_pairs: vec![MarginStats::default(); n * l],
+            substeps: 0,
+            current: Margins::new(n),
+            spec,
+        }
+    }
+
+    pub fn spec(&self) -> &SafetySpec {
+        &self.spec
+    }
+
+    /// Evaluate all margins at one substep ending at time `t` (duration `dt`) and fold
+    /// them into the episode statistics. Returns the substep's per-agent margins.
+    pub fn record(&mut self, positions: &[[f64; 3]], pitches: Option<&[f64]>, t: f64, dt: f64) -> &Margins {
+        let n = self.n;
+        let eps = self.spec.epsilon;
+        self.current.fill(f64::INFINITY);
+        let cur = &mut self.current.per_agent;
+        // Spec. 2: inter-agent clearance, all pairs.
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let m = dist(positions[i], positions[j]) - (self.spec.radii[i] + self.spec.radii[j]);
+                self.collision_pairs[pair_index(n, i, j)].record(m, eps, t, dt);
+                let c = &mut cur[Kind::Collision as usize];
+                c[i] = c[i].min(m);
+                c[j] = c[j].min(m);
+            }
+        }
+        // Spec. 3: connectivity with N_i (judged against agent i's own d_i).
+        for (i, j, stats) in self.connectivity_pairs.iter_mut() {
+            let m = self.spec.sensing_ranges[*i] - dist(positions[*i], positions[*j]);
+            stats.record(m, eps, t, dt);
+            let c = &mut cur[Kind::Connectivity as usize];
+            c[*i] = c[*i].min(m);
+        }
+        // Spec. 4: obstacles.
+        let l = self.spec.obstacles.len();
+        for i in 0..n {
+            for (k, (c, r)) in self.spec.obstacles.iter().enumerate() {
+                let m = dist(positions[i], *c) - (self.spec.radii[i] + r);
+                self.obstacle_pairs[i * l + k].record(m, eps, t, dt);
+                let o = &mut cur[Kind::Obstacle as usize];
+                o[i] = o[i].min(m);
+            }
+            // Spec. 5: workspace boundary.
+            cur[Kind::Boundary as usize][i] =
+                self.spec.workspace_radius - self.spec.radii[i] - dist(positions[i], self.spec.workspace_center);
+            // Spec. 6: singularity.
+            if let Some(th) = pitches {
+                cur[Kind::Singularity as usize][i] = FRAC_PI_2 - th[i].abs();
+            }
+        }
+        for kind in KINDS {
+            let row = &cur[kind as usize];
+            for i in 0..n {
+                if row[i].is_finite() {
+                    self.agents[kind as usize][i].record(row[i], eps, t, dt);
+                }
+            }
+        }
+        self.substeps += 1;
+        &self.current
+    }
+
+    pub fn to_json(&self) -> Value {
+        let n = self.n;
+        let agents: Vec<Value> = (0..n)
+            .map(|i| {
+                let mut m = serde_json::Map::new();
+                for kind in KINDS {
+                    m.insert(kind.name().to_string(), self.agents[kind as usize][i].to_json());
+                }
+                Value::Object(m)
+            })
+            .collect();
+        let mut totals = serde_json::Map::new();
+        for kind in KINDS {
+            let stats = &self.agents[kind as usize];
+            let min = stats.iter().map(|s| s.min).fold(f64::INFINITY, f64::min);
+            totals.insert(
+                kind.name().to_string(),
+                json!({
+                    "min": finite_or_null(min),
+                    "hard_violating_substeps": stats.iter().map(|s| s.hard.violating_substeps).sum::<u64>(),
+                    "tight_violating_substeps": stats.iter().map(|s| s.tight.violating_substeps).sum::<u64>(),
+                    "hard_violation_time": stats.iter().map(|s| s.hard.violation_time).sum::<f64>(),
+                    "first_violation_time": stats.iter().filter_map(|s| s.hard.first_violation_time).fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.min(t)))),
+                }),
+            );
+        }
+        let mut collision_pairs = Vec::new();
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let s = &self.collision_pairs[pair_index(n, i, j)];
+                let mut v = s.to_json();
+                v["a"] = json!(i);
+                v["b"] = json!(j);
+                collision_pairs.push(v);
+            }
+        }
+        let connectivity_pairs: Vec<Value> = self
+            .connectivity_pairs
+            .iter()
+            .map(|(i, j, s)| {
+                let mut v = s.to_json();
+                v["a"] = json!(i);
+                v["b"] = json!(j);
+                v
+            })
+            .collect();
+        let l = self.spec.obstacles.len();
+        let obstacle_pairs: Vec<Value> = (0..n * l)
+            .map(|k| {
+                let mut v = self.obstacle_pairs[k].to_json();
+                v["agent"] = json!(k / l.max(1));
+                v["obstacle"] = json!(k % l.max(1));
+                v
+            })
+            .collect();
+        json!({"agents": agents, "totals": totals,
+               "pairs": {"collision": collision_pairs, "connectivity": connectivity_pairs, "obstacle": obstacle_pairs}})
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> SafetySpec {
+        SafetySpec {
+            radii: vec![0.5, 0.5, 0.25],
+            sensing_ranges: vec![2.0, 2.0, 2.0],
+            neighbours: vec![vec![1], vec![0], vec![0]],
+            obstacles: vec![([5.0, 0.0, 0.0], 1.0)],
+            workspace_center: [0.0; 3],
+            workspace_radius: 10.0,
+            epsilon: 0.01,
+        }
+    }
+
+    #[test]
+    fn pair_index_is_dense_upper_triangle() {
+        let n = 5;
+        let mut seen = vec![false; n * (n - 1) / 2];
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let k = pair_index(n, i, j);
+                assert!(!seen[k]);
+                seen[k] = true;
+            }
+        }
+        assert!(seen.iter().all(|&s| s));
+    }
+
+    #[test]
+    fn margins_match_hand_computation() {
+        let mut m = SafetyMonitor::new(spec());
+        // agent 0 at origin, agent 1 at (1.005, 0, 0): clearance 0.005 (< ε, > 0);
+        // agent 2 at (3.6, 0, 0): obstacle clearance 3.6→5 is 1.4 − 1.25 = 0.15;
+        // connectivity 2 → 0: d − 3.6 = −1.6 (hard violation).
+        let p = [[0.0, 0.0, 0.0], [1.005, 0.0, 0.0], [3.6, 0.0, 0.0]];
+        let cur = m.record(&p, Some(&[0.0, 1.0, -1.6]), 0.01, 0.01).clone();
+        assert!((cur.get(Kind::Collision, 0) - 0.005).abs() < 1e-12);
+        assert!((cur.get(Kind::Collision, 2) - (2.595 - 0.75)).abs() < 1e-12);
+        assert!((cur.get(Kind::Obstacle, 2) - 0.15).abs() < 1e-12);
+        assert!((cur.get(Kind::Connectivity, 2) + 1.6).abs() < 1e-12);
+        assert!((cur.get(Kind::Connectivity, 0) - (2.0 - 1.005)).abs() < 1e-12);
+        assert!((cur.get(Kind::Boundary, 2) - (10.0 - 0.25 - 3.6)).abs() < 1e-12);
+        assert!((cur.get(Kind::Singularity, 2) - (FRAC_PI_2 - 1.6)).abs() < 1e-12);
+        let a0 = &m.agents[Kind::Collision as usize][0];
+        assert_eq!(a0.hard.violating_substeps, 0);
+        assert_eq!(a0.tight.violating_substeps, 1);
+        let a2 = &m.agents[Kind::Connectivity as usize][2];
+        assert_eq!(a2.hard.violating_substeps, 1);
+        assert_eq!(a2.hard.first_violation_time, Some(0.01));
+        assert_eq!(m.agents[Kind::Singularity as usize][2].hard.violating_substeps, 1);
+        // exactly touching is a hard violation (Problem 1's inequalities are strict)
+        let p2 = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [3.6, 0.0, 0.0]];
+        m.record(&p2, None, 0.02, 0.01);
+        assert_eq!(m.agents[Kind::Collision as usize][1].hard.violating_substeps, 1);
+        assert!((m.agents[Kind::Collision as usize][1].hard.violation_time - 0.01).abs() < 1e-15);
+        assert_eq!(m.substeps, 2);
+    }
+}

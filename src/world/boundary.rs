@@ -1,0 +1,116 @@
+//! The workspace boundary as a solid Rapier collider.
+//!
+//! A triangle-mesh shell has no interior: a body pushed hard enough passes through it
+//! between two substeps. Here the boundary is a compound of thick convex tiles: each tile
+//! is the convex hull of one icosphere triangle on the sphere r_W and the same triangle
+//! pushed out to r_W + thickness. A body that penetrates a tile is pushed back along the
+//! tile's inner face, never outwards, unless it crosses the whole thickness in one
+//! substep. The tiles' inner faces are inscribed in the sphere (their vertices lie on
+//! it), so the physical wall never lies outside the exact boundary; it lies inside it by
+//! at most the sagitta r_W (1 − cos α) reported by [`BoundaryShape::sagitta`].
+
+use std::collections::HashMap;
+
+use rapier3d_f64::prelude::*;
+
+/// Icosphere subdivision level: 20 · 4^level tiles.
+pub const SUBDIVISIONS: u32 = 4;
+
+#[derive(Clone)]
+pub struct BoundaryShape {
+    pub shape: SharedShape,
+    pub sagitta: f64,
+    pub tiles: usize,
+}
+
+fn icosphere(level: u32) -> (Vec<[f64; 3]>, Vec<[usize; 3]>) {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut v: Vec<[f64; 3]> = vec![
+        [-1.0, t, 0.0], [1.0, t, 0.0], [-1.0, -t, 0.0], [1.0, -t, 0.0],
+        [0.0, -1.0, t], [0.0, 1.0, t], [0.0, -1.0, -t], [0.0, 1.0, -t],
+        [t, 0.0, -1.0], [t, 0.0, 1.0], [-t, 0.0, -1.0], [-t, 0.0, 1.0],
+    ];
+    for p in v.iter_mut() {
+        let n = crate::geometry::norm(*p);
+        *p = crate::geometry::scale(*p, 1.0 / n);
+    }
+    let mut f: Vec<[usize; 3]> = vec![
+        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
+        [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
+        [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+    ];
+    for _ in 0..level {
+        let mut mid: HashMap<(usize, usize), usize> = HashMap::new();
+        let mut next = Vec::with_capacity(f.len() * 4);
+        let mut midpoint = |a: usize, b: usize, v: &mut Vec<[f64; 3]>| -> usize {
+            let key = (a.min(b), a.max(b));
+            *mid.entry(key).or_insert_with(|| {
+                let m = crate::geometry::scale(crate::geometry::add(v[a], v[b]), 0.5);
+                let n = crate::geometry::norm(m);
+                v.push(crate::geometry::scale(m, 1.0 / n));
+                v.len() - 1
+            })
+        };
+        for &[a, b, c] in &f {
+            let ab = midpoint(a, b, &mut v);
+            let bc = midpoint(b, c, &mut v);
+            let ca = midpoint(c, a, &mut v);
+            next.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        f = next;
+    }
+    (v, f)
+}
+
+impl BoundaryShape {
+    /// Tiles for a workspace of radius `radius` centred at the collider's origin.
+    pub fn new(radius: f64, thickness: f64) -> Self {
+        let (v, f) = icosphere(SUBDIVISIONS);
+        let mut parts = Vec::with_capacity(f.len());
+        let mut min_face_distance = f64::INFINITY;
+        for tri in &f {
+            let mut pts = Vec::with_capacity(6);
+            for &k in tri {
+                let d = v[k];
+                pts.push(Vector::new(d[0] * radius, d[1] * radius, d[2] * radius));
+                let ro = radius + thickness;
+                pts.push(Vector::new(d[0] * ro, d[1] * ro, d[2] * ro));
+            }
+            // Distance of the inner face's plane from the centre: the deepest point of the
+            // physical wall inside the exact sphere.
+            let a = crate::geometry::scale(v[tri[0]], radius);
+            let b = crate::geometry::scale(v[tri[1]], radius);
+            let c = crate::geometry::scale(v[tri[2]], radius);
+            let n = cross(crate::geometry::sub(b, a), crate::geometry::sub(c, a));
+            let nn = crate::geometry::norm(n);
+            let dplane = (crate::geometry::dot(n, a) / nn).abs();
+            min_face_distance = min_face_distance.min(dplane);
+            if let Some(hull) = SharedShape::convex_hull(&pts) {
+                parts.push((Pose::IDENTITY, hull));
+            }
+        }
+        let tiles = parts.len();
+        BoundaryShape { shape: SharedShape::compound(parts), sagitta: radius - min_face_distance, tiles }
+    }
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    crate::dynamics::rigid_body::cross(a, b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn icosphere_is_closed_and_tiles_are_built() {
+        let (v, f) = icosphere(2);
+        assert_eq!(f.len(), 320);
+        // Euler characteristic of a closed genus-0 mesh: V − E + F = 2.
+        let e = f.len() * 3 / 2;
+        assert_eq!(v.len() as i64 - e as i64 + f.len() as i64, 2);
+        let b = BoundaryShape::new(10.0, 5.0);
+        assert_eq!(b.tiles, 20 * 4usize.pow(SUBDIVISIONS));
+        assert!(b.sagitta > 0.0 && b.sagitta < 0.01 * 10.0, "sagitta {}", b.sagitta);
+    }
+}

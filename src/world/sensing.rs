@@ -1,0 +1,159 @@
+//! Obstacle sensing: rays within the detection range b_i, surface points, and a
+//! least-squares sphere (or, for planar agents, circle) fit per obstacle.
+
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+
+use super::view::ReconstructedObstacle;
+
+/// Running least-squares fit of a sphere ‖q − c‖² = r² to points q, through the
+/// linear (Kåsa) form 2 c·q + k = ‖q‖² with k = r² − ‖c‖². The normal equations are
+/// accumulated point by point, so the fit uses every point ever sensed in O(1) memory;
+/// coordinates are taken relative to the first point for conditioning.
+#[derive(Clone, Debug)]
+pub struct SphereFit {
+    planar: bool,
+    origin: Option<[f64; 3]>,
+    ata: Matrix4<f64>,
+    atb: Vector4<f64>,
+    pub n_points: usize,
+    /// The most recent points (for rendering and the residual), at most `capacity`.
+    pub recent: Vec<[f64; 3]>,
+    next: usize,
+    capacity: usize,
+}
+
+impl SphereFit {
+    pub fn new(planar: bool, capacity: usize) -> Self {
+        SphereFit {
+            planar,
+            origin: None,
+            ata: Matrix4::zeros(),
+            atb: Vector4::zeros(),
+            n_points: 0,
+            recent: Vec::new(),
+            next: 0,
+            capacity: capacity.max(1),
+        }
+    }
+
+    pub fn add(&mut self, p: [f64; 3]) {
+        let o = *self.origin.get_or_insert(p);
+        let q = [p[0] - o[0], p[1] - o[1], if self.planar { 0.0 } else { p[2] - o[2] }];
+        let a = Vector4::new(2.0 * q[0], 2.0 * q[1], 2.0 * q[2], 1.0);
+        let b = q[0] * q[0] + q[1] * q[1] + q[2] * q[2];
+        self.ata += a * a.transpose();
+        self.atb += a * b;
+        self.n_points += 1;
+        if self.recent.len() < self.capacity {
+            self.recent.push(p);
+        } else {
+            self.recent[self.next] = p;
+        }
+        self.next = (self.next + 1) % self.capacity;
+    }
+
+    /// The fitted (centre, radius), once enough well-spread points exist
+    /// (4 non-coplanar in 3D, 3 non-collinear in the plane).
+    pub fn solve(&self) -> Option<([f64; 3], f64)> {
+        let o = self.origin?;
+        let (c, k) = if self.planar {
+            if self.n_points < 3 {
+                return None;
+            }
+            let idx = [0usize, 1, 3];
+            let m = Matrix3::from_fn(|i, j| self.ata[(idx[i], idx[j])]);
+            let v = Vector3::new(self.atb[0], self.atb[1], self.atb[3]);
+            let sol = well_conditioned_solve3(&m, &v)?;
+            ([sol[0], sol[1], 0.0], sol[2])
+        } else {
+            if self.n_points < 4 {
+                return None;
+            }
+            let sol = well_conditioned_solve4(&self.ata, &self.atb)?;
+            ([sol[0], sol[1], sol[2]], sol[3])
+        };
+        let r2 = k + c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
+        if !(r2 > 0.0) {
+            return None;
+        }
+        let center = [c[0] + o[0], c[1] + o[1], if self.planar { 0.0 } else { c[2] + o[2] }];
+        Some((center, r2.sqrt()))
+    }
+
+    pub fn reconstruct(&self, id: usize) -> Option<ReconstructedObstacle> {
+        let (center, radius) = self.solve()?;
+        let mut sum = 0.0;
+        for p in &self.recent {
+            let d = if self.planar {
+                ((p[0] - center[0]).powi(2) + (p[1] - center[1]).powi(2)).sqrt()
+            } else {
+                crate::geometry::dist(*p, center)
+            };
+            sum += (d - radius).powi(2);
+        }
+        let rms = (sum / self.recent.len().max(1) as f64).sqrt();
+        Some(ReconstructedObstacle { id, center, radius, n_points: self.n_points, rms_residual: rms })
+    }
+}
+
+fn well_conditioned_solve4(m: &Matrix4<f64>, v: &Vector4<f64>) -> Option<Vector4<f64>> {
+    let eig = m.symmetric_eigen();
+    let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
+    let min = eig.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
+    if !(max > 0.0) || min < 1e-12 * max {
+        return None;
+    }
+    m.cholesky().map(|c| c.solve(v))
+}
+
+fn well_conditioned_solve3(m: &Matrix3<f64>, v: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let eig = m.symmetric_eigen();
+    let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
+    let min = eig.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
+    if !(max > 0.0) || min < 1e-12 * max {
+        return None;
+    }
+    m.cholesky().map(|c| c.solve(v))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exact_points_give_exact_sphere() {
+        let c = [1.0, -2.0, 0.5];
+        let r = 1.3;
+        let mut fit = SphereFit::new(false, 64);
+        // a small cap of points seen from one side
+        for k in 0..40 {
+            let th = 0.2 + 0.02 * k as f64;
+            let ph = 0.3 * (k as f64).sin();
+            fit.add([c[0] + r * th.cos() * ph.cos(), c[1] + r * th.sin() * ph.cos(), c[2] + r * ph.sin()]);
+        }
+        let (cc, rr) = fit.solve().unwrap();
+        assert!(crate::geometry::dist(cc, c) < 1e-8);
+        assert!((rr - r).abs() < 1e-8);
+    }
+
+    #[test]
+    fn planar_circle_fit_and_degenerate_inputs() {
+        let mut fit = SphereFit::new(true, 8);
+        fit.add([1.0, 0.0, 0.0]);
+        fit.add([2.0, 0.0, 0.0]);
+        assert!(fit.solve().is_none(), "two points cannot define a circle");
+        let mut line = SphereFit::new(true, 8);
+        for k in 0..5 {
+            line.add([k as f64, 2.0 * k as f64, 0.0]);
+        }
+        assert!(line.solve().is_none(), "collinear points are rejected");
+        let mut circ = SphereFit::new(true, 8);
+        for k in 0..6 {
+            let a = 0.3 * k as f64;
+            circ.add([3.0 + 2.0 * a.cos(), -1.0 + 2.0 * a.sin(), 0.0]);
+        }
+        let (c, r) = circ.solve().unwrap();
+        assert!((c[0] - 3.0).abs() < 1e-9 && (c[1] + 1.0).abs() < 1e-9 && (r - 2.0).abs() < 1e-9);
+        assert!(circ.recent.len() == 6);
+    }
+}
