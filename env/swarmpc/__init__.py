@@ -1,0 +1,49 @@
+"""swarmpc: multi-agent navigation among spherical obstacles with exact safety metrics.
+
+The compiled core (`swarmpc._core`, Rust: Rapier physics, exact margins, DNMPC) does the
+work; this package adds config loading, the scenario generator, reference policies,
+plotting and the `swarmpc` command line.
+
+>>> import swarmpc
+>>> cfg = swarmpc.load_config("configs/scenarios/paper_unicycle.json")  # doctest: +SKIP
+>>> world = swarmpc.World(cfg)                                            # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from . import scenarios
+from ._core import (
+    ActionError,
+    Config,
+    ConfigError,
+    InternalError,
+    SolverError,
+    SwarmpcError,
+    World,
+)
+from .config import load_config
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("swarmpc")
+    except PackageNotFoundError:  # imported from a build tree, not an installed distribution
+        return "0+unknown"
+
+
+__version__ = _version()
+
+__all__ = [
+    "ActionError",
+    "Config",
+    "ConfigError",
+    "InternalError",
+    "SolverError",
+    "SwarmpcError",
+    "World",
+    "__version__",
+    "load_config",
+    "scenarios",
+]

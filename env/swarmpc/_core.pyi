@@ -1,0 +1,158 @@
+"""Type stubs for the compiled core `swarmpc._core` (src/python/ in the Rust crate).
+
+Units are SI, angles radians. States are in the paper's coordinates:
+unicycle z = [x, y, theta], u = [v, omega]; rigid body z = [p(3), phi, theta, psi,
+p_dot(3), omega(3)], u = [force(3, world frame), torque(3, body frame)].
+"""
+
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+_F64 = npt.NDArray[np.float64]
+_Bool = npt.NDArray[np.bool_]
+
+# Safety-metric kinds used as keys of margins / violations / totals.
+_Kind = Literal["collision", "connectivity", "obstacle", "boundary", "singularity"]
+
+class SwarmpcError(Exception):
+    """Base class of every error raised by swarmpc."""
+
+class ConfigError(SwarmpcError, ValueError):
+    """A scenario config was rejected; `issues` lists every (field path, message)."""
+
+    issues: list[tuple[str, str]]
+
+class ActionError(SwarmpcError, ValueError):
+    """An action array had the wrong shape or non-finite values (the world is unchanged)."""
+
+class SolverError(SwarmpcError, RuntimeError):
+    """An optimisation solver failed in a way the caller must handle."""
+
+class InternalError(SwarmpcError, RuntimeError):
+    """A broken invariant inside the core (a bug: please report it)."""
+
+class Config:
+    """A validated scenario (see configs/scenarios/ and the README's config reference)."""
+
+    @staticmethod
+    def from_json(text: str) -> Config:
+        """Parse and validate JSON text; raises ConfigError listing every violation."""
+    def to_json(self) -> str:
+        """The scenario as JSON in the schema `from_json` reads (round-trips)."""
+    def summary(self) -> str:
+        """A short human-readable description (agents, model, neighbour sets, obstacles)."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def description(self) -> str: ...
+    @property
+    def n_agents(self) -> int: ...
+    @property
+    def agent_names(self) -> list[str]: ...
+    @property
+    def model(self) -> Literal["unicycle", "rigid_body"]: ...
+    @property
+    def n_state(self) -> int: ...
+    @property
+    def n_input(self) -> int: ...
+    @property
+    def control_period(self) -> float:
+        """h [s], the zero-order-hold period of one `World.step`."""
+    @property
+    def substeps(self) -> int:
+        """Physics substeps per control period (metrics are evaluated at each)."""
+    @property
+    def steps(self) -> int:
+        """Episode length in control steps (duration / h, rounded)."""
+    @property
+    def epsilon(self) -> float:
+        """The margin ε of the constraint set Z_i."""
+    @property
+    def neighbours(self) -> list[list[int]]:
+        """N_i as agent indices (fixed from t = 0)."""
+    @property
+    def radii(self) -> _F64:
+        """r_i, shape (n_agents,)."""
+    @property
+    def input_bounds(self) -> _F64:
+        """ū_i, shape (n_agents,)."""
+    @property
+    def sensing_ranges(self) -> _F64:
+        """d_i, shape (n_agents,)."""
+    @property
+    def detection_ranges(self) -> _F64:
+        """b_i, shape (n_agents,)."""
+    @property
+    def initial_states(self) -> _F64:
+        """z_i(0), shape (n_agents, n_state)."""
+    @property
+    def goals(self) -> _F64:
+        """z_i,des, shape (n_agents, n_state)."""
+    @property
+    def workspace(self) -> tuple[_F64, float]:
+        """(centre p_W shape (3,), radius r_W)."""
+    @property
+    def obstacles(self) -> _F64:
+        """Shape (n_obstacles, 4): rows [cx, cy, cz, r]."""
+    @property
+    def masses(self) -> _F64:
+        """Nominal masses, shape (n_agents,); nan for kinematic models (unicycle)."""
+    @property
+    def inertias(self) -> _F64:
+        """Nominal principal inertias, shape (n_agents, 3)."""
+    @property
+    def gravity(self) -> _F64:
+        """Gravitational acceleration per agent, shape (n_agents, 3)."""
+
+def random_scenario(n_agents: int, n_obstacles: int, seed: int, ranges_json: str = "{}") -> Config:
+    """A random scenario that passes validation (rejection sampling).
+
+    `ranges_json` is a JSON object with optional keys: model ("unicycle" | "rigid_body"),
+    workspace_radius (float), agent_radius [lo, hi], obstacle_radius [lo, hi],
+    sensing_factor [lo, hi] (d_i = factor · 2 · max r), input_bound (float), max_tries (int).
+    Raises ConfigError when no valid scenario is found within max_tries.
+    """
+
+class World:
+    """The simulated world of one scenario: Rapier plant, sensing and exact safety metrics."""
+
+    def __init__(self, config: Config) -> None: ...
+    def reset(self, seed: int | None = None) -> None:
+        """Back to t = 0 (initial states); `None` uses the config's seed."""
+    def step(self, actions: npt.ArrayLike) -> dict[str, Any]:
+        """Apply float64 actions of shape (n_agents, n_input) for one control period.
+
+        Inputs outside ‖u‖ ≤ ū are projected onto the ball (counted as saturation).
+        Raises ActionError on a wrong shape or non-finite values, leaving the world
+        unchanged. Returns {"time", "step", "applied", "saturated", "margins",
+        "violations", "violations_tight", "contacts"}; margins are minima over the
+        step's substeps, per kind ("collision", "connectivity", "obstacle", "boundary",
+        "singularity") and agent.
+        """
+    def episode_metrics(self) -> dict[str, Any]:
+        """Episode aggregates: {"time", "steps", "substeps", "agents", "totals", "contacts"}."""
+    def local_view(self, i: int) -> dict[str, Any]:
+        """What agent i knows: {"agent", "time", "state", "goal", "neighbours", "sensed",
+        "obstacles", "workspace"}."""
+    def sensed_points(self, i: int) -> _F64:
+        """Surface points of agent i's last scan, shape (k, 3)."""
+    @property
+    def time(self) -> float: ...
+    @property
+    def step_count(self) -> int: ...
+    @property
+    def n_agents(self) -> int: ...
+    @property
+    def n_state(self) -> int: ...
+    @property
+    def n_input(self) -> int: ...
+    @property
+    def positions(self) -> _F64:
+        """p_i(t), shape (n_agents, 3) (z = 0 for planar models)."""
+    @property
+    def states(self) -> _F64:
+        """z_i(t) in the paper's coordinates, shape (n_agents, n_state)."""
+    @property
+    def config(self) -> Config: ...

@@ -1,0 +1,183 @@
+"""The `swarmpc` command line.
+
+    swarmpc validate CONFIG
+    swarmpc simulate CONFIG --policy zero|goal_pd [--steps N] --out DIR [--seed S]
+
+Exit codes: 0 success, 2 invalid config or usage, 1 any other swarmpc error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._core import Config, ConfigError, SwarmpcError, World
+from .config import load_config
+from .policies import POLICIES, make_policy
+from .records import TrajectoryRecorder, write_json
+
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_INVALID = 2
+
+KINDS = ("collision", "connectivity", "obstacle", "boundary", "singularity")
+
+
+def format_issues(err: ConfigError) -> list[str]:
+    """One line per issue, `path: message` (no path for syntax/I-O errors)."""
+    issues = list(getattr(err, "issues", None) or [("", str(err))])
+    return [f"{path}: {message}" if path else message for path, message in issues]
+
+
+def describe(cfg: Config) -> list[str]:
+    """A valid config summarised: agents, model, neighbour sets, obstacles."""
+    names = list(cfg.agent_names)
+    centre, radius = cfg.workspace
+    lines = [
+        f"{cfg.name}: valid",
+        f"  agents: {cfg.n_agents} ({', '.join(names)}), model {cfg.model} "
+        f"(state {cfg.n_state}, input {cfg.n_input})",
+        f"  timing: h = {cfg.control_period:g} s, {cfg.substeps} substeps, {cfg.steps} steps, epsilon = {cfg.epsilon:g}",
+        f"  workspace: centre {_vec(centre)}, radius {radius:g}",
+        "  neighbour sets:",
+    ]
+    for i, js in enumerate(cfg.neighbours):
+        lines.append(f"    N({names[i]}) = {{{', '.join(names[j] for j in js)}}}")
+    obstacles = np.asarray(cfg.obstacles).reshape(-1, 4)
+    lines.append(f"  obstacles: {len(obstacles)}")
+    for k, (cx, cy, cz, r) in enumerate(obstacles):
+        lines.append(f"    [{k}] centre {_vec((cx, cy, cz))}, radius {r:g}")
+    return lines
+
+
+def _vec(v: Any) -> str:
+    return "[" + ", ".join(f"{float(x):g}" for x in v) + "]"
+
+
+def _load_or_report(path: str) -> Config | None:
+    try:
+        return load_config(path)
+    except ConfigError as e:
+        lines = format_issues(e)
+        print(f"{path}: invalid, {len(lines)} problem(s)")
+        for line in lines:
+            print(f"  {line}")
+        return None
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    cfg = _load_or_report(args.config)
+    if cfg is None:
+        return EXIT_INVALID
+    print("\n".join(describe(cfg)))
+    return EXIT_OK
+
+
+def run_closed_loop(world: World, policy: Any, steps: int) -> TrajectoryRecorder:
+    """Step `world` `steps` times with `policy` acting on the agents' states."""
+    rec = TrajectoryRecorder(world)
+    for _ in range(steps):
+        actions = np.asarray(policy.act(world.states), dtype=np.float64)
+        info = world.step(actions)
+        rec.record(world, actions, info)
+    return rec
+
+
+def violation_summary(metrics: dict[str, Any]) -> list[str]:
+    """Per kind: hard and ε-tightened violating substeps and the minimum margin."""
+    lines = []
+    totals = metrics.get("totals", {})
+    for kind in KINDS:
+        t = totals.get(kind)
+        if t is None:
+            continue
+        m = t.get("min")
+        m_txt = "n/a" if m is None or not np.isfinite(m) else f"{m:+.4f}"
+        lines.append(
+            f"  {kind:<13} hard {t.get('hard_violating_substeps', 0):>6}  "
+            f"tight {t.get('tight_violating_substeps', 0):>6}  min margin {m_txt}"
+        )
+    agents = metrics.get("agents", [])
+    reached = sum(1 for a in agents if a.get("goal_reached"))
+    lines.append(f"  goals reached: {reached}/{len(agents)}; contacts: {len(metrics.get('contacts', []))}")
+    return lines
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    cfg = _load_or_report(args.config)
+    if cfg is None:
+        return EXIT_INVALID
+    steps = cfg.steps if args.steps is None else args.steps
+    if steps < 0:
+        print(f"--steps must be >= 0, got {steps}", file=sys.stderr)
+        return EXIT_INVALID
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    world = World(cfg)
+    world.reset(args.seed)
+    policy = make_policy(args.policy)
+    policy.reset(world, args.seed)
+    rec = run_closed_loop(world, policy, steps)
+    metrics = world.episode_metrics()
+
+    meta = {"scenario": cfg.name, "config": str(args.config), "policy": args.policy, "seed": args.seed,
+            "control_period": cfg.control_period, "steps": steps}
+    write_json(out / "trajectory.json", rec.to_dict(**meta))
+    write_json(out / "metrics.json", {**meta, **metrics})
+
+    from .plotting import plot_top_view
+
+    plot_top_view(cfg, rec.positions_array(), out / "trajectories.png",
+                  title=f"{cfg.name}: {args.policy}, {steps} steps ({steps * cfg.control_period:g} s)")
+
+    print(f"{cfg.name}: {args.policy}, {steps} steps, t = {world.time:g} s -> {out}/")
+    print("\n".join(violation_summary(metrics)))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="swarmpc", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("validate", help="check a scenario config; print its problems or a summary")
+    p.add_argument("config", metavar="CONFIG", help="scenario JSON file")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("simulate", help="run a reference policy in closed loop and write trajectory, metrics, plot")
+    p.add_argument("config", metavar="CONFIG", help="scenario JSON file")
+    p.add_argument("--policy", choices=sorted(POLICIES), required=True)
+    p.add_argument("--steps", type=int, default=None, help="control steps (default: the episode length)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--seed", type=int, default=None, help="world seed (default: the config's)")
+    p.set_defaults(func=cmd_simulate)
+    return parser
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as e:
+        for line in format_issues(e):
+            print(line, file=sys.stderr)
+        return EXIT_INVALID
+    except SwarmpcError as e:
+        print(f"swarmpc: {type(e).__name__}: {e}", file=sys.stderr)
+        return EXIT_ERROR
+
+
+if __name__ == "__main__":
+    sys.exit(main())
