@@ -6,12 +6,17 @@
 //! pushed out to r_W + thickness. A body that penetrates a tile is pushed back along the
 //! tile's inner face, never outwards, unless it crosses the whole thickness in one
 //! substep. The tiles' inner faces are inscribed in the sphere (their vertices lie on
-//! it), so the physical wall never lies outside the exact boundary; it lies inside it by
-//! at most the sagitta r_W (1 − cos α) reported by [`BoundaryShape::sagitta`].
+//! it) and pulled in by [`SKIN`], so the physical wall never lies outside the exact
+//! boundary; it lies inside it by at most SKIN plus the sagitta r_W (1 − cos α) reported
+//! by [`BoundaryShape::sagitta`].
 
 use std::collections::HashMap;
 
 use rapier3d_f64::prelude::*;
+
+/// Inward offset [m] of the tiles' vertices from the exact sphere: covers the solver's
+/// allowed penetration so that a body pressed against the wall stays inside r_W.
+pub const SKIN: f64 = 0.002;
 
 /// Icosphere subdivision level: 20 · 4^level tiles.
 pub const SUBDIVISIONS: u32 = 4;

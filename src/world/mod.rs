@@ -36,6 +36,9 @@ use crate::safety::{Kind, Margins, SafetyMonitor, SafetySpec, KINDS};
 use contacts::{ColliderKind, EventCollector};
 use sensing::SphereFit;
 
+/// Natural frequency [Hz] of contacts with fixed bodies (Rapier's default is 60).
+const STATIC_CONTACT_FREQUENCY: f64 = 240.0;
+
 /// Why a step was refused. The world is unchanged when a step returns an error.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum ActionError {
@@ -61,6 +64,9 @@ pub struct StepReport {
     pub violations: [Vec<bool>; 5],
     /// Same against the ε-tightened set Z_i.
     pub violations_tight: [Vec<bool>; 5],
+    /// `in_contact[kind][i]`: Rapier reported agent i in contact (kinds collision,
+    /// obstacle, boundary) at some substep of this step.
+    pub in_contact: [Vec<bool>; 5],
     pub contacts: Vec<ContactEvent>,
 }
 
@@ -95,6 +101,8 @@ pub struct World {
     open_contacts: BTreeMap<(ContactKind, usize, usize), f64>,
     contact_log: Vec<ContactInterval>,
     effort: Vec<f64>,
+    /// `contact_substeps[kind][i]`.
+    contact_substeps: [Vec<u64>; 5],
     saturation_count: Vec<u64>,
     settled_since: Vec<Option<f64>>,
     positions: Vec<[f64; 3]>,
@@ -106,7 +114,7 @@ impl World {
     pub fn new(scenario: Scenario) -> World {
         let model = scenario.agents[0].dynamics.clone();
         let thickness = scenario.workspace.radius.max(1.0);
-        let boundary = boundary::BoundaryShape::new(scenario.workspace.radius, thickness);
+        let boundary = boundary::BoundaryShape::new(scenario.workspace.radius - boundary::SKIN, thickness);
         let n = scenario.n_agents();
         let directions = if model.as_dyn().planar() {
             ring_directions(scenario.sensing.rays as usize)
@@ -132,6 +140,7 @@ impl World {
             open_contacts: BTreeMap::new(),
             contact_log: Vec::new(),
             effort: vec![0.0; n],
+            contact_substeps: std::array::from_fn(|_| vec![0; n]),
             saturation_count: vec![0; n],
             settled_since: vec![None; n],
             positions: vec![[0.0; 3]; n],
@@ -166,9 +175,11 @@ impl World {
     pub fn seed(&self) -> u64 {
         self.seed
     }
-    /// The physical boundary's worst inward deviation from the exact sphere [m].
-    pub fn boundary_sagitta(&self) -> f64 {
-        self.boundary.sagitta
+    /// How far inside the exact sphere r_W the physical wall may lie [m]: the tiles'
+    /// skin plus their sagitta. Boundary contacts can start this much before the exact
+    /// boundary margin reaches 0.
+    pub fn boundary_inset(&self) -> f64 {
+        self.boundary.sagitta + boundary::SKIN
     }
 
     /// Rebuild the world at t = 0 from the scenario. Same seed ⇒ bit-identical replay.
@@ -181,6 +192,8 @@ impl World {
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::ZERO; // gravity is per agent (dynamics.gravity), applied as a force
         physics.integration_parameters.dt = substep;
+        // Stiff static contacts: the boundary and obstacles are walls, not cushions.
+        physics.integration_parameters.static_contact_softness = SpringCoefficients::new(STATIC_CONTACT_FREQUENCY, 1.0);
 
         // Fixed obstacles.
         for (l, o) in s.obstacles.iter().enumerate() {
@@ -218,6 +231,7 @@ impl World {
                         .linear_damping(a.mismatch.linear_damping)
                         .angular_damping(a.mismatch.angular_damping)
                         .ccd_enabled(true)
+                        .soft_ccd_prediction(a.radius)
                         .can_sleep(false);
                     (b, mass, inertia)
                 }
@@ -251,6 +265,7 @@ impl World {
         self.open_contacts.clear();
         self.contact_log.clear();
         self.effort = vec![0.0; n];
+        self.contact_substeps = std::array::from_fn(|_| vec![0; n]);
         self.saturation_count = vec![0; n];
         self.settled_since = vec![None; n];
         self.refresh_geometry();
@@ -345,6 +360,7 @@ impl World {
         let mut step_margins = Margins::new(n);
         let mut violations: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
         let mut violations_tight: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
+        let mut in_contact: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
         let mut contacts = Vec::new();
         let t0 = self.step_count as f64 * h;
         let eps = self.scenario.epsilon;
@@ -361,7 +377,25 @@ impl World {
             }
             self.physics.step_with_events(&(), &self.events);
             let t_end = t0 + (s + 1) as f64 * dt;
-            self.drain_events(t_end, &mut contacts);
+            // Rapier's narrow phase runs before integration: this step's events describe
+            // the positions at its start.
+            self.drain_events(t_start, &mut contacts);
+            let mut touching: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
+            for &(kind, a, b) in self.open_contacts.keys() {
+                let k = contact_kind_to_safety(kind) as usize;
+                touching[k][a] = true;
+                if kind == ContactKind::Agent {
+                    touching[k][b] = true;
+                }
+            }
+            for k in 0..5 {
+                for i in 0..n {
+                    if touching[k][i] {
+                        self.contact_substeps[k][i] += 1;
+                        in_contact[k][i] = true;
+                    }
+                }
+            }
             self.refresh_geometry();
             let pitches = matches!(self.model, DynamicsModel::RigidBody(_)).then_some(self.pitches.as_slice());
             let cur = self.monitor.record(&self.positions, pitches, t_end, dt);
@@ -389,6 +423,7 @@ impl World {
             margins: step_margins,
             violations,
             violations_tight,
+            in_contact,
             contacts,
         })
     }
@@ -562,7 +597,19 @@ impl World {
 
     /// Episode metrics so far (see the README's metrics table).
     pub fn episode_metrics(&self) -> Value {
-        let safety = self.monitor.to_json();
+        let mut safety = self.monitor.to_json();
+        let dt = self.scenario.timing.control_period / self.scenario.timing.substeps as f64;
+        for i in 0..self.n_agents() {
+            for kind in [Kind::Collision, Kind::Obstacle, Kind::Boundary] {
+                let c = self.contact_substeps[kind as usize][i];
+                safety["agents"][i][kind.name()]["contact_substeps"] = json!(c);
+                safety["agents"][i][kind.name()]["contact_time"] = json!(c as f64 * dt);
+            }
+        }
+        for kind in [Kind::Collision, Kind::Obstacle, Kind::Boundary] {
+            let total: u64 = self.contact_substeps[kind as usize].iter().sum();
+            safety["totals"][kind.name()]["contact_substeps"] = json!(total);
+        }
         let agents: Vec<Value> = (0..self.n_agents())
             .map(|i| {
                 json!({
@@ -591,6 +638,14 @@ impl World {
             "contacts": contacts,
             "all_goals_reached": self.settled_since.iter().all(|s| s.is_some()),
         })
+    }
+}
+
+fn contact_kind_to_safety(k: ContactKind) -> Kind {
+    match k {
+        ContactKind::Agent => Kind::Collision,
+        ContactKind::Obstacle => Kind::Obstacle,
+        ContactKind::Boundary => Kind::Boundary,
     }
 }
 

@@ -1,0 +1,42 @@
+//! Shared builders for the integration tests.
+#![allow(dead_code)]
+
+use serde_json::{json, Value};
+use swarmpc::Scenario;
+
+/// Two rigid-body agents far apart in a big workspace, no obstacles, no disturbance.
+pub fn two_rigid_bodies() -> Value {
+    json!({
+        "workspace": {"center": [0, 0, 0], "radius": 20.0},
+        "agents": [
+            {"name": "a", "radius": 0.5, "sensing_range": 30.0, "detection_range": 4.0, "input_bound": 10.0,
+             "dynamics": {"model": "rigid_body", "mass": 2.0, "inertia": [0.2, 0.3, 0.4]},
+             "initial": [-5, 0, 0, 0, 0, 0], "goal": [5, 0, 0, 0, 0, 0]},
+            {"name": "b", "radius": 0.5, "sensing_range": 30.0, "detection_range": 4.0, "input_bound": 10.0,
+             "dynamics": {"model": "rigid_body", "mass": 2.0, "inertia": [0.2, 0.3, 0.4]},
+             "initial": [5, 5, 0, 0, 0, 0], "goal": [-5, 5, 0, 0, 0, 0]}
+        ],
+        "timing": {"control_period": 0.1, "substeps": 10}
+    })
+}
+
+pub fn two_unicycles() -> Value {
+    json!({
+        "workspace": {"center": [0, 0, 0], "radius": 20.0},
+        "agents": [
+            {"name": "a", "radius": 0.5, "sensing_range": 30.0, "detection_range": 4.0, "input_bound": 20.0,
+             "dynamics": {"model": "unicycle"}, "initial": [-5, 0, 0.3], "goal": [5, 0, 0]},
+            {"name": "b", "radius": 0.5, "sensing_range": 30.0, "detection_range": 4.0, "input_bound": 20.0,
+             "dynamics": {"model": "unicycle"}, "initial": [5, 5, 0], "goal": [-5, 5, 0]}
+        ],
+        "timing": {"control_period": 0.1, "substeps": 10}
+    })
+}
+
+pub fn scenario(v: &Value) -> Scenario {
+    Scenario::from_value(v).unwrap_or_else(|e| panic!("test scenario invalid: {e}"))
+}
+
+pub fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}

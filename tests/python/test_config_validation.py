@@ -1,0 +1,245 @@
+"""One test per condition a scenario config must satisfy (issue 2, section 1).
+
+Each test breaks one condition of a valid config and checks that the ConfigError names
+the field path and the violated condition. Paths follow `agents[2].radius`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+import swarmpc
+from conftest import has_issue, issues_of
+
+
+def test_base_configs_are_valid(rigid, unicycle):
+    assert swarmpc.load_config(rigid).n_agents == 3
+    assert swarmpc.load_config(unicycle).model == "unicycle"
+
+
+def test_config_error_is_a_value_error_and_a_swarmpc_error():
+    assert issubclass(swarmpc.ConfigError, ValueError)
+    assert issubclass(swarmpc.ConfigError, swarmpc.SwarmpcError)
+    assert issubclass(swarmpc.ActionError, ValueError)
+    assert issubclass(swarmpc.SolverError, RuntimeError)
+    assert issubclass(swarmpc.InternalError, RuntimeError)
+    assert issubclass(swarmpc.SwarmpcError, Exception)
+
+
+def test_issues_are_path_message_pairs(rigid):
+    rigid["agents"][2]["radius"] = -1.0
+    issues = issues_of(rigid)
+    assert all(isinstance(p, str) and isinstance(m, str) for p, m in issues)
+    assert has_issue(issues, "agents[2].radius", "> 0")
+
+
+def test_json_syntax_error_reports_line_and_column():
+    text = '{\n  "name": "broken",\n  "agents": [,]\n}\n'
+    with pytest.raises(swarmpc.ConfigError) as info:
+        swarmpc.Config.from_json(text)
+    msg = str(info.value).lower()
+    assert "line 3" in msg and "column" in msg
+
+
+def test_errors_from_a_file_name_the_file(tmp_path):
+    path = tmp_path / "broken_scenario.json"
+    path.write_text('{"name": "x", "agents": [}')
+    with pytest.raises(swarmpc.ConfigError) as info:
+        swarmpc.load_config(path)
+    assert "broken_scenario.json" in str(info.value)
+    assert "line 1" in str(info.value).lower()
+
+
+def test_missing_file_is_a_config_error_naming_the_file(tmp_path):
+    with pytest.raises(swarmpc.ConfigError) as info:
+        swarmpc.load_config(tmp_path / "nope.json")
+    assert "nope.json" in str(info.value)
+
+
+def test_unknown_field_is_rejected_with_a_suggestion(rigid):
+    rigid["agents"][0]["raduis"] = 0.5
+    rigid["workspce"] = {"radius": 3}
+    issues = issues_of(rigid)
+    assert has_issue(issues, "agents[0].raduis", "unknown", "radius")
+    assert has_issue(issues, "workspce", "unknown", "workspace")
+
+
+@pytest.mark.parametrize(
+    ("where", "value", "path"),
+    [
+        (("agents", 1, "radius"), "big", "agents[1].radius"),
+        (("epsilon",), [0.1], "epsilon"),
+        (("timing", "substeps"), 2.5, "timing.substeps"),
+        (("agents", 0, "initial"), "origin", "agents[0].initial"),
+        (("agents", 2, "name"), 7, "agents[2].name"),
+    ],
+)
+def test_wrong_type_is_reported_at_its_path(rigid, where, value, path):
+    _set(rigid, where, value)
+    assert has_issue(issues_of(rigid), path, "must")
+
+
+@pytest.mark.parametrize(
+    ("where", "value", "path"),
+    [
+        (("epsilon",), -0.1, "epsilon"),
+        (("timing", "control_period"), 0.0, "timing.control_period"),
+        (("agents", 2, "input_bound"), -1.0, "agents[2].input_bound"),
+        (("agents", 1, "dynamics", "mass"), 0.0, "agents[1].dynamics.mass"),
+        (("workspace", "radius"), -5.0, "workspace.radius"),
+        (("obstacles", 0, "radius"), 0.0, "obstacles[0].radius"),
+        (("episode", "duration"), -1.0, "episode.duration"),
+    ],
+)
+def test_out_of_range_value_is_reported_at_its_path(rigid, where, value, path):
+    _set(rigid, where, value)
+    assert has_issue(issues_of(rigid), path)
+
+
+def test_wrong_state_length_is_reported(rigid):
+    rigid["agents"][1]["initial"] = [1.5, 0.0, 0.0]
+    assert has_issue(issues_of(rigid), "agents[1].initial", "6 or 12")
+
+
+def test_agents_overlapping_at_t0_violate_definition_1(rigid):
+    rigid["agents"][1]["initial"][0] = 0.6  # 0.6 m from a0, r_0 + r_1 = 1.0
+    assert has_issue(issues_of(rigid), "agents[0].initial", "agents 0 and 1", "definition 1")
+
+
+def test_agents_touching_within_epsilon_violate_definition_1(rigid):
+    rigid["agents"][1]["initial"][0] = 1.005  # clearance 0.005 < epsilon = 0.01
+    assert has_issue(issues_of(rigid), "agents[0].initial", "agents 0 and 1")
+
+
+def test_agent_inside_an_obstacle_violates_definition_1(rigid):
+    rigid["obstacles"][0]["center"] = [3.0, 0.5, 0.0]
+    assert has_issue(issues_of(rigid), "agents[2].initial", "obstacles[0]", "definition 1")
+
+
+def test_agent_outside_the_workspace_violates_definition_1(rigid):
+    rigid["workspace"]["radius"] = 3.2  # a2 is 3 m from the centre, needs <= 3.2 - 0.5 - eps
+    assert has_issue(issues_of(rigid), "agents[2].initial", "workspace", "definition 1")
+
+
+@pytest.mark.parametrize("theta", [math.pi / 2, -1.6, math.pi / 2 - 0.005])
+def test_pitch_at_or_beyond_the_singularity_is_rejected(rigid, theta):
+    rigid["agents"][1]["initial"][4] = theta
+    assert has_issue(issues_of(rigid), "agents[1].initial[4]", "pitch", "definition 1")
+
+
+def test_pitch_of_a_goal_at_the_singularity_violates_definition_2(rigid):
+    rigid["agents"][0]["goal"][4] = -math.pi / 2
+    assert has_issue(issues_of(rigid), "agents[0].goal[4]", "pitch", "definition 2")
+
+
+def test_colliding_goals_violate_definition_2(rigid):
+    rigid["agents"][1]["goal"][0] = 0.3
+    assert has_issue(issues_of(rigid), "agents[0].goal", "agents 0 and 1", "definition 2")
+
+
+def test_goal_inside_an_obstacle_violates_definition_2(rigid):
+    rigid["obstacles"][0]["center"] = [3.0, -3.0, 0.0]
+    assert has_issue(issues_of(rigid), "agents[2].goal", "obstacles[0]", "definition 2")
+
+
+def test_neighbours_goals_farther_than_d_violate_definition_2(rigid):
+    rigid["agents"][2]["goal"][0] = 5.0  # 3.5 m from a1's goal, d = 2
+    issues = issues_of(rigid)
+    assert any(p in ("agents[1].goal", "agents[2].goal") and "goal" in m and "definition 2" in m.lower()
+               for p, m in issues), issues
+
+
+def test_explicit_neighbours_goals_farther_than_d_name_the_neighbour_set(rigid):
+    rigid["neighbours"] = [["a1"], ["a0", "a2"], ["a1"]]
+    rigid["agents"][2]["goal"][0] = 5.0
+    assert has_issue(issues_of(rigid), "neighbours[2]", "goal")
+
+
+def test_explicit_neighbours_out_of_range_at_t0_are_rejected(rigid):
+    rigid["neighbours"] = [["a2"], ["a0"], ["a0"]]  # a0-a2 are 3 m apart, d = 2
+    assert has_issue(issues_of(rigid), "neighbours[0]", "start")
+
+
+def test_empty_explicit_neighbour_set_violates_assumption_3(rigid):
+    rigid["neighbours"] = [["a1"], ["a0"], []]
+    assert has_issue(issues_of(rigid), "neighbours[2]", "no neighbours", "assumption 3")
+
+
+def test_agent_with_nobody_within_d_at_t0_violates_assumption_3(rigid):
+    rigid["agents"][2]["initial"][0] = 6.0
+    rigid["agents"][2]["goal"][0] = 6.0
+    assert has_issue(issues_of(rigid), "agents[2].initial", "no neighbours", "assumption 3")
+
+
+def test_unknown_neighbour_name_is_rejected(rigid):
+    rigid["neighbours"] = [["a1"], ["a0", "a9"], ["a1"]]
+    assert has_issue(issues_of(rigid), "neighbours[1][1]", "a9")
+
+
+def test_nonzero_initial_velocity_violates_assumption_3(rigid):
+    rigid["agents"][0]["initial"] = [0.0] * 6 + [0.1, 0.0, 0.0, 0.0, 0.0, 0.0]
+    assert has_issue(issues_of(rigid), "agents[0].initial", "assumption 3")
+
+
+def test_sensing_range_not_above_the_largest_radius_sum_violates_assumption_2(rigid):
+    rigid["agents"][0]["sensing_range"] = 1.0  # = r_i + r_j
+    assert has_issue(issues_of(rigid), "agents[0].sensing_range", "assumption 2")
+
+
+def test_detection_range_not_above_the_radius_is_rejected(rigid):
+    rigid["agents"][1]["detection_range"] = 0.5
+    assert has_issue(issues_of(rigid), "agents[1].detection_range", "r_i")
+
+
+def test_agent_radius_not_below_the_workspace_radius_is_rejected(rigid):
+    rigid["agents"][0]["radius"] = 10.0
+    assert has_issue(issues_of(rigid), "agents[0].radius", "r_w")
+
+
+def test_mixed_dynamics_models_are_rejected(rigid):
+    rigid["agents"][1]["dynamics"] = {"model": "unicycle"}
+    rigid["agents"][1]["initial"] = [1.5, 0.0, 0.0]
+    rigid["agents"][1]["goal"] = [1.5, -3.0, 0.0]
+    assert has_issue(issues_of(rigid), "agents[1].dynamics.model", "share one dynamics model")
+
+
+def test_all_violations_are_reported_at_once(rigid):
+    rigid["agents"][0]["detection_range"] = 0.2
+    rigid["agents"][1]["raduis"] = 0.5
+    rigid["agents"][2]["radius"] = 0.0
+    rigid["agents"][2]["input_bound"] = -1.0
+    rigid["epsilon"] = -0.5
+    issues = issues_of(rigid)
+    for path in ["agents[0].detection_range", "agents[1].raduis", "agents[2].radius",
+                 "agents[2].input_bound", "epsilon"]:
+        assert any(p == path for p, _ in issues), (path, issues)
+    msg = str(pytest.raises(swarmpc.ConfigError, swarmpc.load_config, rigid).value)
+    assert "agents[2].radius" in msg and "agents[0].detection_range" in msg
+
+
+def test_unicycle_rejects_rigid_body_parameters(unicycle):
+    unicycle["agents"][0]["dynamics"]["mass"] = 1.0
+    assert has_issue(issues_of(unicycle), "agents[0].dynamics.mass", "unicycle")
+
+
+def test_load_config_accepts_a_config_and_json_round_trips(rigid):
+    cfg = swarmpc.load_config(rigid)
+    assert swarmpc.load_config(cfg) is cfg
+    again = swarmpc.Config.from_json(cfg.to_json())
+    assert again.to_json() == cfg.to_json()
+    assert json.loads(cfg.to_json())["name"] == "row3"
+
+
+def test_load_config_rejects_other_types():
+    with pytest.raises(TypeError):
+        swarmpc.load_config(42)
+
+
+def _set(cfg, where, value):
+    obj = cfg
+    for key in where[:-1]:
+        obj = obj[key]
+    obj[where[-1]] = value

@@ -1,0 +1,69 @@
+"""Reference policies: the protocol, and goal_pd reaching goals when nothing is in the way."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import swarmpc
+from swarmpc.policies import POLICIES, GoalPDPolicy, Policy, ZeroPolicy, make_policy
+from swarmpc.policies.simple import wrap_angle
+from conftest import SCENARIOS
+
+
+def test_reference_policies_satisfy_the_protocol():
+    for factory in POLICIES.values():
+        assert isinstance(factory(), Policy)
+
+
+def test_make_policy_rejects_unknown_names():
+    with pytest.raises(ValueError, match="goal_pd"):
+        make_policy("dnmpc_typo")
+
+
+def test_wrap_angle_maps_to_half_open_interval():
+    np.testing.assert_allclose(wrap_angle([0.3, 3 * np.pi, -np.pi, 2 * np.pi + 0.1, -2 * np.pi - 0.1]),
+                               [0.3, np.pi, np.pi, 0.1, -0.1], atol=1e-12)
+
+
+def _drive(cfg_dict, steps):
+    world = swarmpc.World(swarmpc.load_config(cfg_dict))
+    world.reset(0)
+    policy = GoalPDPolicy()
+    policy.reset(world)
+    for _ in range(steps):
+        world.step(policy.act(world.states))
+    return world
+
+
+def test_goal_pd_drives_unicycles_to_their_goals(unicycle):
+    world = _drive(unicycle, 80)
+    goals = world.config.goals
+    np.testing.assert_allclose(world.states[:, :2], goals[:, :2], atol=0.1)
+
+
+def test_goal_pd_drives_rigid_bodies_to_their_goals_against_gravity(rigid):
+    rigid["obstacles"] = []
+    for a in rigid["agents"]:
+        a["dynamics"]["gravity"] = [0.0, 0.0, -9.81]
+        a["input_bound"] = 30.0
+    rigid["episode"]["duration"] = 10.0
+    world = _drive(rigid, 100)
+    np.testing.assert_allclose(world.positions, world.config.goals[:, :3], atol=0.1)
+
+
+def test_zero_policy_returns_zeros_of_the_input_shape():
+    world = swarmpc.World(swarmpc.load_config(SCENARIOS / "rigid3d_swap4.json"))
+    p = ZeroPolicy()
+    p.reset(world)
+    np.testing.assert_array_equal(p.act(world.states), np.zeros((4, 6)))
+
+
+def test_goal_pd_accepts_local_views_as_observations():
+    world = swarmpc.World(swarmpc.load_config(SCENARIOS / "paper_unicycle.json"))
+    world.reset(0)
+    p = GoalPDPolicy()
+    p.reset(world)
+    from_states = p.act(world.states)
+    from_views = p.act([world.local_view(i) for i in range(world.n_agents)])
+    np.testing.assert_array_equal(from_states, from_views)
