@@ -59,7 +59,7 @@ def plot_top_view(
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(title or config.name)
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, framealpha=0.8)
     ax.grid(alpha=0.2)
     path = Path(path)
     fig.savefig(path, bbox_inches="tight")
