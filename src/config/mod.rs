@@ -4,6 +4,7 @@
 //! types and ranges, the paper's Definition 1 at t = 0, Definition 2 for the goals,
 //! Assumptions 2–3, and reports all violations at once with their field paths.
 
+pub mod random;
 mod reader;
 mod scenario;
 mod validate;

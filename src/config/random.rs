@@ -1,0 +1,255 @@
+//! Random feasible scenarios by rejection sampling: every returned scenario passes the
+//! same validation as a config file.
+//!
+//! Agents start in a connected cluster (each placed within 0.9 d of an earlier one, so
+//! N_i = R_i(0) is non-empty) and their goals are the same cluster moved to the
+//! antipodal side of the workspace and turned about z, which keeps every neighbour's goal
+//! within d_i (Definition 2). Obstacles are then drawn away from starts and goals.
+
+use serde_json::{json, Value};
+
+use super::reader::{join, Reader};
+use super::{ConfigError, ConfigIssue, Scenario};
+use crate::rng::Rng;
+
+/// Ranges accepted by [`random_scenario`] (JSON keys of the same names).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RandomRanges {
+    /// "unicycle" (planar) or "rigid_body".
+    pub model: String,
+    pub workspace_radius: f64,
+    pub agent_radius: [f64; 2],
+    pub obstacle_radius: [f64; 2],
+    /// d_i = factor · 2 · max_j r_j.
+    pub sensing_factor: [f64; 2],
+    pub input_bound: f64,
+    pub max_tries: u64,
+    pub epsilon: f64,
+    /// Episode duration [s].
+    pub duration: f64,
+}
+
+impl RandomRanges {
+    pub fn from_json_str(text: &str) -> Result<RandomRanges, ConfigError> {
+        let v: Value = serde_json::from_str(text).map_err(|e| ConfigError::Syntax { line: e.line(), column: e.column(), message: e.to_string() })?;
+        let mut r = Reader::default();
+        let keys = ["model", "workspace_radius", "agent_radius", "obstacle_radius", "sensing_factor", "input_bound", "max_tries", "epsilon", "duration"];
+        let p = "ranges";
+        let Some(m) = r.object(&v, p, &keys) else {
+            return Err(ConfigError::Invalid(r.issues));
+        };
+        let model = r.string_or(m, p, "model", "rigid_body");
+        if model != "rigid_body" && model != "unicycle" {
+            r.err(join(p, "model"), format!("must be `unicycle` or `rigid_body`, got `{model}`"));
+        }
+        let pair = |r: &mut Reader, key: &str, default: [f64; 2]| -> [f64; 2] {
+            match m.get(key) {
+                None => default,
+                Some(v) => match r.vector(v, &join(p, key), &[2]) {
+                    Some(x) => {
+                        if !(x[0] > 0.0 && x[0] <= x[1]) {
+                            r.err(join(p, key), format!("must be [lo, hi] with 0 < lo <= hi, got [{}, {}]", x[0], x[1]));
+                        }
+                        [x[0], x[1]]
+                    }
+                    None => default,
+                },
+            }
+        };
+        let agent_radius = pair(&mut r, "agent_radius", [0.3, 0.5]);
+        let obstacle_radius = pair(&mut r, "obstacle_radius", [0.5, 1.5]);
+        let sensing_factor = pair(&mut r, "sensing_factor", [2.0, 3.0]);
+        if sensing_factor[0] <= 1.0 {
+            r.err(join(p, "sensing_factor"), format!("lo must be > 1 so that d_i > max(r_i + r_j), got {}", sensing_factor[0]));
+        }
+        let default_bound = if model == "unicycle" { 5.0 } else { 10.0 };
+        let out = RandomRanges {
+            workspace_radius: r.f64_or(m, p, "workspace_radius", 10.0),
+            input_bound: r.f64_or(m, p, "input_bound", default_bound),
+            max_tries: r.uint_or(m, p, "max_tries", 1000),
+            epsilon: r.f64_or(m, p, "epsilon", 0.01),
+            duration: r.f64_or(m, p, "duration", 20.0),
+            model,
+            agent_radius,
+            obstacle_radius,
+            sensing_factor,
+        };
+        for (key, x) in [("workspace_radius", out.workspace_radius), ("input_bound", out.input_bound), ("epsilon", out.epsilon), ("duration", out.duration)] {
+            if !(x > 0.0) {
+                r.err(join(p, key), format!("must be > 0, got {x}"));
+            }
+        }
+        if out.max_tries == 0 {
+            r.err(join(p, "max_tries"), "must be >= 1, got 0");
+        }
+        if r.issues.is_empty() {
+            Ok(out)
+        } else {
+            Err(ConfigError::Invalid(r.issues))
+        }
+    }
+}
+
+fn random_direction(rng: &mut Rng, planar: bool) -> [f64; 3] {
+    if planar {
+        let a = rng.range(0.0, 2.0 * std::f64::consts::PI);
+        [a.cos(), a.sin(), 0.0]
+    } else {
+        let mut v = [0.0; 3];
+        loop {
+            rng.in_ball(3, 1.0, &mut v);
+            let n = crate::geometry::norm(v);
+            if n > 1e-3 {
+                return crate::geometry::scale(v, 1.0 / n);
+            }
+        }
+    }
+}
+
+fn random_in_ball(rng: &mut Rng, planar: bool, radius: f64) -> [f64; 3] {
+    let mut v = [0.0; 3];
+    rng.in_ball(if planar { 2 } else { 3 }, radius, &mut v);
+    v
+}
+
+/// One candidate; `None` when a placement step failed.
+fn candidate(rng: &mut Rng, n_agents: usize, n_obstacles: usize, g: &RandomRanges, seed: u64) -> Option<Value> {
+    use crate::geometry::{add, dist, sub};
+    let planar = g.model == "unicycle";
+    let eps = g.epsilon;
+    let rw = g.workspace_radius;
+    let radii: Vec<f64> = (0..n_agents).map(|_| rng.range(g.agent_radius[0], g.agent_radius[1])).collect();
+    let rmax = radii.iter().cloned().fold(0.0, f64::max);
+    let d = rng.range(g.sensing_factor[0], g.sensing_factor[1]) * 2.0 * rmax;
+    let b = 2.0 * d;
+    // connected start cluster
+    let mut rel: Vec<[f64; 3]> = vec![[0.0; 3]];
+    for i in 1..n_agents {
+        let mut placed = None;
+        for _ in 0..200 {
+            let k = (rng.uniform() * i as f64) as usize;
+            let lo = radii[k] + radii[i] + eps + 0.05;
+            let hi = 0.9 * d;
+            if lo >= hi {
+                return None;
+            }
+            let p = add(rel[k], crate::geometry::scale(random_direction(rng, planar), rng.range(lo, hi)));
+            if (0..i).all(|j| dist(p, rel[j]) >= radii[i] + radii[j] + eps + 0.05) {
+                placed = Some(p);
+                break;
+            }
+        }
+        rel.push(placed?);
+    }
+    let centroid = crate::geometry::scale(rel.iter().fold([0.0; 3], |a, p| add(a, *p)), 1.0 / n_agents as f64);
+    let rel: Vec<[f64; 3]> = rel.iter().map(|p| sub(*p, centroid)).collect();
+    let extent = rel.iter().zip(&radii).map(|(p, r)| crate::geometry::norm(*p) + r).fold(0.0, f64::max);
+    if extent + eps >= 0.45 * rw {
+        return None;
+    }
+    let c0 = add(random_in_ball(rng, planar, 0.5 * rw - extent), [0.0; 3]);
+    let offset = crate::geometry::scale(random_direction(rng, planar), 0.5 * rw - extent - 1e-3);
+    let c_start = if crate::geometry::norm(c0) > 0.0 { c0 } else { offset };
+    let c_start = if crate::geometry::norm(c_start) < 0.25 * rw { offset } else { c_start };
+    let c_goal = crate::geometry::scale(c_start, -1.0);
+    let yaw = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
+    let (sy, cy) = yaw.sin_cos();
+    let starts: Vec<[f64; 3]> = rel.iter().map(|p| add(c_start, *p)).collect();
+    let goals: Vec<[f64; 3]> = rel.iter().map(|p| add(c_goal, [cy * p[0] - sy * p[1], sy * p[0] + cy * p[1], p[2]])).collect();
+    // obstacles away from starts and goals
+    let mut obstacles: Vec<([f64; 3], f64)> = Vec::new();
+    for _ in 0..n_obstacles {
+        let mut placed = None;
+        for _ in 0..200 {
+            let ro = rng.range(g.obstacle_radius[0], g.obstacle_radius[1]);
+            let c = random_in_ball(rng, planar, 0.85 * rw);
+            let clear = |p: &[f64; 3], r: f64| dist(*p, c) >= r + ro + eps + 0.1;
+            let ok = starts.iter().zip(&radii).all(|(p, r)| clear(p, *r))
+                && goals.iter().zip(&radii).all(|(p, r)| clear(p, *r))
+                && obstacles.iter().all(|(oc, orad)| dist(*oc, c) >= ro + orad);
+            if ok {
+                placed = Some((c, ro));
+                break;
+            }
+        }
+        obstacles.push(placed?);
+    }
+    let agents: Vec<Value> = (0..n_agents)
+        .map(|i| {
+            let (s, gl) = (starts[i], goals[i]);
+            let (initial, goal, dynamics) = if planar {
+                let heading = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
+                (json!([s[0], s[1], heading]), json!([gl[0], gl[1], yaw]), json!({"model": "unicycle"}))
+            } else {
+                (json!([s[0], s[1], s[2], 0, 0, 0]), json!([gl[0], gl[1], gl[2], 0, 0, yaw]), json!({"model": "rigid_body", "mass": 1.0}))
+            };
+            json!({"name": format!("agent_{i}"), "radius": radii[i], "sensing_range": d, "detection_range": b,
+                   "input_bound": g.input_bound, "dynamics": dynamics, "initial": initial, "goal": goal})
+        })
+        .collect();
+    Some(json!({
+        "name": format!("random_{n_agents}a_{n_obstacles}o_seed{seed}"),
+        "description": format!("random_scenario(n_agents={n_agents}, n_obstacles={n_obstacles}, seed={seed})"),
+        "seed": seed,
+        "workspace": {"center": [0, 0, 0], "radius": rw},
+        "obstacles": obstacles.iter().map(|(c, r)| json!({"center": c, "radius": r})).collect::<Vec<_>>(),
+        "agents": agents,
+        "epsilon": eps,
+        "episode": {"duration": g.duration},
+    }))
+}
+
+/// A random scenario that passes validation, or a `ConfigError` naming why none was
+/// found within `max_tries` candidates.
+pub fn random_scenario(n_agents: usize, n_obstacles: usize, seed: u64, ranges: &RandomRanges) -> Result<Scenario, ConfigError> {
+    if n_agents < 2 {
+        return Err(ConfigError::Invalid(vec![ConfigIssue { path: "n_agents".into(), message: format!("must be >= 2 (the paper's N >= 2), got {n_agents}") }]));
+    }
+    let mut rng = Rng::new(seed);
+    let mut last = String::from("placement failed (agents or obstacles do not fit)");
+    for _ in 0..ranges.max_tries {
+        let Some(v) = candidate(&mut rng, n_agents, n_obstacles, ranges, seed) else {
+            continue;
+        };
+        match Scenario::from_value(&v) {
+            Ok(s) => return Ok(s),
+            Err(e) => last = e.to_string(),
+        }
+    }
+    Err(ConfigError::Invalid(vec![ConfigIssue {
+        path: "ranges".into(),
+        message: format!(
+            "no valid scenario with {n_agents} agents and {n_obstacles} obstacles in {} tries; the ranges leave too little room (try a larger workspace_radius, fewer or smaller obstacles, or smaller agents). Last rejection: {last}",
+            ranges.max_tries
+        ),
+    }]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn generated_scenarios_validate_and_are_deterministic() {
+        for model in ["rigid_body", "unicycle"] {
+            let g = RandomRanges::from_json_str(&format!("{{\"model\": \"{model}\"}}")).unwrap();
+            for seed in 0..10 {
+                let a = random_scenario(5, 4, seed, &g).expect("feasible ranges");
+                let b = random_scenario(5, 4, seed, &g).unwrap();
+                assert_eq!(a, b);
+                assert_eq!(a.n_agents(), 5);
+                assert_eq!(a.obstacles.len(), 4);
+                assert!(a.neighbours.iter().all(|s| !s.is_empty()));
+            }
+        }
+    }
+
+    #[test]
+    fn impossible_ranges_give_a_clear_error() {
+        let g = RandomRanges::from_json_str(r#"{"workspace_radius": 3.0, "obstacle_radius": [2.5, 2.9], "max_tries": 20}"#).unwrap();
+        let e = random_scenario(4, 6, 1, &g).unwrap_err().to_string();
+        assert!(e.contains("no valid scenario") && e.contains("20 tries"), "{e}");
+        let bad = RandomRanges::from_json_str(r#"{"agent_radius": [0.5, 0.1], "colour": 1}"#).unwrap_err().to_string();
+        assert!(bad.contains("ranges.agent_radius") && bad.contains("ranges.colour"), "{bad}");
+    }
+}
