@@ -70,6 +70,9 @@ class Config:
     def epsilon(self) -> float:
         """The margin ε of the constraint set Z_i."""
     @property
+    def seed(self) -> int:
+        """Default seed of `World.reset()` without a seed."""
+    @property
     def neighbours(self) -> list[list[int]]:
         """N_i as agent indices (fixed from t = 0)."""
     @property
@@ -101,10 +104,13 @@ class Config:
         """Nominal masses, shape (n_agents,); nan for kinematic models (unicycle)."""
     @property
     def inertias(self) -> _F64:
-        """Nominal principal inertias, shape (n_agents, 3)."""
+        """Nominal principal inertias, shape (n_agents, 3); nan for kinematic models."""
     @property
     def gravity(self) -> _F64:
         """Gravitational acceleration per agent, shape (n_agents, 3)."""
+    @property
+    def disturbance_bound(self) -> float:
+        """w̄ = sup_t ‖w(t)‖ of the scenario's disturbance."""
 
 def random_scenario(n_agents: int, n_obstacles: int, seed: int, ranges_json: str = "{}") -> Config:
     """A random scenario that passes validation (rejection sampling).
@@ -127,15 +133,17 @@ class World:
         Inputs outside ‖u‖ ≤ ū are projected onto the ball (counted as saturation).
         Raises ActionError on a wrong shape or non-finite values, leaving the world
         unchanged. Returns {"time", "step", "applied", "saturated", "margins",
-        "violations", "violations_tight", "contacts"}; margins are minima over the
-        step's substeps, per kind ("collision", "connectivity", "obstacle", "boundary",
-        "singularity") and agent.
+        "violations", "violations_tight", "in_contact", "contacts"}; margins are minima
+        over the step's substeps, per kind ("collision", "connectivity", "obstacle",
+        "boundary", "singularity") and agent; "contacts" lists contact events
+        {"kind", "a", "b", "started", "time"}.
         """
     def episode_metrics(self) -> dict[str, Any]:
         """Episode aggregates: {"time", "steps", "substeps", "agents", "totals", "contacts"}."""
     def local_view(self, i: int) -> dict[str, Any]:
-        """What agent i knows: {"agent", "time", "state", "goal", "neighbours", "sensed",
-        "obstacles", "workspace"}."""
+        """What agent i knows: {"agent", "time", "state", "goal", "radius",
+        "sensing_range", "detection_range", "input_bound", "epsilon", "neighbours",
+        "sensed", "obstacles", "workspace"}. Raises IndexError for a bad index."""
     def sensed_points(self, i: int) -> _F64:
         """Surface points of agent i's last scan, shape (k, 3)."""
     @property
@@ -148,6 +156,13 @@ class World:
     def n_state(self) -> int: ...
     @property
     def n_input(self) -> int: ...
+    @property
+    def seed(self) -> int:
+        """The seed of the last reset."""
+    @property
+    def boundary_inset(self) -> float:
+        """How far inside r_W the physical (tiled) wall may lie [m]; boundary contacts can
+        start this much before the exact boundary margin reaches 0."""
     @property
     def positions(self) -> _F64:
         """p_i(t), shape (n_agents, 3) (z = 0 for planar models)."""
