@@ -13,3 +13,6 @@ pub mod safety;
 pub use config::{ConfigError, ConfigIssue, Scenario};
 pub mod mpc;
 pub mod world;
+
+#[cfg(feature = "python")]
+mod python;

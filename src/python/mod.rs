@@ -1,0 +1,19 @@
+//! The Python binding layer (`swarmpc._core`): converts arguments, calls the core with
+//! the GIL released, converts results. No simulation logic lives here.
+
+mod config;
+mod convert;
+mod errors;
+mod world;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    errors::register(m)?;
+    m.add_class::<config::PyConfig>()?;
+    m.add_class::<world::PyWorld>()?;
+    m.add_function(wrap_pyfunction!(config::random_scenario, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
