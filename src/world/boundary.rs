@@ -11,6 +11,7 @@
 //! by [`BoundaryShape::sagitta`].
 
 use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
 
 use rapier3d_f64::prelude::*;
 
@@ -68,6 +69,29 @@ fn icosphere(level: u32) -> (Vec<[f64; 3]>, Vec<[usize; 3]>) {
 }
 
 impl BoundaryShape {
+    /// The tiles for (`radius`, `thickness`), built once per process and shared (the
+    /// shape is reference-counted), so that many worlds of one scenario — a batch of
+    /// environments — hold one copy.
+    pub fn shared(radius: f64, thickness: f64) -> Self {
+        static CACHE: OnceLock<Mutex<HashMap<(u64, u64), BoundaryShape>>> = OnceLock::new();
+        let key = (radius.to_bits(), thickness.to_bits());
+        let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+        if let Ok(map) = cache.lock() {
+            if let Some(b) = map.get(&key) {
+                return b.clone();
+            }
+        }
+        let b = BoundaryShape::new(radius, thickness);
+        if let Ok(mut map) = cache.lock() {
+            // a small cache: scenarios with many distinct radii (random ones) evict all
+            if map.len() >= 64 {
+                map.clear();
+            }
+            map.insert(key, b.clone());
+        }
+        b
+    }
+
     /// Tiles for a workspace of radius `radius` centred at the collider's origin.
     pub fn new(radius: f64, thickness: f64) -> Self {
         let (v, f) = icosphere(SUBDIVISIONS);

@@ -114,7 +114,7 @@ impl World {
     pub fn new(scenario: Scenario) -> World {
         let model = scenario.agents[0].dynamics.clone();
         let thickness = scenario.workspace.radius.max(1.0);
-        let boundary = boundary::BoundaryShape::new(scenario.workspace.radius - boundary::SKIN, thickness);
+        let boundary = boundary::BoundaryShape::shared(scenario.workspace.radius - boundary::SKIN, thickness);
         let n = scenario.n_agents();
         let directions = if model.as_dyn().planar() {
             ring_directions(scenario.sensing.rays as usize)
