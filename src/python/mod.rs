@@ -1,10 +1,12 @@
 //! The Python binding layer (`swarmpc._core`): converts arguments, calls the core with
 //! the GIL released, converts results. No simulation logic lives here.
 
-mod config;
+mod batch;
+pub(crate) mod config;
 mod convert;
 mod errors;
-mod world;
+mod observation;
+pub(crate) mod world;
 
 use pyo3::prelude::*;
 
@@ -14,6 +16,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<config::PyConfig>()?;
     m.add_class::<world::PyWorld>()?;
     m.add_function(wrap_pyfunction!(config::random_scenario, m)?)?;
+    batch::register(m)?;
+    observation::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

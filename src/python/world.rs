@@ -12,8 +12,8 @@ use crate::world::{StepReport, World};
 
 #[pyclass(name = "World", module = "swarmpc._core")]
 pub struct PyWorld {
-    inner: World,
-    config: Py<PyConfig>,
+    pub(crate) inner: World,
+    pub(crate) config: Py<PyConfig>,
 }
 
 fn report_to_py<'py>(py: Python<'py>, r: StepReport, n: usize, m: usize) -> PyResult<Bound<'py, PyDict>> {

@@ -1,0 +1,1 @@
+//! Per-agent observation vectors built from local views (issue 3).

@@ -1,0 +1,6 @@
+//! Binding of the batched worlds (issue 3).
+use pyo3::prelude::*;
+
+pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+    Ok(())
+}

@@ -1,0 +1,6 @@
+//! Binding of observation building (issue 3).
+use pyo3::prelude::*;
+
+pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+    Ok(())
+}
