@@ -97,7 +97,7 @@ def violation_summary(metrics: dict[str, Any]) -> list[str]:
         if t is None:
             continue
         m = t.get("min")
-        m_txt = "n/a" if m is None or not np.isfinite(m) else f"{m:+.4f}"
+        m_txt = "n/a" if m is None or not np.isfinite(m) else f"{m:+.6f}"
         lines.append(
             f"  {kind:<13} hard {t.get('hard_violating_substeps', 0):>6}  "
             f"tight {t.get('tight_violating_substeps', 0):>6}  min margin {m_txt}"
@@ -134,7 +134,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .plotting import plot_top_view
 
     plot_top_view(cfg, rec.positions_array(), out / "trajectories.png",
-                  title=f"{cfg.name}: {args.policy}, {steps} steps ({steps * cfg.control_period:g} s)")
+                  title=f"{cfg.name}: {args.policy}, {steps} steps ({steps * cfg.control_period:g} s), top view")
 
     print(f"{cfg.name}: {args.policy}, {steps} steps, t = {world.time:g} s -> {out}/")
     print("\n".join(violation_summary(metrics)))

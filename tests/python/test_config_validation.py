@@ -233,6 +233,12 @@ def test_load_config_accepts_a_config_and_json_round_trips(rigid):
     assert json.loads(cfg.to_json())["name"] == "row3"
 
 
+def test_a_dict_with_nan_is_a_config_error_not_a_silent_null(rigid):
+    rigid["agents"][0]["radius"] = float("nan")
+    with pytest.raises(swarmpc.ConfigError, match="JSON"):
+        swarmpc.load_config(rigid)
+
+
 def test_load_config_rejects_other_types():
     with pytest.raises(TypeError):
         swarmpc.load_config(42)
