@@ -160,7 +160,6 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
     };
     let model = a.dynamics.as_dyn();
     cfg.check_against(model.n_state(), model.n_input(), scenario.timing.control_period)?;
-    let n = model.n_state();
     let h = cfg.sample_period;
     let tp = cfg.prediction_horizon;
     let q = cfg.q.to_nalgebra();

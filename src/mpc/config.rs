@@ -23,7 +23,7 @@
 //!   "flow": {"mode": "sequential", "order": [2, 0, 1]} | {"mode": "concurrent"},
 //!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},
 //!   "solver": {"max_iterations": 8, "time_budget": 0.02, "trust_region": 4.0,
-//!              "min_trust_region": 1e-3, "tolerance": 1e-4, "slack_penalty": 1000,
+//!              "min_trust_region": 1e-3, "tolerance": 1e-4, "slack_penalty": 1000, "tube_penalty": 10,
 //!              "terminal_penalty": 100, "qp_max_iterations": 100}
 //! }
 //! ```
@@ -153,6 +153,12 @@ pub struct SolverSettings {
     pub tolerance: f64,
     /// Exact (L1) penalty weight on state-constraint slacks.
     pub slack_penalty: f64,
+    /// Penalty weight on the part of a violation inside the tube (between the tightened
+    /// and the untightened constraint); ≤ slack_penalty. With the paper's constants the
+    /// tightened sets are empty late in the horizon, so this part is often unavoidable;
+    /// a lower weight keeps it from dominating the cost while Z_i itself keeps the
+    /// full exact penalty.
+    pub tube_penalty: f64,
     /// Exact penalty weight on the soft terminal-set slack.
     pub terminal_penalty: f64,
     /// Interior-point iteration limit of each Clarabel solve.
@@ -168,6 +174,7 @@ impl Default for SolverSettings {
             min_trust_region: 1e-3,
             tolerance: 1e-4,
             slack_penalty: 1000.0,
+            tube_penalty: 10.0,
             terminal_penalty: 100.0,
             qp_max_iterations: 100,
         }
@@ -535,7 +542,7 @@ impl ControllerConfig {
             "communication": {"delay_steps": self.communication.delay_steps,
                 "drop_probability": self.communication.drop_probability, "seed": self.communication.seed},
             "solver": {"max_iterations": s.max_iterations, "time_budget": s.time_budget, "trust_region": s.trust_region,
-                "min_trust_region": s.min_trust_region, "tolerance": s.tolerance, "slack_penalty": s.slack_penalty,
+                "min_trust_region": s.min_trust_region, "tolerance": s.tolerance, "slack_penalty": s.slack_penalty, "tube_penalty": s.tube_penalty,
                 "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations},
         })
     }
@@ -783,7 +790,7 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
     if let Some(s) = top.get("solver") {
         let keys = [
             "max_iterations", "time_budget", "trust_region", "min_trust_region", "tolerance", "slack_penalty",
-            "terminal_penalty", "qp_max_iterations",
+            "tube_penalty", "terminal_penalty", "qp_max_iterations",
         ];
         if let Some(m) = w.object(s, "solver", &keys) {
             let d = SolverSettings::default();
@@ -797,6 +804,7 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
             solver.tolerance = w.positive_or(m, "solver", "tolerance", d.tolerance);
             solver.slack_penalty = w.positive_or(m, "solver", "slack_penalty", d.slack_penalty);
             solver.terminal_penalty = w.positive_or(m, "solver", "terminal_penalty", d.terminal_penalty);
+            solver.tube_penalty = w.positive_or(m, "solver", "tube_penalty", d.tube_penalty);
             solver.qp_max_iterations = w.uint_or(m, "solver", "qp_max_iterations", d.qp_max_iterations as u64).clamp(1, 10_000) as u32;
         }
     }

@@ -1,0 +1,1106 @@
+//! One agent's FHOCP (eqs. mpc_position_based_cost_2 – mpc_terminal_set), solved by
+//! sequential convex programming with Clarabel.
+//!
+//! Each SCP iteration linearises the RK4 prediction model about the current iterate
+//! (single shooting: the predicted states are affine in the inputs through the
+//! sensitivities ∂z_s/∂u) and solves one SOCP:
+//! - cost Σ_k h (eᵀQe + uᵀRu) + e_Nᵀ P e_N (the integral of F_i by the rectangle rule
+//!   at the stage points, plus V_i);
+//! - ‖u_k‖ ≤ ū as a second-order cone (U_i);
+//! - at every inter-sample point s (M per interval, the last one being the stage
+//!   point), tightened by ρ(s) (E_i ⊖ X_s, eq. b_restricted_constraint_set):
+//!   connectivity ‖p − p_j(s)‖ ≤ d_i − ε − ρ and workspace ‖p − p_W‖ ≤ r_W − r_i − ε − ρ
+//!   as cones; inter-agent ‖p − p_j(s)‖ ≥ r_i + r_j + ε + ρ and obstacle
+//!   ‖p − p_O‖ ≥ r_i + r_O + ε + ρ as half-spaces tangent at the iterate (an inner
+//!   approximation: a point meeting the half-space meets the distance constraint),
+//!   with an inter-sample margin for the chord between consecutive points; pitch
+//!   |θ| ≤ π/2 − ε − ρ for rigid bodies;
+//! - the terminal set e_Nᵀ P e_N ≤ ε_Ω as the cone ‖Lᵀe_N‖ ≤ √ε_Ω (hard / soft / off);
+//! - a box trust region on the inputs.
+//! State constraints carry one slack per (constraint, sampling interval) under an exact
+//! L1 penalty, so the SOCP is always feasible; the penalised merit decides acceptance.
+//! The warm start is the paper's admissible candidate ũ (feasibility appendix, eq.
+//! optimal_input_t_plus_one_with_disturbances): the previous optimum shifted by one
+//! step with κ as its tail.
+
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use serde::Serialize;
+
+use super::certificate::AgentDesign;
+use super::config::{ControllerConfig, TerminalConstraint};
+use super::discretize::rk4_step_with_jacobians;
+use super::plans::{Plan, PlanInbox};
+use super::tube::TighteningProfile;
+use super::MpcError;
+use crate::dynamics::{rk4_step, Dynamics, DynamicsModel};
+use crate::world::LocalView;
+
+/// Why the SCP stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolveStatus {
+    /// Step below tolerance or no predicted improvement left.
+    Converged,
+    IterationLimit,
+    TimeBudget,
+    /// The trust region shrank below its minimum (no acceptable step).
+    TrustRegionCollapsed,
+    /// A QP failed; the best accepted iterate (or the fallback) is applied.
+    QpFailed,
+}
+
+/// What was applied when the optimisation did not produce an iterate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fallback {
+    None,
+    /// ũ: previous optimum shifted one step, κ tail (or the hold input without κ).
+    ShiftedCandidate,
+    /// No previous optimum: the hold input (u_eq: zero for the unicycle) over the horizon.
+    HoldInput,
+}
+
+/// Minimum margins of the applied plan to the untightened constraints Z_i over all
+/// inter-sample points (negative: violated by the nominal prediction). `None` when the
+/// constraint kind is absent.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Margins {
+    pub inter_agent: Option<f64>,
+    pub connectivity: Option<f64>,
+    pub obstacle: Option<f64>,
+    pub workspace: Option<f64>,
+    pub pitch: Option<f64>,
+    /// √ε_Ω − ‖Lᵀe_N‖ (negative: the predicted terminal state is outside Ω).
+    pub terminal: Option<f64>,
+}
+
+/// The diagnostics of one FHOCP solve.
+#[derive(Clone, Debug, Serialize)]
+pub struct SolveReport {
+    pub agent: usize,
+    pub time: f64,
+    pub status: SolveStatus,
+    /// Clarabel's status of the last QP.
+    pub qp_status: String,
+    pub scp_iterations: usize,
+    pub qp_iterations: u32,
+    pub wall_time_s: f64,
+    /// Largest slack of the state constraints in the last accepted QP.
+    pub max_slack: f64,
+    /// Largest slack beyond the tube (a violation of the untightened Z_i) in that QP.
+    pub max_nominal_slack: f64,
+    /// Largest violation of the tightened constraints by the applied nominal plan.
+    pub max_tightened_violation: f64,
+    pub terminal_slack: f64,
+    /// A hard terminal cone made the QP infeasible and was softened.
+    pub terminal_softened: bool,
+    pub fallback: Fallback,
+    pub margins: Margins,
+    /// J_i of the applied plan and the penalised merit.
+    pub cost: f64,
+    pub merit: f64,
+    /// V_i(e_i(t_k)) = eᵀPe at the measured state.
+    pub lyapunov: f64,
+    /// Whether the Clarabel solver was rebuilt (vs. updated in place).
+    pub solver_rebuilds: usize,
+}
+
+/// The result of one solve: the input to apply over [t_k, t_k + h) and the plan to
+/// publish.
+#[derive(Clone, Debug)]
+pub struct SolveOutput {
+    pub input: Vec<f64>,
+    pub plan: Plan,
+    pub report: SolveReport,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kind {
+    InterAgent,
+    Obstacle,
+    Connectivity,
+    Workspace,
+    Pitch,
+}
+
+#[derive(Clone, Debug)]
+struct Instance {
+    kind: Kind,
+    /// r_i + r_j + ε, r_i + r_O + ε, d_i − ε, r_W − r_i − ε, π/2 − ε (untightened bound).
+    bound: f64,
+    /// Constrained at inter-sample points 1..=active_points.
+    active_points: usize,
+    /// Largest displacement of the other body between consecutive points [m].
+    other_step: f64,
+}
+
+struct CachedSolver {
+    signature: Vec<usize>,
+    solver: DefaultSolver<f64>,
+}
+
+/// Preallocated buffers of one agent's controller.
+#[derive(Default)]
+struct Workspace {
+    ubar: Vec<f64>,
+    ucand: Vec<f64>,
+    zbar: Vec<f64>,
+    zcand: Vec<f64>,
+    sens: Vec<f64>,
+    instances: Vec<Instance>,
+    centers: Vec<[f64; 3]>,
+    // QP data: triplets in row order, then CSC.
+    a_rows: Vec<usize>,
+    a_cols: Vec<usize>,
+    a_vals: Vec<f64>,
+    b: Vec<f64>,
+    q: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    a_colptr: Vec<usize>,
+    a_rowval: Vec<usize>,
+    a_nzval: Vec<f64>,
+    p_colptr: Vec<usize>,
+    p_rowval: Vec<usize>,
+    p_nzval: Vec<f64>,
+    hess: Vec<f64>,
+    grad: Vec<f64>,
+    tmp: Vec<f64>,
+    count: Vec<usize>,
+    signature: Vec<usize>,
+}
+
+/// The DNMPC controller of one agent. It reads only a [`LocalView`] and the plans in
+/// its [`PlanInbox`] at run time; the design constants come from the config and
+/// [`AgentDesign`] (computed offline by [`super::certificate::design_agent`]).
+pub struct DnmpcController {
+    agent: usize,
+    model: DynamicsModel,
+    cfg: ControllerConfig,
+    design: AgentDesign,
+    n: usize,
+    m: usize,
+    horizon: usize,
+    sub: usize,
+    dt_sub: f64,
+    q: Vec<f64>,
+    r: Vec<f64>,
+    p: Vec<f64>,
+    /// Lᵀ with P = L Lᵀ (row-major), so that eᵀPe = ‖Lᵀe‖².
+    terminal_factor: Vec<f64>,
+    /// κ gain K (m×n row-major), when one exists.
+    gain: Option<Vec<f64>>,
+    /// ρ at each inter-sample point s = 0..=N·M.
+    rho: Vec<f64>,
+    previous: Option<(f64, Vec<f64>)>,
+    ws: Workspace,
+    cache: Option<CachedSolver>,
+}
+
+impl DnmpcController {
+    pub fn new(cfg: &ControllerConfig, model: DynamicsModel, design: AgentDesign) -> Result<Self, MpcError> {
+        let dynm = model.as_dyn();
+        let (n, m) = (dynm.n_state(), dynm.n_input());
+        if cfg.q.dim != n || cfg.r.dim != m || design.p.nrows() != n {
+            return Err(MpcError::Design { agent: design.agent, message: format!("Q/R/P do not fit the model ({n} states, {m} inputs)") });
+        }
+        let horizon = cfg.horizon_steps;
+        let sub = cfg.intersample_points.max(1);
+        let dt_sub = cfg.sample_period / sub as f64;
+        let chol = design.p.clone().cholesky().ok_or_else(|| MpcError::Design { agent: design.agent, message: "P is not positive definite".into() })?;
+        let lt = chol.l().transpose();
+        let mut terminal_factor = vec![0.0; n * n];
+        let mut p = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                terminal_factor[i * n + j] = lt[(i, j)];
+                p[i * n + j] = design.p[(i, j)];
+            }
+        }
+        let gain = design.terminal_gain.as_ref().map(|k| {
+            let mut g = vec![0.0; m * n];
+            for i in 0..m {
+                for j in 0..n {
+                    g[i * n + j] = k[(i, j)];
+                }
+            }
+            g
+        });
+        let profile = TighteningProfile::new(cfg.tightening.clone(), design.disturbance_bound, design.lipschitz_g, cfg.sample_period);
+        let rho = (0..=horizon * sub).map(|s| profile.radius(s as f64 * dt_sub)).collect();
+        let points = horizon * sub + 1;
+        let nu = horizon * m;
+        let ws = Workspace {
+            ubar: vec![0.0; nu],
+            ucand: vec![0.0; nu],
+            zbar: vec![0.0; points * n],
+            zcand: vec![0.0; points * n],
+            sens: vec![0.0; points * n * nu],
+            hess: vec![0.0; nu * nu],
+            grad: vec![0.0; nu],
+            tmp: vec![0.0; n * nu],
+            ..Default::default()
+        };
+        Ok(DnmpcController {
+            agent: design.agent,
+            model,
+            cfg: cfg.clone(),
+            design,
+            n,
+            m,
+            horizon,
+            sub,
+            dt_sub,
+            q: cfg.q.data.clone(),
+            r: cfg.r.data.clone(),
+            p,
+            terminal_factor,
+            gain,
+            rho,
+            previous: None,
+            ws,
+            cache: None,
+        })
+    }
+
+    pub fn agent(&self) -> usize {
+        self.agent
+    }
+    pub fn design(&self) -> &AgentDesign {
+        &self.design
+    }
+    /// Forget the previous optimum (episode reset).
+    pub fn reset(&mut self) {
+        self.previous = None;
+    }
+
+    /// (penalty on the tube part of a violation, penalty on the part beyond the tube).
+    fn penalties(&self) -> (f64, f64) {
+        let nominal = self.cfg.solver.slack_penalty;
+        (self.cfg.solver.tube_penalty.min(nominal), nominal)
+    }
+
+    fn points(&self) -> usize {
+        self.horizon * self.sub + 1
+    }
+
+    /// V_i(e) = eᵀPe of a state.
+    pub fn lyapunov(&self, z: &[f64], goal: &[f64]) -> f64 {
+        let n = self.n;
+        let mut e = [0.0; crate::dynamics::MAX_STATE];
+        self.model.as_dyn().error(z, goal, &mut e[..n]);
+        quad(&self.p, &e[..n], n)
+    }
+
+    /// Solve the FHOCP at the sampling time of `view`, with the plans received so far.
+    pub fn solve(&mut self, view: &LocalView, inbox: &PlanInbox) -> Result<SolveOutput, MpcError> {
+        let t0 = Instant::now();
+        let (n, m) = (self.n, self.m);
+        if view.state.len() != n || view.goal.len() != n || view.state.iter().chain(&view.goal).any(|x| !x.is_finite()) {
+            return Err(MpcError::BadView { agent: self.agent, message: format!("state and goal must be {n} finite numbers") });
+        }
+        let nu = self.horizon * m;
+        let ubound = view.input_bound;
+        self.set_warm_start(view);
+        let fallback_kind = if self.previous.is_some() { Fallback::ShiftedCandidate } else { Fallback::HoldInput };
+        self.collect_instances(view, inbox);
+
+        let mut report = SolveReport {
+            agent: self.agent,
+            time: view.time,
+            status: SolveStatus::IterationLimit,
+            qp_status: String::new(),
+            scp_iterations: 0,
+            qp_iterations: 0,
+            wall_time_s: 0.0,
+            max_slack: 0.0,
+            max_nominal_slack: 0.0,
+            max_tightened_violation: 0.0,
+            terminal_slack: 0.0,
+            terminal_softened: false,
+            fallback: Fallback::None,
+            margins: Margins::default(),
+            cost: 0.0,
+            merit: 0.0,
+            lyapunov: self.lyapunov(&view.state, &view.goal),
+            solver_rebuilds: 0,
+        };
+
+        rollout(self.model.as_dyn(), &view.state, &self.ws.ubar, self.horizon, self.sub, self.dt_sub, &mut self.ws.zbar, Some(&mut self.ws.sens));
+        let own_step = self.own_step_bound(ubound);
+        let (mut cost, mut merit) = self.merit(&self.ws.zbar, &self.ws.ubar, view, own_step);
+        let mut terminal = self.cfg.terminal_constraint;
+        let mut delta = self.cfg.solver.trust_region;
+        let mut accepted_any = false;
+        let mut failed = false;
+        for it in 0..self.cfg.solver.max_iterations {
+            if it > 0 && t0.elapsed().as_secs_f64() > self.cfg.solver.time_budget {
+                report.status = SolveStatus::TimeBudget;
+                break;
+            }
+            report.scp_iterations = it + 1;
+            self.build_qp(view, delta, terminal, own_step);
+            let rebuilt = self.run_qp();
+            report.solver_rebuilds += rebuilt as usize;
+            let Some(cache) = self.cache.as_ref() else {
+                failed = true;
+                report.qp_status = "setup_failed".into();
+                break;
+            };
+            let sol = &cache.solver.solution;
+            report.qp_status = format!("{:?}", sol.status);
+            report.qp_iterations += sol.iterations;
+            match sol.status {
+                SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible if terminal == TerminalConstraint::Hard => {
+                    terminal = TerminalConstraint::Soft;
+                    report.terminal_softened = true;
+                    continue;
+                }
+                _ => {
+                    failed = true;
+                    break;
+                }
+            }
+            if sol.x.iter().any(|x| !x.is_finite()) {
+                failed = true;
+                break;
+            }
+            // Candidate inputs, projected onto the input ball against round-off.
+            self.ws.ucand.copy_from_slice(&sol.x[..nu]);
+            for k in 0..self.horizon {
+                let uk = &mut self.ws.ucand[k * m..(k + 1) * m];
+                let norm = uk.iter().map(|x| x * x).sum::<f64>().sqrt();
+                if norm > ubound {
+                    uk.iter_mut().for_each(|x| *x *= ubound / norm);
+                }
+            }
+            let n_slack = self.ws.instances.len() * self.horizon;
+            let slack_max = sol.x[nu..nu + n_slack].iter().fold(0.0f64, |a, b| a.max(*b));
+            let slack_sum: f64 = sol.x[nu..nu + n_slack].iter().map(|x| x.max(0.0)).sum();
+            let excess_sum: f64 = sol.x[nu + n_slack..nu + 2 * n_slack].iter().map(|x| x.max(0.0)).sum();
+            let excess_max = sol.x[nu + n_slack..nu + 2 * n_slack].iter().fold(0.0f64, |a, b| a.max(*b));
+            let t_slack = if terminal == TerminalConstraint::Soft { sol.x[nu + 2 * n_slack].max(0.0) } else { 0.0 };
+            let (lam_tube, lam_nominal) = self.penalties();
+            let model_merit = self.model_cost(view) + lam_tube * slack_sum + (lam_nominal - lam_tube) * excess_sum
+                + self.cfg.solver.terminal_penalty * t_slack;
+            let step = self.ws.ucand.iter().zip(&self.ws.ubar).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            rollout(self.model.as_dyn(), &view.state, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
+            let (cost_new, merit_new) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
+            let predicted = merit - model_merit;
+            let actual = merit - merit_new;
+            let small = 1e-9 * (1.0 + merit.abs());
+            let accept = if predicted <= small { actual >= -small } else { actual >= 0.1 * predicted };
+            if accept {
+                std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
+                std::mem::swap(&mut self.ws.zbar, &mut self.ws.zcand);
+                cost = cost_new;
+                merit = merit_new;
+                accepted_any = true;
+                report.max_slack = slack_max.max(0.0);
+                report.max_nominal_slack = excess_max.max(0.0);
+                report.terminal_slack = t_slack;
+                if predicted <= small || step < self.cfg.solver.tolerance {
+                    report.status = SolveStatus::Converged;
+                    break;
+                }
+                if actual > 0.75 * predicted && step > 0.9 * delta {
+                    delta = (2.0 * delta).min(1e3);
+                }
+                rollout(self.model.as_dyn(), &view.state, &self.ws.ubar, self.horizon, self.sub, self.dt_sub, &mut self.ws.zbar, Some(&mut self.ws.sens));
+            } else {
+                if predicted <= small {
+                    report.status = SolveStatus::Converged;
+                    break;
+                }
+                delta = 0.5 * delta.min(step);
+                if delta < self.cfg.solver.min_trust_region {
+                    report.status = SolveStatus::TrustRegionCollapsed;
+                    break;
+                }
+            }
+        }
+        if failed {
+            report.status = SolveStatus::QpFailed;
+            if !accepted_any {
+                // ũ (or the hold input) is what ubar holds: the warm start.
+                report.fallback = fallback_kind;
+            }
+        }
+        // Final nominal plan of the applied inputs (zbar is the rollout of ubar).
+        report.cost = cost;
+        report.merit = merit;
+        self.fill_margins(view, own_step, &mut report);
+        let input = self.ws.ubar[..m].to_vec();
+        let dynm = self.model.as_dyn();
+        let positions: Vec<[f64; 3]> = (0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])).collect();
+        let plan = Plan {
+            agent: self.agent,
+            step: (view.time / self.cfg.sample_period).round().max(0.0) as u64,
+            start_time: view.time,
+            dt: self.dt_sub,
+            dim: dynm.position_indices().len(),
+            positions,
+        };
+        self.previous = Some((view.time, self.ws.ubar.clone()));
+        report.wall_time_s = t0.elapsed().as_secs_f64();
+        Ok(SolveOutput { input, plan, report })
+    }
+
+    /// ũ of the feasibility appendix: shift the previous optimum by one step and append
+    /// κ(ē(t_k + T_p − h)) (or the hold input u_eq where no κ exists: for the unicycle
+    /// u = 0 keeps the state, the equilibrium of the goal's linearisation).
+    fn set_warm_start(&mut self, view: &LocalView) {
+        let (n, m, big_n) = (self.n, self.m, self.horizon);
+        let h = self.cfg.sample_period;
+        let shifted = match &self.previous {
+            Some((t_prev, u_prev)) if (view.time - t_prev - h).abs() < 1e-6 * h.max(1.0) => {
+                self.ws.ubar[..(big_n - 1) * m].copy_from_slice(&u_prev[m..]);
+                true
+            }
+            _ => false,
+        };
+        if !shifted {
+            for k in 0..big_n {
+                self.ws.ubar[k * m..(k + 1) * m].copy_from_slice(&self.design.u_eq);
+            }
+        }
+        // Tail: κ at the predicted state after N − 1 shifted intervals.
+        let tail = &mut [0.0; crate::dynamics::MAX_INPUT][..m];
+        tail.copy_from_slice(&self.design.u_eq);
+        if let (Some(k_gain), true) = (&self.gain, shifted) {
+            let dynm = self.model.as_dyn();
+            let mut z = view.state.clone();
+            let mut next = vec![0.0; n];
+            for k in 0..big_n - 1 {
+                for _ in 0..self.sub {
+                    rk4_step(dynm, &z, &self.ws.ubar[k * m..(k + 1) * m], None, self.dt_sub, &mut next);
+                    z.copy_from_slice(&next);
+                }
+            }
+            let mut e = vec![0.0; n];
+            dynm.error(&z, &view.goal, &mut e);
+            for i in 0..m {
+                tail[i] += (0..n).map(|j| k_gain[i * n + j] * e[j]).sum::<f64>();
+            }
+        }
+        self.ws.ubar[(big_n - 1) * m..].copy_from_slice(tail);
+        let ub = view.input_bound;
+        for k in 0..big_n {
+            let uk = &mut self.ws.ubar[k * m..(k + 1) * m];
+            let norm = uk.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm > ub && norm > 0.0 {
+                uk.iter_mut().for_each(|x| *x *= ub / norm);
+            }
+        }
+    }
+
+    /// The constraint instances of this solve and the other bodies' positions at every
+    /// inter-sample point (from their published plans; a sensed agent without a plan is
+    /// assumed to hold its measured position).
+    fn collect_instances(&mut self, view: &LocalView, inbox: &PlanInbox) {
+        let pts = self.points();
+        let eps = view.epsilon;
+        let inter_points = self.cfg.inter_agent_stages.map(|k| (k.min(self.horizon)) * self.sub).unwrap_or(pts - 1);
+        self.ws.instances.clear();
+        self.ws.centers.clear();
+        let all = pts - 1;
+        for other in &view.sensed {
+            let plan = inbox.get(other.index).filter(|p| p.agent == other.index);
+            let start = self.ws.centers.len();
+            for s in 0..pts {
+                let t = view.time + s as f64 * self.dt_sub;
+                self.ws.centers.push(plan.map(|p| p.position_at(t)).unwrap_or(other.position));
+            }
+            let step = (start..start + pts - 1)
+                .map(|i| crate::geometry::dist(self.ws.centers[i], self.ws.centers[i + 1]))
+                .fold(0.0, f64::max);
+            self.ws.instances.push(Instance { kind: Kind::InterAgent, bound: view.radius + other.radius + eps, active_points: inter_points, other_step: step });
+            if other.is_neighbour {
+                self.ws.centers.extend_from_within(start..start + pts);
+                self.ws.instances.push(Instance { kind: Kind::Connectivity, bound: view.sensing_range - eps, active_points: inter_points, other_step: step });
+            }
+        }
+        for o in &view.obstacles {
+            self.ws.centers.extend(std::iter::repeat(o.center).take(pts));
+            self.ws.instances.push(Instance { kind: Kind::Obstacle, bound: view.radius + o.radius + eps, active_points: all, other_step: 0.0 });
+        }
+        self.ws.centers.extend(std::iter::repeat(view.workspace.center).take(pts));
+        self.ws.instances.push(Instance { kind: Kind::Workspace, bound: view.workspace.radius - view.radius - eps, active_points: all, other_step: 0.0 });
+        if self.model.as_dyn().pitch_index().is_some() {
+            self.ws.centers.extend(std::iter::repeat([0.0; 3]).take(pts));
+            self.ws.instances.push(Instance { kind: Kind::Pitch, bound: std::f64::consts::FRAC_PI_2 - eps, active_points: all, other_step: 0.0 });
+        }
+    }
+
+    /// Upper bound on the own displacement between consecutive inter-sample points:
+    /// ū·h/M for the unicycle (|v| ≤ ‖u‖ ≤ ū); otherwise 1.5× the warm start's largest
+    /// displacement (a heuristic: rigid-body speed has no a-priori bound).
+    fn own_step_bound(&self, ubound: f64) -> f64 {
+        if self.model.as_dyn().name() == "unicycle" {
+            return ubound * self.dt_sub;
+        }
+        let n = self.n;
+        let dynm = self.model.as_dyn();
+        let mut worst: f64 = 0.0;
+        for s in 0..self.points() - 1 {
+            let a = dynm.position(&self.ws.zbar[s * n..(s + 1) * n]);
+            let b = dynm.position(&self.ws.zbar[(s + 1) * n..(s + 2) * n]);
+            worst = worst.max(crate::geometry::dist(a, b));
+        }
+        1.5 * worst + 0.01
+    }
+
+    /// Signed tightened margin of instance `inst` at point s for state z (≥ 0: met).
+    /// For distance-type constraints also returns (distance, centre).
+    fn tightened_margin(&self, inst: usize, s: usize, z: &[f64], own_step: f64) -> f64 {
+        let ins = &self.ws.instances[inst];
+        let rho = self.rho[s];
+        let dynm = self.model.as_dyn();
+        let c = self.ws.centers[inst * self.points() + s];
+        match ins.kind {
+            Kind::InterAgent | Kind::Obstacle => {
+                let d = crate::geometry::dist(dynm.position(z), c);
+                let req = ins.bound + rho;
+                d - req - intersample_margin(req, own_step + ins.other_step)
+            }
+            Kind::Connectivity | Kind::Workspace => ins.bound - rho - crate::geometry::dist(dynm.position(z), c),
+            Kind::Pitch => ins.bound - rho - z[dynm.pitch_index().unwrap_or(0)].abs(),
+        }
+    }
+
+    /// J_i of a rollout and the L1-penalised merit (per constraint and interval, the
+    /// largest tightened violation; plus the terminal-set excess).
+    fn merit(&self, zs: &[f64], us: &[f64], view: &LocalView, own_step: f64) -> (f64, f64) {
+        let (n, m) = (self.n, self.m);
+        let dynm = self.model.as_dyn();
+        let h = self.cfg.sample_period;
+        let mut e = [0.0; crate::dynamics::MAX_STATE];
+        let mut cost = 0.0;
+        for k in 0..self.horizon {
+            dynm.error(&zs[k * self.sub * n..(k * self.sub + 1) * n], &view.goal, &mut e[..n]);
+            cost += h * (quad(&self.q, &e[..n], n) + quad(&self.r, &us[k * m..(k + 1) * m], m));
+        }
+        let zn = &zs[self.horizon * self.sub * n..(self.horizon * self.sub + 1) * n];
+        dynm.error(zn, &view.goal, &mut e[..n]);
+        cost += quad(&self.p, &e[..n], n);
+        let mut penalty = 0.0;
+        let (lam_tube, lam_nominal) = self.penalties();
+        for inst in 0..self.ws.instances.len() {
+            let active = self.ws.instances[inst].active_points;
+            for k in 0..self.horizon {
+                let mut worst: f64 = 0.0;
+                for j in 1..=self.sub {
+                    let s = k * self.sub + j;
+                    if s > active {
+                        break;
+                    }
+                    worst = worst.max(-self.tightened_margin(inst, s, &zs[s * n..(s + 1) * n], own_step));
+                }
+                penalty += lam_tube * worst + (lam_nominal - lam_tube) * (worst - self.rho[k * self.sub + 1]).max(0.0);
+            }
+        }
+        if self.cfg.terminal_constraint != TerminalConstraint::Off {
+            let excess = (quad(&self.p, &e[..n], n).sqrt() - self.design.eps_omega.sqrt()).max(0.0);
+            penalty += self.cfg.solver.terminal_penalty * excess;
+        }
+        (cost, cost + penalty)
+    }
+
+    /// Cost of the linearised prediction at inputs `u` (the QP's model of J_i).
+    fn model_cost(&self, view: &LocalView) -> f64 {
+        let (n, m, nu) = (self.n, self.m, self.horizon * self.m);
+        let u = &self.ws.ucand;
+        let dynm = self.model.as_dyn();
+        let h = self.cfg.sample_period;
+        let mut e = [0.0; crate::dynamics::MAX_STATE];
+        let mut cost = 0.0;
+        for k in 0..=self.horizon {
+            let s = k * self.sub;
+            dynm.error(&self.ws.zbar[s * n..(s + 1) * n], &view.goal, &mut e[..n]);
+            let sens = &self.ws.sens[s * n * nu..(s + 1) * n * nu];
+            for i in 0..n {
+                let mut d = 0.0;
+                for j in 0..(k * m).min(nu) {
+                    d += sens[i * nu + j] * (u[j] - self.ws.ubar[j]);
+                }
+                e[i] += d;
+            }
+            if k < self.horizon {
+                cost += h * (quad(&self.q, &e[..n], n) + quad(&self.r, &u[k * m..(k + 1) * m], m));
+            } else {
+                cost += quad(&self.p, &e[..n], n);
+            }
+        }
+        cost
+    }
+
+    /// Assemble the SOCP around (ubar, zbar, sens) into the workspace buffers.
+    fn build_qp(&mut self, view: &LocalView, delta: f64, terminal: TerminalConstraint, own_step: f64) {
+        let (n, m, big_n, sub) = (self.n, self.m, self.horizon, self.sub);
+        let nu = big_n * m;
+        let pts = self.points();
+        let n_inst = self.ws.instances.len();
+        let n_slack = n_inst * big_n;
+        let soft = terminal == TerminalConstraint::Soft;
+        // u, tube slacks s (one per constraint and interval), nominal-excess slacks
+        // s2 ≥ s − ρ_k, terminal slack.
+        let nv = nu + 2 * n_slack + soft as usize;
+        let dynm = self.model.as_dyn();
+        let pidx = dynm.position_indices();
+        let dim = pidx.len();
+        let h = self.cfg.sample_period;
+        let (lam_tube, lam_nominal) = self.penalties();
+        let ws = &mut self.ws;
+        ws.a_rows.clear();
+        ws.a_cols.clear();
+        ws.a_vals.clear();
+        ws.b.clear();
+        ws.cones.clear();
+        ws.signature.clear();
+        let mut row = 0usize;
+        macro_rules! entry {
+            ($c:expr, $v:expr) => {{
+                ws.a_rows.push(row);
+                ws.a_cols.push($c);
+                ws.a_vals.push($v);
+            }};
+        }
+        let slack_col = |inst: usize, k: usize| nu + inst * big_n + k;
+        // --- nonnegative block ---
+        let nonneg_start = row;
+        for j in 0..nu {
+            entry!(j, 1.0);
+            ws.b.push(ws.ubar[j] + delta);
+            row += 1;
+            entry!(j, -1.0);
+            ws.b.push(-ws.ubar[j] + delta);
+            row += 1;
+        }
+        for c in nu..nv {
+            entry!(c, -1.0);
+            ws.b.push(0.0);
+            row += 1;
+        }
+        // s − s2 ≤ ρ at the interval's first point: the part of a violation beyond the
+        // tube (a violation of the untightened Z_i) costs the full penalty.
+        for idx in 0..n_slack {
+            let k = idx % big_n;
+            entry!(nu + idx, 1.0);
+            entry!(nu + n_slack + idx, -1.0);
+            ws.b.push(self.rho[k * sub + 1]);
+            row += 1;
+        }
+        for inst in 0..n_inst {
+            let kind = ws.instances[inst].kind;
+            let active = ws.instances[inst].active_points;
+            if !matches!(kind, Kind::InterAgent | Kind::Obstacle | Kind::Pitch) {
+                continue;
+            }
+            for s in 1..=active.min(pts - 1) {
+                let k = (s - 1) / sub;
+                let ncols = (k + 1) * m;
+                let sens = &ws.sens[s * n * nu..(s + 1) * n * nu];
+                let z = &ws.zbar[s * n..(s + 1) * n];
+                let rho = self.rho[s];
+                let bound = ws.instances[inst].bound;
+                if kind == Kind::Pitch {
+                    let ip = dynm.pitch_index().unwrap_or(0);
+                    let lim = bound - rho;
+                    let su: f64 = (0..ncols).map(|j| sens[ip * nu + j] * ws.ubar[j]).sum();
+                    for sign in [1.0, -1.0] {
+                        for j in 0..ncols {
+                            entry!(j, sign * sens[ip * nu + j]);
+                        }
+                        entry!(slack_col(inst, k), -1.0);
+                        ws.b.push(lim - sign * z[ip] + sign * su);
+                        row += 1;
+                    }
+                    continue;
+                }
+                let c = ws.centers[inst * pts + s];
+                let p = dynm.position(z);
+                let mut nrm = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+                let len = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt();
+                if len < 1e-9 {
+                    nrm = [1.0, 0.0, 0.0];
+                } else {
+                    nrm.iter_mut().for_each(|x| *x /= len);
+                }
+                let req = bound + rho;
+                let req = req + intersample_margin(req, own_step + ws.instances[inst].other_step);
+                // n'(p̄ + S_p(u − ū) − c) + slack ≥ req
+                let mut nsu = 0.0;
+                for j in 0..ncols {
+                    let mut g = 0.0;
+                    for (d, &pi) in pidx.iter().enumerate() {
+                        g += nrm[d] * sens[pi * nu + j];
+                    }
+                    nsu += g * ws.ubar[j];
+                    entry!(j, -g);
+                }
+                entry!(slack_col(inst, k), -1.0);
+                let n_off: f64 = (0..dim).map(|d| nrm[d] * (p[d] - c[d])).sum();
+                ws.b.push(n_off - req - nsu);
+                row += 1;
+            }
+        }
+        let n_nonneg = row - nonneg_start;
+        ws.cones.push(SupportedConeT::NonnegativeConeT(n_nonneg));
+        ws.signature.push(n_nonneg);
+        // --- input cones ‖u_k‖ ≤ ū ---
+        for k in 0..big_n {
+            ws.b.push(view.input_bound);
+            row += 1;
+            for c in 0..m {
+                entry!(k * m + c, -1.0);
+                ws.b.push(0.0);
+                row += 1;
+            }
+            ws.cones.push(SupportedConeT::SecondOrderConeT(m + 1));
+            ws.signature.push(m + 1);
+        }
+        // --- connectivity and workspace cones ---
+        for inst in 0..n_inst {
+            let kind = ws.instances[inst].kind;
+            if !matches!(kind, Kind::Connectivity | Kind::Workspace) {
+                continue;
+            }
+            let active = ws.instances[inst].active_points;
+            for s in 1..=active.min(pts - 1) {
+                let k = (s - 1) / sub;
+                let ncols = (k + 1) * m;
+                let sens = &ws.sens[s * n * nu..(s + 1) * n * nu];
+                let z = &ws.zbar[s * n..(s + 1) * n];
+                let c = ws.centers[inst * pts + s];
+                let p = dynm.position(z);
+                entry!(slack_col(inst, k), -1.0);
+                ws.b.push(ws.instances[inst].bound - self.rho[s]);
+                row += 1;
+                for (d, &pi) in pidx.iter().enumerate() {
+                    let mut su = 0.0;
+                    for j in 0..ncols {
+                        su += sens[pi * nu + j] * ws.ubar[j];
+                        entry!(j, -sens[pi * nu + j]);
+                    }
+                    ws.b.push(p[d] - su - c[d]);
+                    row += 1;
+                }
+                ws.cones.push(SupportedConeT::SecondOrderConeT(dim + 1));
+                ws.signature.push(dim + 1);
+            }
+        }
+        // --- terminal cone ‖Lᵀ e_N‖ ≤ √ε_Ω (+ t) ---
+        let s_n = big_n * sub;
+        let mut e = [0.0; crate::dynamics::MAX_STATE];
+        dynm.error(&ws.zbar[s_n * n..(s_n + 1) * n], &view.goal, &mut e[..n]);
+        if terminal != TerminalConstraint::Off {
+            if soft {
+                entry!(nv - 1, -1.0);
+            }
+            ws.b.push(self.design.eps_omega.sqrt());
+            row += 1;
+            let sens = &ws.sens[s_n * n * nu..(s_n + 1) * n * nu];
+            for i in 0..n {
+                // row i of Lᵀ S_N, and Lᵀ(ē_N − S_N ū)
+                let mut off = 0.0;
+                for l in 0..n {
+                    off += self.terminal_factor[i * n + l] * e[l];
+                }
+                for j in 0..nu {
+                    let mut g = 0.0;
+                    for l in 0..n {
+                        g += self.terminal_factor[i * n + l] * sens[l * nu + j];
+                    }
+                    off -= g * ws.ubar[j];
+                    entry!(j, -g);
+                }
+                ws.b.push(off);
+                row += 1;
+            }
+            ws.cones.push(SupportedConeT::SecondOrderConeT(n + 1));
+            ws.signature.push(n + 1 + 1000 * soft as usize);
+        }
+        ws.signature.push(nv);
+        ws.signature.push(row);
+        ws.signature.push(ws.a_vals.len());
+        // --- CSC of A by a stable counting sort on the column (rows stay increasing) ---
+        ws.count.clear();
+        ws.count.resize(nv + 1, 0);
+        for &c in &ws.a_cols {
+            ws.count[c + 1] += 1;
+        }
+        for c in 0..nv {
+            ws.count[c + 1] += ws.count[c];
+        }
+        ws.a_colptr.clear();
+        ws.a_colptr.extend_from_slice(&ws.count);
+        let nnz = ws.a_vals.len();
+        ws.a_rowval.clear();
+        ws.a_rowval.resize(nnz, 0);
+        ws.a_nzval.clear();
+        ws.a_nzval.resize(nnz, 0.0);
+        for idx in 0..nnz {
+            let c = ws.a_cols[idx];
+            let dst = ws.count[c];
+            ws.a_rowval[dst] = ws.a_rows[idx];
+            ws.a_nzval[dst] = ws.a_vals[idx];
+            ws.count[c] += 1;
+        }
+
+        // --- cost: H = Σ h S_kᵀQS_k + S_NᵀPS_N + h blockdiag(R), g = Σ h S_kᵀQc_k + S_NᵀPc_N ---
+        ws.hess.iter_mut().for_each(|x| *x = 0.0);
+        ws.grad.iter_mut().for_each(|x| *x = 0.0);
+        for k in 1..=big_n {
+            let s = k * sub;
+            let (wmat, weight) = if k < big_n { (&self.q, h) } else { (&self.p, 1.0) };
+            let sens = &ws.sens[s * n * nu..(s + 1) * n * nu];
+            let ncols = (k * m).min(nu);
+            dynm.error(&ws.zbar[s * n..(s + 1) * n], &view.goal, &mut e[..n]);
+            // c = ē − S ū
+            let mut cvec = [0.0; crate::dynamics::MAX_STATE];
+            for i in 0..n {
+                cvec[i] = e[i] - (0..ncols).map(|j| sens[i * nu + j] * ws.ubar[j]).sum::<f64>();
+            }
+            // tmp = W S (n × ncols)
+            for i in 0..n {
+                for j in 0..ncols {
+                    let mut acc = 0.0;
+                    for l in 0..n {
+                        acc += wmat[i * n + l] * sens[l * nu + j];
+                    }
+                    ws.tmp[i * nu + j] = acc;
+                }
+            }
+            for a in 0..ncols {
+                for bcol in a..ncols {
+                    let mut acc = 0.0;
+                    for l in 0..n {
+                        acc += sens[l * nu + a] * ws.tmp[l * nu + bcol];
+                    }
+                    ws.hess[a * nu + bcol] += weight * acc;
+                }
+                let mut acc = 0.0;
+                for l in 0..n {
+                    acc += ws.tmp[l * nu + a] * cvec[l];
+                }
+                ws.grad[a] += weight * acc;
+            }
+        }
+        for k in 0..big_n {
+            for a in 0..m {
+                for bcol in a..m {
+                    ws.hess[(k * m + a) * nu + k * m + bcol] += h * self.r[a * m + bcol];
+                }
+            }
+        }
+        ws.q.clear();
+        ws.q.extend(ws.grad.iter().map(|g| 2.0 * g));
+        ws.q.extend(std::iter::repeat(lam_tube).take(n_slack));
+        ws.q.extend(std::iter::repeat(lam_nominal - lam_tube).take(n_slack));
+        if soft {
+            ws.q.push(self.cfg.solver.terminal_penalty);
+        }
+        // Upper triangle of 2H, column-major, the full u block (constant pattern).
+        ws.p_colptr.clear();
+        ws.p_rowval.clear();
+        ws.p_nzval.clear();
+        ws.p_colptr.push(0);
+        for col in 0..nv {
+            if col < nu {
+                for r in 0..=col {
+                    ws.p_rowval.push(r);
+                    ws.p_nzval.push(2.0 * ws.hess[r * nu + col]);
+                }
+            }
+            ws.p_colptr.push(ws.p_rowval.len());
+        }
+    }
+
+    /// Solve the assembled QP, updating the cached Clarabel solver in place when the
+    /// structure is unchanged and presolve left the problem as given; returns whether
+    /// the solver was rebuilt.
+    fn run_qp(&mut self) -> bool {
+        let ws = &self.ws;
+        let nv = ws.q.len();
+        let rows = ws.b.len();
+        if let Some(cache) = self.cache.as_mut() {
+            if cache.signature == ws.signature && cache.solver.is_data_update_allowed() {
+                let ok = cache.solver.update_P(&ws.p_nzval).is_ok()
+                    && cache.solver.update_q(&ws.q).is_ok()
+                    && cache.solver.update_A(&ws.a_nzval).is_ok()
+                    && cache.solver.update_b(&ws.b).is_ok();
+                if ok {
+                    cache.solver.solve();
+                    return false;
+                }
+            }
+        }
+        let p = CscMatrix::new(nv, nv, ws.p_colptr.clone(), ws.p_rowval.clone(), ws.p_nzval.clone());
+        let a = CscMatrix::new(rows, nv, ws.a_colptr.clone(), ws.a_rowval.clone(), ws.a_nzval.clone());
+        let mut settings = DefaultSettings::<f64>::default();
+        settings.verbose = false;
+        settings.max_iter = self.cfg.solver.qp_max_iterations;
+        settings.tol_gap_abs = 1e-7;
+        settings.tol_gap_rel = 1e-7;
+        settings.tol_feas = 1e-7;
+        match DefaultSolver::new(&p, &ws.q, &a, &ws.b, &ws.cones, settings) {
+            Ok(mut solver) => {
+                solver.solve();
+                self.cache = Some(CachedSolver { signature: ws.signature.clone(), solver });
+            }
+            Err(_) => self.cache = None,
+        }
+        true
+    }
+
+    fn fill_margins(&self, view: &LocalView, own_step: f64, report: &mut SolveReport) {
+        let n = self.n;
+        let pts = self.points();
+        let dynm = self.model.as_dyn();
+        let mut mg = Margins::default();
+        let mut worst_tight: f64 = 0.0;
+        let upd = |slot: &mut Option<f64>, v: f64| *slot = Some(slot.map_or(v, |x: f64| x.min(v)));
+        for (inst, ins) in self.ws.instances.iter().enumerate() {
+            for s in 1..=ins.active_points.min(pts - 1) {
+                let z = &self.ws.zbar[s * n..(s + 1) * n];
+                worst_tight = worst_tight.max(-self.tightened_margin(inst, s, z, own_step));
+                let c = self.ws.centers[inst * pts + s];
+                let d = crate::geometry::dist(dynm.position(z), c);
+                match ins.kind {
+                    Kind::InterAgent => upd(&mut mg.inter_agent, d - ins.bound),
+                    Kind::Obstacle => upd(&mut mg.obstacle, d - ins.bound),
+                    Kind::Connectivity => upd(&mut mg.connectivity, ins.bound - d),
+                    Kind::Workspace => upd(&mut mg.workspace, ins.bound - d),
+                    Kind::Pitch => upd(&mut mg.pitch, ins.bound - z[dynm.pitch_index().unwrap_or(0)].abs()),
+                }
+            }
+        }
+        let s_n = self.horizon * self.sub;
+        let mut e = [0.0; crate::dynamics::MAX_STATE];
+        dynm.error(&self.ws.zbar[s_n * n..(s_n + 1) * n], &view.goal, &mut e[..n]);
+        mg.terminal = Some(self.design.eps_omega.sqrt() - quad(&self.p, &e[..n], n).sqrt());
+        report.margins = mg;
+        report.max_tightened_violation = worst_tight;
+    }
+}
+
+/// Extra clearance so that the straight chord between two consecutive points, each
+/// at distance ≥ R + δ from a centre and at most L apart, stays at distance ≥ R:
+/// (R + δ)² − (L/2)² ≥ R².
+pub fn intersample_margin(required: f64, chord: f64) -> f64 {
+    let r = required.max(0.0);
+    (r * r + 0.25 * chord * chord).sqrt() - r
+}
+
+fn quad(w: &[f64], x: &[f64], n: usize) -> f64 {
+    let mut acc = 0.0;
+    for i in 0..n {
+        let mut row = 0.0;
+        for j in 0..n {
+            row += w[i * n + j] * x[j];
+        }
+        acc += x[i] * row;
+    }
+    acc
+}
+
+/// Roll the RK4 model out over the horizon (M sub-steps per interval), optionally with
+/// the sensitivities S_s = ∂z_s/∂u (n × N·m per point, row-major).
+#[allow(clippy::too_many_arguments)]
+fn rollout(model: &dyn Dynamics, z0: &[f64], u: &[f64], horizon: usize, sub: usize, dt: f64, zs: &mut [f64], sens: Option<&mut [f64]>) {
+    let n = model.n_state();
+    let m = model.n_input();
+    let nu = horizon * m;
+    zs[..n].copy_from_slice(&z0[..n]);
+    match sens {
+        None => {
+            for k in 0..horizon {
+                for j in 0..sub {
+                    let s = k * sub + j;
+                    let (head, tail) = zs.split_at_mut((s + 1) * n);
+                    rk4_step(model, &head[s * n..], &u[k * m..(k + 1) * m], None, dt, &mut tail[..n]);
+                }
+            }
+        }
+        Some(sens) => {
+            let mut pz = [0.0; crate::dynamics::MAX_STATE * crate::dynamics::MAX_STATE];
+            let mut pu = [0.0; crate::dynamics::MAX_STATE * crate::dynamics::MAX_INPUT];
+            sens[..n * nu].iter_mut().for_each(|x| *x = 0.0);
+            for k in 0..horizon {
+                let ncols_prev = k * m;
+                for j in 0..sub {
+                    let s = k * sub + j;
+                    {
+                        let (head, tail) = zs.split_at_mut((s + 1) * n);
+                        rk4_step_with_jacobians(model, &head[s * n..], &u[k * m..(k + 1) * m], dt, &mut tail[..n], &mut pz[..n * n], &mut pu[..n * m]);
+                    }
+                    let (head, tail) = sens.split_at_mut((s + 1) * n * nu);
+                    let prev = &head[s * n * nu..];
+                    let next = &mut tail[..n * nu];
+                    next.iter_mut().for_each(|x| *x = 0.0);
+                    // S_{s+1} = Φ_z S_s + Φ_u E_k (only columns ≤ interval k are nonzero)
+                    for i in 0..n {
+                        for l in 0..n {
+                            let a = pz[i * n + l];
+                            if a == 0.0 {
+                                continue;
+                            }
+                            for c in 0..ncols_prev + m {
+                                next[i * nu + c] += a * prev[l * nu + c];
+                            }
+                        }
+                        for c in 0..m {
+                            next[i * nu + ncols_prev + c] += pu[i * m + c];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sensitivities_match_finite_differences_of_the_rollout() {
+        let model = crate::dynamics::Unicycle;
+        let (h, sub, big_n) = (3usize, 2usize, 0.05);
+        let _ = big_n;
+        let n = 3;
+        let m = 2;
+        let nu = h * m;
+        let u: Vec<f64> = vec![2.0, 0.5, 3.0, -1.0, 1.0, 2.0];
+        let z0 = [0.0, 0.0, 0.3];
+        let pts = h * sub + 1;
+        let mut zs = vec![0.0; pts * n];
+        let mut sens = vec![0.0; pts * n * nu];
+        rollout(&model, &z0, &u, h, sub, 0.05, &mut zs, Some(&mut sens));
+        let mut zp = vec![0.0; pts * n];
+        let mut zm = vec![0.0; pts * n];
+        for j in 0..nu {
+            let (mut up, mut um) = (u.clone(), u.clone());
+            up[j] += 1e-6;
+            um[j] -= 1e-6;
+            rollout(&model, &z0, &up, h, sub, 0.05, &mut zp, None);
+            rollout(&model, &z0, &um, h, sub, 0.05, &mut zm, None);
+            for s in 0..pts {
+                for i in 0..n {
+                    let fd = (zp[s * n + i] - zm[s * n + i]) / 2e-6;
+                    assert!((fd - sens[s * n * nu + i * nu + j]).abs() < 1e-6, "s {s} i {i} j {j}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn intersample_margin_keeps_the_chord_outside() {
+        let d = intersample_margin(1.51, 0.4);
+        assert!(((1.51 + d) * (1.51 + d) - 0.04 - 1.51 * 1.51).abs() < 1e-12);
+        assert_eq!(intersample_margin(1.0, 0.0), 0.0);
+    }
+}

@@ -1,0 +1,204 @@
+//! The decentralised information flow (section 4, Remark after Assumption 4 and Figs.
+//! 3–4): who solves when, which plans each agent has when it solves, communication
+//! faults, and the bytes each agent receives.
+//!
+//! - `sequential`: agents solve one after another in the configured order; an agent
+//!   receives the plans its predecessors published this step and the previous plans
+//!   of the others.
+//! - `concurrent`: every agent solves on the previous step's plans (in parallel threads,
+//!   rayon); deterministic because nothing solved this step is shared.
+//!
+//! Each agent receives plans only from the agents in its local view (R_i(t_k) ∪ N_i).
+
+use std::collections::VecDeque;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::certificate::design_agent;
+use super::config::{Communication, ControllerConfig, FlowMode};
+use super::fhocp::{DnmpcController, SolveReport};
+use super::plans::{Plan, PlanInbox};
+use super::MpcError;
+use crate::config::Scenario;
+use crate::rng::Rng;
+use crate::world::LocalView;
+
+/// Per-step diagnostics of all agents (indexed by agent).
+#[derive(Clone, Debug, Serialize)]
+pub struct StepDiagnostics {
+    pub time: f64,
+    pub reports: Vec<SolveReport>,
+    /// Plan bytes each agent received this step.
+    pub bytes_received: Vec<usize>,
+    /// The paper's downstream bandwidth 12 × 32 bit × |R_i| × (T_p/h) × f [bit/s].
+    pub paper_bandwidth_bits_per_s: Vec<f64>,
+    /// Measured: bytes_received × 8 × f [bit/s].
+    pub measured_bandwidth_bits_per_s: Vec<f64>,
+    /// Plans dropped by the fault model this step (sender → receiver messages).
+    pub dropped_messages: usize,
+}
+
+/// The DNMPC of all agents of a scenario: one controller per agent plus the plan
+/// exchange between them.
+pub struct DnmpcPolicy {
+    controllers: Vec<DnmpcController>,
+    inboxes: Vec<PlanInbox>,
+    history: Vec<VecDeque<Plan>>,
+    order: Vec<usize>,
+    mode: FlowMode,
+    comm: Communication,
+    rng: Rng,
+    step: u64,
+    n_input: usize,
+    horizon_ratio: f64,
+    frequency: f64,
+}
+
+impl DnmpcPolicy {
+    pub fn new(scenario: &Scenario, cfg: &ControllerConfig) -> Result<Self, MpcError> {
+        let n_agents = scenario.n_agents();
+        let mut controllers = Vec::with_capacity(n_agents);
+        for i in 0..n_agents {
+            let design = design_agent(cfg, scenario, i)?;
+            controllers.push(DnmpcController::new(cfg, scenario.agents[i].dynamics.clone(), design)?);
+        }
+        let order = match &cfg.flow {
+            FlowMode::Sequential { order: Some(o) } => {
+                let mut sorted = o.clone();
+                sorted.sort_unstable();
+                if sorted != (0..n_agents).collect::<Vec<_>>() {
+                    return Err(MpcError::Flow(format!("flow.order {o:?} must be a permutation of 0..{n_agents}")));
+                }
+                o.clone()
+            }
+            _ => (0..n_agents).collect(),
+        };
+        Ok(DnmpcPolicy {
+            controllers,
+            inboxes: vec![PlanInbox::new(n_agents); n_agents],
+            history: vec![VecDeque::new(); n_agents],
+            order,
+            mode: cfg.flow.clone(),
+            comm: cfg.communication.clone(),
+            rng: Rng::derive(cfg.communication.seed, 0xD809),
+            step: 0,
+            n_input: scenario.agents[0].dynamics.as_dyn().n_input(),
+            horizon_ratio: cfg.horizon_steps as f64,
+            frequency: 1.0 / cfg.sample_period,
+        })
+    }
+
+    pub fn n_agents(&self) -> usize {
+        self.controllers.len()
+    }
+    pub fn controller(&self, i: usize) -> Option<&DnmpcController> {
+        self.controllers.get(i)
+    }
+    /// The latest plan each agent published.
+    pub fn published_plans(&self) -> Vec<Option<&Plan>> {
+        self.history.iter().map(|h| h.back()).collect()
+    }
+
+    /// Start a new episode: forget optima and plans; reseed the fault draws.
+    pub fn reset(&mut self, seed: Option<u64>) {
+        self.controllers.iter_mut().for_each(|c| c.reset());
+        self.inboxes.iter_mut().for_each(|b| b.clear());
+        self.history.iter_mut().for_each(|h| h.clear());
+        self.rng = Rng::derive(seed.unwrap_or(self.comm.seed), 0xD809);
+        self.step = 0;
+    }
+
+    /// Deliver to `receiver` the newest plan of each agent in its view that is at least
+    /// `delay_steps` old, unless the message is dropped.
+    fn deliver(&mut self, receiver: usize, view: &LocalView, dropped: &mut usize) -> usize {
+        let mut bytes = 0;
+        for other in &view.sensed {
+            let j = other.index;
+            if j >= self.history.len() || j == receiver {
+                continue;
+            }
+            if self.comm.drop_probability > 0.0 && self.rng.uniform() < self.comm.drop_probability {
+                *dropped += 1;
+                continue;
+            }
+            let limit = self.step.saturating_sub(self.comm.delay_steps as u64);
+            if self.comm.delay_steps as u64 > self.step {
+                continue;
+            }
+            if let Some(plan) = self.history[j].iter().rev().find(|p| p.step <= limit) {
+                bytes += self.inboxes[receiver].deliver(plan);
+            }
+        }
+        bytes
+    }
+
+    fn publish(&mut self, plan: Plan) {
+        let keep = self.comm.delay_steps + 2;
+        let h = &mut self.history[plan.agent];
+        h.push_back(plan);
+        while h.len() > keep {
+            h.pop_front();
+        }
+    }
+
+    /// One sampling step: every agent solves its FHOCP from its local view; returns the
+    /// inputs (n_agents × n_input, row-major) and the diagnostics.
+    pub fn act(&mut self, views: &[LocalView]) -> Result<(Vec<f64>, StepDiagnostics), MpcError> {
+        let n_agents = self.controllers.len();
+        if views.len() != n_agents || views.iter().enumerate().any(|(i, v)| v.agent != i) {
+            return Err(MpcError::Flow(format!("expected one local view per agent in index order ({n_agents})")));
+        }
+        let time = views[0].time;
+        self.step = (time * self.frequency).round().max(0.0) as u64;
+        let mut bytes = vec![0usize; n_agents];
+        let mut dropped = 0usize;
+        let mut reports: Vec<Option<SolveReport>> = vec![None; n_agents];
+        let mut inputs = vec![0.0; n_agents * self.n_input];
+        match self.mode {
+            FlowMode::Sequential { .. } => {
+                for idx in 0..n_agents {
+                    let i = self.order[idx];
+                    bytes[i] = self.deliver(i, &views[i], &mut dropped);
+                    let out = self.controllers[i].solve(&views[i], &self.inboxes[i])?;
+                    inputs[i * self.n_input..(i + 1) * self.n_input].copy_from_slice(&out.input);
+                    reports[i] = Some(out.report);
+                    self.publish(out.plan);
+                }
+            }
+            FlowMode::Concurrent => {
+                for i in 0..n_agents {
+                    bytes[i] = self.deliver(i, &views[i], &mut dropped);
+                }
+                let inboxes = &self.inboxes;
+                let outs: Vec<_> = self
+                    .controllers
+                    .par_iter_mut()
+                    .zip(views.par_iter())
+                    .enumerate()
+                    .map(|(i, (c, v))| c.solve(v, &inboxes[i]))
+                    .collect();
+                for (i, out) in outs.into_iter().enumerate() {
+                    let out = out?;
+                    inputs[i * self.n_input..(i + 1) * self.n_input].copy_from_slice(&out.input);
+                    reports[i] = Some(out.report);
+                    self.publish(out.plan);
+                }
+            }
+        }
+        let paper: Vec<f64> = views
+            .iter()
+            .map(|v| 12.0 * 32.0 * v.sensed.iter().filter(|s| s.in_range).count() as f64 * self.horizon_ratio * self.frequency)
+            .collect();
+        let measured = bytes.iter().map(|b| *b as f64 * 8.0 * self.frequency).collect();
+        let diag = StepDiagnostics {
+            time,
+            reports: reports.into_iter().flatten().collect(),
+            bytes_received: bytes,
+            paper_bandwidth_bits_per_s: paper,
+            measured_bandwidth_bits_per_s: measured,
+            dropped_messages: dropped,
+        };
+        Ok((inputs, diag))
+    }
+}

@@ -1,0 +1,63 @@
+//! The paper's section 5 scenario on the nominal model (no world): the DNMPC must
+//! reach all goals with the specifications of Problem 1 met at fine resolution.
+
+use swarmpc::mpc::nominal::run_nominal;
+use swarmpc::mpc::ControllerConfig;
+use swarmpc::Scenario;
+
+pub fn paper_scenario(duration: f64) -> Scenario {
+    let text = format!(
+        r#"{{
+        "name": "paper_section5", "seed": 0,
+        "workspace": {{"center": [0.0, 3.5, 0.0], "radius": 20.0}},
+        "obstacles": [{{"center": [0.0, 2.0], "radius": 1.0}}, {{"center": [0.0, 5.5], "radius": 1.0}}],
+        "agents": [
+          {{"name": "agent_1", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0, "dynamics": {{"model": "unicycle"}},
+           "input_bound": 11.313708498984761, "initial": [-6.0, 3.5, 0.0], "goal": [6.0, 3.5, 0.0]}},
+          {{"name": "agent_2", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0, "dynamics": {{"model": "unicycle"}},
+           "input_bound": 11.313708498984761, "initial": [-6.0, 2.3, 0.0], "goal": [6.0, 2.3, 0.0]}},
+          {{"name": "agent_3", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0, "dynamics": {{"model": "unicycle"}},
+           "input_bound": 11.313708498984761, "initial": [-6.0, 4.7, 0.0], "goal": [6.0, 4.7, 0.0]}}
+        ],
+        "neighbours": [[1, 2], [0], [0]],
+        "epsilon": 0.01,
+        "disturbance": {{"model": "sinusoidal", "amplitude": 0.1, "frequency": 2.0, "direction": [1.0, 1.0, 1.0]}},
+        "timing": {{"control_period": 0.1, "substeps": 10}},
+        "episode": {{"duration": {duration}}}
+    }}"#
+    );
+    Scenario::from_json_str(&text).expect("paper scenario is valid")
+}
+
+#[test]
+fn paper_scenario_reaches_goals_with_specifications_met_between_samples() {
+    let scenario = paper_scenario(10.0);
+    let cfg = ControllerConfig::paper();
+    let log = run_nominal(&scenario, &cfg, 100, 20).expect("runs");
+    let m = &log.metrics;
+    eprintln!("{}", serde_json::to_string_pretty(m).unwrap());
+    assert!(m.goal_reached.iter().all(|g| *g), "goals: {:?}", m.final_position_error);
+    assert!(m.min_neighbour_distance >= 1.01 && m.max_neighbour_distance <= 1.99, "{m:?}");
+    assert!(m.min_obstacle_center_distance >= 1.51, "{m:?}");
+    assert!(m.max_input_norm <= 8.0 * 2f64.sqrt() + 1e-9);
+}
+
+#[test]
+#[ignore]
+fn explore() {
+    let scenario = paper_scenario(10.0);
+    let mut cfg = ControllerConfig::paper();
+    if std::env::var("NOTIGHT").is_ok() {
+        cfg.tightening = swarmpc::mpc::config::Tightening::None;
+    }
+    let steps: usize = std::env::var("STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
+    let log = run_nominal(&scenario, &cfg, steps, 20).expect("runs");
+    for k in (0..log.states.len()).step_by(5) {
+        let s = &log.states[k];
+        let r: Vec<String> = (0..3).map(|i| format!("({:.2},{:.2},{:.2})", s[3 * i], s[3 * i + 1], s[3 * i + 2])).collect();
+        let d = log.diagnostics.get(k);
+        let extra = d.map(|d| d.reports.iter().map(|r| format!("{:?}/{}/{:.2}/{:.1e}", r.status, r.scp_iterations, r.max_slack, r.wall_time_s)).collect::<Vec<_>>().join(" ")).unwrap_or_default();
+        eprintln!("t={:.1} {} V={:.3?} {}", log.times[k], r.join(" "), log.lyapunov[k], extra);
+    }
+    eprintln!("{}", serde_json::to_string_pretty(&log.metrics).unwrap());
+}
