@@ -88,7 +88,7 @@ fn a_3d_scenario_with_8_or_more_agents_and_gravity_ships() {
 fn syntax_errors_name_line_and_column() {
     let e = Scenario::from_json_str("{\n  \"workspace\": {\"radius\": 3,}\n}").unwrap_err();
     match e {
-        swarmpc::ConfigError::Syntax { line, column, .. } => assert_eq!((line, column), (2, 29)) // the `}` after the trailing comma,
+        swarmpc::ConfigError::Syntax { line, column, .. } => assert_eq!((line, column), (2, 29)), // the `}` after the trailing comma
         other => panic!("{other:?}"),
     }
 }
