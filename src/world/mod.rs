@@ -198,12 +198,12 @@ impl World {
         // Fixed obstacles.
         for (l, o) in s.obstacles.iter().enumerate() {
             let body = physics.insert_body(RigidBodyBuilder::fixed().translation(v3(o.center)));
-            let col = ColliderBuilder::ball(o.radius).user_data(ColliderKind::Obstacle(l).encode()).friction(0.0);
+            let col = ColliderBuilder::ball(o.radius).density(0.0).user_data(ColliderKind::Obstacle(l).encode()).friction(0.0);
             physics.insert_collider(col, Some(body));
         }
         // Workspace boundary: thick convex tiles (see boundary.rs).
         let wb = physics.insert_body(RigidBodyBuilder::fixed().translation(v3(s.workspace.center)));
-        let col = ColliderBuilder::new(self.boundary.shape.clone()).user_data(ColliderKind::Boundary.encode()).friction(0.0);
+        let col = ColliderBuilder::new(self.boundary.shape.clone()).density(0.0).user_data(ColliderKind::Boundary.encode()).friction(0.0);
         physics.insert_collider(col, Some(wb));
 
         // Agents.
