@@ -1,14 +1,20 @@
 #!/usr/bin/env bash
 # Setup (from a fresh clone, with the test extras) + every test: the Rust core
 # (`cargo test --release`, no Python needed) and the Python package (pytest).
-# Non-interactive (CI=true, no stdin) and idempotent.
+# Non-interactive (CI=true, no stdin) and idempotent. Both suites always run; the
+# script fails if either fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 bash scripts/setup.sh test
 export MPLBACKEND=Agg
 
+status=0
 echo "== cargo test --release"
-cargo test --release </dev/null
+cargo test --release </dev/null || status=1
 echo "== pytest tests/python"
-.venv/bin/python -m pytest -q tests/python </dev/null
+.venv/bin/python -m pytest -q tests/python </dev/null || status=1
+if [ "$status" -ne 0 ]; then
+  echo "test.sh: FAILED (see the suite output above)" >&2
+fi
+exit "$status"
