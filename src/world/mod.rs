@@ -5,7 +5,7 @@
 //! ```no_run
 //! use swarmpc::{Scenario, world::World};
 //! let scenario = Scenario::from_path("configs/scenarios/paper_unicycle.json".as_ref()).unwrap();
-//! let mut world = World::new(scenario).unwrap();
+//! let mut world = World::new(scenario);
 //! world.reset(Some(0));
 //! let actions = vec![0.0; world.n_agents() * world.n_input()];
 //! let report = world.step(&actions).unwrap();
@@ -593,6 +593,12 @@ impl World {
 
     pub fn monitor(&self) -> &SafetyMonitor {
         &self.monitor
+    }
+
+    /// Per agent, the time since which it has stayed within its goal tolerances
+    /// (`None` while outside them), as of the last control step.
+    pub fn settled_since(&self) -> &[Option<f64>] {
+        &self.settled_since
     }
 
     /// Episode metrics so far (see the README's metrics table).
