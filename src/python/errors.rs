@@ -83,7 +83,6 @@ pub fn internal_error(py: Python<'_>, msg: String) -> PyErr {
     raise(py, &INTERNAL_ERROR, msg)
 }
 
-#[allow(dead_code)]
 pub fn solver_error(py: Python<'_>, msg: String) -> PyErr {
     raise(py, &SOLVER_ERROR, msg)
 }

@@ -5,6 +5,7 @@ mod batch;
 pub(crate) mod config;
 mod convert;
 mod errors;
+mod mpc;
 mod observation;
 pub(crate) mod world;
 
@@ -16,6 +17,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<config::PyConfig>()?;
     m.add_class::<world::PyWorld>()?;
     m.add_function(wrap_pyfunction!(config::random_scenario, m)?)?;
+    mpc::register(m)?;
     batch::register(m)?;
     observation::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -1,0 +1,120 @@
+//! Binding of the DNMPC: the whole closed loop in Rust (`run_dnmpc`), the theory
+//! certificate (`certify`), and a step-wise policy (`Dnmpc`) that reads each agent's
+//! local view from a `World` and returns the inputs with per-agent solver diagnostics.
+
+use numpy::PyArray1;
+use numpy::PyArrayMethods;
+use pyo3::prelude::*;
+
+use super::config::PyConfig;
+use super::convert::json_to_py;
+use super::errors::{config_error, internal_error, solver_error};
+use super::world::PyWorld;
+use crate::mpc::{closed_loop, ControllerConfig, DnmpcPolicy, MpcError};
+
+fn controller_from(py: Python<'_>, controller_json: &str) -> PyResult<ControllerConfig> {
+    ControllerConfig::from_json_str(controller_json).map_err(|e| config_error(py, &e))
+}
+
+fn mpc_error(py: Python<'_>, e: MpcError) -> PyErr {
+    match e {
+        MpcError::Config(c) => config_error(py, &c),
+        other => solver_error(py, other.to_string()),
+    }
+}
+
+/// Run the DNMPC in closed loop with the world, entirely in Rust (GIL released).
+#[pyfunction]
+#[pyo3(signature = (config, controller_json, steps = None, seed = None))]
+pub fn run_dnmpc<'py>(py: Python<'py>, config: &PyConfig, controller_json: &str, steps: Option<usize>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
+    let cfg = controller_from(py, controller_json)?;
+    let scenario = config.inner.clone();
+    let r = py.detach(move || std::panic::catch_unwind(move || closed_loop::run(&scenario, &cfg, steps, seed).map(|log| log.to_json())));
+    match r {
+        Ok(Ok(v)) => json_to_py(py, &v),
+        Ok(Err(e)) => Err(mpc_error(py, e)),
+        Err(_) => Err(internal_error(py, "internal error in the DNMPC closed loop".into())),
+    }
+}
+
+/// The theory certificate (terminal ingredients, L_g, L_V, ε_Ψ, ε_Ω, tube radii,
+/// Theorem condition 3) of a scenario under a controller config.
+#[pyfunction]
+pub fn certify<'py>(py: Python<'py>, config: &PyConfig, controller_json: &str) -> PyResult<Bound<'py, PyAny>> {
+    let cfg = controller_from(py, controller_json)?;
+    let scenario = config.inner.clone();
+    let r = py.detach(move || std::panic::catch_unwind(move || crate::mpc::certify(&scenario, &cfg).map(|c| c.to_json())));
+    match r {
+        Ok(Ok(v)) => json_to_py(py, &v),
+        Ok(Err(e)) => Err(mpc_error(py, e)),
+        Err(_) => Err(internal_error(py, "internal error in certify".into())),
+    }
+}
+
+/// The DNMPC of all agents of one scenario, stepped from Python.
+#[pyclass(name = "Dnmpc", module = "swarmpc._core")]
+pub struct PyDnmpc {
+    inner: DnmpcPolicy,
+    n_agents: usize,
+    n_input: usize,
+}
+
+#[pymethods]
+impl PyDnmpc {
+    #[new]
+    fn new(py: Python<'_>, config: &PyConfig, controller_json: &str) -> PyResult<PyDnmpc> {
+        let cfg = controller_from(py, controller_json)?;
+        let s = &config.inner;
+        let inner = DnmpcPolicy::new(s, &cfg).map_err(|e| mpc_error(py, e))?;
+        Ok(PyDnmpc { inner, n_agents: s.n_agents(), n_input: s.model().n_input() })
+    }
+
+    /// Forget plans and warm starts (call at every episode start).
+    #[pyo3(signature = (seed = None))]
+    fn reset(&mut self, seed: Option<u64>) {
+        self.inner.reset(seed);
+    }
+
+    /// Solve every agent's FHOCP on its local view of `world` (in the configured flow)
+    /// and return (actions of shape (n_agents, n_input), diagnostics dict).
+    fn act<'py>(&mut self, py: Python<'py>, world: PyRef<'py, PyWorld>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        if world.inner.n_agents() != self.n_agents || world.inner.n_input() != self.n_input {
+            return Err(solver_error(py, format!(
+                "this controller was built for {} agents with {} inputs, the world has {} and {}",
+                self.n_agents, self.n_input, world.inner.n_agents(), world.inner.n_input())));
+        }
+        let views: Vec<_> = (0..self.n_agents).map(|i| world.inner.local_view(i)).collect();
+        drop(world);
+        let policy = &mut self.inner;
+        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| policy.act(&views))));
+        let (u, diag) = match r {
+            Ok(Ok(x)) => x,
+            Ok(Err(e)) => return Err(mpc_error(py, e)),
+            Err(_) => return Err(internal_error(py, "internal error in the DNMPC".into())),
+        };
+        let actions = PyArray1::from_vec(py, u).reshape([self.n_agents, self.n_input])?.into_any();
+        let d = json_to_py(py, &serde_json::to_value(&diag).unwrap_or(serde_json::Value::Null))?;
+        Ok((actions, d))
+    }
+
+    /// V_i = e_iᵀ P_i e_i of each agent at the given states (n_agents, n_state).
+    fn lyapunov(&self, world: PyRef<'_, PyWorld>) -> Vec<f64> {
+        let s = world.inner.scenario();
+        (0..self.n_agents)
+            .map(|i| self.inner.controller(i).map_or(f64::NAN, |c| c.lyapunov(&world.inner.state(i), &s.agents[i].goal)))
+            .collect()
+    }
+
+    /// ε_Ω of each agent's terminal set.
+    #[getter]
+    fn eps_omega(&self) -> Vec<f64> {
+        (0..self.n_agents).map(|i| self.inner.controller(i).map_or(f64::NAN, |c| c.design().eps_omega)).collect()
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyDnmpc>()?;
+    m.add_function(wrap_pyfunction!(run_dnmpc, m)?)?;
+    m.add_function(wrap_pyfunction!(certify, m)?)?;
+    Ok(())
+}
