@@ -240,7 +240,7 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
     let (eps_omega, eps_omega_source) = match cfg.eps_omega {
         Some(x) => (x, "user".to_string()),
         None => match (eps_psi, lipschitz_v) {
-            (Some(ep), Some(lv)) => {
+            (Some(ep), Some(lv)) if ep > 0.0 => {
                 let growth = lv / lipschitz_g * (lipschitz_g * h).exp_m1() * (lipschitz_g * (tp - h)).exp();
                 let largest = ep - disturbance_bound * growth;
                 if largest > 0.0 {
@@ -249,7 +249,7 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
                     (0.1 * ep, "computed: 0.1 ε_Ψ (no ε_Ω > 0 meets Theorem condition 3 for the configured w̄)".to_string())
                 }
             }
-            _ => (1e-3, "default 1e-3 (no ε_Ψ available)".to_string()),
+            _ => (1e-3, "default 1e-3 (no positive ε_Ψ available: Ψ is empty or unknown)".to_string()),
         },
     };
     Ok(AgentDesign {

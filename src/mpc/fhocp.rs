@@ -117,6 +117,8 @@ pub struct SolveOutput {
     pub report: SolveReport,
 }
 
+const RHO_CAP: f64 = 1e3;
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Kind {
     InterAgent,
@@ -229,7 +231,9 @@ impl DnmpcController {
             g
         });
         let profile = TighteningProfile::new(cfg.tightening.clone(), design.disturbance_bound, design.lipschitz_g, cfg.sample_period);
-        let rho = (0..=horizon * sub).map(|s| profile.radius(s as f64 * dt_sub)).collect();
+        // ρ is capped at a scale of the problem (1e3 m): beyond it every tightened set is
+        // empty anyway, and the cap keeps the QP data well scaled (no huge finite b).
+        let rho = (0..=horizon * sub).map(|s| profile.radius(s as f64 * dt_sub).min(RHO_CAP)).collect();
         let points = horizon * sub + 1;
         let nu = horizon * m;
         let ws = Workspace {

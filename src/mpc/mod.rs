@@ -10,6 +10,7 @@
 //! no world).
 
 pub mod certificate;
+pub mod closed_loop;
 pub mod config;
 pub mod discretize;
 pub mod fhocp;

@@ -72,11 +72,13 @@ mod tests {
         // Paper section 5: L_g = 8.5883, L_V = 0.0471, ε_Ψ = 0.0582, ε_Ω = 0.0035, h = 0.1, T_p = 0.6.
         let w_max = largest_admissible_disturbance(0.0582, 0.0035, 0.0471, 8.5883, 0.1, 0.6);
         assert_eq!(format!("{w_max:.4}"), "0.1001");
+        // The reading guide's values; ρ(0.5) = 0.84146 is printed there as 0.842.
         let want = [0.016, 0.053, 0.141, 0.350, 0.842, 2.002];
         for (k, w) in want.iter().enumerate() {
             let rho = tube_radius(0.1, 8.5883, 0.1 * (k + 1) as f64);
-            assert_eq!(format!("{rho:.3}"), format!("{w:.3}"), "stage {}", k + 1);
+            assert!((rho - w).abs() < 1e-3, "stage {}: {rho}", k + 1);
         }
+        assert_eq!(format!("{:.3}", tube_radius(0.1, 8.5883, 0.6)), "2.002");
     }
 
     #[test]

@@ -1,0 +1,184 @@
+//! DNMPC promises that need no world: the certificate reproduces the paper's numbers,
+//! the terminal ingredients exist exactly where the theory says, failure paths are
+//! reported (never a panic), and both flows and the fault options work.
+
+use swarmpc::mpc::config::{FlowMode, TerminalConstraint};
+use swarmpc::mpc::nominal::{local_view, run_nominal};
+use swarmpc::mpc::{certify, design_agent, ControllerConfig, DnmpcController, Fallback, PlanInbox, SolveStatus};
+use swarmpc::Scenario;
+
+fn paper_scenario() -> Scenario {
+    let agent = |name: &str, y: f64| {
+        format!(
+            r#"{{"name": "{name}", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0, "dynamics": {{"model": "unicycle"}},
+             "input_bound": 11.313708498984761, "initial": [-6.0, {y}, 0.0], "goal": [6.0, {y}, 0.0]}}"#
+        )
+    };
+    let text = format!(
+        r#"{{"name": "paper_section5", "workspace": {{"center": [0.0, 3.5, 0.0], "radius": 20.0}},
+        "obstacles": [{{"center": [0.0, 2.0], "radius": 1.0}}, {{"center": [0.0, 5.5], "radius": 1.0}}],
+        "agents": [{}, {}, {}], "neighbours": [[1, 2], [0], [0]], "epsilon": 0.01,
+        "disturbance": {{"model": "sinusoidal", "amplitude": 0.1, "frequency": 2.0, "direction": [1.0, 1.0, 1.0]}},
+        "timing": {{"control_period": 0.1, "substeps": 10}}}}"#,
+        agent("agent_1", 3.5),
+        agent("agent_2", 2.3),
+        agent("agent_3", 4.7)
+    );
+    Scenario::from_json_str(&text).unwrap()
+}
+
+fn rigid_scenario() -> Scenario {
+    Scenario::from_json_str(
+        r#"{"name": "two_spheres", "workspace": {"center": [0, 0, 0], "radius": 10},
+        "agents": [
+          {"radius": 0.5, "sensing_range": 3.0, "input_bound": 10, "initial": [-2, 0, 0, 0, 0, 0], "goal": [-0.5, 0.5, 0.3, 0, 0, 0.2]},
+          {"radius": 0.5, "sensing_range": 3.0, "input_bound": 10, "initial": [-0.8, 0, 0, 0, 0, 0], "goal": [0.8, 0.5, 0, 0, 0, 0]}
+        ],
+        "obstacles": [{"center": [0, -2, 0], "radius": 0.5}],
+        "disturbance": {"model": "uniform", "bound": 0.0001},
+        "timing": {"control_period": 0.1, "substeps": 10}}"#,
+    )
+    .unwrap()
+}
+
+#[test]
+fn certificate_reproduces_the_papers_theorem_numbers() {
+    let scenario = paper_scenario();
+    let mut cfg = ControllerConfig::paper();
+    // paper_dnmpc.json reads w̄ as the paper does: the scalar amplitude 0.1.
+    assert_eq!(cfg.theory.disturbance_bound, Some(0.1));
+    let cert = certify(&scenario, &cfg).unwrap();
+    let a = &cert.agents[0];
+    assert_eq!(format!("{:.4}", a.largest_admissible_disturbance.unwrap()), "0.1001");
+    assert_eq!(a.condition3_holds, Some(true));
+    // The guide's 0.016 … 2.002 (ρ(0.5) = 0.84146, printed there as 0.842).
+    for (t, want) in a.tube.iter().zip([0.016, 0.053, 0.141, 0.350, 0.842, 2.002]) {
+        assert!((t.radius - want).abs() < 1e-3, "ρ({}) = {}", t.time, t.radius);
+    }
+    assert_eq!(format!("{:.3}", a.tube[5].radius), "2.002");
+    // The neighbour annulus [1.01 + ρ, 1.99 − ρ] is empty once ρ > 0.49: stages 5 and 6.
+    assert_eq!(a.first_empty_stage, Some(5));
+    assert!(!a.terminal.stabilizable && a.terminal.statement.contains("not stabilizable"));
+    // λ_max of the symmetrised P (the paper's 0.4710 is σ_max of the unsymmetrised one).
+    assert!((a.terminal.lambda_max_p - 0.4669).abs() < 1e-4);
+    assert!((a.ultimate_bound - (0.0035f64 / 0.4669).sqrt()).abs() < 1e-4);
+    // The scenario's w(t) = 0.1 sin(2t)[1,1,1] has ‖w‖ ≤ 0.1·√3 > 0.1001.
+    cfg.theory.disturbance_bound = None;
+    let cert = certify(&scenario, &cfg).unwrap();
+    assert_eq!(cert.agents[0].condition3_holds, Some(false));
+    assert!(cert.to_json()["agents"][0]["tube"].is_array());
+}
+
+#[test]
+fn rigid_body_terminal_ingredients_come_from_lqr() {
+    let scenario = rigid_scenario();
+    let cfg = ControllerConfig::rigid_body();
+    let cert = certify(&scenario, &cfg).unwrap();
+    for a in &cert.agents {
+        assert!(a.terminal.stabilizable, "{}", a.terminal.statement);
+        assert!(a.terminal.spectral_radius.unwrap() < 1.0);
+        assert!(a.lipschitz_g.source.starts_with("estimate"));
+        assert!(a.eps_psi.value.unwrap() > 0.0, "{:?}", a.eps_psi);
+        assert!(a.eps_omega.value.unwrap() > 0.0);
+    }
+}
+
+fn first_view(scenario: &Scenario, i: usize) -> swarmpc::world::LocalView {
+    let states: Vec<Vec<f64>> = scenario.agents.iter().map(|a| a.initial.clone()).collect();
+    let mut seen = vec![false; scenario.obstacles.len()];
+    local_view(scenario, &states, i, 0.0, &mut seen)
+}
+
+#[test]
+fn hard_terminal_set_out_of_reach_is_softened_and_reported() {
+    let scenario = paper_scenario();
+    let mut cfg = ControllerConfig::paper();
+    cfg.terminal_constraint = TerminalConstraint::Hard;
+    let design = design_agent(&cfg, &scenario, 0).unwrap();
+    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
+    let out = c.solve(&first_view(&scenario, 0), &PlanInbox::new(3)).unwrap();
+    assert!(out.report.terminal_softened, "{:?}", out.report);
+    assert!(out.report.margins.terminal.unwrap() < 0.0);
+}
+
+#[test]
+fn impossible_constraint_is_softened_never_a_panic() {
+    let scenario = paper_scenario();
+    let cfg = ControllerConfig::paper();
+    let design = design_agent(&cfg, &scenario, 0).unwrap();
+    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
+    let mut view = first_view(&scenario, 0);
+    // An obstacle centred on the agent: clearance 1.51 is impossible within 0.1 s.
+    view.obstacles.push(swarmpc::world::ReconstructedObstacle { id: 9, center: [-6.0, 3.5, 0.0], radius: 1.0, n_points: 10, rms_residual: 0.0 });
+    let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
+    assert!(out.report.max_slack > 0.1 && out.report.max_nominal_slack > 0.1, "{:?}", out.report);
+    assert!(out.report.margins.obstacle.unwrap() < 0.0);
+    assert!(out.input.iter().all(|x| x.is_finite()));
+    // Bad input is an error, not a panic.
+    view.state[0] = f64::NAN;
+    assert!(c.solve(&view, &PlanInbox::new(3)).is_err());
+}
+
+#[test]
+fn qp_failure_falls_back_to_hold_then_to_the_shifted_candidate() {
+    let scenario = paper_scenario();
+    let mut cfg = ControllerConfig::paper();
+    cfg.solver.qp_max_iterations = 1; // Clarabel cannot converge in one iteration
+    let design = design_agent(&cfg, &scenario, 0).unwrap();
+    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
+    let view = first_view(&scenario, 0);
+    let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
+    assert_eq!(out.report.status, SolveStatus::QpFailed);
+    assert_eq!(out.report.fallback, Fallback::HoldInput);
+    assert_eq!(out.input, vec![0.0, 0.0]);
+    let mut next = view.clone();
+    next.time = 0.1;
+    let out = c.solve(&next, &PlanInbox::new(3)).unwrap();
+    assert_eq!(out.report.fallback, Fallback::ShiftedCandidate);
+}
+
+#[test]
+fn sequential_flow_passes_fresh_plans_and_concurrent_flow_is_deterministic() {
+    let scenario = paper_scenario();
+    let cfg = ControllerConfig::paper();
+    let log = run_nominal(&scenario, &cfg, 3, 4).unwrap();
+    // Order 3, 1, 2: agent 3 (index 2) solves first with no plans at step 0; agent 1
+    // then receives agent 3's fresh plan.
+    let d0 = &log.diagnostics[0];
+    assert_eq!(d0.bytes_received[2], 0);
+    assert!(d0.bytes_received[0] > 0);
+    assert!(d0.paper_bandwidth_bits_per_s[0] > 0.0);
+
+    let mut conc = cfg.clone();
+    conc.flow = FlowMode::Concurrent;
+    let a = run_nominal(&scenario, &conc, 3, 4).unwrap();
+    let b = run_nominal(&scenario, &conc, 3, 4).unwrap();
+    assert_eq!(a.states, b.states);
+    assert!(a.diagnostics[0].bytes_received.iter().all(|x| *x == 0));
+    assert!(a.diagnostics[1].bytes_received.iter().all(|x| *x > 0));
+
+    let mut faulty = cfg.clone();
+    faulty.communication.delay_steps = 2;
+    let f = run_nominal(&scenario, &faulty, 4, 4).unwrap();
+    assert!(f.diagnostics[1].bytes_received.iter().all(|x| *x == 0));
+    assert!(f.diagnostics[2].bytes_received.iter().sum::<usize>() > 0);
+    let mut dropped = cfg;
+    dropped.communication.drop_probability = 1.0;
+    let g = run_nominal(&scenario, &dropped, 3, 4).unwrap();
+    assert!(g.diagnostics.iter().all(|d| d.bytes_received.iter().all(|x| *x == 0)));
+    assert!(g.diagnostics[1].dropped_messages > 0);
+}
+
+#[test]
+fn rigid_bodies_move_towards_their_goals_without_violations() {
+    let scenario = rigid_scenario();
+    let cfg = ControllerConfig::rigid_body();
+    let log = run_nominal(&scenario, &cfg, 15, 10).unwrap();
+    let m = &log.metrics;
+    eprintln!("{}", serde_json::to_string(m).unwrap());
+    assert!(m.min_pair_gap > 0.0 && m.min_obstacle_gap > 0.0);
+    for i in 0..2 {
+        assert!(log.lyapunov.last().unwrap()[i] < log.lyapunov[0][i]);
+    }
+    assert_eq!(m.fallback_solves, 0);
+}
