@@ -845,8 +845,9 @@ mod tests {
         // The quadratic form's matrix (0.5·M symmetrised) has λ_max = 0.4669.
         let lmax = p.to_nalgebra().symmetric_eigenvalues().max();
         assert!((lmax - 0.4669).abs() < 1e-4, "λ_max(P) = {lmax}");
-        let m = nalgebra::DMatrix::from_row_slice(3, 3, &[0.7349, 0.0506, 0.0034, 0.1260, 0.7349, 0.0710, 0.2113, 0.1336, 0.7349]) * 0.5;
-        assert!((m.singular_values().max() - 0.4710).abs() < 1e-4);
+        let m: nalgebra::DMatrix<f64> = nalgebra::DMatrix::from_row_slice(3, 3, &[0.7349, 0.0506, 0.0034, 0.1260, 0.7349, 0.0710, 0.2113, 0.1336, 0.7349]) * 0.5;
+        let smax: f64 = m.singular_values().max();
+        assert!((smax - 0.4710).abs() < 1e-4);
         assert!((c.q.get(0, 1) - 0.7 * 0.5 * (0.0506 + 0.1260)).abs() < 1e-12);
         assert!((c.r.get(0, 0) - 0.025).abs() < 1e-12 && (c.r.get(1, 1) - 0.005).abs() < 1e-12);
         assert_eq!(c.flow, FlowMode::Sequential { order: Some(vec![2, 0, 1]) });
