@@ -1,6 +1,298 @@
-//! Binding of the batched worlds (issue 3).
-use pyo3::prelude::*;
+//! Binding of the learning task (`Task`, one world) and the batched worlds (`Batch`).
+//! Arguments are converted with the GIL held; stepping runs with it released.
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+use numpy::{AllowTypeChange, PyArray1, PyArrayLikeDyn, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use super::config::PyConfig;
+use super::convert::json_to_py;
+use super::errors::{action_error, config_error, internal_error};
+use super::world::PyWorld;
+use crate::batch::{kind_names, Batch, StepOut, Task, TaskSettings};
+use crate::safety::KINDS;
+use crate::world::StepReport;
+
+fn f32_array<'py>(py: Python<'py>, data: Vec<f32>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    Ok(PyArray1::from_vec(py, data).reshape(shape.to_vec())?.into_any())
+}
+fn f64_array<'py>(py: Python<'py>, data: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    Ok(PyArray1::from_vec(py, data).reshape(shape.to_vec())?.into_any())
+}
+fn bool_array<'py>(py: Python<'py>, data: Vec<bool>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    Ok(PyArray1::from_vec(py, data).reshape(shape.to_vec())?.into_any())
+}
+
+/// Row-major (n, 5) from a per-kind array of per-agent vectors.
+fn by_agent<T: Copy>(per_kind: &[Vec<T>; 5], n: usize) -> Vec<T> {
+    (0..n).flat_map(|i| KINDS.map(|k| per_kind[k as usize][i])).collect()
+}
+
+/// Actions as a flat float64 vector of the given shape, or ActionError naming the shape.
+fn extract_actions<'py>(py: Python<'py>, actions: &Bound<'py, PyAny>, shape: &[usize], names: &str) -> PyResult<Vec<f64>> {
+    let arr: PyArrayLikeDyn<'py, f64, AllowTypeChange> = actions
+        .extract()
+        .map_err(|_| action_error(py, format!("actions must be a numeric array of shape {shape:?} = ({names})")))?;
+    if arr.shape() != shape {
+        return Err(action_error(py, format!("actions must have shape {shape:?} = ({names}), got {:?}", arr.shape())));
+    }
+    Ok(match arr.as_slice() {
+        Ok(s) => s.to_vec(),
+        Err(_) => arr.as_array().iter().copied().collect(),
+    })
+}
+
+fn settings(py: Python<'_>, json: &str) -> PyResult<TaskSettings> {
+    TaskSettings::from_json_str(json).map_err(|e| config_error(py, &e))
+}
+
+fn contacts_to_py<'py>(py: Python<'py>, r: &StepReport) -> PyResult<Bound<'py, PyList>> {
+    let l = PyList::empty(py);
+    for c in &r.contacts {
+        l.append((c.kind.name(), c.a, c.b, c.started, c.time))?;
+    }
+    Ok(l)
+}
+
+fn step_out_to_py<'py>(py: Python<'py>, o: StepOut, n: usize, m: usize, d: usize) -> PyResult<Bound<'py, PyDict>> {
+    let r = &o.report;
+    let out = PyDict::new(py);
+    out.set_item("violations_tight", bool_array(py, by_agent(&r.violations_tight, n), &[n, 5])?)?;
+    out.set_item("in_contact", bool_array(py, by_agent(&r.in_contact, n), &[n, 5])?)?;
+    out.set_item("contacts", contacts_to_py(py, r)?)?;
+    out.set_item("saturated", bool_array(py, r.saturated.clone(), &[n])?)?;
+    out.set_item("time", r.time)?;
+    out.set_item("step", r.step)?;
+    let StepOut { obs, reward, cost, costs, margins, terminated, truncated, goal_reached, report } = o;
+    out.set_item("applied", f64_array(py, report.applied, &[n, m])?)?;
+    out.set_item("obs", f32_array(py, obs, &[n, d])?)?;
+    out.set_item("reward", f64_array(py, reward, &[n])?)?;
+    out.set_item("cost", f64_array(py, cost, &[n])?)?;
+    out.set_item("costs", f64_array(py, costs, &[n, 5])?)?;
+    out.set_item("margins", f64_array(py, margins, &[n, 5])?)?;
+    out.set_item("terminated", bool_array(py, terminated, &[n])?)?;
+    out.set_item("truncated", bool_array(py, truncated, &[n])?)?;
+    out.set_item("goal_reached", bool_array(py, goal_reached, &[n])?)?;
+    Ok(out)
+}
+
+/// The learning task of one world: observations, rewards, costs, terminations, seeds
+/// and scenario randomisation (src/batch.rs). The world is passed to each call.
+#[pyclass(name = "Task", module = "swarmpc._core")]
+pub struct PyTask {
+    inner: Task,
+}
+
+#[pymethods]
+impl PyTask {
+    #[new]
+    #[pyo3(signature = (world, settings_json = "{}"))]
+    fn new(py: Python<'_>, world: PyRef<'_, PyWorld>, settings_json: &str) -> PyResult<PyTask> {
+        let s = settings(py, settings_json)?;
+        Task::new(s, &world.inner).map(|inner| PyTask { inner }).map_err(|e| config_error(py, &e))
+    }
+
+    /// Start an episode (see src/batch.rs for the seed sequence). With randomisation,
+    /// `world` is rebuilt in place on a fresh scenario. Returns obs (n_agents, obs_dim).
+    #[pyo3(signature = (world, seed = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, world: &Bound<'py, PyWorld>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
+        let mut w = world.borrow_mut();
+        let task = &mut self.inner;
+        let inner = &mut w.inner;
+        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| task.reset(inner, seed))));
+        let obs = match r {
+            Ok(Ok(o)) => o,
+            Ok(Err(e)) => return Err(config_error(py, &e)),
+            Err(_) => return Err(internal_error(py, "internal error in Task.reset".into())),
+        };
+        if self.inner.randomized() {
+            let cfg = PyConfig { inner: w.inner.scenario().clone() };
+            w.config = Py::new(py, cfg)?;
+        }
+        let (n, d) = (w.inner.n_agents(), self.inner.obs_dim(&w.inner));
+        f32_array(py, obs, &[n, d])
+    }
+
+    /// One control step with float64 actions (n_agents, n_input). Agents already done
+    /// get zero input. Returns a dict of arrays (see _core.pyi).
+    fn step<'py>(&mut self, py: Python<'py>, world: &Bound<'py, PyWorld>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        let mut w = world.borrow_mut();
+        let (n, m) = (w.inner.n_agents(), w.inner.n_input());
+        let flat = extract_actions(py, actions, &[n, m], "n_agents, n_input")?;
+        let d = self.inner.obs_dim(&w.inner);
+        let task = &mut self.inner;
+        let inner = &mut w.inner;
+        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| task.step(inner, &flat))));
+        match r {
+            Ok(Ok(o)) => step_out_to_py(py, o, n, m, d),
+            Ok(Err(e)) => Err(action_error(py, e.to_string())),
+            Err(_) => Err(internal_error(py, "internal error in Task.step".into())),
+        }
+    }
+
+    /// Current observations (n_agents, obs_dim) without stepping.
+    fn observe<'py>(&self, py: Python<'py>, world: PyRef<'py, PyWorld>) -> PyResult<Bound<'py, PyAny>> {
+        let (n, d) = (world.inner.n_agents(), self.inner.obs_dim(&world.inner));
+        f32_array(py, self.inner.observe_all(&world.inner), &[n, d])
+    }
+
+    fn obs_dim(&self, world: PyRef<'_, PyWorld>) -> usize {
+        self.inner.obs_dim(&world.inner)
+    }
+    /// (name, offset, length, slot_size) of each observation block.
+    fn layout(&self, world: PyRef<'_, PyWorld>) -> Vec<(String, usize, usize, usize)> {
+        self.inner.observer.spec.layout(world.inner.model()).into_iter().map(|(a, b, c, d)| (a.to_string(), b, c, d)).collect()
+    }
+    #[getter]
+    fn max_cycles(&self) -> usize {
+        self.inner.max_cycles()
+    }
+    #[getter]
+    fn randomized(&self) -> bool {
+        self.inner.randomized()
+    }
+    #[getter]
+    fn done<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        bool_array(py, self.inner.done().to_vec(), &[self.inner.done().len()])
+    }
+    /// Order of the kinds in the rows of `costs` and `margins`.
+    #[staticmethod]
+    fn kinds() -> Vec<&'static str> {
+        kind_names().to_vec()
+    }
+}
+
+/// Many worlds stepped in parallel (rayon) with automatic reset (src/batch.rs).
+#[pyclass(name = "Batch", module = "swarmpc._core")]
+pub struct PyBatch {
+    inner: Batch,
+}
+
+#[pymethods]
+impl PyBatch {
+    #[new]
+    #[pyo3(signature = (config, num_envs, seed = 0, settings_json = "{}"))]
+    fn new(py: Python<'_>, config: PyRef<'_, PyConfig>, num_envs: usize, seed: u64, settings_json: &str) -> PyResult<PyBatch> {
+        let s = settings(py, settings_json)?;
+        let scenario = config.inner.clone();
+        let r = py.detach(move || std::panic::catch_unwind(move || Batch::new(scenario, s, num_envs, seed)));
+        match r {
+            Ok(Ok(inner)) => Ok(PyBatch { inner }),
+            Ok(Err(e)) => Err(config_error(py, &e)),
+            Err(_) => Err(internal_error(py, "internal error while building the batch".into())),
+        }
+    }
+
+    /// Reset the envs in `indices` (all when None); returns obs (num_envs, n_agents, obs_dim).
+    #[pyo3(signature = (seed = None, indices = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>, indices: Option<Vec<usize>>) -> PyResult<Bound<'py, PyAny>> {
+        let b = &mut self.inner;
+        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| b.reset(seed, indices.as_deref()))));
+        let obs = match r {
+            Ok(Ok(o)) => o,
+            Ok(Err(e)) => return Err(config_error(py, &e)),
+            Err(_) => return Err(internal_error(py, "internal error in Batch.reset".into())),
+        };
+        f32_array(py, obs, &[self.inner.num_envs(), self.inner.n_agents(), self.inner.obs_dim()])
+    }
+
+    /// Step all envs with float64 actions (num_envs, n_agents, n_input).
+    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        let (nb, n, m, d) = (self.inner.num_envs(), self.inner.n_agents(), self.inner.n_input(), self.inner.obs_dim());
+        let flat = extract_actions(py, actions, &[nb, n, m], "num_envs, n_agents, n_input")?;
+        let b = &mut self.inner;
+        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| b.step(&flat))));
+        let o = match r {
+            Ok(Ok(o)) => o,
+            Ok(Err(e)) => return Err(action_error(py, e.to_string())),
+            Err(p) => {
+                let msg = p.downcast_ref::<String>().cloned().unwrap_or_else(|| "unknown panic".into());
+                return Err(internal_error(py, format!("internal error in Batch.step: {msg}")));
+            }
+        };
+        let out = PyDict::new(py);
+        out.set_item("obs", f32_array(py, o.obs, &[nb, n, d])?)?;
+        out.set_item("reward", f64_array(py, o.reward, &[nb, n])?)?;
+        out.set_item("cost", f64_array(py, o.cost, &[nb, n])?)?;
+        out.set_item("costs", f64_array(py, o.costs, &[nb, n, 5])?)?;
+        out.set_item("margins", f64_array(py, o.margins, &[nb, n, 5])?)?;
+        out.set_item("terminated", bool_array(py, o.terminated, &[nb, n])?)?;
+        out.set_item("truncated", bool_array(py, o.truncated, &[nb, n])?)?;
+        out.set_item("goal_reached", bool_array(py, o.goal_reached, &[nb, n])?)?;
+        out.set_item("done", bool_array(py, o.done, &[nb])?)?;
+        Ok(out)
+    }
+
+    /// Last observations of each env's previous episode, (num_envs, n_agents, obs_dim).
+    #[getter]
+    fn final_observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        f32_array(py, self.inner.final_obs.clone(), &[self.inner.num_envs(), self.inner.n_agents(), self.inner.obs_dim()])
+    }
+    /// Episode metrics of env `b`'s previous episode (None before its first ends).
+    fn final_metrics<'py>(&self, py: Python<'py>, b: usize) -> PyResult<Bound<'py, PyAny>> {
+        match self.inner.final_metrics.get(b) {
+            None => Err(pyo3::exceptions::PyIndexError::new_err(format!("env index {b} out of range 0..{}", self.inner.num_envs()))),
+            Some(None) => Ok(py.None().into_bound(py)),
+            Some(Some(v)) => json_to_py(py, v),
+        }
+    }
+    /// Episode metrics so far of env `b`'s running episode.
+    fn episode_metrics<'py>(&self, py: Python<'py>, b: usize) -> PyResult<Bound<'py, PyAny>> {
+        let e = self.env(b)?;
+        json_to_py(py, &e.world.episode_metrics())
+    }
+    /// The scenario env `b` runs now (differs per env and episode with randomisation).
+    fn config(&self, b: usize) -> PyResult<PyConfig> {
+        Ok(PyConfig { inner: self.env(b)?.world.scenario().clone() })
+    }
+    /// p_i(t) of env `b`, (n_agents, 3).
+    fn positions<'py>(&self, py: Python<'py>, b: usize) -> PyResult<Bound<'py, PyAny>> {
+        let e = self.env(b)?;
+        super::convert::points(py, e.world.positions())
+    }
+    /// z_i(t) of env `b`, (n_agents, n_state).
+    fn states<'py>(&self, py: Python<'py>, b: usize) -> PyResult<Bound<'py, PyAny>> {
+        let e = self.env(b)?;
+        super::convert::array2(py, e.world.states(), e.world.n_agents(), e.world.n_state())
+    }
+    /// Control steps taken in each env's running episode, (num_envs,).
+    #[getter]
+    fn step_counts(&self) -> Vec<usize> {
+        self.inner.envs.iter().map(|e| e.world.step_count()).collect()
+    }
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.inner.num_envs()
+    }
+    #[getter]
+    fn n_agents(&self) -> usize {
+        self.inner.n_agents()
+    }
+    #[getter]
+    fn n_input(&self) -> usize {
+        self.inner.n_input()
+    }
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.inner.obs_dim()
+    }
+    #[getter]
+    fn max_cycles(&self) -> usize {
+        self.inner.envs[0].task.max_cycles()
+    }
+    fn __len__(&self) -> usize {
+        self.inner.num_envs()
+    }
+}
+
+impl PyBatch {
+    fn env(&self, b: usize) -> PyResult<&crate::batch::Env> {
+        self.inner.envs.get(b).ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("env index {b} out of range 0..{}", self.inner.num_envs())))
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyTask>()?;
+    m.add_class::<PyBatch>()?;
     Ok(())
 }
