@@ -171,3 +171,116 @@ class World:
         """z_i(t) in the paper's coordinates, shape (n_agents, n_state)."""
     @property
     def config(self) -> Config: ...
+
+# The DNMPC (src/mpc/, binding src/python/mpc.rs). `controller_json` is the text of a
+# controller config (configs/controllers/*.json); `swarmpc.mpc` resolves names and paths.
+
+def run_dnmpc(config: Config, controller_json: str, steps: int | None = None, seed: int | None = None) -> dict[str, Any]:
+    """Run the DNMPC in closed loop with the world, entirely in Rust (GIL released).
+
+    Returns the run log: {"scenario", "controller", "n_agents", "n_state", "n_input",
+    "control_period", "times" (k = 0..steps), "states" (per step, flattened
+    n_agents × n_state), "inputs" (per step), "lyapunov" (V_i per step), "eps_omega"
+    (per agent), "diagnostics" (per step: {"time", "reports" (per agent), "bytes_received",
+    "paper_bandwidth_bits_per_s", "measured_bandwidth_bits_per_s", "dropped_messages"}),
+    "episode_metrics" (the world's, substep resolution), "solve_time_median_s",
+    "solve_time_p90_s", "solve_time_max_s"}. Raises ConfigError for an invalid controller
+    config or one that does not fit the scenario, SolverError when the loop cannot go on.
+    """
+
+def certify(config: Config, controller_json: str) -> dict[str, Any]:
+    """The theory certificate: {"controller", "scenario", "sample_period",
+    "prediction_horizon", "agents" (per agent: terminal ingredients, lipschitz_g,
+    lipschitz_v, eps_psi, eps_omega, disturbance_bound (each {"value", "source"}),
+    "tube" (per stage {"time", "radius", "tightened_set_empty", "empty_because"}),
+    "tightened_sets_empty_at_any_stage", "first_empty_stage",
+    "largest_admissible_disturbance", "condition3_holds", "ultimate_bound"), "notes"}."""
+
+class Dnmpc:
+    """The DNMPC of all agents of one scenario, stepped from Python."""
+
+    def __init__(self, config: Config, controller_json: str) -> None: ...
+    def reset(self, seed: int | None = None) -> None:
+        """Forget plans and warm starts; reseed the communication-fault draws."""
+    def act(self, world: World) -> tuple[_F64, dict[str, Any]]:
+        """Solve every agent's FHOCP on its local view of `world` (in the configured flow):
+        (inputs of shape (n_agents, n_input), the step's diagnostics dict)."""
+    def lyapunov(self, world: World) -> list[float]:
+        """V_i = e_iᵀ P_i e_i of each agent in `world`."""
+    @property
+    def eps_omega(self) -> list[float]:
+        """ε_Ω of each agent's terminal set."""
+
+# --- The learning task and batched worlds (src/batch.rs, src/observation.rs; issue 3) ---
+
+_F32 = npt.NDArray[np.float32]
+
+def observation_layout(config: Config, settings_json: str = "{}") -> list[tuple[str, int, int, int]]:
+    """(name, offset, length, slot_size) of each observation block for a config and task
+    settings: "error", "last_input", "neighbours", "agents", "obstacles", "boundary"."""
+
+class Task:
+    """Observations, rewards, costs, terminations, episode seeds and scenario
+    randomisation of one world; the world is passed to each call. `settings_json` is a
+    JSON object of TaskSettings (see swarmpc.navigation_v0.NavigationConfig)."""
+
+    def __init__(self, world: World, settings_json: str = "{}") -> None: ...
+    def reset(self, world: World, seed: int | None = None) -> _F32:
+        """Start an episode; seed None takes the next seed of the current sequence.
+        With randomisation the world is rebuilt in place. Returns (n_agents, obs_dim)."""
+    def step(self, world: World, actions: npt.ArrayLike) -> dict[str, Any]:
+        """One control step; agents already done get zero input. Returns {"obs" (n, d)
+        float32, "reward" (n,), "cost" (n,), "costs" (n, 5), "margins" (n, 5),
+        "terminated" (n,), "truncated" (n,), "goal_reached" (n,), "violations_tight"
+        (n, 5), "in_contact" (n, 5), "saturated" (n,), "applied" (n, m), "time", "step",
+        "contacts" [(kind, a, b, started, time)]}; columns of 5 follow `Task.kinds()`."""
+    def observe(self, world: World) -> _F32:
+        """Current observations (n_agents, obs_dim) without stepping."""
+    def obs_dim(self, world: World) -> int: ...
+    def layout(self, world: World) -> list[tuple[str, int, int, int]]: ...
+    @property
+    def max_cycles(self) -> int: ...
+    @property
+    def randomized(self) -> bool: ...
+    @property
+    def done(self) -> _Bool:
+        """Agents terminated or truncated in the running episode, (n_agents,)."""
+    @staticmethod
+    def kinds() -> list[str]:
+        """Order of the kinds in the columns of `costs` and `margins`."""
+
+class Batch:
+    """`num_envs` worlds stepped in parallel in Rust (rayon); env b's seed sequence
+    starts at seed + b; an env whose agents are all done is reset at once."""
+
+    def __init__(self, config: Config, num_envs: int, seed: int = 0, settings_json: str = "{}") -> None: ...
+    def reset(self, seed: int | None = None, indices: list[int] | None = None) -> _F32:
+        """Reset the envs in `indices` (all when None); returns (num_envs, n_agents, obs_dim)."""
+    def step(self, actions: npt.ArrayLike) -> dict[str, Any]:
+        """Step with float64 actions (num_envs, n_agents, n_input). Returns arrays of shape
+        (num_envs, n_agents, ...): "obs", "reward", "cost", "costs", "margins",
+        "terminated", "truncated", "goal_reached", and "done" (num_envs,); for a done env
+        "obs" is already the first observation of its next episode."""
+    @property
+    def final_observation(self) -> _F32:
+        """Last observations of each env's previous episode, (num_envs, n_agents, obs_dim)."""
+    def final_metrics(self, b: int) -> dict[str, Any] | None:
+        """Episode metrics of env b's previous episode (None before one has ended)."""
+    def episode_metrics(self, b: int) -> dict[str, Any]: ...
+    def config(self, b: int) -> Config:
+        """The scenario env b runs now (changes per episode with randomisation)."""
+    def positions(self, b: int) -> _F64: ...
+    def states(self, b: int) -> _F64: ...
+    @property
+    def step_counts(self) -> list[int]: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def n_agents(self) -> int: ...
+    @property
+    def n_input(self) -> int: ...
+    @property
+    def obs_dim(self) -> int: ...
+    @property
+    def max_cycles(self) -> int: ...
+    def __len__(self) -> int: ...
