@@ -43,16 +43,16 @@ fn paper_scenario_keeps_connectivity_clearance_and_input_bound_between_samples()
     assert_eq!(m.fallback_solves, 0);
 }
 
-/// KNOWN FAILING: the paper's claim that all agents reach their goals. With the
-/// whole-horizon inter-agent constraints the three agents deadlock in front of the
-/// obstacle gap (agent 3 takes the route above obstacle 2 and connectivity holds the
-/// others back); with the authors' 2-stage variant they pass the gap but agents 1 and
-/// 2 stall behind agent 3. Kept visible (ignored, not deleted) until fixed.
+/// KNOWN FAILING: the paper's claim that all agents reach their goals, with the
+/// paper's whole-horizon inter-agent constraints: the three agents deadlock in front
+/// of the obstacle gap (agent 3 goes above obstacle 2 and connectivity holds the others
+/// back). The authors' 2-stage variant reaches all goals in the world
+/// (tests/mpc_world_paper.rs). Kept visible (ignored, not deleted) until fixed.
 #[test]
 #[ignore]
 fn paper_scenario_reaches_all_goals_in_10s() {
     let scenario = paper_scenario(10.0);
-    for cfg in [ControllerConfig::paper(), ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc_authors_code.json")).unwrap()] {
+    for cfg in [ControllerConfig::paper()] {
         let log = run_nominal(&scenario, &cfg, 100, 20).expect("runs");
         assert!(log.metrics.goal_reached.iter().all(|g| *g), "{}: {:?}", cfg.name, log.metrics.final_position_error);
     }

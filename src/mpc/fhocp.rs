@@ -104,6 +104,8 @@ pub struct SolveReport {
     pub merit: f64,
     /// V_i(e_i(t_k)) = eᵀPe at the measured state.
     pub lyapunov: f64,
+    /// The SCP started from the goal-directed candidate (unicycle) instead of ũ.
+    pub goal_directed_start: bool,
     /// Whether the Clarabel solver was rebuilt (vs. updated in place).
     pub solver_rebuilds: usize,
 }
@@ -330,11 +332,27 @@ impl DnmpcController {
             merit: 0.0,
             lyapunov: self.lyapunov(&view.state, &view.goal),
             solver_rebuilds: 0,
+            goal_directed_start: false,
         };
 
         rollout(self.model.as_dyn(), &view.state, &self.ws.ubar, self.horizon, self.sub, self.dt_sub, &mut self.ws.zbar, Some(&mut self.ws.sens));
         let own_step = self.own_step_bound(ubound);
         let (mut cost, mut merit) = self.merit(&self.ws.zbar, &self.ws.ubar, view, own_step);
+        // A second starting point for the unicycle: linearised at v ≈ 0 its position is
+        // insensitive to the heading, so an SCP started from a standing candidate cannot
+        // see a turn-then-go manoeuvre. The better of the two (by merit) starts the SCP;
+        // ũ remains the fallback.
+        if self.unicycle_goal_directed_candidate(view) {
+            rollout(self.model.as_dyn(), &view.state, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
+            let (c2, m2) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
+            if m2 < merit {
+                std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
+                rollout(self.model.as_dyn(), &view.state, &self.ws.ubar, self.horizon, self.sub, self.dt_sub, &mut self.ws.zbar, Some(&mut self.ws.sens));
+                cost = c2;
+                merit = m2;
+                report.goal_directed_start = true;
+            }
+        }
         let mut terminal = self.cfg.terminal_constraint;
         let mut delta = self.cfg.solver.trust_region;
         let mut accepted_any = false;
@@ -501,6 +519,41 @@ impl DnmpcController {
         }
     }
 
+    /// Fill `ucand` with a turn-towards-the-goal-and-go input sequence (unicycle only):
+    /// ω turns the heading to the goal bearing within one interval, v = min(dist/h, ū)
+    /// scaled by cos(heading error); near the goal it turns to the goal heading.
+    fn unicycle_goal_directed_candidate(&mut self, view: &LocalView) -> bool {
+        if self.model.as_dyn().name() != "unicycle" {
+            return false;
+        }
+        let h = self.cfg.sample_period;
+        let ub = view.input_bound;
+        let mut z = [view.state[0], view.state[1], view.state[2]];
+        let mut next = [0.0; 3];
+        for k in 0..self.horizon {
+            let (dx, dy) = (view.goal[0] - z[0], view.goal[1] - z[1]);
+            let dist = (dx * dx + dy * dy).sqrt();
+            let (mut v, mut w) = if dist < 0.05 {
+                (0.0, crate::dynamics::wrap_angle(view.goal[2] - z[2]) / h)
+            } else {
+                let herr = crate::dynamics::wrap_angle(dy.atan2(dx) - z[2]);
+                ((dist / h).min(ub) * herr.cos().max(0.0), herr / h)
+            };
+            let norm = (v * v + w * w).sqrt();
+            if norm > ub {
+                v *= ub / norm;
+                w *= ub / norm;
+            }
+            self.ws.ucand[2 * k] = v;
+            self.ws.ucand[2 * k + 1] = w;
+            for _ in 0..self.sub {
+                rk4_step(self.model.as_dyn(), &z, &[v, w], None, self.dt_sub, &mut next);
+                z = next;
+            }
+        }
+        true
+    }
+
     /// The constraint instances of this solve and the other bodies' positions at every
     /// inter-sample point (from their published plans; a sensed agent without a plan is
     /// assumed to hold its measured position).
@@ -527,24 +580,48 @@ impl DnmpcController {
                 self.ws.instances.push(Instance { kind: Kind::Connectivity, bound: view.sensing_range - eps, active_points: inter_points, other_step: step });
             }
         }
+        // Constraints that no predicted point can reach are omitted (exactly: they are
+        // inactive at every point). This needs an a-priori speed bound, which only the
+        // unicycle has (|v| ≤ ‖u‖ ≤ ū): reach ≤ ū·T_p.
+        let reach = self.speed_bound(view.input_bound).map(|v| v * self.cfg.prediction_horizon);
+        let rho_max = self.rho.iter().copied().fold(0.0, f64::max);
+        let p0 = self.model.as_dyn().position(&view.state);
+        let own_step = self.speed_bound(view.input_bound).map_or(0.0, |v| v * self.dt_sub);
         for o in &view.obstacles {
+            let bound = view.radius + o.radius + eps;
+            if let Some(r) = reach {
+                let need = bound + rho_max + intersample_margin(bound + rho_max, own_step);
+                if crate::geometry::dist(p0, o.center) - r > need {
+                    continue;
+                }
+            }
             self.ws.centers.extend(std::iter::repeat(o.center).take(pts));
             self.ws.instances.push(Instance { kind: Kind::Obstacle, bound: view.radius + o.radius + eps, active_points: all, other_step: 0.0 });
         }
-        self.ws.centers.extend(std::iter::repeat(view.workspace.center).take(pts));
-        self.ws.instances.push(Instance { kind: Kind::Workspace, bound: view.workspace.radius - view.radius - eps, active_points: all, other_step: 0.0 });
+        let ws_bound = view.workspace.radius - view.radius - eps;
+        let ws_inactive = reach.is_some_and(|r| crate::geometry::dist(p0, view.workspace.center) + r < ws_bound - rho_max);
+        if !ws_inactive {
+            self.ws.centers.extend(std::iter::repeat(view.workspace.center).take(pts));
+            self.ws.instances.push(Instance { kind: Kind::Workspace, bound: ws_bound, active_points: all, other_step: 0.0 });
+        }
         if self.model.as_dyn().pitch_index().is_some() {
             self.ws.centers.extend(std::iter::repeat([0.0; 3]).take(pts));
             self.ws.instances.push(Instance { kind: Kind::Pitch, bound: std::f64::consts::FRAC_PI_2 - eps, active_points: all, other_step: 0.0 });
         }
     }
 
+    /// An a-priori bound on the nominal speed ‖ṗ‖: ū for the unicycle (v is an input
+    /// component); none for rigid bodies.
+    fn speed_bound(&self, ubound: f64) -> Option<f64> {
+        (self.model.as_dyn().name() == "unicycle").then_some(ubound)
+    }
+
     /// Upper bound on the own displacement between consecutive inter-sample points:
     /// ū·h/M for the unicycle (|v| ≤ ‖u‖ ≤ ū); otherwise 1.5× the warm start's largest
     /// displacement (a heuristic: rigid-body speed has no a-priori bound).
     fn own_step_bound(&self, ubound: f64) -> f64 {
-        if self.model.as_dyn().name() == "unicycle" {
-            return ubound * self.dt_sub;
+        if let Some(v) = self.speed_bound(ubound) {
+            return v * self.dt_sub;
         }
         let n = self.n;
         let dynm = self.model.as_dyn();

@@ -1,0 +1,79 @@
+//! Solve-time measurement (not an assertion): run in release,
+//! `cargo test --release --test mpc_timing -- --ignored --nocapture`.
+//! Prints per-solve wall time (median, p90, max) for the paper scenario (nominal
+//! plant and Rapier world) and for two 6-DOF rigid bodies with horizon 10.
+
+use std::time::Instant;
+
+use swarmpc::mpc::nominal::run_nominal;
+use swarmpc::mpc::ControllerConfig;
+use swarmpc::Scenario;
+
+fn paper(duration: f64) -> Scenario {
+    let agent = |name: &str, y: f64| {
+        format!(
+            r#"{{"name": "{name}", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0, "dynamics": {{"model": "unicycle"}},
+             "input_bound": 11.313708498984761, "initial": [-6.0, {y}, 0.0], "goal": [6.0, {y}, 0.0]}}"#
+        )
+    };
+    Scenario::from_json_str(&format!(
+        r#"{{"name": "paper_section5", "workspace": {{"center": [0.0, 3.5, 0.0], "radius": 20.0}},
+        "obstacles": [{{"center": [0.0, 2.0], "radius": 1.0}}, {{"center": [0.0, 5.5], "radius": 1.0}}],
+        "agents": [{}, {}, {}], "neighbours": [[1, 2], [0], [0]], "epsilon": 0.01,
+        "disturbance": {{"model": "sinusoidal", "amplitude": 0.1, "frequency": 2.0, "direction": [1.0, 1.0, 1.0]}},
+        "timing": {{"control_period": 0.1, "substeps": 10}}, "episode": {{"duration": {duration}}}}}"#,
+        agent("agent_1", 3.5),
+        agent("agent_2", 2.3),
+        agent("agent_3", 4.7)
+    ))
+    .unwrap()
+}
+
+fn rigid() -> Scenario {
+    Scenario::from_json_str(
+        r#"{"name": "two_spheres", "workspace": {"center": [0, 0, 0], "radius": 10},
+        "agents": [
+          {"radius": 0.5, "sensing_range": 3.0, "input_bound": 10, "initial": [-2, 0, 0, 0, 0, 0], "goal": [2, 0.5, 0.3, 0, 0, 0.2]},
+          {"radius": 0.5, "sensing_range": 3.0, "input_bound": 10, "initial": [-0.8, 0, 0, 0, 0, 0], "goal": [3.2, 0.5, 0, 0, 0, 0]}
+        ],
+        "obstacles": [{"center": [0.5, 0.2, 0], "radius": 0.4}],
+        "disturbance": {"model": "uniform", "bound": 0.0001},
+        "timing": {"control_period": 0.1, "substeps": 10}}"#,
+    )
+    .unwrap()
+}
+
+#[test]
+#[ignore]
+fn print_solve_times() {
+    for (name, cfg) in [
+        ("paper_dnmpc", ControllerConfig::paper()),
+        ("paper_dnmpc_authors_code", ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc_authors_code.json")).unwrap()),
+    ] {
+        let t0 = Instant::now();
+        let log = run_nominal(&paper(10.0), &cfg, 100, 20).unwrap();
+        let m = &log.metrics;
+        println!(
+            "{name} nominal 10 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; goals {:?} final errors {:.2?}; neighbour [{:.3}, {:.3}] obstacle-centre min {:.3}; softened {} fallback {}",
+            t0.elapsed().as_secs_f64(), 1e3 * m.solve_time_median_s, 1e3 * m.solve_time_p90_s, 1e3 * m.solve_time_max_s,
+            m.goal_reached, m.final_position_error, m.min_neighbour_distance, m.max_neighbour_distance, m.min_obstacle_center_distance,
+            m.softened_solves, m.fallback_solves
+        );
+        let t0 = Instant::now();
+        match swarmpc::mpc::closed_loop::run(&paper(10.0), &cfg, Some(100), None) {
+            Ok(w) => println!(
+                "{name} world 10 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; metrics {}",
+                t0.elapsed().as_secs_f64(), 1e3 * w.solve_time_median_s, 1e3 * w.solve_time_p90_s, 1e3 * w.solve_time_max_s, w.episode_metrics
+            ),
+            Err(e) => println!("{name} world: {e}"),
+        }
+    }
+    let t0 = Instant::now();
+    let log = run_nominal(&rigid(), &ControllerConfig::rigid_body(), 50, 10).unwrap();
+    let m = &log.metrics;
+    println!(
+        "rigid_body_dnmpc (2 agents, horizon 10) nominal 5 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; goals {:?} errors {:.3?}; min pair gap {:.3} obstacle gap {:.3}; softened {} fallback {}",
+        t0.elapsed().as_secs_f64(), 1e3 * m.solve_time_median_s, 1e3 * m.solve_time_p90_s, 1e3 * m.solve_time_max_s,
+        m.goal_reached, m.final_position_error, m.min_pair_gap, m.min_obstacle_gap, m.softened_solves, m.fallback_solves
+    );
+}
