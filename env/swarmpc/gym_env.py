@@ -1,0 +1,64 @@
+"""A centralised single-agent view of the navigation task for Gymnasium
+(``gymnasium.make("swarmpc/Navigation-v0", **navigation_options)``).
+
+Observation: every agent's observation concatenated (n_agents * obs_dim, float32);
+action: every agent's input concatenated (n_agents * n_input); reward: the sum of the
+agents' rewards; ``info["cost"]`` the sum of their costs (``info["costs"]`` per agent and
+kind, (n_agents, 5)). The episode terminates when every agent has terminated and is
+truncated when the rest were truncated. Final infos carry the episode metrics.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .navigation import METADATA, NavigationParallelEnv
+
+
+class NavigationGymEnv(gym.Env):
+    metadata = {"render_modes": METADATA["render_modes"], "render_fps": METADATA["render_fps"]}
+
+    def __init__(self, **kwargs: Any):
+        self.par = NavigationParallelEnv(**kwargs)
+        self.render_mode = self.par.render_mode
+        agents = self.par.possible_agents
+        self.n = len(agents)
+        obs_space = self.par.observation_space(agents[0])
+        self.obs_dim = obs_space.shape[0]
+        self.observation_space = gym.spaces.Box(np.tile(obs_space.low, self.n), np.tile(obs_space.high, self.n), dtype=np.float32)
+        lows = np.concatenate([self.par.action_space(a).low for a in agents])
+        highs = np.concatenate([self.par.action_space(a).high for a in agents])
+        self.action_space = gym.spaces.Box(lows, highs, dtype=np.float32)
+        self.m = self.par.action_space(agents[0]).shape[0]
+
+    @property
+    def world(self):
+        return self.par.world
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.par.reset(seed=seed, options=options)
+        return self.par._obs.reshape(-1).copy(), {}
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64).reshape(self.n, self.m)
+        actions = {ag: a[self.par._index[ag]] for ag in self.par.agents}
+        _, rew, term, trunc, infos = self.par.step(actions)
+        out = self.par.last_step
+        done = not self.par.agents
+        terminated = done and all(term.values())
+        truncated = done and not terminated
+        info: dict[str, Any] = {"cost": float(np.sum(out["cost"])), "costs": out["costs"], "margins": out["margins"],
+                                "goal_reached": out["goal_reached"]}
+        if done:
+            info["episode_metrics"] = self.par.episode_metrics()
+        return out["obs"].reshape(-1).copy(), float(sum(rew.values())), terminated, truncated, info
+
+    def render(self):
+        return self.par.render()
+
+    def close(self):
+        self.par.close()

@@ -1,0 +1,414 @@
+"""The PettingZoo navigation environment (parallel and AEC) on a `swarmpc.World`.
+
+Use it through the versioned entry module::
+
+    from swarmpc import navigation_v0
+    env = navigation_v0.parallel_env(max_cycles=100)          # concurrent flow
+    aec = navigation_v0.env(agent_order=[2, 0, 1])             # the paper's sequential flow
+
+All options live in :class:`NavigationConfig` (one dataclass, documented per field); the
+keyword arguments of `parallel_env`, `env` and `raw_env` are its fields. Observations,
+rewards, costs and terminations are computed in Rust (src/batch.rs, src/observation.rs),
+the same code that `swarmpc.VectorEnv` runs in batches.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils import AgentSelector, wrappers
+
+from . import _core, spaces
+from ._core import Config, World
+from .config import ConfigSource, load_config
+from .observations import ObservationLayout
+from .rewards import KINDS, RewardWeights, contacts_of
+
+PAPER_SCENARIO = "paper_unicycle.json"
+#: The paper's scenario acts in the order of its agents 3, 1, 2.
+PAPER_ORDER = (2, 0, 1)
+
+METADATA: dict[str, Any] = {
+    "name": "swarmpc_navigation_v0",
+    "render_modes": ["human", "rgb_array"],
+    "render_fps": 10,
+    "is_parallelizable": True,
+}
+
+
+def find_scenario(name: str) -> Path:
+    """A shipped scenario file by name (configs/scenarios/ next to an editable install or
+    under the working directory)."""
+    here = Path(__file__).resolve()
+    for root in (here.parents[2] / "configs" / "scenarios", Path.cwd() / "configs" / "scenarios"):
+        p = root / name
+        if p.is_file():
+            return p
+    raise FileNotFoundError(f"scenario {name!r} not found under configs/scenarios/; pass config=PATH")
+
+
+@dataclass(frozen=True)
+class NavigationConfig:
+    """Every option of the navigation environment (all have defaults).
+
+    config: scenario path, dict or `swarmpc.Config` (default: the paper's section 5
+        scenario, configs/scenarios/paper_unicycle.json).
+    max_cycles: truncation after this many control steps (default: the scenario's
+        episode duration / h).
+    render_mode: None, "rgb_array" or "human".
+    agent_order: AEC round-robin order as agent indices or names (default: the paper's
+        3, 1, 2 for the paper scenario, index order otherwise).
+    reward: `RewardWeights` or a dict of its fields.
+    max_neighbours, k_agents, k_obstacles: observation slot counts (default: every N_i of
+        the scenario, the 4 nearest agents, up to 4 obstacles).
+    terminate_on_goal: an agent terminates after `settle_time` s within its goal tolerances.
+    terminate_on_violation: kinds whose hard violation terminates the agent (default none,
+        so metrics keep counting).
+    cost_kinds: kinds that count in `cost` (default all five).
+    randomize: draw a fresh feasible scenario at each reset, seeded by the reset seed,
+        with `randomize_obstacles` obstacles (default the config's count) and the
+        generator's `randomize_ranges` (swarmpc.scenarios.RANGE_KEYS).
+    render_size: (width, height) of rgb_array frames in pixels.
+    render_trail: trail length in control steps.
+    render_view: (azimuth, elevation) in degrees of the projected view of 3D scenarios.
+    """
+
+    config: ConfigSource | None = None
+    max_cycles: int | None = None
+    render_mode: str | None = None
+    agent_order: Sequence[int | str] | None = None
+    reward: RewardWeights | Mapping[str, Any] = field(default_factory=RewardWeights)
+    max_neighbours: int | None = None
+    k_agents: int | None = None
+    k_obstacles: int | None = None
+    terminate_on_goal: bool = False
+    settle_time: float = 0.0
+    terminate_on_violation: Sequence[str] = ()
+    cost_kinds: Sequence[str] | None = None
+    randomize: bool = False
+    randomize_obstacles: int | None = None
+    randomize_ranges: Mapping[str, Any] | None = None
+    render_size: tuple[int, int] = (480, 480)
+    render_trail: int = 50
+    render_view: tuple[float, float] = (-60.0, 30.0)
+
+    @classmethod
+    def from_kwargs(cls, **kw: Any) -> NavigationConfig:
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(kw) - names)
+        if unknown:
+            hints = []
+            for k in unknown:
+                close = difflib.get_close_matches(k, names, n=1)
+                hints.append(repr(k) + (f" (did you mean {close[0]!r}?)" if close else ""))
+            raise TypeError(f"unknown navigation option(s) {', '.join(hints)}; accepted: {', '.join(sorted(names))}")
+        if kw.get("render_mode") not in (None, *METADATA["render_modes"]):
+            raise ValueError(f"render_mode must be None or one of {METADATA['render_modes']}, got {kw['render_mode']!r}")
+        return cls(**kw)
+
+    def load(self) -> Config:
+        return load_config(self.config if self.config is not None else find_scenario(PAPER_SCENARIO))
+
+    def settings(self) -> dict[str, Any]:
+        """The TaskSettings of the core (src/batch.rs) as a dict."""
+        reward = self.reward if isinstance(self.reward, RewardWeights) else RewardWeights(**self.reward)
+        s: dict[str, Any] = {
+            "max_cycles": self.max_cycles,
+            "observation": {"max_neighbours": self.max_neighbours, "k_agents": self.k_agents, "k_obstacles": self.k_obstacles},
+            "reward": reward.to_settings(),
+            "terminate_on_goal": bool(self.terminate_on_goal),
+            "settle_time": float(self.settle_time),
+            "terminate_on_violation": list(self.terminate_on_violation),
+            "cost_kinds": None if self.cost_kinds is None else list(self.cost_kinds),
+        }
+        if self.randomize:
+            s["randomize"] = {"n_obstacles": self.randomize_obstacles,
+                              "ranges": dict(self.randomize_ranges) if self.randomize_ranges else None}
+        return s
+
+    def settings_json(self) -> str:
+        return json.dumps(self.settings())
+
+
+def agent_names(n: int) -> list[str]:
+    return [f"agent_{i}" for i in range(n)]
+
+
+def resolve_order(order: Sequence[int | str] | None, cfg: Config) -> list[int]:
+    n = cfg.n_agents
+    if order is None:
+        return list(PAPER_ORDER) if cfg.name == "paper_unicycle" and n == 3 else list(range(n))
+    names = agent_names(n)
+    out = []
+    for a in order:
+        i = names.index(a) if isinstance(a, str) and a in names else a
+        if not isinstance(i, (int, np.integer)) or not 0 <= int(i) < n:
+            raise ValueError(f"agent_order entries must be agent indices 0..{n - 1} or names {names}, got {a!r}")
+        out.append(int(i))
+    if sorted(out) != list(range(n)):
+        raise ValueError(f"agent_order must list every agent exactly once, got {list(order)}")
+    return out
+
+
+class NavigationParallelEnv(ParallelEnv):
+    """Concurrent flow: every agent acts at once, then the world advances one period h."""
+
+    metadata = METADATA
+
+    def __init__(self, **kwargs: Any):
+        self.options = NavigationConfig.from_kwargs(**kwargs)
+        self.render_mode = self.options.render_mode
+        cfg = self.options.load()
+        self.world = World(cfg)
+        self._task = _core.Task(self.world, self.options.settings_json())
+        self.possible_agents = agent_names(cfg.n_agents)
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.layout = ObservationLayout(self._task.layout(self.world), 2 if cfg.model == "unicycle" else 3)
+        obs_space = spaces.observation_space(self.layout)
+        self._obs_spaces = {a: obs_space for a in self.possible_agents}
+        self._act_spaces = {a: spaces.action_space(float(cfg.input_bounds[i]), cfg.n_input)
+                            for a, i in self._index.items()}
+        self.state_space = spaces.state_space(len(self._state_vector()))
+        self.agent_order = [self.possible_agents[i] for i in resolve_order(self.options.agent_order, cfg)]
+        self._actions = np.zeros((cfg.n_agents, cfg.n_input))
+        self._obs = np.zeros((cfg.n_agents, self.layout.dim), dtype=np.float32)
+        self._last_step: dict[str, Any] | None = None
+        self._renderer = None
+
+    # -- spaces -------------------------------------------------------------------------
+    def observation_space(self, agent: str):
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent: str):
+        return self._act_spaces[agent]
+
+    @property
+    def max_cycles(self) -> int:
+        return self._task.max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int) -> None:
+        # Takes effect at the next reset (the task is rebuilt with the new limit).
+        self.options = dataclasses.replace(self.options, max_cycles=int(value))
+        self._task = _core.Task(self.world, self.options.settings_json())
+        self.agents = []
+
+    # -- episode ------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self._obs = self._task.reset(self.world, seed)
+        self.agents = self.possible_agents[:]
+        self._last_step = None
+        if self.render_mode is not None:
+            self._get_renderer().reset()
+            self._renderer.record(self.world)
+        obs = {a: self._obs[i] for a, i in self._index.items()}
+        infos: dict[str, dict] = {a: {} for a in self.agents}
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    def step(self, actions: Mapping[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() called on an environment with no live agents; call reset()")
+        u = self._actions
+        u.fill(0.0)
+        for a, act in actions.items():
+            i = self._index.get(a)
+            if i is None:
+                raise KeyError(f"unknown agent {a!r}; agents are {self.possible_agents}")
+            if act is not None:
+                u[i] = act
+        out = self._task.step(self.world, u)
+        self._last_step = out
+        self._obs = out["obs"]
+        live = self.agents
+        idx = [self._index[a] for a in live]
+        rew = out["reward"].tolist()
+        term = out["terminated"].tolist()
+        trunc = out["truncated"].tolist()
+        cost = out["cost"].tolist()
+        costs = out["costs"].tolist()
+        margins = out["margins"].tolist()
+        goal = out["goal_reached"].tolist()
+        events = out["contacts"]
+        obs = {a: self._obs[i] for a, i in zip(live, idx)}
+        rewards = {a: rew[i] for a, i in zip(live, idx)}
+        terminations = {a: term[i] for a, i in zip(live, idx)}
+        truncations = {a: trunc[i] for a, i in zip(live, idx)}
+        infos = {
+            a: {
+                "cost": cost[i],
+                "costs": dict(zip(KINDS, costs[i])),
+                "margins": dict(zip(KINDS, margins[i])),
+                "contacts": contacts_of(events, i) if events else [],
+                "goal_reached": goal[i],
+            }
+            for a, i in zip(live, idx)
+        }
+        self.agents = [a for a, i in zip(live, idx) if not (term[i] or trunc[i])]
+        if not self.agents:
+            metrics = self.world.episode_metrics()
+            for a in live:
+                infos[a]["episode"] = metrics
+        if self.render_mode is not None:
+            self._get_renderer().record(self.world)
+            if self.render_mode == "human":
+                self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _state_vector(self) -> np.ndarray:
+        cfg = self.world.config
+        obstacles = cfg.obstacles
+        return np.concatenate([self.world.states.ravel(), cfg.goals.ravel(), obstacles.ravel()]).astype(np.float32)
+
+    def state(self) -> np.ndarray:
+        """Global state for centralised critics: every z_i, every z_i,des and every true
+        obstacle [c, r], float32 (size fixed per config)."""
+        return self._state_vector()
+
+    def episode_metrics(self) -> dict[str, Any]:
+        """The world's episode metrics so far (the final infos carry them as "episode")."""
+        return self.world.episode_metrics()
+
+    @property
+    def last_step(self) -> dict[str, Any] | None:
+        """The core's full output of the last step (arrays), for wrappers and rendering."""
+        return self._last_step
+
+    # -- rendering ----------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            warnings.warn("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'")
+            return None
+        frame = self._get_renderer().draw(self.world, self._last_step)
+        if self.render_mode == "rgb_array":
+            return frame
+        self._renderer.show(frame, 1.0 / self.metadata["render_fps"])
+        return None
+
+    def _get_renderer(self):
+        if self._renderer is None:
+            from .render import Renderer
+
+            o = self.options
+            self._renderer = Renderer(size=o.render_size, trail=o.render_trail, view=o.render_view)
+        return self._renderer
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class raw_env(AECEnv):
+    """Sequential flow (the paper's): agents act one at a time in `agent_order`; each sees
+    in ``infos[agent]["round_actions"]`` the actions of those who already acted in this
+    round; the world advances once per full round."""
+
+    metadata = METADATA
+
+    def __init__(self, **kwargs: Any):
+        super().__init__()
+        self._par = NavigationParallelEnv(**kwargs)
+        self.render_mode = self._par.render_mode
+        self.possible_agents = self._par.possible_agents
+        self.agent_order = self._par.agent_order
+        self.state_space = self._par.state_space
+
+    @property
+    def world(self) -> World:
+        return self._par.world
+
+    @property
+    def layout(self) -> ObservationLayout:
+        return self._par.layout
+
+    @property
+    def max_cycles(self) -> int:
+        return self._par.max_cycles
+
+    def observation_space(self, agent: str):
+        return self._par.observation_space(agent)
+
+    def action_space(self, agent: str):
+        return self._par.action_space(agent)
+
+    def _order(self, live: Sequence[str]) -> list[str]:
+        s = set(live)
+        return [a for a in self.agent_order if a in s]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self._observations, self.infos = self._par.reset(seed=seed, options=options)
+        self.agents = self._order(self._par.agents)
+        self._actions: dict[str, Any] = {}
+        self._agent_selector = AgentSelector(self.agents)
+        self.agent_selection = self._agent_selector.reset()
+        self.rewards = dict.fromkeys(self.agents, 0.0)
+        self._cumulative_rewards = dict.fromkeys(self.agents, 0.0)
+        self.terminations = dict.fromkeys(self.agents, False)
+        self.truncations = dict.fromkeys(self.agents, False)
+        self.infos = {a: {"round_actions": {}} for a in self.agents}
+
+    def observe(self, agent: str):
+        return self._observations[agent]
+
+    def state(self) -> np.ndarray:
+        return self._par.state()
+
+    def episode_metrics(self) -> dict[str, Any]:
+        return self._par.episode_metrics()
+
+    def step(self, action):
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            self._actions.pop(agent, None)
+            self._was_dead_step(action)
+            return
+        self._actions[agent] = action
+        self._cumulative_rewards[agent] = 0.0
+        if self._agent_selector.is_last():
+            obs, rew, term, trunc, infos = self._par.step(self._actions)
+            self._observations = obs
+            self.rewards = dict(rew)
+            self.terminations = dict(term)
+            self.truncations = dict(trunc)
+            self.infos = infos
+            for a in self.agents:
+                self.infos[a]["round_actions"] = {}
+            self._actions = {}
+            self._accumulate_rewards()
+            live = self._order(self._par.agents)
+            if live:
+                self._agent_selector = AgentSelector(live)
+                self.agent_selection = self._agent_selector.reset()
+            self._deads_step_first()
+        else:
+            self.agent_selection = self._agent_selector.next()
+            self.infos[self.agent_selection]["round_actions"] = dict(self._actions)
+            self._clear_rewards()
+
+    def render(self):
+        return self._par.render()
+
+    def close(self):
+        self._par.close()
+
+
+def parallel_env(**kwargs: Any) -> NavigationParallelEnv:
+    """The concurrent-flow environment (keyword arguments: NavigationConfig's fields)."""
+    return NavigationParallelEnv(**kwargs)
+
+
+def env(**kwargs: Any) -> AECEnv:
+    """The sequential-flow (AEC) environment with PettingZoo's order-enforcing wrapper."""
+    return wrappers.OrderEnforcingWrapper(raw_env(**kwargs))

@@ -1,0 +1,67 @@
+"""Rewards and Safety-Gymnasium-style costs of the navigation task.
+
+The reward of agent i at each control step (computed in Rust, src/batch.rs) is
+
+    r_i = -(e' Q e + u' R u) * h  -  sum_kind penalty_kind * [hard limit of kind violated]
+          + goal_bonus * [the agent reached its goal for the first time this step]
+
+with e = z_i - z_i,des (angles wrapped), u the applied input (after projection onto
+||u|| <= u_bar), h the control period, Q = diag(q), R = diag(r): the paper's running cost
+plus penalties. Costs are kept apart from the reward (Safety-Gymnasium convention):
+``infos[agent]["costs"][kind]`` is 1.0 when the hard limit of that kind (Problem 1) was
+violated at any physics substep of the step, and ``infos[agent]["cost"]`` their sum over
+``cost_kinds``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any, Union
+
+#: Order of the margin/cost kinds in the arrays of `swarmpc.VectorEnv` (last axis of 5).
+KINDS: tuple[str, ...] = ("collision", "connectivity", "obstacle", "boundary", "singularity")
+
+Weights = Union[float, Sequence[float]]
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the reward; every field has a default.
+
+    q: diagonal of Q, one value or n_state values (default 0.5, about the diagonal of the
+       paper's Q = 0.7 M). r: diagonal of R, one value or n_input values (default None:
+       the paper's 0.005 diag(5, 1) for unicycles, 0.005 for rigid bodies). The five kind
+       fields are penalties per step with a hard violation of that kind. goal_bonus is
+       paid once, on the step an agent first reaches its goal tolerances.
+    """
+
+    q: Weights = 0.5
+    r: Weights | None = None
+    collision: float = 10.0
+    connectivity: float = 1.0
+    obstacle: float = 10.0
+    boundary: float = 10.0
+    singularity: float = 10.0
+    goal_bonus: float = 10.0
+
+    def to_settings(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["q"] = _as_list(self.q)
+        d["r"] = None if self.r is None else _as_list(self.r)
+        return d
+
+
+def _as_list(w: Weights) -> list[float]:
+    if isinstance(w, (int, float)):
+        return [float(w)]
+    return [float(x) for x in w]
+
+
+def contacts_of(events: list[tuple[str, int, int, bool, float]], i: int) -> list[dict[str, Any]]:
+    """This step's contact events that involve agent i, as dicts {kind, a, b, started, time}."""
+    return [
+        {"kind": k, "a": a, "b": b, "started": s, "time": t}
+        for (k, a, b, s, t) in events
+        if a == i or (k == "agent" and b == i)
+    ]

@@ -1,0 +1,109 @@
+"""`VectorEnv`: many navigation worlds stepped in Rust in parallel (rayon), one call per step.
+
+Arrays in and out have shape (num_envs, n_agents, ...). An env whose agents are all done
+(terminated or truncated) is reset inside the same step: the returned observation is
+then the first of its next episode, and ``infos["final_observation"]`` /
+``infos["final_metrics"]`` keep the last observation and the episode metrics. Env b's
+seed sequence starts at ``seed + b``, exactly as a single ``navigation_v0.parallel_env``
+reset with ``seed + b`` and then reset without a seed at each episode end: the two are
+equal bit for bit (tests/python/test_vector.py).
+
+>>> venv = VectorEnv(num_envs=64, seed=0, max_cycles=100)        # doctest: +SKIP
+>>> obs, infos = venv.reset()                                    # (64, 3, obs_dim) float32
+>>> obs, rew, term, trunc, infos = venv.step(actions)            # actions (64, 3, n_input)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces as gym_spaces
+
+from . import _core, spaces
+from .navigation import NavigationConfig, agent_names
+from .observations import ObservationLayout
+from .rewards import KINDS
+
+
+class VectorEnv:
+    """`num_envs` copies of one scenario (or randomised ones) stepped together.
+
+    Keyword arguments are NavigationConfig's fields (render options are ignored).
+    """
+
+    def __init__(self, config: Any = None, num_envs: int = 1, seed: int = 0, **kwargs: Any):
+        self.options = NavigationConfig.from_kwargs(config=config, **kwargs)
+        cfg = self.options.load()
+        self._batch = _core.Batch(cfg, int(num_envs), int(seed), self.options.settings_json())
+        self.config = cfg
+        self.num_envs = self._batch.num_envs
+        self.n_agents = self._batch.n_agents
+        self.n_input = self._batch.n_input
+        self.possible_agents = agent_names(self.n_agents)
+        self.layout = ObservationLayout(_core.observation_layout(cfg, self.options.settings_json()),
+                                        2 if cfg.model == "unicycle" else 3)
+        #: Per-agent spaces (identical across envs).
+        self.single_observation_space = spaces.observation_space(self.layout)
+        bounds = np.asarray(cfg.input_bounds, dtype=np.float32)
+        self.single_action_spaces = [spaces.action_space(float(b), self.n_input) for b in bounds]
+        high = np.broadcast_to(bounds[None, :, None], (self.num_envs, self.n_agents, self.n_input)).copy()
+        self.action_space = gym_spaces.Box(-high, high, dtype=np.float32)
+        obs_low = np.broadcast_to(self.single_observation_space.low, (self.num_envs, self.n_agents, self.layout.dim))
+        obs_high = np.broadcast_to(self.single_observation_space.high, obs_low.shape)
+        self.observation_space = gym_spaces.Box(obs_low.copy(), obs_high.copy(), dtype=np.float32)
+        self._fresh = True
+        self._obs = self._batch.reset(None, list(range(0)))  # current observations, no reset
+
+    @property
+    def max_cycles(self) -> int:
+        return self._batch.max_cycles
+
+    @property
+    def batch(self) -> _core.Batch:
+        """The core batch (positions(b), states(b), config(b), episode_metrics(b), ...)."""
+        return self._batch
+
+    def reset(self, seed: int | None = None, indices: list[int] | np.ndarray | None = None):
+        """Reset all envs or those in `indices`. With a seed, env b restarts its sequence at
+        seed + b; without, each takes its next seed. The first call without a seed returns
+        the observations of the reset done at construction (no episode is skipped)."""
+        if seed is None and indices is None and self._fresh:
+            obs = self._obs
+        else:
+            ix = None if indices is None else [int(i) for i in np.asarray(indices).ravel()]
+            obs = self._batch.reset(seed, ix)
+        self._fresh = False
+        self._obs = obs
+        return obs, {}
+
+    def step(self, actions: np.ndarray):
+        """Returns obs (B, N, d) float32, rewards (B, N), terminated (B, N), truncated (B, N),
+        infos {"cost" (B, N), "costs" (B, N, 5), "margins" (B, N, 5), "goal_reached" (B, N),
+        "done" (B,), "final_observation" (B, N, d), "final_metrics" [dict | None] * B},
+        where the final entries are meaningful for envs with done[b]."""
+        self._fresh = False
+        out = self._batch.step(np.asarray(actions, dtype=np.float64))
+        done = out["done"]
+        infos: dict[str, Any] = {
+            "cost": out["cost"],
+            "costs": out["costs"],
+            "margins": out["margins"],
+            "goal_reached": out["goal_reached"],
+            "done": done,
+            "kinds": KINDS,
+        }
+        if done.any():
+            infos["final_observation"] = self._batch.final_observation
+            infos["final_metrics"] = [self._batch.final_metrics(b) if done[b] else None for b in range(self.num_envs)]
+        self._obs = out["obs"]
+        return out["obs"], out["reward"], out["terminated"], out["truncated"], infos
+
+    def sample_actions(self, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Uniform random actions in the box, (B, N, n_input) float64."""
+        rng = rng or np.random.default_rng()
+        high = self.action_space.high.astype(np.float64)
+        return rng.uniform(-high, high)
+
+    def close(self) -> None:
+        pass
