@@ -77,3 +77,20 @@ fn print_solve_times() {
         m.goal_reached, m.final_position_error, m.min_pair_gap, m.min_obstacle_gap, m.softened_solves, m.fallback_solves
     );
 }
+
+#[test]
+#[ignore]
+fn print_rigid_scenarios_in_the_world() {
+    for path in ["configs/scenarios/rigid3d_swap4.json", "configs/scenarios/rigid3d_gravity_ring8.json"] {
+        let scenario = Scenario::from_path(std::path::Path::new(path)).unwrap();
+        let t0 = Instant::now();
+        match swarmpc::mpc::closed_loop::run(&scenario, &ControllerConfig::rigid_body(), None, None) {
+            Ok(w) => println!(
+                "{path}: {} steps in {:.1} s; solve median {:.2} ms p90 {:.2} ms max {:.2} ms; all_goals_reached {}; totals {}",
+                w.inputs.len(), t0.elapsed().as_secs_f64(), 1e3 * w.solve_time_median_s, 1e3 * w.solve_time_p90_s, 1e3 * w.solve_time_max_s,
+                w.episode_metrics["all_goals_reached"], w.episode_metrics["totals"]
+            ),
+            Err(e) => println!("{path}: {e}"),
+        }
+    }
+}
