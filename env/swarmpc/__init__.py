@@ -2,7 +2,8 @@
 
 The compiled core (`swarmpc._core`, Rust: Rapier physics, exact margins, DNMPC) does the
 work; this package adds config loading, the scenario generator, reference policies,
-plotting and the `swarmpc` command line.
+plotting and the `swarmpc` command line; `swarmpc.mpc` wraps the DNMPC (certify,
+closed-loop runs) and `swarmpc.figures` draws the paper's section 5 figures.
 
 >>> import swarmpc
 >>> cfg = swarmpc.load_config("configs/scenarios/paper_unicycle.json")  # doctest: +SKIP
@@ -22,6 +23,7 @@ from ._core import (
     World,
 )
 from .config import load_config
+from .mpc import RunResult, certify, run_dnmpc, run_policy
 
 
 def _version() -> str:
@@ -44,6 +46,10 @@ __all__ = [
     "SwarmpcError",
     "World",
     "__version__",
+    "RunResult",
+    "certify",
     "load_config",
+    "run_dnmpc",
+    "run_policy",
     "scenarios",
 ]

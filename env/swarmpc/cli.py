@@ -2,6 +2,9 @@
 
     swarmpc validate CONFIG
     swarmpc simulate CONFIG --policy zero|goal_pd [--steps N] --out DIR [--seed S]
+    swarmpc certify CONFIG [--controller C] [--json]
+    swarmpc run CONFIG --policy dnmpc|goal_pd|zero [--controller C] [--steps N | --duration S]
+                [--seed S] --out DIR
 
 Exit codes: 0 success, 2 invalid config or usage, 1 any other swarmpc error.
 """
@@ -141,6 +144,58 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_certify(args: argparse.Namespace) -> int:
+    cfg = _load_or_report(args.config)
+    if cfg is None:
+        return EXIT_INVALID
+    from .mpc import certify, format_certificate
+
+    cert = certify(cfg, args.controller)
+    if args.json:
+        import json
+
+        from .records import to_jsonable
+
+        print(json.dumps(to_jsonable(cert), indent=1, allow_nan=False))
+    else:
+        print("\n".join(format_certificate(cert)))
+    return EXIT_OK
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    cfg = _load_or_report(args.config)
+    if cfg is None:
+        return EXIT_INVALID
+    if args.duration is not None:
+        if not np.isfinite(args.duration) or args.duration < 0:
+            print(f"--duration must be >= 0, got {args.duration}", file=sys.stderr)
+            return EXIT_INVALID
+        steps = int(round(args.duration / cfg.control_period))
+    else:
+        steps = cfg.steps if args.steps is None else args.steps
+    if steps < 0:
+        print(f"--steps must be >= 0, got {steps}", file=sys.stderr)
+        return EXIT_INVALID
+    from . import mpc
+    from .figures import plot_all
+
+    out = Path(args.out)
+    certificate = None
+    if args.policy == "dnmpc":
+        # The fast path: the whole closed loop in Rust; the scans for the trajectory
+        # figure come from replaying the logged inputs in a world of the same seed.
+        run = mpc.run_dnmpc(cfg, args.controller, steps=steps, seed=args.seed, sensed_points=True)
+        certificate = mpc.certify(cfg, args.controller)
+    else:
+        run = mpc.run_policy(cfg, make_policy(args.policy), steps=steps, seed=args.seed,
+                             controller=args.controller, name=args.policy)
+    written = mpc.write_run(run, out, certificate=certificate)
+    written += plot_all(run, out)
+    print("\n".join(mpc.format_summary(run.summary())))
+    print(f"  wrote {len(written)} files to {out}/: {', '.join(p.name for p in written)}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="swarmpc", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -157,6 +212,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--seed", type=int, default=None, help="world seed (default: the config's)")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("certify", help="the DNMPC's theory certificate (terminal set, L_g, tube, Theorem condition 3)")
+    p.add_argument("config", metavar="CONFIG", help="scenario JSON file")
+    p.add_argument("--controller", default="paper", metavar="C",
+                   help="controller name (configs/controllers/<C>_dnmpc.json), path or JSON file (default: paper)")
+    p.add_argument("--json", action="store_true", help="print the certificate as JSON")
+    p.set_defaults(func=cmd_certify)
+
+    p = sub.add_parser("run", help="closed-loop run (DNMPC in Rust, or a reference policy) with "
+                                   "trajectories, solver diagnostics, metrics (JSON, CSV) and the paper's figures")
+    p.add_argument("config", metavar="CONFIG", help="scenario JSON file")
+    p.add_argument("--policy", choices=sorted(POLICIES), required=True)
+    p.add_argument("--controller", default="paper", metavar="C",
+                   help="DNMPC controller name or path (default: paper); for other policies its P defines V_i")
+    length = p.add_mutually_exclusive_group()
+    length.add_argument("--steps", type=int, default=None, help="control steps (default: the episode length)")
+    length.add_argument("--duration", type=float, default=None, metavar="S", help="seconds (rounded to steps of h)")
+    p.add_argument("--seed", type=int, default=None, help="world seed (default: the config's)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.set_defaults(func=cmd_run)
     return parser
 
 

@@ -1,4 +1,4 @@
-"""Policies: the protocol, the reference laws, and a name registry for the CLI."""
+"""Policies: the protocol, the reference laws, the DNMPC, and a name registry for the CLI."""
 
 from __future__ import annotations
 
@@ -6,12 +6,14 @@ from collections.abc import Callable
 from typing import Any
 
 from .base import Policy
+from .dnmpc import DnmpcPolicy
 from .simple import GoalPDPolicy, ZeroPolicy
 
 #: Policy names accepted by `swarmpc simulate --policy` and :func:`make_policy`.
 POLICIES: dict[str, Callable[..., Policy]] = {
     "zero": ZeroPolicy,
     "goal_pd": GoalPDPolicy,
+    "dnmpc": DnmpcPolicy,
 }
 
 
@@ -24,4 +26,4 @@ def make_policy(name: str, **kwargs: Any) -> Policy:
     return factory(**kwargs)
 
 
-__all__ = ["POLICIES", "GoalPDPolicy", "Policy", "ZeroPolicy", "make_policy"]
+__all__ = ["POLICIES", "DnmpcPolicy", "GoalPDPolicy", "Policy", "ZeroPolicy", "make_policy"]

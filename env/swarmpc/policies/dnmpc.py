@@ -1,0 +1,168 @@
+"""The paper's decentralized NMPC as a policy of the project's protocol.
+
+The controller runs in Rust (`swarmpc._core.Dnmpc`): at every sampling time it reads
+each agent's *local view* from the world (own state, the agents within d_i and N_i
+with their published plans, its reconstructed obstacles, the boundary), solves every
+agent's FHOCP in the configured flow (sequential round robin or concurrent) and
+returns all agents' inputs with per-agent solver reports. Observations passed to
+``act`` are therefore not used to compute the inputs: the decentralised information
+each agent may use is enforced by the core's types, not by what a caller hands in.
+
+Use with a bare World::
+
+    world = swarmpc.World(cfg); world.reset(seed)
+    policy = DnmpcPolicy(world, controller="paper"); policy.reset(world, seed)
+    while ...:
+        world.step(policy.act(world.states))
+        policy.last_diagnostics["reports"][i]["status"]
+
+With the PettingZoo parallel API (``policy.reset(env)``; the world is
+``env.unwrapped.world``)::
+
+    obs, infos = env.reset(seed=seed); policy.reset(env, seed)
+    obs, rew, term, trunc, infos = env.step(policy.act_dict(obs))
+
+With the AEC API, the round's inputs of all agents are computed once, at the first
+agent's turn of a round (the world has not stepped since), and each agent gets its
+row: a round is identified by the world's step count, so every agent of a round acts
+on the same sampling time t_k, as in the paper::
+
+    env.reset(seed=seed); policy.reset(env, seed)
+    for agent in env.agent_iter():
+        obs, rew, term, trunc, info = env.last()
+        env.step(None if term or trunc else policy.action(agent))
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from .._core import Dnmpc
+from .base import world_of
+
+
+def world_behind(env_or_world: Any) -> Any:
+    """The `swarmpc.World` behind a World, an env exposing ``.world``, or a wrapped env
+    (``env.unwrapped.world``)."""
+    unwrapped = getattr(env_or_world, "unwrapped", None)
+    if unwrapped is not None and hasattr(unwrapped, "world"):
+        return unwrapped.world
+    return world_of(env_or_world)
+
+
+class DnmpcPolicy:
+    """The DNMPC of all agents of one scenario (see the module docstring for usage).
+
+    ``controller`` is a controller name (``"paper"`` → configs/controllers/paper_dnmpc.json),
+    a path to a controller JSON file, or a dict in that schema. The Rust controller is
+    built here when ``env_or_world`` is given and afresh at every ``reset`` (episodes
+    are reproducible: the same seed gives the same inputs as :func:`swarmpc.run_dnmpc`).
+
+    After each ``act``: ``last_diagnostics`` is the step's dict (``time``, ``reports``
+    per agent: status, qp_status, scp_iterations, wall_time_s, max_slack, fallback,
+    margins, lyapunov, …; ``bytes_received``, bandwidths, ``dropped_messages``), and
+    ``history`` holds every step's since the last reset (``keep_history=False`` turns
+    the history off).
+    """
+
+    def __init__(self, env_or_world: Any = None, controller: Any = "paper", keep_history: bool = True) -> None:
+        from ..mpc import resolve_controller
+
+        self.controller_json, self.controller_label = resolve_controller(controller)
+        self.keep_history = keep_history
+        self.core: Dnmpc | None = None
+        self._config_json: str | None = None
+        self._world: Any = None
+        self._agent_names: list[str] = []
+        self.last_diagnostics: dict[str, Any] | None = None
+        self.history: list[dict[str, Any]] = []
+        self._round: tuple[int, float] | None = None
+        self._round_actions: np.ndarray | None = None
+        if env_or_world is not None:
+            self._bind(world_behind(env_or_world))
+
+    def _bind(self, world: Any) -> None:
+        cfg = world.config
+        self.core = Dnmpc(cfg, self.controller_json)
+        self._config_json = cfg.to_json()
+        self._world = world
+        self._agent_names = list(cfg.agent_names)
+
+    @property
+    def world(self) -> Any:
+        return self._world
+
+    @property
+    def eps_omega(self) -> list[float]:
+        """ε_Ω of each agent's terminal set."""
+        self._require()
+        return list(self.core.eps_omega)
+
+    def reset(self, env_or_world: Any = None, seed: int | None = None) -> None:
+        """Start an episode: bind to the world (of ``env_or_world``, else the one given
+        before), forget plans and warm starts, reseed the communication-fault draws
+        (``seed=None``: the controller config's seed). Call after the world's reset."""
+        if env_or_world is not None:
+            self._world = world_behind(env_or_world)
+        self._require()
+        # A fresh core controller (~35 ms for the paper scenario) rather than
+        # `Dnmpc.reset` alone: the core's reset keeps solver state that perturbs the
+        # next episode's first solves by ~1e-9 (see tests/python/test_dnmpc_policy.py),
+        # and an episode must not depend on the ones before it.
+        self._bind(self._world)
+        self.core.reset(seed)
+        self.last_diagnostics = None
+        self.history = []
+        self._round = None
+        self._round_actions = None
+
+    def _require(self) -> None:
+        if self._world is None:
+            raise RuntimeError("DnmpcPolicy needs a world: pass it to the constructor or to reset(env_or_world)")
+
+    def _round_key(self) -> tuple[int, float]:
+        return (int(self._world.step_count), float(self._world.time))
+
+    def act(self, observations: Any = None) -> np.ndarray:
+        """All agents' inputs at the world's current time, shape (n_agents, n_input).
+
+        Solves once per sampling time: a second call before the world steps returns the
+        same inputs (and does not advance the plans). ``observations`` are not read
+        (see the module docstring).
+        """
+        self._require()
+        key = self._round_key()
+        if self._round == key and self._round_actions is not None:
+            return self._round_actions.copy()
+        actions, diag = self.core.act(self._world)
+        self._round, self._round_actions = key, np.asarray(actions, dtype=np.float64)
+        self.last_diagnostics = diag
+        if self.keep_history:
+            self.history.append(diag)
+        return self._round_actions.copy()
+
+    def act_dict(self, observations: Any = None) -> dict[str, np.ndarray]:
+        """``act`` as ``{agent_name: input row}`` for the PettingZoo parallel API."""
+        u = self.act(observations)
+        return {name: u[i].copy() for i, name in enumerate(self._agent_names)}
+
+    def action(self, agent: str | int, observation: Any = None) -> np.ndarray:
+        """One agent's input for the AEC API: its row of the round's inputs, computed at
+        the first call of the round (see the module docstring)."""
+        u = self.act(observation)
+        i = self._agent_names.index(agent) if isinstance(agent, str) else int(agent)
+        return u[i].copy()
+
+    def lyapunov(self, world: Any = None) -> list[float]:
+        """V_i = e_iᵀ P_i e_i of each agent in ``world`` (default: the bound world)."""
+        self._require()
+        return list(self.core.lyapunov(world_behind(world) if world is not None else self._world))
+
+    def __call__(self, observations: Any) -> Any:
+        """Mapping observations (parallel API) give a dict, anything else an array."""
+        if isinstance(observations, Mapping) and set(observations) <= set(self._agent_names):
+            return self.act_dict(observations)
+        return self.act(observations)

@@ -1,0 +1,224 @@
+"""DnmpcPolicy: the policy protocol over the Rust DNMPC, with a World, the PettingZoo
+parallel and AEC call patterns, and controller-config resolution."""
+
+from __future__ import annotations
+
+import json
+import types
+
+import numpy as np
+import pytest
+
+import swarmpc
+from swarmpc import mpc
+from swarmpc.policies import POLICIES, DnmpcPolicy, Policy, make_policy
+from conftest import REPO, SCENARIOS
+
+PAPER = SCENARIOS / "paper_unicycle.json"
+STEPS = 15
+
+
+@pytest.fixture(scope="module")
+def config():
+    return swarmpc.load_config(PAPER)
+
+
+def world_loop(config, policy, steps, seed=None):
+    world = swarmpc.World(config)
+    world.reset(seed)
+    policy.reset(world, seed)
+    inputs = []
+    for _ in range(steps):
+        u = policy.act(world.states)
+        inputs.append(u)
+        world.step(u)
+    return world, np.stack(inputs)
+
+
+def test_dnmpc_is_a_registered_policy_of_the_protocol(config):
+    assert POLICIES["dnmpc"] is DnmpcPolicy
+    policy = make_policy("dnmpc", controller="paper")
+    assert isinstance(policy, Policy)
+    with pytest.raises(RuntimeError, match="needs a world"):
+        policy.act(None)
+
+
+@pytest.mark.parametrize("seed", [None, 3])
+def test_world_step_loop_gives_the_same_inputs_as_run_dnmpc(config, seed):
+    policy = DnmpcPolicy(controller="paper")
+    world, inputs = world_loop(config, policy, STEPS, seed)
+    fast = swarmpc.run_dnmpc(config, controller="paper", steps=STEPS, seed=seed)
+    np.testing.assert_array_equal(inputs, fast.inputs)
+    np.testing.assert_array_equal(world.states, fast.states[-1])
+    assert policy.lyapunov() == pytest.approx(fast.lyapunov[-1].tolist(), rel=0, abs=0)
+    assert len(policy.history) == STEPS
+    assert policy.last_diagnostics is policy.history[-1]
+    assert [r["agent"] for r in policy.last_diagnostics["reports"]] == [0, 1, 2]
+
+
+def test_diagnostics_carry_every_solve_report_field(config):
+    policy = DnmpcPolicy(controller="paper")
+    world_loop(config, policy, 2)
+    d = policy.last_diagnostics
+    assert set(d) >= {"time", "reports", "bytes_received", "paper_bandwidth_bits_per_s",
+                      "measured_bandwidth_bits_per_s", "dropped_messages"}
+    for r in d["reports"]:
+        assert set(r) >= {"status", "qp_status", "scp_iterations", "wall_time_s", "max_slack", "fallback",
+                          "margins", "lyapunov"}
+
+
+def test_reset_starts_a_fresh_episode(config):
+    policy = DnmpcPolicy(controller="paper")
+    _, first = world_loop(config, policy, 5)
+    _, again = world_loop(config, policy, 5)
+    np.testing.assert_array_equal(first, again)
+    assert len(policy.history) == 5
+
+
+@pytest.mark.xfail(strict=True, reason="Rust side in progress: _core.Dnmpc.reset keeps solver state; the second "
+                   "episode's first inputs differ by ~7e-10 and the difference grows to ~1e-3 in 5 steps "
+                   "(DnmpcPolicy.reset rebuilds the controller to stay reproducible)")
+def test_core_reset_alone_makes_episodes_bit_identical(config):
+    text, _ = mpc.resolve_controller("paper")
+    core = swarmpc._core.Dnmpc(config, text)
+    episodes = []
+    for _ in range(2):
+        world = swarmpc.World(config)
+        world.reset()
+        core.reset()
+        inputs = []
+        for _ in range(5):
+            u, _ = core.act(world)
+            inputs.append(u)
+            world.step(u)
+        episodes.append(np.stack(inputs))
+    np.testing.assert_array_equal(episodes[0], episodes[1])
+
+
+def test_act_solves_once_per_sampling_time(config):
+    world = swarmpc.World(config)
+    world.reset()
+    policy = DnmpcPolicy(world, controller="paper")
+    policy.reset(world)
+    u1 = policy.act()
+    u2 = policy.act()
+    np.testing.assert_array_equal(u1, u2)
+    assert len(policy.history) == 1
+    world.step(u1)
+    policy.act()
+    assert len(policy.history) == 2
+
+
+class FakeParallelEnv:
+    """The PettingZoo parallel call pattern, wrapped once (`env.unwrapped.world`)."""
+
+    def __init__(self, config):
+        self.world = swarmpc.World(config)
+        self.agents = list(config.agent_names)
+
+    @property
+    def unwrapped(self):
+        return self
+
+    def reset(self, seed=None):
+        self.world.reset(seed)
+        return {a: self.world.local_view(i) for i, a in enumerate(self.agents)}, {}
+
+    def step(self, actions):
+        u = np.stack([actions[a] for a in self.agents])
+        self.world.step(u)
+        obs = {a: self.world.local_view(i) for i, a in enumerate(self.agents)}
+        return obs, {}, {}, {}, {}
+
+
+class FakeAecEnv(FakeParallelEnv):
+    """The AEC pattern: one agent acts at a time; the world steps after the last."""
+
+    def __init__(self, config):
+        super().__init__(config)
+        self._pending = {}
+
+    def step_agent(self, agent, action):
+        self._pending[agent] = action
+        if len(self._pending) == len(self.agents):
+            super().step(self._pending)
+            self._pending = {}
+
+
+def test_parallel_api_through_env_unwrapped_world(config):
+    env = types.SimpleNamespace(unwrapped=FakeParallelEnv(config))  # a wrapper around the env
+    obs, _ = env.unwrapped.reset(seed=None)
+    policy = DnmpcPolicy(controller="paper")
+    policy.reset(env)
+    rows = []
+    for _ in range(5):
+        actions = policy.act_dict(obs)
+        assert set(actions) == set(config.agent_names)
+        rows.append(np.stack([actions[a] for a in config.agent_names]))
+        obs, *_ = env.unwrapped.step(actions)
+    fast = swarmpc.run_dnmpc(config, controller="paper", steps=5)
+    np.testing.assert_array_equal(np.stack(rows), fast.inputs)
+
+
+def test_aec_api_computes_the_round_once_and_hands_out_rows(config):
+    env = FakeAecEnv(config)
+    env.reset()
+    policy = DnmpcPolicy(env, controller="paper")
+    policy.reset(env)
+    rounds = []
+    for _ in range(5):
+        row = []
+        for agent in reversed(env.agents):  # any order within a round gives the same rows
+            a = policy.action(agent)
+            row.append((agent, a))
+            env.step_agent(agent, a)
+        rounds.append(np.stack([dict(row)[a] for a in env.agents]))
+    assert len(policy.history) == 5  # one solve of all agents per round
+    fast = swarmpc.run_dnmpc(config, controller="paper", steps=5)
+    np.testing.assert_array_equal(np.stack(rounds), fast.inputs)
+
+
+def test_the_pettingzoo_env_if_present(config):
+    nav = pytest.importorskip("swarmpc.navigation_v0")
+    env = nav.parallel_env(config=config)
+    obs, _ = env.reset(seed=0)
+    policy = DnmpcPolicy(controller="paper")
+    policy.reset(env, 0)
+    for _ in range(3):
+        obs, *_ = env.step(policy.act_dict(obs))
+    assert len(policy.history) == 3
+
+
+# ----------------------------------------------------------------- controller configs
+
+
+def test_controller_names_paths_and_dicts_resolve_to_the_same_config(config):
+    path = REPO / "configs" / "controllers" / "paper_dnmpc.json"
+    by_name, _ = mpc.resolve_controller("paper")
+    assert json.loads(by_name) == json.loads(path.read_text())
+    assert json.loads(mpc.resolve_controller("paper_dnmpc")[0]) == json.loads(by_name)
+    assert json.loads(mpc.resolve_controller(str(path))[0]) == json.loads(by_name)
+    assert json.loads(mpc.resolve_controller(path)[0]) == json.loads(by_name)
+    assert json.loads(mpc.resolve_controller(json.loads(by_name))[0]) == json.loads(by_name)
+    assert {"paper", "paper_dnmpc_authors_code", "rigid_body"} <= set(mpc.available_controllers())
+
+
+def test_an_unknown_controller_name_is_a_config_error_listing_the_known_ones():
+    with pytest.raises(swarmpc.ConfigError, match="unknown controller 'nope'.*known names: .*paper") as info:
+        mpc.resolve_controller("nope")
+    assert info.value.issues[0][0] == "controller"
+
+
+def test_controllers_resolve_from_an_environment_folder(tmp_path, monkeypatch):
+    text = (REPO / "configs" / "controllers" / "paper_dnmpc.json").read_text()
+    (tmp_path / "mine_dnmpc.json").write_text(text)
+    monkeypatch.setenv(mpc.CONTROLLERS_ENV, str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    assert json.loads(mpc.resolve_controller("mine")[0]) == json.loads(text)
+
+
+def test_an_invalid_controller_dict_is_a_config_error(config):
+    with pytest.raises(swarmpc.ConfigError):
+        swarmpc.certify(config, controller={"sample_period": -1.0})
+    with pytest.raises(swarmpc.ConfigError):
+        DnmpcPolicy(swarmpc.World(config), controller={"sample_period": 0.2, "prediction_horizon": 0.6})
