@@ -44,12 +44,40 @@ __all__ = [
     "InternalError",
     "SolverError",
     "SwarmpcError",
+    "VectorEnv",
     "World",
     "__version__",
     "RunResult",
     "certify",
     "load_config",
+    "navigation_v0",
     "run_dnmpc",
     "run_policy",
     "scenarios",
 ]
+
+
+def __getattr__(name: str):
+    # The RL front (PettingZoo, Gymnasium) is imported on first use, not with the package.
+    if name == "VectorEnv":
+        from .vector import VectorEnv
+
+        return VectorEnv
+    if name == "navigation_v0":
+        import importlib
+
+        return importlib.import_module(".navigation_v0", __name__)
+    raise AttributeError(f"module 'swarmpc' has no attribute {name!r}")
+
+
+def _register_gymnasium() -> None:
+    """`gymnasium.make("swarmpc/Navigation-v0")`: the centralised single-agent view."""
+    try:
+        import gymnasium
+    except ImportError:  # pragma: no cover - gymnasium is a dependency
+        return
+    if "swarmpc/Navigation-v0" not in gymnasium.registry:
+        gymnasium.register(id="swarmpc/Navigation-v0", entry_point="swarmpc.gym_env:NavigationGymEnv")
+
+
+_register_gymnasium()

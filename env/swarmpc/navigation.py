@@ -185,6 +185,12 @@ class NavigationParallelEnv(ParallelEnv):
         self._last_step: dict[str, Any] | None = None
         self._renderer = None
 
+    def __reduce__(self):
+        # Pickled as its options (the config as JSON): SuperSuit's concat_vec_envs copies
+        # environments with cloudpickle. A copy starts unreset, like a new environment.
+        options = dataclasses.replace(self.options, config=json.loads(self.options.load().to_json()))
+        return (_rebuild_parallel, (dataclasses.asdict(options),))
+
     # -- spaces -------------------------------------------------------------------------
     def observation_space(self, agent: str):
         return self._obs_spaces[agent]
@@ -308,6 +314,10 @@ class NavigationParallelEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _rebuild_parallel(options: dict[str, Any]) -> NavigationParallelEnv:
+    return NavigationParallelEnv(**options)
 
 
 class raw_env(AECEnv):
