@@ -4,7 +4,6 @@ parallel and AEC call patterns, and controller-config resolution."""
 from __future__ import annotations
 
 import json
-import types
 
 import numpy as np
 import pytest
@@ -109,84 +108,58 @@ def test_act_solves_once_per_sampling_time(config):
     assert len(policy.history) == 2
 
 
-class FakeParallelEnv:
-    """The PettingZoo parallel call pattern, wrapped once (`env.unwrapped.world`)."""
+class Wrapper:
+    """A wrapper around an environment (PettingZoo wrappers expose `.unwrapped`)."""
 
-    def __init__(self, config):
-        self.world = swarmpc.World(config)
-        self.agents = list(config.agent_names)
+    def __init__(self, env):
+        self.env = env
+        self.unwrapped = env.unwrapped
+        self.possible_agents = env.possible_agents
 
-    @property
-    def unwrapped(self):
-        return self
-
-    def reset(self, seed=None):
-        self.world.reset(seed)
-        return {a: self.world.local_view(i) for i, a in enumerate(self.agents)}, {}
-
-    def step(self, actions):
-        u = np.stack([actions[a] for a in self.agents])
-        self.world.step(u)
-        obs = {a: self.world.local_view(i) for i, a in enumerate(self.agents)}
-        return obs, {}, {}, {}, {}
+    def __getattr__(self, name):
+        return getattr(self.env, name)
 
 
-class FakeAecEnv(FakeParallelEnv):
-    """The AEC pattern: one agent acts at a time; the world steps after the last."""
+@pytest.mark.parametrize("seed", [0, 5])
+def test_pettingzoo_parallel_api_gives_the_same_inputs_as_run_dnmpc(config, seed):
+    from swarmpc import navigation_v0
 
-    def __init__(self, config):
-        super().__init__(config)
-        self._pending = {}
-
-    def step_agent(self, agent, action):
-        self._pending[agent] = action
-        if len(self._pending) == len(self.agents):
-            super().step(self._pending)
-            self._pending = {}
-
-
-def test_parallel_api_through_env_unwrapped_world(config):
-    env = types.SimpleNamespace(unwrapped=FakeParallelEnv(config))  # a wrapper around the env
-    obs, _ = env.unwrapped.reset(seed=None)
+    env = Wrapper(navigation_v0.parallel_env(config=config))
+    obs, _ = env.reset(seed=seed)
     policy = DnmpcPolicy(controller="paper")
-    policy.reset(env)
+    policy.reset(env, seed)
     rows = []
     for _ in range(5):
         actions = policy.act_dict(obs)
-        assert set(actions) == set(config.agent_names)
-        rows.append(np.stack([actions[a] for a in config.agent_names]))
-        obs, *_ = env.unwrapped.step(actions)
-    fast = swarmpc.run_dnmpc(config, controller="paper", steps=5)
+        assert set(actions) == set(env.possible_agents)
+        rows.append(np.stack([actions[a] for a in env.possible_agents]))
+        obs, *_ = env.step(actions)
+    assert len(policy.history) == 5
+    fast = swarmpc.run_dnmpc(config, controller="paper", steps=5, seed=seed)
     np.testing.assert_array_equal(np.stack(rows), fast.inputs)
 
 
-def test_aec_api_computes_the_round_once_and_hands_out_rows(config):
-    env = FakeAecEnv(config)
-    env.reset()
+def test_pettingzoo_aec_api_computes_each_round_once_and_hands_out_rows(config):
+    from swarmpc import navigation_v0
+
+    env = navigation_v0.env(config=config)  # OrderEnforcingWrapper around raw_env
+    env.reset(seed=0)
     policy = DnmpcPolicy(env, controller="paper")
-    policy.reset(env)
-    rounds = []
-    for _ in range(5):
-        row = []
-        for agent in reversed(env.agents):  # any order within a round gives the same rows
-            a = policy.action(agent)
-            row.append((agent, a))
-            env.step_agent(agent, a)
-        rounds.append(np.stack([dict(row)[a] for a in env.agents]))
-    assert len(policy.history) == 5  # one solve of all agents per round
-    fast = swarmpc.run_dnmpc(config, controller="paper", steps=5)
-    np.testing.assert_array_equal(np.stack(rounds), fast.inputs)
-
-
-def test_the_pettingzoo_env_if_present(config):
-    nav = pytest.importorskip("swarmpc.navigation_v0")
-    env = nav.parallel_env(config=config)
-    obs, _ = env.reset(seed=0)
-    policy = DnmpcPolicy(controller="paper")
     policy.reset(env, 0)
-    for _ in range(3):
-        obs, *_ = env.step(policy.act_dict(obs))
-    assert len(policy.history) == 3
+    names = list(env.possible_agents)
+    rounds, row = [], {}
+    for agent in env.agent_iter(max_iter=5 * len(names)):
+        _obs, _rew, term, trunc, _info = env.last()
+        a = None if term or trunc else policy.action(agent)
+        row[agent] = a
+        if len(row) == len(names):
+            rounds.append(np.stack([row[n] for n in names]))
+            row = {}
+        env.step(a)
+    assert len(rounds) == 5
+    assert len(policy.history) == 5  # one solve of all agents per round
+    fast = swarmpc.run_dnmpc(config, controller="paper", steps=5, seed=0)
+    np.testing.assert_array_equal(np.stack(rounds), fast.inputs)
 
 
 # ----------------------------------------------------------------- controller configs

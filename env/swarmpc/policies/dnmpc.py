@@ -82,14 +82,19 @@ class DnmpcPolicy:
         self._round: tuple[int, float] | None = None
         self._round_actions: np.ndarray | None = None
         if env_or_world is not None:
-            self._bind(world_behind(env_or_world))
+            self._attach(env_or_world)
+            self._bind(self._world)
+
+    def _attach(self, env_or_world: Any) -> None:
+        self._world = world_behind(env_or_world)
+        # Agent keys: the environment's (PettingZoo `possible_agents`), else the config's names.
+        names = getattr(env_or_world, "possible_agents", None)
+        self._agent_names = list(names) if names else list(self._world.config.agent_names)
 
     def _bind(self, world: Any) -> None:
         cfg = world.config
         self.core = Dnmpc(cfg, self.controller_json)
         self._config_json = cfg.to_json()
-        self._world = world
-        self._agent_names = list(cfg.agent_names)
 
     @property
     def world(self) -> Any:
@@ -106,7 +111,7 @@ class DnmpcPolicy:
         before), forget plans and warm starts, reseed the communication-fault draws
         (``seed=None``: the controller config's seed). Call after the world's reset."""
         if env_or_world is not None:
-            self._world = world_behind(env_or_world)
+            self._attach(env_or_world)
         self._require()
         # A fresh core controller (~35 ms for the paper scenario) rather than
         # `Dnmpc.reset` alone: the core's reset keeps solver state that perturbs the
@@ -145,7 +150,8 @@ class DnmpcPolicy:
         return self._round_actions.copy()
 
     def act_dict(self, observations: Any = None) -> dict[str, np.ndarray]:
-        """``act`` as ``{agent_name: input row}`` for the PettingZoo parallel API."""
+        """``act`` as ``{agent: input row}`` for the PettingZoo parallel API (keys: the
+        env's ``possible_agents``, or the config's agent names for a bare World)."""
         u = self.act(observations)
         return {name: u[i].copy() for i, name in enumerate(self._agent_names)}
 
