@@ -51,7 +51,8 @@ def _series_axes(title: str, ylabel: str) -> tuple[Any, Any]:
 
 def plot_trajectories(run: Any, path: str | Path, title: str | None = None, snapshots: int = 5) -> Path:
     """x–y trajectories, obstacles (their footprint), sensed surface points (all scans),
-    starts (o), goals (x), and the agents' bodies at ``snapshots`` evenly spaced times."""
+    starts (o), goals (x), and the agents' bodies at ``snapshots`` instants evenly spaced
+    along the distance travelled."""
     from matplotlib.patches import Circle
 
     plt = _plt()
@@ -66,7 +67,11 @@ def plot_trajectories(run: Any, path: str | Path, title: str | None = None, snap
             pts = np.unique(np.round(pts[:, :2], 3), axis=0)
             ax.plot(pts[:, 0], pts[:, 1], ".", color="k", ms=1.5, alpha=0.6, label="sensed points")
     goals = np.asarray(cfg.goals, dtype=np.float64)
-    idx = np.unique(np.linspace(0, len(p) - 1, max(snapshots, 2)).round().astype(int))
+    # Snapshots evenly spaced along the distance travelled (all agents), not in time: a
+    # run that settles early would otherwise draw most bodies on the goals.
+    travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=2).sum(axis=1))])
+    marks = np.linspace(0.0, travelled[-1], max(snapshots, 2))
+    idx = np.unique(np.minimum(np.searchsorted(travelled, marks), len(p) - 1))
     for i, name in enumerate(cfg.agent_names):
         c = _colour(i)
         ax.plot(p[:, i, 0], p[:, i, 1], color=c, lw=1.4, label=name)
@@ -82,7 +87,7 @@ def plot_trajectories(run: Any, path: str | Path, title: str | None = None, snap
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(title or f"{cfg.name}: trajectories (bodies at {len(idx)} instants)")
+    ax.set_title(title or f"{cfg.name}: trajectories (bodies at t = " + ", ".join(f"{run.times[k]:.1f}" for k in idx) + " s)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
     ax.grid(alpha=0.2)
     return _save(fig, Path(path))

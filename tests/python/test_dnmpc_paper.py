@@ -21,7 +21,7 @@ EPS = 0.01
 # The Rust DNMPC (src/mpc/) is still being tuned; a claim it does not meet yet is an
 # xfail(strict=True) with the measured numbers, so that meeting it fails the marker and
 # the marker is removed. The assertions are the paper's, not loosened.
-IN_PROGRESS = "Rust DNMPC in progress (measured at 72c566b+): "
+IN_PROGRESS = "Rust DNMPC in progress (measured at 5a637f4): "
 
 # ‖u‖ ≤ ū up to the interior-point solver's feasibility tolerance (the world projects
 # anything beyond onto the ball and counts it as saturation).
@@ -56,15 +56,23 @@ def test_the_paper_bounds_are_the_papers_numbers(run10):
 
 @pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "goals reached 0/3; the agents stall at x ≈ -1.7..-1.0 in front of the obstacle gap (final ‖e‖ ≈ 7.5)")
 def test_every_agent_reaches_its_goal_in_10s(run10):
-    metrics = run10.episode_metrics
+    assert_goals_reached(run10)
+
+
+def assert_goals_reached(run):
+    metrics = run.episode_metrics
     reached = [a["goal_reached"] for a in metrics["agents"]]
-    assert all(reached), f"goal reached per agent: {reached}; final ‖e‖ {run10.error_norms[-1]}"
+    assert all(reached), f"goal reached per agent: {reached}; final ‖e‖ {run.error_norms[-1]}"
     assert metrics["all_goals_reached"]
 
 
 @pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "min connectivity margin 0.0019 < ε (max neighbour distance 1.998 > 1.99), 12 tight-violating substeps")
 def test_neighbour_distances_stay_within_1_01_and_1_99_at_substep_resolution(run10):
-    totals = run10.episode_metrics["totals"]
+    assert_distances_within_bounds_at_substeps(run10)
+
+
+def assert_distances_within_bounds_at_substeps(run):
+    totals = run.episode_metrics["totals"]
     # Collision over all pairs: dist ≥ r_i + r_j + ε = 1.01.
     assert totals["collision"]["min"] >= EPS, totals["collision"]
     assert totals["collision"]["tight_violating_substeps"] == 0
@@ -75,18 +83,26 @@ def test_neighbour_distances_stay_within_1_01_and_1_99_at_substep_resolution(run
 
 @pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "max neighbour distance 1.9981 > 1.99 at a control step")
 def test_neighbour_distances_stay_within_1_01_and_1_99_at_control_steps(run10):
-    d = run10.pair_distances()
-    for pair in run10.pairs():
+    assert_distances_within_bounds_at_control_steps(run10)
+
+
+def assert_distances_within_bounds_at_control_steps(run):
+    d = run.pair_distances()
+    for pair in run.pairs():
         assert d[pair].min() >= 1.01, (pair, d[pair].min())
-    for pair in run10.neighbour_pairs():
+    for pair in run.neighbour_pairs():
         assert d[pair].max() <= 1.99, (pair, d[pair].max())
 
 
 def test_obstacle_centre_distances_stay_at_least_1_51(run10):
-    totals = run10.episode_metrics["totals"]
+    assert_obstacle_distances_at_least_1_51(run10)
+
+
+def assert_obstacle_distances_at_least_1_51(run):
+    totals = run.episode_metrics["totals"]
     assert totals["obstacle"]["min"] >= EPS, totals["obstacle"]
     assert totals["obstacle"]["tight_violating_substeps"] == 0
-    assert run10.obstacle_distances().min() >= 1.51
+    assert run.obstacle_distances().min() >= 1.51
 
 
 def test_no_hard_violation_at_substep_resolution(run10):
@@ -95,11 +111,15 @@ def test_no_hard_violation_at_substep_resolution(run10):
         assert totals[kind]["hard_violating_substeps"] == 0, kind
 
 
-def test_inputs_respect_the_bound(run10, config):
-    u_bar = np.asarray(config.input_bounds)
+def test_inputs_respect_the_bound(run10):
+    assert_inputs_within_bound(run10)
+
+
+def assert_inputs_within_bound(run):
+    u_bar = np.asarray(run.config.input_bounds)
     assert u_bar == pytest.approx(8.0 * np.sqrt(2.0))
-    assert (run10.input_norms <= u_bar[None] * (1.0 + INPUT_TOL)).all(), run10.input_norms.max()
-    assert sum(a["saturation_count"] for a in run10.episode_metrics["agents"]) == 0
+    assert (run.input_norms <= u_bar[None] * (1.0 + INPUT_TOL)).all(), run.input_norms.max()
+    assert sum(a["saturation_count"] for a in run.episode_metrics["agents"]) == 0
 
 
 def _assert_enters_and_stays(run):
@@ -115,13 +135,13 @@ def test_lyapunov_falls_below_eps_omega_and_stays_there_in_10s(run10):
     _assert_enters_and_stays(run10)
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "no agent enters Ω within 100 s")
+@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "no agent enters Ω within 100 s (final V_i 23.3, 22.8, 18.4)")
 def test_lyapunov_stays_below_eps_omega_once_entered_through_100s(run100):
     assert run100.steps == 1000 and run100.times[-1] == pytest.approx(100.0)
     _assert_enters_and_stays(run100)
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "connectivity/collision tight violations over 100 s and no goal reached")
+@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "over 100 s: 12 connectivity tight-violating substeps (min margin 0.0019 < ε), goals reached 0/3")
 def test_the_100s_run_keeps_every_safety_bound(run100):
     totals = run100.episode_metrics["totals"]
     for kind in ("collision", "connectivity", "obstacle"):
@@ -138,6 +158,18 @@ def test_every_solve_is_reported(run10):
         assert r["wall_time_s"] >= 0.0 and r["scp_iterations"] >= 0
     s = run10.summary()
     assert 0.0 < s["solve_time_s"]["median"] <= s["solve_time_s"]["p90"] <= s["solve_time_s"]["max"]
+
+
+def test_the_authors_code_variant_meets_every_10s_claim(config):
+    # The authors' MATLAB choice: inter-agent constraints on the first 2 of 6 stages only
+    # (configs/controllers/paper_dnmpc_authors_code.json). Every other value is the paper's.
+    run = swarmpc.run_dnmpc(config, controller="paper_dnmpc_authors_code")
+    assert_goals_reached(run)
+    assert_distances_within_bounds_at_substeps(run)
+    assert_distances_within_bounds_at_control_steps(run)
+    assert_obstacle_distances_at_least_1_51(run)
+    assert_inputs_within_bound(run)
+    _assert_enters_and_stays(run)
 
 
 def test_certify_reports_the_papers_largest_disturbance_and_tube_radius(config):
