@@ -144,13 +144,24 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _report_controller(args: argparse.Namespace, err: ConfigError) -> int:
+    """A controller config that is unknown, invalid, or does not fit the scenario."""
+    print(f"controller {args.controller!r} rejected for {args.config}:", file=sys.stderr)
+    for line in format_issues(err):
+        print(f"  {line}", file=sys.stderr)
+    return EXIT_INVALID
+
+
 def cmd_certify(args: argparse.Namespace) -> int:
     cfg = _load_or_report(args.config)
     if cfg is None:
         return EXIT_INVALID
     from .mpc import certify, format_certificate
 
-    cert = certify(cfg, args.controller)
+    try:
+        cert = certify(cfg, args.controller)
+    except ConfigError as e:
+        return _report_controller(args, e)
     if args.json:
         import json
 
@@ -184,8 +195,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.policy == "dnmpc":
         # The fast path: the whole closed loop in Rust; the scans for the trajectory
         # figure come from replaying the logged inputs in a world of the same seed.
+        try:
+            certificate = mpc.certify(cfg, args.controller)
+        except ConfigError as e:
+            return _report_controller(args, e)
         run = mpc.run_dnmpc(cfg, args.controller, steps=steps, seed=args.seed, sensed_points=True)
-        certificate = mpc.certify(cfg, args.controller)
     else:
         run = mpc.run_policy(cfg, make_policy(args.policy), steps=steps, seed=args.seed,
                              controller=args.controller, name=args.policy)

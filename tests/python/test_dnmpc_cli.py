@@ -37,6 +37,14 @@ def test_certify_an_unknown_controller_exits_2(capsys):
     assert "unknown controller" in capsys.readouterr().err
 
 
+def test_a_controller_that_does_not_fit_the_scenario_exits_2_and_names_the_fields(tmp_path, capsys):
+    assert main(["run", str(PAPER), "--policy", "dnmpc", "--controller", "rigid_body", "--steps", "2",
+                 "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "controller 'rigid_body' rejected" in err
+    assert "cost.Q:" in err and "3 states" in err
+
+
 def test_run_dnmpc_writes_trajectories_diagnostics_metrics_and_figures(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", str(PAPER), "--policy", "dnmpc", "--controller", "paper", "--steps", "12",

@@ -190,6 +190,15 @@ def test_controllers_resolve_from_an_environment_folder(tmp_path, monkeypatch):
     assert json.loads(mpc.resolve_controller("mine")[0]) == json.loads(text)
 
 
+def test_without_any_controller_folder_a_name_fails_clearly(monkeypatch):
+    # An installed package away from the repository (no shipped controllers/ folder).
+    monkeypatch.setattr(mpc, "controller_dirs", lambda: [])
+    with pytest.raises(swarmpc.ConfigError, match="no folder found.*SWARMPC_CONTROLLERS"):
+        mpc.resolve_controller("paper")
+    path = REPO / "configs" / "controllers" / "paper_dnmpc.json"
+    assert mpc.resolve_controller(path)[0] == path.read_text()  # paths and dicts still work
+
+
 def test_an_invalid_controller_dict_is_a_config_error(config):
     with pytest.raises(swarmpc.ConfigError):
         swarmpc.certify(config, controller={"sample_period": -1.0})
