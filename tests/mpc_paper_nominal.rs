@@ -43,13 +43,11 @@ fn paper_scenario_keeps_connectivity_clearance_and_input_bound_between_samples()
     assert_eq!(m.fallback_solves, 0);
 }
 
-/// KNOWN FAILING: the paper's claim that all agents reach their goals, with the
-/// paper's whole-horizon inter-agent constraints: the three agents deadlock in front
-/// of the obstacle gap (agent 3 goes above obstacle 2 and connectivity holds the others
-/// back). The authors' 2-stage variant reaches all goals in the world
-/// (tests/mpc_world_paper.rs). Kept visible (ignored, not deleted) until fixed.
+/// The paper's claim that all agents reach their goals, with the paper's whole-horizon
+/// inter-agent and connectivity constraints (it used to deadlock in front of the
+/// obstacle gap while the tube part of late-stage violations was charged the full
+/// penalty; see `solver.hard_tube_intervals` / `tube_penalty` in the config).
 #[test]
-#[ignore]
 fn paper_scenario_reaches_all_goals_in_10s() {
     let scenario = paper_scenario(10.0);
     for cfg in [ControllerConfig::paper()] {
@@ -68,6 +66,19 @@ fn explore() {
     }
     if let Ok(k) = std::env::var("IASTAGES") {
         cfg.inter_agent_stages = k.parse().ok();
+    }
+    let envf = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
+    if let Some(v) = envf("TUBEPEN") {
+        cfg.solver.tube_penalty = v;
+    }
+    if let Some(v) = envf("SLACKPEN") {
+        cfg.solver.slack_penalty = v;
+    }
+    if let Some(v) = envf("TR") {
+        cfg.solver.trust_region = v;
+    }
+    if let Some(v) = envf("ITERS") {
+        cfg.solver.max_iterations = v as usize;
     }
     let steps: usize = std::env::var("STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
     let log = run_nominal(&scenario, &cfg, steps, 20).expect("runs");

@@ -44,3 +44,84 @@ fn authors_variant_reaches_all_goals_in_the_world_without_hard_violations() {
     }
     assert!(log.to_json()["diagnostics"][0]["reports"].is_array());
 }
+
+/// The paper's formulation (inter-agent and connectivity constraints over the whole
+/// horizon, paper_dnmpc.json) in the world: every goal reached within 10 s; neighbour
+/// distances in [1.01, 1.99], pair distances ≥ 1.01, obstacle centre distances ≥ 1.51 at
+/// substep resolution (the world's tightened limits: margin ≥ ε); ‖u‖ ≤ ū; V_i below
+/// ε_Ω from some time on.
+#[test]
+fn paper_formulation_reaches_all_goals_in_the_world_within_the_papers_bounds() {
+    let cfg = ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc.json")).unwrap();
+    assert_eq!(cfg.inter_agent_stages, None);
+    let log = run(&paper(), &cfg, Some(100), None).unwrap();
+    let m = &log.episode_metrics;
+    assert_eq!(m["all_goals_reached"], true, "{m}");
+    for kind in ["boundary", "collision", "connectivity", "obstacle"] {
+        assert_eq!(m["totals"][kind]["hard_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
+        assert_eq!(m["totals"][kind]["tight_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
+    }
+    let ubar = 8.0 * 2f64.sqrt();
+    for u in &log.inputs {
+        for a in u.chunks(2) {
+            assert!((a[0] * a[0] + a[1] * a[1]).sqrt() <= ubar + 1e-9);
+        }
+    }
+    for i in 0..3 {
+        let last = log.lyapunov.last().unwrap()[i];
+        assert!(last < log.eps_omega[i], "agent {i}: V = {last}");
+    }
+}
+
+/// Measurement helper (not a check): CONFIG=path STEPS=n TUBEPEN=x, prints the world's
+/// episode metrics and solve times.
+#[test]
+#[ignore]
+fn explore_world() {
+    let path = std::env::var("CONFIG").unwrap_or_else(|_| "configs/controllers/paper_dnmpc.json".into());
+    let mut cfg = ControllerConfig::from_path(std::path::Path::new(&path)).unwrap();
+    let envf = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
+    if let Some(v) = envf("TUBEPEN") {
+        cfg.solver.tube_penalty = v;
+    }
+    if let Some(v) = envf("ITERS") {
+        cfg.solver.max_iterations = v as usize;
+    }
+    if let Some(v) = envf("TR") {
+        cfg.solver.trust_region = v;
+    }
+    let steps = envf("STEPS").map_or(100, |v| v as usize);
+    let mut sc = paper();
+    sc.episode.duration = steps as f64 * 0.1;
+    let log = run(&sc, &cfg, Some(steps), None).unwrap();
+    for k in (0..log.states.len()).step_by(5) {
+        let s = &log.states[k];
+        let r: Vec<String> = (0..3).map(|i| format!("({:.2},{:.2},{:.2})", s[3 * i], s[3 * i + 1], s[3 * i + 2])).collect();
+        eprintln!("t={:.1} {} V={:.4?}", log.times[k], r.join(" "), log.lyapunov[k]);
+    }
+    let m = &log.episode_metrics;
+    eprintln!("goals {} totals {}", m["all_goals_reached"], m["totals"]);
+    let mut worst_u: f64 = 0.0;
+    for u in &log.inputs {
+        for a in u.chunks(2) {
+            worst_u = worst_u.max((a[0] * a[0] + a[1] * a[1]).sqrt());
+        }
+    }
+    // first time after which V_i < eps_omega for good
+    let n = log.lyapunov.len();
+    let stay: Vec<Option<f64>> = (0..3)
+        .map(|i| {
+            let mut k = n;
+            while k > 0 && log.lyapunov[k - 1][i] < log.eps_omega[i] {
+                k -= 1;
+            }
+            (k < n).then(|| log.times[k])
+        })
+        .collect();
+    eprintln!(
+        "max|u| {worst_u:.4} V stays below eps_omega from {stay:?}; solve median/p90/max {:.2}/{:.2}/{:.2} ms",
+        log.solve_time_median_s * 1e3,
+        log.solve_time_p90_s * 1e3,
+        log.solve_time_max_s * 1e3
+    );
+}

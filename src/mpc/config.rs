@@ -159,6 +159,12 @@ pub struct SolverSettings {
     /// a lower weight keeps it from dominating the cost while Z_i itself keeps the
     /// full exact penalty.
     pub tube_penalty: f64,
+    /// Sampling intervals, from the first, whose tube part keeps the full
+    /// `slack_penalty` (default 1). Only the first interval's input is applied before
+    /// the next solve, and its tube (ρ(h), 0.016 m with the paper's constants) is what
+    /// keeps the real state inside Z_i against w until then; later intervals are
+    /// re-planned and their (often empty) tightened sets get `tube_penalty`.
+    pub hard_tube_intervals: usize,
     /// Exact penalty weight on the soft terminal-set slack.
     pub terminal_penalty: f64,
     /// Interior-point iteration limit of each Clarabel solve.
@@ -175,6 +181,7 @@ impl Default for SolverSettings {
             tolerance: 1e-4,
             slack_penalty: 1000.0,
             tube_penalty: 10.0,
+            hard_tube_intervals: 1,
             terminal_penalty: 100.0,
             qp_max_iterations: 100,
         }
@@ -543,7 +550,7 @@ impl ControllerConfig {
                 "drop_probability": self.communication.drop_probability, "seed": self.communication.seed},
             "solver": {"max_iterations": s.max_iterations, "time_budget": s.time_budget, "trust_region": s.trust_region,
                 "min_trust_region": s.min_trust_region, "tolerance": s.tolerance, "slack_penalty": s.slack_penalty, "tube_penalty": s.tube_penalty,
-                "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations},
+                "hard_tube_intervals": s.hard_tube_intervals, "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations},
         })
     }
 }
@@ -790,7 +797,7 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
     if let Some(s) = top.get("solver") {
         let keys = [
             "max_iterations", "time_budget", "trust_region", "min_trust_region", "tolerance", "slack_penalty",
-            "tube_penalty", "terminal_penalty", "qp_max_iterations",
+            "tube_penalty", "hard_tube_intervals", "terminal_penalty", "qp_max_iterations",
         ];
         if let Some(m) = w.object(s, "solver", &keys) {
             let d = SolverSettings::default();
@@ -805,6 +812,7 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
             solver.slack_penalty = w.positive_or(m, "solver", "slack_penalty", d.slack_penalty);
             solver.terminal_penalty = w.positive_or(m, "solver", "terminal_penalty", d.terminal_penalty);
             solver.tube_penalty = w.positive_or(m, "solver", "tube_penalty", d.tube_penalty);
+            solver.hard_tube_intervals = w.uint_or(m, "solver", "hard_tube_intervals", d.hard_tube_intervals as u64) as usize;
             solver.qp_max_iterations = w.uint_or(m, "solver", "qp_max_iterations", d.qp_max_iterations as u64).clamp(1, 10_000) as u32;
         }
     }

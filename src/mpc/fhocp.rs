@@ -288,6 +288,13 @@ impl DnmpcController {
         (self.cfg.solver.tube_penalty.min(nominal), nominal)
     }
 
+    /// The tube penalty of sampling interval k (the full penalty on the first
+    /// `hard_tube_intervals`).
+    fn tube_penalty_at(&self, k: usize) -> f64 {
+        let (tube, nominal) = self.penalties();
+        if k < self.cfg.solver.hard_tube_intervals { nominal } else { tube }
+    }
+
     fn points(&self) -> usize {
         self.horizon * self.sub + 1
     }
@@ -400,13 +407,13 @@ impl DnmpcController {
                 }
             }
             let n_slack = self.ws.instances.len() * self.horizon;
-            let slack_max = sol.x[nu..nu + n_slack].iter().fold(0.0f64, |a, b| a.max(*b));
-            let slack_sum: f64 = sol.x[nu..nu + n_slack].iter().map(|x| x.max(0.0)).sum();
+            let slack_max = (0..n_slack).map(|i| sol.x[nu + i].max(0.0) + sol.x[nu + n_slack + i].max(0.0)).fold(0.0f64, f64::max);
+            let slack_sum: f64 = (0..n_slack).map(|i| self.tube_penalty_at(i % self.horizon) * sol.x[nu + i].max(0.0)).sum();
             let excess_sum: f64 = sol.x[nu + n_slack..nu + 2 * n_slack].iter().map(|x| x.max(0.0)).sum();
             let excess_max = sol.x[nu + n_slack..nu + 2 * n_slack].iter().fold(0.0f64, |a, b| a.max(*b));
             let t_slack = if terminal == TerminalConstraint::Soft { sol.x[nu + 2 * n_slack].max(0.0) } else { 0.0 };
-            let (lam_tube, lam_nominal) = self.penalties();
-            let model_merit = self.model_cost(view) + lam_tube * slack_sum + (lam_nominal - lam_tube) * excess_sum
+            let lam_nominal = self.penalties().1;
+            let model_merit = self.model_cost(view) + slack_sum + lam_nominal * excess_sum
                 + self.cfg.solver.terminal_penalty * t_slack;
             let step = self.ws.ucand.iter().zip(&self.ws.ubar).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             rollout(self.model.as_dyn(), &view.state, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
@@ -637,8 +644,13 @@ impl DnmpcController {
     /// Signed tightened margin of instance `inst` at point s for state z (≥ 0: met).
     /// For distance-type constraints also returns (distance, centre).
     fn tightened_margin(&self, inst: usize, s: usize, z: &[f64], own_step: f64) -> f64 {
+        self.margin_with(inst, s, z, own_step, self.rho[s])
+    }
+
+    /// Signed margin of instance `inst` at point s for state z, tightened by `rho`
+    /// (0: the untightened Z_i).
+    fn margin_with(&self, inst: usize, s: usize, z: &[f64], own_step: f64, rho: f64) -> f64 {
         let ins = &self.ws.instances[inst];
-        let rho = self.rho[s];
         let dynm = self.model.as_dyn();
         let c = self.ws.centers[inst * self.points() + s];
         match ins.kind {
@@ -668,19 +680,28 @@ impl DnmpcController {
         dynm.error(zn, &view.goal, &mut e[..n]);
         cost += quad(&self.p, &e[..n], n);
         let mut penalty = 0.0;
-        let (lam_tube, lam_nominal) = self.penalties();
+        let lam_nominal = self.penalties().1;
         for inst in 0..self.ws.instances.len() {
             let active = self.ws.instances[inst].active_points;
             for k in 0..self.horizon {
-                let mut worst: f64 = 0.0;
+                // The QP's slacks at their optimum for these inputs: w (violation of
+                // the untightened Z_i, full penalty) and t (the rest of the tightened
+                // violation, at most ρ_s, tube penalty), both per interval.
+                let (mut w, mut tight): (f64, f64) = (0.0, 0.0);
                 for j in 1..=self.sub {
                     let s = k * self.sub + j;
                     if s > active {
                         break;
                     }
-                    worst = worst.max(-self.tightened_margin(inst, s, &zs[s * n..(s + 1) * n], own_step));
+                    let z = &zs[s * n..(s + 1) * n];
+                    tight = tight.max(-self.tightened_margin(inst, s, z, own_step));
+                    if self.rho[s] > 0.0 {
+                        w = w.max(-self.margin_with(inst, s, z, own_step, 0.0));
+                    } else {
+                        w = w.max(-self.tightened_margin(inst, s, z, own_step));
+                    }
                 }
-                penalty += lam_tube * worst + (lam_nominal - lam_tube) * (worst - self.rho[k * self.sub + 1]).max(0.0);
+                penalty += self.tube_penalty_at(k) * (tight - w).max(0.0) + lam_nominal * w;
             }
         }
         if self.cfg.terminal_constraint != TerminalConstraint::Off {
@@ -726,14 +747,20 @@ impl DnmpcController {
         let n_inst = self.ws.instances.len();
         let n_slack = n_inst * big_n;
         let soft = terminal == TerminalConstraint::Soft;
-        // u, tube slacks s (one per constraint and interval), nominal-excess slacks
-        // s2 ≥ s − ρ_k, terminal slack.
+        // u, tube slacks t (one per constraint and interval), nominal slacks w (the
+        // violation of the untightened Z_i), terminal slack. At every point s the
+        // tightened row carries t + w and (where ρ_s > 0) an untightened row carries w
+        // alone: at the optimum w = max(−c_s, 0) and t ≤ ρ_s, so the tube part of a
+        // violation costs λ_tube and the part beyond the tube λ_nominal, exactly per
+        // point (not a choice of the paper, whose tightened problem is assumed
+        // feasible: see the reading guide).
         let nv = nu + 2 * n_slack + soft as usize;
         let dynm = self.model.as_dyn();
         let pidx = dynm.position_indices();
         let dim = pidx.len();
         let h = self.cfg.sample_period;
         let (lam_tube, lam_nominal) = self.penalties();
+        let hard_tube = self.cfg.solver.hard_tube_intervals;
         let ws = &mut self.ws;
         ws.a_rows.clear();
         ws.a_cols.clear();
@@ -750,6 +777,7 @@ impl DnmpcController {
             }};
         }
         let slack_col = |inst: usize, k: usize| nu + inst * big_n + k;
+        let nom_col = |inst: usize, k: usize| nu + n_slack + inst * big_n + k;
         // --- nonnegative block ---
         let nonneg_start = row;
         for j in 0..nu {
@@ -763,15 +791,6 @@ impl DnmpcController {
         for c in nu..nv {
             entry!(c, -1.0);
             ws.b.push(0.0);
-            row += 1;
-        }
-        // s − s2 ≤ ρ at the interval's first point: the part of a violation beyond the
-        // tube (a violation of the untightened Z_i) costs the full penalty.
-        for idx in 0..n_slack {
-            let k = idx % big_n;
-            entry!(nu + idx, 1.0);
-            entry!(nu + n_slack + idx, -1.0);
-            ws.b.push(self.rho[k * sub + 1]);
             row += 1;
         }
         for inst in 0..n_inst {
@@ -789,15 +808,23 @@ impl DnmpcController {
                 let bound = ws.instances[inst].bound;
                 if kind == Kind::Pitch {
                     let ip = dynm.pitch_index().unwrap_or(0);
-                    let lim = bound - rho;
                     let su: f64 = (0..ncols).map(|j| sens[ip * nu + j] * ws.ubar[j]).sum();
-                    for sign in [1.0, -1.0] {
-                        for j in 0..ncols {
-                            entry!(j, sign * sens[ip * nu + j]);
+                    for tube in [true, false] {
+                        let lim = if tube { bound - rho } else { bound };
+                        for sign in [1.0, -1.0] {
+                            for j in 0..ncols {
+                                entry!(j, sign * sens[ip * nu + j]);
+                            }
+                            if tube && rho > 0.0 {
+                                entry!(slack_col(inst, k), -1.0);
+                            }
+                            entry!(nom_col(inst, k), -1.0);
+                            ws.b.push(lim - sign * z[ip] + sign * su);
+                            row += 1;
                         }
-                        entry!(slack_col(inst, k), -1.0);
-                        ws.b.push(lim - sign * z[ip] + sign * su);
-                        row += 1;
+                        if rho <= 0.0 {
+                            break;
+                        }
                     }
                     continue;
                 }
@@ -810,9 +837,8 @@ impl DnmpcController {
                 } else {
                     nrm.iter_mut().for_each(|x| *x /= len);
                 }
-                let req = bound + rho;
-                let req = req + intersample_margin(req, own_step + ws.instances[inst].other_step);
-                // n'(p̄ + S_p(u − ū) − c) + slack ≥ req
+                let chord = own_step + ws.instances[inst].other_step;
+                let n_off: f64 = (0..dim).map(|d| nrm[d] * (p[d] - c[d])).sum();
                 let mut nsu = 0.0;
                 for j in 0..ncols {
                     let mut g = 0.0;
@@ -820,12 +846,28 @@ impl DnmpcController {
                         g += nrm[d] * sens[pi * nu + j];
                     }
                     nsu += g * ws.ubar[j];
-                    entry!(j, -g);
                 }
-                entry!(slack_col(inst, k), -1.0);
-                let n_off: f64 = (0..dim).map(|d| nrm[d] * (p[d] - c[d])).sum();
-                ws.b.push(n_off - req - nsu);
-                row += 1;
+                // n'(p̄ + S_p(u − ū) − c) + t + w ≥ req(ρ_s), and + w ≥ req(0).
+                for tube in [true, false] {
+                    let r0 = if tube { bound + rho } else { bound };
+                    let req = r0 + intersample_margin(r0, chord);
+                    for j in 0..ncols {
+                        let mut g = 0.0;
+                        for (d, &pi) in pidx.iter().enumerate() {
+                            g += nrm[d] * sens[pi * nu + j];
+                        }
+                        entry!(j, -g);
+                    }
+                    if tube && rho > 0.0 {
+                        entry!(slack_col(inst, k), -1.0);
+                    }
+                    entry!(nom_col(inst, k), -1.0);
+                    ws.b.push(n_off - req - nsu);
+                    row += 1;
+                    if rho <= 0.0 {
+                        break;
+                    }
+                }
             }
         }
         let n_nonneg = row - nonneg_start;
@@ -857,20 +899,30 @@ impl DnmpcController {
                 let z = &ws.zbar[s * n..(s + 1) * n];
                 let c = ws.centers[inst * pts + s];
                 let p = dynm.position(z);
-                entry!(slack_col(inst, k), -1.0);
-                ws.b.push(ws.instances[inst].bound - self.rho[s]);
-                row += 1;
-                for (d, &pi) in pidx.iter().enumerate() {
-                    let mut su = 0.0;
-                    for j in 0..ncols {
-                        su += sens[pi * nu + j] * ws.ubar[j];
-                        entry!(j, -sens[pi * nu + j]);
+                let rho = self.rho[s];
+                // ‖p − c‖ ≤ bound − ρ_s + t + w, and ‖p − c‖ ≤ bound + w.
+                for tube in [true, false] {
+                    if tube && rho > 0.0 {
+                        entry!(slack_col(inst, k), -1.0);
                     }
-                    ws.b.push(p[d] - su - c[d]);
+                    entry!(nom_col(inst, k), -1.0);
+                    ws.b.push(ws.instances[inst].bound - if tube { rho } else { 0.0 });
                     row += 1;
+                    for (d, &pi) in pidx.iter().enumerate() {
+                        let mut su = 0.0;
+                        for j in 0..ncols {
+                            su += sens[pi * nu + j] * ws.ubar[j];
+                            entry!(j, -sens[pi * nu + j]);
+                        }
+                        ws.b.push(p[d] - su - c[d]);
+                        row += 1;
+                    }
+                    ws.cones.push(SupportedConeT::SecondOrderConeT(dim + 1));
+                    ws.signature.push(dim + 1);
+                    if rho <= 0.0 {
+                        break;
+                    }
                 }
-                ws.cones.push(SupportedConeT::SecondOrderConeT(dim + 1));
-                ws.signature.push(dim + 1);
             }
         }
         // --- terminal cone ‖Lᵀ e_N‖ ≤ √ε_Ω (+ t) ---
@@ -979,8 +1031,10 @@ impl DnmpcController {
         }
         ws.q.clear();
         ws.q.extend(ws.grad.iter().map(|g| 2.0 * g));
-        ws.q.extend(std::iter::repeat(lam_tube).take(n_slack));
-        ws.q.extend(std::iter::repeat(lam_nominal - lam_tube).take(n_slack));
+        for idx in 0..n_slack {
+            ws.q.push(if idx % big_n < hard_tube { lam_nominal } else { lam_tube });
+        }
+        ws.q.extend(std::iter::repeat(lam_nominal).take(n_slack));
         if soft {
             ws.q.push(self.cfg.solver.terminal_penalty);
         }
