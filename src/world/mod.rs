@@ -202,9 +202,14 @@ impl World {
             physics.insert_collider(col, Some(body));
         }
         // Workspace boundary: thick convex tiles (see boundary.rs).
-        let wb = physics.insert_body(RigidBodyBuilder::fixed().translation(v3(s.workspace.center)));
-        let col = ColliderBuilder::new(self.boundary.shape.clone()).density(0.0).user_data(ColliderKind::Boundary.encode()).friction(0.0);
-        physics.insert_collider(col, Some(wb));
+        // A free collider (no parent body): attaching a collider to a body makes Rapier
+        // recompute the compound's CCD thickness over every tile, ~0.15 ms per reset.
+        let col = ColliderBuilder::new(self.boundary.shape.clone())
+            .translation(v3(s.workspace.center))
+            .density(0.0)
+            .user_data(ColliderKind::Boundary.encode())
+            .friction(0.0);
+        physics.insert_collider(col, None);
 
         // Agents.
         let mut plants = Vec::with_capacity(n);
