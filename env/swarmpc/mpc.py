@@ -415,6 +415,7 @@ class RunResult:
             "min_connectivity_margin_substep": tot_min("connectivity"),
             "min_obstacle_margin_substep": tot_min("obstacle"),
             "min_boundary_margin_substep": tot_min("boundary"),
+            "min_singularity_margin_substep": tot_min("singularity"),  # None: no pitch (unicycle)
             "epsilon": eps,
             "violations_substep": {
                 kind: {"hard": int(t.get("hard_violating_substeps", 0)), "tight": int(t.get("tight_violating_substeps", 0))}
@@ -737,11 +738,12 @@ def format_summary(s: Mapping[str, Any]) -> list[str]:
     lines.append("  substep-resolution margins and violating substeps (hard: margin <= 0, tight: margin < eps = "
                  f"{s['epsilon']:g}):")
     mins = {"collision": s["min_collision_margin_substep"], "connectivity": s["min_connectivity_margin_substep"],
-            "obstacle": s["min_obstacle_margin_substep"], "boundary": s["min_boundary_margin_substep"]}
+            "obstacle": s["min_obstacle_margin_substep"], "boundary": s["min_boundary_margin_substep"],
+            "singularity": s.get("min_singularity_margin_substep")}
     for kind, v in s["violations_substep"].items():
         m = mins.get(kind)
-        if m is None and kind not in mins:
-            continue
+        if m is None and v["hard"] == 0 and v["tight"] == 0:
+            continue  # a kind this scenario does not have (no obstacles, no pitch)
         lines.append(f"    {kind:<13} hard {v['hard']:>6}  tight {v['tight']:>6}  min margin {f(m, '+.6f')}")
     lines.append(f"  contacts: {s['contacts']}")
     return lines

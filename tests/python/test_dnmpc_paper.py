@@ -18,11 +18,6 @@ from conftest import SCENARIOS
 
 PAPER = SCENARIOS / "paper_unicycle.json"
 EPS = 0.01
-# The Rust DNMPC (src/mpc/) is still being tuned; a claim it does not meet yet is an
-# xfail(strict=True) with the measured numbers, so that meeting it fails the marker and
-# the marker is removed. The assertions are the paper's, not loosened.
-IN_PROGRESS = "Rust DNMPC in progress (measured at 5a637f4): "
-
 # ‖u‖ ≤ ū up to the interior-point solver's feasibility tolerance (the world projects
 # anything beyond onto the ball and counts it as saturation).
 INPUT_TOL = 1e-6
@@ -41,7 +36,7 @@ def run10(config):
 
 @pytest.fixture(scope="module")
 def run100(config):
-    """The paper's 100 s run."""
+    """The paper's 100 s run (about 60 s of wall time on 2 busy cores; `-m "not slow"` skips it)."""
     return swarmpc.run_dnmpc(config, controller="paper", steps=1000)
 
 
@@ -54,7 +49,6 @@ def test_the_paper_bounds_are_the_papers_numbers(run10):
     assert run10.eps_omega == pytest.approx([0.0035] * 3)
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "goals reached 0/3; the agents stall at x ≈ -1.7..-1.0 in front of the obstacle gap (final ‖e‖ ≈ 7.5)")
 def test_every_agent_reaches_its_goal_in_10s(run10):
     assert_goals_reached(run10)
 
@@ -66,7 +60,6 @@ def assert_goals_reached(run):
     assert metrics["all_goals_reached"]
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "min connectivity margin 0.0019 < ε (max neighbour distance 1.998 > 1.99), 12 tight-violating substeps")
 def test_neighbour_distances_stay_within_1_01_and_1_99_at_substep_resolution(run10):
     assert_distances_within_bounds_at_substeps(run10)
 
@@ -81,7 +74,6 @@ def assert_distances_within_bounds_at_substeps(run):
     assert totals["connectivity"]["tight_violating_substeps"] == 0
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "max neighbour distance 1.9981 > 1.99 at a control step")
 def test_neighbour_distances_stay_within_1_01_and_1_99_at_control_steps(run10):
     assert_distances_within_bounds_at_control_steps(run10)
 
@@ -130,18 +122,17 @@ def _assert_enters_and_stays(run):
             f"({e['exits_after_first_entry']} exits; inside to the end from {e['inside_from_time']})")
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "V_i stays ≈ 21-23 ≫ ε_Ω = 0.0035 (no agent reaches its goal)")
 def test_lyapunov_falls_below_eps_omega_and_stays_there_in_10s(run10):
     _assert_enters_and_stays(run10)
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "no agent enters Ω within 100 s (final V_i 23.3, 22.8, 18.4)")
+@pytest.mark.slow
 def test_lyapunov_stays_below_eps_omega_once_entered_through_100s(run100):
     assert run100.steps == 1000 and run100.times[-1] == pytest.approx(100.0)
     _assert_enters_and_stays(run100)
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "over 100 s: 12 connectivity tight-violating substeps (min margin 0.0019 < ε), goals reached 0/3")
+@pytest.mark.slow
 def test_the_100s_run_keeps_every_safety_bound(run100):
     totals = run100.episode_metrics["totals"]
     for kind in ("collision", "connectivity", "obstacle"):

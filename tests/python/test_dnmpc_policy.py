@@ -74,9 +74,6 @@ def test_reset_starts_a_fresh_episode(config):
     assert len(policy.history) == 5
 
 
-@pytest.mark.xfail(strict=True, reason="Rust side in progress: _core.Dnmpc.reset keeps solver state; the second "
-                   "episode's first inputs differ by ~7e-10 and the difference grows to ~1e-3 in 5 steps "
-                   "(DnmpcPolicy.reset rebuilds the controller to stay reproducible)")
 def test_core_reset_alone_makes_episodes_bit_identical(config):
     text, _ = mpc.resolve_controller("paper")
     core = swarmpc._core.Dnmpc(config, text)

@@ -113,10 +113,10 @@ class DnmpcPolicy:
         if env_or_world is not None:
             self._attach(env_or_world)
         self._require()
-        # A fresh core controller (~35 ms for the paper scenario) rather than
-        # `Dnmpc.reset` alone: the core's reset keeps solver state that perturbs the
-        # next episode's first solves by ~1e-9 (see tests/python/test_dnmpc_policy.py),
-        # and an episode must not depend on the ones before it.
+        # A fresh core controller (~35 ms for the paper scenario) besides `Dnmpc.reset`:
+        # an episode must not depend on the ones before it, whatever solver state the
+        # core keeps (at 5a637f4 its reset alone left the next episode's first inputs
+        # ~1e-9 off; tests/python/test_dnmpc_policy.py checks the core's reset as well).
         self._bind(self._world)
         self.core.reset(seed)
         self.last_diagnostics = None
