@@ -84,6 +84,9 @@ fn explore_world() {
     if let Some(v) = envf("TUBEPEN") {
         cfg.solver.tube_penalty = v;
     }
+    if let Some(v) = envf("SLACKPEN") {
+        cfg.solver.slack_penalty = v;
+    }
     if let Some(v) = envf("ITERS") {
         cfg.solver.max_iterations = v as usize;
     }
@@ -101,6 +104,29 @@ fn explore_world() {
     }
     let m = &log.episode_metrics;
     eprintln!("goals {} totals {}", m["all_goals_reached"], m["totals"]);
+    if let Some((t0, t1)) = std::env::var("SHOW").ok().and_then(|s| s.split_once(',').map(|(a, b)| (a.parse::<f64>().unwrap(), b.parse::<f64>().unwrap()))) {
+        for (k, d) in log.diagnostics.iter().enumerate() {
+            if log.times[k] < t0 || log.times[k] > t1 {
+                continue;
+            }
+            let s = &log.states[k];
+            for r in &d.reports {
+                let i = r.agent;
+                eprintln!(
+                    "  t={:.1} a{} z=({:.3},{:.3},{:.2}) {:?}/{} fb {:?} slack {:.3} nom {:.4} tightviol {:.4} margins {:?} u={:.2?}",
+                    r.time, i, s[3 * i], s[3 * i + 1], s[3 * i + 2], r.status, r.scp_iterations, r.fallback, r.max_slack, r.max_nominal_slack, r.max_tightened_violation, r.margins, &log.inputs[k][2 * i..2 * i + 2]
+                );
+            }
+        }
+    }
+    let reps: Vec<_> = log.diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
+    let nr = reps.len() as f64;
+    let avg = |f: &dyn Fn(&swarmpc::mpc::SolveReport) -> f64| reps.iter().map(|r| f(r)).sum::<f64>() / nr;
+    eprintln!(
+        "per solve: wall {:.2} ms, in Clarabel {:.2} ms, SCP iterations {:.2}, QP iterations {:.1}, rebuilds {:.2}; last QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
+        1e3 * avg(&|r| r.wall_time_s), 1e3 * avg(&|r| r.qp_wall_time_s), avg(&|r| r.scp_iterations as f64), avg(&|r| r.qp_iterations as f64),
+        avg(&|r| r.solver_rebuilds as f64), avg(&|r| r.qp_variables as f64), avg(&|r| r.qp_rows as f64), avg(&|r| r.qp_cones as f64), avg(&|r| r.qp_nonzeros as f64)
+    );
     let mut worst_u: f64 = 0.0;
     for u in &log.inputs {
         for a in u.chunks(2) {

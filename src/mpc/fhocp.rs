@@ -108,6 +108,13 @@ pub struct SolveReport {
     pub goal_directed_start: bool,
     /// Whether the Clarabel solver was rebuilt (vs. updated in place).
     pub solver_rebuilds: usize,
+    /// Wall time inside Clarabel (setup + solve) over all QPs of this solve [s].
+    pub qp_wall_time_s: f64,
+    /// Size of the last QP: variables, constraint rows, cones, nonzeros of A.
+    pub qp_variables: usize,
+    pub qp_rows: usize,
+    pub qp_cones: usize,
+    pub qp_nonzeros: usize,
 }
 
 /// The result of one solve: the input to apply over [t_k, t_k + h) and the plan to
@@ -120,6 +127,16 @@ pub struct SolveOutput {
 }
 
 const RHO_CAP: f64 = 1e3;
+
+/// Violation of the applied interval's constraints below which a step counts as safe [m].
+const FIRST_INTERVAL_TOL: f64 = 1e-6;
+
+/// The tightened row (Z_i ⊖ X_s) is present at this point.
+const ROW_TIGHT: u8 = 1;
+/// The untightened row (Z_i, slack w only) is present.
+const ROW_NOMINAL: u8 = 2;
+/// The tightened row carries the tube slack t (else w only: full penalty).
+const ROW_TUBE_SLACK: u8 = 4;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Kind {
@@ -156,6 +173,8 @@ struct Workspace {
     sens: Vec<f64>,
     instances: Vec<Instance>,
     centers: Vec<[f64; 3]>,
+    /// Per (instance, point): which rows the QP carries (ROW_* bits).
+    rows: Vec<u8>,
     // QP data: triplets in row order, then CSC.
     a_rows: Vec<usize>,
     a_cols: Vec<usize>,
@@ -319,6 +338,7 @@ impl DnmpcController {
         self.set_warm_start(view);
         let fallback_kind = if self.previous.is_some() { Fallback::ShiftedCandidate } else { Fallback::HoldInput };
         self.collect_instances(view, inbox);
+        self.select_rows(view);
 
         let mut report = SolveReport {
             agent: self.agent,
@@ -340,19 +360,25 @@ impl DnmpcController {
             lyapunov: self.lyapunov(&view.state, &view.goal),
             solver_rebuilds: 0,
             goal_directed_start: false,
+            qp_wall_time_s: 0.0,
+            qp_variables: 0,
+            qp_rows: 0,
+            qp_cones: 0,
+            qp_nonzeros: 0,
         };
 
         rollout(self.model.as_dyn(), &view.state, &self.ws.ubar, self.horizon, self.sub, self.dt_sub, &mut self.ws.zbar, Some(&mut self.ws.sens));
         let own_step = self.own_step_bound(ubound);
-        let (mut cost, mut merit) = self.merit(&self.ws.zbar, &self.ws.ubar, view, own_step);
+        let (mut cost, mut merit, mut first_viol) = self.merit(&self.ws.zbar, &self.ws.ubar, view, own_step);
         // A second starting point for the unicycle: linearised at v ≈ 0 its position is
         // insensitive to the heading, so an SCP started from a standing candidate cannot
         // see a turn-then-go manoeuvre. The better of the two (by merit) starts the SCP;
         // ũ remains the fallback.
         if self.unicycle_goal_directed_candidate(view) {
             rollout(self.model.as_dyn(), &view.state, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
-            let (c2, m2) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
-            if m2 < merit {
+            let (c2, m2, f2) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
+            if m2 < merit && f2 <= first_viol.max(FIRST_INTERVAL_TOL) {
+                first_viol = f2;
                 std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
                 rollout(self.model.as_dyn(), &view.state, &self.ws.ubar, self.horizon, self.sub, self.dt_sub, &mut self.ws.zbar, Some(&mut self.ws.sens));
                 cost = c2;
@@ -371,7 +397,13 @@ impl DnmpcController {
             }
             report.scp_iterations = it + 1;
             self.build_qp(view, delta, terminal, own_step);
+            report.qp_variables = self.ws.q.len();
+            report.qp_rows = self.ws.b.len();
+            report.qp_cones = self.ws.cones.len();
+            report.qp_nonzeros = self.ws.a_vals.len();
+            let tq = Instant::now();
             let rebuilt = self.run_qp();
+            report.qp_wall_time_s += tq.elapsed().as_secs_f64();
             report.solver_rebuilds += rebuilt as usize;
             let Some(cache) = self.cache.as_ref() else {
                 failed = true;
@@ -417,16 +449,24 @@ impl DnmpcController {
                 + self.cfg.solver.terminal_penalty * t_slack;
             let step = self.ws.ucand.iter().zip(&self.ws.ubar).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             rollout(self.model.as_dyn(), &view.state, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
-            let (cost_new, merit_new) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
+            let (cost_new, merit_new, first_new) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
             let predicted = merit - model_merit;
             let actual = merit - merit_new;
             let small = 1e-9 * (1.0 + merit.abs());
-            let accept = if predicted <= small { actual >= -small } else { actual >= 0.1 * predicted };
+            // A step must not make the applied interval less safe: the violation of
+            // its (hard) constraints by the nonlinear rollout may not grow. The merit
+            // alone can trade a linearisation error there against cost; this filter
+            // keeps the applied input at least as safe as the starting candidate (ũ,
+            // admissible by the feasibility appendix). Not in the paper (which assumes
+            // an exact solver).
+            let safe = first_new <= first_viol.max(FIRST_INTERVAL_TOL);
+            let accept = safe && if predicted <= small { actual >= -small } else { actual >= 0.1 * predicted };
             if accept {
                 std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
                 std::mem::swap(&mut self.ws.zbar, &mut self.ws.zcand);
                 cost = cost_new;
                 merit = merit_new;
+                first_viol = first_new;
                 accepted_any = true;
                 report.max_slack = slack_max.max(0.0);
                 report.max_nominal_slack = excess_max.max(0.0);
@@ -440,7 +480,7 @@ impl DnmpcController {
                 }
                 rollout(self.model.as_dyn(), &view.state, &self.ws.ubar, self.horizon, self.sub, self.dt_sub, &mut self.ws.zbar, Some(&mut self.ws.sens));
             } else {
-                if predicted <= small {
+                if predicted <= small && safe {
                     report.status = SolveStatus::Converged;
                     break;
                 }
@@ -617,6 +657,59 @@ impl DnmpcController {
         }
     }
 
+    /// Which rows each (constraint, point) contributes to the QP:
+    /// - intervals k < `hard_tube_intervals` (or ρ_s = 0): the tightened row alone with
+    ///   the full-penalty slack w (t and w would cost the same);
+    /// - later intervals: the untightened row (w) at every inter-sample point — the
+    ///   continuous-time guarantee concerns Z_i — and the tightened row (t + w) at the
+    ///   stage point only (the paper's discrete constraint; the tube part costs only
+    ///   `tube_penalty` there, so intermediate tightened rows would add size, not
+    ///   safety — a choice of this implementation);
+    /// - rows that no nominal trajectory can activate are dropped (exactly: for the
+    ///   unicycle ‖p(t_s) − p(t_k)‖ ≤ ū·s·h/M).
+    fn select_rows(&mut self, view: &LocalView) {
+        let pts = self.points();
+        let hard = self.cfg.solver.hard_tube_intervals;
+        let speed = self.speed_bound(view.input_bound);
+        let p0 = self.model.as_dyn().position(&view.state);
+        let own_step = speed.map_or(0.0, |v| v * self.dt_sub);
+        self.ws.rows.clear();
+        self.ws.rows.resize(self.ws.instances.len() * pts, 0);
+        for inst in 0..self.ws.instances.len() {
+            let ins = &self.ws.instances[inst];
+            for s in 1..=ins.active_points.min(pts - 1) {
+                let k = (s - 1) / self.sub;
+                let rho = self.rho[s];
+                let mut mask = if k < hard || rho <= 0.0 {
+                    ROW_TIGHT
+                } else if s % self.sub == 0 {
+                    ROW_TIGHT | ROW_TUBE_SLACK | ROW_NOMINAL
+                } else {
+                    ROW_NOMINAL
+                };
+                if let Some(v) = speed {
+                    let reach = v * s as f64 * self.dt_sub;
+                    let d = crate::geometry::dist(p0, self.ws.centers[inst * pts + s]);
+                    let needed = |r: f64| match ins.kind {
+                        Kind::InterAgent | Kind::Obstacle => {
+                            let req = ins.bound + r;
+                            d - reach <= req + intersample_margin(req, own_step + ins.other_step)
+                        }
+                        Kind::Connectivity | Kind::Workspace => d + reach >= ins.bound - r,
+                        Kind::Pitch => true,
+                    };
+                    if mask & ROW_TIGHT != 0 && !needed(rho) {
+                        mask &= !(ROW_TIGHT | ROW_TUBE_SLACK);
+                    }
+                    if mask & ROW_NOMINAL != 0 && !needed(0.0) {
+                        mask &= !ROW_NOMINAL;
+                    }
+                }
+                self.ws.rows[inst * pts + s] = mask;
+            }
+        }
+    }
+
     /// An a-priori bound on the nominal speed ‖ṗ‖: ū for the unicycle (v is an input
     /// component); none for rigid bodies.
     fn speed_bound(&self, ubound: f64) -> Option<f64> {
@@ -666,7 +759,9 @@ impl DnmpcController {
 
     /// J_i of a rollout and the L1-penalised merit (per constraint and interval, the
     /// largest tightened violation; plus the terminal-set excess).
-    fn merit(&self, zs: &[f64], us: &[f64], view: &LocalView, own_step: f64) -> (f64, f64) {
+    /// Also returns the largest violation of the first `max(hard_tube_intervals, 1)`
+    /// intervals' full-penalty rows (the applied interval's safety).
+    fn merit(&self, zs: &[f64], us: &[f64], view: &LocalView, own_step: f64) -> (f64, f64, f64) {
         let (n, m) = (self.n, self.m);
         let dynm = self.model.as_dyn();
         let h = self.cfg.sample_period;
@@ -681,6 +776,7 @@ impl DnmpcController {
         cost += quad(&self.p, &e[..n], n);
         let mut penalty = 0.0;
         let lam_nominal = self.penalties().1;
+        let mut first: f64 = 0.0;
         for inst in 0..self.ws.instances.len() {
             let active = self.ws.instances[inst].active_points;
             for k in 0..self.horizon {
@@ -694,21 +790,30 @@ impl DnmpcController {
                         break;
                     }
                     let z = &zs[s * n..(s + 1) * n];
-                    tight = tight.max(-self.tightened_margin(inst, s, z, own_step));
-                    if self.rho[s] > 0.0 {
+                    let mask = self.ws.rows[inst * self.points() + s];
+                    if mask & ROW_TIGHT != 0 {
+                        let v = -self.tightened_margin(inst, s, z, own_step);
+                        if mask & ROW_TUBE_SLACK != 0 {
+                            tight = tight.max(v);
+                        } else {
+                            w = w.max(v);
+                        }
+                    }
+                    if mask & ROW_NOMINAL != 0 {
                         w = w.max(-self.margin_with(inst, s, z, own_step, 0.0));
-                    } else {
-                        w = w.max(-self.tightened_margin(inst, s, z, own_step));
                     }
                 }
                 penalty += self.tube_penalty_at(k) * (tight - w).max(0.0) + lam_nominal * w;
+                if k < self.cfg.solver.hard_tube_intervals.max(1) {
+                    first = first.max(w);
+                }
             }
         }
         if self.cfg.terminal_constraint != TerminalConstraint::Off {
             let excess = (quad(&self.p, &e[..n], n).sqrt() - self.design.eps_omega.sqrt()).max(0.0);
             penalty += self.cfg.solver.terminal_penalty * excess;
         }
-        (cost, cost + penalty)
+        (cost, cost + penalty, first)
     }
 
     /// Cost of the linearised prediction at inputs `u` (the QP's model of J_i).
@@ -800,6 +905,10 @@ impl DnmpcController {
                 continue;
             }
             for s in 1..=active.min(pts - 1) {
+                let mask = ws.rows[inst * pts + s];
+                if mask == 0 {
+                    continue;
+                }
                 let k = (s - 1) / sub;
                 let ncols = (k + 1) * m;
                 let sens = &ws.sens[s * n * nu..(s + 1) * n * nu];
@@ -810,20 +919,20 @@ impl DnmpcController {
                     let ip = dynm.pitch_index().unwrap_or(0);
                     let su: f64 = (0..ncols).map(|j| sens[ip * nu + j] * ws.ubar[j]).sum();
                     for tube in [true, false] {
+                        if mask & (if tube { ROW_TIGHT } else { ROW_NOMINAL }) == 0 {
+                            continue;
+                        }
                         let lim = if tube { bound - rho } else { bound };
                         for sign in [1.0, -1.0] {
                             for j in 0..ncols {
                                 entry!(j, sign * sens[ip * nu + j]);
                             }
-                            if tube && rho > 0.0 {
+                            if tube && mask & ROW_TUBE_SLACK != 0 {
                                 entry!(slack_col(inst, k), -1.0);
                             }
                             entry!(nom_col(inst, k), -1.0);
                             ws.b.push(lim - sign * z[ip] + sign * su);
                             row += 1;
-                        }
-                        if rho <= 0.0 {
-                            break;
                         }
                     }
                     continue;
@@ -849,6 +958,9 @@ impl DnmpcController {
                 }
                 // n'(p̄ + S_p(u − ū) − c) + t + w ≥ req(ρ_s), and + w ≥ req(0).
                 for tube in [true, false] {
+                    if mask & (if tube { ROW_TIGHT } else { ROW_NOMINAL }) == 0 {
+                        continue;
+                    }
                     let r0 = if tube { bound + rho } else { bound };
                     let req = r0 + intersample_margin(r0, chord);
                     for j in 0..ncols {
@@ -858,15 +970,12 @@ impl DnmpcController {
                         }
                         entry!(j, -g);
                     }
-                    if tube && rho > 0.0 {
+                    if tube && mask & ROW_TUBE_SLACK != 0 {
                         entry!(slack_col(inst, k), -1.0);
                     }
                     entry!(nom_col(inst, k), -1.0);
                     ws.b.push(n_off - req - nsu);
                     row += 1;
-                    if rho <= 0.0 {
-                        break;
-                    }
                 }
             }
         }
@@ -893,6 +1002,10 @@ impl DnmpcController {
             }
             let active = ws.instances[inst].active_points;
             for s in 1..=active.min(pts - 1) {
+                let mask = ws.rows[inst * pts + s];
+                if mask == 0 {
+                    continue;
+                }
                 let k = (s - 1) / sub;
                 let ncols = (k + 1) * m;
                 let sens = &ws.sens[s * n * nu..(s + 1) * n * nu];
@@ -902,7 +1015,10 @@ impl DnmpcController {
                 let rho = self.rho[s];
                 // ‖p − c‖ ≤ bound − ρ_s + t + w, and ‖p − c‖ ≤ bound + w.
                 for tube in [true, false] {
-                    if tube && rho > 0.0 {
+                    if mask & (if tube { ROW_TIGHT } else { ROW_NOMINAL }) == 0 {
+                        continue;
+                    }
+                    if tube && mask & ROW_TUBE_SLACK != 0 {
                         entry!(slack_col(inst, k), -1.0);
                     }
                     entry!(nom_col(inst, k), -1.0);
@@ -919,9 +1035,6 @@ impl DnmpcController {
                     }
                     ws.cones.push(SupportedConeT::SecondOrderConeT(dim + 1));
                     ws.signature.push(dim + 1);
-                    if rho <= 0.0 {
-                        break;
-                    }
                 }
             }
         }
