@@ -201,3 +201,14 @@ def test_an_invalid_controller_dict_is_a_config_error(config):
         swarmpc.certify(config, controller={"sample_period": -1.0})
     with pytest.raises(swarmpc.ConfigError):
         DnmpcPolicy(swarmpc.World(config), controller={"sample_period": 0.2, "prediction_horizon": 0.6})
+
+
+def test_the_dnmpc_stub_matches_the_binding():
+    import ast
+    from pathlib import Path
+
+    tree = ast.parse(Path(swarmpc.__file__).with_name("_core.pyi").read_text(encoding="utf-8"))
+    (cls,) = [n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Dnmpc"]
+    stub = {n.name for n in cls.body if isinstance(n, ast.FunctionDef) and not n.name.startswith("_")}
+    runtime = {n for n in dir(swarmpc._core.Dnmpc) if not n.startswith("_")}
+    assert stub == runtime
