@@ -501,7 +501,13 @@ impl World {
         for i in 0..n {
             self.last_scan[i].clear();
             let b = self.scenario.agents[i].detection_range;
-            let origin = v3(self.positions[i]);
+            // No obstacle surface within b_i: no ray can hit, skip casting (same result,
+            // and the noise stream is only drawn on hits, so replay is unchanged).
+            let p = self.positions[i];
+            if !self.scenario.obstacles.iter().any(|o| dist(p, o.center) - o.radius < b) {
+                continue;
+            }
+            let origin = v3(p);
             for d in &self.directions {
                 let ray = Ray::new(origin, v3(*d));
                 // solid = false: an agent inside an obstacle still sees its surface.
