@@ -183,13 +183,14 @@ def step_time(cfg: dict, steps: int, observe_only: bool = False) -> float:
 
 
 def breakdown(n: int, steps: int) -> dict:
-    """Where a step's time goes, by difference: one substep (Rapier + the exact all-pairs
-    margins), the 11 extra rays per agent, the observations; the rest is fixed per step."""
+    """Where a step's time goes, by difference: one physics substep (Rapier + the exact
+    all-pairs margins, O(N^2)), the observations (local views, O(N) per agent), and the
+    rest (fixed per control step: rewards, report, conversion)."""
     total = step_time(grid_scenario(n, 2, 12), steps)
     one_sub = step_time(grid_scenario(n, 1, 12), steps)
-    one_ray = step_time(grid_scenario(n, 2, 1), steps)
     obs = step_time(grid_scenario(n, 2, 12), steps, observe_only=True)
-    return {"total": total, "substep": total - one_sub, "rays": total - one_ray, "observe": obs}
+    sub = total - one_sub
+    return {"total": total, "substep": sub, "observe": obs, "rest": total - 2 * sub - obs}
 
 
 def ratio(a: float | None, b: float | None) -> str:
@@ -233,6 +234,11 @@ def main() -> None:
     b_steps = 10 if args.quick else 30
     ours = bench_vector(nav4, args.num_envs, b_steps, t_min)
     print(f"{'swarmpc.VectorEnv (rayon, all cores)':44s} {ours:12.0f}")
+    # swarmpc's rays sense obstacles only and are skipped when none is within reach, while
+    # VMAS's lidar senses agents: the same with 2 obstacles, so that rays do work.
+    nav4o = light(swarmpc.scenarios.random_scenario(4, 2, seed=0, model="unicycle"))
+    ours_o = bench_vector(nav4o, args.num_envs, b_steps, t_min)
+    print(f"{'swarmpc.VectorEnv, 2 obstacles (rays cast)':44s} {ours_o:12.0f}")
     peer = None
     if peers["vmas"]:
         # torch's OpenMP threads spin at barriers: on a loaded machine one thread can beat
@@ -244,6 +250,7 @@ def main() -> None:
     else:
         print(f"{'VMAS navigation':44s} {'n/a':>12s}")
     print(f"{'ratio swarmpc / best VMAS':44s} {ratio(ours, peer):>12s}")
+    print(f"{'ratio swarmpc (2 obstacles) / best VMAS':44s} {ratio(ours_o, peer):>12s}")
 
     print("\n## 3. scaling: one world step (grid of unicycles, 2 substeps, 12 rays)")
     print(f"{'N':>6s} {'world ms':>10s} {'world+task ms':>14s} {'us/agent-step':>14s}")
@@ -253,12 +260,13 @@ def main() -> None:
     print("(world ms: World.step through the binding, which also builds its report dict; "
           "world+task ms: Task.step, world step plus observations and rewards, arrays out)")
 
-    print("\n## 4. where a step goes (by difference; grid of unicycles, 2 substeps, 12 rays), ms")
-    print(f"{'N':>6s} {'total':>8s} {'1 substep':>10s} {'11 rays/agent':>14s} {'observations':>13s}")
+    print("\n## 4. where a step goes (by difference; grid of unicycles, 2 substeps, no obstacles "
+          "in reach so no rays are cast), ms")
+    print(f"{'N':>6s} {'total':>8s} {'1 substep':>10s} {'observations':>13s} {'rest':>8s}")
     for n in (4, 100, 1000):
         b = breakdown(n, 300 if n <= 10 else (40 if n <= 100 else 4))
         print(f"{n:6d} " + " ".join(f"{1e3 * b[k]:{w}.3f}" for k, w in
-                                     (("total", 8), ("substep", 10), ("rays", 14), ("observe", 13))))
+                                     (("total", 8), ("substep", 10), ("observe", 13), ("rest", 8))))
 
 
 if __name__ == "__main__":
