@@ -104,6 +104,16 @@ fn explore_world() {
     }
     let m = &log.episode_metrics;
     eprintln!("goals {} totals {}", m["all_goals_reached"], m["totals"]);
+    if std::env::var("VIOL").is_ok() {
+        for (k, d) in log.diagnostics.iter().enumerate() {
+            for r in &d.reports {
+                let bad = [r.margins.obstacle, r.margins.inter_agent, r.margins.connectivity].iter().any(|m| m.is_some_and(|m| m < 0.0));
+                if bad || r.max_nominal_slack > 1e-6 {
+                    eprintln!("  viol t={:.1} a{} {:?} hold {:?} gd {} nom {:.4} margins {:?}", log.times[k], r.agent, r.status, r.fallback, r.goal_directed_start, r.max_nominal_slack, r.margins);
+                }
+            }
+        }
+    }
     if let Some((t0, t1)) = std::env::var("SHOW").ok().and_then(|s| s.split_once(',').map(|(a, b)| (a.parse::<f64>().unwrap(), b.parse::<f64>().unwrap()))) {
         for (k, d) in log.diagnostics.iter().enumerate() {
             if log.times[k] < t0 || log.times[k] > t1 {
@@ -144,6 +154,10 @@ fn explore_world() {
             (k < n).then(|| log.times[k])
         })
         .collect();
+    for i in 0..3 {
+        let above: Vec<String> = (0..n).filter(|&k| log.times[k] > 5.0 && log.lyapunov[k][i] >= log.eps_omega[i]).take(8).map(|k| format!("{:.1}:{:.4}", log.times[k], log.lyapunov[k][i])).collect();
+        eprintln!("agent {i}: V >= eps_omega after 5 s at {above:?}");
+    }
     eprintln!(
         "max|u| {worst_u:.4} V stays below eps_omega from {stay:?}; solve median/p90/max {:.2}/{:.2}/{:.2} ms",
         log.solve_time_median_s * 1e3,

@@ -94,6 +94,8 @@ pub struct SolveReport {
     pub max_nominal_slack: f64,
     /// Largest violation of the tightened constraints by the applied nominal plan.
     pub max_tightened_violation: f64,
+    /// Largest violation of the untightened Z_i by the applied nominal plan.
+    pub max_nominal_violation: f64,
     pub terminal_slack: f64,
     /// A hard terminal cone made the QP infeasible and was softened.
     pub terminal_softened: bool,
@@ -351,6 +353,7 @@ impl DnmpcController {
             max_slack: 0.0,
             max_nominal_slack: 0.0,
             max_tightened_violation: 0.0,
+            max_nominal_violation: 0.0,
             terminal_slack: 0.0,
             terminal_softened: false,
             fallback: Fallback::None,
@@ -502,6 +505,12 @@ impl DnmpcController {
         report.cost = cost;
         report.merit = merit;
         self.fill_margins(view, own_step, &mut report);
+        if !accepted_any {
+            // No accepted QP: report the slack the applied plan needs (its violations
+            // of the tightened and the untightened constraints).
+            report.max_slack = report.max_tightened_violation;
+            report.max_nominal_slack = report.max_nominal_violation;
+        }
         let input = self.ws.ubar[..m].to_vec();
         let dynm = self.model.as_dyn();
         let positions: Vec<[f64; 3]> = (0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])).collect();
@@ -1210,11 +1219,13 @@ impl DnmpcController {
         let dynm = self.model.as_dyn();
         let mut mg = Margins::default();
         let mut worst_tight: f64 = 0.0;
+        let mut worst_nominal: f64 = 0.0;
         let upd = |slot: &mut Option<f64>, v: f64| *slot = Some(slot.map_or(v, |x: f64| x.min(v)));
         for (inst, ins) in self.ws.instances.iter().enumerate() {
             for s in 1..=ins.active_points.min(pts - 1) {
                 let z = &self.ws.zbar[s * n..(s + 1) * n];
                 worst_tight = worst_tight.max(-self.tightened_margin(inst, s, z, own_step));
+                worst_nominal = worst_nominal.max(-self.margin_with(inst, s, z, own_step, 0.0));
                 let c = self.ws.centers[inst * pts + s];
                 let d = crate::geometry::dist(dynm.position(z), c);
                 match ins.kind {
@@ -1232,6 +1243,7 @@ impl DnmpcController {
         mg.terminal = Some(self.design.eps_omega.sqrt() - quad(&self.p, &e[..n], n).sqrt());
         report.margins = mg;
         report.max_tightened_violation = worst_tight;
+        report.max_nominal_violation = worst_nominal;
     }
 }
 
