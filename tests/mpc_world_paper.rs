@@ -73,6 +73,26 @@ fn paper_formulation_reaches_all_goals_in_the_world_within_the_papers_bounds() {
     }
 }
 
+/// The paper's 100 s run (Fig. V zoom): with the disturbance 0.1 sin 2t, every V_i falls
+/// below ε_Ω within 10 s and stays there through 100 s; no hard or tightened violation.
+#[test]
+fn paper_formulation_keeps_every_agent_in_the_terminal_set_over_100s() {
+    let cfg = ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc.json")).unwrap();
+    let mut sc = paper();
+    sc.episode.duration = 100.0;
+    let log = run(&sc, &cfg, Some(1000), None).unwrap();
+    let m = &log.episode_metrics;
+    assert_eq!(m["all_goals_reached"], true, "{m}");
+    for kind in ["boundary", "collision", "connectivity", "obstacle"] {
+        assert_eq!(m["totals"][kind]["tight_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
+    }
+    for i in 0..3 {
+        let after: Vec<(f64, f64)> = log.times.iter().zip(&log.lyapunov).filter(|(t, _)| **t >= 10.0).map(|(t, v)| (*t, v[i])).collect();
+        let worst = after.iter().cloned().fold((0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+        assert!(worst.1 < log.eps_omega[i], "agent {i}: V = {} at t = {} (ε_Ω = {})", worst.1, worst.0, log.eps_omega[i]);
+    }
+}
+
 /// Measurement helper (not a check): CONFIG=path STEPS=n TUBEPEN=x, prints the world's
 /// episode metrics and solve times.
 #[test]
