@@ -54,6 +54,7 @@ def test_vector_env_equals_single_envs_bit_for_bit(config):
 
 
 def test_subset_reset_and_seeded_reset():
+    assert swarmpc.VectorEnv is VectorEnv and swarmpc.navigation_v0 is navigation_v0
     venv = VectorEnv(noisy_rigid(), num_envs=4, seed=0, max_cycles=50)
     venv.reset()
     for _ in range(3):
