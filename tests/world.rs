@@ -134,8 +134,8 @@ fn scripted_rigid_body_collision_reports_contact_events() {
     let mut stopped = None;
     let mut contact_steps = 0;
     for k in 0..30 {
-        // push together for 1 s, then apart
-        let f = if k < 10 { 4.0 } else { -6.0 };
+        // push together for 1.5 s (they meet at ~1.1 s and stay pressed), then apart
+        let f = if k < 15 { 4.0 } else { -6.0 };
         let r = world.step(&[f, 0.0, 0.0, 0.0, 0.0, 0.0, -f, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
         for c in &r.contacts {
             assert_eq!((c.kind, c.a, c.b), (ContactKind::Agent, 0, 1));
@@ -148,12 +148,14 @@ fn scripted_rigid_body_collision_reports_contact_events() {
         }
         if r.in_contact[Kind::Collision as usize][0] {
             assert!(r.in_contact[Kind::Collision as usize][1]);
+            // in contact means touching: the exact clearance is within CONTACT_DISTANCE
+            assert!(r.margins.get(Kind::Collision, 0) <= swarmpc::world::CONTACT_DISTANCE);
             contact_steps += 1;
         }
     }
     let (t0, t1) = (started.expect("contact start"), stopped.expect("contact stop"));
-    assert!(t0 > 0.5 && t0 < 1.5 && t1 > t0, "contact from {t0} to {t1}");
-    assert!(contact_steps >= 2);
+    assert!(t0 > 0.5 && t0 < 1.5 && t1 > 1.5 && t1 < 2.0, "contact from {t0} to {t1}");
+    assert!(contact_steps >= 3, "{contact_steps}");
     let m = world.episode_metrics();
     let contacts = m["contacts"].as_array().unwrap();
     assert_eq!(contacts.len(), 1);
@@ -191,9 +193,9 @@ fn kinematic_unicycles_pass_through_obstacles_and_the_metrics_show_it() {
     let start = events.iter().find(|c| c.started).expect("start");
     let stop = events.iter().find(|c| !c.started).expect("stop");
     assert_eq!((start.kind, start.a, start.b), (ContactKind::Obstacle, 0, 0));
-    // event times are at substep resolution (0.01 s), within two substeps of the exact crossing
-    assert!((start.time - 0.625).abs() <= 0.021, "start {}", start.time);
-    assert!((stop.time - 1.375).abs() <= 0.021, "stop {}", stop.time);
+    // event times are the ends of the first substeps in / out of contact (0.01 s substeps)
+    assert!((start.time - 0.63).abs() < 1e-9, "start {}", start.time);
+    assert!((stop.time - 1.38).abs() < 1e-9, "stop {}", stop.time);
     let m = world.episode_metrics();
     let hard = &m["agents"][0]["margins"]["obstacle"]["hard"];
     // margin ≤ 0 while ‖x‖ ≤ 1.5: 0.75 s of the 2 s, at 0.01 s substeps

@@ -1,7 +1,5 @@
-//! Rapier collision events mapped to the project's pairs (agent–agent, agent–obstacle,
+//! Rapier contacts mapped to the project's pairs (agent–agent, agent–obstacle,
 //! agent–boundary), with start and stop times.
-
-use std::sync::Mutex;
 
 use rapier3d_f64::prelude::*;
 
@@ -78,39 +76,14 @@ pub struct ContactInterval {
     pub stop: Option<f64>,
 }
 
-/// Collects Rapier's collision events during one physics step.
-#[derive(Default)]
-pub struct EventCollector {
-    pub events: Mutex<Vec<CollisionEvent>>,
-}
-
-impl EventHandler for EventCollector {
-    fn handle_collision_event(&self, _b: &RigidBodySet, _c: &ColliderSet, event: CollisionEvent, _p: Option<&ContactPair>) {
-        if let Ok(mut v) = self.events.lock() {
-            v.push(event);
-        }
-    }
-    fn handle_contact_force_event(&self, _dt: Real, _b: &RigidBodySet, _c: &ColliderSet, _p: &ContactPair, _f: Real) {}
-    fn handle_soft_body_tear_event(&self, _s: &SoftBodySet, _e: &SoftBodyTearEvent) {}
-}
-
-/// Turn a Rapier event into a project event; `None` for pairs the project ignores.
-pub fn classify(colliders: &ColliderSet, event: &CollisionEvent, time: f64) -> Option<ContactEvent> {
-    let (h1, h2, started) = match event {
-        CollisionEvent::Started(a, b, _) => (*a, *b, true),
-        CollisionEvent::Stopped(a, b, _) => (*a, *b, false),
-    };
+/// The project's key of a Rapier contact pair; `None` for pairs the project ignores.
+pub fn classify_pair(colliders: &ColliderSet, h1: ColliderHandle, h2: ColliderHandle) -> Option<(ContactKind, usize, usize)> {
     let k1 = ColliderKind::decode(colliders.get(h1)?.user_data)?;
     let k2 = ColliderKind::decode(colliders.get(h2)?.user_data)?;
-    let (kind, a, b) = match (k1, k2) {
+    Some(match (k1, k2) {
         (ColliderKind::Agent(i), ColliderKind::Agent(j)) => (ContactKind::Agent, i.min(j), i.max(j)),
-        (ColliderKind::Agent(i), ColliderKind::Obstacle(l)) | (ColliderKind::Obstacle(l), ColliderKind::Agent(i)) => {
-            (ContactKind::Obstacle, i, l)
-        }
-        (ColliderKind::Agent(i), ColliderKind::Boundary) | (ColliderKind::Boundary, ColliderKind::Agent(i)) => {
-            (ContactKind::Boundary, i, 0)
-        }
+        (ColliderKind::Agent(i), ColliderKind::Obstacle(l)) | (ColliderKind::Obstacle(l), ColliderKind::Agent(i)) => (ContactKind::Obstacle, i, l),
+        (ColliderKind::Agent(i), ColliderKind::Boundary) | (ColliderKind::Boundary, ColliderKind::Agent(i)) => (ContactKind::Boundary, i, 0),
         _ => return None,
-    };
-    Some(ContactEvent { kind, a, b, started, time })
+    })
 }

@@ -33,11 +33,15 @@ use crate::dynamics::{Dynamics, DynamicsModel, MAX_STATE};
 use crate::geometry::{dist, fibonacci_directions, ring_directions};
 use crate::rng::Rng;
 use crate::safety::{Kind, Margins, SafetyMonitor, SafetySpec, KINDS};
-use contacts::{ColliderKind, EventCollector};
+use contacts::ColliderKind;
 use sensing::SphereFit;
 
 /// Natural frequency [Hz] of contacts with fixed bodies (Rapier's default is 60).
 const STATIC_CONTACT_FREQUENCY: f64 = 240.0;
+
+/// A pair is in contact when Rapier's deepest contact point is closer than this [m]
+/// (the solver's allowed penetration is 1 mm; resting bodies sit at ~1e-4).
+pub const CONTACT_DISTANCE: f64 = 1e-3;
 
 /// Why a step was refused. The world is unchanged when a step returns an error.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -87,7 +91,6 @@ pub struct World {
     physics: PhysicsWorld,
     plants: Vec<Plant>,
     boundary: boundary::BoundaryShape,
-    events: EventCollector,
     seed: u64,
     time: f64,
     step_count: usize,
@@ -128,7 +131,6 @@ impl World {
             physics: PhysicsWorld::new(),
             plants: Vec::new(),
             boundary,
-            events: EventCollector::default(),
             seed,
             time: 0.0,
             step_count: 0,
@@ -218,8 +220,11 @@ impl World {
             let (builder, mass, inertia) = match &a.dynamics {
                 DynamicsModel::Unicycle(_) => {
                     let rot = Rotation::from_rotation_z(z[2]);
+                    // soft-CCD widens the broad phase along the motion, so the pair of a
+                    // fast kinematic agent exists by the substep in which it touches
                     let b = RigidBodyBuilder::kinematic_velocity_based()
-                        .pose(Pose::from_parts(Vector::new(z[0], z[1], 0.0), rot));
+                        .pose(Pose::from_parts(Vector::new(z[0], z[1], 0.0), rot))
+                        .soft_ccd_prediction(a.radius);
                     (b, 0.0, [0.0; 3])
                 }
                 DynamicsModel::RigidBody(rb) => {
@@ -247,15 +252,13 @@ impl World {
                 .friction(0.0)
                 .restitution(0.0)
                 .active_collision_types(ActiveCollisionTypes::all())
-                .active_events(ActiveEvents::COLLISION_EVENTS)
                 .user_data(ColliderKind::Agent(i).encode());
             physics.insert_collider(col, Some(body));
             let heading = if matches!(a.dynamics, DynamicsModel::Unicycle(_)) { z[2] } else { 0.0 };
             plants.push(Plant { body, heading, true_mass: mass, true_inertia: inertia });
         }
         // Populate the broad phase (ray casts at t = 0) without integrating.
-        physics.detect_collisions(&(), &self.events);
-        self.events.events.lock().map(|mut v| v.clear()).ok();
+        physics.detect_collisions(&(), &());
 
         self.physics = physics;
         self.plants = plants;
@@ -380,11 +383,10 @@ impl World {
                 disturbance::sample(dist_model, t_mid, dim, &mut self.disturbance_rngs[i], &mut w);
                 self.apply_input(i, u, &w[..dim], dt);
             }
-            self.physics.step_with_events(&(), &self.events);
+            self.physics.step();
             let t_end = t0 + (s + 1) as f64 * dt;
-            // Rapier's narrow phase runs before integration: this step's events describe
-            // the positions at its start.
-            self.drain_events(t_start, &mut contacts);
+            self.refresh_geometry();
+            self.update_contacts(t_end, &mut contacts);
             let mut touching: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
             for &(kind, a, b) in self.open_contacts.keys() {
                 let k = contact_kind_to_safety(kind) as usize;
@@ -401,7 +403,6 @@ impl World {
                     }
                 }
             }
-            self.refresh_geometry();
             let pitches = matches!(self.model, DynamicsModel::RigidBody(_)).then_some(self.pitches.as_slice());
             let cur = self.monitor.record(&self.positions, pitches, t_end, dt);
             for kind in KINDS {
@@ -470,23 +471,43 @@ impl World {
         }
     }
 
-    fn drain_events(&mut self, t: f64, out: &mut Vec<ContactEvent>) {
-        let events: Vec<CollisionEvent> = match self.events.events.lock() {
-            Ok(mut v) => std::mem::take(&mut *v),
-            Err(_) => Vec::new(),
-        };
-        for e in events {
-            if let Some(c) = contacts::classify(&self.physics.colliders, &e, t) {
-                let key = (c.kind, c.a, c.b);
-                if c.started {
-                    self.open_contacts.entry(key).or_insert(t);
-                    self.contact_log.push(ContactInterval { kind: c.kind, a: c.a, b: c.b, start: t, stop: None });
-                } else if self.open_contacts.remove(&key).is_some() {
-                    if let Some(iv) = self.contact_log.iter_mut().rev().find(|iv| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none()) {
-                        iv.stop = Some(t);
-                    }
+    /// Contact bookkeeping at the end of a substep. Rapier's narrow phase gives the
+    /// candidate pairs; a pair is in contact when it touches within [`CONTACT_DISTANCE`]:
+    /// measured on the exact spheres for agent–agent and agent–obstacle pairs (at the
+    /// substep's end), and by Rapier's deepest contact point for the tiled boundary (the
+    /// physical wall). Rapier's own collision events are not used: they also fire on
+    /// predictive contacts, e.g. one substep before a fast kinematic body touches.
+    fn update_contacts(&mut self, t: f64, out: &mut Vec<ContactEvent>) {
+        let colliders = &self.physics.colliders;
+        let radius = |i: usize| self.scenario.agents[i].radius;
+        let mut active = std::collections::BTreeSet::new();
+        for pair in self.physics.contact_pairs() {
+            let Some(key) = contacts::classify_pair(colliders, pair.collider1, pair.collider2) else { continue };
+            let gap = match key {
+                (ContactKind::Agent, i, j) => dist(self.positions[i], self.positions[j]) - radius(i) - radius(j),
+                (ContactKind::Obstacle, i, l) => {
+                    let o = &self.scenario.obstacles[l];
+                    dist(self.positions[i], o.center) - radius(i) - o.radius
                 }
-                out.push(c);
+                (ContactKind::Boundary, _, _) => pair.find_deepest_contact().map_or(f64::INFINITY, |(_, c)| c.dist),
+            };
+            if gap <= CONTACT_DISTANCE {
+                active.insert(key);
+            }
+        }
+        let stopped: Vec<_> = self.open_contacts.keys().filter(|k| !active.contains(*k)).copied().collect();
+        for key in stopped {
+            self.open_contacts.remove(&key);
+            if let Some(iv) = self.contact_log.iter_mut().rev().find(|iv| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none()) {
+                iv.stop = Some(t);
+            }
+            out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: false, time: t });
+        }
+        for key in active {
+            if let std::collections::btree_map::Entry::Vacant(e) = self.open_contacts.entry(key) {
+                e.insert(t);
+                self.contact_log.push(ContactInterval { kind: key.0, a: key.1, b: key.2, start: t, stop: None });
+                out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: true, time: t });
             }
         }
     }
