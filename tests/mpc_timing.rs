@@ -94,3 +94,38 @@ fn print_rigid_scenarios_in_the_world() {
         }
     }
 }
+
+/// Measurement helper: SCEN=path STEPS=n, per-solve breakdown and world totals.
+#[test]
+#[ignore]
+fn explore_rigid_world() {
+    let path = std::env::var("SCEN").unwrap_or_else(|_| "configs/scenarios/rigid3d_swap4.json".into());
+    let steps: usize = std::env::var("STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(40);
+    let scenario = Scenario::from_path(std::path::Path::new(&path)).unwrap();
+    let mut cfg = ControllerConfig::rigid_body();
+    if let Some(v) = std::env::var("ITERS").ok().and_then(|s| s.parse::<usize>().ok()) {
+        cfg.solver.max_iterations = v;
+    }
+    if let Some(v) = std::env::var("TUBEPEN").ok().and_then(|s| s.parse::<f64>().ok()) {
+        cfg.solver.tube_penalty = v;
+    }
+    let t0 = Instant::now();
+    let w = swarmpc::mpc::closed_loop::run(&scenario, &cfg, Some(steps), None).unwrap();
+    let reps: Vec<_> = w.diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
+    let nr = reps.len() as f64;
+    let avg = |f: &dyn Fn(&swarmpc::mpc::SolveReport) -> f64| reps.iter().map(|r| f(r)).sum::<f64>() / nr;
+    println!(
+        "{path}: {steps} steps in {:.1} s; median {:.1} ms; per solve: wall {:.1} ms, Clarabel {:.1} ms, SCP it {:.2}, QP it {:.1}, fallbacks {}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
+        t0.elapsed().as_secs_f64(), 1e3 * w.solve_time_median_s, 1e3 * avg(&|r| r.wall_time_s), 1e3 * avg(&|r| r.qp_wall_time_s),
+        avg(&|r| r.scp_iterations as f64), avg(&|r| r.qp_iterations as f64), reps.iter().filter(|r| r.fallback != swarmpc::mpc::Fallback::None).count(),
+        avg(&|r| r.qp_variables as f64), avg(&|r| r.qp_rows as f64), avg(&|r| r.qp_cones as f64), avg(&|r| r.qp_nonzeros as f64)
+    );
+    for (k, d) in w.diagnostics.iter().enumerate() {
+        for r in &d.reports {
+            if r.margins.connectivity.is_some_and(|m| m < 0.0) || r.max_nominal_slack > 1e-4 {
+                println!("  t={:.1} a{} {:?} {} it {} fb {:?} nom {:.3} margins {:?}", w.times[k], r.agent, r.status, r.qp_status, r.qp_iterations, r.fallback, r.max_nominal_slack, r.margins);
+            }
+        }
+    }
+    println!("all_goals_reached {}; totals {}", w.episode_metrics["all_goals_reached"], w.episode_metrics["totals"]);
+}

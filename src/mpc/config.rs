@@ -24,7 +24,8 @@
 //!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},
 //!   "solver": {"max_iterations": 8, "time_budget": 0.02, "trust_region": 4.0,
 //!              "min_trust_region": 1e-3, "tolerance": 1e-4, "slack_penalty": 1000, "tube_penalty": 10,
-//!              "terminal_penalty": 100, "qp_max_iterations": 100}
+//!              "hard_tube_intervals": 1, "terminal_penalty": 100, "qp_max_iterations": 100,
+//!              "qp_iterative_refinement": true}
 //! }
 //! ```
 
@@ -169,6 +170,10 @@ pub struct SolverSettings {
     pub terminal_penalty: f64,
     /// Interior-point iteration limit of each Clarabel solve.
     pub qp_max_iterations: u32,
+    /// Clarabel's iterative refinement of the KKT solves (default true). Off saves
+    /// ~25 % of the QP time on the small unicycle QPs with unchanged closed-loop
+    /// outcomes; the larger, denser 6-DOF QPs stall without it (InsufficientProgress).
+    pub qp_iterative_refinement: bool,
 }
 
 impl Default for SolverSettings {
@@ -184,6 +189,7 @@ impl Default for SolverSettings {
             hard_tube_intervals: 1,
             terminal_penalty: 100.0,
             qp_max_iterations: 100,
+            qp_iterative_refinement: true,
         }
     }
 }
@@ -302,6 +308,17 @@ impl Walker {
                 self.err(join(path, key), format!("must be a non-negative integer, got {v}"));
                 default
             }),
+        }
+    }
+
+    fn bool_or(&mut self, m: &Map<String, Value>, path: &str, key: &str, default: bool) -> bool {
+        match m.get(key) {
+            None => default,
+            Some(Value::Bool(b)) => *b,
+            Some(v) => {
+                self.err(join(path, key), format!("must be true or false, got {}", type_name(v)));
+                default
+            }
         }
     }
 
@@ -550,7 +567,8 @@ impl ControllerConfig {
                 "drop_probability": self.communication.drop_probability, "seed": self.communication.seed},
             "solver": {"max_iterations": s.max_iterations, "time_budget": s.time_budget, "trust_region": s.trust_region,
                 "min_trust_region": s.min_trust_region, "tolerance": s.tolerance, "slack_penalty": s.slack_penalty, "tube_penalty": s.tube_penalty,
-                "hard_tube_intervals": s.hard_tube_intervals, "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations},
+                "hard_tube_intervals": s.hard_tube_intervals, "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations,
+                "qp_iterative_refinement": s.qp_iterative_refinement},
         })
     }
 }
@@ -797,7 +815,7 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
     if let Some(s) = top.get("solver") {
         let keys = [
             "max_iterations", "time_budget", "trust_region", "min_trust_region", "tolerance", "slack_penalty",
-            "tube_penalty", "hard_tube_intervals", "terminal_penalty", "qp_max_iterations",
+            "tube_penalty", "hard_tube_intervals", "terminal_penalty", "qp_max_iterations", "qp_iterative_refinement",
         ];
         if let Some(m) = w.object(s, "solver", &keys) {
             let d = SolverSettings::default();
@@ -813,6 +831,7 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
             solver.terminal_penalty = w.positive_or(m, "solver", "terminal_penalty", d.terminal_penalty);
             solver.tube_penalty = w.positive_or(m, "solver", "tube_penalty", d.tube_penalty);
             solver.hard_tube_intervals = w.uint_or(m, "solver", "hard_tube_intervals", d.hard_tube_intervals as u64) as usize;
+            solver.qp_iterative_refinement = w.bool_or(m, "solver", "qp_iterative_refinement", d.qp_iterative_refinement);
             solver.qp_max_iterations = w.uint_or(m, "solver", "qp_max_iterations", d.qp_max_iterations as u64).clamp(1, 10_000) as u32;
         }
     }

@@ -1203,11 +1203,7 @@ impl DnmpcController {
         settings.tol_gap_abs = 1e-7;
         settings.tol_gap_rel = 1e-7;
         settings.tol_feas = 1e-7;
-        // Iterative refinement of the KKT solves costs ~20-40 % of the QP time on these
-        // small regularised problems and changed no closed-loop outcome measured
-        // (paper scenario, 100 s in the world); termination is still judged on the
-        // true residuals at the tolerances above.
-        settings.iterative_refinement_enable = false;
+        settings.iterative_refinement_enable = self.cfg.solver.qp_iterative_refinement;
         match DefaultSolver::new(&p, &ws.q, &a, &ws.b, &ws.cones, settings) {
             Ok(mut solver) => {
                 solver.solve();
