@@ -109,6 +109,9 @@ fn explore_rigid_world() {
     if let Some(v) = std::env::var("TUBEPEN").ok().and_then(|s| s.parse::<f64>().ok()) {
         cfg.solver.tube_penalty = v;
     }
+    if let Some(v) = std::env::var("HARD").ok().and_then(|s| s.parse::<usize>().ok()) {
+        cfg.solver.hard_tube_intervals = v;
+    }
     let t0 = Instant::now();
     let w = swarmpc::mpc::closed_loop::run(&scenario, &cfg, Some(steps), None).unwrap();
     let reps: Vec<_> = w.diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
