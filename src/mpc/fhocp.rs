@@ -17,8 +17,16 @@
 //!   |θ| ≤ π/2 − ε − ρ for rigid bodies;
 //! - the terminal set e_Nᵀ P e_N ≤ ε_Ω as the cone ‖Lᵀe_N‖ ≤ √ε_Ω (hard / soft / off);
 //! - a box trust region on the inputs.
-//! State constraints carry one slack per (constraint, sampling interval) under an exact
-//! L1 penalty, so the SOCP is always feasible; the penalised merit decides acceptance.
+//! State constraints carry two slacks per (constraint, sampling interval) under L1
+//! penalties, so the SOCP is always feasible: w, the violation of the untightened Z_i
+//! (`slack_penalty`, at every inter-sample point), and t, the rest of the tightened
+//! violation (≤ ρ_s; the full penalty on the first `hard_tube_intervals`, whose input
+//! is applied, `tube_penalty` later, where the paper's tightened sets are empty —
+//! ρ(T_p) = 2.0 m with its constants). Charging the tube part of late-stage
+//! violations the full penalty made the obstacle gap and the neighbour annulus look
+//! closed and deadlocked the paper scenario. The penalised merit decides acceptance,
+//! and a step may not increase the violation of the applied interval's constraints
+//! by the nonlinear rollout (a safety filter against linearisation error).
 //! The warm start is the paper's admissible candidate ũ (feasibility appendix, eq.
 //! optimal_input_t_plus_one_with_disturbances): the previous optimum shifted by one
 //! step with κ as its tail.
