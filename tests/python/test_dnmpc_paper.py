@@ -21,7 +21,7 @@ EPS = 0.01
 # The Rust DNMPC (src/mpc/) is still being tuned; a claim the committed DNMPC does not
 # meet yet is xfail(strict=True) with the measured numbers, so that meeting it fails
 # the marker and the marker goes. The assertions are the paper's, not loosened.
-IN_PROGRESS = "Rust DNMPC in progress, measured at 086ae7e: "
+IN_PROGRESS = "Rust DNMPC in progress, measured at 4bb159c: "
 
 # ‖u‖ ≤ ū up to the interior-point solver's feasibility tolerance (the world projects
 # anything beyond onto the ball and counts it as saturation).
@@ -91,7 +91,6 @@ def assert_distances_within_bounds_at_control_steps(run):
         assert d[pair].max() <= 1.99, (pair, d[pair].max())
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "min obstacle centre distance 1.5056 < 1.51 (min substep margin 0.0056 < ε, 6 tight substeps)")
 def test_obstacle_centre_distances_stay_at_least_1_51(run10):
     assert_obstacle_distances_at_least_1_51(run10)
 
@@ -128,20 +127,19 @@ def _assert_enters_and_stays(run):
             f"({e['exits_after_first_entry']} exits; inside to the end from {e['inside_from_time']})")
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "agent 2 enters Ω at 3.4 s and leaves it twice (inside from 9.6 s)")
+@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "agent 0 enters Ω at 2.5 s and leaves it once (inside from 5.1 s to the end)")
 def test_lyapunov_falls_below_eps_omega_and_stays_there_in_10s(run10):
     _assert_enters_and_stays(run10)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "agent 0 enters Ω at 3.4 s and leaves it 28 times in 100 s (inside from 97.6 s)")
+@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "agent 0 enters Ω at 2.5 s and leaves it once (inside from 5.1 s through 100 s)")
 def test_lyapunov_stays_below_eps_omega_once_entered_through_100s(run100):
     assert run100.steps == 1000 and run100.times[-1] == pytest.approx(100.0)
     _assert_enters_and_stays(run100)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "6 obstacle substeps under ε over 100 s")
 def test_the_100s_run_keeps_every_safety_bound(run100):
     totals = run100.episode_metrics["totals"]
     for kind in ("collision", "connectivity", "obstacle"):
@@ -160,7 +158,7 @@ def test_every_solve_is_reported(run10):
     assert 0.0 < s["solve_time_s"]["median"] <= s["solve_time_s"]["p90"] <= s["solve_time_s"]["max"]
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "authors'-code variant: obstacle hard violations, 14 substeps, min margin -0.0054 (first at 0.84 s)")
+@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "authors'-code variant: obstacle min margin 0.00993 < ε (1 tight substep, no hard violation)")
 def test_the_authors_code_variant_meets_every_10s_claim(config):
     # The authors' MATLAB choice: inter-agent constraints on the first 2 of 6 stages only
     # (configs/controllers/paper_dnmpc_authors_code.json). Every other value is the paper's.
