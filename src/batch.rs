@@ -45,7 +45,16 @@ pub struct RewardSettings {
 
 impl Default for RewardSettings {
     fn default() -> Self {
-        RewardSettings { q: vec![0.5], r: None, collision: 10.0, connectivity: 1.0, obstacle: 10.0, boundary: 10.0, singularity: 10.0, goal_bonus: 10.0 }
+        RewardSettings {
+            q: vec![0.5],
+            r: None,
+            collision: 10.0,
+            connectivity: 1.0,
+            obstacle: 10.0,
+            boundary: 10.0,
+            singularity: 10.0,
+            goal_bonus: 10.0,
+        }
     }
 }
 
@@ -87,7 +96,10 @@ pub struct TaskSettings {
 
 fn kind_index(name: &str, path: &str) -> Result<usize, ConfigError> {
     KINDS.iter().position(|k| k.name() == name).ok_or_else(|| {
-        invalid(path, format!("unknown kind `{name}`; expected one of collision, connectivity, obstacle, boundary, singularity"))
+        invalid(
+            path,
+            format!("unknown kind `{name}`; expected one of collision, connectivity, obstacle, boundary, singularity"),
+        )
     })
 }
 
@@ -156,7 +168,10 @@ impl Resolved {
                         obj.insert("model".into(), Value::from(base_model));
                     }
                     Some(m) if m != base_model => {
-                        return Err(invalid("randomize.ranges.model", format!("must match the config's model `{base_model}` (spaces are fixed), got `{m}`")));
+                        return Err(invalid(
+                            "randomize.ranges.model",
+                            format!("must match the config's model `{base_model}` (spaces are fixed), got `{m}`"),
+                        ));
                     }
                     _ => {}
                 }
@@ -351,7 +366,8 @@ impl Task {
             let sc = world.scenario();
             model.error(&world.state(i), &sc.agents[i].goal, &mut e[..ns]);
             let u = &out.report.applied[i * m..(i + 1) * m];
-            let running: f64 = (0..ns).map(|c| rs.q[c] * e[c] * e[c]).sum::<f64>() + (0..m).map(|c| rs.r[c] * u[c] * u[c]).sum::<f64>();
+            let running: f64 = (0..ns).map(|c| rs.q[c] * e[c] * e[c]).sum::<f64>()
+                + (0..m).map(|c| rs.r[c] * u[c] * u[c]).sum::<f64>();
             let mut reward = -running * h;
             let mut terminate = false;
             for k in KINDS {
@@ -436,10 +452,23 @@ impl Batch {
             return Err(invalid("num_envs", "must be >= 1".into()));
         }
         let first = Env::new(scenario.clone(), settings.clone())?;
-        let (n_agents, n_input, obs_dim) = (first.world.n_agents(), first.world.n_input(), first.task.obs_dim(&first.world));
+        let (n_agents, n_input, obs_dim) =
+            (first.world.n_agents(), first.world.n_input(), first.task.obs_dim(&first.world));
         let mut envs = vec![first];
-        envs.extend((1..num_envs).into_par_iter().map(|_| Env::new(scenario.clone(), settings.clone())).collect::<Result<Vec<_>, _>>()?);
-        let mut b = Batch { final_obs: vec![0.0; num_envs * n_agents * obs_dim], final_metrics: vec![None; num_envs], envs, n_agents, n_input, obs_dim };
+        envs.extend(
+            (1..num_envs)
+                .into_par_iter()
+                .map(|_| Env::new(scenario.clone(), settings.clone()))
+                .collect::<Result<Vec<_>, _>>()?,
+        );
+        let mut b = Batch {
+            final_obs: vec![0.0; num_envs * n_agents * obs_dim],
+            final_metrics: vec![None; num_envs],
+            envs,
+            n_agents,
+            n_input,
+            obs_dim,
+        };
         b.reset(Some(seed), None)?;
         Ok(b)
     }
@@ -560,7 +589,8 @@ mod tests {
     use super::*;
 
     fn scenario() -> Scenario {
-        Scenario::from_path(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios/paper_unicycle.json").as_ref()).unwrap()
+        Scenario::from_path(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios/paper_unicycle.json").as_ref())
+            .unwrap()
     }
 
     #[test]

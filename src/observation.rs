@@ -96,7 +96,12 @@ pub struct Observer {
 impl Observer {
     pub fn new(spec: ObservationSpec, world: &World) -> Observer {
         let n = world.n_agents();
-        Observer { spec, last_input: vec![0.0; n * world.n_input()], velocities: vec![[0.0; 3]; n], positions_before: vec![[0.0; 3]; n] }
+        Observer {
+            spec,
+            last_input: vec![0.0; n * world.n_input()],
+            velocities: vec![[0.0; 3]; n],
+            positions_before: vec![[0.0; 3]; n],
+        }
     }
 
     pub fn dim(&self, world: &World) -> usize {
@@ -194,8 +199,12 @@ impl Observer {
         k = base + self.spec.k_agents * agent_slot;
         // nearest reconstructed obstacles by clearance
         let obstacle_slot = 3 + d;
-        let mut obs: Vec<(f64, usize)> =
-            view.obstacles.iter().enumerate().map(|(n, o)| (norm(sub(o.center, p_i)) - view.radius - o.radius, n)).collect();
+        let mut obs: Vec<(f64, usize)> = view
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(n, o)| (norm(sub(o.center, p_i)) - view.radius - o.radius, n))
+            .collect();
         obs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let base = k;
         for (slot, &(clearance, n)) in obs.iter().take(self.spec.k_obstacles).enumerate() {

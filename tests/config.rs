@@ -70,7 +70,9 @@ fn rigid_swap_scenario_swaps_to_antipodal_goals_with_mass_mismatch() {
         }
         assert!((a.mismatch.mass_scale - 1.0).abs() <= 0.1 + 1e-12 && a.mismatch.mass_scale != 1.0);
     }
-    assert!(s.agents.iter().any(|a| a.mismatch.mass_scale > 1.0) && s.agents.iter().any(|a| a.mismatch.mass_scale < 1.0));
+    assert!(
+        s.agents.iter().any(|a| a.mismatch.mass_scale > 1.0) && s.agents.iter().any(|a| a.mismatch.mass_scale < 1.0)
+    );
     assert!(s.disturbance.bound() > 0.0);
 }
 
@@ -79,7 +81,9 @@ fn a_3d_scenario_with_8_or_more_agents_and_gravity_ships() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenarios");
     let found = std::fs::read_dir(dir).unwrap().filter_map(|e| Scenario::from_path(&e.unwrap().path()).ok()).any(|s| {
         s.n_agents() >= 8
-            && s.agents.iter().all(|a| matches!(&a.dynamics, swarmpc::dynamics::DynamicsModel::RigidBody(rb) if rb.gravity[2] < 0.0))
+            && s.agents
+                .iter()
+                .all(|a| matches!(&a.dynamics, swarmpc::dynamics::DynamicsModel::RigidBody(rb) if rb.gravity[2] < 0.0))
     });
     assert!(found);
 }
@@ -104,7 +108,11 @@ fn all_violations_are_reported_at_once_with_paths() {
     });
     let e = Scenario::from_value(&v).unwrap_err();
     let text = e.to_string();
-    for needle in ["agents[0].radius: must be > 0", "agents[1].raduis: unknown field; did you mean `radius`?", "agents[1].initial[4]"] {
+    for needle in [
+        "agents[0].radius: must be > 0",
+        "agents[1].raduis: unknown field; did you mean `radius`?",
+        "agents[1].initial[4]",
+    ] {
         assert!(text.contains(needle), "missing `{needle}` in:\n{text}");
     }
     assert!(e.issues().len() >= 3);

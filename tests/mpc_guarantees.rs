@@ -109,7 +109,13 @@ fn impossible_constraint_is_softened_never_a_panic() {
     let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
     let mut view = first_view(&scenario, 0);
     // An obstacle centred on the agent: clearance 1.51 is impossible within 0.1 s.
-    view.obstacles.push(swarmpc::world::ReconstructedObstacle { id: 9, center: [-6.0, 3.5, 0.0], radius: 1.0, n_points: 10, rms_residual: 0.0 });
+    view.obstacles.push(swarmpc::world::ReconstructedObstacle {
+        id: 9,
+        center: [-6.0, 3.5, 0.0],
+        radius: 1.0,
+        n_points: 10,
+        rms_residual: 0.0,
+    });
     let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
     assert!(out.report.max_slack > 0.1 && out.report.max_nominal_slack > 0.1, "{:?}", out.report);
     assert!(out.report.margins.obstacle.unwrap() < 0.0);

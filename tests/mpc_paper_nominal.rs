@@ -84,14 +84,33 @@ fn explore() {
     let log = run_nominal(&scenario, &cfg, steps, 20).expect("runs");
     for k in (0..log.states.len()).step_by(5) {
         let s = &log.states[k];
-        let r: Vec<String> = (0..3).map(|i| format!("({:.2},{:.2},{:.2})", s[3 * i], s[3 * i + 1], s[3 * i + 2])).collect();
+        let r: Vec<String> =
+            (0..3).map(|i| format!("({:.2},{:.2},{:.2})", s[3 * i], s[3 * i + 1], s[3 * i + 2])).collect();
         let d = log.diagnostics.get(k);
-        let extra = d.map(|d| d.reports.iter().map(|r| format!("{:?}/{}/{:.2}/{:.1e}", r.status, r.scp_iterations, r.max_slack, r.wall_time_s)).collect::<Vec<_>>().join(" ")).unwrap_or_default();
+        let extra = d
+            .map(|d| {
+                d.reports
+                    .iter()
+                    .map(|r| format!("{:?}/{}/{:.2}/{:.1e}", r.status, r.scp_iterations, r.max_slack, r.wall_time_s))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
+            .unwrap_or_default();
         eprintln!("t={:.1} {} V={:.3?} {}", log.times[k], r.join(" "), log.lyapunov[k], extra);
     }
     for k in 6..9 {
         if let Some(r) = log.diagnostics.get(k).and_then(|d| d.reports.iter().find(|r| r.agent == 2)) {
-            eprintln!("  a2 t={:.1} z={:.3?} {:?} fb {:?} gd {} nom {:.3} nomviol {:.3} margins {:?}", log.times[k], &log.states[k][6..9], r.status, r.fallback, r.goal_directed_start, r.max_nominal_slack, r.max_nominal_violation, r.margins);
+            eprintln!(
+                "  a2 t={:.1} z={:.3?} {:?} fb {:?} gd {} nom {:.3} nomviol {:.3} margins {:?}",
+                log.times[k],
+                &log.states[k][6..9],
+                r.status,
+                r.fallback,
+                r.goal_directed_start,
+                r.max_nominal_slack,
+                r.max_nominal_violation,
+                r.margins
+            );
         }
     }
     for k in 0..log.states.len() {
@@ -100,8 +119,24 @@ fn explore() {
             for c in [[0.0, 2.0], [0.0, 5.5]] {
                 let d = ((s[3 * i] - c[0]).powi(2) + (s[3 * i + 1] - c[1]).powi(2)).sqrt();
                 if d < 1.52 {
-                    let r = log.diagnostics.get(k).map(|d| format!("{:?} fb {:?} gd {} nom {:.3} margins {:?}", d.reports.iter().find(|r| r.agent == i).map(|r| r.status), d.reports.iter().find(|r| r.agent == i).map(|r| r.fallback), d.reports.iter().find(|r| r.agent == i).map_or(false, |r| r.goal_directed_start), d.reports.iter().find(|r| r.agent == i).map_or(0.0, |r| r.max_nominal_slack), d.reports.iter().find(|r| r.agent == i).map(|r| r.margins.clone())));
-                    eprintln!("  close t={:.1} a{i} d={d:.4} z=({:.3},{:.3},{:.2}) {}", log.times[k], s[3 * i], s[3 * i + 1], s[3 * i + 2], r.unwrap_or_default());
+                    let r = log.diagnostics.get(k).map(|d| {
+                        format!(
+                            "{:?} fb {:?} gd {} nom {:.3} margins {:?}",
+                            d.reports.iter().find(|r| r.agent == i).map(|r| r.status),
+                            d.reports.iter().find(|r| r.agent == i).map(|r| r.fallback),
+                            d.reports.iter().find(|r| r.agent == i).map_or(false, |r| r.goal_directed_start),
+                            d.reports.iter().find(|r| r.agent == i).map_or(0.0, |r| r.max_nominal_slack),
+                            d.reports.iter().find(|r| r.agent == i).map(|r| r.margins.clone())
+                        )
+                    });
+                    eprintln!(
+                        "  close t={:.1} a{i} d={d:.4} z=({:.3},{:.3},{:.2}) {}",
+                        log.times[k],
+                        s[3 * i],
+                        s[3 * i + 1],
+                        s[3 * i + 2],
+                        r.unwrap_or_default()
+                    );
                 }
             }
         }

@@ -48,7 +48,11 @@ fn rigid() -> Scenario {
 fn print_solve_times() {
     for (name, cfg) in [
         ("paper_dnmpc", ControllerConfig::paper()),
-        ("paper_dnmpc_authors_code", ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc_authors_code.json")).unwrap()),
+        (
+            "paper_dnmpc_authors_code",
+            ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc_authors_code.json"))
+                .unwrap(),
+        ),
     ] {
         let t0 = Instant::now();
         let log = run_nominal(&paper(10.0), &cfg, 100, 20).unwrap();
@@ -63,7 +67,11 @@ fn print_solve_times() {
         match swarmpc::mpc::closed_loop::run(&paper(10.0), &cfg, Some(100), None) {
             Ok(w) => println!(
                 "{name} world 10 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; metrics {}",
-                t0.elapsed().as_secs_f64(), 1e3 * w.solve_time_median_s, 1e3 * w.solve_time_p90_s, 1e3 * w.solve_time_max_s, w.episode_metrics
+                t0.elapsed().as_secs_f64(),
+                1e3 * w.solve_time_median_s,
+                1e3 * w.solve_time_p90_s,
+                1e3 * w.solve_time_max_s,
+                w.episode_metrics
             ),
             Err(e) => println!("{name} world: {e}"),
         }
@@ -126,7 +134,17 @@ fn explore_rigid_world() {
     for (k, d) in w.diagnostics.iter().enumerate() {
         for r in &d.reports {
             if r.margins.connectivity.is_some_and(|m| m < 0.0) || r.max_nominal_slack > 1e-4 {
-                println!("  t={:.1} a{} {:?} {} it {} fb {:?} nom {:.3} margins {:?}", w.times[k], r.agent, r.status, r.qp_status, r.qp_iterations, r.fallback, r.max_nominal_slack, r.margins);
+                println!(
+                    "  t={:.1} a{} {:?} {} it {} fb {:?} nom {:.3} margins {:?}",
+                    w.times[k],
+                    r.agent,
+                    r.status,
+                    r.qp_status,
+                    r.qp_iterations,
+                    r.fallback,
+                    r.max_nominal_slack,
+                    r.margins
+                );
             }
         }
     }

@@ -29,7 +29,8 @@ fn paper() -> Scenario {
 /// goal with zero hard violations at substep resolution.
 #[test]
 fn authors_variant_reaches_all_goals_in_the_world_without_hard_violations() {
-    let cfg = ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc_authors_code.json")).unwrap();
+    let cfg =
+        ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc_authors_code.json")).unwrap();
     let log = run(&paper(), &cfg, Some(60), None).unwrap();
     let m = &log.episode_metrics;
     assert_eq!(m["all_goals_reached"], true, "{m}");
@@ -87,9 +88,16 @@ fn paper_formulation_keeps_every_agent_in_the_terminal_set_over_100s() {
         assert_eq!(m["totals"][kind]["tight_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
     }
     for i in 0..3 {
-        let after: Vec<(f64, f64)> = log.times.iter().zip(&log.lyapunov).filter(|(t, _)| **t >= 10.0).map(|(t, v)| (*t, v[i])).collect();
+        let after: Vec<(f64, f64)> =
+            log.times.iter().zip(&log.lyapunov).filter(|(t, _)| **t >= 10.0).map(|(t, v)| (*t, v[i])).collect();
         let worst = after.iter().cloned().fold((0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
-        assert!(worst.1 < log.eps_omega[i], "agent {i}: V = {} at t = {} (ε_Ω = {})", worst.1, worst.0, log.eps_omega[i]);
+        assert!(
+            worst.1 < log.eps_omega[i],
+            "agent {i}: V = {} at t = {} (ε_Ω = {})",
+            worst.1,
+            worst.0,
+            log.eps_omega[i]
+        );
     }
 }
 
@@ -119,7 +127,8 @@ fn explore_world() {
     let log = run(&sc, &cfg, Some(steps), None).unwrap();
     for k in (0..log.states.len()).step_by(5) {
         let s = &log.states[k];
-        let r: Vec<String> = (0..3).map(|i| format!("({:.2},{:.2},{:.2})", s[3 * i], s[3 * i + 1], s[3 * i + 2])).collect();
+        let r: Vec<String> =
+            (0..3).map(|i| format!("({:.2},{:.2},{:.2})", s[3 * i], s[3 * i + 1], s[3 * i + 2])).collect();
         eprintln!("t={:.1} {} V={:.4?}", log.times[k], r.join(" "), log.lyapunov[k]);
     }
     let m = &log.episode_metrics;
@@ -127,14 +136,28 @@ fn explore_world() {
     if std::env::var("VIOL").is_ok() {
         for (k, d) in log.diagnostics.iter().enumerate() {
             for r in &d.reports {
-                let bad = [r.margins.obstacle, r.margins.inter_agent, r.margins.connectivity].iter().any(|m| m.is_some_and(|m| m < 0.0));
+                let bad = [r.margins.obstacle, r.margins.inter_agent, r.margins.connectivity]
+                    .iter()
+                    .any(|m| m.is_some_and(|m| m < 0.0));
                 if bad || r.max_nominal_slack > 1e-6 {
-                    eprintln!("  viol t={:.1} a{} {:?} hold {:?} gd {} nom {:.4} margins {:?}", log.times[k], r.agent, r.status, r.fallback, r.goal_directed_start, r.max_nominal_slack, r.margins);
+                    eprintln!(
+                        "  viol t={:.1} a{} {:?} hold {:?} gd {} nom {:.4} margins {:?}",
+                        log.times[k],
+                        r.agent,
+                        r.status,
+                        r.fallback,
+                        r.goal_directed_start,
+                        r.max_nominal_slack,
+                        r.margins
+                    );
                 }
             }
         }
     }
-    if let Some((t0, t1)) = std::env::var("SHOW").ok().and_then(|s| s.split_once(',').map(|(a, b)| (a.parse::<f64>().unwrap(), b.parse::<f64>().unwrap()))) {
+    if let Some((t0, t1)) = std::env::var("SHOW")
+        .ok()
+        .and_then(|s| s.split_once(',').map(|(a, b)| (a.parse::<f64>().unwrap(), b.parse::<f64>().unwrap())))
+    {
         for (k, d) in log.diagnostics.iter().enumerate() {
             if log.times[k] < t0 || log.times[k] > t1 {
                 continue;
@@ -175,7 +198,11 @@ fn explore_world() {
         })
         .collect();
     for i in 0..3 {
-        let above: Vec<String> = (0..n).filter(|&k| log.times[k] > 5.0 && log.lyapunov[k][i] >= log.eps_omega[i]).take(8).map(|k| format!("{:.1}:{:.4}", log.times[k], log.lyapunov[k][i])).collect();
+        let above: Vec<String> = (0..n)
+            .filter(|&k| log.times[k] > 5.0 && log.lyapunov[k][i] >= log.eps_omega[i])
+            .take(8)
+            .map(|k| format!("{:.1}:{:.4}", log.times[k], log.lyapunov[k][i]))
+            .collect();
         eprintln!("agent {i}: V >= eps_omega after 5 s at {above:?}");
     }
     eprintln!(

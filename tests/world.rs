@@ -75,7 +75,8 @@ fn no_agent_leaves_the_workspace_under_maximal_outward_force() {
         "agents": [], "timing": {"control_period": 0.05, "substeps": 5}
     });
     // 6 agents near the centre, each pushed outward (plus a tangential component on some)
-    let dirs = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [0.577, 0.577, -0.577]];
+    let dirs =
+        [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [0.577, 0.577, -0.577]];
     let mut agents = Vec::new();
     for (i, d) in dirs.iter().enumerate() {
         let p = [1.0 + 1.2 * d[0], -2.0 + 1.2 * d[1], 0.5 + 1.2 * d[2]];
@@ -322,7 +323,10 @@ fn bad_actions_are_rejected_and_leave_the_world_unchanged() {
     let before = (w.time(), w.states(), w.episode_metrics());
     assert!(matches!(w.step(&[1.0, 0.0, 1.0]), Err(ActionError::Shape { expected: 4, got: 3, .. })));
     assert!(matches!(w.step(&[1.0, f64::NAN, 1.0, 0.0]), Err(ActionError::NonFinite { agent: 0, component: 1, .. })));
-    assert!(matches!(w.step(&[1.0, 0.0, f64::INFINITY, 0.0]), Err(ActionError::NonFinite { agent: 1, component: 0, .. })));
+    assert!(matches!(
+        w.step(&[1.0, 0.0, f64::INFINITY, 0.0]),
+        Err(ActionError::NonFinite { agent: 1, component: 0, .. })
+    ));
     assert_eq!(before, (w.time(), w.states(), w.episode_metrics()));
 }
 

@@ -8,7 +8,12 @@ fn main() -> ExitCode {
     match args.get(1).map(String::as_str) {
         Some("validate") if args.len() == 3 => match swarmpc::Scenario::from_path(std::path::Path::new(&args[2])) {
             Ok(s) => {
-                println!("valid: {} agents, {} obstacles, neighbours {:?}", s.n_agents(), s.obstacles.len(), s.neighbours);
+                println!(
+                    "valid: {} agents, {} obstacles, neighbours {:?}",
+                    s.n_agents(),
+                    s.obstacles.len(),
+                    s.neighbours
+                );
                 ExitCode::SUCCESS
             }
             Err(e) => {

@@ -31,9 +31,23 @@ pub struct RandomRanges {
 
 impl RandomRanges {
     pub fn from_json_str(text: &str) -> Result<RandomRanges, ConfigError> {
-        let v: Value = serde_json::from_str(text).map_err(|e| ConfigError::Syntax { line: e.line(), column: e.column(), message: e.to_string() })?;
+        let v: Value = serde_json::from_str(text).map_err(|e| ConfigError::Syntax {
+            line: e.line(),
+            column: e.column(),
+            message: e.to_string(),
+        })?;
         let mut r = Reader::default();
-        let keys = ["model", "workspace_radius", "agent_radius", "obstacle_radius", "sensing_factor", "input_bound", "max_tries", "epsilon", "duration"];
+        let keys = [
+            "model",
+            "workspace_radius",
+            "agent_radius",
+            "obstacle_radius",
+            "sensing_factor",
+            "input_bound",
+            "max_tries",
+            "epsilon",
+            "duration",
+        ];
         let p = "ranges";
         let Some(m) = r.object(&v, p, &keys) else {
             return Err(ConfigError::Invalid(r.issues));
@@ -48,7 +62,10 @@ impl RandomRanges {
                 Some(v) => match r.vector(v, &join(p, key), &[2]) {
                     Some(x) => {
                         if !(x[0] > 0.0 && x[0] <= x[1]) {
-                            r.err(join(p, key), format!("must be [lo, hi] with 0 < lo <= hi, got [{}, {}]", x[0], x[1]));
+                            r.err(
+                                join(p, key),
+                                format!("must be [lo, hi] with 0 < lo <= hi, got [{}, {}]", x[0], x[1]),
+                            );
                         }
                         [x[0], x[1]]
                     }
@@ -60,7 +77,10 @@ impl RandomRanges {
         let obstacle_radius = pair(&mut r, "obstacle_radius", [0.5, 1.5]);
         let sensing_factor = pair(&mut r, "sensing_factor", [2.0, 3.0]);
         if sensing_factor[0] <= 1.0 {
-            r.err(join(p, "sensing_factor"), format!("lo must be > 1 so that d_i > max(r_i + r_j), got {}", sensing_factor[0]));
+            r.err(
+                join(p, "sensing_factor"),
+                format!("lo must be > 1 so that d_i > max(r_i + r_j), got {}", sensing_factor[0]),
+            );
         }
         let default_bound = if model == "unicycle" { 5.0 } else { 10.0 };
         let out = RandomRanges {
@@ -74,7 +94,12 @@ impl RandomRanges {
             obstacle_radius,
             sensing_factor,
         };
-        for (key, x) in [("workspace_radius", out.workspace_radius), ("input_bound", out.input_bound), ("epsilon", out.epsilon), ("duration", out.duration)] {
+        for (key, x) in [
+            ("workspace_radius", out.workspace_radius),
+            ("input_bound", out.input_bound),
+            ("epsilon", out.epsilon),
+            ("duration", out.duration),
+        ] {
             if !(x > 0.0) {
                 r.err(join(p, key), format!("must be > 0, got {x}"));
             }
@@ -155,7 +180,8 @@ fn candidate(rng: &mut Rng, n_agents: usize, n_obstacles: usize, g: &RandomRange
     let yaw = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
     let (sy, cy) = yaw.sin_cos();
     let starts: Vec<[f64; 3]> = rel.iter().map(|p| add(c_start, *p)).collect();
-    let goals: Vec<[f64; 3]> = rel.iter().map(|p| add(c_goal, [cy * p[0] - sy * p[1], sy * p[0] + cy * p[1], p[2]])).collect();
+    let goals: Vec<[f64; 3]> =
+        rel.iter().map(|p| add(c_goal, [cy * p[0] - sy * p[1], sy * p[0] + cy * p[1], p[2]])).collect();
     // obstacles away from starts and goals
     let mut obstacles: Vec<([f64; 3], f64)> = Vec::new();
     for _ in 0..n_obstacles {
@@ -181,7 +207,11 @@ fn candidate(rng: &mut Rng, n_agents: usize, n_obstacles: usize, g: &RandomRange
                 let heading = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
                 (json!([s[0], s[1], heading]), json!([gl[0], gl[1], yaw]), json!({"model": "unicycle"}))
             } else {
-                (json!([s[0], s[1], s[2], 0, 0, 0]), json!([gl[0], gl[1], gl[2], 0, 0, yaw]), json!({"model": "rigid_body", "mass": 1.0}))
+                (
+                    json!([s[0], s[1], s[2], 0, 0, 0]),
+                    json!([gl[0], gl[1], gl[2], 0, 0, yaw]),
+                    json!({"model": "rigid_body", "mass": 1.0}),
+                )
             };
             json!({"name": format!("agent_{i}"), "radius": radii[i], "sensing_range": d, "detection_range": b,
                    "input_bound": g.input_bound, "dynamics": dynamics, "initial": initial, "goal": goal})
@@ -201,9 +231,17 @@ fn candidate(rng: &mut Rng, n_agents: usize, n_obstacles: usize, g: &RandomRange
 
 /// A random scenario that passes validation, or a `ConfigError` naming why none was
 /// found within `max_tries` candidates.
-pub fn random_scenario(n_agents: usize, n_obstacles: usize, seed: u64, ranges: &RandomRanges) -> Result<Scenario, ConfigError> {
+pub fn random_scenario(
+    n_agents: usize,
+    n_obstacles: usize,
+    seed: u64,
+    ranges: &RandomRanges,
+) -> Result<Scenario, ConfigError> {
     if n_agents < 2 {
-        return Err(ConfigError::Invalid(vec![ConfigIssue { path: "n_agents".into(), message: format!("must be >= 2 (the paper's N >= 2), got {n_agents}") }]));
+        return Err(ConfigError::Invalid(vec![ConfigIssue {
+            path: "n_agents".into(),
+            message: format!("must be >= 2 (the paper's N >= 2), got {n_agents}"),
+        }]));
     }
     let mut rng = Rng::new(seed);
     let mut last = String::from("placement failed (agents or obstacles do not fit)");
@@ -246,7 +284,9 @@ mod tests {
 
     #[test]
     fn impossible_ranges_give_a_clear_error() {
-        let g = RandomRanges::from_json_str(r#"{"workspace_radius": 3.0, "obstacle_radius": [2.5, 2.9], "max_tries": 20}"#).unwrap();
+        let g =
+            RandomRanges::from_json_str(r#"{"workspace_radius": 3.0, "obstacle_radius": [2.5, 2.9], "max_tries": 20}"#)
+                .unwrap();
         let e = random_scenario(4, 6, 1, &g).unwrap_err().to_string();
         assert!(e.contains("no valid scenario") && e.contains("20 tries"), "{e}");
         let bad = RandomRanges::from_json_str(r#"{"agent_radius": [0.5, 0.1], "colour": 1}"#).unwrap_err().to_string();

@@ -25,11 +25,20 @@ pub struct Obstacle {
 pub enum Disturbance {
     None,
     /// w(t) = amplitude · sin(frequency · t + phase) · direction (the paper's model).
-    Sinusoidal { amplitude: f64, frequency: f64, phase: f64, direction: Vec<f64> },
+    Sinusoidal {
+        amplitude: f64,
+        frequency: f64,
+        phase: f64,
+        direction: Vec<f64>,
+    },
     /// w drawn uniformly in the ball ‖w‖ ≤ bound, redrawn every physics substep, seeded.
-    Uniform { bound: f64 },
+    Uniform {
+        bound: f64,
+    },
     /// w(t) = value.
-    Constant { value: Vec<f64> },
+    Constant {
+        value: Vec<f64>,
+    },
 }
 
 impl Disturbance {
@@ -154,12 +163,30 @@ pub struct Scenario {
 }
 
 pub const TOP_KEYS: &[&str] = &[
-    "name", "description", "seed", "workspace", "obstacles", "agents", "epsilon", "disturbance",
-    "timing", "episode", "sensing", "neighbours",
+    "name",
+    "description",
+    "seed",
+    "workspace",
+    "obstacles",
+    "agents",
+    "epsilon",
+    "disturbance",
+    "timing",
+    "episode",
+    "sensing",
+    "neighbours",
 ];
 const AGENT_KEYS: &[&str] = &[
-    "name", "radius", "sensing_range", "detection_range", "dynamics", "input_bound", "initial", "goal",
-    "disturbance", "mismatch",
+    "name",
+    "radius",
+    "sensing_range",
+    "detection_range",
+    "dynamics",
+    "input_bound",
+    "initial",
+    "goal",
+    "disturbance",
+    "mismatch",
 ];
 
 impl Scenario {
@@ -228,7 +255,10 @@ fn parse_disturbance(r: &mut Reader, v: &Value, path: &str) -> Option<Disturbanc
         "uniform" => &["model", "bound"],
         "constant" => &["model", "value"],
         other => {
-            r.err(join(path, "model"), format!("unknown disturbance model `{other}`; expected none, sinusoidal, uniform or constant"));
+            r.err(
+                join(path, "model"),
+                format!("unknown disturbance model `{other}`; expected none, sinusoidal, uniform or constant"),
+            );
             return None;
         }
     };
@@ -278,7 +308,13 @@ fn parse_dynamics(r: &mut Reader, v: &Value, path: &str, radius: f64) -> Option<
 }
 
 /// Expand a configured pose (or full state) to the model's full state.
-fn parse_state(r: &mut Reader, m: &serde_json::Map<String, Value>, path: &str, key: &str, model: &dyn Dynamics) -> Option<Vec<f64>> {
+fn parse_state(
+    r: &mut Reader,
+    m: &serde_json::Map<String, Value>,
+    path: &str,
+    key: &str,
+    model: &dyn Dynamics,
+) -> Option<Vec<f64>> {
     let n = model.n_state();
     let pose = match model.name() {
         "rigid_body" => 6,
@@ -456,12 +492,8 @@ pub(super) fn parse(r: &mut Reader, v: &Value) -> Option<Scenario> {
             timing.substeps = r.uint_or(m, "timing", "substeps", 10).min(u32::MAX as u64) as u32;
         }
     }
-    let mut episode = Episode {
-        duration: 10.0,
-        goal_position_tolerance: 0.1,
-        goal_angle_tolerance: 0.1,
-        goal_speed_tolerance: 0.1,
-    };
+    let mut episode =
+        Episode { duration: 10.0, goal_position_tolerance: 0.1, goal_angle_tolerance: 0.1, goal_speed_tolerance: 0.1 };
     if let Some(e) = top.get("episode") {
         let keys = ["duration", "goal_position_tolerance", "goal_angle_tolerance", "goal_speed_tolerance"];
         if let Some(m) = r.object(e, "episode", &keys) {

@@ -26,13 +26,19 @@ fn check_disturbance(r: &mut Reader, path: &str, d: &Disturbance, dim: usize, mo
             non_negative(r, join(path, "amplitude"), *amplitude);
             non_negative(r, join(path, "frequency"), *frequency);
             if direction.len() != dim {
-                r.err(join(path, "direction"), format!("must have {dim} elements for the `{model}` model, got {}", direction.len()));
+                r.err(
+                    join(path, "direction"),
+                    format!("must have {dim} elements for the `{model}` model, got {}", direction.len()),
+                );
             }
         }
         Disturbance::Uniform { bound } => non_negative(r, join(path, "bound"), *bound),
         Disturbance::Constant { value } => {
             if value.len() != dim {
-                r.err(join(path, "value"), format!("must have {dim} elements for the `{model}` model, got {}", value.len()));
+                r.err(
+                    join(path, "value"),
+                    format!("must have {dim} elements for the `{model}` model, got {}", value.len()),
+                );
             }
         }
     }
@@ -77,14 +83,24 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
     let max_pair_radius = {
         let mut radii: Vec<f64> = s.agents.iter().map(|a| a.radius).collect();
         radii.sort_by(|a, b| b.partial_cmp(a).unwrap_or(std::cmp::Ordering::Equal));
-        if radii.len() >= 2 { radii[0] + radii[1] } else { 0.0 }
+        if radii.len() >= 2 {
+            radii[0] + radii[1]
+        } else {
+            0.0
+        }
     };
 
     for (i, a) in s.agents.iter().enumerate() {
         let p = index("agents", i);
         let m = a.dynamics.as_dyn();
         if m.name() != model0 {
-            r.err(join(&join(&p, "dynamics"), "model"), format!("all agents of a world must share one dynamics model; agents[0] is `{model0}`, this is `{}`", m.name()));
+            r.err(
+                join(&join(&p, "dynamics"), "model"),
+                format!(
+                    "all agents of a world must share one dynamics model; agents[0] is `{model0}`, this is `{}`",
+                    m.name()
+                ),
+            );
         }
         positive(r, join(&p, "radius"), a.radius);
         positive(r, join(&p, "input_bound"), a.input_bound);
@@ -92,7 +108,10 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
             r.err(join(&p, "radius"), format!("r_i = {} must be < r_W = {}", a.radius, s.workspace.radius));
         }
         if !(a.sensing_range > max_pair_radius) {
-            r.err(join(&p, "sensing_range"), format!("d_i = {} must be > max_ij (r_i + r_j) = {} (Assumption 2)", a.sensing_range, max_pair_radius));
+            r.err(
+                join(&p, "sensing_range"),
+                format!("d_i = {} must be > max_ij (r_i + r_j) = {} (Assumption 2)", a.sensing_range, max_pair_radius),
+            );
         }
         if !(a.detection_range > a.radius) {
             r.err(join(&p, "detection_range"), format!("b_i = {} must be > r_i = {}", a.detection_range, a.radius));
@@ -118,7 +137,14 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
                 let theta = z[4];
                 if !(theta.abs() < FRAC_PI_2 - eps) {
                     let which = if key == "initial" { "Definition 1" } else { "Definition 2" };
-                    r.err(index(&join(&p, key), 4), format!("pitch |θ| = {:.6} must be < π/2 − ε = {:.6} ({which}, singularity-free)", theta.abs(), FRAC_PI_2 - eps));
+                    r.err(
+                        index(&join(&p, key), 4),
+                        format!(
+                            "pitch |θ| = {:.6} must be < π/2 − ε = {:.6} ({which}, singularity-free)",
+                            theta.abs(),
+                            FRAC_PI_2 - eps
+                        ),
+                    );
                 }
             }
         } else if a.mismatch != crate::config::Mismatch::default() {
@@ -131,7 +157,11 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
 
     // Definition 1 (t = 0) and Definition 2 (goals), with the margin ε of Z_i.
     for (key, which) in [("initial", "Definition 1 at t = 0"), ("goal", "Definition 2 (desired configuration)")] {
-        let pos: Vec<[f64; 3]> = s.agents.iter().map(|a| a.dynamics.as_dyn().position(if key == "initial" { &a.initial } else { &a.goal })).collect();
+        let pos: Vec<[f64; 3]> = s
+            .agents
+            .iter()
+            .map(|a| a.dynamics.as_dyn().position(if key == "initial" { &a.initial } else { &a.goal }))
+            .collect();
         for i in 0..s.agents.len() {
             let p = join(&index("agents", i), key);
             let ri = s.agents[i].radius;
@@ -139,7 +169,10 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
                 let d = dist(pos[i], pos[j]);
                 let need = ri + s.agents[j].radius + eps;
                 if d < need {
-                    r.err(&p, format!("agents {i} and {j} are {d:.6} apart, need >= r_i + r_j + ε = {need:.6} ({which})"));
+                    r.err(
+                        &p,
+                        format!("agents {i} and {j} are {d:.6} apart, need >= r_i + r_j + ε = {need:.6} ({which})"),
+                    );
                 }
             }
             for (l, o) in s.obstacles.iter().enumerate() {
@@ -164,10 +197,15 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
                 let ok = if key == "initial" { d <= lim } else { d < lim };
                 if !ok {
                     let path = if s.neighbours_explicit { index("neighbours", i) } else { p_of(i, key) };
-                    r.err(path, format!("neighbour {j} is {d:.6} from agent {i} at the {}, need {} d_i{} = {lim:.6} ({which})",
-                        if key == "initial" { "start" } else { "goal" },
-                        if key == "initial" { "<=" } else { "<" },
-                        if key == "initial" { " − ε" } else { "" }));
+                    r.err(
+                        path,
+                        format!(
+                            "neighbour {j} is {d:.6} from agent {i} at the {}, need {} d_i{} = {lim:.6} ({which})",
+                            if key == "initial" { "start" } else { "goal" },
+                            if key == "initial" { "<=" } else { "<" },
+                            if key == "initial" { " − ε" } else { "" }
+                        ),
+                    );
                 }
             }
         }

@@ -155,12 +155,7 @@ pub fn quaternion_from_euler(phi: f64, theta: f64, psi: f64) -> [f64; 4] {
     let (sr, cr) = (0.5 * phi).sin_cos();
     let (sp, cp) = (0.5 * theta).sin_cos();
     let (sy, cy) = (0.5 * psi).sin_cos();
-    [
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ]
+    [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
 }
 
 #[cfg(test)]

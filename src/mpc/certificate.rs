@@ -121,7 +121,13 @@ fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
 }
 
 /// Sampled max of ‖∂f/∂z‖₂ over the constraint set × input set (an estimate, not a bound).
-pub fn estimate_lipschitz_g(model: &dyn Dynamics, input_bound: f64, cfg: &ControllerConfig, epsilon: f64, seed: u64) -> f64 {
+pub fn estimate_lipschitz_g(
+    model: &dyn Dynamics,
+    input_bound: f64,
+    cfg: &ControllerConfig,
+    epsilon: f64,
+    seed: u64,
+) -> f64 {
     let n = model.n_state();
     let m = model.n_input();
     let mut rng = Rng::derive(seed, 0x4C47);
@@ -207,8 +213,10 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
         Constant::User(x) => (x, "user".to_string()),
         Constant::Estimate => (
             estimate_lipschitz_g(model, a.input_bound, cfg, scenario.epsilon, scenario.seed),
-            format!("estimate: max of ‖∂f/∂z‖₂ over {} sampled states/inputs (|θ| ≤ 1 rad, speeds ≤ {}, rates ≤ {})",
-                cfg.theory.samples, cfg.theory.speed_max, cfg.theory.rate_max),
+            format!(
+                "estimate: max of ‖∂f/∂z‖₂ over {} sampled states/inputs (|θ| ≤ 1 rad, speeds ≤ {}, rates ≤ {})",
+                cfg.theory.samples, cfg.theory.speed_max, cfg.theory.rate_max
+            ),
         ),
     };
     let (disturbance_bound, disturbance_bound_source) = match cfg.theory.disturbance_bound {
@@ -246,7 +254,10 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
                 if largest > 0.0 {
                     (largest, "computed: largest ε_Ω meeting Theorem condition 3 for the configured w̄".to_string())
                 } else {
-                    (0.1 * ep, "computed: 0.1 ε_Ψ (no ε_Ω > 0 meets Theorem condition 3 for the configured w̄)".to_string())
+                    (
+                        0.1 * ep,
+                        "computed: 0.1 ε_Ψ (no ε_Ω > 0 meets Theorem condition 3 for the configured w̄)".to_string(),
+                    )
                 }
             }
             _ => (1e-3, "default 1e-3 (no positive ε_Ψ available: Ψ is empty or unknown)".to_string()),
@@ -274,7 +285,15 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
 /// Largest c with {eᵀPe ≤ c} ⊂ Φ (input bound under κ, tightened constraints at the
 /// goal), shrunk until a sampled check of the discrete decrease condition
 /// V(e⁺) − V(e) + h F(e, κ(e)) ≤ 0 passes on its boundary.
-fn level_set_psi(cfg: &ControllerConfig, scenario: &Scenario, agent: usize, p: &DMatrix<f64>, k: &DMatrix<f64>, u_eq: &[f64], rho: f64) -> f64 {
+fn level_set_psi(
+    cfg: &ControllerConfig,
+    scenario: &Scenario,
+    agent: usize,
+    p: &DMatrix<f64>,
+    k: &DMatrix<f64>,
+    u_eq: &[f64],
+    rho: f64,
+) -> f64 {
     let a = &scenario.agents[agent];
     let model = a.dynamics.as_dyn();
     let n = model.n_state();
@@ -438,7 +457,10 @@ pub fn certify(scenario: &Scenario, cfg: &ControllerConfig) -> Result<Certificat
             lipschitz_v: Labelled { value: d.lipschitz_v, source: d.lipschitz_v_source.clone() },
             eps_psi: Labelled { value: d.eps_psi, source: d.eps_psi_source.clone() },
             eps_omega: Labelled { value: Some(d.eps_omega), source: d.eps_omega_source.clone() },
-            disturbance_bound: Labelled { value: Some(d.disturbance_bound), source: d.disturbance_bound_source.clone() },
+            disturbance_bound: Labelled {
+                value: Some(d.disturbance_bound),
+                source: d.disturbance_bound_source.clone(),
+            },
             tightened_sets_empty_at_any_stage: first_empty_stage.is_some(),
             first_empty_stage,
             tube,

@@ -43,7 +43,12 @@ impl RunLog {
 }
 
 /// Run `steps` control steps (None: the scenario's episode length) of the DNMPC in the world.
-pub fn run(scenario: &Scenario, cfg: &ControllerConfig, steps: Option<usize>, seed: Option<u64>) -> Result<RunLog, MpcError> {
+pub fn run(
+    scenario: &Scenario,
+    cfg: &ControllerConfig,
+    steps: Option<usize>,
+    seed: Option<u64>,
+) -> Result<RunLog, MpcError> {
     let mut policy = DnmpcPolicy::new(scenario, cfg)?;
     let mut world = World::new(scenario.clone());
     world.reset(seed);
@@ -52,7 +57,9 @@ pub fn run(scenario: &Scenario, cfg: &ControllerConfig, steps: Option<usize>, se
     let steps = steps.unwrap_or_else(|| scenario.steps());
     let lyap = |policy: &DnmpcPolicy, states: &[f64], n: usize| -> Vec<f64> {
         (0..n_agents)
-            .map(|i| policy.controller(i).map_or(0.0, |c| c.lyapunov(&states[i * n..(i + 1) * n], &scenario.agents[i].goal)))
+            .map(|i| {
+                policy.controller(i).map_or(0.0, |c| c.lyapunov(&states[i * n..(i + 1) * n], &scenario.agents[i].goal))
+            })
             .collect()
     };
     let n = world.n_state();

@@ -367,7 +367,9 @@ impl Walker {
                 };
                 match (m.get("matrix"), m.get("diag")) {
                     (Some(rows), None) => (Some(rows), None, scale, symmetrize, join(path, "matrix")),
-                    (None, Some(d)) => (None, self.vector(d, &join(path, "diag")), scale, symmetrize, join(path, "diag")),
+                    (None, Some(d)) => {
+                        (None, self.vector(d, &join(path, "diag")), scale, symmetrize, join(path, "diag"))
+                    }
                     _ => {
                         self.err(path, "must give exactly one of `matrix` or `diag`");
                         return None;
@@ -433,7 +435,12 @@ impl Walker {
                 }
             }
             if worst > 1e-12 {
-                self.err(path, format!("must be symmetric (max |A - Aᵀ| = {worst:.3e}); set \"symmetrize\": true to use (A + Aᵀ)/2"));
+                self.err(
+                    path,
+                    format!(
+                        "must be symmetric (max |A - Aᵀ| = {worst:.3e}); set \"symmetrize\": true to use (A + Aᵀ)/2"
+                    ),
+                );
                 return None;
             }
         }
@@ -447,8 +454,19 @@ impl Walker {
 }
 
 const TOP_KEYS: &[&str] = &[
-    "name", "description", "sample_period", "prediction_horizon", "cost", "terminal", "tightening", "theory",
-    "intersample_points", "inter_agent_stages", "flow", "communication", "solver",
+    "name",
+    "description",
+    "sample_period",
+    "prediction_horizon",
+    "cost",
+    "terminal",
+    "tightening",
+    "theory",
+    "intersample_points",
+    "inter_agent_stages",
+    "flow",
+    "communication",
+    "solver",
 ];
 
 impl ControllerConfig {
@@ -507,20 +525,32 @@ impl ControllerConfig {
     pub fn check_against(&self, n_state: usize, n_input: usize, control_period: f64) -> Result<(), ConfigError> {
         let mut issues = Vec::new();
         if self.q.dim != n_state {
-            issues.push(ConfigIssue { path: "cost.Q".into(), message: format!("is {0}×{0} but the model has {n_state} states", self.q.dim) });
+            issues.push(ConfigIssue {
+                path: "cost.Q".into(),
+                message: format!("is {0}×{0} but the model has {n_state} states", self.q.dim),
+            });
         }
         if self.r.dim != n_input {
-            issues.push(ConfigIssue { path: "cost.R".into(), message: format!("is {0}×{0} but the model has {n_input} inputs", self.r.dim) });
+            issues.push(ConfigIssue {
+                path: "cost.R".into(),
+                message: format!("is {0}×{0} but the model has {n_input} inputs", self.r.dim),
+            });
         }
         if let TerminalWeight::Matrix(p) = &self.p {
             if p.dim != n_state {
-                issues.push(ConfigIssue { path: "cost.P".into(), message: format!("is {0}×{0} but the model has {n_state} states", p.dim) });
+                issues.push(ConfigIssue {
+                    path: "cost.P".into(),
+                    message: format!("is {0}×{0} but the model has {n_state} states", p.dim),
+                });
             }
         }
         if (self.sample_period - control_period).abs() > 1e-9 {
             issues.push(ConfigIssue {
                 path: "sample_period".into(),
-                message: format!("is {} s but the scenario's timing.control_period is {control_period} s", self.sample_period),
+                message: format!(
+                    "is {} s but the scenario's timing.control_period is {control_period} s",
+                    self.sample_period
+                ),
             });
         }
         if issues.is_empty() {
@@ -597,7 +627,10 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
     let ratio = prediction_horizon / sample_period;
     let horizon_steps = ratio.round().max(1.0) as usize;
     if (ratio - ratio.round()).abs() > 1e-6 || ratio < 0.999 {
-        w.err("prediction_horizon", format!("must be a positive integer multiple of sample_period ({sample_period}), got {prediction_horizon}"));
+        w.err(
+            "prediction_horizon",
+            format!("must be a positive integer multiple of sample_period ({sample_period}), got {prediction_horizon}"),
+        );
     }
 
     let (mut q, mut r, mut p) = (None, None, None);
@@ -679,8 +712,14 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
             }
         }
     }
-    if matches!(p, Some(TerminalWeight::Matrix(_))) && eps_omega.is_none() && terminal_constraint != TerminalConstraint::Off {
-        w.err("terminal.eps_omega", "is required with a user-given P (only P = \"lqr\" lets the certificate choose it)");
+    if matches!(p, Some(TerminalWeight::Matrix(_)))
+        && eps_omega.is_none()
+        && terminal_constraint != TerminalConstraint::Off
+    {
+        w.err(
+            "terminal.eps_omega",
+            "is required with a user-given P (only P = \"lqr\" lets the certificate choose it)",
+        );
     }
 
     let tightening = match top.get("tightening") {
@@ -688,7 +727,10 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
         Some(Value::String(s)) if s == "paper" => Tightening::Paper,
         Some(Value::String(s)) if s == "none" => Tightening::None,
         Some(Value::String(s)) => {
-            w.err("tightening", format!("unknown value `{s}`; expected \"paper\", \"none\" or {{\"schedule\": [...]}}"));
+            w.err(
+                "tightening",
+                format!("unknown value `{s}`; expected \"paper\", \"none\" or {{\"schedule\": [...]}}"),
+            );
             Tightening::Paper
         }
         Some(x) => match w.object(x, "tightening", &["schedule"]) {
@@ -700,7 +742,10 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
                 Some(s) => match w.vector(s, "tightening.schedule") {
                     Some(s) => {
                         if s.len() != horizon_steps {
-                            w.err("tightening.schedule", format!("must have one radius per stage ({horizon_steps}), got {}", s.len()));
+                            w.err(
+                                "tightening.schedule",
+                                format!("must have one radius per stage ({horizon_steps}), got {}", s.len()),
+                            );
                         }
                         if let Some((k, x)) = s.iter().enumerate().find(|(_, x)| **x < 0.0) {
                             w.err(format!("tightening.schedule[{k}]"), format!("must be >= 0, got {x}"));
@@ -776,7 +821,10 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
                                         }
                                         out.push(x as usize);
                                     }
-                                    None => w.err(format!("flow.order[{k}]"), format!("must be a 0-based agent index, got {it}")),
+                                    None => w.err(
+                                        format!("flow.order[{k}]"),
+                                        format!("must be a 0-based agent index, got {it}"),
+                                    ),
                                 }
                             }
                             Some(out)
@@ -805,7 +853,10 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
             communication.delay_steps = w.uint_or(m, "communication", "delay_steps", 0).min(1000) as usize;
             communication.drop_probability = w.f64_or(m, "communication", "drop_probability", 0.0);
             if !(0.0..=1.0).contains(&communication.drop_probability) {
-                w.err("communication.drop_probability", format!("must be in [0, 1], got {}", communication.drop_probability));
+                w.err(
+                    "communication.drop_probability",
+                    format!("must be in [0, 1], got {}", communication.drop_probability),
+                );
             }
             communication.seed = w.uint_or(m, "communication", "seed", 0);
         }
@@ -814,8 +865,17 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
     let mut solver = SolverSettings::default();
     if let Some(s) = top.get("solver") {
         let keys = [
-            "max_iterations", "time_budget", "trust_region", "min_trust_region", "tolerance", "slack_penalty",
-            "tube_penalty", "hard_tube_intervals", "terminal_penalty", "qp_max_iterations", "qp_iterative_refinement",
+            "max_iterations",
+            "time_budget",
+            "trust_region",
+            "min_trust_region",
+            "tolerance",
+            "slack_penalty",
+            "tube_penalty",
+            "hard_tube_intervals",
+            "terminal_penalty",
+            "qp_max_iterations",
+            "qp_iterative_refinement",
         ];
         if let Some(m) = w.object(s, "solver", &keys) {
             let d = SolverSettings::default();
@@ -830,9 +890,12 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
             solver.slack_penalty = w.positive_or(m, "solver", "slack_penalty", d.slack_penalty);
             solver.terminal_penalty = w.positive_or(m, "solver", "terminal_penalty", d.terminal_penalty);
             solver.tube_penalty = w.positive_or(m, "solver", "tube_penalty", d.tube_penalty);
-            solver.hard_tube_intervals = w.uint_or(m, "solver", "hard_tube_intervals", d.hard_tube_intervals as u64) as usize;
-            solver.qp_iterative_refinement = w.bool_or(m, "solver", "qp_iterative_refinement", d.qp_iterative_refinement);
-            solver.qp_max_iterations = w.uint_or(m, "solver", "qp_max_iterations", d.qp_max_iterations as u64).clamp(1, 10_000) as u32;
+            solver.hard_tube_intervals =
+                w.uint_or(m, "solver", "hard_tube_intervals", d.hard_tube_intervals as u64) as usize;
+            solver.qp_iterative_refinement =
+                w.bool_or(m, "solver", "qp_iterative_refinement", d.qp_iterative_refinement);
+            solver.qp_max_iterations =
+                w.uint_or(m, "solver", "qp_max_iterations", d.qp_max_iterations as u64).clamp(1, 10_000) as u32;
         }
     }
 
@@ -872,7 +935,11 @@ mod tests {
         // The quadratic form's matrix (0.5·M symmetrised) has λ_max = 0.4669.
         let lmax = p.to_nalgebra().symmetric_eigenvalues().max();
         assert!((lmax - 0.4669).abs() < 1e-4, "λ_max(P) = {lmax}");
-        let m: nalgebra::DMatrix<f64> = nalgebra::DMatrix::from_row_slice(3, 3, &[0.7349, 0.0506, 0.0034, 0.1260, 0.7349, 0.0710, 0.2113, 0.1336, 0.7349]) * 0.5;
+        let m: nalgebra::DMatrix<f64> = nalgebra::DMatrix::from_row_slice(
+            3,
+            3,
+            &[0.7349, 0.0506, 0.0034, 0.1260, 0.7349, 0.0710, 0.2113, 0.1336, 0.7349],
+        ) * 0.5;
         let smax: f64 = m.singular_values().max();
         assert!((smax - 0.4710).abs() < 1e-4);
         assert!((c.q.get(0, 1) - 0.7 * 0.5 * (0.0506 + 0.1260)).abs() < 1e-12);
@@ -895,8 +962,17 @@ mod tests {
             "flow": {"mode": "sequential", "order": [0, 0]}, "solver": {"max_iterations": 0}, "extra": 1}"#;
         let err = ControllerConfig::from_json_str(text).unwrap_err();
         let paths: Vec<String> = err.issues().iter().map(|i| i.path.clone()).collect();
-        for want in ["prediction_horizon", "cost.Q", "cost.R", "cost.P", "terminal.constraint", "tightening.schedule[1]",
-            "flow.order[1]", "solver.max_iterations", "extra"] {
+        for want in [
+            "prediction_horizon",
+            "cost.Q",
+            "cost.R",
+            "cost.P",
+            "terminal.constraint",
+            "tightening.schedule[1]",
+            "flow.order[1]",
+            "solver.max_iterations",
+            "extra",
+        ] {
             assert!(paths.iter().any(|p| p == want), "missing {want} in {paths:?}");
         }
         assert!(matches!(ControllerConfig::from_json_str("{"), Err(ConfigError::Syntax { .. })));

@@ -237,12 +237,19 @@ impl DnmpcController {
         let dynm = model.as_dyn();
         let (n, m) = (dynm.n_state(), dynm.n_input());
         if cfg.q.dim != n || cfg.r.dim != m || design.p.nrows() != n {
-            return Err(MpcError::Design { agent: design.agent, message: format!("Q/R/P do not fit the model ({n} states, {m} inputs)") });
+            return Err(MpcError::Design {
+                agent: design.agent,
+                message: format!("Q/R/P do not fit the model ({n} states, {m} inputs)"),
+            });
         }
         let horizon = cfg.horizon_steps;
         let sub = cfg.intersample_points.max(1);
         let dt_sub = cfg.sample_period / sub as f64;
-        let chol = design.p.clone().cholesky().ok_or_else(|| MpcError::Design { agent: design.agent, message: "P is not positive definite".into() })?;
+        let chol = design
+            .p
+            .clone()
+            .cholesky()
+            .ok_or_else(|| MpcError::Design { agent: design.agent, message: "P is not positive definite".into() })?;
         let lt = chol.l().transpose();
         let mut terminal_factor = vec![0.0; n * n];
         let mut p = vec![0.0; n * n];
@@ -261,7 +268,12 @@ impl DnmpcController {
             }
             g
         });
-        let profile = TighteningProfile::new(cfg.tightening.clone(), design.disturbance_bound, design.lipschitz_g, cfg.sample_period);
+        let profile = TighteningProfile::new(
+            cfg.tightening.clone(),
+            design.disturbance_bound,
+            design.lipschitz_g,
+            cfg.sample_period,
+        );
         // ρ is capped at a scale of the problem (1e3 m): beyond it every tightened set is
         // empty anyway, and the cap keeps the QP data well scaled (no huge finite b).
         let rho = (0..=horizon * sub).map(|s| profile.radius(s as f64 * dt_sub).min(RHO_CAP)).collect();
@@ -321,7 +333,11 @@ impl DnmpcController {
     /// `hard_tube_intervals`).
     fn tube_penalty_at(&self, k: usize) -> f64 {
         let (tube, nominal) = self.penalties();
-        if k < self.cfg.solver.hard_tube_intervals { nominal } else { tube }
+        if k < self.cfg.solver.hard_tube_intervals {
+            nominal
+        } else {
+            tube
+        }
     }
 
     fn points(&self) -> usize {
@@ -340,8 +356,12 @@ impl DnmpcController {
     pub fn solve(&mut self, view: &LocalView, inbox: &PlanInbox) -> Result<SolveOutput, MpcError> {
         let t0 = Instant::now();
         let (n, m) = (self.n, self.m);
-        if view.state.len() != n || view.goal.len() != n || view.state.iter().chain(&view.goal).any(|x| !x.is_finite()) {
-            return Err(MpcError::BadView { agent: self.agent, message: format!("state and goal must be {n} finite numbers") });
+        if view.state.len() != n || view.goal.len() != n || view.state.iter().chain(&view.goal).any(|x| !x.is_finite())
+        {
+            return Err(MpcError::BadView {
+                agent: self.agent,
+                message: format!("state and goal must be {n} finite numbers"),
+            });
         }
         let nu = self.horizon * m;
         let ubound = view.input_bound;
@@ -378,7 +398,16 @@ impl DnmpcController {
             qp_nonzeros: 0,
         };
 
-        rollout(self.model.as_dyn(), &view.state, &self.ws.ubar, self.horizon, self.sub, self.dt_sub, &mut self.ws.zbar, Some(&mut self.ws.sens));
+        rollout(
+            self.model.as_dyn(),
+            &view.state,
+            &self.ws.ubar,
+            self.horizon,
+            self.sub,
+            self.dt_sub,
+            &mut self.ws.zbar,
+            Some(&mut self.ws.sens),
+        );
         let own_step = self.own_step_bound(ubound);
         let (mut cost, mut merit, mut first_viol) = self.merit(&self.ws.zbar, &self.ws.ubar, view, own_step);
         // A second starting point for the unicycle: linearised at v ≈ 0 its position is
@@ -386,12 +415,30 @@ impl DnmpcController {
         // see a turn-then-go manoeuvre. The better of the two (by merit) starts the SCP;
         // ũ remains the fallback.
         if self.unicycle_goal_directed_candidate(view) {
-            rollout(self.model.as_dyn(), &view.state, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
+            rollout(
+                self.model.as_dyn(),
+                &view.state,
+                &self.ws.ucand,
+                self.horizon,
+                self.sub,
+                self.dt_sub,
+                &mut self.ws.zcand,
+                None,
+            );
             let (c2, m2, f2) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
             if m2 < merit && f2 <= first_viol.max(FIRST_INTERVAL_TOL) {
                 first_viol = f2;
                 std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
-                rollout(self.model.as_dyn(), &view.state, &self.ws.ubar, self.horizon, self.sub, self.dt_sub, &mut self.ws.zbar, Some(&mut self.ws.sens));
+                rollout(
+                    self.model.as_dyn(),
+                    &view.state,
+                    &self.ws.ubar,
+                    self.horizon,
+                    self.sub,
+                    self.dt_sub,
+                    &mut self.ws.zbar,
+                    Some(&mut self.ws.sens),
+                );
                 cost = c2;
                 merit = m2;
                 report.goal_directed_start = true;
@@ -426,7 +473,9 @@ impl DnmpcController {
             report.qp_iterations += sol.iterations;
             match sol.status {
                 SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible if terminal == TerminalConstraint::Hard => {
+                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
+                    if terminal == TerminalConstraint::Hard =>
+                {
                     terminal = TerminalConstraint::Soft;
                     report.terminal_softened = true;
                     continue;
@@ -450,16 +499,29 @@ impl DnmpcController {
                 }
             }
             let n_slack = self.ws.instances.len() * self.horizon;
-            let slack_max = (0..n_slack).map(|i| sol.x[nu + i].max(0.0) + sol.x[nu + n_slack + i].max(0.0)).fold(0.0f64, f64::max);
-            let slack_sum: f64 = (0..n_slack).map(|i| self.tube_penalty_at(i % self.horizon) * sol.x[nu + i].max(0.0)).sum();
+            let slack_max =
+                (0..n_slack).map(|i| sol.x[nu + i].max(0.0) + sol.x[nu + n_slack + i].max(0.0)).fold(0.0f64, f64::max);
+            let slack_sum: f64 =
+                (0..n_slack).map(|i| self.tube_penalty_at(i % self.horizon) * sol.x[nu + i].max(0.0)).sum();
             let excess_sum: f64 = sol.x[nu + n_slack..nu + 2 * n_slack].iter().map(|x| x.max(0.0)).sum();
             let excess_max = sol.x[nu + n_slack..nu + 2 * n_slack].iter().fold(0.0f64, |a, b| a.max(*b));
             let t_slack = if terminal == TerminalConstraint::Soft { sol.x[nu + 2 * n_slack].max(0.0) } else { 0.0 };
             let lam_nominal = self.penalties().1;
-            let model_merit = self.model_cost(view) + slack_sum + lam_nominal * excess_sum
+            let model_merit = self.model_cost(view)
+                + slack_sum
+                + lam_nominal * excess_sum
                 + self.cfg.solver.terminal_penalty * t_slack;
             let step = self.ws.ucand.iter().zip(&self.ws.ubar).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            rollout(self.model.as_dyn(), &view.state, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
+            rollout(
+                self.model.as_dyn(),
+                &view.state,
+                &self.ws.ucand,
+                self.horizon,
+                self.sub,
+                self.dt_sub,
+                &mut self.ws.zcand,
+                None,
+            );
             let (cost_new, merit_new, first_new) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
             let predicted = merit - model_merit;
             let actual = merit - merit_new;
@@ -489,7 +551,16 @@ impl DnmpcController {
                 if actual > 0.75 * predicted && step > 0.9 * delta {
                     delta = (2.0 * delta).min(1e3);
                 }
-                rollout(self.model.as_dyn(), &view.state, &self.ws.ubar, self.horizon, self.sub, self.dt_sub, &mut self.ws.zbar, Some(&mut self.ws.sens));
+                rollout(
+                    self.model.as_dyn(),
+                    &view.state,
+                    &self.ws.ubar,
+                    self.horizon,
+                    self.sub,
+                    self.dt_sub,
+                    &mut self.ws.zbar,
+                    Some(&mut self.ws.sens),
+                );
             } else {
                 if predicted <= small && safe {
                     report.status = SolveStatus::Converged;
@@ -521,7 +592,8 @@ impl DnmpcController {
         }
         let input = self.ws.ubar[..m].to_vec();
         let dynm = self.model.as_dyn();
-        let positions: Vec<[f64; 3]> = (0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])).collect();
+        let positions: Vec<[f64; 3]> =
+            (0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])).collect();
         let plan = Plan {
             agent: self.agent,
             step: (view.time / self.cfg.sample_period).round().max(0.0) as u64,
@@ -638,10 +710,20 @@ impl DnmpcController {
             let step = (start..start + pts - 1)
                 .map(|i| crate::geometry::dist(self.ws.centers[i], self.ws.centers[i + 1]))
                 .fold(0.0, f64::max);
-            self.ws.instances.push(Instance { kind: Kind::InterAgent, bound: view.radius + other.radius + eps, active_points: inter_points, other_step: step });
+            self.ws.instances.push(Instance {
+                kind: Kind::InterAgent,
+                bound: view.radius + other.radius + eps,
+                active_points: inter_points,
+                other_step: step,
+            });
             if other.is_neighbour {
                 self.ws.centers.extend_from_within(start..start + pts);
-                self.ws.instances.push(Instance { kind: Kind::Connectivity, bound: view.sensing_range - eps, active_points: inter_points, other_step: step });
+                self.ws.instances.push(Instance {
+                    kind: Kind::Connectivity,
+                    bound: view.sensing_range - eps,
+                    active_points: inter_points,
+                    other_step: step,
+                });
             }
         }
         // Constraints that no predicted point can reach are omitted (exactly: they are
@@ -660,17 +742,33 @@ impl DnmpcController {
                 }
             }
             self.ws.centers.extend(std::iter::repeat(o.center).take(pts));
-            self.ws.instances.push(Instance { kind: Kind::Obstacle, bound: view.radius + o.radius + eps, active_points: all, other_step: 0.0 });
+            self.ws.instances.push(Instance {
+                kind: Kind::Obstacle,
+                bound: view.radius + o.radius + eps,
+                active_points: all,
+                other_step: 0.0,
+            });
         }
         let ws_bound = view.workspace.radius - view.radius - eps;
-        let ws_inactive = reach.is_some_and(|r| crate::geometry::dist(p0, view.workspace.center) + r < ws_bound - rho_max);
+        let ws_inactive =
+            reach.is_some_and(|r| crate::geometry::dist(p0, view.workspace.center) + r < ws_bound - rho_max);
         if !ws_inactive {
             self.ws.centers.extend(std::iter::repeat(view.workspace.center).take(pts));
-            self.ws.instances.push(Instance { kind: Kind::Workspace, bound: ws_bound, active_points: all, other_step: 0.0 });
+            self.ws.instances.push(Instance {
+                kind: Kind::Workspace,
+                bound: ws_bound,
+                active_points: all,
+                other_step: 0.0,
+            });
         }
         if self.model.as_dyn().pitch_index().is_some() {
             self.ws.centers.extend(std::iter::repeat([0.0; 3]).take(pts));
-            self.ws.instances.push(Instance { kind: Kind::Pitch, bound: std::f64::consts::FRAC_PI_2 - eps, active_points: all, other_step: 0.0 });
+            self.ws.instances.push(Instance {
+                kind: Kind::Pitch,
+                bound: std::f64::consts::FRAC_PI_2 - eps,
+                active_points: all,
+                other_step: 0.0,
+            });
         }
     }
 
@@ -1279,7 +1377,16 @@ fn quad(w: &[f64], x: &[f64], n: usize) -> f64 {
 /// Roll the RK4 model out over the horizon (M sub-steps per interval), optionally with
 /// the sensitivities S_s = ∂z_s/∂u (n × N·m per point, row-major).
 #[allow(clippy::too_many_arguments)]
-fn rollout(model: &dyn Dynamics, z0: &[f64], u: &[f64], horizon: usize, sub: usize, dt: f64, zs: &mut [f64], sens: Option<&mut [f64]>) {
+fn rollout(
+    model: &dyn Dynamics,
+    z0: &[f64],
+    u: &[f64],
+    horizon: usize,
+    sub: usize,
+    dt: f64,
+    zs: &mut [f64],
+    sens: Option<&mut [f64]>,
+) {
     let n = model.n_state();
     let m = model.n_input();
     let nu = horizon * m;
@@ -1304,7 +1411,15 @@ fn rollout(model: &dyn Dynamics, z0: &[f64], u: &[f64], horizon: usize, sub: usi
                     let s = k * sub + j;
                     {
                         let (head, tail) = zs.split_at_mut((s + 1) * n);
-                        rk4_step_with_jacobians(model, &head[s * n..], &u[k * m..(k + 1) * m], dt, &mut tail[..n], &mut pz[..n * n], &mut pu[..n * m]);
+                        rk4_step_with_jacobians(
+                            model,
+                            &head[s * n..],
+                            &u[k * m..(k + 1) * m],
+                            dt,
+                            &mut tail[..n],
+                            &mut pz[..n * n],
+                            &mut pu[..n * m],
+                        );
                     }
                     let (head, tail) = sens.split_at_mut((s + 1) * n * nu);
                     let prev = &head[s * n * nu..];

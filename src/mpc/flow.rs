@@ -188,7 +188,12 @@ impl DnmpcPolicy {
         }
         let paper: Vec<f64> = views
             .iter()
-            .map(|v| 12.0 * 32.0 * v.sensed.iter().filter(|s| s.in_range).count() as f64 * self.horizon_ratio * self.frequency)
+            .map(|v| {
+                12.0 * 32.0
+                    * v.sensed.iter().filter(|s| s.in_range).count() as f64
+                    * self.horizon_ratio
+                    * self.frequency
+            })
             .collect();
         let measured = bytes.iter().map(|b| *b as f64 * 8.0 * self.frequency).collect();
         let diag = StepDiagnostics {

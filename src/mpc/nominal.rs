@@ -110,7 +110,14 @@ pub fn local_view(scenario: &Scenario, states: &[Vec<f64>], i: usize, time: f64,
         let in_range = dist(p, pj) < a.sensing_range;
         let is_neighbour = scenario.neighbours[i].contains(&j);
         if in_range || is_neighbour {
-            sensed.push(SensedAgent { index: j, radius: b.radius, state: states[j].clone(), position: pj, is_neighbour, in_range });
+            sensed.push(SensedAgent {
+                index: j,
+                radius: b.radius,
+                state: states[j].clone(),
+                position: pj,
+                is_neighbour,
+                in_range,
+            });
         }
     }
     let mut obstacles = Vec::new();
@@ -119,7 +126,13 @@ pub fn local_view(scenario: &Scenario, states: &[Vec<f64>], i: usize, time: f64,
             seen[l] = true;
         }
         if seen[l] {
-            obstacles.push(ReconstructedObstacle { id: l, center: o.center, radius: o.radius, n_points: 0, rms_residual: 0.0 });
+            obstacles.push(ReconstructedObstacle {
+                id: l,
+                center: o.center,
+                radius: o.radius,
+                n_points: 0,
+                rms_residual: 0.0,
+            });
         }
     }
     LocalView {
@@ -149,7 +162,12 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 /// Run `steps` sampling steps of the DNMPC on the nominal plant; `fine_substeps`
 /// RK4 sub-steps per control period integrate the plant and sample the metrics.
-pub fn run_nominal(scenario: &Scenario, cfg: &ControllerConfig, steps: usize, fine_substeps: usize) -> Result<RunLog, MpcError> {
+pub fn run_nominal(
+    scenario: &Scenario,
+    cfg: &ControllerConfig,
+    steps: usize,
+    fine_substeps: usize,
+) -> Result<RunLog, MpcError> {
     let mut policy = DnmpcPolicy::new(scenario, cfg)?;
     let n_agents = scenario.n_agents();
     let model0 = scenario.agents[0].dynamics.as_dyn();
@@ -160,13 +178,16 @@ pub fn run_nominal(scenario: &Scenario, cfg: &ControllerConfig, steps: usize, fi
     let mut states: Vec<Vec<f64>> = scenario.agents.iter().map(|a| a.initial.clone()).collect();
     let mut seen = vec![vec![false; scenario.obstacles.len()]; n_agents];
     let mut rngs: Vec<Rng> = (0..n_agents).map(|i| Rng::derive(scenario.seed, 0x1000 + i as u64)).collect();
-    let eps_omega: Vec<f64> = (0..n_agents).map(|i| policy.controller(i).map_or(0.0, |c| c.design().eps_omega)).collect();
+    let eps_omega: Vec<f64> =
+        (0..n_agents).map(|i| policy.controller(i).map_or(0.0, |c| c.design().eps_omega)).collect();
 
     let mut log_times = vec![0.0];
     let mut log_states = vec![states.concat()];
     let mut log_inputs = Vec::new();
     let lyap = |policy: &DnmpcPolicy, states: &[Vec<f64>]| -> Vec<f64> {
-        (0..n_agents).map(|i| policy.controller(i).map_or(0.0, |c| c.lyapunov(&states[i], &scenario.agents[i].goal))).collect()
+        (0..n_agents)
+            .map(|i| policy.controller(i).map_or(0.0, |c| c.lyapunov(&states[i], &scenario.agents[i].goal)))
+            .collect()
     };
     let mut log_v = vec![lyap(&policy, &states)];
     let mut diagnostics = Vec::new();
@@ -177,7 +198,8 @@ pub fn run_nominal(scenario: &Scenario, cfg: &ControllerConfig, steps: usize, fi
     let mut min_obs_gap = f64::INFINITY;
     let mut max_u: f64 = 0.0;
     let mut measure = |states: &[Vec<f64>]| {
-        let pos: Vec<[f64; 3]> = (0..n_agents).map(|i| scenario.agents[i].dynamics.as_dyn().position(&states[i])).collect();
+        let pos: Vec<[f64; 3]> =
+            (0..n_agents).map(|i| scenario.agents[i].dynamics.as_dyn().position(&states[i])).collect();
         for i in 0..n_agents {
             for j in i + 1..n_agents {
                 let d = dist(pos[i], pos[j]);
@@ -241,8 +263,10 @@ pub fn run_nominal(scenario: &Scenario, cfg: &ControllerConfig, steps: usize, fi
     }
     let mut times: Vec<f64> = diagnostics.iter().flat_map(|d| d.reports.iter().map(|r| r.wall_time_s)).collect();
     times.sort_by(|a, b| a.total_cmp(b));
-    let softened = diagnostics.iter().flat_map(|d| d.reports.iter()).filter(|r| r.max_slack > 1e-6 || r.terminal_softened).count();
-    let fallbacks = diagnostics.iter().flat_map(|d| d.reports.iter()).filter(|r| r.fallback != super::Fallback::None).count();
+    let softened =
+        diagnostics.iter().flat_map(|d| d.reports.iter()).filter(|r| r.max_slack > 1e-6 || r.terminal_softened).count();
+    let fallbacks =
+        diagnostics.iter().flat_map(|d| d.reports.iter()).filter(|r| r.fallback != super::Fallback::None).count();
     let metrics = RunMetrics {
         min_neighbour_distance: min_nb,
         max_neighbour_distance: max_nb,

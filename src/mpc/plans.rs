@@ -83,7 +83,14 @@ mod tests {
 
     #[test]
     fn plan_interpolates_and_holds() {
-        let p = Plan { agent: 1, step: 3, start_time: 1.0, dt: 0.5, dim: 2, positions: vec![[0.0; 3], [1.0, 0.0, 0.0], [1.0, 2.0, 0.0]] };
+        let p = Plan {
+            agent: 1,
+            step: 3,
+            start_time: 1.0,
+            dt: 0.5,
+            dim: 2,
+            positions: vec![[0.0; 3], [1.0, 0.0, 0.0], [1.0, 2.0, 0.0]],
+        };
         assert_eq!(p.position_at(0.0), [0.0; 3]);
         assert_eq!(p.position_at(1.25), [0.5, 0.0, 0.0]);
         assert_eq!(p.position_at(1.75), [1.0, 1.0, 0.0]);

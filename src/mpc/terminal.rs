@@ -31,7 +31,9 @@ pub enum Lqr {
         spectral_radius: f64,
         iterations: usize,
     },
-    NotStabilizable { reason: String },
+    NotStabilizable {
+        reason: String,
+    },
 }
 
 /// u_eq solving f(z, u) = 0 in least squares (f is affine in u for every model here);
@@ -59,7 +61,13 @@ pub fn equilibrium_input(model: &dyn Dynamics, z_goal: &[f64]) -> Option<Vec<f64
 }
 
 /// Discrete linearisation of M RK4 sub-steps of length h / M at (z_goal, u_eq).
-pub fn linearise_at_goal(model: &dyn Dynamics, z_goal: &[f64], u_eq: &[f64], h: f64, substeps: usize) -> GoalLinearisation {
+pub fn linearise_at_goal(
+    model: &dyn Dynamics,
+    z_goal: &[f64],
+    u_eq: &[f64],
+    h: f64,
+    substeps: usize,
+) -> GoalLinearisation {
     let n = model.n_state();
     let m = model.n_input();
     let dt = h / substeps as f64;

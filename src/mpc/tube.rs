@@ -24,7 +24,8 @@ pub fn largest_admissible_disturbance(
     sample_period: f64,
     prediction_horizon: f64,
 ) -> f64 {
-    let growth = lipschitz_v / lipschitz_g * (lipschitz_g * sample_period).exp_m1()
+    let growth = lipschitz_v / lipschitz_g
+        * (lipschitz_g * sample_period).exp_m1()
         * (lipschitz_g * (prediction_horizon - sample_period)).exp();
     (eps_psi - eps_omega) / growth
 }

@@ -29,7 +29,12 @@ fn by_agent<T: Copy>(per_kind: &[Vec<T>; 5], n: usize) -> Vec<T> {
 }
 
 /// Actions as a flat float64 vector of the given shape, or ActionError naming the shape.
-fn extract_actions<'py>(py: Python<'py>, actions: &Bound<'py, PyAny>, shape: &[usize], names: &str) -> PyResult<Vec<f64>> {
+fn extract_actions<'py>(
+    py: Python<'py>,
+    actions: &Bound<'py, PyAny>,
+    shape: &[usize],
+    names: &str,
+) -> PyResult<Vec<f64>> {
     let arr: PyArrayLikeDyn<'py, f64, AllowTypeChange> = actions
         .extract()
         .map_err(|_| action_error(py, format!("actions must be a numeric array of shape {shape:?} = ({names})")))?;
@@ -95,7 +100,12 @@ impl PyTask {
     /// Start an episode (see src/batch.rs for the seed sequence). With randomisation,
     /// `world` is rebuilt in place on a fresh scenario. Returns obs (n_agents, obs_dim).
     #[pyo3(signature = (world, seed = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, world: &Bound<'py, PyWorld>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        world: &Bound<'py, PyWorld>,
+        seed: Option<u64>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let mut w = world.borrow_mut();
         let task = &mut self.inner;
         let inner = &mut w.inner;
@@ -115,7 +125,12 @@ impl PyTask {
 
     /// One control step with float64 actions (n_agents, n_input). Agents already done
     /// get zero input. Returns a dict of arrays (see _core.pyi).
-    fn step<'py>(&mut self, py: Python<'py>, world: &Bound<'py, PyWorld>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        world: &Bound<'py, PyWorld>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let mut w = world.borrow_mut();
         let (n, m) = (w.inner.n_agents(), w.inner.n_input());
         let flat = extract_actions(py, actions, &[n, m], "n_agents, n_input")?;
@@ -141,7 +156,13 @@ impl PyTask {
     }
     /// (name, offset, length, slot_size) of each observation block.
     fn layout(&self, world: PyRef<'_, PyWorld>) -> Vec<(String, usize, usize, usize)> {
-        self.inner.observer.spec.layout(world.inner.model()).into_iter().map(|(a, b, c, d)| (a.to_string(), b, c, d)).collect()
+        self.inner
+            .observer
+            .spec
+            .layout(world.inner.model())
+            .into_iter()
+            .map(|(a, b, c, d)| (a.to_string(), b, c, d))
+            .collect()
     }
     #[getter]
     fn max_cycles(&self) -> usize {
@@ -172,7 +193,13 @@ pub struct PyBatch {
 impl PyBatch {
     #[new]
     #[pyo3(signature = (config, num_envs, seed = 0, settings_json = "{}"))]
-    fn new(py: Python<'_>, config: PyRef<'_, PyConfig>, num_envs: usize, seed: u64, settings_json: &str) -> PyResult<PyBatch> {
+    fn new(
+        py: Python<'_>,
+        config: PyRef<'_, PyConfig>,
+        num_envs: usize,
+        seed: u64,
+        settings_json: &str,
+    ) -> PyResult<PyBatch> {
         let s = settings(py, settings_json)?;
         let scenario = config.inner.clone();
         let r = py.detach(move || std::panic::catch_unwind(move || Batch::new(scenario, s, num_envs, seed)));
@@ -185,9 +212,15 @@ impl PyBatch {
 
     /// Reset the envs in `indices` (all when None); returns obs (num_envs, n_agents, obs_dim).
     #[pyo3(signature = (seed = None, indices = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>, indices: Option<Vec<usize>>) -> PyResult<Bound<'py, PyAny>> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        indices: Option<Vec<usize>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let b = &mut self.inner;
-        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| b.reset(seed, indices.as_deref()))));
+        let r =
+            py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| b.reset(seed, indices.as_deref()))));
         let obs = match r {
             Ok(Ok(o)) => o,
             Ok(Err(e)) => return Err(config_error(py, &e)),
@@ -226,12 +259,19 @@ impl PyBatch {
     /// Last observations of each env's previous episode, (num_envs, n_agents, obs_dim).
     #[getter]
     fn final_observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        f32_array(py, self.inner.final_obs.clone(), &[self.inner.num_envs(), self.inner.n_agents(), self.inner.obs_dim()])
+        f32_array(
+            py,
+            self.inner.final_obs.clone(),
+            &[self.inner.num_envs(), self.inner.n_agents(), self.inner.obs_dim()],
+        )
     }
     /// Episode metrics of env `b`'s previous episode (None before its first ends).
     fn final_metrics<'py>(&self, py: Python<'py>, b: usize) -> PyResult<Bound<'py, PyAny>> {
         match self.inner.final_metrics.get(b) {
-            None => Err(pyo3::exceptions::PyIndexError::new_err(format!("env index {b} out of range 0..{}", self.inner.num_envs()))),
+            None => Err(pyo3::exceptions::PyIndexError::new_err(format!(
+                "env index {b} out of range 0..{}",
+                self.inner.num_envs()
+            ))),
             Some(None) => Ok(py.None().into_bound(py)),
             Some(Some(v)) => json_to_py(py, v),
         }
@@ -287,7 +327,9 @@ impl PyBatch {
 
 impl PyBatch {
     fn env(&self, b: usize) -> PyResult<&crate::batch::Env> {
-        self.inner.envs.get(b).ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("env index {b} out of range 0..{}", self.inner.num_envs())))
+        self.inner.envs.get(b).ok_or_else(|| {
+            pyo3::exceptions::PyIndexError::new_err(format!("env index {b} out of range 0..{}", self.inner.num_envs()))
+        })
     }
 }
 

@@ -71,7 +71,12 @@ impl PyConfig {
         summary(&self.inner)
     }
     fn __repr__(&self) -> String {
-        format!("Config(name={:?}, n_agents={}, model={:?})", self.inner.name, self.inner.n_agents(), self.inner.model().name())
+        format!(
+            "Config(name={:?}, n_agents={}, model={:?})",
+            self.inner.name,
+            self.inner.n_agents(),
+            self.inner.model().name()
+        )
     }
     #[getter]
     fn name(&self) -> String {
@@ -157,30 +162,44 @@ impl PyConfig {
     }
     #[getter]
     fn obstacles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let flat: Vec<f64> = self.inner.obstacles.iter().flat_map(|o| [o.center[0], o.center[1], o.center[2], o.radius]).collect();
+        let flat: Vec<f64> =
+            self.inner.obstacles.iter().flat_map(|o| [o.center[0], o.center[1], o.center[2], o.radius]).collect();
         array2(py, flat, self.inner.obstacles.len(), 4)
     }
     #[getter]
     fn masses<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
-        array1(py, self.per_agent(|a| match &a.dynamics {
-            DynamicsModel::RigidBody(rb) => rb.mass,
-            DynamicsModel::Unicycle(_) => f64::NAN,
-        }))
+        array1(
+            py,
+            self.per_agent(|a| match &a.dynamics {
+                DynamicsModel::RigidBody(rb) => rb.mass,
+                DynamicsModel::Unicycle(_) => f64::NAN,
+            }),
+        )
     }
     #[getter]
     fn inertias<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let flat: Vec<f64> = self.inner.agents.iter().flat_map(|a| match &a.dynamics {
-            DynamicsModel::RigidBody(rb) => rb.inertia,
-            DynamicsModel::Unicycle(_) => [f64::NAN; 3],
-        }).collect();
+        let flat: Vec<f64> = self
+            .inner
+            .agents
+            .iter()
+            .flat_map(|a| match &a.dynamics {
+                DynamicsModel::RigidBody(rb) => rb.inertia,
+                DynamicsModel::Unicycle(_) => [f64::NAN; 3],
+            })
+            .collect();
         array2(py, flat, self.inner.n_agents(), 3)
     }
     #[getter]
     fn gravity<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let flat: Vec<f64> = self.inner.agents.iter().flat_map(|a| match &a.dynamics {
-            DynamicsModel::RigidBody(rb) => rb.gravity,
-            DynamicsModel::Unicycle(_) => [0.0; 3],
-        }).collect();
+        let flat: Vec<f64> = self
+            .inner
+            .agents
+            .iter()
+            .flat_map(|a| match &a.dynamics {
+                DynamicsModel::RigidBody(rb) => rb.gravity,
+                DynamicsModel::Unicycle(_) => [0.0; 3],
+            })
+            .collect();
         array2(py, flat, self.inner.n_agents(), 3)
     }
     #[getter]
@@ -192,10 +211,18 @@ impl PyConfig {
 /// A random scenario that passes validation (rejection sampling); see the README.
 #[pyfunction]
 #[pyo3(signature = (n_agents, n_obstacles, seed, ranges_json = "{}"))]
-pub fn random_scenario(py: Python<'_>, n_agents: usize, n_obstacles: usize, seed: u64, ranges_json: &str) -> PyResult<PyConfig> {
+pub fn random_scenario(
+    py: Python<'_>,
+    n_agents: usize,
+    n_obstacles: usize,
+    seed: u64,
+    ranges_json: &str,
+) -> PyResult<PyConfig> {
     let text = ranges_json.to_owned();
     let r = py.detach(move || {
-        std::panic::catch_unwind(|| RandomRanges::from_json_str(&text).and_then(|g| core_random(n_agents, n_obstacles, seed, &g)))
+        std::panic::catch_unwind(|| {
+            RandomRanges::from_json_str(&text).and_then(|g| core_random(n_agents, n_obstacles, seed, &g))
+        })
     });
     match r {
         Ok(Ok(inner)) => Ok(PyConfig { inner }),

@@ -35,16 +35,33 @@ fn get<'py>(py: Python<'py>, cell: &'static PyOnceLock<Py<PyType>>) -> Bound<'py
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     let builtins = py.import("builtins")?;
-    let base = make_type(py, "SwarmpcError", "Base class of every error raised by swarmpc.", vec![builtins.getattr("Exception")?])?;
+    let base = make_type(
+        py,
+        "SwarmpcError",
+        "Base class of every error raised by swarmpc.",
+        vec![builtins.getattr("Exception")?],
+    )?;
     let b = base.bind(py).clone().into_any();
     let sub = |name: &str, doc: &str, std: &str| -> PyResult<Py<PyType>> {
         make_type(py, name, doc, vec![b.clone(), builtins.getattr(std)?])
     };
-    let config = sub("ConfigError", "A config was rejected; `issues` lists every (field path, message).", "ValueError")?;
-    let action = sub("ActionError", "An action array had the wrong shape or non-finite values; the world is unchanged.", "ValueError")?;
+    let config =
+        sub("ConfigError", "A config was rejected; `issues` lists every (field path, message).", "ValueError")?;
+    let action = sub(
+        "ActionError",
+        "An action array had the wrong shape or non-finite values; the world is unchanged.",
+        "ValueError",
+    )?;
     let solver = sub("SolverError", "An optimisation solver failed in a way the caller must handle.", "RuntimeError")?;
-    let internal = sub("InternalError", "A broken invariant inside the core (a bug: please report it).", "RuntimeError")?;
-    for (name, t) in [("SwarmpcError", &base), ("ConfigError", &config), ("ActionError", &action), ("SolverError", &solver), ("InternalError", &internal)] {
+    let internal =
+        sub("InternalError", "A broken invariant inside the core (a bug: please report it).", "RuntimeError")?;
+    for (name, t) in [
+        ("SwarmpcError", &base),
+        ("ConfigError", &config),
+        ("ActionError", &action),
+        ("SolverError", &solver),
+        ("InternalError", &internal),
+    ] {
         m.add(name, t.bind(py))?;
     }
     let _ = SWARMPC_ERROR.set(py, base);

@@ -26,10 +26,18 @@ fn mpc_error(py: Python<'_>, e: MpcError) -> PyErr {
 /// Run the DNMPC in closed loop with the world, entirely in Rust (GIL released).
 #[pyfunction]
 #[pyo3(signature = (config, controller_json, steps = None, seed = None))]
-pub fn run_dnmpc<'py>(py: Python<'py>, config: &PyConfig, controller_json: &str, steps: Option<usize>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
+pub fn run_dnmpc<'py>(
+    py: Python<'py>,
+    config: &PyConfig,
+    controller_json: &str,
+    steps: Option<usize>,
+    seed: Option<u64>,
+) -> PyResult<Bound<'py, PyAny>> {
     let cfg = controller_from(py, controller_json)?;
     let scenario = config.inner.clone();
-    let r = py.detach(move || std::panic::catch_unwind(move || closed_loop::run(&scenario, &cfg, steps, seed).map(|log| log.to_json())));
+    let r = py.detach(move || {
+        std::panic::catch_unwind(move || closed_loop::run(&scenario, &cfg, steps, seed).map(|log| log.to_json()))
+    });
     match r {
         Ok(Ok(v)) => json_to_py(py, &v),
         Ok(Err(e)) => Err(mpc_error(py, e)),
@@ -43,7 +51,8 @@ pub fn run_dnmpc<'py>(py: Python<'py>, config: &PyConfig, controller_json: &str,
 pub fn certify<'py>(py: Python<'py>, config: &PyConfig, controller_json: &str) -> PyResult<Bound<'py, PyAny>> {
     let cfg = controller_from(py, controller_json)?;
     let scenario = config.inner.clone();
-    let r = py.detach(move || std::panic::catch_unwind(move || crate::mpc::certify(&scenario, &cfg).map(|c| c.to_json())));
+    let r =
+        py.detach(move || std::panic::catch_unwind(move || crate::mpc::certify(&scenario, &cfg).map(|c| c.to_json())));
     match r {
         Ok(Ok(v)) => json_to_py(py, &v),
         Ok(Err(e)) => Err(mpc_error(py, e)),
@@ -77,11 +86,22 @@ impl PyDnmpc {
 
     /// Solve every agent's FHOCP on its local view of `world` (in the configured flow)
     /// and return (actions of shape (n_agents, n_input), diagnostics dict).
-    fn act<'py>(&mut self, py: Python<'py>, world: PyRef<'py, PyWorld>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        world: PyRef<'py, PyWorld>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         if world.inner.n_agents() != self.n_agents || world.inner.n_input() != self.n_input {
-            return Err(solver_error(py, format!(
-                "this controller was built for {} agents with {} inputs, the world has {} and {}",
-                self.n_agents, self.n_input, world.inner.n_agents(), world.inner.n_input())));
+            return Err(solver_error(
+                py,
+                format!(
+                    "this controller was built for {} agents with {} inputs, the world has {} and {}",
+                    self.n_agents,
+                    self.n_input,
+                    world.inner.n_agents(),
+                    world.inner.n_input()
+                ),
+            ));
         }
         let views: Vec<_> = (0..self.n_agents).map(|i| world.inner.local_view(i)).collect();
         drop(world);
@@ -101,7 +121,9 @@ impl PyDnmpc {
     fn lyapunov(&self, world: PyRef<'_, PyWorld>) -> Vec<f64> {
         let s = world.inner.scenario();
         (0..self.n_agents)
-            .map(|i| self.inner.controller(i).map_or(f64::NAN, |c| c.lyapunov(&world.inner.state(i), &s.agents[i].goal)))
+            .map(|i| {
+                self.inner.controller(i).map_or(f64::NAN, |c| c.lyapunov(&world.inner.state(i), &s.agents[i].goal))
+            })
             .collect()
     }
 

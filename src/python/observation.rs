@@ -3,14 +3,18 @@ use pyo3::prelude::*;
 
 use super::config::PyConfig;
 use super::errors::config_error;
-use crate::batch::{TaskSettings, Task};
+use crate::batch::{Task, TaskSettings};
 use crate::world::World;
 
 /// (name, offset, length, slot_size) of each block of the observation vector for a
 /// config and task settings (see src/observation.rs for what each block holds).
 #[pyfunction]
 #[pyo3(signature = (config, settings_json = "{}"))]
-fn observation_layout(py: Python<'_>, config: PyRef<'_, PyConfig>, settings_json: &str) -> PyResult<Vec<(String, usize, usize, usize)>> {
+fn observation_layout(
+    py: Python<'_>,
+    config: PyRef<'_, PyConfig>,
+    settings_json: &str,
+) -> PyResult<Vec<(String, usize, usize, usize)>> {
     let s = TaskSettings::from_json_str(settings_json).map_err(|e| config_error(py, &e))?;
     let world = World::new(config.inner.clone());
     let task = Task::new(s, &world).map_err(|e| config_error(py, &e))?;

@@ -27,7 +27,13 @@ fn report_to_py<'py>(py: Python<'py>, r: StepReport, n: usize, m: usize) -> PyRe
     let tight = PyDict::new(py);
     let contact = PyDict::new(py);
     let [mut v0, mut v1, mut v2, mut v3, mut v4] = r.violations;
-    let mut hard: [Vec<bool>; 5] = [std::mem::take(&mut v0), std::mem::take(&mut v1), std::mem::take(&mut v2), std::mem::take(&mut v3), std::mem::take(&mut v4)];
+    let mut hard: [Vec<bool>; 5] = [
+        std::mem::take(&mut v0),
+        std::mem::take(&mut v1),
+        std::mem::take(&mut v2),
+        std::mem::take(&mut v3),
+        std::mem::take(&mut v4),
+    ];
     let mut tight_v = r.violations_tight;
     let mut in_contact = r.in_contact;
     for kind in KINDS {
@@ -58,11 +64,14 @@ fn report_to_py<'py>(py: Python<'py>, r: StepReport, n: usize, m: usize) -> PyRe
 impl PyWorld {
     fn check_agent(&self, py: Python<'_>, i: usize) -> PyResult<()> {
         if i >= self.inner.n_agents() {
-            return Err(pyo3::exceptions::PyIndexError::new_err(format!("agent index {i} out of range 0..{}", self.inner.n_agents())))
-                .map_err(|e: PyErr| {
-                    let _ = py;
-                    e
-                });
+            return Err(pyo3::exceptions::PyIndexError::new_err(format!(
+                "agent index {i} out of range 0..{}",
+                self.inner.n_agents()
+            )))
+            .map_err(|e: PyErr| {
+                let _ = py;
+                e
+            });
         }
         Ok(())
     }
@@ -92,12 +101,21 @@ impl PyWorld {
     fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let n = self.inner.n_agents();
         let m = self.inner.n_input();
-        let arr: PyArrayLikeDyn<'py, f64, AllowTypeChange> = actions
-            .extract()
-            .map_err(|_| action_error(py, format!("actions must be a numeric array of shape ({n}, {m}), got {}", actions.get_type().name().map(|s| s.to_string()).unwrap_or_default())))?;
+        let arr: PyArrayLikeDyn<'py, f64, AllowTypeChange> = actions.extract().map_err(|_| {
+            action_error(
+                py,
+                format!(
+                    "actions must be a numeric array of shape ({n}, {m}), got {}",
+                    actions.get_type().name().map(|s| s.to_string()).unwrap_or_default()
+                ),
+            )
+        })?;
         let shape = arr.shape().to_vec();
         if shape != [n, m] {
-            return Err(action_error(py, format!("actions must have shape ({n}, {m}) = (n_agents, n_input), got {shape:?}")));
+            return Err(action_error(
+                py,
+                format!("actions must have shape ({n}, {m}) = (n_agents, n_input), got {shape:?}"),
+            ));
         }
         let flat: Vec<f64> = arr.as_array().iter().copied().collect();
         let w = &mut self.inner;
@@ -204,6 +222,11 @@ impl PyWorld {
         self.config.clone_ref(py)
     }
     fn __repr__(&self) -> String {
-        format!("World(n_agents={}, time={:.3}, step={})", self.inner.n_agents(), self.inner.time(), self.inner.step_count())
+        format!(
+            "World(n_agents={}, time={:.3}, step={})",
+            self.inner.n_agents(),
+            self.inner.time(),
+            self.inner.step_count()
+        )
     }
 }

@@ -77,13 +77,21 @@ pub struct ContactInterval {
 }
 
 /// The project's key of a Rapier contact pair; `None` for pairs the project ignores.
-pub fn classify_pair(colliders: &ColliderSet, h1: ColliderHandle, h2: ColliderHandle) -> Option<(ContactKind, usize, usize)> {
+pub fn classify_pair(
+    colliders: &ColliderSet,
+    h1: ColliderHandle,
+    h2: ColliderHandle,
+) -> Option<(ContactKind, usize, usize)> {
     let k1 = ColliderKind::decode(colliders.get(h1)?.user_data)?;
     let k2 = ColliderKind::decode(colliders.get(h2)?.user_data)?;
     Some(match (k1, k2) {
         (ColliderKind::Agent(i), ColliderKind::Agent(j)) => (ContactKind::Agent, i.min(j), i.max(j)),
-        (ColliderKind::Agent(i), ColliderKind::Obstacle(l)) | (ColliderKind::Obstacle(l), ColliderKind::Agent(i)) => (ContactKind::Obstacle, i, l),
-        (ColliderKind::Agent(i), ColliderKind::Boundary) | (ColliderKind::Boundary, ColliderKind::Agent(i)) => (ContactKind::Boundary, i, 0),
+        (ColliderKind::Agent(i), ColliderKind::Obstacle(l)) | (ColliderKind::Obstacle(l), ColliderKind::Agent(i)) => {
+            (ContactKind::Obstacle, i, l)
+        }
+        (ColliderKind::Agent(i), ColliderKind::Boundary) | (ColliderKind::Boundary, ColliderKind::Agent(i)) => {
+            (ContactKind::Boundary, i, 0)
+        }
         _ => return None,
     })
 }

@@ -200,7 +200,10 @@ impl World {
         // Fixed obstacles.
         for (l, o) in s.obstacles.iter().enumerate() {
             let body = physics.insert_body(RigidBodyBuilder::fixed().translation(v3(o.center)));
-            let col = ColliderBuilder::ball(o.radius).density(0.0).user_data(ColliderKind::Obstacle(l).encode()).friction(0.0);
+            let col = ColliderBuilder::ball(o.radius)
+                .density(0.0)
+                .user_data(ColliderKind::Obstacle(l).encode())
+                .friction(0.0);
             physics.insert_collider(col, Some(body));
         }
         // Workspace boundary: thick convex tiles (see boundary.rs).
@@ -498,7 +501,9 @@ impl World {
         let stopped: Vec<_> = self.open_contacts.keys().filter(|k| !active.contains(*k)).copied().collect();
         for key in stopped {
             self.open_contacts.remove(&key);
-            if let Some(iv) = self.contact_log.iter_mut().rev().find(|iv| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none()) {
+            if let Some(iv) =
+                self.contact_log.iter_mut().rev().find(|iv| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none())
+            {
                 iv.stop = Some(t);
             }
             out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: false, time: t });
@@ -533,7 +538,9 @@ impl World {
                 let ray = Ray::new(origin, v3(*d));
                 // solid = false: an agent inside an obstacle still sees its surface.
                 if let Some((h, toi)) = qp.cast_ray(&ray, b, false) {
-                    let Some(ColliderKind::Obstacle(l)) = self.physics.colliders.get(h).and_then(|c| ColliderKind::decode(c.user_data)) else {
+                    let Some(ColliderKind::Obstacle(l)) =
+                        self.physics.colliders.get(h).and_then(|c| ColliderKind::decode(c.user_data))
+                    else {
                         continue;
                     };
                     let mut p = [origin.x + d[0] * toi, origin.y + d[1] * toi, origin.z + d[2] * toi];
@@ -573,7 +580,11 @@ impl World {
         let mut e = [0.0; MAX_STATE];
         m.error(z, goal, &mut e);
         let pe = m.position_indices().iter().map(|&k| e[k] * e[k]).sum::<f64>().sqrt();
-        let ang_ok = m.wrapped_angle_indices().iter().chain(m.pitch_index().iter()).all(|&k| e[k].abs() <= ep.goal_angle_tolerance);
+        let ang_ok = m
+            .wrapped_angle_indices()
+            .iter()
+            .chain(m.pitch_index().iter())
+            .all(|&k| e[k].abs() <= ep.goal_angle_tolerance);
         let speed_ok = match self.model {
             DynamicsModel::RigidBody(_) => (z[6] * z[6] + z[7] * z[7] + z[8] * z[8]).sqrt() <= ep.goal_speed_tolerance,
             DynamicsModel::Unicycle(_) => true,
@@ -593,7 +604,14 @@ impl World {
             let in_range = dist(self.positions[i], self.positions[j]) < a.sensing_range;
             let is_neighbour = neighbours.contains(&j);
             if in_range || is_neighbour {
-                sensed.push(SensedAgent { index: j, radius: b.radius, state: self.state(j), position: self.positions[j], is_neighbour, in_range });
+                sensed.push(SensedAgent {
+                    index: j,
+                    radius: b.radius,
+                    state: self.state(j),
+                    position: self.positions[j],
+                    is_neighbour,
+                    in_range,
+                });
             }
         }
         let obstacles = self.fits[i].iter().enumerate().filter_map(|(l, f)| f.reconstruct(l)).collect();
