@@ -5,7 +5,7 @@
 //! Assumptions 2–3, and reports all violations at once with their field paths.
 
 pub mod random;
-mod reader;
+pub(crate) mod reader;
 mod scenario;
 mod validate;
 

@@ -46,7 +46,7 @@ pub(crate) fn suggestion(unknown: &str, known: &[&str]) -> Option<String> {
     }
 }
 
-fn type_name(v: &Value) -> &'static str {
+pub(crate) fn type_name(v: &Value) -> &'static str {
     match v {
         Value::Null => "null",
         Value::Bool(_) => "a boolean",
@@ -116,6 +116,27 @@ impl Reader {
                 None
             }
             Some(v) => self.number(v, &join(path, key)),
+        }
+    }
+
+    /// Optional number that must be > 0 (reported, and the default used, otherwise).
+    pub fn positive_or(&mut self, m: &Obj, path: &str, key: &str, default: f64) -> f64 {
+        let x = self.f64_or(m, path, key, default);
+        if x <= 0.0 {
+            self.err(join(path, key), format!("must be > 0, got {x}"));
+            return default;
+        }
+        x
+    }
+
+    pub fn bool_or(&mut self, m: &Obj, path: &str, key: &str, default: bool) -> bool {
+        match m.get(key) {
+            None => default,
+            Some(Value::Bool(b)) => *b,
+            Some(v) => {
+                self.err(join(path, key), format!("must be true or false, got {}", type_name(v)));
+                default
+            }
         }
     }
 

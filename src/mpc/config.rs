@@ -31,6 +31,7 @@
 
 use serde_json::{Map, Value};
 
+use crate::config::reader::{join, type_name, Reader};
 use crate::config::{ConfigError, ConfigIssue};
 
 /// A dense square matrix, row-major.
@@ -226,231 +227,105 @@ pub struct ControllerConfig {
     pub solver: SolverSettings,
 }
 
-// ---------------------------------------------------------------------------------
-// A small JSON walker recording every issue with its field path.
+// Matrices in controller configs (the JSON walker is the scenario config's `Reader`).
 
-fn join(path: &str, key: &str) -> String {
-    if path.is_empty() {
-        key.to_string()
-    } else {
-        format!("{path}.{key}")
-    }
-}
-
-fn type_name(v: &Value) -> &'static str {
-    match v {
-        Value::Null => "null",
-        Value::Bool(_) => "a boolean",
-        Value::Number(_) => "a number",
-        Value::String(_) => "a string",
-        Value::Array(_) => "an array",
-        Value::Object(_) => "an object",
-    }
-}
-
-#[derive(Default)]
-struct Walker {
-    issues: Vec<ConfigIssue>,
-}
-
-impl Walker {
-    fn err(&mut self, path: impl Into<String>, message: impl Into<String>) {
-        self.issues.push(ConfigIssue { path: path.into(), message: message.into() });
-    }
-
-    fn object<'a>(&mut self, v: &'a Value, path: &str, known: &[&str]) -> Option<&'a Map<String, Value>> {
-        match v {
-            Value::Object(m) => {
-                for key in m.keys() {
-                    if !known.contains(&key.as_str()) {
-                        self.err(join(path, key), format!("unknown field; expected one of: {}", known.join(", ")));
-                    }
+/// A square matrix: `[[..], ..]`, `{"matrix": [[..]], "scale", "symmetrize"}` or
+/// `{"diag": [..], "scale"}`; checked symmetric positive definite.
+fn matrix(w: &mut Reader, v: &Value, path: &str) -> Option<SquareMatrix> {
+    let (rows_value, diag, scale, symmetrize, base) = match v {
+        Value::Array(_) => (Some(v), None, 1.0, false, path.to_string()),
+        Value::Object(_) => {
+            let m = w.object(v, path, &["matrix", "diag", "scale", "symmetrize"])?;
+            let scale = w.positive_or(m, path, "scale", 1.0);
+            let symmetrize = match m.get("symmetrize") {
+                None => false,
+                Some(Value::Bool(b)) => *b,
+                Some(other) => {
+                    w.err(join(path, "symmetrize"), format!("must be true or false, got {}", type_name(other)));
+                    false
                 }
-                Some(m)
-            }
-            other => {
-                self.err(path, format!("must be an object, got {}", type_name(other)));
-                None
-            }
-        }
-    }
-
-    fn number(&mut self, v: &Value, path: &str) -> Option<f64> {
-        match v.as_f64() {
-            Some(x) if x.is_finite() => Some(x),
-            _ => {
-                self.err(path, format!("must be a finite number, got {}", type_name(v)));
-                None
-            }
-        }
-    }
-
-    fn f64_or(&mut self, m: &Map<String, Value>, path: &str, key: &str, default: f64) -> f64 {
-        match m.get(key) {
-            None => default,
-            Some(v) => self.number(v, &join(path, key)).unwrap_or(default),
-        }
-    }
-
-    fn positive_or(&mut self, m: &Map<String, Value>, path: &str, key: &str, default: f64) -> f64 {
-        let x = self.f64_or(m, path, key, default);
-        if x <= 0.0 {
-            self.err(join(path, key), format!("must be > 0, got {x}"));
-            return default;
-        }
-        x
-    }
-
-    fn uint_or(&mut self, m: &Map<String, Value>, path: &str, key: &str, default: u64) -> u64 {
-        match m.get(key) {
-            None => default,
-            Some(v) => v.as_u64().unwrap_or_else(|| {
-                self.err(join(path, key), format!("must be a non-negative integer, got {v}"));
-                default
-            }),
-        }
-    }
-
-    fn bool_or(&mut self, m: &Map<String, Value>, path: &str, key: &str, default: bool) -> bool {
-        match m.get(key) {
-            None => default,
-            Some(Value::Bool(b)) => *b,
-            Some(v) => {
-                self.err(join(path, key), format!("must be true or false, got {}", type_name(v)));
-                default
-            }
-        }
-    }
-
-    fn string_or(&mut self, m: &Map<String, Value>, path: &str, key: &str, default: &str) -> String {
-        match m.get(key) {
-            None => default.to_string(),
-            Some(Value::String(s)) => s.clone(),
-            Some(v) => {
-                self.err(join(path, key), format!("must be a string, got {}", type_name(v)));
-                default.to_string()
-            }
-        }
-    }
-
-    fn vector(&mut self, v: &Value, path: &str) -> Option<Vec<f64>> {
-        let Value::Array(items) = v else {
-            self.err(path, format!("must be an array of numbers, got {}", type_name(v)));
-            return None;
-        };
-        let mut out = Vec::with_capacity(items.len());
-        let mut ok = true;
-        for (i, x) in items.iter().enumerate() {
-            match self.number(x, &format!("{path}[{i}]")) {
-                Some(x) => out.push(x),
-                None => ok = false,
-            }
-        }
-        ok.then_some(out)
-    }
-
-    /// A square matrix: `[[..], ..]`, `{"matrix": [[..]], "scale", "symmetrize"}` or
-    /// `{"diag": [..], "scale"}`; checked symmetric positive definite.
-    fn matrix(&mut self, v: &Value, path: &str) -> Option<SquareMatrix> {
-        let (rows_value, diag, scale, symmetrize, base) = match v {
-            Value::Array(_) => (Some(v), None, 1.0, false, path.to_string()),
-            Value::Object(_) => {
-                let m = self.object(v, path, &["matrix", "diag", "scale", "symmetrize"])?;
-                let scale = self.positive_or(m, path, "scale", 1.0);
-                let symmetrize = match m.get("symmetrize") {
-                    None => false,
-                    Some(Value::Bool(b)) => *b,
-                    Some(other) => {
-                        self.err(join(path, "symmetrize"), format!("must be true or false, got {}", type_name(other)));
-                        false
-                    }
-                };
-                match (m.get("matrix"), m.get("diag")) {
-                    (Some(rows), None) => (Some(rows), None, scale, symmetrize, join(path, "matrix")),
-                    (None, Some(d)) => {
-                        (None, self.vector(d, &join(path, "diag")), scale, symmetrize, join(path, "diag"))
-                    }
-                    _ => {
-                        self.err(path, "must give exactly one of `matrix` or `diag`");
-                        return None;
-                    }
-                }
-            }
-            other => {
-                self.err(path, format!("must be a matrix (array of rows) or an object, got {}", type_name(other)));
-                return None;
-            }
-        };
-        let mut mat = if let Some(rows_value) = rows_value {
-            let Value::Array(rows) = rows_value else {
-                self.err(&base, format!("must be an array of rows, got {}", type_name(rows_value)));
-                return None;
             };
-            let dim = rows.len();
-            if dim == 0 {
-                self.err(&base, "must not be empty");
-                return None;
-            }
-            let mut data = Vec::with_capacity(dim * dim);
-            for (i, row) in rows.iter().enumerate() {
-                let p = format!("{base}[{i}]");
-                let r = self.vector(row, &p)?;
-                if r.len() != dim {
-                    self.err(p, format!("must have {dim} elements (a square matrix), got {}", r.len()));
+            match (m.get("matrix"), m.get("diag")) {
+                (Some(rows), None) => (Some(rows), None, scale, symmetrize, join(path, "matrix")),
+                (None, Some(d)) => (None, w.vector(d, &join(path, "diag"), &[]), scale, symmetrize, join(path, "diag")),
+                _ => {
+                    w.err(path, "must give exactly one of `matrix` or `diag`");
                     return None;
                 }
-                data.extend(r);
-            }
-            SquareMatrix { dim, data }
-        } else {
-            let d = diag?;
-            if d.is_empty() {
-                self.err(&base, "must not be empty");
-                return None;
-            }
-            let dim = d.len();
-            let mut data = vec![0.0; dim * dim];
-            for (i, x) in d.iter().enumerate() {
-                data[i * dim + i] = *x;
-            }
-            SquareMatrix { dim, data }
-        };
-        for x in mat.data.iter_mut() {
-            *x *= scale;
-        }
-        let dim = mat.dim;
-        if symmetrize {
-            // The authors' M is not symmetric; a quadratic form only sees (A + Aᵀ)/2.
-            let a = mat.data.clone();
-            for i in 0..dim {
-                for j in 0..dim {
-                    mat.data[i * dim + j] = 0.5 * (a[i * dim + j] + a[j * dim + i]);
-                }
-            }
-        } else {
-            let mut worst: f64 = 0.0;
-            for i in 0..dim {
-                for j in 0..dim {
-                    worst = worst.max((mat.get(i, j) - mat.get(j, i)).abs());
-                }
-            }
-            if worst > 1e-12 {
-                self.err(
-                    path,
-                    format!(
-                        "must be symmetric (max |A - Aᵀ| = {worst:.3e}); set \"symmetrize\": true to use (A + Aᵀ)/2"
-                    ),
-                );
-                return None;
             }
         }
-        let lmin = mat.to_nalgebra().symmetric_eigenvalues().min();
-        if !(lmin > 0.0) {
-            self.err(path, format!("must be positive definite (smallest eigenvalue {lmin:.3e})"));
+        other => {
+            w.err(path, format!("must be a matrix (array of rows) or an object, got {}", type_name(other)));
             return None;
         }
-        Some(mat)
+    };
+    let mut mat = if let Some(rows_value) = rows_value {
+        let Value::Array(rows) = rows_value else {
+            w.err(&base, format!("must be an array of rows, got {}", type_name(rows_value)));
+            return None;
+        };
+        let dim = rows.len();
+        if dim == 0 {
+            w.err(&base, "must not be empty");
+            return None;
+        }
+        let mut data = Vec::with_capacity(dim * dim);
+        for (i, row) in rows.iter().enumerate() {
+            let p = format!("{base}[{i}]");
+            let r = w.vector(row, &p, &[])?;
+            if r.len() != dim {
+                w.err(p, format!("must have {dim} elements (a square matrix), got {}", r.len()));
+                return None;
+            }
+            data.extend(r);
+        }
+        SquareMatrix { dim, data }
+    } else {
+        let d = diag?;
+        if d.is_empty() {
+            w.err(&base, "must not be empty");
+            return None;
+        }
+        let dim = d.len();
+        let mut data = vec![0.0; dim * dim];
+        for (i, x) in d.iter().enumerate() {
+            data[i * dim + i] = *x;
+        }
+        SquareMatrix { dim, data }
+    };
+    for x in mat.data.iter_mut() {
+        *x *= scale;
     }
+    let dim = mat.dim;
+    if symmetrize {
+        // The authors' M is not symmetric; a quadratic form only sees (A + Aᵀ)/2.
+        let a = mat.data.clone();
+        for i in 0..dim {
+            for j in 0..dim {
+                mat.data[i * dim + j] = 0.5 * (a[i * dim + j] + a[j * dim + i]);
+            }
+        }
+    } else {
+        let mut worst: f64 = 0.0;
+        for i in 0..dim {
+            for j in 0..dim {
+                worst = worst.max((mat.get(i, j) - mat.get(j, i)).abs());
+            }
+        }
+        if worst > 1e-12 {
+            w.err(
+                path,
+                format!("must be symmetric (max |A - Aᵀ| = {worst:.3e}); set \"symmetrize\": true to use (A + Aᵀ)/2"),
+            );
+            return None;
+        }
+    }
+    let lmin = mat.to_nalgebra().symmetric_eigenvalues().min();
+    if !(lmin > 0.0) {
+        w.err(path, format!("must be positive definite (smallest eigenvalue {lmin:.3e})"));
+        return None;
+    }
+    Some(mat)
 }
 
 const TOP_KEYS: &[&str] = &[
@@ -499,7 +374,7 @@ impl ControllerConfig {
     }
 
     pub fn from_value(v: &Value) -> Result<ControllerConfig, ConfigError> {
-        let mut w = Walker::default();
+        let mut w = Reader::default();
         let cfg = parse(&mut w, v);
         match cfg {
             Some(c) if w.issues.is_empty() => Ok(c),
@@ -603,7 +478,7 @@ impl ControllerConfig {
     }
 }
 
-fn parse_constant(w: &mut Walker, m: &Map<String, Value>, path: &str, key: &str) -> Constant {
+fn parse_constant(w: &mut Reader, m: &Map<String, Value>, path: &str, key: &str) -> Constant {
     match m.get(key) {
         None => Constant::Estimate,
         Some(Value::String(s)) if s == "estimate" => Constant::Estimate,
@@ -618,7 +493,7 @@ fn parse_constant(w: &mut Walker, m: &Map<String, Value>, path: &str, key: &str)
     }
 }
 
-fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
+fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
     let top = w.object(v, "", TOP_KEYS)?;
     let name = w.string_or(top, "", "name", "dnmpc");
     let description = w.string_or(top, "", "description", "");
@@ -645,7 +520,7 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
                             w.err(&path, "is required");
                             None
                         }
-                        Some(x) => w.matrix(x, &path),
+                        Some(x) => matrix(w, x, &path),
                     };
                     if key == "Q" {
                         q = parsed;
@@ -663,7 +538,7 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
                         w.err("cost.P", format!("unknown value `{s}`; expected a matrix or \"lqr\""));
                         None
                     }
-                    Some(x) => w.matrix(x, "cost.P").map(TerminalWeight::Matrix),
+                    Some(x) => matrix(w, x, "cost.P").map(TerminalWeight::Matrix),
                 };
             }
         }
@@ -739,7 +614,7 @@ fn parse(w: &mut Walker, v: &Value) -> Option<ControllerConfig> {
                     w.err("tightening.schedule", "is required");
                     Tightening::Paper
                 }
-                Some(s) => match w.vector(s, "tightening.schedule") {
+                Some(s) => match w.vector(s, "tightening.schedule", &[]) {
                     Some(s) => {
                         if s.len() != horizon_steps {
                             w.err(

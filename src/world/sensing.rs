@@ -1,7 +1,7 @@
 //! Obstacle sensing: rays within the detection range b_i, surface points, and a
 //! least-squares sphere (or, for planar agents, circle) fit per obstacle.
 
-use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+use nalgebra::{DMatrix, Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector4};
 
 use super::view::ReconstructedObstacle;
 
@@ -63,13 +63,13 @@ impl SphereFit {
             let idx = [0usize, 1, 3];
             let m = Matrix3::from_fn(|i, j| self.ata[(idx[i], idx[j])]);
             let v = Vector3::new(self.atb[0], self.atb[1], self.atb[3]);
-            let sol = well_conditioned_solve3(&m, &v)?;
+            let sol = well_conditioned_solve(&m, &v)?;
             ([sol[0], sol[1], 0.0], sol[2])
         } else {
             if self.n_points < 4 {
                 return None;
             }
-            let sol = well_conditioned_solve4(&self.ata, &self.atb)?;
+            let sol = well_conditioned_solve(&self.ata, &self.atb)?;
             ([sol[0], sol[1], sol[2]], sol[3])
         };
         let r2 = k + c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
@@ -96,18 +96,10 @@ impl SphereFit {
     }
 }
 
-fn well_conditioned_solve4(m: &Matrix4<f64>, v: &Vector4<f64>) -> Option<Vector4<f64>> {
-    let eig = m.symmetric_eigen();
-    let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
-    let min = eig.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
-    if !(max > 0.0) || min < 1e-12 * max {
-        return None;
-    }
-    m.cholesky().map(|c| c.solve(v))
-}
-
-fn well_conditioned_solve3(m: &Matrix3<f64>, v: &Vector3<f64>) -> Option<Vector3<f64>> {
-    let eig = m.symmetric_eigen();
+/// Solve the normal equations m x = v when m is well conditioned (smallest eigenvalue at
+/// least 1e-12 of the largest): degenerate point sets (coplanar, collinear) give `None`.
+fn well_conditioned_solve<const D: usize>(m: &SMatrix<f64, D, D>, v: &SVector<f64, D>) -> Option<SVector<f64, D>> {
+    let eig = DMatrix::from_column_slice(D, D, m.as_slice()).symmetric_eigen();
     let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
     let min = eig.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
     if !(max > 0.0) || min < 1e-12 * max {
