@@ -26,19 +26,13 @@ fn report_to_py<'py>(py: Python<'py>, r: StepReport, n: usize, m: usize) -> PyRe
     let viol = PyDict::new(py);
     let tight = PyDict::new(py);
     let contact = PyDict::new(py);
-    let [mut v0, mut v1, mut v2, mut v3, mut v4] = r.violations;
-    let mut hard: [Vec<bool>; 5] = [
-        std::mem::take(&mut v0),
-        std::mem::take(&mut v1),
-        std::mem::take(&mut v2),
-        std::mem::take(&mut v3),
-        std::mem::take(&mut v4),
-    ];
+    let mut hard = r.violations;
+    let mut margins_v = r.margins.per_agent;
     let mut tight_v = r.violations_tight;
     let mut in_contact = r.in_contact;
     for kind in KINDS {
         let k = kind as usize;
-        margins.set_item(kind.name(), array1(py, r.margins.per_agent[k].clone()))?;
+        margins.set_item(kind.name(), array1(py, std::mem::take(&mut margins_v[k])))?;
         viol.set_item(kind.name(), bool_array(py, std::mem::take(&mut hard[k])))?;
         tight.set_item(kind.name(), bool_array(py, std::mem::take(&mut tight_v[k])))?;
         contact.set_item(kind.name(), bool_array(py, std::mem::take(&mut in_contact[k])))?;
@@ -62,16 +56,12 @@ fn report_to_py<'py>(py: Python<'py>, r: StepReport, n: usize, m: usize) -> PyRe
 }
 
 impl PyWorld {
-    fn check_agent(&self, py: Python<'_>, i: usize) -> PyResult<()> {
+    fn check_agent(&self, i: usize) -> PyResult<()> {
         if i >= self.inner.n_agents() {
             return Err(pyo3::exceptions::PyIndexError::new_err(format!(
                 "agent index {i} out of range 0..{}",
                 self.inner.n_agents()
-            )))
-            .map_err(|e: PyErr| {
-                let _ = py;
-                e
-            });
+            )));
         }
         Ok(())
     }
@@ -133,7 +123,7 @@ impl PyWorld {
     }
 
     fn local_view<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
-        self.check_agent(py, i)?;
+        self.check_agent(i)?;
         let v = guard(py, || self.inner.local_view(i))?;
         let d = PyDict::new(py);
         d.set_item("agent", v.agent)?;
@@ -177,7 +167,7 @@ impl PyWorld {
     }
 
     fn sensed_points<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyAny>> {
-        self.check_agent(py, i)?;
+        self.check_agent(i)?;
         points(py, self.inner.sensed_points(i))
     }
 
