@@ -352,6 +352,25 @@ impl DnmpcController {
         quad(&self.p, &e[..n], n)
     }
 
+    /// z̄ and its input sensitivities along the current plan ū from z0.
+    fn rollout_plan(&mut self, z0: &[f64]) {
+        rollout(
+            self.model.as_dyn(),
+            z0,
+            &self.ws.ubar,
+            self.horizon,
+            self.sub,
+            self.dt_sub,
+            &mut self.ws.zbar,
+            Some(&mut self.ws.sens),
+        );
+    }
+
+    /// The states along the candidate inputs from z0 (no sensitivities).
+    fn rollout_candidate(&mut self, z0: &[f64]) {
+        rollout(self.model.as_dyn(), z0, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
+    }
+
     /// Solve the FHOCP at the sampling time of `view`, with the plans received so far.
     pub fn solve(&mut self, view: &LocalView, inbox: &PlanInbox) -> Result<SolveOutput, MpcError> {
         let t0 = Instant::now();
@@ -398,16 +417,7 @@ impl DnmpcController {
             qp_nonzeros: 0,
         };
 
-        rollout(
-            self.model.as_dyn(),
-            &view.state,
-            &self.ws.ubar,
-            self.horizon,
-            self.sub,
-            self.dt_sub,
-            &mut self.ws.zbar,
-            Some(&mut self.ws.sens),
-        );
+        self.rollout_plan(&view.state);
         let own_step = self.own_step_bound(ubound);
         let (mut cost, mut merit, mut first_viol) = self.merit(&self.ws.zbar, &self.ws.ubar, view, own_step);
         // A second starting point for the unicycle: linearised at v ≈ 0 its position is
@@ -415,30 +425,12 @@ impl DnmpcController {
         // see a turn-then-go manoeuvre. The better of the two (by merit) starts the SCP;
         // ũ remains the fallback.
         if self.unicycle_goal_directed_candidate(view) {
-            rollout(
-                self.model.as_dyn(),
-                &view.state,
-                &self.ws.ucand,
-                self.horizon,
-                self.sub,
-                self.dt_sub,
-                &mut self.ws.zcand,
-                None,
-            );
+            self.rollout_candidate(&view.state);
             let (c2, m2, f2) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
             if m2 < merit && f2 <= first_viol.max(FIRST_INTERVAL_TOL) {
                 first_viol = f2;
                 std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
-                rollout(
-                    self.model.as_dyn(),
-                    &view.state,
-                    &self.ws.ubar,
-                    self.horizon,
-                    self.sub,
-                    self.dt_sub,
-                    &mut self.ws.zbar,
-                    Some(&mut self.ws.sens),
-                );
+                self.rollout_plan(&view.state);
                 cost = c2;
                 merit = m2;
                 report.goal_directed_start = true;
@@ -512,16 +504,7 @@ impl DnmpcController {
                 + lam_nominal * excess_sum
                 + self.cfg.solver.terminal_penalty * t_slack;
             let step = self.ws.ucand.iter().zip(&self.ws.ubar).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            rollout(
-                self.model.as_dyn(),
-                &view.state,
-                &self.ws.ucand,
-                self.horizon,
-                self.sub,
-                self.dt_sub,
-                &mut self.ws.zcand,
-                None,
-            );
+            self.rollout_candidate(&view.state);
             let (cost_new, merit_new, first_new) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
             let predicted = merit - model_merit;
             let actual = merit - merit_new;
@@ -551,16 +534,7 @@ impl DnmpcController {
                 if actual > 0.75 * predicted && step > 0.9 * delta {
                     delta = (2.0 * delta).min(1e3);
                 }
-                rollout(
-                    self.model.as_dyn(),
-                    &view.state,
-                    &self.ws.ubar,
-                    self.horizon,
-                    self.sub,
-                    self.dt_sub,
-                    &mut self.ws.zbar,
-                    Some(&mut self.ws.sens),
-                );
+                self.rollout_plan(&view.state);
             } else {
                 if predicted <= small && safe {
                     report.status = SolveStatus::Converged;
