@@ -1,32 +1,14 @@
 //! The paper's section 5 scenario on the nominal model (no world): the DNMPC must
 //! reach all goals with the specifications of Problem 1 met at fine resolution.
 
+mod common;
+
 use swarmpc::mpc::nominal::run_nominal;
 use swarmpc::mpc::ControllerConfig;
 use swarmpc::Scenario;
 
-pub fn paper_scenario(duration: f64) -> Scenario {
-    let text = format!(
-        r#"{{
-        "name": "paper_section5", "seed": 0,
-        "workspace": {{"center": [0.0, 3.5, 0.0], "radius": 20.0}},
-        "obstacles": [{{"center": [0.0, 2.0], "radius": 1.0}}, {{"center": [0.0, 5.5], "radius": 1.0}}],
-        "agents": [
-          {{"name": "agent_1", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0, "dynamics": {{"model": "unicycle"}},
-           "input_bound": 11.313708498984761, "initial": [-6.0, 3.5, 0.0], "goal": [6.0, 3.5, 0.0]}},
-          {{"name": "agent_2", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0, "dynamics": {{"model": "unicycle"}},
-           "input_bound": 11.313708498984761, "initial": [-6.0, 2.3, 0.0], "goal": [6.0, 2.3, 0.0]}},
-          {{"name": "agent_3", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0, "dynamics": {{"model": "unicycle"}},
-           "input_bound": 11.313708498984761, "initial": [-6.0, 4.7, 0.0], "goal": [6.0, 4.7, 0.0]}}
-        ],
-        "neighbours": [[1, 2], [0], [0]],
-        "epsilon": 0.01,
-        "disturbance": {{"model": "sinusoidal", "amplitude": 0.1, "frequency": 2.0, "direction": [1.0, 1.0, 1.0]}},
-        "timing": {{"control_period": 0.1, "substeps": 10}},
-        "episode": {{"duration": {duration}}}
-    }}"#
-    );
-    Scenario::from_json_str(&text).expect("paper scenario is valid")
+fn paper_scenario(duration: f64) -> Scenario {
+    common::paper_scenario(duration)
 }
 
 /// Problem 1's safety specifications over 10 s, checked at 20 sub-steps per interval.

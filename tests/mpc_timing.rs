@@ -3,6 +3,8 @@
 //! Prints per-solve wall time (median, p90, max) for the paper scenario (nominal
 //! plant and Rapier world) and for two 6-DOF rigid bodies with horizon 10.
 
+mod common;
+
 use std::time::Instant;
 
 use swarmpc::mpc::nominal::run_nominal;
@@ -10,23 +12,7 @@ use swarmpc::mpc::ControllerConfig;
 use swarmpc::Scenario;
 
 fn paper(duration: f64) -> Scenario {
-    let agent = |name: &str, y: f64| {
-        format!(
-            r#"{{"name": "{name}", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0, "dynamics": {{"model": "unicycle"}},
-             "input_bound": 11.313708498984761, "initial": [-6.0, {y}, 0.0], "goal": [6.0, {y}, 0.0]}}"#
-        )
-    };
-    Scenario::from_json_str(&format!(
-        r#"{{"name": "paper_section5", "workspace": {{"center": [0.0, 3.5, 0.0], "radius": 20.0}},
-        "obstacles": [{{"center": [0.0, 2.0], "radius": 1.0}}, {{"center": [0.0, 5.5], "radius": 1.0}}],
-        "agents": [{}, {}, {}], "neighbours": [[1, 2], [0], [0]], "epsilon": 0.01,
-        "disturbance": {{"model": "sinusoidal", "amplitude": 0.1, "frequency": 2.0, "direction": [1.0, 1.0, 1.0]}},
-        "timing": {{"control_period": 0.1, "substeps": 10}}, "episode": {{"duration": {duration}}}}}"#,
-        agent("agent_1", 3.5),
-        agent("agent_2", 2.3),
-        agent("agent_3", 4.7)
-    ))
-    .unwrap()
+    common::paper_scenario(duration)
 }
 
 fn rigid() -> Scenario {

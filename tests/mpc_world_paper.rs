@@ -1,28 +1,14 @@
 //! The DNMPC in closed loop with the Rapier world on the paper's section 5 scenario;
 //! the world's substep safety metrics are the judge.
 
+mod common;
+
 use swarmpc::mpc::closed_loop::run;
 use swarmpc::mpc::ControllerConfig;
 use swarmpc::Scenario;
 
 fn paper() -> Scenario {
-    let agent = |name: &str, y: f64| {
-        format!(
-            r#"{{"name": "{name}", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0, "dynamics": {{"model": "unicycle"}},
-             "input_bound": 11.313708498984761, "initial": [-6.0, {y}, 0.0], "goal": [6.0, {y}, 0.0]}}"#
-        )
-    };
-    Scenario::from_json_str(&format!(
-        r#"{{"name": "paper_section5", "workspace": {{"center": [0.0, 3.5, 0.0], "radius": 20.0}},
-        "obstacles": [{{"center": [0.0, 2.0], "radius": 1.0}}, {{"center": [0.0, 5.5], "radius": 1.0}}],
-        "agents": [{}, {}, {}], "neighbours": [[1, 2], [0], [0]], "epsilon": 0.01,
-        "disturbance": {{"model": "sinusoidal", "amplitude": 0.1, "frequency": 2.0, "direction": [1.0, 1.0, 1.0]}},
-        "timing": {{"control_period": 0.1, "substeps": 10}}}}"#,
-        agent("agent_1", 3.5),
-        agent("agent_2", 2.3),
-        agent("agent_3", 4.7)
-    ))
-    .unwrap()
+    common::paper_scenario(10.0)
 }
 
 /// The authors' variant (inter-agent constraints on the first 2 stages) reaches every

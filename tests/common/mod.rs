@@ -40,3 +40,12 @@ pub fn scenario(v: &Value) -> Scenario {
 pub fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
+
+/// The shipped paper scenario (configs/scenarios/paper_unicycle.json) with its episode
+/// length set to `duration` seconds.
+pub fn paper_scenario(duration: f64) -> Scenario {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenarios/paper_unicycle.json");
+    let mut s = Scenario::from_path(&p).unwrap_or_else(|e| panic!("{e}"));
+    s.episode.duration = duration;
+    s
+}
