@@ -5,7 +5,7 @@ mod common;
 
 use common::*;
 use serde_json::json;
-use swarmpc::dynamics::{rk4_step, wrap_angle, Dynamics};
+use swarmpc::dynamics::{rk4_step, wrap_angle};
 use swarmpc::safety::Kind;
 use swarmpc::world::{ActionError, ContactKind, World};
 
