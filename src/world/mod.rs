@@ -106,6 +106,8 @@ pub struct World {
     effort: Vec<f64>,
     /// `contact_substeps[kind][i]`.
     contact_substeps: [Vec<u64>; 5],
+    /// Scratch for the (kind, agent) pairs in contact at one substep.
+    touch_scratch: Vec<(usize, usize)>,
     saturation_count: Vec<u64>,
     settled_since: Vec<Option<f64>>,
     positions: Vec<[f64; 3]>,
@@ -143,6 +145,7 @@ impl World {
             contact_log: Vec::new(),
             effort: vec![0.0; n],
             contact_substeps: std::array::from_fn(|_| vec![0; n]),
+            touch_scratch: Vec::new(),
             saturation_count: vec![0; n],
             settled_since: vec![None; n],
             positions: vec![[0.0; 3]; n],
@@ -390,21 +393,20 @@ impl World {
             let t_end = t0 + (s + 1) as f64 * dt;
             self.refresh_geometry();
             self.update_contacts(t_end, &mut contacts);
-            let mut touching: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
+            // (kind, agent) pairs in contact at this substep, each counted once
+            self.touch_scratch.clear();
             for &(kind, a, b) in self.open_contacts.keys() {
                 let k = contact_kind_to_safety(kind) as usize;
-                touching[k][a] = true;
+                self.touch_scratch.push((k, a));
                 if kind == ContactKind::Agent {
-                    touching[k][b] = true;
+                    self.touch_scratch.push((k, b));
                 }
             }
-            for k in 0..5 {
-                for i in 0..n {
-                    if touching[k][i] {
-                        self.contact_substeps[k][i] += 1;
-                        in_contact[k][i] = true;
-                    }
-                }
+            self.touch_scratch.sort_unstable();
+            self.touch_scratch.dedup();
+            for &(k, i) in &self.touch_scratch {
+                self.contact_substeps[k][i] += 1;
+                in_contact[k][i] = true;
             }
             let pitches = matches!(self.model, DynamicsModel::RigidBody(_)).then_some(self.pitches.as_slice());
             let cur = self.monitor.record(&self.positions, pitches, t_end, dt);
@@ -562,11 +564,11 @@ impl World {
     /// "Goal reached" bookkeeping: the time since which agent i has stayed within the
     /// goal tolerances (position, wrapped angles, speed), checked at control steps.
     fn update_goal_status(&mut self) {
-        let ep = self.scenario.episode.clone();
+        let ns = self.n_state();
+        let mut z = [0.0; MAX_STATE];
         for i in 0..self.n_agents() {
-            let z = self.state(i);
-            let a = &self.scenario.agents[i];
-            let within = self.within_goal(&z, &a.goal, &ep);
+            self.state_into(i, &mut z[..ns]);
+            let within = self.within_goal(&z[..ns], &self.scenario.agents[i].goal, &self.scenario.episode);
             match (within, self.settled_since[i]) {
                 (true, None) => self.settled_since[i] = Some(self.time),
                 (false, _) => self.settled_since[i] = None,
