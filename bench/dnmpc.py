@@ -1,0 +1,398 @@
+#!/usr/bin/env python3
+"""DNMPC benchmark: the Rust controller (SCP on Clarabel, src/mpc/) against the same
+FHOCP formulated in CasADi and solved by IPOPT (bench/casadi_fhocp.py), issue 4.
+
+Both controllers drive the same plant (a `swarmpc.World`: Rapier, same disturbance,
+same seed) in the paper's sequential flow, each agent reading only its local view and
+the plans its predecessors published. Printed: per-solve wall time (median, p90, max)
+for the paper scenario and a 6-DOF scenario with horizon 10 (the two-sphere scenario of
+tests/mpc_timing.rs with configs/controllers/rigid_body_dnmpc.json), the whole paper
+closed loop, the speed-up ratios, both controllers' violation counts at substep
+resolution and whether goals were reached, and the issue's targets.
+
+    PYTHONPATH=env OPENBLAS_NUM_THREADS=1 python bench/dnmpc.py [--quick] [--check] [--json OUT]
+
+Without casadi installed it prints that and the Rust numbers only (exit 0).
+"""
+
+from __future__ import annotations
+
+import os
+
+# One thread for both controllers (set before numpy / casadi / swarmpc load).
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse
+import json
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import swarmpc
+from swarmpc import _core
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER_SCENARIO = ROOT / "configs" / "scenarios" / "paper_unicycle.json"
+PAPER_CONTROLLER = ROOT / "configs" / "controllers" / "paper_dnmpc.json"
+RIGID_CONTROLLER = ROOT / "configs" / "controllers" / "rigid_body_dnmpc.json"
+# The 6-DOF timing scenario of tests/mpc_timing.rs (two spheres, one obstacle).
+RIGID_SCENARIO = """{"name": "two_spheres", "workspace": {"center": [0, 0, 0], "radius": 10},
+  "agents": [
+    {"radius": 0.5, "sensing_range": 3.0, "input_bound": 10, "initial": [-2, 0, 0, 0, 0, 0], "goal": [2, 0.5, 0.3, 0, 0, 0.2]},
+    {"radius": 0.5, "sensing_range": 3.0, "input_bound": 10, "initial": [-0.8, 0, 0, 0, 0, 0], "goal": [3.2, 0.5, 0, 0, 0, 0]}
+  ],
+  "obstacles": [{"center": [0.5, 0.2, 0], "radius": 0.4}],
+  "disturbance": {"model": "uniform", "bound": 0.0001},
+  "timing": {"control_period": 0.1, "substeps": 10}}"""
+PAPER_MATLAB_SECONDS = 1340.0
+KINDS = ("collision", "connectivity", "obstacle", "boundary", "singularity")
+
+IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "print_time": False,
+    "ipopt.linear_solver": "mumps",
+    "ipopt.tol": 1e-6,
+    "ipopt.acceptable_tol": 1e-4,
+    "ipopt.max_iter": 200,
+}
+IPOPT_WARM = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.mu_init": 1e-4,
+    "ipopt.warm_start_bound_push": 1e-6,
+    "ipopt.warm_start_mult_bound_push": 1e-6,
+}
+
+try:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import casadi  # noqa: F401
+
+    from casadi_fhocp import CasadiAgent
+
+    CASADI_ERROR = None
+except ImportError as exc:  # pragma: no cover - depends on the environment
+    CasadiAgent = None  # type: ignore[assignment,misc]
+    CASADI_ERROR = str(exc)
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def pct(values: list[float]) -> dict[str, float]:
+    """Median, p90, max with the rule of closed_loop.rs (sorted, index round((n−1)q))."""
+    t = sorted(values)
+    if not t:
+        return {"median": float("nan"), "p90": float("nan"), "max": float("nan"), "n": 0}
+    pick = lambda q: t[int(round((len(t) - 1) * q))]  # noqa: E731
+    return {"median": pick(0.5), "p90": pick(0.9), "max": t[-1], "n": len(t)}
+
+
+def violations(metrics: dict) -> dict[str, dict[str, int]]:
+    tot = metrics["totals"]
+    return {k: {"hard": int(tot[k]["hard_violating_substeps"]), "tight": int(tot[k]["tight_violating_substeps"])}
+            for k in KINDS if k in tot}
+
+
+def goals(metrics: dict) -> list[bool]:
+    return [bool(a["goal_reached"]) for a in metrics["agents"]]
+
+
+def controller_text(path: Path, steps_override: dict | None = None) -> str:
+    c = json.loads(path.read_text())
+    if steps_override:
+        c["solver"] = dict(c.get("solver", {}), **steps_override)
+    return json.dumps(c)
+
+
+# --------------------------------------------------------------------------- the two controllers
+
+
+def run_rust(cfg: Any, controller: Path, steps: int, seed: int | None) -> dict:
+    """The Rust DNMPC closed loop via the Python API, timed as the whole call."""
+    t0 = time.perf_counter()
+    run = swarmpc.run_dnmpc(cfg, str(controller), steps=steps, seed=seed)
+    wall = time.perf_counter() - t0
+    solves = [float(r["wall_time_s"]) for r in run.reports()]
+    m = run.episode_metrics
+    status: dict[str, int] = {}
+    for r in run.reports():
+        status[r["status"]] = status.get(r["status"], 0) + 1
+    return {"closed_loop_s": wall, "solve_s": pct(solves), "solves": solves, "violations": violations(m),
+            "goals": goals(m), "all_goals": bool(m["all_goals_reached"]), "status": status,
+            "fallbacks": run.fallback_counts(), "steps": steps}
+
+
+def build_casadi(cfg: Any, controller: Path, dual: bool, jit: bool) -> tuple[list, dict, float]:
+    text = controller.read_text()
+    ctrl = json.loads(text)
+    t0 = time.perf_counter()
+    cert = _core.certify(cfg, text)
+    opts = dict(IPOPT_OPTIONS, **(IPOPT_WARM if dual else {}))
+    n_obs = max(1, int(np.asarray(cfg.obstacles).reshape(-1, 4).shape[0]))
+    agents = [CasadiAgent(cfg, ctrl, cert["agents"][i], i, n_obs, opts, dual_warm_start=dual, jit=jit)
+              for i in range(cfg.n_agents)]
+    return agents, ctrl, time.perf_counter() - t0
+
+
+def order_of(ctrl: dict, n: int) -> list[int]:
+    flow = ctrl.get("flow", {})
+    return list(flow.get("order") or range(n))
+
+
+def run_casadi(cfg: Any, controller: Path, steps: int, seed: int | None, dual: bool, jit: bool) -> dict:
+    """The CasADi/IPOPT DNMPC closed loop on a World: sequential flow, local views."""
+    t0 = time.perf_counter()
+    agents, ctrl, build = build_casadi(cfg, controller, dual, jit)
+    world = _core.World(cfg)
+    world.reset(seed)
+    order = order_of(ctrl, cfg.n_agents)
+    plans: list = [None] * cfg.n_agents
+    infos: list[dict] = []
+    for _ in range(steps):
+        u = np.zeros((cfg.n_agents, cfg.n_input))
+        for i in order:
+            ui, plan, info = agents[i].solve(world.local_view(i), plans)
+            plans[i] = plan  # published at once: later agents of this step use it
+            u[i] = ui
+            infos.append(info)
+        world.step(u)
+    wall = time.perf_counter() - t0
+    m = world.episode_metrics()
+    status: dict[str, int] = {}
+    for r in infos:
+        status[r["status"]] = status.get(r["status"], 0) + 1
+    return {"closed_loop_s": wall, "build_s": build, "solve_s": pct([r["wall_time_s"] for r in infos]),
+            "solver_call_s": pct([r["solver_call_s"] for r in infos]),
+            "iterations": pct([float(r["iterations"]) for r in infos]),
+            "solves": [r["wall_time_s"] for r in infos], "violations": violations(m), "goals": goals(m),
+            "all_goals": bool(m["all_goals_reached"]), "status": status,
+            "fallbacks": sum(bool(r["fallback"]) for r in infos),
+            "max_first_interval_slack": max((r["max_slack"] for r in infos), default=0.0), "steps": steps,
+            "nlp_size": {"variables": agents[0].n_x, "constraints": agents[0].n_g, "parameters": agents[0].n_p}}
+
+
+# --------------------------------------------------------------------------- agreement check
+
+
+def check(cfg: Any, controller: Path, seed: int | None, dual: bool, label: str) -> list[dict]:
+    """First control step from the same state: the Rust controller as configured and with
+    a converged SCP (many iterations), against IPOPT. The converged comparison uses the
+    concurrent flow (no plans yet at t = 0, so every agent of both controllers sees
+    exactly the same information); as configured, the sequential flow passes each
+    controller's own fresh plans on."""
+    rows = []
+    agents, ctrl, _ = build_casadi(cfg, controller, dual, False)
+    order = order_of(ctrl, cfg.n_agents)
+    for variant in ("as configured", "converged SCP, concurrent"):
+        c = json.loads(controller.read_text())
+        if variant != "as configured":
+            c["solver"] = dict(c.get("solver", {}), max_iterations=200, time_budget=100.0, tolerance=1e-10)
+            c["flow"] = {"mode": "concurrent"}
+        world = _core.World(cfg)
+        world.reset(seed)
+        rust = _core.Dnmpc(cfg, json.dumps(c))
+        rust.reset(seed)
+        ur, diag = rust.act(world)
+        for a in agents:
+            a.prev = None
+        plans: list = [None] * cfg.n_agents
+        for i in order:
+            ui, plan, info = agents[i].solve(world.local_view(i), plans)
+            if variant == "as configured":
+                plans[i] = plan
+            rep = diag["reports"][i]
+            rows.append({"case": label, "variant": variant, "agent": i, "u_rust": [float(x) for x in ur[i]],
+                         "u_casadi": [float(x) for x in ui], "du_norm": float(np.linalg.norm(ur[i] - ui)),
+                         "du_rel": float(np.linalg.norm(ur[i] - ui) / max(np.linalg.norm(ui), 1e-12)),
+                         "cost_rust": float(rep["cost"]), "cost_casadi": info["cost"],
+                         "merit_rust": float(rep["merit"]), "merit_casadi": info["merit"],
+                         "rust_status": rep["status"], "rust_scp_iterations": int(rep["scp_iterations"]),
+                         "ipopt_status": info["status"]})
+    return rows
+
+
+# --------------------------------------------------------------------------- output
+
+
+def ms(x: float) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{1e3 * x:.3f}"
+
+
+def print_report(res: dict) -> None:
+    print()
+    print("== per-solve wall time [ms] (one agent's FHOCP, whole solve call) ==")
+    print(f"{'case':<34}{'controller':<16}{'n':>6}{'median':>11}{'p90':>11}{'max':>11}")
+    for case in ("paper", "rigid"):
+        for ctl in ("rust", "casadi"):
+            r = res.get(case, {}).get(ctl)
+            if not r:
+                continue
+            s = r["solve_s"]
+            name = res[case]["label"]
+            print(f"{name:<34}{ctl:<16}{s['n']:>6}{ms(s['median']):>11}{ms(s['p90']):>11}{ms(s['max']):>11}")
+            if ctl == "casadi":
+                c = r["solver_call_s"]
+                print(f"{'':<34}{'  nlpsol call':<16}{c['n']:>6}{ms(c['median']):>11}{ms(c['p90']):>11}{ms(c['max']):>11}"
+                      f"   (IPOPT iterations median {r['iterations']['median']:.0f}, max {r['iterations']['max']:.0f})")
+    print()
+    print("== closed loop (whole call, one core; CasADi: incl. certificate + NLP build) ==")
+    for case in ("paper", "rigid"):
+        d = res.get(case, {})
+        for ctl in ("rust", "casadi"):
+            r = d.get(ctl)
+            if not r:
+                continue
+            extra = f" (build {r['build_s']:.3f} s)" if ctl == "casadi" else ""
+            reps = ""
+            if ctl == "rust" and r.get("repeats"):
+                reps = "  repeats: " + ", ".join(f"{x:.3f}" for x in r["repeats"]) + " s"
+            print(f"{d['label']:<34}{ctl:<8}{r['closed_loop_s']:>9.3f} s{extra}{reps}")
+    print()
+    print("== speed-ups (CasADi/IPOPT time ÷ Rust time) ==")
+    for case in ("paper", "rigid"):
+        d = res.get(case, {})
+        if d.get("rust") and d.get("casadi"):
+            r, c = d["rust"], d["casadi"]
+            print(f"{d['label']:<34}solve median {c['solve_s']['median'] / r['solve_s']['median']:8.1f}x   "
+                  f"p90 {c['solve_s']['p90'] / r['solve_s']['p90']:8.1f}x   "
+                  f"closed loop {c['closed_loop_s'] / r['closed_loop_s']:8.1f}x")
+    print()
+    print("== violating substeps (hard: margin <= 0 / tight: margin < eps) and goals ==")
+    for case in ("paper", "rigid"):
+        d = res.get(case, {})
+        for ctl in ("rust", "casadi"):
+            r = d.get(ctl)
+            if not r:
+                continue
+            v = r["violations"]
+            cells = "  ".join(f"{k} {v[k]['hard']}/{v[k]['tight']}" for k in KINDS if k in v)
+            print(f"{d['label']:<34}{ctl:<8}{cells}  goals {sum(r['goals'])}/{len(r['goals'])}")
+        for ctl in ("rust", "casadi"):
+            r = d.get(ctl)
+            if r:
+                fb = r["fallbacks"]
+                print(f"{'':<34}{ctl:<8}status {r['status']}  fallbacks {fb}")
+    print()
+    print("== targets (issue 4) ==")
+    for t in res["targets"]:
+        print(f"  [{'met' if t['met'] else 'MISSED' if t['met'] is not None else 'n/a'}] {t['name']}: {t['value']}")
+
+
+def print_check(rows: list[dict]) -> None:
+    print()
+    print("== agreement at the first control step (same state, same information) ==")
+    print(f"{'case':<8}{'variant':<28}{'agent':>5}  {'u_rust':<26}{'u_casadi':<26}{'|du|':>9}{'J_rust':>10}{'J_ipopt':>10}"
+          f"{'merit_rust':>12}{'merit_ipopt':>12}  rust status (SCP its) / ipopt")
+    for r in rows:
+        fu = lambda u: "[" + ", ".join(f"{x:+.4f}" for x in u[:3]) + (", …]" if len(u) > 3 else "]")  # noqa: E731
+        print(f"{r['case']:<8}{r['variant']:<28}{r['agent']:>5}  {fu(r['u_rust']):<26}{fu(r['u_casadi']):<26}"
+              f"{r['du_norm']:>9.2e}{r['cost_rust']:>10.4f}{r['cost_casadi']:>10.4f}{r['merit_rust']:>12.4f}"
+              f"{r['merit_casadi']:>12.4f}  {r['rust_status']} ({r['rust_scp_iterations']}) / {r['ipopt_status']}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="short runs (paper 3 s, 6-DOF 15 steps)")
+    ap.add_argument("--duration", type=float, default=None, help="paper closed loop length [s] (default 10)")
+    ap.add_argument("--rigid-steps", type=int, default=None, help="6-DOF closed-loop steps (default 50)")
+    ap.add_argument("--repeat", type=int, default=3, help="Rust paper closed-loop repeats (first one is reported)")
+    ap.add_argument("--seed", type=int, default=None, help="world seed (default: the scenario's)")
+    ap.add_argument("--check", action="store_true", help="print the first-step agreement check")
+    ap.add_argument("--primal-only", action="store_true", help="IPOPT warm start without multipliers")
+    ap.add_argument("--jit", action="store_true", help="JIT-compile the CasADi functions (needs a C compiler)")
+    ap.add_argument("--json", metavar="OUT", help="write the numbers as JSON")
+    args = ap.parse_args(argv)
+    duration = args.duration if args.duration is not None else (3.0 if args.quick else 10.0)
+    rigid_steps = args.rigid_steps if args.rigid_steps is not None else (15 if args.quick else 50)
+    dual = not args.primal_only
+
+    paper_cfg = swarmpc.load_config(PAPER_SCENARIO)
+    rigid_cfg = _core.Config.from_json(RIGID_SCENARIO)
+    paper_steps = int(round(duration / paper_cfg.control_period))
+    res: dict[str, Any] = {
+        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        "machine": {"platform": platform.platform(), "python": platform.python_version(),
+                    "cpus": os.cpu_count(), "threads": {v: os.environ.get(v) for v in
+                                                        ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "RAYON_NUM_THREADS")}},
+        "paper": {"label": f"paper unicycles ({duration:g} s, N=6)"},
+        "rigid": {"label": f"6-DOF two spheres ({rigid_steps} steps, N=10)"},
+    }
+    print(f"swarmpc DNMPC benchmark: Rust SCP/Clarabel vs CasADi/IPOPT; {res['machine']['platform']}, "
+          f"{os.cpu_count()} CPUs visible; threads {res['machine']['threads']}")
+    if CASADI_ERROR is None:
+        import casadi as ca
+
+        res["casadi_version"] = ca.__version__
+        opts = dict(IPOPT_OPTIONS, **(IPOPT_WARM if dual else {}))
+        print(f"casadi {ca.__version__}; IPOPT options {opts}; "
+              f"warm start: shifted primal{' + shifted multipliers (lam_g, lam_x)' if dual else ''}; "
+              f"jit {'on' if args.jit else 'off'}")
+        res["ipopt_options"] = opts
+    else:
+        print(f"casadi is not installed ({CASADI_ERROR}): printing the Rust numbers only "
+              "(pip install 'swarmpc[bench]' or pip install casadi)")
+
+    # Rust: paper closed loop, timed as the whole call (the first call of the process is
+    # the reported one; repeats show the spread).
+    print(f"running Rust paper closed loop ({paper_steps} steps) x{args.repeat} ...", flush=True)
+    rust_paper = run_rust(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed)
+    repeats = [rust_paper["closed_loop_s"]]
+    for _ in range(max(0, args.repeat - 1)):
+        repeats.append(run_rust(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed)["closed_loop_s"])
+    rust_paper["repeats"] = repeats
+    res["paper"]["rust"] = rust_paper
+    print(f"running Rust 6-DOF closed loop ({rigid_steps} steps) ...", flush=True)
+    res["rigid"]["rust"] = run_rust(rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed)
+
+    if CASADI_ERROR is None:
+        print(f"running CasADi/IPOPT paper closed loop ({paper_steps} steps) ...", flush=True)
+        res["paper"]["casadi"] = run_casadi(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed, dual, args.jit)
+        print(f"running CasADi/IPOPT 6-DOF closed loop ({rigid_steps} steps) ...", flush=True)
+        res["rigid"]["casadi"] = run_casadi(rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed, dual, args.jit)
+
+    rp, rr = res["paper"]["rust"], res["rigid"]["rust"]
+    cp = res["paper"].get("casadi")
+    targets = [
+        {"name": "paper closed loop >= 20x faster than CasADi/IPOPT (same run, whole call)",
+         "value": f"{cp['closed_loop_s'] / rp['closed_loop_s']:.1f}x" if cp else "n/a (no casadi)",
+         "met": (cp['closed_loop_s'] / rp['closed_loop_s'] >= 20.0) if cp else None},
+        {"name": f"paper closed loop ({duration:g} s) near 0.134 s on one core (10,000x the paper's 1340 s)",
+         "value": f"{rp['closed_loop_s']:.3f} s = {PAPER_MATLAB_SECONDS / rp['closed_loop_s']:.0f}x the paper's 1340 s"
+         + ("" if duration == 10.0 else " (not the 10 s run)"),
+         "met": (rp["closed_loop_s"] <= 0.134) if duration == 10.0 else None},
+        {"name": "unicycle solve median <= 0.5 ms", "value": f"{ms(rp['solve_s']['median'])} ms",
+         "met": rp["solve_s"]["median"] <= 0.5e-3},
+        {"name": "6-DOF solve median <= 2 ms", "value": f"{ms(rr['solve_s']['median'])} ms",
+         "met": rr["solve_s"]["median"] <= 2e-3},
+    ]
+    res["targets"] = targets
+    print_report(res)
+
+    if args.check:
+        if CASADI_ERROR is None:
+            rows = check(paper_cfg, PAPER_CONTROLLER, args.seed, dual, "paper")
+            rows += check(rigid_cfg, RIGID_CONTROLLER, args.seed, dual, "6-DOF")
+            res["check"] = rows
+            print_check(rows)
+        else:
+            print("\n--check needs casadi")
+
+    if args.json:
+        out = {k: v for k, v in res.items()}
+        for case in ("paper", "rigid"):
+            for ctl in ("rust", "casadi"):
+                if ctl in out[case]:
+                    out[case][ctl] = {k: v for k, v in out[case][ctl].items()}
+        Path(args.json).write_text(json.dumps(out, indent=1, default=float))
+        print(f"\nwrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
