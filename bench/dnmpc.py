@@ -306,8 +306,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--check", action="store_true", help="print the first-step agreement check")
     ap.add_argument("--primal-only", action="store_true", help="IPOPT warm start without multipliers")
     ap.add_argument("--jit", action="store_true", help="JIT-compile the CasADi functions (needs a C compiler)")
+    ap.add_argument("--no-casadi", action="store_true", help="Rust numbers only (as without casadi installed)")
     ap.add_argument("--json", metavar="OUT", help="write the numbers as JSON")
     args = ap.parse_args(argv)
+    global CASADI_ERROR
+    if args.no_casadi and CASADI_ERROR is None:
+        CASADI_ERROR = "--no-casadi"
     duration = args.duration if args.duration is not None else (3.0 if args.quick else 10.0)
     rigid_steps = args.rigid_steps if args.rigid_steps is not None else (15 if args.quick else 50)
     dual = not args.primal_only
@@ -323,8 +327,10 @@ def main(argv: list[str] | None = None) -> int:
         "paper": {"label": f"paper unicycles ({duration:g} s, N=6)"},
         "rigid": {"label": f"6-DOF two spheres ({rigid_steps} steps, N=10)"},
     }
+    res["machine"]["loadavg_start"] = list(os.getloadavg())
     print(f"swarmpc DNMPC benchmark: Rust SCP/Clarabel vs CasADi/IPOPT; {res['machine']['platform']}, "
-          f"{os.cpu_count()} CPUs visible; threads {res['machine']['threads']}")
+          f"{os.cpu_count()} CPUs visible, load average {os.getloadavg()[0]:.2f}; threads {res['machine']['threads']} "
+          "(both controllers single-threaded: Rust sequential flow, IPOPT/MUMPS with one BLAS thread)")
     if CASADI_ERROR is None:
         import casadi as ca
 
@@ -372,7 +378,10 @@ def main(argv: list[str] | None = None) -> int:
          "met": rr["solve_s"]["median"] <= 2e-3},
     ]
     res["targets"] = targets
+    res["machine"]["loadavg_end"] = list(os.getloadavg())
     print_report(res)
+    print(f"\nload average (1 min) at start {res['machine']['loadavg_start'][0]:.2f}, at end "
+          f"{res['machine']['loadavg_end'][0]:.2f} on {os.cpu_count()} CPUs (timings are noisy on a shared machine)")
 
     if args.check:
         if CASADI_ERROR is None:
