@@ -180,22 +180,33 @@ def run_casadi(cfg: Any, controller: Path, steps: int, seed: int | None, dual: b
 # --------------------------------------------------------------------------- agreement check
 
 
-def check(cfg: Any, controller: Path, seed: int | None, dual: bool, label: str) -> list[dict]:
-    """First control step from the same state: the Rust controller as configured and with
-    a converged SCP (many iterations), against IPOPT. The converged comparison uses the
-    concurrent flow (no plans yet at t = 0, so every agent of both controllers sees
-    exactly the same information); as configured, the sequential flow passes each
-    controller's own fresh plans on."""
+def check(cfg: Any, controller: Path, seed: int | None, dual: bool, label: str, later_step: int) -> list[dict]:
+    """One control step from the same state, Rust against IPOPT.
+
+    - t = 0, the Rust controller as configured (sequential flow: each controller passes
+      its own fresh plans on);
+    - t = 0 and t = later_step·h with a converged SCP (200 iterations) and the concurrent
+      flow from a fresh controller (no previous solution, no plans: every agent of both
+      controllers sees exactly the same information). The later state is reached by
+      replaying the Rust closed loop's inputs in a fresh World (deterministic), so that
+      obstacles are in the local views.
+    """
     rows = []
     agents, ctrl, _ = build_casadi(cfg, controller, dual, False)
     order = order_of(ctrl, cfg.n_agents)
-    for variant in ("as configured", "converged SCP, concurrent"):
+    replay = swarmpc.run_dnmpc(cfg, str(controller), steps=later_step, seed=seed).inputs
+    variants = [("t=0, as configured", False), ("t=0, converged, concurrent", False),
+                (f"t={later_step * cfg.control_period:g}s, converged, concurrent", True)]
+    for variant, later in variants:
         c = json.loads(controller.read_text())
-        if variant != "as configured":
+        if "converged" in variant:
             c["solver"] = dict(c.get("solver", {}), max_iterations=200, time_budget=100.0, tolerance=1e-10)
             c["flow"] = {"mode": "concurrent"}
         world = _core.World(cfg)
         world.reset(seed)
+        if later:
+            for u in replay:
+                world.step(np.ascontiguousarray(u, dtype=np.float64))
         rust = _core.Dnmpc(cfg, json.dumps(c))
         rust.reset(seed)
         ur, diag = rust.act(world)
@@ -203,11 +214,13 @@ def check(cfg: Any, controller: Path, seed: int | None, dual: bool, label: str) 
             a.prev = None
         plans: list = [None] * cfg.n_agents
         for i in order:
-            ui, plan, info = agents[i].solve(world.local_view(i), plans)
-            if variant == "as configured":
+            view = world.local_view(i)
+            ui, plan, info = agents[i].solve(view, plans)
+            if variant == "t=0, as configured":
                 plans[i] = plan
             rep = diag["reports"][i]
-            rows.append({"case": label, "variant": variant, "agent": i, "u_rust": [float(x) for x in ur[i]],
+            rows.append({"case": label, "variant": variant, "agent": i, "obstacles_in_view": len(view["obstacles"]),
+                         "u_rust": [float(x) for x in ur[i]],
                          "u_casadi": [float(x) for x in ui], "du_norm": float(np.linalg.norm(ur[i] - ui)),
                          "du_rel": float(np.linalg.norm(ur[i] - ui) / max(np.linalg.norm(ui), 1e-12)),
                          "cost_rust": float(rep["cost"]), "cost_casadi": info["cost"],
@@ -287,11 +300,11 @@ def print_report(res: dict) -> None:
 def print_check(rows: list[dict]) -> None:
     print()
     print("== agreement at the first control step (same state, same information) ==")
-    print(f"{'case':<8}{'variant':<28}{'agent':>5}  {'u_rust':<26}{'u_casadi':<26}{'|du|':>9}{'J_rust':>10}{'J_ipopt':>10}"
+    print(f"{'case':<8}{'variant':<32}{'obs':>4}{'agent':>6}  {'u_rust':<26}{'u_casadi':<26}{'|du|':>9}{'J_rust':>10}{'J_ipopt':>10}"
           f"{'merit_rust':>12}{'merit_ipopt':>12}  rust status (SCP its) / ipopt")
     for r in rows:
         fu = lambda u: "[" + ", ".join(f"{x:+.4f}" for x in u[:3]) + (", …]" if len(u) > 3 else "]")  # noqa: E731
-        print(f"{r['case']:<8}{r['variant']:<28}{r['agent']:>5}  {fu(r['u_rust']):<26}{fu(r['u_casadi']):<26}"
+        print(f"{r['case']:<8}{r['variant']:<32}{r['obstacles_in_view']:>4}{r['agent']:>6}  {fu(r['u_rust']):<26}{fu(r['u_casadi']):<26}"
               f"{r['du_norm']:>9.2e}{r['cost_rust']:>10.4f}{r['cost_casadi']:>10.4f}{r['merit_rust']:>12.4f}"
               f"{r['merit_casadi']:>12.4f}  {r['rust_status']} ({r['rust_scp_iterations']}) / {r['ipopt_status']}")
 
@@ -385,8 +398,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.check:
         if CASADI_ERROR is None:
-            rows = check(paper_cfg, PAPER_CONTROLLER, args.seed, dual, "paper")
-            rows += check(rigid_cfg, RIGID_CONTROLLER, args.seed, dual, "6-DOF")
+            rows = check(paper_cfg, PAPER_CONTROLLER, args.seed, dual, "paper", 6)
+            rows += check(rigid_cfg, RIGID_CONTROLLER, args.seed, dual, "6-DOF", 10)
             res["check"] = rows
             print_check(rows)
         else:
