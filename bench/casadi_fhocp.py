@@ -28,7 +28,11 @@ changes parameters (measured state, goal branch, neighbours' plans, obstacle est
 the tightened bounds with their chord margins) and the warm start: the previous
 solution shifted by one interval (inputs with the terminal feedback κ tail where one
 exists, states rolled out from the measured state, slacks) and optionally the shifted
-multipliers.
+multipliers. The applied input is IPOPT's first input when it returns a solution (also
+at its iteration limit); otherwise the shifted warm start (the paper's candidate ũ).
+The goal's angle branch is fixed per solve from the measured state (the Rust FHOCP
+wraps the error at every point; they differ only if a prediction turns through ±π
+relative to the goal).
 """
 
 from __future__ import annotations
@@ -126,7 +130,7 @@ class CasadiAgent:
 
     def __init__(self, config: Any, controller: dict, certificate_agent: dict, agent: int,
                  n_obstacle_slots: int, ipopt_options: dict, dual_warm_start: bool = False,
-                 jit: bool = False) -> None:
+                 jit: bool = False, guard: bool = True) -> None:
         self.i = agent
         self.model = config.model
         n, m = config.n_state, config.n_input
@@ -181,6 +185,7 @@ class CasadiAgent:
             self.f = rigid_body_f(float(config.masses[agent]), np.asarray(config.inertias[agent]),
                                   np.asarray(config.gravity[agent]))
         self.dual_warm_start = dual_warm_start
+        self.guard = guard
         t0 = time.perf_counter()
         self._build(ipopt_options, jit)
         self.build_time = time.perf_counter() - t0
@@ -295,13 +300,27 @@ class CasadiAgent:
 
         Qd, Rd, Pd = ca.DM(self.Q), ca.DM(self.R), ca.DM(self.Pm)
         err = lambda zs: zs - goal  # noqa: E731  (goal carries the angle branch)
+        pidx = [0, 1] if self.model == "unicycle" else [0, 1, 2]
+        lim = math.pi / 2 - self.eps
+
+        def margins(q: int, kind: str, s: int, zs: ca.SX) -> tuple[list, list]:
+            """(tightened, untightened) margins of instance q at point s (≥ 0: met);
+            which of them the FHOCP carries follows `_row_kinds`."""
+            if kind == "pitch":
+                th = zs[4]
+                lt = lim - self.rho[s]
+                return [lt - th, lt + th], [lim - th, lim + th]
+            d = ca.sqrt(ca.sumsqr(zs[pidx] - centres[q][:, s - 1]) + 1e-12)
+            if kind in ("sep", "obs"):  # ‖p − c‖ ≥ b
+                return [d - bt[q][s - 1]], [d - bn[q][s - 1]]
+            return [bt[q][s - 1] - d], [bn[q][s - 1] - d]  # ‖p − c‖ ≤ b
+
         J = 0
         pen = 0
         g, lbg, ubg = [], [], []
         self.g_blocks: list[slice] = []
         goff = 0
         states = [x0] + Xk
-        pidx = [0, 1] if self.model == "unicycle" else [0, 1, 2]
         for k in range(N):
             gstart = goff
             e = err(states[k])
@@ -321,27 +340,12 @@ class CasadiAgent:
                     s = k * M + jj
                     zs = Xk[k] if jj == M else inner[:, jj - 1]
                     has_t, t_slack, has_n = self._row_kinds(s)
+                    tight, nominal = margins(q, kind, s, zs)
                     rows = []
-                    if kind == "pitch":
-                        th = zs[4]
-                        lim = math.pi / 2 - self.eps
-                        if has_t:
-                            lt = lim - self.rho[s]
-                            extra = tq if t_slack else 0
-                            rows += [lt - th + extra + wq, lt + th + extra + wq]
-                        if has_n:
-                            rows += [lim - th + wq, lim + th + wq]
-                    else:
-                        p = zs[pidx]
-                        c = centres[q][:, s - 1]
-                        d = ca.sqrt(ca.sumsqr(p - c) + 1e-12)
-                        sign = 1.0 if kind in ("sep", "obs") else -1.0
-                        # sep: d − b ≥ 0; cont: b − d ≥ 0
-                        if has_t:
-                            extra = tq if t_slack else 0
-                            rows.append(sign * (d - bt[q][s - 1]) + extra + wq)
-                        if has_n:
-                            rows.append(sign * (d - bn[q][s - 1]) + wq)
+                    if has_t:
+                        rows += [c + (tq if t_slack else 0) + wq for c in tight]
+                    if has_n:
+                        rows += [c + wq for c in nominal]
                     g += rows
                     lbg += [0.0] * len(rows)
                     ubg += [np.inf] * len(rows)
@@ -363,6 +367,42 @@ class CasadiAgent:
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         obj = J + pen
         self.cost_fn = ca.Function("cost", [xall, p_all], [J, obj])
+
+        # The same J and exact-penalty merit of an input sequence alone, on its nonlinear
+        # rollout from the measured state (the slacks at their optimum: per constraint and
+        # interval w = the largest untightened violation, t = the rest of the tightened
+        # one), as fhocp.rs `merit` evaluates it; used to compare IPOPT's result with the
+        # shifted candidate ũ.
+        Us = ca.SX.sym("U", m, N)
+        zr = self.rollout_fn(x0, Us)
+        Jr = 0
+        penr = 0
+        for k in range(N):
+            e = err(zr[:, k * M])
+            Jr += self.h * (ca.mtimes([e.T, Qd, e]) + ca.mtimes([Us[:, k].T, Rd, Us[:, k]]))
+            lam_k = self.lam_nom if k < self.hard else self.lam_tube
+            for q, (kind, j) in enumerate(self.inst):
+                w_viol, t_viol = 0, 0
+                for jj in range(1, M + 1):
+                    s = k * M + jj
+                    has_t, t_slack, has_n = self._row_kinds(s)
+                    tight, nominal = margins(q, kind, s, zr[:, s])
+                    if has_t:
+                        for c in tight:
+                            if t_slack:
+                                t_viol = ca.fmax(t_viol, -c)
+                            else:
+                                w_viol = ca.fmax(w_viol, -c)
+                    if has_n:
+                        for c in nominal:
+                            w_viol = ca.fmax(w_viol, -c)
+                penr += lam_k * ca.fmax(t_viol - w_viol, 0) + self.lam_nom * w_viol
+        eN = err(zr[:, P])
+        VNr = ca.mtimes([eN.T, Pd, eN])
+        Jr += VNr
+        if self.terminal != "off":
+            penr += self.lam_term * ca.fmax(ca.sqrt(VNr) - math.sqrt(self.eps_omega), 0)
+        self.merit_fn = ca.Function("merit", [Us, p_all], [Jr, Jr + penr])
         nlp = {"x": xall, "p": p_all, "f": obj, "g": ca.vertcat(*g)}
         o = dict(opts)
         if jit:
@@ -517,30 +557,47 @@ class CasadiAgent:
         x = np.asarray(sol["x"]).ravel()
         ok = np.all(np.isfinite(x)) and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level",
                                                    "Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
-        fallback = False
+        fallback = None
         if not ok:
             x = xw
-            fallback = True
+            fallback = "solver_failed"
         U = np.stack([x[s] for s in self.u_slices])
         for k in range(self.N):
             nrm = np.linalg.norm(U[k])
             if nrm > self.ubar:
                 U[k] *= self.ubar / nrm
+        J, merit = (float(v) for v in self.merit_fn(U.T, p))
+        if self.guard and fallback is None:
+            # Never worse than the admissible candidate ũ (the shifted warm start): a
+            # local NLP solver can end in a worse stationary point of the nonconvex
+            # penalised problem than the point it started from.
+            U_ws = np.stack([xw[s] for s in self.u_slices])
+            J_ws, merit_ws = (float(v) for v in self.merit_fn(U_ws.T, p))
+            if merit_ws < merit - 1e-9 * (1.0 + abs(merit)):
+                U, J, merit, x = U_ws, J_ws, merit_ws, xw
+                fallback = "kept_candidate"
         x0 = np.asarray(view["state"], dtype=float)
         zs = np.asarray(self.rollout_fn(x0, U.T))
         pos = np.zeros((self.P + 1, 3))
         pos[:, :self.dim] = zs[:self.dim, :].T
         plan = Plan(self.i, float(view["time"]), self.dt, pos)
-        self.prev = {"U": U, "x": x, "lam_g": np.asarray(sol["lam_g"]).ravel(), "lam_x": np.asarray(sol["lam_x"]).ravel()}
+        solved = fallback is None
+        self.prev = {"U": U, "x": x,
+                     "lam_g": np.asarray(sol["lam_g"]).ravel() if solved else np.zeros(self.n_g),
+                     "lam_x": np.asarray(sol["lam_x"]).ravel() if solved else np.zeros(self.n_x)}
         self.prev_time = float(view["time"])
-        J, merit = self.cost_fn(x, p)
         wall = time.perf_counter() - t0
         info = {
             "agent": self.i, "time": float(view["time"]), "status": status, "fallback": fallback,
             "iterations": int(st.get("iter_count", -1)), "wall_time_s": wall, "solver_call_s": t_solver,
-            "ipopt_wall_s": float(st.get("t_wall_total", float("nan"))),
-            "cost": float(J), "merit": float(merit),
-            "max_slack": float(max([0.0] + [float(np.max(x[b][self.m + self.n:])) for b in self.x_blocks])),
-            "terminal_slack": float(x[self.i_tT]),
+            "cost": J, "merit": merit,
+            # IPOPT's slacks (None where its solution was not applied): the largest, and w of
+            # the applied interval (the violation of its tightened rows the NLP accepts)
+            "max_slack": float(max([0.0] + [float(np.max(x[b][self.m + self.n:])) for b in self.x_blocks]))
+            if solved else None,
+            "max_first_interval_slack": float(np.max(x[self.x_blocks[0]][self.m + self.n:], initial=0.0))
+            if solved else None,
+            "terminal_slack": float(x[self.i_tT]) if solved else None,
+            "dropped_obstacles": self.dropped_obstacles,
         }
         return U[0].copy(), plan, info

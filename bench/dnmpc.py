@@ -128,14 +128,14 @@ def run_rust(cfg: Any, controller: Path, steps: int, seed: int | None) -> dict:
             "fallbacks": run.fallback_counts(), "steps": steps}
 
 
-def build_casadi(cfg: Any, controller: Path, dual: bool, jit: bool) -> tuple[list, dict, float]:
+def build_casadi(cfg: Any, controller: Path, dual: bool, jit: bool, guard: bool = True) -> tuple[list, dict, float]:
     text = controller.read_text()
     ctrl = json.loads(text)
     t0 = time.perf_counter()
     cert = _core.certify(cfg, text)
     opts = dict(IPOPT_OPTIONS, **(IPOPT_WARM if dual else {}))
     n_obs = max(1, int(np.asarray(cfg.obstacles).reshape(-1, 4).shape[0]))
-    agents = [CasadiAgent(cfg, ctrl, cert["agents"][i], i, n_obs, opts, dual_warm_start=dual, jit=jit)
+    agents = [CasadiAgent(cfg, ctrl, cert["agents"][i], i, n_obs, opts, dual_warm_start=dual, jit=jit, guard=guard)
               for i in range(cfg.n_agents)]
     return agents, ctrl, time.perf_counter() - t0
 
@@ -145,10 +145,11 @@ def order_of(ctrl: dict, n: int) -> list[int]:
     return list(flow.get("order") or range(n))
 
 
-def run_casadi(cfg: Any, controller: Path, steps: int, seed: int | None, dual: bool, jit: bool) -> dict:
+def run_casadi(cfg: Any, controller: Path, steps: int, seed: int | None, dual: bool, jit: bool,
+               guard: bool = True) -> dict:
     """The CasADi/IPOPT DNMPC closed loop on a World: sequential flow, local views."""
     t0 = time.perf_counter()
-    agents, ctrl, build = build_casadi(cfg, controller, dual, jit)
+    agents, ctrl, build = build_casadi(cfg, controller, dual, jit, guard)
     world = _core.World(cfg)
     world.reset(seed)
     order = order_of(ctrl, cfg.n_agents)
@@ -172,8 +173,10 @@ def run_casadi(cfg: Any, controller: Path, steps: int, seed: int | None, dual: b
             "iterations": pct([float(r["iterations"]) for r in infos]),
             "solves": [r["wall_time_s"] for r in infos], "violations": violations(m), "goals": goals(m),
             "all_goals": bool(m["all_goals_reached"]), "status": status,
-            "fallbacks": sum(bool(r["fallback"]) for r in infos),
-            "max_first_interval_slack": max((r["max_slack"] for r in infos), default=0.0), "steps": steps,
+            "fallbacks": {k: sum(r["fallback"] == k for r in infos) for k in ("kept_candidate", "solver_failed")},
+            "max_first_interval_slack": max((r["max_first_interval_slack"] for r in infos
+                                             if r["max_first_interval_slack"] is not None), default=0.0),
+            "solves_with_dropped_obstacles": sum(r["dropped_obstacles"] > 0 for r in infos), "steps": steps,
             "nlp_size": {"variables": agents[0].n_x, "constraints": agents[0].n_g, "parameters": agents[0].n_p}}
 
 
@@ -226,7 +229,7 @@ def check(cfg: Any, controller: Path, seed: int | None, dual: bool, label: str, 
                          "cost_rust": float(rep["cost"]), "cost_casadi": info["cost"],
                          "merit_rust": float(rep["merit"]), "merit_casadi": info["merit"],
                          "rust_status": rep["status"], "rust_scp_iterations": int(rep["scp_iterations"]),
-                         "ipopt_status": info["status"]})
+                         "ipopt_status": info["status"] + (f" ({info['fallback']})" if info["fallback"] else "")})
     return rows
 
 
@@ -290,7 +293,11 @@ def print_report(res: dict) -> None:
             r = d.get(ctl)
             if r:
                 fb = r["fallbacks"]
-                print(f"{'':<34}{ctl:<8}status {r['status']}  fallbacks {fb}")
+                extra = ""
+                if ctl == "casadi":
+                    extra = (f"  max first-interval slack {r['max_first_interval_slack']:.3g} m"
+                             f"  solves with more obstacle estimates than slots {r['solves_with_dropped_obstacles']}")
+                print(f"{'':<34}{ctl:<8}status {r['status']}  fallbacks {fb}{extra}")
     print()
     print("== targets (issue 4) ==")
     for t in res["targets"]:
@@ -318,6 +325,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=None, help="world seed (default: the scenario's)")
     ap.add_argument("--check", action="store_true", help="print the first-step agreement check")
     ap.add_argument("--primal-only", action="store_true", help="IPOPT warm start without multipliers")
+    ap.add_argument("--no-guard", action="store_true",
+                    help="apply IPOPT's solution even where its merit is worse than the shifted candidate's")
     ap.add_argument("--jit", action="store_true", help="JIT-compile the CasADi functions (needs a C compiler)")
     ap.add_argument("--no-casadi", action="store_true", help="Rust numbers only (as without casadi installed)")
     ap.add_argument("--json", metavar="OUT", help="write the numbers as JSON")
@@ -351,7 +360,9 @@ def main(argv: list[str] | None = None) -> int:
         opts = dict(IPOPT_OPTIONS, **(IPOPT_WARM if dual else {}))
         print(f"casadi {ca.__version__}; IPOPT options {opts}; "
               f"warm start: shifted primal{' + shifted multipliers (lam_g, lam_x)' if dual else ''}; "
-              f"jit {'on' if args.jit else 'off'}")
+              f"jit {'on' if args.jit else 'off'}; "
+              + ("IPOPT's solution applied as returned" if args.no_guard else
+                 "IPOPT's solution applied unless the shifted candidate has a lower merit"))
         res["ipopt_options"] = opts
     else:
         print(f"casadi is not installed ({CASADI_ERROR}): printing the Rust numbers only "
@@ -371,9 +382,11 @@ def main(argv: list[str] | None = None) -> int:
 
     if CASADI_ERROR is None:
         print(f"running CasADi/IPOPT paper closed loop ({paper_steps} steps) ...", flush=True)
-        res["paper"]["casadi"] = run_casadi(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed, dual, args.jit)
+        res["paper"]["casadi"] = run_casadi(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed, dual, args.jit,
+                                          not args.no_guard)
         print(f"running CasADi/IPOPT 6-DOF closed loop ({rigid_steps} steps) ...", flush=True)
-        res["rigid"]["casadi"] = run_casadi(rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed, dual, args.jit)
+        res["rigid"]["casadi"] = run_casadi(rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed, dual, args.jit,
+                                          not args.no_guard)
 
     rp, rr = res["paper"]["rust"], res["rigid"]["rust"]
     cp = res["paper"].get("casadi")
