@@ -42,9 +42,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 import casadi as ca
+import numpy as np
 
 RHO_CAP = 1e3  # as src/mpc/fhocp.rs
 FAR = 100.0  # offset of an inactive separation slot's centre [m]
@@ -170,7 +169,7 @@ class CasadiAgent:
         else:
             stages = list(tight["schedule"])
             x = s_times / h
-            at = lambda k: 0.0 if k == 0 else stages[min(k - 1, len(stages) - 1)]  # noqa: E731
+            at = lambda k: 0.0 if k == 0 else stages[min(k - 1, len(stages) - 1)]
             rho = np.array([at(int(np.floor(v))) * (1 - (v - np.floor(v))) + at(int(np.floor(v)) + 1) * (v - np.floor(v))
                             for v in x]) if stages else np.zeros(P + 1)
         self.rho = np.minimum(rho, RHO_CAP)
@@ -299,7 +298,7 @@ class CasadiAgent:
         self.x_slices = [slice(b.start + m, b.start + m + n) for b in self.x_blocks]
 
         Qd, Rd, Pd = ca.DM(self.Q), ca.DM(self.R), ca.DM(self.Pm)
-        err = lambda zs: zs - goal  # noqa: E731  (goal carries the angle branch)
+        err = lambda zs: zs - goal
         pidx = [0, 1] if self.model == "unicycle" else [0, 1, 2]
         lim = math.pi / 2 - self.eps
 
@@ -413,7 +412,7 @@ class CasadiAgent:
 
     def _warm_start(self, view: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Shifted previous solution (ũ of the feasibility appendix) or the hold input."""
-        n, m, N = self.n, self.m, self.N
+        N = self.N
         x0 = np.asarray(view["state"], dtype=float)
         shifted = self.prev is not None and abs(view["time"] - self.prev_time - self.h) < 1e-6 * max(self.h, 1.0)
         U = np.tile(self.u_eq, (N, 1))
@@ -458,7 +457,7 @@ class CasadiAgent:
         return xw, zs, lam_g, lam_x
 
     def _params(self, view: dict, plans: list[Plan | None], zs_warm: np.ndarray) -> np.ndarray:
-        P, dim, M = self.P, self.dim, self.M
+        P, dim = self.P, self.dim
         p = np.zeros(self.n_p)
         x0 = np.asarray(view["state"], dtype=float)
         goal = np.asarray(view["goal"], dtype=float).copy()
@@ -545,7 +544,7 @@ class CasadiAgent:
         t0 = time.perf_counter()
         xw, zs_warm, lam_g, lam_x = self._warm_start(view)
         p = self._params(view, plans, zs_warm)
-        args = dict(x0=xw, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        args = {"x0": xw, "p": p, "lbx": self.lbx, "ubx": self.ubx, "lbg": self.lbg, "ubg": self.ubg}
         if lam_g is not None:
             args["lam_g0"] = lam_g
             args["lam_x0"] = lam_x

@@ -33,7 +33,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 import swarmpc
 from swarmpc import _core
 
@@ -72,7 +71,6 @@ IPOPT_WARM = {
 try:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import casadi  # noqa: F401
-
     from casadi_fhocp import CasadiAgent
 
     CASADI_ERROR = None
@@ -89,7 +87,7 @@ def pct(values: list[float]) -> dict[str, float]:
     t = sorted(values)
     if not t:
         return {"median": float("nan"), "p90": float("nan"), "max": float("nan"), "n": 0}
-    pick = lambda q: t[int(round((len(t) - 1) * q))]  # noqa: E731
+    pick = lambda q: t[int(round((len(t) - 1) * q))]
     return {"median": pick(0.5), "p90": pick(0.9), "max": t[-1], "n": len(t)}
 
 
@@ -310,7 +308,7 @@ def print_check(rows: list[dict]) -> None:
     print(f"{'case':<8}{'variant':<32}{'obs':>4}{'agent':>6}  {'u_rust':<26}{'u_casadi':<26}{'|du|':>9}{'J_rust':>10}{'J_ipopt':>10}"
           f"{'merit_rust':>12}{'merit_ipopt':>12}  rust status (SCP its) / ipopt")
     for r in rows:
-        fu = lambda u: "[" + ", ".join(f"{x:+.4f}" for x in u[:3]) + (", …]" if len(u) > 3 else "]")  # noqa: E731
+        fu = lambda u: "[" + ", ".join(f"{x:+.4f}" for x in u[:3]) + (", …]" if len(u) > 3 else "]")
         print(f"{r['case']:<8}{r['variant']:<32}{r['obstacles_in_view']:>4}{r['agent']:>6}  {fu(r['u_rust']):<26}{fu(r['u_casadi']):<26}"
               f"{r['du_norm']:>9.2e}{r['cost_rust']:>10.4f}{r['cost_casadi']:>10.4f}{r['merit_rust']:>12.4f}"
               f"{r['merit_casadi']:>12.4f}  {r['rust_status']} ({r['rust_scp_iterations']}) / {r['ipopt_status']}")
@@ -377,16 +375,17 @@ def main(argv: list[str] | None = None) -> int:
         repeats.append(run_rust(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed)["closed_loop_s"])
     rust_paper["repeats"] = repeats
     res["paper"]["rust"] = rust_paper
-    print(f"running Rust 6-DOF closed loop ({rigid_steps} steps) ...", flush=True)
-    res["rigid"]["rust"] = run_rust(rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed)
-
+    # Each case's two controllers run back to back, so that they see similar machine load.
     if CASADI_ERROR is None:
         print(f"running CasADi/IPOPT paper closed loop ({paper_steps} steps) ...", flush=True)
         res["paper"]["casadi"] = run_casadi(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed, dual, args.jit,
-                                          not args.no_guard)
+                                            not args.no_guard)
+    print(f"running Rust 6-DOF closed loop ({rigid_steps} steps) ...", flush=True)
+    res["rigid"]["rust"] = run_rust(rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed)
+    if CASADI_ERROR is None:
         print(f"running CasADi/IPOPT 6-DOF closed loop ({rigid_steps} steps) ...", flush=True)
         res["rigid"]["casadi"] = run_casadi(rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed, dual, args.jit,
-                                          not args.no_guard)
+                                            not args.no_guard)
 
     rp, rr = res["paper"]["rust"], res["rigid"]["rust"]
     cp = res["paper"].get("casadi")
