@@ -202,6 +202,39 @@ impl SafetyMonitor {
     /// Evaluate all margins at one substep ending at time `t` (duration `dt`) and fold
     /// them into the episode statistics. Returns the substep's per-agent margins.
     pub fn record(&mut self, positions: &[[f64; 3]], pitches: Option<&[f64]>, t: f64, dt: f64) -> &Margins {
+        self.record_inner(positions, pitches, t, dt, None);
+        &self.current
+    }
+
+    /// [`SafetyMonitor::record`] that also lists the agent pairs (i < j) whose collision
+    /// margin is at most `threshold`, in (i, j) order.
+    pub fn record_with_close_pairs(
+        &mut self,
+        positions: &[[f64; 3]],
+        pitches: Option<&[f64]>,
+        t: f64,
+        dt: f64,
+        threshold: f64,
+        close: &mut Vec<(usize, usize)>,
+    ) -> &Margins {
+        close.clear();
+        self.record_inner(positions, pitches, t, dt, Some((threshold, close)));
+        &self.current
+    }
+
+    /// The per-agent margins of the last recorded substep.
+    pub fn current(&self) -> &Margins {
+        &self.current
+    }
+
+    fn record_inner(
+        &mut self,
+        positions: &[[f64; 3]],
+        pitches: Option<&[f64]>,
+        t: f64,
+        dt: f64,
+        mut close: Option<(f64, &mut Vec<(usize, usize)>)>,
+    ) {
         let n = self.n;
         let eps = self.spec.epsilon;
         self.current.fill(f64::INFINITY);
@@ -211,6 +244,11 @@ impl SafetyMonitor {
             for j in (i + 1)..n {
                 let m = dist(positions[i], positions[j]) - (self.spec.radii[i] + self.spec.radii[j]);
                 self.collision_pairs[pair_index(n, i, j)].record(m, eps, t, dt);
+                if let Some((th, list)) = close.as_mut() {
+                    if m <= *th {
+                        list.push((i, j));
+                    }
+                }
                 let c = &mut cur[Kind::Collision as usize];
                 c[i] = c[i].min(m);
                 c[j] = c[j].min(m);
@@ -249,7 +287,6 @@ impl SafetyMonitor {
             }
         }
         self.substeps += 1;
-        &self.current
     }
 
     pub fn to_json(&self) -> Value {

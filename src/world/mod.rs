@@ -21,6 +21,8 @@ pub mod view;
 
 use std::collections::BTreeMap;
 
+use rapier3d_f64::parry::query::RayCast;
+use rapier3d_f64::parry::shape::Ball;
 use rapier3d_f64::prelude::*;
 use serde_json::{json, Value};
 
@@ -42,6 +44,10 @@ const STATIC_CONTACT_FREQUENCY: f64 = 240.0;
 /// A pair is in contact when Rapier's deepest contact point is closer than this [m]
 /// (the solver's allowed penetration is 1 mm; resting bodies sit at ~1e-4).
 pub const CONTACT_DISTANCE: f64 = 1e-3;
+
+/// Agent pairs whose monitored clearance is within this of [`CONTACT_DISTANCE`] get the
+/// exact contact test (the monitor's clearance and the contact gap round differently).
+const CLOSE_SLACK: f64 = 1e-9;
 
 /// Why a step was refused. The world is unchanged when a step returns an error.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -72,6 +78,62 @@ pub struct StepReport {
     /// obstacle, boundary) at some substep of this step.
     pub in_contact: [Vec<bool>; 5],
     pub contacts: Vec<ContactEvent>,
+}
+
+impl StepReport {
+    /// A report with no agents (buffers grow on the first `World::step_into`).
+    pub fn empty() -> StepReport {
+        StepReport {
+            time: 0.0,
+            step: 0,
+            applied: Vec::new(),
+            saturated: Vec::new(),
+            margins: Margins::new(0),
+            violations: Default::default(),
+            violations_tight: Default::default(),
+            in_contact: Default::default(),
+            contacts: Vec::new(),
+        }
+    }
+
+    /// Clear for a step of `n` agents, keeping the buffers.
+    fn reset(&mut self, n: usize) {
+        fn fill<T: Copy>(v: &mut Vec<T>, n: usize, x: T) {
+            v.clear();
+            v.resize(n, x);
+        }
+        self.applied.clear();
+        fill(&mut self.saturated, n, false);
+        for k in 0..5 {
+            fill(&mut self.margins.per_agent[k], n, f64::INFINITY);
+            fill(&mut self.violations[k], n, false);
+            fill(&mut self.violations_tight[k], n, false);
+            fill(&mut self.in_contact[k], n, false);
+        }
+        self.contacts.clear();
+    }
+}
+
+/// One physics step of a kinematic (velocity-based) body's translation, computed as
+/// Rapier's solver does it: `num_solver_iterations` solver substeps, each capping the
+/// speed at the maximal linear velocity and adding v·dt/k. Same operations in the same
+/// order, so the result is bit for bit the pose Rapier would give (tests/world.rs).
+fn integrate_kinematic(p: &mut [f64; 3], linvel: Vector, params: &IntegrationParameters) {
+    let k = params.num_solver_iterations;
+    let hs = params.dt / k as f64;
+    let max_lin = params.max_linear_velocity();
+    let mut v = linvel;
+    let mut t = v3(*p);
+    for _ in 0..k {
+        if max_lin != f64::MAX {
+            let n = v.length();
+            if n > max_lin {
+                v *= max_lin / n;
+            }
+        }
+        t += v * hs;
+    }
+    *p = [t.x, t.y, t.z];
 }
 
 /// Per-agent plant data that Rapier does not hold.
@@ -108,6 +170,21 @@ pub struct World {
     contact_substeps: [Vec<u64>; 5],
     /// Scratch for the (kind, agent) pairs in contact at one substep.
     touch_scratch: Vec<(usize, usize)>,
+    /// Scratch for the pairs in contact at the end of one substep (sorted).
+    active_scratch: Vec<(ContactKind, usize, usize)>,
+    /// Scratch for the agent pairs whose clearance is within reach of a contact.
+    close_pairs: Vec<(usize, usize)>,
+    /// All agents are kinematic unicycles: their poses are integrated here, exactly as
+    /// Rapier's solver would, and Rapier holds no agent (see DEVELOPERS.md).
+    kinematic: bool,
+    /// Obstacle colliders as (pose, ball), for the ray casts.
+    obstacle_shapes: Vec<(Pose, Ball)>,
+    /// `reconstructed[i][l]`: agent i's fit of obstacle l, refreshed when it gets points.
+    reconstructed: Vec<Vec<Option<ReconstructedObstacle>>>,
+    /// Scratch for the obstacles within an agent's detection range.
+    /// Scratch for the obstacles within an agent's detection range, with their fits'
+    /// point counts before the scan.
+    ray_candidates: Vec<(usize, usize)>,
     saturation_count: Vec<u64>,
     settled_since: Vec<Option<f64>>,
     positions: Vec<[f64; 3]>,
@@ -146,6 +223,12 @@ impl World {
             effort: vec![0.0; n],
             contact_substeps: std::array::from_fn(|_| vec![0; n]),
             touch_scratch: Vec::new(),
+            active_scratch: Vec::new(),
+            close_pairs: Vec::new(),
+            kinematic: matches!(scenario.agents[0].dynamics, DynamicsModel::Unicycle(_)),
+            obstacle_shapes: Vec::new(),
+            reconstructed: Vec::new(),
+            ray_candidates: Vec::new(),
             saturation_count: vec![0; n],
             settled_since: vec![None; n],
             positions: vec![[0.0; 3]; n],
@@ -199,9 +282,19 @@ impl World {
         physics.integration_parameters.dt = substep;
         // Stiff static contacts: the boundary and obstacles are walls, not cushions.
         physics.integration_parameters.static_contact_softness = SpringCoefficients::new(STATIC_CONTACT_FREQUENCY, 1.0);
+        // The obstacles as Rapier places their colliders (a fixed body at the centre, identity
+        // rotation): the ray casts of `scan` use these poses.
+        self.obstacle_shapes.clear();
+        self.obstacle_shapes.extend(
+            s.obstacles.iter().map(|o| (Pose::from_parts(v3(o.center), Rotation::IDENTITY), Ball::new(o.radius))),
+        );
 
+        // Kinematic worlds hold no Rapier bodies at all: poses are integrated in
+        // `integrate_kinematic`, contacts decided on the exact geometry, rays cast on the
+        // obstacle balls directly.
+        let kinematic = self.kinematic;
         // Fixed obstacles.
-        for (l, o) in s.obstacles.iter().enumerate() {
+        for (l, o) in s.obstacles.iter().enumerate().filter(|_| !kinematic) {
             let body = physics.insert_body(RigidBodyBuilder::fixed().translation(v3(o.center)));
             let col = ColliderBuilder::ball(o.radius)
                 .density(0.0)
@@ -212,17 +305,29 @@ impl World {
         // Workspace boundary: thick convex tiles (see boundary.rs).
         // A free collider (no parent body): attaching a collider to a body makes Rapier
         // recompute the compound's CCD thickness over every tile, ~0.15 ms per reset.
-        let col = ColliderBuilder::new(self.boundary.shape.clone())
-            .translation(v3(s.workspace.center))
-            .density(0.0)
-            .user_data(ColliderKind::Boundary.encode())
-            .friction(0.0);
-        physics.insert_collider(col, None);
+        if !kinematic {
+            let col = ColliderBuilder::new(self.boundary.shape.clone())
+                .translation(v3(s.workspace.center))
+                .density(0.0)
+                .user_data(ColliderKind::Boundary.encode())
+                .friction(0.0);
+            physics.insert_collider(col, None);
+        }
 
         // Agents.
         let mut plants = Vec::with_capacity(n);
         for (i, a) in s.agents.iter().enumerate() {
             let z = &a.initial;
+            if kinematic {
+                self.positions[i] = [z[0], z[1], 0.0];
+                plants.push(Plant {
+                    body: RigidBodyHandle::invalid(),
+                    heading: z[2],
+                    true_mass: 0.0,
+                    true_inertia: [0.0; 3],
+                });
+                continue;
+            }
             let (builder, mass, inertia) = match &a.dynamics {
                 DynamicsModel::Unicycle(_) => {
                     let rot = Rotation::from_rotation_z(z[2]);
@@ -263,8 +368,10 @@ impl World {
             let heading = if matches!(a.dynamics, DynamicsModel::Unicycle(_)) { z[2] } else { 0.0 };
             plants.push(Plant { body, heading, true_mass: mass, true_inertia: inertia });
         }
-        // Populate the broad phase (ray casts at t = 0) without integrating.
-        physics.detect_collisions(&(), &());
+        // Populate the broad phase and narrow phase without integrating.
+        if !kinematic {
+            physics.detect_collisions(&(), &());
+        }
 
         self.physics = physics;
         self.plants = plants;
@@ -275,6 +382,7 @@ impl World {
         let planar = self.model.as_dyn().planar();
         let cap = s.sensing.max_points as usize;
         self.fits = (0..n).map(|_| (0..s.obstacles.len()).map(|_| SphereFit::new(planar, cap)).collect()).collect();
+        self.reconstructed = vec![vec![None; s.obstacles.len()]; n];
         self.monitor = SafetyMonitor::new(SafetySpec::from_scenario(s));
         self.open_contacts.clear();
         self.contact_log.clear();
@@ -306,15 +414,15 @@ impl World {
     /// Convert Rapier's pose and world-frame velocities to the paper's z_i.
     fn state_into(&self, i: usize, z: &mut [f64]) {
         let p = &self.plants[i];
-        let b = &self.physics.bodies[p.body];
-        let t = b.translation();
         match &self.model {
             DynamicsModel::Unicycle(_) => {
-                z[0] = t.x;
-                z[1] = t.y;
+                z[0] = self.positions[i][0];
+                z[1] = self.positions[i][1];
                 z[2] = p.heading;
             }
             DynamicsModel::RigidBody(_) => {
+                let b = &self.physics.bodies[p.body];
+                let t = b.translation();
                 let r = *b.rotation();
                 let e = euler_from_quaternion(r.w, r.x, r.y, r.z);
                 let v = b.linvel();
@@ -329,6 +437,9 @@ impl World {
     }
 
     fn refresh_geometry(&mut self) {
+        if self.kinematic {
+            return; // `positions` is the kinematic agents' own pose
+        }
         for (i, p) in self.plants.iter().enumerate() {
             let b = &self.physics.bodies[p.body];
             let t = b.translation();
@@ -343,6 +454,14 @@ impl World {
     /// Advance one control period h with `actions` (row-major n_agents × n_input) held
     /// constant (zero-order hold) over `timing.substeps` physics substeps.
     pub fn step(&mut self, actions: &[f64]) -> Result<StepReport, ActionError> {
+        let mut report = StepReport::empty();
+        self.step_into(actions, &mut report)?;
+        Ok(report)
+    }
+
+    /// [`World::step`] writing into `report` (its buffers are reused: no allocation once
+    /// they have their size). On error, the world and `report` are unchanged.
+    pub fn step_into(&mut self, actions: &[f64], report: &mut StepReport) -> Result<(), ActionError> {
         let n = self.n_agents();
         let m = self.n_input();
         if actions.len() != n * m {
@@ -351,9 +470,10 @@ impl World {
         if let Some(k) = actions.iter().position(|x| !x.is_finite()) {
             return Err(ActionError::NonFinite { agent: k / m, component: k % m, value: actions[k] });
         }
+        report.reset(n);
         // Project onto ‖u‖ ≤ ū (the input set U_i).
-        let mut applied = actions.to_vec();
-        let mut saturated = vec![false; n];
+        let applied = &mut report.applied;
+        applied.extend_from_slice(actions);
         for i in 0..n {
             let u = &mut applied[i * m..(i + 1) * m];
             let norm = u.iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -361,7 +481,7 @@ impl World {
             if norm > bound {
                 let s = bound / norm;
                 u.iter_mut().for_each(|x| *x *= s);
-                saturated[i] = true;
+                report.saturated[i] = true;
                 self.saturation_count[i] += 1;
             }
         }
@@ -369,30 +489,40 @@ impl World {
         let substeps = self.scenario.timing.substeps as usize;
         let dt = h / substeps as f64;
         for i in 0..n {
-            self.effort[i] += applied[i * m..(i + 1) * m].iter().map(|x| x * x).sum::<f64>() * h;
+            self.effort[i] += report.applied[i * m..(i + 1) * m].iter().map(|x| x * x).sum::<f64>() * h;
         }
-        let mut step_margins = Margins::new(n);
-        let mut violations: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
-        let mut violations_tight: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
-        let mut in_contact: [Vec<bool>; 5] = std::array::from_fn(|_| vec![false; n]);
-        let mut contacts = Vec::new();
         let t0 = self.step_count as f64 * h;
         let eps = self.scenario.epsilon;
         let mut w = [0.0; MAX_STATE];
+        let dim = self.model.as_dyn().disturbance_dim();
         for s in 0..substeps {
             let t_start = t0 + s as f64 * dt;
             let t_mid = t_start + 0.5 * dt;
             for i in 0..n {
-                let u = &applied[i * m..(i + 1) * m];
+                let u = &report.applied[i * m..(i + 1) * m];
                 let dist_model = self.scenario.disturbance_of(i);
-                let dim = self.model.as_dyn().disturbance_dim();
                 disturbance::sample(dist_model, t_mid, dim, &mut self.disturbance_rngs[i], &mut w);
                 self.apply_input(i, u, &w[..dim], dt);
             }
-            self.physics.step();
             let t_end = t0 + (s + 1) as f64 * dt;
-            self.refresh_geometry();
-            self.update_contacts(t_end, &mut contacts);
+            if self.kinematic {
+                // margins first: the monitor also finds the agent pairs near contact
+                self.monitor.record_with_close_pairs(
+                    &self.positions,
+                    None,
+                    t_end,
+                    dt,
+                    CONTACT_DISTANCE + CLOSE_SLACK,
+                    &mut self.close_pairs,
+                );
+                self.update_contacts_exact(t_end, &mut report.contacts);
+            } else {
+                self.physics.step();
+                self.refresh_geometry();
+                self.update_contacts(t_end, &mut report.contacts);
+                let pitches = Some(self.pitches.as_slice());
+                self.monitor.record(&self.positions, pitches, t_end, dt);
+            }
             // (kind, agent) pairs in contact at this substep, each counted once
             self.touch_scratch.clear();
             for &(kind, a, b) in self.open_contacts.keys() {
@@ -406,57 +536,51 @@ impl World {
             self.touch_scratch.dedup();
             for &(k, i) in &self.touch_scratch {
                 self.contact_substeps[k][i] += 1;
-                in_contact[k][i] = true;
+                report.in_contact[k][i] = true;
             }
-            let pitches = matches!(self.model, DynamicsModel::RigidBody(_)).then_some(self.pitches.as_slice());
-            let cur = self.monitor.record(&self.positions, pitches, t_end, dt);
+            let cur = self.monitor.current();
             for kind in KINDS {
                 let k = kind as usize;
+                let row = &cur.per_agent[k];
+                let (mins, hard, tight) =
+                    (&mut report.margins.per_agent[k], &mut report.violations[k], &mut report.violations_tight[k]);
                 for i in 0..n {
-                    let v = cur.per_agent[k][i];
-                    if v < step_margins.per_agent[k][i] {
-                        step_margins.per_agent[k][i] = v;
+                    let v = row[i];
+                    if v < mins[i] {
+                        mins[i] = v;
                     }
-                    violations[k][i] |= v <= 0.0;
-                    violations_tight[k][i] |= v < eps;
+                    hard[i] |= v <= 0.0;
+                    tight[i] |= v < eps;
                 }
             }
         }
         self.step_count += 1;
         self.time = self.step_count as f64 * h;
+        report.time = self.time;
+        report.step = self.step_count;
         self.scan();
         self.update_goal_status();
-        Ok(StepReport {
-            time: self.time,
-            step: self.step_count,
-            applied,
-            saturated,
-            margins: step_margins,
-            violations,
-            violations_tight,
-            in_contact,
-            contacts,
-        })
+        Ok(())
     }
 
     /// Apply one agent's input and disturbance for one substep of length `dt`.
     fn apply_input(&mut self, i: usize, u: &[f64], w: &[f64], dt: f64) {
         let plant = &mut self.plants[i];
-        let body = &mut self.physics.bodies[plant.body];
         match &self.model {
             DynamicsModel::Unicycle(_) => {
                 // ẋ = v cos θ + w₁, ẏ = v sin θ + w₂, θ̇ = ω + w₃, as a velocity-based kinematic
                 // body. The heading of the linear velocity is taken at the substep midpoint
-                // (θ + θ̇ dt/2), which makes Rapier's straight-line position update
-                // second-order accurate along the arc.
+                // (θ + θ̇ dt/2), which makes the straight-line position update second-order
+                // accurate along the arc.
                 let omega = u[1] + w[2];
                 let mid = plant.heading + 0.5 * omega * dt;
                 let (s, c) = mid.sin_cos();
-                body.set_linvel(Vector::new(u[0] * c + w[0], u[0] * s + w[1], 0.0), true);
-                body.set_angvel(Vector::new(0.0, 0.0, omega), true);
+                let linvel = Vector::new(u[0] * c + w[0], u[0] * s + w[1], 0.0);
+                integrate_kinematic(&mut self.positions[i], linvel, &self.physics.integration_parameters);
                 plant.heading += omega * dt;
             }
             DynamicsModel::RigidBody(rb) => {
+                let body = &mut self.physics.bodies[plant.body];
                 // v̇ = M⁻¹(u − C v − g) + w̃: world force f, body torque τ; w̃ scaled by the
                 // true mass/inertia so it enters v̇ as specified.
                 let rot = *body.rotation();
@@ -476,16 +600,18 @@ impl World {
         }
     }
 
-    /// Contact bookkeeping at the end of a substep. Rapier's narrow phase gives the
-    /// candidate pairs; a pair is in contact when it touches within [`CONTACT_DISTANCE`]:
-    /// measured on the exact spheres for agent–agent and agent–obstacle pairs (at the
-    /// substep's end), and by Rapier's deepest contact point for the tiled boundary (the
-    /// physical wall). Rapier's own collision events are not used: they also fire on
-    /// predictive contacts, e.g. one substep before a fast kinematic body touches.
+    /// Contact bookkeeping at the end of a substep (rigid bodies). Rapier's narrow phase
+    /// gives the candidate pairs; a pair is in contact when it touches within
+    /// [`CONTACT_DISTANCE`]: measured on the exact spheres for agent–agent and
+    /// agent–obstacle pairs (at the substep's end), and by Rapier's deepest contact point
+    /// for the tiled boundary (the physical wall). Rapier's own collision events are not
+    /// used: they also fire on predictive contacts, e.g. one substep before a fast body
+    /// touches.
     fn update_contacts(&mut self, t: f64, out: &mut Vec<ContactEvent>) {
         let colliders = &self.physics.colliders;
         let radius = |i: usize| self.scenario.agents[i].radius;
-        let mut active = std::collections::BTreeSet::new();
+        let mut active = std::mem::take(&mut self.active_scratch);
+        active.clear();
         for pair in self.physics.contact_pairs() {
             let Some(key) = contacts::classify_pair(colliders, pair.collider1, pair.collider2) else { continue };
             let gap = match key {
@@ -497,20 +623,64 @@ impl World {
                 (ContactKind::Boundary, _, _) => pair.find_deepest_contact().map_or(f64::INFINITY, |(_, c)| c.dist),
             };
             if gap <= CONTACT_DISTANCE {
-                active.insert(key);
+                active.push(key);
             }
         }
-        let stopped: Vec<_> = self.open_contacts.keys().filter(|k| !active.contains(*k)).copied().collect();
-        for key in stopped {
-            self.open_contacts.remove(&key);
-            if let Some(iv) =
-                self.contact_log.iter_mut().rev().find(|iv| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none())
-            {
-                iv.stop = Some(t);
+        self.apply_active_contacts(&mut active, t, out);
+        self.active_scratch = active;
+    }
+
+    /// Contact bookkeeping at the end of a substep (kinematic unicycles), on the exact
+    /// geometry only: agent–agent and agent–obstacle spheres, and the exact workspace
+    /// sphere, each in contact when its clearance is at most [`CONTACT_DISTANCE`].
+    /// Kinematic bodies do not react to contacts, so there is no physical wall to consult.
+    fn update_contacts_exact(&mut self, t: f64, out: &mut Vec<ContactEvent>) {
+        let radius = |i: usize| self.scenario.agents[i].radius;
+        let mut active = std::mem::take(&mut self.active_scratch);
+        active.clear();
+        for &(i, j) in &self.close_pairs {
+            if dist(self.positions[i], self.positions[j]) - radius(i) - radius(j) <= CONTACT_DISTANCE {
+                active.push((ContactKind::Agent, i, j));
             }
-            out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: false, time: t });
         }
-        for key in active {
+        let boundary = &self.monitor.current().per_agent[Kind::Boundary as usize];
+        for i in 0..self.n_agents() {
+            for (l, o) in self.scenario.obstacles.iter().enumerate() {
+                if dist(self.positions[i], o.center) - radius(i) - o.radius <= CONTACT_DISTANCE {
+                    active.push((ContactKind::Obstacle, i, l));
+                }
+            }
+            if boundary[i] <= CONTACT_DISTANCE {
+                active.push((ContactKind::Boundary, i, 0));
+            }
+        }
+        self.apply_active_contacts(&mut active, t, out);
+        self.active_scratch = active;
+    }
+
+    /// Start and stop events: the changes between the open contacts and `active`.
+    fn apply_active_contacts(
+        &mut self,
+        active: &mut Vec<(ContactKind, usize, usize)>,
+        t: f64,
+        out: &mut Vec<ContactEvent>,
+    ) {
+        active.sort_unstable();
+        active.dedup();
+        if !self.open_contacts.is_empty() {
+            let stopped: Vec<_> =
+                self.open_contacts.keys().filter(|k| active.binary_search(k).is_err()).copied().collect();
+            for key in stopped {
+                self.open_contacts.remove(&key);
+                if let Some(iv) =
+                    self.contact_log.iter_mut().rev().find(|iv| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none())
+                {
+                    iv.stop = Some(t);
+                }
+                out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: false, time: t });
+            }
+        }
+        for &key in active.iter() {
             if let std::collections::btree_map::Entry::Vacant(e) = self.open_contacts.entry(key) {
                 e.insert(t);
                 self.contact_log.push(ContactInterval { kind: key.0, a: key.1, b: key.2, start: t, stop: None });
@@ -519,13 +689,13 @@ impl World {
         }
     }
 
-    /// Ray-cast obstacle sensing of every agent (once per control step).
+    /// Ray-cast obstacle sensing of every agent (once per control step). Each ray is cast
+    /// on every obstacle ball within reach (the same `Ball::cast_ray` at the same collider
+    /// pose that Rapier's query pipeline calls) and keeps the nearest hit before b_i.
     fn scan(&mut self) {
         let n = self.n_agents();
         let noise = self.scenario.sensing.noise_std;
         let planar = self.model.as_dyn().planar();
-        let pred = |_h: ColliderHandle, c: &Collider| ColliderKind::is_obstacle(c.user_data);
-        let qp = self.physics.query_pipeline_with_filter(QueryFilter::default().predicate(&pred));
         for i in 0..n {
             self.last_scan[i].clear();
             let b = self.scenario.agents[i].detection_range;
@@ -535,27 +705,53 @@ impl World {
             if !self.scenario.obstacles.iter().any(|o| dist(p, o.center) - o.radius < b) {
                 continue;
             }
+            // obstacles a ray of length b could reach (with room for rounding)
+            self.ray_candidates.clear();
+            let reach = b * (1.0 + 1e-9) + 1e-9;
+            let fits = &self.fits[i];
+            self.ray_candidates.extend(
+                self.scenario
+                    .obstacles
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, o)| dist(p, o.center) - o.radius < reach)
+                    .map(|(l, _)| (l, fits[l].n_points)),
+            );
+            let mut added = false;
             let origin = v3(p);
             for d in &self.directions {
                 let ray = Ray::new(origin, v3(*d));
                 // solid = false: an agent inside an obstacle still sees its surface.
-                if let Some((h, toi)) = qp.cast_ray(&ray, b, false) {
-                    let Some(ColliderKind::Obstacle(l)) =
-                        self.physics.colliders.get(h).and_then(|c| ColliderKind::decode(c.user_data))
-                    else {
-                        continue;
-                    };
-                    let mut p = [origin.x + d[0] * toi, origin.y + d[1] * toi, origin.z + d[2] * toi];
-                    if noise > 0.0 {
-                        let rng = &mut self.sensing_rngs[i];
-                        p[0] += noise * rng.normal();
-                        p[1] += noise * rng.normal();
-                        if !planar {
-                            p[2] += noise * rng.normal();
+                let mut best: Option<(usize, f64)> = None;
+                for &(l, _) in &self.ray_candidates {
+                    let (pose, ball) = &self.obstacle_shapes[l];
+                    let max = best.map_or(b, |x| x.1);
+                    if let Some(toi) = ball.cast_ray(pose, &ray, max, false) {
+                        if best.is_none_or(|x| toi < x.1) {
+                            best = Some((l, toi));
                         }
                     }
-                    self.fits[i][l].add(p);
-                    self.last_scan[i].push(p);
+                }
+                let Some((l, toi)) = best.filter(|x| x.1 < b) else { continue };
+                let mut q = [origin.x + d[0] * toi, origin.y + d[1] * toi, origin.z + d[2] * toi];
+                if noise > 0.0 {
+                    let rng = &mut self.sensing_rngs[i];
+                    q[0] += noise * rng.normal();
+                    q[1] += noise * rng.normal();
+                    if !planar {
+                        q[2] += noise * rng.normal();
+                    }
+                }
+                self.fits[i][l].add(q);
+                self.last_scan[i].push(q);
+                added = true;
+            }
+            if added {
+                // refresh the fits that got points (fits are cumulative: the others keep theirs)
+                for &(l, before) in &self.ray_candidates {
+                    if self.fits[i][l].n_points != before {
+                        self.reconstructed[i][l] = self.fits[i][l].reconstruct(l);
+                    }
                 }
             }
         }
@@ -616,7 +812,7 @@ impl World {
                 });
             }
         }
-        let obstacles = self.fits[i].iter().enumerate().filter_map(|(l, f)| f.reconstruct(l)).collect();
+        let obstacles = self.reconstructed[i].iter().flatten().cloned().collect();
         LocalView {
             agent: i,
             time: self.time,
@@ -715,4 +911,50 @@ fn v3(a: [f64; 3]) -> Vector {
 /// Convenience: kinds of margins as names, in the order of [`KINDS`].
 pub fn kind_names() -> [&'static str; 5] {
     KINDS.map(Kind::name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `integrate_kinematic` must give exactly the translation Rapier's pipeline gives a
+    /// velocity-based kinematic body (kinematic worlds rely on it to replay as before).
+    #[test]
+    fn kinematic_integration_is_bit_identical_to_rapier() {
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::ZERO;
+        physics.integration_parameters.dt = 0.1 / 7.0;
+        let mut rng = Rng::new(3);
+        let mut mine = Vec::new();
+        let mut handles = Vec::new();
+        for k in 0..6 {
+            let p = [rng.range(-5.0, 5.0), rng.range(-5.0, 5.0), 0.0];
+            let b = RigidBodyBuilder::kinematic_velocity_based()
+                .pose(Pose::from_parts(v3(p), Rotation::from_rotation_z(0.3 * k as f64)))
+                .soft_ccd_prediction(0.5);
+            let h = physics.insert_body(b);
+            // overlapping balls, as agents in a crowd
+            physics.insert_collider(
+                ColliderBuilder::ball(0.5).active_collision_types(ActiveCollisionTypes::all()),
+                Some(h),
+            );
+            handles.push(h);
+            mine.push(p);
+        }
+        for step in 0..300 {
+            for (k, h) in handles.iter().enumerate() {
+                // speeds up to 600 m/s: beyond Rapier's cap of 400
+                let s = if step % 50 == 7 { 600.0 } else { 5.0 };
+                let v = Vector::new(rng.range(-s, s), rng.range(-s, s), 0.0);
+                physics.bodies[*h].set_linvel(v, true);
+                physics.bodies[*h].set_angvel(Vector::new(0.0, 0.0, rng.range(-3.0, 3.0)), true);
+                integrate_kinematic(&mut mine[k], v, &physics.integration_parameters);
+            }
+            physics.step();
+            for (k, h) in handles.iter().enumerate() {
+                let t = physics.bodies[*h].translation();
+                assert_eq!([t.x, t.y, t.z], mine[k], "step {step} body {k}");
+            }
+        }
+    }
 }
