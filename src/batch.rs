@@ -21,7 +21,7 @@ use crate::dynamics::MAX_STATE;
 use crate::observation::{ObservationSpec, Observer};
 use crate::rng::Rng;
 use crate::safety::{Kind, KINDS};
-use crate::world::{ActionError, StepReport, World};
+use crate::world::{ActionError, LocalView, StepReport, World};
 
 /// Reward weights: r_i = −(e'Qe + u'Ru)·h − Σ_kind penalty_kind·[violated] + goal_bonus·[goal first reached].
 #[derive(Clone, Debug, Deserialize)]
@@ -218,6 +218,22 @@ pub struct StepOut {
     pub report: StepReport,
 }
 
+impl StepOut {
+    fn empty() -> StepOut {
+        StepOut {
+            obs: Vec::new(),
+            reward: Vec::new(),
+            cost: Vec::new(),
+            costs: Vec::new(),
+            margins: Vec::new(),
+            terminated: Vec::new(),
+            truncated: Vec::new(),
+            goal_reached: Vec::new(),
+            report: StepReport::empty(),
+        }
+    }
+}
+
 /// The non-physics state of an episode.
 #[derive(Clone, Debug)]
 pub struct Task {
@@ -231,6 +247,10 @@ pub struct Task {
     done: Vec<bool>,
     goal_paid: Vec<bool>,
     scratch: Vec<f64>,
+    /// The last step's outputs (buffers reused from step to step).
+    out: StepOut,
+    /// Scratch local view for the observations.
+    view: Option<LocalView>,
 }
 
 impl Task {
@@ -256,6 +276,8 @@ impl Task {
             done: vec![false; n],
             goal_paid: vec![false; n],
             scratch: vec![0.0; n * world.n_input()],
+            out: StepOut::empty(),
+            view: None,
             settings,
             resolved,
         })
@@ -322,8 +344,32 @@ impl Task {
         out
     }
 
+    /// Observations of every agent into `out` (n_agents × obs_dim), reusing a scratch view.
+    fn observe_into(observer: &Observer, view: &mut Option<LocalView>, world: &World, out: &mut Vec<f32>) {
+        let d = observer.dim(world);
+        out.clear();
+        out.resize(world.n_agents() * d, 0.0);
+        for (i, o) in out.chunks_mut(d).enumerate() {
+            match view {
+                Some(v) => world.local_view_into(i, v),
+                None => *view = Some(world.local_view(i)),
+            }
+            observer.observe_view(world, view.as_ref().expect("view set above"), o);
+        }
+    }
+
+    /// The outputs of the last [`Task::step_in_place`] (or [`Task::step`]).
+    pub fn last_out(&self) -> &StepOut {
+        &self.out
+    }
+
     /// One control step. Agents already done get zero input, zero reward and zero cost.
     pub fn step(&mut self, world: &mut World, actions: &[f64]) -> Result<StepOut, ActionError> {
+        self.step_in_place(world, actions).cloned()
+    }
+
+    /// [`Task::step`] into the task's own output buffers (no allocation once sized).
+    pub fn step_in_place(&mut self, world: &mut World, actions: &[f64]) -> Result<&StepOut, ActionError> {
         let n = world.n_agents();
         let m = world.n_input();
         let ns = world.n_state();
@@ -337,23 +383,27 @@ impl Task {
             }
         }
         self.observer.before_step(world);
-        let report = world.step(&self.scratch)?;
-        self.observer.after_step(world, &report.applied);
+        world.step_into(&self.scratch, &mut self.out.report)?;
+        self.observer.after_step(world, &self.out.report.applied);
         let rs = &self.resolved;
         let h = world.scenario().timing.control_period;
         let settled = world.settled_since();
-        let mut out = StepOut {
-            obs: self.observe_all(world),
-            reward: vec![0.0; n],
-            cost: vec![0.0; n],
-            costs: vec![0.0; n * 5],
-            margins: vec![0.0; n * 5],
-            terminated: vec![false; n],
-            truncated: vec![false; n],
-            goal_reached: settled.iter().map(Option::is_some).collect(),
-            report,
-        };
+        let out = &mut self.out;
+        Self::observe_into(&self.observer, &mut self.view, world, &mut out.obs);
+        fn fill<T: Copy>(v: &mut Vec<T>, n: usize, x: T) {
+            v.clear();
+            v.resize(n, x);
+        }
+        fill(&mut out.reward, n, 0.0);
+        fill(&mut out.cost, n, 0.0);
+        fill(&mut out.costs, n * 5, 0.0);
+        fill(&mut out.margins, n * 5, 0.0);
+        fill(&mut out.terminated, n, false);
+        fill(&mut out.truncated, n, false);
+        out.goal_reached.clear();
+        out.goal_reached.extend(settled.iter().map(Option::is_some));
         let model = world.model();
+        let mut z = [0.0; MAX_STATE];
         let mut e = [0.0; MAX_STATE];
         let truncate = world.step_count() >= rs.max_cycles;
         for i in 0..n {
@@ -364,7 +414,8 @@ impl Task {
                 continue;
             }
             let sc = world.scenario();
-            model.error(&world.state(i), &sc.agents[i].goal, &mut e[..ns]);
+            world.state_into_slice(i, &mut z[..ns]);
+            model.error(&z[..ns], &sc.agents[i].goal, &mut e[..ns]);
             let u = &out.report.applied[i * m..(i + 1) * m];
             let running: f64 = (0..ns).map(|c| rs.q[c] * e[c] * e[c]).sum::<f64>()
                 + (0..m).map(|c| rs.r[c] * u[c] * u[c]).sum::<f64>();
@@ -395,7 +446,7 @@ impl Task {
             out.truncated[i] = !terminate && truncate;
             self.done[i] = terminate || truncate;
         }
-        Ok(out)
+        Ok(&self.out)
     }
 }
 
@@ -533,54 +584,115 @@ impl Batch {
         if let Some(k) = actions.iter().position(|x| !x.is_finite()) {
             return Err(ActionError::NonFinite { agent: (k / m) % n, component: k % m, value: actions[k] });
         }
-        type One = Result<(StepOut, Option<(Vec<f32>, Value)>), String>;
-        let results: Vec<One> = self
-            .envs
-            .par_iter_mut()
-            .zip(actions.par_chunks(n * m))
-            .map(|(e, a)| {
-                let mut out = e.task.step(&mut e.world, a).map_err(|x| x.to_string())?;
-                let mut fin = None;
-                if e.task.all_done() {
-                    let metrics = e.world.episode_metrics();
-                    let reset_obs = e.task.reset(&mut e.world, None).map_err(|x| x.to_string())?;
-                    fin = Some((std::mem::replace(&mut out.obs, reset_obs), metrics));
-                }
-                Ok((out, fin))
-            })
-            .collect();
         let d = self.obs_dim;
         let mut o = BatchOut {
-            obs: Vec::with_capacity(nb * n * d),
-            reward: Vec::with_capacity(nb * n),
-            cost: Vec::with_capacity(nb * n),
-            costs: Vec::with_capacity(nb * n * 5),
-            margins: Vec::with_capacity(nb * n * 5),
-            terminated: Vec::with_capacity(nb * n),
-            truncated: Vec::with_capacity(nb * n),
-            goal_reached: Vec::with_capacity(nb * n),
-            done: Vec::with_capacity(nb),
+            obs: vec![0.0; nb * n * d],
+            reward: vec![0.0; nb * n],
+            cost: vec![0.0; nb * n],
+            costs: vec![0.0; nb * n * 5],
+            margins: vec![0.0; nb * n * 5],
+            terminated: vec![false; nb * n],
+            truncated: vec![false; nb * n],
+            goal_reached: vec![false; nb * n],
+            done: vec![false; nb],
         };
+        // Each env writes its rows of the outputs where it runs (one rayon task per chunk
+        // of envs, so that small worlds are not dominated by task overhead).
+        let rows = Rows {
+            obs: o.obs.chunks_mut(n * d),
+            reward: o.reward.chunks_mut(n),
+            cost: o.cost.chunks_mut(n),
+            costs: o.costs.chunks_mut(n * 5),
+            margins: o.margins.chunks_mut(n * 5),
+            terminated: o.terminated.chunks_mut(n),
+            truncated: o.truncated.chunks_mut(n),
+            goal_reached: o.goal_reached.chunks_mut(n),
+            done: o.done.iter_mut(),
+            final_obs: self.final_obs.chunks_mut(n * d),
+            final_metrics: self.final_metrics.iter_mut(),
+        };
+        let jobs: Vec<_> = self.envs.iter_mut().zip(actions.chunks(n * m)).zip(rows).collect();
+        let results: Vec<Result<(), String>> = jobs
+            .into_par_iter()
+            .with_min_len(ENVS_PER_TASK)
+            .map(|((e, a), r)| {
+                let out = e.task.step_in_place(&mut e.world, a).map_err(|x| x.to_string())?;
+                r.obs.copy_from_slice(&out.obs);
+                r.reward.copy_from_slice(&out.reward);
+                r.cost.copy_from_slice(&out.cost);
+                r.costs.copy_from_slice(&out.costs);
+                r.margins.copy_from_slice(&out.margins);
+                r.terminated.copy_from_slice(&out.terminated);
+                r.truncated.copy_from_slice(&out.truncated);
+                r.goal_reached.copy_from_slice(&out.goal_reached);
+                if e.task.all_done() {
+                    *r.final_metrics = Some(e.world.episode_metrics());
+                    r.final_obs.copy_from_slice(r.obs);
+                    let reset_obs = e.task.reset(&mut e.world, None).map_err(|x| x.to_string())?;
+                    r.obs.copy_from_slice(&reset_obs);
+                    *r.done = true;
+                }
+                Ok(())
+            })
+            .collect();
         for (b, r) in results.into_iter().enumerate() {
             // Errors here are resets of randomised scenarios that the generator could
             // not satisfy; reported as a shape-free action error would hide them, so panic
             // (the binding turns it into InternalError with the message).
-            let (out, fin) = r.unwrap_or_else(|msg| panic!("env {b}: {msg}"));
-            o.obs.extend_from_slice(&out.obs);
-            o.reward.extend_from_slice(&out.reward);
-            o.cost.extend_from_slice(&out.cost);
-            o.costs.extend_from_slice(&out.costs);
-            o.margins.extend_from_slice(&out.margins);
-            o.terminated.extend_from_slice(&out.terminated);
-            o.truncated.extend_from_slice(&out.truncated);
-            o.goal_reached.extend_from_slice(&out.goal_reached);
-            o.done.push(fin.is_some());
-            if let Some((final_obs, metrics)) = fin {
-                self.final_obs[b * n * d..(b + 1) * n * d].copy_from_slice(&final_obs);
-                self.final_metrics[b] = Some(metrics);
-            }
+            r.unwrap_or_else(|msg| panic!("env {b}: {msg}"));
         }
         Ok(o)
+    }
+}
+
+/// Envs per rayon task in [`Batch::step`].
+const ENVS_PER_TASK: usize = 8;
+
+/// One env's rows of a batched step's outputs, as iterators over all envs' rows.
+struct Rows<'a> {
+    obs: std::slice::ChunksMut<'a, f32>,
+    reward: std::slice::ChunksMut<'a, f64>,
+    cost: std::slice::ChunksMut<'a, f64>,
+    costs: std::slice::ChunksMut<'a, f64>,
+    margins: std::slice::ChunksMut<'a, f64>,
+    terminated: std::slice::ChunksMut<'a, bool>,
+    truncated: std::slice::ChunksMut<'a, bool>,
+    goal_reached: std::slice::ChunksMut<'a, bool>,
+    done: std::slice::IterMut<'a, bool>,
+    final_obs: std::slice::ChunksMut<'a, f32>,
+    final_metrics: std::slice::IterMut<'a, Option<Value>>,
+}
+
+struct Row<'a> {
+    obs: &'a mut [f32],
+    reward: &'a mut [f64],
+    cost: &'a mut [f64],
+    costs: &'a mut [f64],
+    margins: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    goal_reached: &'a mut [bool],
+    done: &'a mut bool,
+    final_obs: &'a mut [f32],
+    final_metrics: &'a mut Option<Value>,
+}
+
+impl<'a> Iterator for Rows<'a> {
+    type Item = Row<'a>;
+    fn next(&mut self) -> Option<Row<'a>> {
+        Some(Row {
+            obs: self.obs.next()?,
+            reward: self.reward.next()?,
+            cost: self.cost.next()?,
+            costs: self.costs.next()?,
+            margins: self.margins.next()?,
+            terminated: self.terminated.next()?,
+            truncated: self.truncated.next()?,
+            goal_reached: self.goal_reached.next()?,
+            done: self.done.next()?,
+            final_obs: self.final_obs.next()?,
+            final_metrics: self.final_metrics.next()?,
+        })
     }
 }
 

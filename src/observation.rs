@@ -20,7 +20,7 @@
 
 use crate::config::Scenario;
 use crate::dynamics::{Dynamics, DynamicsModel, MAX_STATE};
-use crate::world::World;
+use crate::world::{LocalView, World};
 
 /// Sizes of the padded blocks.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -143,10 +143,16 @@ impl Observer {
 
     /// Write agent i's observation into `out` (length [`Observer::dim`]).
     pub fn observe(&self, world: &World, i: usize, out: &mut [f32]) {
+        let view = world.local_view(i);
+        self.observe_view(world, &view, out);
+    }
+
+    /// [`Observer::observe`] from agent i's local view (`view.agent`), already built.
+    pub fn observe_view(&self, world: &World, view: &LocalView, out: &mut [f32]) {
+        let i = view.agent;
         let model_enum = &world.scenario().agents[i].dynamics;
         let model = world.model();
         let d = spatial_dim(model);
-        let view = world.local_view(i);
         out.iter_mut().for_each(|x| *x = 0.0);
         let mut k = 0;
         let mut put = |out: &mut [f32], x: f64| {

@@ -234,6 +234,16 @@ class Task:
         "terminated" (n,), "truncated" (n,), "goal_reached" (n,), "violations_tight"
         (n, 5), "in_contact" (n, 5), "saturated" (n,), "applied" (n, m), "time", "step",
         "contacts" [(kind, a, b, started, time)]}; columns of 5 follow `Task.kinds()`."""
+    def step_agents(
+        self, world: World, actions: dict[str, Any], live: list[str]
+    ) -> tuple[_F32, dict[str, _F32], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]], list[str]]:
+        """The parallel env's whole step in one call: `actions` maps names "agent_i" to
+        actions (None: zero input), `live` lists the live agents. Returns (obs (n, d),
+        {name: obs row (a view)}, rewards, terminations, truncations, infos {"cost",
+        "costs", "margins", "contacts", "goal_reached"}, names still live), dicts over
+        `live` in its order. Unknown names raise KeyError; bad actions ActionError."""
+    def last_output(self, world: World) -> dict[str, Any] | None:
+        """The last step's full output, as `step` returns it (None before the first)."""
     def observe(self, world: World) -> _F32:
         """Current observations (n_agents, obs_dim) without stepping."""
     def obs_dim(self, world: World) -> int: ...

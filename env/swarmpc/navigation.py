@@ -31,7 +31,7 @@ from . import _core, spaces
 from ._core import Config, World
 from .config import ConfigSource, load_config
 from .observations import ObservationLayout
-from .rewards import KINDS, RewardWeights, contacts_of
+from .rewards import RewardWeights
 
 PAPER_SCENARIO = "paper_unicycle.json"
 #: The paper's scenario acts in the order of its agents 3, 1, 2.
@@ -180,9 +180,9 @@ class NavigationParallelEnv(ParallelEnv):
                             for a, i in self._index.items()}
         self.state_space = spaces.state_space(len(self._state_vector()))
         self.agent_order = [self.possible_agents[i] for i in resolve_order(self.options.agent_order, cfg)]
-        self._actions = np.zeros((cfg.n_agents, cfg.n_input))
         self._obs = np.zeros((cfg.n_agents, self.layout.dim), dtype=np.float32)
         self._last_step: dict[str, Any] | None = None
+        self._stepped = False
         self._renderer = None
 
     def __reduce__(self):
@@ -214,6 +214,7 @@ class NavigationParallelEnv(ParallelEnv):
         self._obs = self._task.reset(self.world, seed)
         self.agents = self.possible_agents[:]
         self._last_step = None
+        self._stepped = False
         if self.render_mode is not None:
             self._get_renderer().reset()
             self._renderer.record(self.world)
@@ -226,42 +227,13 @@ class NavigationParallelEnv(ParallelEnv):
     def step(self, actions: Mapping[str, Any]):
         if not self.agents:
             raise RuntimeError("step() called on an environment with no live agents; call reset()")
-        u = self._actions
-        u.fill(0.0)
-        for a, act in actions.items():
-            i = self._index.get(a)
-            if i is None:
-                raise KeyError(f"unknown agent {a!r}; agents are {self.possible_agents}")
-            if act is not None:
-                u[i] = act
-        out = self._task.step(self.world, u)
-        self._last_step = out
-        self._obs = out["obs"]
         live = self.agents
-        idx = [self._index[a] for a in live]
-        rew = out["reward"].tolist()
-        term = out["terminated"].tolist()
-        trunc = out["truncated"].tolist()
-        cost = out["cost"].tolist()
-        costs = out["costs"].tolist()
-        margins = out["margins"].tolist()
-        goal = out["goal_reached"].tolist()
-        events = out["contacts"]
-        obs = {a: self._obs[i] for a, i in zip(live, idx)}
-        rewards = {a: rew[i] for a, i in zip(live, idx)}
-        terminations = {a: term[i] for a, i in zip(live, idx)}
-        truncations = {a: trunc[i] for a, i in zip(live, idx)}
-        infos = {
-            a: {
-                "cost": cost[i],
-                "costs": dict(zip(KINDS, costs[i])),
-                "margins": dict(zip(KINDS, margins[i])),
-                "contacts": contacts_of(events, i) if events else [],
-                "goal_reached": goal[i],
-            }
-            for a, i in zip(live, idx)
-        }
-        self.agents = [a for a, i in zip(live, idx) if not (term[i] or trunc[i])]
+        # One native call steps the world and builds every dict (rows of obs are views of
+        # self._obs; infos as documented: cost, costs, margins, contacts, goal_reached).
+        self._obs, obs, rewards, terminations, truncations, infos, self.agents = self._task.step_agents(
+            self.world, actions, live)
+        self._last_step = None
+        self._stepped = True
         if not self.agents:
             metrics = self.world.episode_metrics()
             for a in live:
@@ -288,7 +260,10 @@ class NavigationParallelEnv(ParallelEnv):
 
     @property
     def last_step(self) -> dict[str, Any] | None:
-        """The core's full output of the last step (arrays), for wrappers and rendering."""
+        """The core's full output of the last step (arrays), for wrappers and rendering
+        (built on first access after each step)."""
+        if self._last_step is None and self._stepped:
+            self._last_step = self._task.last_output(self.world)
         return self._last_step
 
     # -- rendering ----------------------------------------------------------------------
@@ -296,7 +271,7 @@ class NavigationParallelEnv(ParallelEnv):
         if self.render_mode is None:
             warnings.warn("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'")
             return None
-        frame = self._get_renderer().draw(self.world, self._last_step)
+        frame = self._get_renderer().draw(self.world, self.last_step)
         if self.render_mode == "rgb_array":
             return frame
         self._renderer.show(frame, 1.0 / self.metadata["render_fps"])

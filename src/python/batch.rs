@@ -2,8 +2,9 @@
 //! Arguments are converted with the GIL held; stepping runs with it released.
 
 use numpy::{AllowTypeChange, PyArray1, PyArrayLikeDyn, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 
 use super::config::PyConfig;
 use super::convert::json_to_py;
@@ -11,7 +12,7 @@ use super::errors::{action_error, config_error, internal_error};
 use super::world::PyWorld;
 use crate::batch::{kind_names, Batch, StepOut, Task, TaskSettings};
 use crate::safety::KINDS;
-use crate::world::StepReport;
+use crate::world::{ContactKind, StepReport};
 
 fn f32_array<'py>(py: Python<'py>, data: Vec<f32>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
     Ok(PyArray1::from_vec(py, data).reshape(shape.to_vec())?.into_any())
@@ -45,6 +46,65 @@ fn extract_actions<'py>(
         Ok(s) => s.to_vec(),
         Err(_) => arr.as_array().iter().copied().collect(),
     })
+}
+
+/// The index i of an agent named "agent_i" (i < n), or KeyError.
+fn agent_index(py: Python<'_>, key: &Bound<'_, PyAny>, n: usize) -> PyResult<usize> {
+    let parsed = key.cast::<PyString>().ok().and_then(|s| {
+        let s = s.to_str().ok()?;
+        let digits = s.strip_prefix("agent_")?;
+        let i: usize = digits.parse().ok()?;
+        (i < n && digits == i.to_string()).then_some(i)
+    });
+    parsed.ok_or_else(|| {
+        let names: Vec<String> = (0..n).map(|i| format!("'agent_{i}'")).collect();
+        let shown = key.repr().map(|r| r.to_string()).unwrap_or_else(|_| "?".into());
+        let _ = py;
+        pyo3::exceptions::PyKeyError::new_err(format!("unknown agent {shown}; agents are [{}]", names.join(", ")))
+    })
+}
+
+/// One agent's action into `u` (n_input values): a float32/float64 vector, any array-like
+/// of that many numbers (extra axes of length 1 are fine), or one number for all.
+fn read_action(py: Python<'_>, act: &Bound<'_, PyAny>, u: &mut [f64], agent: &Bound<'_, PyAny>) -> PyResult<()> {
+    if let Ok(a) = act.cast::<PyArray1<f32>>() {
+        if let Ok(ro) = a.try_readonly() {
+            if let Ok(s) = ro.as_slice() {
+                if s.len() == u.len() {
+                    u.iter_mut().zip(s).for_each(|(x, y)| *x = *y as f64);
+                    return Ok(());
+                }
+            }
+        }
+    }
+    let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = act.extract().map_err(|_| {
+        action_error(
+            py,
+            format!(
+                "the action of {} must be {} numbers",
+                agent.repr().map(|r| r.to_string()).unwrap_or_default(),
+                u.len()
+            ),
+        )
+    })?;
+    let view = arr.as_array();
+    if view.len() == u.len() && view.shape().iter().filter(|&&k| k != 1).count() <= 1 {
+        u.iter_mut().zip(view.iter()).for_each(|(x, y)| *x = *y);
+    } else if view.len() == 1 {
+        let v = *view.iter().next().expect("one element");
+        u.iter_mut().for_each(|x| *x = v);
+    } else {
+        return Err(action_error(
+            py,
+            format!(
+                "the action of {} must have shape ({},), got {:?}",
+                agent.repr().map(|r| r.to_string()).unwrap_or_default(),
+                u.len(),
+                view.shape()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn settings(py: Python<'_>, json: &str) -> PyResult<TaskSettings> {
@@ -143,6 +203,114 @@ impl PyTask {
             Ok(Err(e)) => Err(action_error(py, e.to_string())),
             Err(_) => Err(internal_error(py, "internal error in Task.step".into())),
         }
+    }
+
+    /// The whole step of the parallel PettingZoo env in one call (navigation.py):
+    /// `actions` maps agent names ("agent_i") to actions (None: zero input), `live` lists
+    /// the live agents' names. Returns (obs (n_agents, obs_dim), {name: obs row},
+    /// rewards, terminations, truncations, infos, the names still live), every dict over
+    /// `live` in its order. An unknown name raises KeyError; an action that is not
+    /// n_input finite numbers raises ActionError (the world is then unchanged).
+    fn step_agents<'py>(
+        &mut self,
+        py: Python<'py>,
+        world: &Bound<'py, PyWorld>,
+        actions: &Bound<'py, PyDict>,
+        live: &Bound<'py, PyList>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let mut w = world.borrow_mut();
+        let (n, m) = (w.inner.n_agents(), w.inner.n_input());
+        let d = self.inner.obs_dim(&w.inner);
+        let mut u = vec![0.0; n * m];
+        for (key, act) in actions.iter() {
+            let i = agent_index(py, &key, n)?;
+            if !act.is_none() {
+                read_action(py, &act, &mut u[i * m..(i + 1) * m], &key)?;
+            }
+        }
+        let task = &mut self.inner;
+        let inner = &mut w.inner;
+        let r = py.detach(|| {
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| task.step_in_place(inner, &u).map(|_| ())))
+        });
+        match r {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(action_error(py, e.to_string())),
+            Err(_) => return Err(internal_error(py, "internal error in Task.step".into())),
+        }
+        let o = self.inner.last_out();
+        let obs_all = f32_array(py, o.obs.clone(), &[n, d])?;
+        let obs = PyDict::new(py);
+        let rewards = PyDict::new(py);
+        let terms = PyDict::new(py);
+        let truncs = PyDict::new(py);
+        let infos = PyDict::new(py);
+        let still = PyList::empty(py);
+        let kinds = KINDS.map(|k| PyString::intern(py, k.name()));
+        let (k_cost, k_costs, k_margins, k_contacts, k_goal) = (
+            intern!(py, "cost"),
+            intern!(py, "costs"),
+            intern!(py, "margins"),
+            intern!(py, "contacts"),
+            intern!(py, "goal_reached"),
+        );
+        for a in live.iter() {
+            let i = agent_index(py, &a, n)?;
+            obs.set_item(&a, obs_all.get_item(i)?)?;
+            rewards.set_item(&a, o.reward[i])?;
+            terms.set_item(&a, o.terminated[i])?;
+            truncs.set_item(&a, o.truncated[i])?;
+            let info = PyDict::new(py);
+            info.set_item(k_cost, o.cost[i])?;
+            let costs = PyDict::new(py);
+            let margins = PyDict::new(py);
+            for k in 0..5 {
+                costs.set_item(&kinds[k], o.costs[i * 5 + k])?;
+                margins.set_item(&kinds[k], o.margins[i * 5 + k])?;
+            }
+            info.set_item(k_costs, costs)?;
+            info.set_item(k_margins, margins)?;
+            let contacts = PyList::empty(py);
+            for c in &o.report.contacts {
+                if c.a == i || (c.kind == ContactKind::Agent && c.b == i) {
+                    let e = PyDict::new(py);
+                    e.set_item(intern!(py, "kind"), c.kind.name())?;
+                    e.set_item(intern!(py, "a"), c.a)?;
+                    e.set_item(intern!(py, "b"), c.b)?;
+                    e.set_item(intern!(py, "started"), c.started)?;
+                    e.set_item(intern!(py, "time"), c.time)?;
+                    contacts.append(e)?;
+                }
+            }
+            info.set_item(k_contacts, contacts)?;
+            info.set_item(k_goal, o.goal_reached[i])?;
+            infos.set_item(&a, info)?;
+            if !(o.terminated[i] || o.truncated[i]) {
+                still.append(&a)?;
+            }
+        }
+        PyTuple::new(
+            py,
+            [
+                obs_all,
+                obs.into_any(),
+                rewards.into_any(),
+                terms.into_any(),
+                truncs.into_any(),
+                infos.into_any(),
+                still.into_any(),
+            ],
+        )
+    }
+
+    /// The full output of the last step, as `step` returns it (None before the first).
+    fn last_output<'py>(&self, py: Python<'py>, world: PyRef<'py, PyWorld>) -> PyResult<Bound<'py, PyAny>> {
+        let o = self.inner.last_out();
+        if o.report.step == 0 {
+            return Ok(py.None().into_bound(py));
+        }
+        let (n, m, d) = (world.inner.n_agents(), world.inner.n_input(), self.inner.obs_dim(&world.inner));
+        Ok(step_out_to_py(py, o.clone(), n, m, d)?.into_any())
     }
 
     /// Current observations (n_agents, obs_dim) without stepping.

@@ -411,6 +411,11 @@ impl World {
         z
     }
 
+    /// z_i(t) written into `z` (length n_state).
+    pub fn state_into_slice(&self, i: usize, z: &mut [f64]) {
+        self.state_into(i, z);
+    }
+
     /// Convert Rapier's pose and world-frame velocities to the paper's z_i.
     fn state_into(&self, i: usize, z: &mut [f64]) {
         let p = &self.plants[i];
@@ -792,42 +797,79 @@ impl World {
 
     /// The local view of agent i: all a decentralised controller may read.
     pub fn local_view(&self, i: usize) -> LocalView {
+        let mut view = LocalView {
+            agent: i,
+            time: 0.0,
+            state: Vec::new(),
+            goal: Vec::new(),
+            radius: 0.0,
+            sensing_range: 0.0,
+            detection_range: 0.0,
+            input_bound: 0.0,
+            epsilon: 0.0,
+            neighbours: Vec::new(),
+            sensed: Vec::new(),
+            obstacles: Vec::new(),
+            workspace: self.scenario.workspace.clone(),
+        };
+        self.local_view_into(i, &mut view);
+        view
+    }
+
+    /// [`World::local_view`] written into `view`, reusing its buffers.
+    pub fn local_view_into(&self, i: usize, view: &mut LocalView) {
         let a = &self.scenario.agents[i];
-        let neighbours = self.scenario.neighbours[i].clone();
-        let mut sensed = Vec::new();
+        let ns = self.n_state();
+        let neighbours = &self.scenario.neighbours[i];
+        view.agent = i;
+        view.time = self.time;
+        view.state.clear();
+        view.state.resize(ns, 0.0);
+        self.state_into(i, &mut view.state);
+        view.goal.clear();
+        view.goal.extend_from_slice(&a.goal);
+        view.radius = a.radius;
+        view.sensing_range = a.sensing_range;
+        view.detection_range = a.detection_range;
+        view.input_bound = a.input_bound;
+        view.epsilon = self.scenario.epsilon;
+        view.neighbours.clear();
+        view.neighbours.extend_from_slice(neighbours);
+        let mut k = 0;
+        let p_i = self.positions[i];
         for (j, b) in self.scenario.agents.iter().enumerate() {
             if j == i {
                 continue;
             }
-            let in_range = dist(self.positions[i], self.positions[j]) < a.sensing_range;
+            let in_range = dist(p_i, self.positions[j]) < a.sensing_range;
             let is_neighbour = neighbours.contains(&j);
             if in_range || is_neighbour {
-                sensed.push(SensedAgent {
-                    index: j,
-                    radius: b.radius,
-                    state: self.state(j),
-                    position: self.positions[j],
-                    is_neighbour,
-                    in_range,
-                });
+                if k == view.sensed.len() {
+                    view.sensed.push(SensedAgent {
+                        index: j,
+                        radius: 0.0,
+                        state: Vec::with_capacity(ns),
+                        position: [0.0; 3],
+                        is_neighbour: false,
+                        in_range: false,
+                    });
+                }
+                let s = &mut view.sensed[k];
+                s.index = j;
+                s.radius = b.radius;
+                s.state.clear();
+                s.state.resize(ns, 0.0);
+                self.state_into(j, &mut s.state);
+                s.position = self.positions[j];
+                s.is_neighbour = is_neighbour;
+                s.in_range = in_range;
+                k += 1;
             }
         }
-        let obstacles = self.reconstructed[i].iter().flatten().cloned().collect();
-        LocalView {
-            agent: i,
-            time: self.time,
-            state: self.state(i),
-            goal: a.goal.clone(),
-            radius: a.radius,
-            sensing_range: a.sensing_range,
-            detection_range: a.detection_range,
-            input_bound: a.input_bound,
-            epsilon: self.scenario.epsilon,
-            neighbours,
-            sensed,
-            obstacles,
-            workspace: self.scenario.workspace.clone(),
-        }
+        view.sensed.truncate(k);
+        view.obstacles.clear();
+        view.obstacles.extend(self.reconstructed[i].iter().flatten().cloned());
+        view.workspace.clone_from(&self.scenario.workspace);
     }
 
     /// Surface points agent i sensed in the last scan.
