@@ -7,6 +7,8 @@
 
 use std::f64::consts::FRAC_PI_2;
 
+use std::collections::BTreeMap;
+
 use serde_json::{json, Value};
 
 use crate::config::Scenario;
@@ -162,8 +164,11 @@ pub struct SafetyMonitor {
     n: usize,
     /// `agents[kind][i]`.
     pub agents: [Vec<MarginStats>; 5],
-    /// Agent–agent pairs (i < j), indexed by [`pair_index`].
-    pub collision_pairs: Vec<MarginStats>,
+    /// Minimum collision margin of each agent pair (i < j), indexed by [`pair_index`]:
+    /// a dense f64 per pair, so that the all-pairs loop streams 8 bytes per pair.
+    pair_min: Vec<f64>,
+    /// (hard, tight) violation counts of the pairs that ever violated, by pair index.
+    pair_violations: BTreeMap<usize, (ViolationStats, ViolationStats)>,
     /// (i, j, stats) for j ∈ N_i.
     pub connectivity_pairs: Vec<(usize, usize, MarginStats)>,
     /// `obstacle_pairs[i * L + l]`.
@@ -186,7 +191,8 @@ impl SafetyMonitor {
         SafetyMonitor {
             n,
             agents: std::array::from_fn(|_| vec![MarginStats::default(); n]),
-            collision_pairs: vec![MarginStats::default(); n * n.saturating_sub(1) / 2],
+            pair_min: vec![f64::INFINITY; n * n.saturating_sub(1) / 2],
+            pair_violations: BTreeMap::new(),
             connectivity_pairs,
             obstacle_pairs: vec![MarginStats::default(); n * l],
             substeps: 0,
@@ -197,6 +203,13 @@ impl SafetyMonitor {
 
     pub fn spec(&self) -> &SafetySpec {
         &self.spec
+    }
+
+    /// Episode statistics of the agent pair (i, j), i < j.
+    pub fn collision_pair(&self, i: usize, j: usize) -> MarginStats {
+        let k = pair_index(self.n, i, j);
+        let (hard, tight) = self.pair_violations.get(&k).cloned().unwrap_or_default();
+        MarginStats { min: self.pair_min[k], hard, tight }
     }
 
     /// Evaluate all margins at one substep ending at time `t` (duration `dt`) and fold
@@ -240,19 +253,32 @@ impl SafetyMonitor {
         self.current.fill(f64::INFINITY);
         let cur = &mut self.current.per_agent;
         // Spec. 2: inter-agent clearance, all pairs.
+        let radii = &self.spec.radii;
+        let c = &mut cur[Kind::Collision as usize];
         for i in 0..n {
+            let (p_i, r_i) = (positions[i], radii[i]);
+            let mut c_i = c[i];
+            let first = if i + 1 < n { pair_index(n, i, i + 1) } else { 0 };
             for j in (i + 1)..n {
-                let m = dist(positions[i], positions[j]) - (self.spec.radii[i] + self.spec.radii[j]);
-                self.collision_pairs[pair_index(n, i, j)].record(m, eps, t, dt);
+                let m = dist(p_i, positions[j]) - (r_i + radii[j]);
+                let k = first + (j - i - 1);
+                if m < self.pair_min[k] {
+                    self.pair_min[k] = m;
+                }
+                if m <= 0.0 || m < eps {
+                    let v = self.pair_violations.entry(k).or_default();
+                    v.0.record(m <= 0.0, t, dt);
+                    v.1.record(m < eps, t, dt);
+                }
                 if let Some((th, list)) = close.as_mut() {
                     if m <= *th {
                         list.push((i, j));
                     }
                 }
-                let c = &mut cur[Kind::Collision as usize];
-                c[i] = c[i].min(m);
+                c_i = c_i.min(m);
                 c[j] = c[j].min(m);
             }
+            c[i] = c_i;
         }
         // Spec. 3: connectivity with N_i (judged against agent i's own d_i).
         for (i, j, stats) in self.connectivity_pairs.iter_mut() {
@@ -318,7 +344,7 @@ impl SafetyMonitor {
         let mut collision_pairs = Vec::new();
         for i in 0..n {
             for j in (i + 1)..n {
-                let s = &self.collision_pairs[pair_index(n, i, j)];
+                let s = self.collision_pair(i, j);
                 let mut v = s.to_json();
                 v["a"] = json!(i);
                 v["b"] = json!(j);

@@ -189,7 +189,14 @@ pub struct World {
     settled_since: Vec<Option<f64>>,
     positions: Vec<[f64; 3]>,
     pitches: Vec<f64>,
+    /// Uniform grid of the agents (cell, agent), sorted, for the sensed-agent search of
+    /// large worlds (more than [`GRID_MIN_AGENTS`]); cells are wider than every d_i.
+    grid: Vec<([i64; 3], usize)>,
+    grid_cell: f64,
 }
+
+/// Worlds with more agents than this find the agents within d_i through a uniform grid.
+const GRID_MIN_AGENTS: usize = 64;
 
 impl World {
     /// Build a world from a validated scenario and reset it with the scenario's seed.
@@ -229,6 +236,8 @@ impl World {
             obstacle_shapes: Vec::new(),
             reconstructed: Vec::new(),
             ray_candidates: Vec::new(),
+            grid: Vec::new(),
+            grid_cell: 0.0,
             saturation_count: vec![0; n],
             settled_since: vec![None; n],
             positions: vec![[0.0; 3]; n],
@@ -393,6 +402,23 @@ impl World {
         self.refresh_geometry();
         self.scan();
         self.update_goal_status();
+        self.update_grid();
+    }
+
+    /// Rebuild the agent grid (large worlds only) after the positions changed.
+    fn update_grid(&mut self) {
+        let n = self.n_agents();
+        self.grid.clear();
+        if n <= GRID_MIN_AGENTS {
+            return;
+        }
+        let d = self.scenario.agents.iter().map(|a| a.sensing_range).fold(0.0, f64::max);
+        // wider than d by a margin, so that rounding cannot put two agents closer than d
+        // two cells apart
+        self.grid_cell = d * (1.0 + 1e-9) + 1e-9;
+        let cell = self.grid_cell;
+        self.grid.extend(self.positions.iter().enumerate().map(|(i, p)| (grid_key(*p, cell), i)));
+        self.grid.sort_unstable();
     }
 
     /// z_i(t) of every agent, row-major (n_agents × n_state), in the paper's coordinates.
@@ -565,6 +591,7 @@ impl World {
         report.step = self.step_count;
         self.scan();
         self.update_goal_status();
+        self.update_grid();
         Ok(())
     }
 
@@ -837,7 +864,28 @@ impl World {
         view.neighbours.extend_from_slice(neighbours);
         let mut k = 0;
         let p_i = self.positions[i];
-        for (j, b) in self.scenario.agents.iter().enumerate() {
+        // candidates j in index order: every agent, or (large worlds) those in the 27
+        // cells around i and N_i
+        let mut near = Vec::new();
+        if !self.grid.is_empty() {
+            let c = grid_key(p_i, self.grid_cell);
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let key = [c[0] + dx, c[1] + dy, c[2] + dz];
+                        let lo = self.grid.partition_point(|e| e.0 < key);
+                        near.extend(self.grid[lo..].iter().take_while(|e| e.0 == key).map(|e| e.1));
+                    }
+                }
+            }
+            near.extend_from_slice(neighbours);
+            near.sort_unstable();
+            near.dedup();
+        }
+        let all = self.grid.is_empty();
+        let candidates = (0..if all { self.n_agents() } else { near.len() }).map(|k| if all { k } else { near[k] });
+        for j in candidates {
+            let b = &self.scenario.agents[j];
             if j == i {
                 continue;
             }
@@ -945,6 +993,11 @@ fn contact_kind_to_safety(k: ContactKind) -> Kind {
     }
 }
 
+/// The grid cell of a point for cells of width `cell`.
+fn grid_key(p: [f64; 3], cell: f64) -> [i64; 3] {
+    p.map(|x| (x / cell).floor() as i64)
+}
+
 #[inline]
 fn v3(a: [f64; 3]) -> Vector {
     Vector::new(a[0], a[1], a[2])
@@ -996,6 +1049,36 @@ mod tests {
             for (k, h) in handles.iter().enumerate() {
                 let t = physics.bodies[*h].translation();
                 assert_eq!([t.x, t.y, t.z], mine[k], "step {step} body {k}");
+            }
+        }
+    }
+
+    /// Large worlds search the sensed agents through a grid: the views must equal the
+    /// all-agents search.
+    #[test]
+    fn grid_search_gives_the_same_local_views() {
+        let cols = 12;
+        let agents: Vec<_> = (0..cols * cols)
+            .map(|k| {
+                let (x, y) = ((k % cols) as f64 * 1.5 - 8.0, (k / cols) as f64 * 1.5 - 8.0);
+                serde_json::json!({"name": format!("a{k}"), "radius": 0.5, "sensing_range": 2.0 + 0.01 * (k % 7) as f64,
+                    "detection_range": 3.0, "dynamics": {"model": "unicycle"}, "input_bound": 5.0,
+                    "initial": [x, y, 0.0], "goal": [x + 1.0, y, 0.0]})
+            })
+            .collect();
+        let v = serde_json::json!({"workspace": {"center": [0, 0, 0], "radius": 40.0}, "obstacles": [],
+            "agents": agents, "timing": {"control_period": 0.1, "substeps": 2}});
+        let mut world = World::new(Scenario::from_value(&v).unwrap());
+        assert!(!world.grid.is_empty());
+        let mut rng = Rng::new(1);
+        for _ in 0..30 {
+            let u: Vec<f64> = (0..2 * cols * cols).map(|_| rng.range(-4.0, 4.0)).collect();
+            world.step(&u).unwrap();
+            let mut brute = std::mem::take(&mut world.grid);
+            let all: Vec<_> = (0..world.n_agents()).map(|i| world.local_view(i)).collect();
+            std::mem::swap(&mut world.grid, &mut brute);
+            for (i, view) in all.iter().enumerate() {
+                assert_eq!(&world.local_view(i), view, "agent {i}");
             }
         }
     }

@@ -1,7 +1,7 @@
 //! Obstacle sensing: rays within the detection range b_i, surface points, and a
 //! least-squares sphere (or, for planar agents, circle) fit per obstacle.
 
-use nalgebra::{DMatrix, Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector4};
+use nalgebra::{Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector4};
 
 use super::view::ReconstructedObstacle;
 
@@ -63,13 +63,13 @@ impl SphereFit {
             let idx = [0usize, 1, 3];
             let m = Matrix3::from_fn(|i, j| self.ata[(idx[i], idx[j])]);
             let v = Vector3::new(self.atb[0], self.atb[1], self.atb[3]);
-            let sol = well_conditioned_solve(&m, &v)?;
+            let sol = well_conditioned_solve(&m, &v, m.symmetric_eigen().eigenvalues.as_slice())?;
             ([sol[0], sol[1], 0.0], sol[2])
         } else {
             if self.n_points < 4 {
                 return None;
             }
-            let sol = well_conditioned_solve(&self.ata, &self.atb)?;
+            let sol = well_conditioned_solve(&self.ata, &self.atb, self.ata.symmetric_eigen().eigenvalues.as_slice())?;
             ([sol[0], sol[1], sol[2]], sol[3])
         };
         let r2 = k + c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
@@ -98,10 +98,15 @@ impl SphereFit {
 
 /// Solve the normal equations m x = v when m is well conditioned (smallest eigenvalue at
 /// least 1e-12 of the largest): degenerate point sets (coplanar, collinear) give `None`.
-fn well_conditioned_solve<const D: usize>(m: &SMatrix<f64, D, D>, v: &SVector<f64, D>) -> Option<SVector<f64, D>> {
-    let eig = DMatrix::from_column_slice(D, D, m.as_slice()).symmetric_eigen();
-    let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
-    let min = eig.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
+/// `eigenvalues` are m's (nalgebra's `symmetric_eigen`, at the matrix's static size: the
+/// same algorithm as on a heap `DMatrix`, without the allocation).
+fn well_conditioned_solve<const D: usize>(
+    m: &SMatrix<f64, D, D>,
+    v: &SVector<f64, D>,
+    eigenvalues: &[f64],
+) -> Option<SVector<f64, D>> {
+    let max = eigenvalues.iter().cloned().fold(0.0, f64::max);
+    let min = eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
     if !(max > 0.0) || min < 1e-12 * max {
         return None;
     }
