@@ -11,6 +11,8 @@
 //! sequence. Seeds drive the world's random disturbance and sensing noise and, with
 //! randomisation on, the scenario generator.
 
+use std::sync::Arc;
+
 use rayon::prelude::*;
 use serde::Deserialize;
 use serde_json::Value;
@@ -21,7 +23,7 @@ use crate::dynamics::MAX_STATE;
 use crate::observation::{ObservationSpec, Observer};
 use crate::rng::Rng;
 use crate::safety::{Kind, KINDS};
-use crate::world::{ActionError, LocalView, StepReport, World};
+use crate::world::{ActionError, EpisodeRecord, LocalView, StepReport, World};
 
 /// Reward weights: r_i = −(e'Qe + u'Ru)·h − Σ_kind penalty_kind·[violated] + goal_bonus·[goal first reached].
 #[derive(Clone, Debug, Deserialize)]
@@ -493,7 +495,8 @@ pub struct Batch {
     obs_dim: usize,
     /// (num_envs × n_agents × obs_dim): the last observation of each env's previous episode.
     pub final_obs: Vec<f32>,
-    pub final_metrics: Vec<Option<Value>>,
+    /// Each env's previous episode's metrics record (`to_json` gives the metrics).
+    pub final_metrics: Vec<Option<Arc<EpisodeRecord>>>,
 }
 
 impl Batch {
@@ -626,7 +629,7 @@ impl Batch {
                 r.truncated.copy_from_slice(&out.truncated);
                 r.goal_reached.copy_from_slice(&out.goal_reached);
                 if e.task.all_done() {
-                    *r.final_metrics = Some(e.world.episode_metrics());
+                    *r.final_metrics = Some(Arc::new(e.world.take_episode()));
                     r.final_obs.copy_from_slice(r.obs);
                     let reset_obs = e.task.reset(&mut e.world, None).map_err(|x| x.to_string())?;
                     r.obs.copy_from_slice(&reset_obs);
@@ -660,7 +663,7 @@ struct Rows<'a> {
     goal_reached: std::slice::ChunksMut<'a, bool>,
     done: std::slice::IterMut<'a, bool>,
     final_obs: std::slice::ChunksMut<'a, f32>,
-    final_metrics: std::slice::IterMut<'a, Option<Value>>,
+    final_metrics: std::slice::IterMut<'a, Option<Arc<EpisodeRecord>>>,
 }
 
 struct Row<'a> {
@@ -674,7 +677,7 @@ struct Row<'a> {
     goal_reached: &'a mut [bool],
     done: &'a mut bool,
     final_obs: &'a mut [f32],
-    final_metrics: &'a mut Option<Value>,
+    final_metrics: &'a mut Option<Arc<EpisodeRecord>>,
 }
 
 impl<'a> Iterator for Rows<'a> {

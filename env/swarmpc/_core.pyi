@@ -276,6 +276,9 @@ class Batch:
         """Last observations of each env's previous episode, (num_envs, n_agents, obs_dim)."""
     def final_metrics(self, b: int) -> dict[str, Any] | None:
         """Episode metrics of env b's previous episode (None before one has ended)."""
+    def final_record(self, b: int) -> EpisodeRecord | None:
+        """Env b's previous episode as a record that later episodes leave unchanged
+        (None before one has ended); `.metrics()` builds the dict."""
     def episode_metrics(self, b: int) -> dict[str, Any]: ...
     def config(self, b: int) -> Config:
         """The scenario env b runs now (changes per episode with randomisation)."""
@@ -294,3 +297,9 @@ class Batch:
     @property
     def max_cycles(self) -> int: ...
     def __len__(self) -> int: ...
+
+class EpisodeRecord:
+    """One finished episode of a batch env; the metrics dict is built on demand."""
+
+    def metrics(self) -> dict[str, Any]:
+        """The episode metrics, as `World.episode_metrics()` gave them at the episode's end."""

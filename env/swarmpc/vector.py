@@ -15,6 +15,8 @@ equal bit for bit (tests/python/test_vector.py).
 
 from __future__ import annotations
 
+import operator
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -24,6 +26,43 @@ from . import _core, spaces
 from .navigation import NavigationConfig, agent_names
 from .observations import ObservationLayout
 from .rewards import KINDS
+
+
+class FinalMetrics(Sequence):
+    """``infos["final_metrics"]``: per env, the metrics dict of the episode that ended in
+    this step, or None. A read-only sequence (index, iterate, compare with a list) whose
+    dicts are built on first access: most steps' consumers read few or none of them, and
+    building all of a large batch's dicts cost more than the step itself."""
+
+    def __init__(self, records: list[Any]):
+        self._records = records
+        self._built: dict[int, dict[str, Any]] = {}
+
+    def __len__(self) -> int:
+        return len(self._records)
+
+    def __getitem__(self, b):  # type: ignore[override]
+        if isinstance(b, slice):
+            return [self[i] for i in range(*b.indices(len(self)))]
+        b = operator.index(b)
+        if b < 0:
+            b += len(self)
+        record = self._records[b]
+        if record is None:
+            return None
+        if b not in self._built:
+            self._built[b] = record.metrics()
+        return self._built[b]
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, Sequence) and not isinstance(other, (str, bytes)):
+            return list(self) == list(other)
+        return NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"FinalMetrics({len(self)} envs, {sum(r is not None for r in self._records)} finished)"
 
 
 class VectorEnv:
@@ -80,8 +119,9 @@ class VectorEnv:
     def step(self, actions: np.ndarray):
         """Returns obs (B, N, d) float32, rewards (B, N), terminated (B, N), truncated (B, N),
         infos {"cost" (B, N), "costs" (B, N, 5), "margins" (B, N, 5), "goal_reached" (B, N),
-        "done" (B,), "final_observation" (B, N, d), "final_metrics" [dict | None] * B},
-        where the final entries are meaningful for envs with done[b]."""
+        "done" (B,), "final_observation" (B, N, d), "final_metrics" (a sequence of B
+        dict | None, see `FinalMetrics`)}, where the final entries are meaningful for
+        envs with done[b]."""
         self._fresh = False
         out = self._batch.step(np.asarray(actions, dtype=np.float64))
         done = out["done"]
@@ -95,7 +135,7 @@ class VectorEnv:
         }
         if done.any():
             infos["final_observation"] = self._batch.final_observation
-            infos["final_metrics"] = [self._batch.final_metrics(b) if done[b] else None for b in range(self.num_envs)]
+            infos["final_metrics"] = FinalMetrics([self._batch.final_record(b) if d else None for b, d in enumerate(done)])
         self._obs = out["obs"]
         return out["obs"], out["reward"], out["terminated"], out["truncated"], infos
 

@@ -441,7 +441,18 @@ impl PyBatch {
                 self.inner.num_envs()
             ))),
             Some(None) => Ok(py.None().into_bound(py)),
-            Some(Some(v)) => json_to_py(py, v),
+            Some(Some(v)) => json_to_py(py, &v.to_json()),
+        }
+    }
+    /// The record of env `b`'s previous episode (None before its first ends): a handle
+    /// that later episodes do not change; its `metrics()` builds the metrics dict.
+    fn final_record(&self, b: usize) -> PyResult<Option<PyEpisodeRecord>> {
+        match self.inner.final_metrics.get(b) {
+            None => Err(pyo3::exceptions::PyIndexError::new_err(format!(
+                "env index {b} out of range 0..{}",
+                self.inner.num_envs()
+            ))),
+            Some(r) => Ok(r.clone().map(|inner| PyEpisodeRecord { inner })),
         }
     }
     /// Episode metrics so far of env `b`'s running episode.
@@ -501,8 +512,23 @@ impl PyBatch {
     }
 }
 
+/// The metrics of one finished episode of a batch env, built on demand.
+#[pyclass(name = "EpisodeRecord", module = "swarmpc._core", frozen)]
+pub struct PyEpisodeRecord {
+    inner: std::sync::Arc<crate::world::EpisodeRecord>,
+}
+
+#[pymethods]
+impl PyEpisodeRecord {
+    /// The episode metrics (the same dict as `World.episode_metrics()` at the episode's end).
+    fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        json_to_py(py, &self.inner.to_json())
+    }
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyTask>()?;
+    m.add_class::<PyEpisodeRecord>()?;
     m.add_class::<PyBatch>()?;
     Ok(())
 }
