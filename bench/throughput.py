@@ -10,8 +10,8 @@ Prints agent-steps per second of
      envs: same N (4, VMAS's default), control period 0.1 s, 2 physics substeps, 12 lidar
      rays, no obstacles (VMAS's navigation has none);
 and the ratio swarmpc / peer, then a scaling table of the cost of one world step for
-N = 3, 10, 100, 1000 agents, split into the world (Rapier + exact margins + sensing) and
-the task (observations + rewards).
+N = 3, 10, 100, 1000 agents, split into the world (plant integration, exact margins,
+contacts, sensing) and the task (observations + rewards).
 
 A peer that is not installed is reported as such (install the `bench` extra: mpe2, vmas);
 no number is ever made up. This is a benchmark, not a test.
@@ -183,8 +183,8 @@ def step_time(cfg: dict, steps: int, observe_only: bool = False) -> float:
 
 
 def breakdown(n: int, steps: int) -> dict:
-    """Where a step's time goes, by difference: one physics substep (Rapier + the exact
-    all-pairs margins, O(N^2)), the observations (local views, O(N) per agent), and the
+    """Where a step's time goes, by difference: one physics substep (plant integration +
+    the exact all-pairs margins, O(N^2)), the observations (local views, O(N) per agent), and the
     rest (fixed per control step: rewards, report, conversion)."""
     total = step_time(grid_scenario(n, 2, 12), steps)
     one_sub = step_time(grid_scenario(n, 1, 12), steps)

@@ -161,8 +161,9 @@ class World:
         """The seed of the last reset."""
     @property
     def boundary_inset(self) -> float:
-        """How far inside r_W the physical (tiled) wall may lie [m]; boundary contacts can
-        start this much before the exact boundary margin reaches 0."""
+        """How far inside r_W the physical (tiled) wall may lie [m]; rigid-body boundary
+        contacts can start this much before the exact boundary margin reaches 0
+        (kinematic unicycles' boundary contacts are judged on the exact sphere)."""
     @property
     def positions(self) -> _F64:
         """p_i(t), shape (n_agents, 3) (z = 0 for planar models)."""

@@ -254,14 +254,30 @@ impl SafetyMonitor {
         let cur = &mut self.current.per_agent;
         // Spec. 2: inter-agent clearance, all pairs.
         let radii = &self.spec.radii;
+        let floor = close.as_ref().map_or(eps, |(th, _)| th.max(eps)).max(0.0);
         let c = &mut cur[Kind::Collision as usize];
         for i in 0..n {
             let (p_i, r_i) = (positions[i], radii[i]);
             let mut c_i = c[i];
             let first = if i + 1 < n { pair_index(n, i, i + 1) } else { 0 };
             for j in (i + 1)..n {
-                let m = dist(p_i, positions[j]) - (r_i + radii[j]);
                 let k = first + (j - i - 1);
+                // Skip the square root when the pair cannot matter: its margin is then
+                // above every threshold it is compared with (this pair's minimum, both
+                // agents' minima of this substep, 0, ε and the close-pair threshold),
+                // by a slack far above rounding, so no result depends on the skip.
+                let r = r_i + radii[j];
+                let p_j = positions[j];
+                let (dx, dy, dz) = (p_i[0] - p_j[0], p_i[1] - p_j[1], p_i[2] - p_j[2]);
+                let d2 = dx * dx + dy * dy + dz * dz;
+                let top = self.pair_min[k].max(c_i).max(c[j]).max(floor);
+                if top.is_finite() {
+                    let bound = top + r + 1e-9 * (1.0 + r.abs() + top.abs());
+                    if bound > 0.0 && d2 > bound * bound {
+                        continue;
+                    }
+                }
+                let m = dist(p_i, p_j) - r;
                 if m < self.pair_min[k] {
                     self.pair_min[k] = m;
                 }
@@ -388,6 +404,67 @@ mod tests {
             workspace_center: [0.0; 3],
             workspace_radius: 10.0,
             epsilon: 0.01,
+        }
+    }
+
+    /// The all-pairs loop skips far pairs: results must equal a plain evaluation.
+    #[test]
+    fn collision_margins_equal_the_plain_all_pairs_evaluation() {
+        let n = 60;
+        let mut rng = crate::rng::Rng::new(9);
+        let radii: Vec<f64> = (0..n).map(|_| rng.range(0.1, 0.6)).collect();
+        let s = SafetySpec {
+            radii: radii.clone(),
+            sensing_ranges: vec![2.0; n],
+            neighbours: vec![vec![]; n],
+            obstacles: vec![],
+            workspace_center: [0.0; 3],
+            workspace_radius: 100.0,
+            epsilon: 0.05,
+        };
+        let mut m = SafetyMonitor::new(s);
+        let mut pos: Vec<[f64; 3]> = (0..n).map(|_| [rng.range(-6.0, 6.0), rng.range(-6.0, 6.0), 0.0]).collect();
+        let mut mins = vec![f64::INFINITY; n * (n - 1) / 2];
+        let mut first_tight = vec![None; n * (n - 1) / 2];
+        let mut hard_count = vec![0u64; n * (n - 1) / 2];
+        let mut close = Vec::new();
+        for step in 0..200 {
+            for p in pos.iter_mut() {
+                p[0] += rng.range(-0.3, 0.3);
+                p[1] += rng.range(-0.3, 0.3);
+            }
+            let cur = m.record_with_close_pairs(&pos, None, step as f64, 0.01, 0.2, &mut close).clone();
+            let mut want_close = Vec::new();
+            for i in 0..n {
+                let mut c_i = f64::INFINITY;
+                for j in 0..n {
+                    if j != i {
+                        let g = dist(pos[i], pos[j]) - (radii[i.min(j)] + radii[i.max(j)]);
+                        c_i = c_i.min(g);
+                        if j > i {
+                            let k = pair_index(n, i, j);
+                            mins[k] = mins[k].min(g);
+                            if g < 0.05 && first_tight[k].is_none() {
+                                first_tight[k] = Some(step as f64);
+                            }
+                            hard_count[k] += (g <= 0.0) as u64;
+                            if g <= 0.2 {
+                                want_close.push((i, j));
+                            }
+                        }
+                    }
+                }
+                assert_eq!(cur.get(Kind::Collision, i), c_i, "step {step} agent {i}");
+            }
+            assert_eq!(close, want_close);
+        }
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let (got, k) = (m.collision_pair(i, j), pair_index(n, i, j));
+                assert_eq!(got.min, mins[k]);
+                assert_eq!(got.tight.first_violation_time, first_tight[k]);
+                assert_eq!(got.hard.violating_substeps, hard_count[k]);
+            }
         }
     }
 

@@ -273,8 +273,9 @@ impl World {
         self.seed
     }
     /// How far inside the exact sphere r_W the physical wall may lie [m]: the tiles'
-    /// skin plus their sagitta. Boundary contacts can start this much before the exact
-    /// boundary margin reaches 0.
+    /// skin plus their sagitta. Rigid-body boundary contacts can start this much before
+    /// the exact boundary margin reaches 0 (kinematic worlds judge boundary contacts on
+    /// the exact sphere; see DEVELOPERS.md).
     pub fn boundary_inset(&self) -> f64 {
         self.boundary.sagitta + boundary::SKIN
     }
