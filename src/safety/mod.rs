@@ -256,6 +256,14 @@ impl SafetyMonitor {
         let radii = &self.spec.radii;
         let floor = close.as_ref().map_or(eps, |(th, _)| th.max(eps)).max(0.0);
         let c = &mut cur[Kind::Collision as usize];
+        // Seed each agent's minimum with its index neighbours' margins (the same values
+        // the loop computes for those pairs, so the minima are unchanged): finite bounds
+        // from the start let the loop skip the far pairs.
+        for i in 1..n {
+            let m = dist(positions[i - 1], positions[i]) - (radii[i - 1] + radii[i]);
+            c[i - 1] = c[i - 1].min(m);
+            c[i] = c[i].min(m);
+        }
         for i in 0..n {
             let (p_i, r_i) = (positions[i], radii[i]);
             let mut c_i = c[i];
