@@ -1,6 +1,7 @@
 //! The simulated world: agents, obstacles and the workspace boundary in Rapier, with
 //! disturbances, model mismatch, contact reporting, ray-cast obstacle sensing and the
-//! exact safety monitor.
+//! exact safety monitor. Worlds of kinematic unicycles integrate their poses as Rapier
+//! would without running its pipeline (see DEVELOPERS.md, "Kinematic worlds").
 //!
 //! ```no_run
 //! use swarmpc::{Scenario, world::World};
@@ -139,6 +140,7 @@ fn integrate_kinematic(p: &mut [f64; 3], linvel: Vector, params: &IntegrationPar
 /// Per-agent plant data that Rapier does not hold.
 #[derive(Clone, Debug)]
 struct Plant {
+    /// The Rapier body (rigid bodies; invalid in kinematic worlds, which have none).
     body: RigidBodyHandle,
     /// Unwrapped heading of a unicycle (Rapier's rotation gives it modulo 2π).
     heading: f64,
