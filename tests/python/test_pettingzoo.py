@@ -249,3 +249,28 @@ def test_goal_termination_and_bonus():
     assert all(term.values()) and not env.agents
     assert all(infos[a]["goal_reached"] for a in infos)
     assert all(r == pytest.approx(5.0) for r in rew.values())
+
+
+def test_bad_actions_raise_and_leave_the_world_unchanged():
+    env = navigation_v0.parallel_env(max_cycles=20)
+    env.reset(seed=0)
+    ok = {a: np.array([1.0, 0.2], dtype=np.float32) for a in env.agents}
+    env.step(ok)
+    before = (env.world.time, env.world.states.copy(), list(env.agents))
+    bad_cases = [
+        ({**ok, "agent_1": np.array([np.nan, 0.0])}, swarmpc.ActionError),
+        ({**ok, "agent_1": np.zeros(3)}, swarmpc.ActionError),
+        ({**ok, "agent_1": "fast"}, swarmpc.ActionError),
+        ({**ok, "agent_9": np.zeros(2)}, KeyError),
+        ({**ok, "agent_01": np.zeros(2)}, KeyError),
+    ]
+    for actions, error in bad_cases:
+        with pytest.raises(error):
+            env.step(actions)
+        assert env.world.time == before[0] and env.agents == before[2]
+        assert np.array_equal(env.world.states, before[1])
+    # None and missing agents get zero input; lists, float64 and scalars are accepted
+    env.step({"agent_0": None, "agent_1": [1.0, 0.0], "agent_2": np.float64(0.5)})
+    applied = env.last_step["applied"]
+    assert np.array_equal(applied[0], [0.0, 0.0])
+    assert np.array_equal(applied[1], [1.0, 0.0]) and np.array_equal(applied[2], [0.5, 0.5])
