@@ -161,8 +161,9 @@ class World:
         """The seed of the last reset."""
     @property
     def boundary_inset(self) -> float:
-        """How far inside r_W the physical (tiled) wall may lie [m]; boundary contacts can
-        start this much before the exact boundary margin reaches 0."""
+        """How far inside r_W the physical (tiled) wall may lie [m]; rigid-body boundary
+        contacts can start this much before the exact boundary margin reaches 0
+        (kinematic unicycles' boundary contacts are judged on the exact sphere)."""
     @property
     def positions(self) -> _F64:
         """p_i(t), shape (n_agents, 3) (z = 0 for planar models)."""
@@ -234,6 +235,16 @@ class Task:
         "terminated" (n,), "truncated" (n,), "goal_reached" (n,), "violations_tight"
         (n, 5), "in_contact" (n, 5), "saturated" (n,), "applied" (n, m), "time", "step",
         "contacts" [(kind, a, b, started, time)]}; columns of 5 follow `Task.kinds()`."""
+    def step_agents(
+        self, world: World, actions: dict[str, Any], live: list[str]
+    ) -> tuple[_F32, dict[str, _F32], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]], list[str]]:
+        """The parallel env's whole step in one call: `actions` maps names "agent_i" to
+        actions (None: zero input), `live` lists the live agents. Returns (obs (n, d),
+        {name: obs row (a view)}, rewards, terminations, truncations, infos {"cost",
+        "costs", "margins", "contacts", "goal_reached"}, names still live), dicts over
+        `live` in its order. Unknown names raise KeyError; bad actions ActionError."""
+    def last_output(self, world: World) -> dict[str, Any] | None:
+        """The last step's full output, as `step` returns it (None before the first)."""
     def observe(self, world: World) -> _F32:
         """Current observations (n_agents, obs_dim) without stepping."""
     def obs_dim(self, world: World) -> int: ...
@@ -266,6 +277,9 @@ class Batch:
         """Last observations of each env's previous episode, (num_envs, n_agents, obs_dim)."""
     def final_metrics(self, b: int) -> dict[str, Any] | None:
         """Episode metrics of env b's previous episode (None before one has ended)."""
+    def final_record(self, b: int) -> EpisodeRecord | None:
+        """Env b's previous episode as a record that later episodes leave unchanged
+        (None before one has ended); `.metrics()` builds the dict."""
     def episode_metrics(self, b: int) -> dict[str, Any]: ...
     def config(self, b: int) -> Config:
         """The scenario env b runs now (changes per episode with randomisation)."""
@@ -284,3 +298,9 @@ class Batch:
     @property
     def max_cycles(self) -> int: ...
     def __len__(self) -> int: ...
+
+class EpisodeRecord:
+    """One finished episode of a batch env; the metrics dict is built on demand."""
+
+    def metrics(self) -> dict[str, Any]:
+        """The episode metrics, as `World.episode_metrics()` gave them at the episode's end."""

@@ -7,6 +7,8 @@
 
 use std::f64::consts::FRAC_PI_2;
 
+use std::collections::BTreeMap;
+
 use serde_json::{json, Value};
 
 use crate::config::Scenario;
@@ -162,8 +164,11 @@ pub struct SafetyMonitor {
     n: usize,
     /// `agents[kind][i]`.
     pub agents: [Vec<MarginStats>; 5],
-    /// Agent–agent pairs (i < j), indexed by [`pair_index`].
-    pub collision_pairs: Vec<MarginStats>,
+    /// Minimum collision margin of each agent pair (i < j), indexed by [`pair_index`]:
+    /// a dense f64 per pair, so that the all-pairs loop streams 8 bytes per pair.
+    pair_min: Vec<f64>,
+    /// (hard, tight) violation counts of the pairs that ever violated, by pair index.
+    pair_violations: BTreeMap<usize, (ViolationStats, ViolationStats)>,
     /// (i, j, stats) for j ∈ N_i.
     pub connectivity_pairs: Vec<(usize, usize, MarginStats)>,
     /// `obstacle_pairs[i * L + l]`.
@@ -186,7 +191,8 @@ impl SafetyMonitor {
         SafetyMonitor {
             n,
             agents: std::array::from_fn(|_| vec![MarginStats::default(); n]),
-            collision_pairs: vec![MarginStats::default(); n * n.saturating_sub(1) / 2],
+            pair_min: vec![f64::INFINITY; n * n.saturating_sub(1) / 2],
+            pair_violations: BTreeMap::new(),
             connectivity_pairs,
             obstacle_pairs: vec![MarginStats::default(); n * l],
             substeps: 0,
@@ -199,22 +205,104 @@ impl SafetyMonitor {
         &self.spec
     }
 
+    /// Episode statistics of the agent pair (i, j), i < j.
+    pub fn collision_pair(&self, i: usize, j: usize) -> MarginStats {
+        let k = pair_index(self.n, i, j);
+        let (hard, tight) = self.pair_violations.get(&k).cloned().unwrap_or_default();
+        MarginStats { min: self.pair_min[k], hard, tight }
+    }
+
     /// Evaluate all margins at one substep ending at time `t` (duration `dt`) and fold
     /// them into the episode statistics. Returns the substep's per-agent margins.
     pub fn record(&mut self, positions: &[[f64; 3]], pitches: Option<&[f64]>, t: f64, dt: f64) -> &Margins {
+        self.record_inner(positions, pitches, t, dt, None);
+        &self.current
+    }
+
+    /// [`SafetyMonitor::record`] that also lists the agent pairs (i < j) whose collision
+    /// margin is at most `threshold`, in (i, j) order.
+    pub fn record_with_close_pairs(
+        &mut self,
+        positions: &[[f64; 3]],
+        pitches: Option<&[f64]>,
+        t: f64,
+        dt: f64,
+        threshold: f64,
+        close: &mut Vec<(usize, usize)>,
+    ) -> &Margins {
+        close.clear();
+        self.record_inner(positions, pitches, t, dt, Some((threshold, close)));
+        &self.current
+    }
+
+    /// The per-agent margins of the last recorded substep.
+    pub fn current(&self) -> &Margins {
+        &self.current
+    }
+
+    fn record_inner(
+        &mut self,
+        positions: &[[f64; 3]],
+        pitches: Option<&[f64]>,
+        t: f64,
+        dt: f64,
+        mut close: Option<(f64, &mut Vec<(usize, usize)>)>,
+    ) {
         let n = self.n;
         let eps = self.spec.epsilon;
         self.current.fill(f64::INFINITY);
         let cur = &mut self.current.per_agent;
         // Spec. 2: inter-agent clearance, all pairs.
+        let radii = &self.spec.radii;
+        let floor = close.as_ref().map_or(eps, |(th, _)| th.max(eps)).max(0.0);
+        let c = &mut cur[Kind::Collision as usize];
+        // Seed each agent's minimum with its index neighbours' margins (the same values
+        // the loop computes for those pairs, so the minima are unchanged): finite bounds
+        // from the start let the loop skip the far pairs.
+        for i in 1..n {
+            let m = dist(positions[i - 1], positions[i]) - (radii[i - 1] + radii[i]);
+            c[i - 1] = c[i - 1].min(m);
+            c[i] = c[i].min(m);
+        }
         for i in 0..n {
+            let (p_i, r_i) = (positions[i], radii[i]);
+            let mut c_i = c[i];
+            let first = if i + 1 < n { pair_index(n, i, i + 1) } else { 0 };
             for j in (i + 1)..n {
-                let m = dist(positions[i], positions[j]) - (self.spec.radii[i] + self.spec.radii[j]);
-                self.collision_pairs[pair_index(n, i, j)].record(m, eps, t, dt);
-                let c = &mut cur[Kind::Collision as usize];
-                c[i] = c[i].min(m);
+                let k = first + (j - i - 1);
+                // Skip the square root when the pair cannot matter: its margin is then
+                // above every threshold it is compared with (this pair's minimum, both
+                // agents' minima of this substep, 0, ε and the close-pair threshold),
+                // by a slack far above rounding, so no result depends on the skip.
+                let r = r_i + radii[j];
+                let p_j = positions[j];
+                let (dx, dy, dz) = (p_i[0] - p_j[0], p_i[1] - p_j[1], p_i[2] - p_j[2]);
+                let d2 = dx * dx + dy * dy + dz * dz;
+                let top = self.pair_min[k].max(c_i).max(c[j]).max(floor);
+                if top.is_finite() {
+                    let bound = top + r + 1e-9 * (1.0 + r.abs() + top.abs());
+                    if bound > 0.0 && d2 > bound * bound {
+                        continue;
+                    }
+                }
+                let m = dist(p_i, p_j) - r;
+                if m < self.pair_min[k] {
+                    self.pair_min[k] = m;
+                }
+                if m <= 0.0 || m < eps {
+                    let v = self.pair_violations.entry(k).or_default();
+                    v.0.record(m <= 0.0, t, dt);
+                    v.1.record(m < eps, t, dt);
+                }
+                if let Some((th, list)) = close.as_mut() {
+                    if m <= *th {
+                        list.push((i, j));
+                    }
+                }
+                c_i = c_i.min(m);
                 c[j] = c[j].min(m);
             }
+            c[i] = c_i;
         }
         // Spec. 3: connectivity with N_i (judged against agent i's own d_i).
         for (i, j, stats) in self.connectivity_pairs.iter_mut() {
@@ -249,7 +337,6 @@ impl SafetyMonitor {
             }
         }
         self.substeps += 1;
-        &self.current
     }
 
     pub fn to_json(&self) -> Value {
@@ -281,7 +368,7 @@ impl SafetyMonitor {
         let mut collision_pairs = Vec::new();
         for i in 0..n {
             for j in (i + 1)..n {
-                let s = &self.collision_pairs[pair_index(n, i, j)];
+                let s = self.collision_pair(i, j);
                 let mut v = s.to_json();
                 v["a"] = json!(i);
                 v["b"] = json!(j);
@@ -325,6 +412,67 @@ mod tests {
             workspace_center: [0.0; 3],
             workspace_radius: 10.0,
             epsilon: 0.01,
+        }
+    }
+
+    /// The all-pairs loop skips far pairs: results must equal a plain evaluation.
+    #[test]
+    fn collision_margins_equal_the_plain_all_pairs_evaluation() {
+        let n = 60;
+        let mut rng = crate::rng::Rng::new(9);
+        let radii: Vec<f64> = (0..n).map(|_| rng.range(0.1, 0.6)).collect();
+        let s = SafetySpec {
+            radii: radii.clone(),
+            sensing_ranges: vec![2.0; n],
+            neighbours: vec![vec![]; n],
+            obstacles: vec![],
+            workspace_center: [0.0; 3],
+            workspace_radius: 100.0,
+            epsilon: 0.05,
+        };
+        let mut m = SafetyMonitor::new(s);
+        let mut pos: Vec<[f64; 3]> = (0..n).map(|_| [rng.range(-6.0, 6.0), rng.range(-6.0, 6.0), 0.0]).collect();
+        let mut mins = vec![f64::INFINITY; n * (n - 1) / 2];
+        let mut first_tight = vec![None; n * (n - 1) / 2];
+        let mut hard_count = vec![0u64; n * (n - 1) / 2];
+        let mut close = Vec::new();
+        for step in 0..200 {
+            for p in pos.iter_mut() {
+                p[0] += rng.range(-0.3, 0.3);
+                p[1] += rng.range(-0.3, 0.3);
+            }
+            let cur = m.record_with_close_pairs(&pos, None, step as f64, 0.01, 0.2, &mut close).clone();
+            let mut want_close = Vec::new();
+            for i in 0..n {
+                let mut c_i = f64::INFINITY;
+                for j in 0..n {
+                    if j != i {
+                        let g = dist(pos[i], pos[j]) - (radii[i.min(j)] + radii[i.max(j)]);
+                        c_i = c_i.min(g);
+                        if j > i {
+                            let k = pair_index(n, i, j);
+                            mins[k] = mins[k].min(g);
+                            if g < 0.05 && first_tight[k].is_none() {
+                                first_tight[k] = Some(step as f64);
+                            }
+                            hard_count[k] += (g <= 0.0) as u64;
+                            if g <= 0.2 {
+                                want_close.push((i, j));
+                            }
+                        }
+                    }
+                }
+                assert_eq!(cur.get(Kind::Collision, i), c_i, "step {step} agent {i}");
+            }
+            assert_eq!(close, want_close);
+        }
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let (got, k) = (m.collision_pair(i, j), pair_index(n, i, j));
+                assert_eq!(got.min, mins[k]);
+                assert_eq!(got.tight.first_violation_time, first_tight[k]);
+                assert_eq!(got.hard.violating_substeps, hard_count[k]);
+            }
         }
     }
 
