@@ -15,6 +15,25 @@ fn paper(duration: f64) -> Scenario {
     common::paper_scenario(duration)
 }
 
+/// Per-solve averages of a run: wall, Clarabel, SCP and QP iterations, rebuilds, QP size.
+fn breakdown(diagnostics: &[swarmpc::mpc::StepDiagnostics]) -> String {
+    let reps: Vec<_> = diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
+    let nr = reps.len().max(1) as f64;
+    let avg = |f: &dyn Fn(&swarmpc::mpc::SolveReport) -> f64| reps.iter().map(|r| f(r)).sum::<f64>() / nr;
+    format!(
+        "per solve: wall {:.3} ms, Clarabel {:.3} ms, SCP it {:.2}, QP it {:.1}, rebuilds {:.2}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
+        1e3 * avg(&|r| r.wall_time_s),
+        1e3 * avg(&|r| r.qp_wall_time_s),
+        avg(&|r| r.scp_iterations as f64),
+        avg(&|r| r.qp_iterations as f64),
+        avg(&|r| r.solver_rebuilds as f64),
+        avg(&|r| r.qp_variables as f64),
+        avg(&|r| r.qp_rows as f64),
+        avg(&|r| r.qp_cones as f64),
+        avg(&|r| r.qp_nonzeros as f64)
+    )
+}
+
 fn rigid() -> Scenario {
     Scenario::from_json_str(
         r#"{"name": "two_spheres", "workspace": {"center": [0, 0, 0], "radius": 10},
@@ -49,16 +68,21 @@ fn print_solve_times() {
             m.goal_reached, m.final_position_error, m.min_neighbour_distance, m.max_neighbour_distance, m.min_obstacle_center_distance,
             m.softened_solves, m.fallback_solves
         );
+        println!("  {}", breakdown(&log.diagnostics));
         let t0 = Instant::now();
         match swarmpc::mpc::closed_loop::run(&paper(10.0), &cfg, Some(100), None) {
-            Ok(w) => println!(
-                "{name} world 10 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; metrics {}",
-                t0.elapsed().as_secs_f64(),
-                1e3 * w.solve_time_median_s,
-                1e3 * w.solve_time_p90_s,
-                1e3 * w.solve_time_max_s,
-                w.episode_metrics
-            ),
+            Ok(w) => {
+                println!(
+                    "{name} world 10 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; all goals {}; totals {}",
+                    t0.elapsed().as_secs_f64(),
+                    1e3 * w.solve_time_median_s,
+                    1e3 * w.solve_time_p90_s,
+                    1e3 * w.solve_time_max_s,
+                    w.episode_metrics["all_goals_reached"],
+                    w.episode_metrics["totals"]
+                );
+                println!("  {}", breakdown(&w.diagnostics));
+            }
             Err(e) => println!("{name} world: {e}"),
         }
     }
@@ -70,6 +94,7 @@ fn print_solve_times() {
         t0.elapsed().as_secs_f64(), 1e3 * m.solve_time_median_s, 1e3 * m.solve_time_p90_s, 1e3 * m.solve_time_max_s,
         m.goal_reached, m.final_position_error, m.min_pair_gap, m.min_obstacle_gap, m.softened_solves, m.fallback_solves
     );
+    println!("  {}", breakdown(&log.diagnostics));
 }
 
 #[test]

@@ -175,6 +175,15 @@ pub struct SolverSettings {
     /// ~25 % of the QP time on the small unicycle QPs with unchanged closed-loop
     /// outcomes; the larger, denser 6-DOF QPs stall without it (InsufficientProgress).
     pub qp_iterative_refinement: bool,
+    /// Clarabel's gap and feasibility tolerances (tol_gap_abs, tol_gap_rel, tol_feas;
+    /// default 1e-7). The QP is one linearisation of an SCP: its optimum is only as
+    /// good as the model, and the merit test decides acceptance.
+    pub qp_tolerance: f64,
+    /// Clarabel's Ruiz equilibration passes (0: off; default 10).
+    pub qp_equilibrate_iterations: u32,
+    /// The SCP stops after an accepted step whose predicted merit decrease is below
+    /// this fraction of 1 + |merit| (default 1e-9: only when nothing is left).
+    pub predicted_tolerance: f64,
 }
 
 impl Default for SolverSettings {
@@ -191,6 +200,9 @@ impl Default for SolverSettings {
             terminal_penalty: 100.0,
             qp_max_iterations: 100,
             qp_iterative_refinement: true,
+            qp_tolerance: 1e-7,
+            qp_equilibrate_iterations: 10,
+            predicted_tolerance: 1e-9,
         }
     }
 }
@@ -473,7 +485,8 @@ impl ControllerConfig {
             "solver": {"max_iterations": s.max_iterations, "time_budget": s.time_budget, "trust_region": s.trust_region,
                 "min_trust_region": s.min_trust_region, "tolerance": s.tolerance, "slack_penalty": s.slack_penalty, "tube_penalty": s.tube_penalty,
                 "hard_tube_intervals": s.hard_tube_intervals, "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations,
-                "qp_iterative_refinement": s.qp_iterative_refinement},
+                "qp_iterative_refinement": s.qp_iterative_refinement, "qp_tolerance": s.qp_tolerance,
+                "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance},
         })
     }
 }
@@ -751,6 +764,9 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
             "terminal_penalty",
             "qp_max_iterations",
             "qp_iterative_refinement",
+            "qp_tolerance",
+            "qp_equilibrate_iterations",
+            "predicted_tolerance",
         ];
         if let Some(m) = w.object(s, "solver", &keys) {
             let d = SolverSettings::default();
@@ -771,6 +787,10 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
                 w.bool_or(m, "solver", "qp_iterative_refinement", d.qp_iterative_refinement);
             solver.qp_max_iterations =
                 w.uint_or(m, "solver", "qp_max_iterations", d.qp_max_iterations as u64).clamp(1, 10_000) as u32;
+            solver.qp_tolerance = w.positive_or(m, "solver", "qp_tolerance", d.qp_tolerance);
+            solver.qp_equilibrate_iterations =
+                w.uint_or(m, "solver", "qp_equilibrate_iterations", d.qp_equilibrate_iterations as u64).min(100) as u32;
+            solver.predicted_tolerance = w.positive_or(m, "solver", "predicted_tolerance", d.predicted_tolerance);
         }
     }
 

@@ -178,6 +178,8 @@ struct CachedSolver {
 struct Workspace {
     ubar: Vec<f64>,
     ucand: Vec<f64>,
+    /// The previous optimum (valid when `DnmpcController::previous` is set).
+    uprev: Vec<f64>,
     zbar: Vec<f64>,
     zcand: Vec<f64>,
     sens: Vec<f64>,
@@ -227,7 +229,8 @@ pub struct DnmpcController {
     gain: Option<Vec<f64>>,
     /// ρ at each inter-sample point s = 0..=N·M.
     rho: Vec<f64>,
-    previous: Option<(f64, Vec<f64>)>,
+    /// t_k of the previous optimum (its inputs are in `ws.uprev`).
+    previous: Option<f64>,
     ws: Workspace,
     cache: Option<CachedSolver>,
 }
@@ -282,6 +285,7 @@ impl DnmpcController {
         let ws = Workspace {
             ubar: vec![0.0; nu],
             ucand: vec![0.0; nu],
+            uprev: vec![0.0; nu],
             zbar: vec![0.0; points * n],
             zcand: vec![0.0; points * n],
             sens: vec![0.0; points * n * nu],
@@ -318,6 +322,43 @@ impl DnmpcController {
     pub fn design(&self) -> &AgentDesign {
         &self.design
     }
+    /// Size the workspace for up to `n_agents` agents (this one included) and
+    /// `n_obstacles` obstacles, so that the buffers never grow during a run (the
+    /// policy calls it with the scenario's counts). Without it they grow on first use.
+    pub fn reserve(&mut self, n_agents: usize, n_obstacles: usize) {
+        let (n, m, big_n) = (self.n, self.m, self.horizon);
+        let nu = big_n * m;
+        let pts = self.points();
+        let dim = self.model.as_dyn().position_indices().len();
+        // Inter-agent + connectivity per other agent, obstacles, workspace, pitch.
+        let inst = 2 * n_agents.saturating_sub(1) + n_obstacles + 2;
+        let nv = nu + 2 * inst * big_n + 1;
+        // At most a tightened and an untightened row group of dim + 1 rows per point.
+        let point_rows = inst * pts * 2 * (dim + 1);
+        let rows = 2 * nu + (nv - nu) + point_rows + big_n * (m + 1) + n + 1;
+        let entries = 2 * nu + (nv - nu) + point_rows * (nu + 2) + big_n * m + n * nu + 1;
+        let cones = 2 + big_n + inst * pts * 2;
+        let ws = &mut self.ws;
+        let grow = |v: &mut Vec<usize>, k: usize| v.reserve(k.saturating_sub(v.len()));
+        ws.instances.reserve(inst.saturating_sub(ws.instances.len()));
+        ws.centers.reserve((inst * pts).saturating_sub(ws.centers.len()));
+        ws.rows.reserve((inst * pts).saturating_sub(ws.rows.len()));
+        grow(&mut ws.a_rows, entries);
+        grow(&mut ws.a_cols, entries);
+        grow(&mut ws.a_rowval, entries);
+        ws.a_vals.reserve(entries.saturating_sub(ws.a_vals.len()));
+        ws.a_nzval.reserve(entries.saturating_sub(ws.a_nzval.len()));
+        ws.b.reserve(rows.saturating_sub(ws.b.len()));
+        ws.q.reserve(nv.saturating_sub(ws.q.len()));
+        ws.cones.reserve(cones.saturating_sub(ws.cones.len()));
+        grow(&mut ws.signature, cones + 3);
+        grow(&mut ws.a_colptr, nv + 1);
+        grow(&mut ws.count, nv + 1);
+        grow(&mut ws.p_colptr, nv + 1);
+        grow(&mut ws.p_rowval, nu * (nu + 1) / 2);
+        ws.p_nzval.reserve((nu * (nu + 1) / 2).saturating_sub(ws.p_nzval.len()));
+    }
+
     /// Forget the previous optimum (episode reset).
     pub fn reset(&mut self) {
         self.previous = None;
@@ -371,8 +412,61 @@ impl DnmpcController {
         rollout(self.model.as_dyn(), z0, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
     }
 
+    /// An output buffer sized for this controller, for [`Self::solve_into`].
+    pub fn new_output(&self) -> SolveOutput {
+        let points = self.points();
+        SolveOutput {
+            input: Vec::with_capacity(self.m),
+            plan: Plan {
+                agent: self.agent,
+                step: 0,
+                start_time: 0.0,
+                dt: self.dt_sub,
+                dim: self.model.as_dyn().position_indices().len(),
+                positions: Vec::with_capacity(points),
+            },
+            report: SolveReport {
+                agent: self.agent,
+                time: 0.0,
+                status: SolveStatus::IterationLimit,
+                qp_status: String::with_capacity(32),
+                scp_iterations: 0,
+                qp_iterations: 0,
+                wall_time_s: 0.0,
+                max_slack: 0.0,
+                max_nominal_slack: 0.0,
+                max_tightened_violation: 0.0,
+                max_nominal_violation: 0.0,
+                terminal_slack: 0.0,
+                terminal_softened: false,
+                fallback: Fallback::None,
+                margins: Margins::default(),
+                cost: 0.0,
+                merit: 0.0,
+                lyapunov: 0.0,
+                goal_directed_start: false,
+                solver_rebuilds: 0,
+                qp_wall_time_s: 0.0,
+                qp_variables: 0,
+                qp_rows: 0,
+                qp_cones: 0,
+                qp_nonzeros: 0,
+            },
+        }
+    }
+
     /// Solve the FHOCP at the sampling time of `view`, with the plans received so far.
     pub fn solve(&mut self, view: &LocalView, inbox: &PlanInbox) -> Result<SolveOutput, MpcError> {
+        let mut out = self.new_output();
+        self.solve_into(view, inbox, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Self::solve`] into a reused output buffer (from [`Self::new_output`]). Once the
+    /// buffers have grown to the problem's size, a solve whose QP sparsity pattern
+    /// matches the previous one allocates nothing (tests/mpc_alloc.rs counts); a pattern
+    /// change rebuilds the Clarabel solver, which allocates.
+    pub fn solve_into(&mut self, view: &LocalView, inbox: &PlanInbox, out: &mut SolveOutput) -> Result<(), MpcError> {
         let t0 = Instant::now();
         let (n, m) = (self.n, self.m);
         if view.state.len() != n || view.goal.len() != n || view.state.iter().chain(&view.goal).any(|x| !x.is_finite())
@@ -389,11 +483,14 @@ impl DnmpcController {
         self.collect_instances(view, inbox);
         self.select_rows(view);
 
-        let mut report = SolveReport {
+        let mut qp_status = std::mem::take(&mut out.report.qp_status);
+        qp_status.clear();
+        let report = &mut out.report;
+        *report = SolveReport {
             agent: self.agent,
             time: view.time,
             status: SolveStatus::IterationLimit,
-            qp_status: String::new(),
+            qp_status,
             scp_iterations: 0,
             qp_iterations: 0,
             wall_time_s: 0.0,
@@ -457,11 +554,13 @@ impl DnmpcController {
             report.solver_rebuilds += rebuilt as usize;
             let Some(cache) = self.cache.as_ref() else {
                 failed = true;
-                report.qp_status = "setup_failed".into();
+                report.qp_status.clear();
+                report.qp_status.push_str("setup_failed");
                 break;
             };
             let sol = &cache.solver.solution;
-            report.qp_status = format!("{:?}", sol.status);
+            report.qp_status.clear();
+            report.qp_status.push_str(status_name(sol.status));
             report.qp_iterations += sol.iterations;
             match sol.status {
                 SolverStatus::Solved | SolverStatus::AlmostSolved => {}
@@ -508,7 +607,7 @@ impl DnmpcController {
             let (cost_new, merit_new, first_new) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
             let predicted = merit - model_merit;
             let actual = merit - merit_new;
-            let small = 1e-9 * (1.0 + merit.abs());
+            let small = self.cfg.solver.predicted_tolerance * (1.0 + merit.abs());
             // A step must not make the applied interval less safe: the violation of
             // its (hard) constraints by the nonlinear rollout may not grow. The merit
             // alone can trade a linearisation error there against cost; this filter
@@ -557,28 +656,28 @@ impl DnmpcController {
         // Final nominal plan of the applied inputs (zbar is the rollout of ubar).
         report.cost = cost;
         report.merit = merit;
-        self.fill_margins(view, own_step, &mut report);
+        self.fill_margins(view, own_step, report);
         if !accepted_any {
             // No accepted QP: report the slack the applied plan needs (its violations
             // of the tightened and the untightened constraints).
             report.max_slack = report.max_tightened_violation;
             report.max_nominal_slack = report.max_nominal_violation;
         }
-        let input = self.ws.ubar[..m].to_vec();
+        out.input.clear();
+        out.input.extend_from_slice(&self.ws.ubar[..m]);
         let dynm = self.model.as_dyn();
-        let positions: Vec<[f64; 3]> =
-            (0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])).collect();
-        let plan = Plan {
-            agent: self.agent,
-            step: (view.time / self.cfg.sample_period).round().max(0.0) as u64,
-            start_time: view.time,
-            dt: self.dt_sub,
-            dim: dynm.position_indices().len(),
-            positions,
-        };
-        self.previous = Some((view.time, self.ws.ubar.clone()));
-        report.wall_time_s = t0.elapsed().as_secs_f64();
-        Ok(SolveOutput { input, plan, report })
+        let plan = &mut out.plan;
+        plan.agent = self.agent;
+        plan.step = (view.time / self.cfg.sample_period).round().max(0.0) as u64;
+        plan.start_time = view.time;
+        plan.dt = self.dt_sub;
+        plan.dim = dynm.position_indices().len();
+        plan.positions.clear();
+        plan.positions.extend((0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])));
+        self.ws.uprev.copy_from_slice(&self.ws.ubar);
+        self.previous = Some(view.time);
+        out.report.wall_time_s = t0.elapsed().as_secs_f64();
+        Ok(())
     }
 
     /// ũ of the feasibility appendix: shift the previous optimum by one step and append
@@ -587,9 +686,9 @@ impl DnmpcController {
     fn set_warm_start(&mut self, view: &LocalView) {
         let (n, m, big_n) = (self.n, self.m, self.horizon);
         let h = self.cfg.sample_period;
-        let shifted = match &self.previous {
-            Some((t_prev, u_prev)) if (view.time - t_prev - h).abs() < 1e-6 * h.max(1.0) => {
-                self.ws.ubar[..(big_n - 1) * m].copy_from_slice(&u_prev[m..]);
+        let shifted = match self.previous {
+            Some(t_prev) if (view.time - t_prev - h).abs() < 1e-6 * h.max(1.0) => {
+                self.ws.ubar[..(big_n - 1) * m].copy_from_slice(&self.ws.uprev[m..]);
                 true
             }
             _ => false,
@@ -604,16 +703,19 @@ impl DnmpcController {
         tail.copy_from_slice(&self.design.u_eq);
         if let (Some(k_gain), true) = (&self.gain, shifted) {
             let dynm = self.model.as_dyn();
-            let mut z = view.state.clone();
-            let mut next = vec![0.0; n];
+            let mut zbuf = [0.0; crate::dynamics::MAX_STATE];
+            let mut nbuf = [0.0; crate::dynamics::MAX_STATE];
+            let (z, next) = (&mut zbuf[..n], &mut nbuf[..n]);
+            z.copy_from_slice(&view.state);
             for k in 0..big_n - 1 {
                 for _ in 0..self.sub {
-                    rk4_step(dynm, &z, &self.ws.ubar[k * m..(k + 1) * m], None, self.dt_sub, &mut next);
-                    z.copy_from_slice(&next);
+                    rk4_step(dynm, z, &self.ws.ubar[k * m..(k + 1) * m], None, self.dt_sub, next);
+                    z.copy_from_slice(next);
                 }
             }
-            let mut e = vec![0.0; n];
-            dynm.error(&z, &view.goal, &mut e);
+            let mut ebuf = [0.0; crate::dynamics::MAX_STATE];
+            let e = &mut ebuf[..n];
+            dynm.error(z, &view.goal, e);
             for i in 0..m {
                 tail[i] += (0..n).map(|j| k_gain[i * n + j] * e[j]).sum::<f64>();
             }
@@ -1280,9 +1382,12 @@ impl DnmpcController {
         let mut settings = DefaultSettings::<f64>::default();
         settings.verbose = false;
         settings.max_iter = self.cfg.solver.qp_max_iterations;
-        settings.tol_gap_abs = 1e-7;
-        settings.tol_gap_rel = 1e-7;
-        settings.tol_feas = 1e-7;
+        let tol = self.cfg.solver.qp_tolerance;
+        settings.tol_gap_abs = tol;
+        settings.tol_gap_rel = tol;
+        settings.tol_feas = tol;
+        settings.equilibrate_enable = self.cfg.solver.qp_equilibrate_iterations > 0;
+        settings.equilibrate_max_iter = self.cfg.solver.qp_equilibrate_iterations.max(1);
         settings.iterative_refinement_enable = self.cfg.solver.qp_iterative_refinement;
         match DefaultSolver::new(&p, &ws.q, &a, &ws.b, &ws.cones, settings) {
             Ok(mut solver) => {
@@ -1325,6 +1430,24 @@ impl DnmpcController {
         report.margins = mg;
         report.max_tightened_violation = worst_tight;
         report.max_nominal_violation = worst_nominal;
+    }
+}
+
+/// Clarabel's status as the report names it (no allocation).
+fn status_name(status: SolverStatus) -> &'static str {
+    match status {
+        SolverStatus::Unsolved => "Unsolved",
+        SolverStatus::Solved => "Solved",
+        SolverStatus::PrimalInfeasible => "PrimalInfeasible",
+        SolverStatus::DualInfeasible => "DualInfeasible",
+        SolverStatus::AlmostSolved => "AlmostSolved",
+        SolverStatus::AlmostPrimalInfeasible => "AlmostPrimalInfeasible",
+        SolverStatus::AlmostDualInfeasible => "AlmostDualInfeasible",
+        SolverStatus::MaxIterations => "MaxIterations",
+        SolverStatus::MaxTime => "MaxTime",
+        SolverStatus::NumericalError => "NumericalError",
+        SolverStatus::InsufficientProgress => "InsufficientProgress",
+        SolverStatus::CallbackTerminated => "CallbackTerminated",
     }
 }
 

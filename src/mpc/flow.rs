@@ -61,7 +61,9 @@ impl DnmpcPolicy {
         let mut controllers = Vec::with_capacity(n_agents);
         for i in 0..n_agents {
             let design = design_agent(cfg, scenario, i)?;
-            controllers.push(DnmpcController::new(cfg, scenario.agents[i].dynamics.clone(), design)?);
+            let mut c = DnmpcController::new(cfg, scenario.agents[i].dynamics.clone(), design)?;
+            c.reserve(n_agents, scenario.obstacles.len());
+            controllers.push(c);
         }
         let order = match &cfg.flow {
             FlowMode::Sequential { order: Some(o) } => {
