@@ -20,8 +20,12 @@ fn breakdown(diagnostics: &[swarmpc::mpc::StepDiagnostics]) -> String {
     let reps: Vec<_> = diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
     let nr = reps.len().max(1) as f64;
     let avg = |f: &dyn Fn(&swarmpc::mpc::SolveReport) -> f64| reps.iter().map(|r| f(r)).sum::<f64>() / nr;
+    let mut statuses: std::collections::BTreeMap<String, usize> = Default::default();
+    for r in &reps {
+        *statuses.entry(format!("{:?}/{}", r.status, r.qp_status)).or_default() += 1;
+    }
     format!(
-        "per solve: wall {:.3} ms, Clarabel {:.3} ms, SCP it {:.2}, QP it {:.1}, rebuilds {:.2}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
+        "{statuses:?}\n  per solve: wall {:.3} ms, Clarabel {:.3} ms, SCP it {:.2}, QP it {:.1}, rebuilds {:.2}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
         1e3 * avg(&|r| r.wall_time_s),
         1e3 * avg(&|r| r.qp_wall_time_s),
         avg(&|r| r.scp_iterations as f64),
@@ -32,6 +36,30 @@ fn breakdown(diagnostics: &[swarmpc::mpc::StepDiagnostics]) -> String {
         avg(&|r| r.qp_cones as f64),
         avg(&|r| r.qp_nonzeros as f64)
     )
+}
+
+/// Measurement overrides from the environment: QPTOL, EQUIL, PREDTOL, ITERS, LIFTED, QPREFINE.
+fn overrides(mut cfg: ControllerConfig) -> ControllerConfig {
+    let envf = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
+    if let Some(v) = envf("QPTOL") {
+        cfg.solver.qp_tolerance = v;
+    }
+    if let Some(v) = envf("EQUIL") {
+        cfg.solver.qp_equilibrate_iterations = v as u32;
+    }
+    if let Some(v) = envf("PREDTOL") {
+        cfg.solver.predicted_tolerance = v;
+    }
+    if let Some(v) = envf("ITERS") {
+        cfg.solver.max_iterations = v as usize;
+    }
+    if let Some(v) = envf("LIFTED") {
+        cfg.solver.qp_lifted_states = v > 0.0;
+    }
+    if let Some(v) = envf("QPREFINE") {
+        cfg.solver.qp_iterative_refinement = v > 0.0;
+    }
+    cfg
 }
 
 fn rigid() -> Scenario {
@@ -59,6 +87,7 @@ fn print_solve_times() {
                 .unwrap(),
         ),
     ] {
+        let cfg = overrides(cfg);
         let t0 = Instant::now();
         let log = run_nominal(&paper(10.0), &cfg, 100, 20).unwrap();
         let m = &log.metrics;
@@ -87,7 +116,7 @@ fn print_solve_times() {
         }
     }
     let t0 = Instant::now();
-    let log = run_nominal(&rigid(), &ControllerConfig::rigid_body(), 50, 10).unwrap();
+    let log = run_nominal(&rigid(), &overrides(ControllerConfig::rigid_body()), 50, 10).unwrap();
     let m = &log.metrics;
     println!(
         "rigid_body_dnmpc (2 agents, horizon 10) nominal 5 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; goals {:?} errors {:.3?}; min pair gap {:.3} obstacle gap {:.3}; softened {} fallback {}",

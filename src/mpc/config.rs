@@ -184,6 +184,12 @@ pub struct SolverSettings {
     /// The SCP stops after an accepted step whose predicted merit decrease is below
     /// this fraction of 1 + |merit| (default 1e-9: only when nothing is left).
     pub predicted_tolerance: f64,
+    /// Stage states as QP variables tied by the linearised dynamics (equality rows), so
+    /// each state row reads only its interval's z_k and u_k: the same QP as the
+    /// condensed single-shooting one (its optimum is identical up to round-off) with a
+    /// block-sparse KKT system instead of rows dense in all earlier inputs (default
+    /// false).
+    pub qp_lifted_states: bool,
 }
 
 impl Default for SolverSettings {
@@ -203,6 +209,7 @@ impl Default for SolverSettings {
             qp_tolerance: 1e-7,
             qp_equilibrate_iterations: 10,
             predicted_tolerance: 1e-9,
+            qp_lifted_states: false,
         }
     }
 }
@@ -486,7 +493,8 @@ impl ControllerConfig {
                 "min_trust_region": s.min_trust_region, "tolerance": s.tolerance, "slack_penalty": s.slack_penalty, "tube_penalty": s.tube_penalty,
                 "hard_tube_intervals": s.hard_tube_intervals, "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations,
                 "qp_iterative_refinement": s.qp_iterative_refinement, "qp_tolerance": s.qp_tolerance,
-                "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance},
+                "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance,
+                "qp_lifted_states": s.qp_lifted_states},
         })
     }
 }
@@ -767,6 +775,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
             "qp_tolerance",
             "qp_equilibrate_iterations",
             "predicted_tolerance",
+            "qp_lifted_states",
         ];
         if let Some(m) = w.object(s, "solver", &keys) {
             let d = SolverSettings::default();
@@ -791,6 +800,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
             solver.qp_equilibrate_iterations =
                 w.uint_or(m, "solver", "qp_equilibrate_iterations", d.qp_equilibrate_iterations as u64).min(100) as u32;
             solver.predicted_tolerance = w.positive_or(m, "solver", "predicted_tolerance", d.predicted_tolerance);
+            solver.qp_lifted_states = w.bool_or(m, "solver", "qp_lifted_states", d.qp_lifted_states);
         }
     }
 

@@ -183,6 +183,10 @@ struct Workspace {
     zbar: Vec<f64>,
     zcand: Vec<f64>,
     sens: Vec<f64>,
+    /// Per point s: ∂z_s/∂z_k (n × n) and ∂z_s/∂u_k (n × m) from the stage point k that
+    /// starts its interval (the lifted QP's local sensitivities).
+    phi: Vec<f64>,
+    gam: Vec<f64>,
     instances: Vec<Instance>,
     centers: Vec<[f64; 3]>,
     /// Per (instance, point): which rows the QP carries (ROW_* bits).
@@ -289,6 +293,8 @@ impl DnmpcController {
             zbar: vec![0.0; points * n],
             zcand: vec![0.0; points * n],
             sens: vec![0.0; points * n * nu],
+            phi: vec![0.0; points * n * n],
+            gam: vec![0.0; points * n * m],
             hess: vec![0.0; nu * nu],
             grad: vec![0.0; nu],
             tmp: vec![0.0; n * nu],
@@ -332,12 +338,15 @@ impl DnmpcController {
         let dim = self.model.as_dyn().position_indices().len();
         // Inter-agent + connectivity per other agent, obstacles, workspace, pitch.
         let inst = 2 * n_agents.saturating_sub(1) + n_obstacles + 2;
-        let nv = nu + 2 * inst * big_n + 1;
+        // (+ the lifted states and their dynamics rows, whether used or not.)
+        let nv = nu + 2 * inst * big_n + 1 + big_n * n;
         // At most a tightened and an untightened row group of dim + 1 rows per point.
         let point_rows = inst * pts * 2 * (dim + 1);
-        let rows = 2 * nu + (nv - nu) + point_rows + big_n * (m + 1) + n + 1;
-        let entries = 2 * nu + (nv - nu) + point_rows * (nu + 2) + big_n * m + n * nu + 1;
-        let cones = 2 + big_n + inst * pts * 2;
+        let rows = 2 * nu + (nv - nu) + point_rows + big_n * (m + 1) + n + 1 + big_n * n;
+        let per_row = nu.max(n + m) + 2;
+        let entries =
+            2 * nu + (nv - nu) + point_rows * per_row + big_n * m + n * nu.max(n) + 1 + big_n * n * (1 + n + m);
+        let cones = 3 + big_n + inst * pts * 2;
         let ws = &mut self.ws;
         let grow = |v: &mut Vec<usize>, k: usize| v.reserve(k.saturating_sub(v.len()));
         ws.instances.reserve(inst.saturating_sub(ws.instances.len()));
@@ -355,8 +364,9 @@ impl DnmpcController {
         grow(&mut ws.a_colptr, nv + 1);
         grow(&mut ws.count, nv + 1);
         grow(&mut ws.p_colptr, nv + 1);
-        grow(&mut ws.p_rowval, nu * (nu + 1) / 2);
-        ws.p_nzval.reserve((nu * (nu + 1) / 2).saturating_sub(ws.p_nzval.len()));
+        let p_nnz = nu * (nu + 1) / 2 + big_n * n * (n + 1) / 2;
+        grow(&mut ws.p_rowval, p_nnz);
+        ws.p_nzval.reserve(p_nnz.saturating_sub(ws.p_nzval.len()));
     }
 
     /// Forget the previous optimum (episode reset).
@@ -403,7 +413,7 @@ impl DnmpcController {
             self.sub,
             self.dt_sub,
             &mut self.ws.zbar,
-            Some(&mut self.ws.sens),
+            Some((&mut self.ws.sens, &mut self.ws.phi, &mut self.ws.gam)),
         );
     }
 
@@ -1050,7 +1060,15 @@ impl DnmpcController {
         // violation costs λ_tube and the part beyond the tube λ_nominal, exactly per
         // point (not a choice of the paper, whose tightened problem is assumed
         // feasible: see the reading guide).
-        let nv = nu + 2 * n_slack + soft as usize;
+        // Lifted (`solver.qp_lifted_states`): the stage states z_1..z_N are variables too
+        // (after the slacks), tied by the linearised dynamics as equality rows, and every
+        // state row reads z_k and u_k of its interval through the local sensitivities
+        // Φ_s, Γ_s instead of all earlier inputs through S_s. The same QP (its optimum
+        // is the condensed one's), with a block-sparse KKT system.
+        let lifted = self.cfg.solver.qp_lifted_states;
+        let nv_base = nu + 2 * n_slack + soft as usize;
+        let nv = nv_base + if lifted { big_n * n } else { 0 };
+        let zcol = |k: usize| nv_base + (k - 1) * n;
         let dynm = self.model.as_dyn();
         let pidx = dynm.position_indices();
         let dim = pidx.len();
@@ -1072,8 +1090,70 @@ impl DnmpcController {
                 ws.a_vals.push($v);
             }};
         }
+        // Lifted: the entries of the linearised aᵀz_s (a on the state, `$sign` applied)
+        // on z_k and u_k of s's interval; returns Σ coefficient × linearisation point, so
+        // that aᵀz_s ≈ aᵀz̄_s + entries·x − returned.
+        macro_rules! lifted_row {
+            ($a:expr, $s:expr, $sign:expr) => {{
+                let (a, s, sign): (&[f64], usize, f64) = ($a, $s, $sign);
+                let k = (s - 1) / sub;
+                let phi = &ws.phi[s * n * n..(s + 1) * n * n];
+                let gam = &ws.gam[s * n * m..(s + 1) * n * m];
+                let mut cst = 0.0;
+                if k >= 1 {
+                    for l in 0..n {
+                        let mut g = 0.0;
+                        for i in 0..n {
+                            if a[i] != 0.0 {
+                                g += a[i] * phi[i * n + l];
+                            }
+                        }
+                        entry!(zcol(k) + l, sign * g);
+                        cst += g * ws.zbar[k * sub * n + l];
+                    }
+                }
+                for c in 0..m {
+                    let mut g = 0.0;
+                    for i in 0..n {
+                        if a[i] != 0.0 {
+                            g += a[i] * gam[i * m + c];
+                        }
+                    }
+                    entry!(k * m + c, sign * g);
+                    cst += g * ws.ubar[k * m + c];
+                }
+                cst
+            }};
+        }
         let slack_col = |inst: usize, k: usize| nu + inst * big_n + k;
         let nom_col = |inst: usize, k: usize| nu + n_slack + inst * big_n + k;
+        // --- lifted: the linearised dynamics z_{k+1} = z̄_{k+1} + Φ(z_k − z̄_k) + Γ(u_k − ū_k) ---
+        if lifted {
+            for k in 0..big_n {
+                let se = (k + 1) * sub;
+                let phi = &ws.phi[se * n * n..(se + 1) * n * n];
+                let gam = &ws.gam[se * n * m..(se + 1) * n * m];
+                for i in 0..n {
+                    let mut rhs = ws.zbar[se * n + i];
+                    if k >= 1 {
+                        for l in 0..n {
+                            entry!(zcol(k) + l, -phi[i * n + l]);
+                            rhs -= phi[i * n + l] * ws.zbar[k * sub * n + l];
+                        }
+                    }
+                    for c in 0..m {
+                        entry!(k * m + c, -gam[i * m + c]);
+                        rhs -= gam[i * m + c] * ws.ubar[k * m + c];
+                    }
+                    entry!(zcol(k + 1) + i, 1.0);
+                    ws.b.push(rhs);
+                    row += 1;
+                }
+            }
+            ws.cones.push(SupportedConeT::ZeroConeT(big_n * n));
+            ws.signature.push(big_n * n + 1_000_000);
+        }
+        let mut unit = [0.0; crate::dynamics::MAX_STATE];
         // --- nonnegative block ---
         let nonneg_start = row;
         for j in 0..nu {
@@ -1084,7 +1164,7 @@ impl DnmpcController {
             ws.b.push(-ws.ubar[j] + delta);
             row += 1;
         }
-        for c in nu..nv {
+        for c in nu..nv_base {
             entry!(c, -1.0);
             ws.b.push(0.0);
             row += 1;
@@ -1108,16 +1188,23 @@ impl DnmpcController {
                 let bound = ws.instances[inst].bound;
                 if kind == Kind::Pitch {
                     let ip = dynm.pitch_index().unwrap_or(0);
-                    let su: f64 = (0..ncols).map(|j| sens[ip * nu + j] * ws.ubar[j]).sum();
+                    let su: f64 = if lifted { 0.0 } else { (0..ncols).map(|j| sens[ip * nu + j] * ws.ubar[j]).sum() };
                     for tube in [true, false] {
                         if mask & (if tube { ROW_TIGHT } else { ROW_NOMINAL }) == 0 {
                             continue;
                         }
                         let lim = if tube { bound - rho } else { bound };
                         for sign in [1.0, -1.0] {
-                            for j in 0..ncols {
-                                entry!(j, sign * sens[ip * nu + j]);
-                            }
+                            let su = if lifted {
+                                unit[..n].iter_mut().for_each(|x| *x = 0.0);
+                                unit[ip] = 1.0;
+                                lifted_row!(&unit[..n], s, sign)
+                            } else {
+                                for j in 0..ncols {
+                                    entry!(j, sign * sens[ip * nu + j]);
+                                }
+                                su
+                            };
                             if tube && mask & ROW_TUBE_SLACK != 0 {
                                 entry!(slack_col(inst, k), -1.0);
                             }
@@ -1140,12 +1227,14 @@ impl DnmpcController {
                 let chord = own_step + ws.instances[inst].other_step;
                 let n_off: f64 = (0..dim).map(|d| nrm[d] * (p[d] - c[d])).sum();
                 let mut nsu = 0.0;
-                for j in 0..ncols {
-                    let mut g = 0.0;
-                    for (d, &pi) in pidx.iter().enumerate() {
-                        g += nrm[d] * sens[pi * nu + j];
+                if !lifted {
+                    for j in 0..ncols {
+                        let mut g = 0.0;
+                        for (d, &pi) in pidx.iter().enumerate() {
+                            g += nrm[d] * sens[pi * nu + j];
+                        }
+                        nsu += g * ws.ubar[j];
                     }
-                    nsu += g * ws.ubar[j];
                 }
                 // n'(p̄ + S_p(u − ū) − c) + t + w ≥ req(ρ_s), and + w ≥ req(0).
                 for tube in [true, false] {
@@ -1154,12 +1243,20 @@ impl DnmpcController {
                     }
                     let r0 = if tube { bound + rho } else { bound };
                     let req = r0 + intersample_margin(r0, chord);
-                    for j in 0..ncols {
-                        let mut g = 0.0;
+                    if lifted {
+                        unit[..n].iter_mut().for_each(|x| *x = 0.0);
                         for (d, &pi) in pidx.iter().enumerate() {
-                            g += nrm[d] * sens[pi * nu + j];
+                            unit[pi] = nrm[d];
                         }
-                        entry!(j, -g);
+                        nsu = lifted_row!(&unit[..n], s, -1.0);
+                    } else {
+                        for j in 0..ncols {
+                            let mut g = 0.0;
+                            for (d, &pi) in pidx.iter().enumerate() {
+                                g += nrm[d] * sens[pi * nu + j];
+                            }
+                            entry!(j, -g);
+                        }
                     }
                     if tube && mask & ROW_TUBE_SLACK != 0 {
                         entry!(slack_col(inst, k), -1.0);
@@ -1217,9 +1314,15 @@ impl DnmpcController {
                     row += 1;
                     for (d, &pi) in pidx.iter().enumerate() {
                         let mut su = 0.0;
-                        for j in 0..ncols {
-                            su += sens[pi * nu + j] * ws.ubar[j];
-                            entry!(j, -sens[pi * nu + j]);
+                        if lifted {
+                            unit[..n].iter_mut().for_each(|x| *x = 0.0);
+                            unit[pi] = 1.0;
+                            su = lifted_row!(&unit[..n], s, -1.0);
+                        } else {
+                            for j in 0..ncols {
+                                su += sens[pi * nu + j] * ws.ubar[j];
+                                entry!(j, -sens[pi * nu + j]);
+                            }
                         }
                         ws.b.push(p[d] - su - c[d]);
                         row += 1;
@@ -1235,12 +1338,24 @@ impl DnmpcController {
         dynm.error(&ws.zbar[s_n * n..(s_n + 1) * n], &view.goal, &mut e[..n]);
         if terminal != TerminalConstraint::Off {
             if soft {
-                entry!(nv - 1, -1.0);
+                entry!(nv_base - 1, -1.0);
             }
             ws.b.push(self.design.eps_omega.sqrt());
             row += 1;
             let sens = &ws.sens[s_n * n * nu..(s_n + 1) * n * nu];
             for i in 0..n {
+                if lifted {
+                    // Lᵀ(ē_N + z_N − z̄_N)
+                    let mut off = 0.0;
+                    for l in 0..n {
+                        let lt = self.terminal_factor[i * n + l];
+                        off += lt * (e[l] - ws.zbar[s_n * n + l]);
+                        entry!(zcol(big_n) + l, -lt);
+                    }
+                    ws.b.push(off);
+                    row += 1;
+                    continue;
+                }
                 // row i of Lᵀ S_N, and Lᵀ(ē_N − S_N ū)
                 let mut off = 0.0;
                 for l in 0..n {
@@ -1287,6 +1402,54 @@ impl DnmpcController {
             ws.count[c] += 1;
         }
 
+        if lifted {
+            // --- cost: Σ_k w_k (c_k + z_k)ᵀW_k(c_k + z_k) + h Σ u_kᵀRu_k, c_k = ē_k − z̄_k ---
+            let sym = |w: &[f64], i: usize, j: usize, d: usize| 0.5 * (w[i * d + j] + w[j * d + i]);
+            ws.q.clear();
+            ws.q.extend(std::iter::repeat(0.0).take(nu));
+            for idx in 0..n_slack {
+                ws.q.push(if idx % big_n < hard_tube { lam_nominal } else { lam_tube });
+            }
+            ws.q.extend(std::iter::repeat(lam_nominal).take(n_slack));
+            if soft {
+                ws.q.push(self.cfg.solver.terminal_penalty);
+            }
+            for k in 1..=big_n {
+                let s = k * sub;
+                let (wmat, weight) = if k < big_n { (&self.q, h) } else { (&self.p, 1.0) };
+                dynm.error(&ws.zbar[s * n..(s + 1) * n], &view.goal, &mut e[..n]);
+                for i in 0..n {
+                    let mut acc = 0.0;
+                    for l in 0..n {
+                        acc += sym(wmat, i, l, n) * (e[l] - ws.zbar[s * n + l]);
+                    }
+                    ws.q.push(2.0 * weight * acc);
+                }
+            }
+            ws.p_colptr.clear();
+            ws.p_rowval.clear();
+            ws.p_nzval.clear();
+            ws.p_colptr.push(0);
+            for col in 0..nv {
+                if col < nu {
+                    let (k, b) = (col / m, col % m);
+                    for a in 0..=b {
+                        ws.p_rowval.push(k * m + a);
+                        ws.p_nzval.push(2.0 * h * sym(&self.r, a, b, m));
+                    }
+                } else if col >= nv_base {
+                    let k = (col - nv_base) / n + 1;
+                    let j = (col - nv_base) % n;
+                    let (wmat, weight) = if k < big_n { (&self.q, h) } else { (&self.p, 1.0) };
+                    for i in 0..=j {
+                        ws.p_rowval.push(zcol(k) + i);
+                        ws.p_nzval.push(2.0 * weight * sym(wmat, i, j, n));
+                    }
+                }
+                ws.p_colptr.push(ws.p_rowval.len());
+            }
+            return;
+        }
         // --- cost: H = Σ h S_kᵀQS_k + S_NᵀPS_N + h blockdiag(R), g = Σ h S_kᵀQc_k + S_NᵀPc_N ---
         ws.hess.iter_mut().for_each(|x| *x = 0.0);
         ws.grad.iter_mut().for_each(|x| *x = 0.0);
@@ -1472,7 +1635,8 @@ fn quad(w: &[f64], x: &[f64], n: usize) -> f64 {
 }
 
 /// Roll the RK4 model out over the horizon (M sub-steps per interval), optionally with
-/// the sensitivities S_s = ∂z_s/∂u (n × N·m per point, row-major).
+/// the sensitivities S_s = ∂z_s/∂u (n × N·m per point, row-major) and the local ones
+/// Φ_s = ∂z_s/∂z_k, Γ_s = ∂z_s/∂u_k from the stage point k starting s's interval.
 #[allow(clippy::too_many_arguments)]
 fn rollout(
     model: &dyn Dynamics,
@@ -1482,7 +1646,7 @@ fn rollout(
     sub: usize,
     dt: f64,
     zs: &mut [f64],
-    sens: Option<&mut [f64]>,
+    sens: Option<(&mut [f64], &mut [f64], &mut [f64])>,
 ) {
     let n = model.n_state();
     let m = model.n_input();
@@ -1498,10 +1662,12 @@ fn rollout(
                 }
             }
         }
-        Some(sens) => {
+        Some((sens, phi, gam)) => {
             let mut pz = [0.0; crate::dynamics::MAX_STATE * crate::dynamics::MAX_STATE];
             let mut pu = [0.0; crate::dynamics::MAX_STATE * crate::dynamics::MAX_INPUT];
             sens[..n * nu].iter_mut().for_each(|x| *x = 0.0);
+            phi[..n * n].iter_mut().for_each(|x| *x = 0.0);
+            gam[..n * m].iter_mut().for_each(|x| *x = 0.0);
             for k in 0..horizon {
                 let ncols_prev = k * m;
                 for j in 0..sub {
@@ -1517,6 +1683,27 @@ fn rollout(
                             &mut pz[..n * n],
                             &mut pu[..n * m],
                         );
+                    }
+                    {
+                        // Φ_{s+1} = Φ_z Φ_s, Γ_{s+1} = Φ_z Γ_s + Φ_u, from Φ = I, Γ = 0 at
+                        // the interval's stage point.
+                        let (ph, pt) = phi.split_at_mut((s + 1) * n * n);
+                        let (gh, gt) = gam.split_at_mut((s + 1) * n * m);
+                        let (pn, gn) = (&mut pt[..n * n], &mut gt[..n * m]);
+                        let (pp, gp) = (&ph[s * n * n..], &gh[s * n * m..]);
+                        for i in 0..n {
+                            for c in 0..n {
+                                pn[i * n + c] = if j == 0 {
+                                    pz[i * n + c]
+                                } else {
+                                    (0..n).map(|l| pz[i * n + l] * pp[l * n + c]).sum()
+                                };
+                            }
+                            for c in 0..m {
+                                gn[i * m + c] = pu[i * m + c]
+                                    + if j == 0 { 0.0 } else { (0..n).map(|l| pz[i * n + l] * gp[l * m + c]).sum() };
+                            }
+                        }
                     }
                     let (head, tail) = sens.split_at_mut((s + 1) * n * nu);
                     let prev = &head[s * n * nu..];
@@ -1560,7 +1747,9 @@ mod tests {
         let pts = h * sub + 1;
         let mut zs = vec![0.0; pts * n];
         let mut sens = vec![0.0; pts * n * nu];
-        rollout(&model, &z0, &u, h, sub, 0.05, &mut zs, Some(&mut sens));
+        let mut phi = vec![0.0; pts * n * n];
+        let mut gam = vec![0.0; pts * n * m];
+        rollout(&model, &z0, &u, h, sub, 0.05, &mut zs, Some((&mut sens, &mut phi, &mut gam)));
         let mut zp = vec![0.0; pts * n];
         let mut zm = vec![0.0; pts * n];
         for j in 0..nu {
@@ -1573,6 +1762,20 @@ mod tests {
                 for i in 0..n {
                     let fd = (zp[s * n + i] - zm[s * n + i]) / 2e-6;
                     assert!((fd - sens[s * n * nu + i * nu + j]).abs() < 1e-6, "s {s} i {i} j {j}");
+                }
+            }
+        }
+        // The local sensitivities compose to the full ones: S_s = Φ_s S_{kM} + Γ_s E_k.
+        for s in 1..pts {
+            let k = (s - 1) / sub;
+            for i in 0..n {
+                for j in 0..nu {
+                    let mut v: f64 =
+                        (0..n).map(|l| phi[s * n * n + i * n + l] * sens[k * sub * n * nu + l * nu + j]).sum();
+                    if j / m == k {
+                        v += gam[s * n * m + i * m + j % m];
+                    }
+                    assert!((v - sens[s * n * nu + i * nu + j]).abs() < 1e-12, "s {s} i {i} j {j}");
                 }
             }
         }
