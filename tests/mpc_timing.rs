@@ -24,8 +24,22 @@ fn breakdown(diagnostics: &[swarmpc::mpc::StepDiagnostics]) -> String {
     for r in &reps {
         *statuses.entry(format!("{:?}/{}", r.status, r.qp_status)).or_default() += 1;
     }
+    // Clarabel time of one-QP solves that updated the solver in place vs rebuilt it.
+    let one = |rebuilt: bool| {
+        let v: Vec<f64> = reps
+            .iter()
+            .filter(|r| r.scp_iterations == 1 && (r.solver_rebuilds > 0) == rebuilt)
+            .map(|r| r.qp_wall_time_s)
+            .collect();
+        (1e3 * v.iter().sum::<f64>() / v.len().max(1) as f64, v.len())
+    };
+    let (upd, rbd) = (one(false), one(true));
     format!(
-        "{statuses:?}\n  per solve: wall {:.3} ms, Clarabel {:.3} ms, SCP it {:.2}, QP it {:.1}, rebuilds {:.2}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
+        "{statuses:?}; one-QP solves: updated {:.3} ms (n = {}), rebuilt {:.3} ms (n = {})\n  per solve: wall {:.3} ms, Clarabel {:.3} ms, SCP it {:.2}, QP it {:.1}, rebuilds {:.2}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
+        upd.0,
+        upd.1,
+        rbd.0,
+        rbd.1,
         1e3 * avg(&|r| r.wall_time_s),
         1e3 * avg(&|r| r.qp_wall_time_s),
         avg(&|r| r.scp_iterations as f64),

@@ -25,7 +25,8 @@
 //!   "solver": {"max_iterations": 8, "time_budget": 0.02, "trust_region": 4.0,
 //!              "min_trust_region": 1e-3, "tolerance": 1e-4, "slack_penalty": 1000, "tube_penalty": 10,
 //!              "hard_tube_intervals": 1, "terminal_penalty": 100, "qp_max_iterations": 100,
-//!              "qp_iterative_refinement": true}
+//!              "qp_iterative_refinement": true, "qp_tolerance": 1e-7, "qp_equilibrate_iterations": 10,
+//!              "predicted_tolerance": 1e-9, "qp_lifted_states": false}
 //! }
 //! ```
 

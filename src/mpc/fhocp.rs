@@ -30,6 +30,27 @@
 //! The warm start is the paper's admissible candidate ũ (feasibility appendix, eq.
 //! optimal_input_t_plus_one_with_disturbances): the previous optimum shifted by one
 //! step with κ as its tail.
+//!
+//! Speed and memory (issue 4):
+//! - `solver.qp_lifted_states` (on in the shipped controllers) writes the same SOCP with
+//!   the stage states z_1..z_N as extra variables tied by the linearised dynamics
+//!   z_{k+1} = z̄_{k+1} + Φ(z_k − z̄_k) + Γ(u_k − ū_k) (a zero cone), so that a row at an
+//!   inter-sample point of interval k reads only z_k and u_k through the local
+//!   sensitivities Φ_s, Γ_s instead of every earlier input through S_s: fewer nonzeros
+//!   and a block-sparse KKT system (the 6-DOF rows were dense in 60 inputs). The
+//!   optimum is the condensed one's up to round-off; the merit, the model cost and the
+//!   acceptance test are unchanged.
+//! - `solver.predicted_tolerance` stops the SCP after an accepted step whose predicted
+//!   merit decrease is below that fraction of 1 + |merit| (1e-3 shipped: the first QP
+//!   from a good warm start usually suffices).
+//! - One Clarabel solver per agent is kept and updated in place (`update_P/q/A/b`)
+//!   while the QP's sparsity pattern (its signature: cone sizes, row, variable and
+//!   nonzero counts) is unchanged; presolve leaves our finite b alone, so updates are
+//!   allowed. A new pattern (rows pruned or unpruned by reach, a body sensed) rebuilds
+//!   it. All buffers live in the per-agent `Workspace`, sized once by
+//!   [`DnmpcController::reserve`]; [`DnmpcController::solve_into`] writes into a reused
+//!   [`SolveOutput`]. Apart from rebuilds, the only allocations left in a solve are
+//!   Clarabel's (its timer map, one per QP): tests/mpc_alloc.rs counts them.
 
 use std::time::Instant;
 
