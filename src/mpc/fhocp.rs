@@ -1427,11 +1427,11 @@ impl DnmpcController {
             // --- cost: Σ_k w_k (c_k + z_k)ᵀW_k(c_k + z_k) + h Σ u_kᵀRu_k, c_k = ē_k − z̄_k ---
             let sym = |w: &[f64], i: usize, j: usize, d: usize| 0.5 * (w[i * d + j] + w[j * d + i]);
             ws.q.clear();
-            ws.q.extend(std::iter::repeat(0.0).take(nu));
+            ws.q.extend(std::iter::repeat_n(0.0, nu));
             for idx in 0..n_slack {
                 ws.q.push(if idx % big_n < hard_tube { lam_nominal } else { lam_tube });
             }
-            ws.q.extend(std::iter::repeat(lam_nominal).take(n_slack));
+            ws.q.extend(std::iter::repeat_n(lam_nominal, n_slack));
             if soft {
                 ws.q.push(self.cfg.solver.terminal_penalty);
             }
