@@ -174,3 +174,37 @@ fn rigid_bodies_move_towards_their_goals_without_violations() {
     }
     assert_eq!(m.fallback_solves, 0);
 }
+
+/// The lifted QP (stage states as variables, `solver.qp_lifted_states`) is the condensed
+/// single-shooting QP in other coordinates: one SCP iteration from the same warm start
+/// gives the same input (up to the interior-point tolerance), for the unicycle and the
+/// 6-DOF rigid body.
+#[test]
+fn lifted_and_condensed_qps_give_the_same_step() {
+    for (scenario, base) in
+        [(paper_scenario(), ControllerConfig::paper()), (rigid_scenario(), ControllerConfig::rigid_body())]
+    {
+        for i in 0..scenario.n_agents() {
+            let view = first_view(&scenario, i);
+            let mut inputs = Vec::new();
+            for lifted in [false, true] {
+                let mut cfg = base.clone();
+                cfg.solver.max_iterations = 1;
+                cfg.solver.qp_lifted_states = lifted;
+                let design = design_agent(&cfg, &scenario, i).unwrap();
+                let mut c = DnmpcController::new(&cfg, scenario.agents[i].dynamics.clone(), design).unwrap();
+                let out = c.solve(&view, &PlanInbox::new(scenario.n_agents())).unwrap();
+                assert_eq!(out.report.fallback, Fallback::None, "{} agent {i} lifted {lifted}", cfg.name);
+                inputs.push((out.input, out.report.merit));
+            }
+            let (a, b) = (&inputs[0], &inputs[1]);
+            // Interior-point accuracy (tolerance 1e-7) at an active input cone ‖u‖ = ū
+            // is ~1e-5 relative to ū.
+            let tol = 1e-4 * (1.0 + view.input_bound);
+            for (x, y) in a.0.iter().zip(&b.0) {
+                assert!((x - y).abs() < tol, "{} agent {i}: condensed {:?} lifted {:?}", base.name, a.0, b.0);
+            }
+            assert!((a.1 - b.1).abs() < 1e-4 * (1.0 + a.1.abs()), "{} agent {i}: merit {} vs {}", base.name, a.1, b.1);
+        }
+    }
+}
