@@ -157,14 +157,14 @@ fn print_rigid_scenarios_in_the_world() {
     }
 }
 
-/// Measurement helper: SCEN=path STEPS=n, per-solve breakdown and world totals.
+/// Measurement helper: SCEN=path STEPS=n (and the overrides above), per-solve breakdown and world totals.
 #[test]
 #[ignore]
 fn explore_rigid_world() {
     let path = std::env::var("SCEN").unwrap_or_else(|_| "configs/scenarios/rigid3d_swap4.json".into());
     let steps: usize = std::env::var("STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(40);
     let scenario = Scenario::from_path(std::path::Path::new(&path)).unwrap();
-    let mut cfg = ControllerConfig::rigid_body();
+    let mut cfg = overrides(ControllerConfig::rigid_body());
     if let Some(v) = std::env::var("ITERS").ok().and_then(|s| s.parse::<usize>().ok()) {
         cfg.solver.max_iterations = v;
     }
