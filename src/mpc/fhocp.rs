@@ -32,7 +32,7 @@
 //! step with κ as its tail.
 //!
 //! Speed and memory (issue 4):
-//! - `solver.qp_lifted_states` (on in the shipped controllers) writes the same SOCP with
+//! - `solver.qp_lifted_states` (on in the paper controllers) writes the same SOCP with
 //!   the stage states z_1..z_N as extra variables tied by the linearised dynamics
 //!   z_{k+1} = z̄_{k+1} + Φ(z_k − z̄_k) + Γ(u_k − ū_k) (a zero cone), so that a row at an
 //!   inter-sample point of interval k reads only z_k and u_k through the local
@@ -41,8 +41,11 @@
 //!   optimum is the condensed one's up to round-off; the merit, the model cost and the
 //!   acceptance test are unchanged.
 //! - `solver.predicted_tolerance` stops the SCP after an accepted step whose predicted
-//!   merit decrease is below that fraction of 1 + |merit| (1e-3 shipped: the first QP
-//!   from a good warm start usually suffices).
+//!   merit decrease is below that fraction of 1 + |merit| (1e-4 in the paper
+//!   controllers: the first QP from a good warm start usually suffices). Both stay off
+//!   in `rigid_body_dnmpc.json`: on `rigid3d_swap4` either one (≈ 2.6× faster together
+//!   on two 6-DOF bodies) sends a neighbour pair around the other side of the central
+//!   obstacle, 156–170 hard connectivity substeps where the default has none.
 //! - One Clarabel solver per agent is kept and updated in place (`update_P/q/A/b`)
 //!   while the QP's sparsity pattern (its signature: cone sizes, row, variable and
 //!   nonzero counts) is unchanged; presolve leaves our finite b alone, so updates are
