@@ -15,6 +15,67 @@ fn paper(duration: f64) -> Scenario {
     common::paper_scenario(duration)
 }
 
+/// Per-solve averages of a run: wall, Clarabel, SCP and QP iterations, rebuilds, QP size.
+fn breakdown(diagnostics: &[swarmpc::mpc::StepDiagnostics]) -> String {
+    let reps: Vec<_> = diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
+    let nr = reps.len().max(1) as f64;
+    let avg = |f: &dyn Fn(&swarmpc::mpc::SolveReport) -> f64| reps.iter().map(|r| f(r)).sum::<f64>() / nr;
+    let mut statuses: std::collections::BTreeMap<String, usize> = Default::default();
+    for r in &reps {
+        *statuses.entry(format!("{:?}/{}", r.status, r.qp_status)).or_default() += 1;
+    }
+    // Clarabel time of one-QP solves that updated the solver in place vs rebuilt it.
+    let one = |rebuilt: bool| {
+        let v: Vec<f64> = reps
+            .iter()
+            .filter(|r| r.scp_iterations == 1 && (r.solver_rebuilds > 0) == rebuilt)
+            .map(|r| r.qp_wall_time_s)
+            .collect();
+        (1e3 * v.iter().sum::<f64>() / v.len().max(1) as f64, v.len())
+    };
+    let (upd, rbd) = (one(false), one(true));
+    format!(
+        "{statuses:?}; one-QP solves: updated {:.3} ms (n = {}), rebuilt {:.3} ms (n = {})\n  per solve: wall {:.3} ms, Clarabel {:.3} ms, SCP it {:.2}, QP it {:.1}, rebuilds {:.2}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
+        upd.0,
+        upd.1,
+        rbd.0,
+        rbd.1,
+        1e3 * avg(&|r| r.wall_time_s),
+        1e3 * avg(&|r| r.qp_wall_time_s),
+        avg(&|r| r.scp_iterations as f64),
+        avg(&|r| r.qp_iterations as f64),
+        avg(&|r| r.solver_rebuilds as f64),
+        avg(&|r| r.qp_variables as f64),
+        avg(&|r| r.qp_rows as f64),
+        avg(&|r| r.qp_cones as f64),
+        avg(&|r| r.qp_nonzeros as f64)
+    )
+}
+
+/// Measurement overrides from the environment: QPTOL, EQUIL, PREDTOL, ITERS, LIFTED, QPREFINE.
+fn overrides(mut cfg: ControllerConfig) -> ControllerConfig {
+    let envf = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
+    if let Some(v) = envf("QPTOL") {
+        cfg.solver.qp_tolerance = v;
+    }
+    if let Some(v) = envf("EQUIL") {
+        cfg.solver.qp_equilibrate_iterations = v as u32;
+    }
+    if let Some(v) = envf("PREDTOL") {
+        cfg.solver.predicted_tolerance = v;
+    }
+    if let Some(v) = envf("ITERS") {
+        cfg.solver.max_iterations = v as usize;
+    }
+    if let Some(v) = envf("LIFTED") {
+        cfg.solver.qp_lifted_states = v > 0.0;
+    }
+    if let Some(v) = envf("QPREFINE") {
+        cfg.solver.qp_iterative_refinement = v > 0.0;
+    }
+    cfg
+}
+
 fn rigid() -> Scenario {
     Scenario::from_json_str(
         r#"{"name": "two_spheres", "workspace": {"center": [0, 0, 0], "radius": 10},
@@ -40,6 +101,7 @@ fn print_solve_times() {
                 .unwrap(),
         ),
     ] {
+        let cfg = overrides(cfg);
         let t0 = Instant::now();
         let log = run_nominal(&paper(10.0), &cfg, 100, 20).unwrap();
         let m = &log.metrics;
@@ -49,27 +111,33 @@ fn print_solve_times() {
             m.goal_reached, m.final_position_error, m.min_neighbour_distance, m.max_neighbour_distance, m.min_obstacle_center_distance,
             m.softened_solves, m.fallback_solves
         );
+        println!("  {}", breakdown(&log.diagnostics));
         let t0 = Instant::now();
         match swarmpc::mpc::closed_loop::run(&paper(10.0), &cfg, Some(100), None) {
-            Ok(w) => println!(
-                "{name} world 10 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; metrics {}",
-                t0.elapsed().as_secs_f64(),
-                1e3 * w.solve_time_median_s,
-                1e3 * w.solve_time_p90_s,
-                1e3 * w.solve_time_max_s,
-                w.episode_metrics
-            ),
+            Ok(w) => {
+                println!(
+                    "{name} world 10 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; all goals {}; totals {}",
+                    t0.elapsed().as_secs_f64(),
+                    1e3 * w.solve_time_median_s,
+                    1e3 * w.solve_time_p90_s,
+                    1e3 * w.solve_time_max_s,
+                    w.episode_metrics["all_goals_reached"],
+                    w.episode_metrics["totals"]
+                );
+                println!("  {}", breakdown(&w.diagnostics));
+            }
             Err(e) => println!("{name} world: {e}"),
         }
     }
     let t0 = Instant::now();
-    let log = run_nominal(&rigid(), &ControllerConfig::rigid_body(), 50, 10).unwrap();
+    let log = run_nominal(&rigid(), &overrides(ControllerConfig::rigid_body()), 50, 10).unwrap();
     let m = &log.metrics;
     println!(
         "rigid_body_dnmpc (2 agents, horizon 10) nominal 5 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; goals {:?} errors {:.3?}; min pair gap {:.3} obstacle gap {:.3}; softened {} fallback {}",
         t0.elapsed().as_secs_f64(), 1e3 * m.solve_time_median_s, 1e3 * m.solve_time_p90_s, 1e3 * m.solve_time_max_s,
         m.goal_reached, m.final_position_error, m.min_pair_gap, m.min_obstacle_gap, m.softened_solves, m.fallback_solves
     );
+    println!("  {}", breakdown(&log.diagnostics));
 }
 
 #[test]
@@ -89,14 +157,14 @@ fn print_rigid_scenarios_in_the_world() {
     }
 }
 
-/// Measurement helper: SCEN=path STEPS=n, per-solve breakdown and world totals.
+/// Measurement helper: SCEN=path STEPS=n (and the overrides above), per-solve breakdown and world totals.
 #[test]
 #[ignore]
 fn explore_rigid_world() {
     let path = std::env::var("SCEN").unwrap_or_else(|_| "configs/scenarios/rigid3d_swap4.json".into());
     let steps: usize = std::env::var("STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(40);
     let scenario = Scenario::from_path(std::path::Path::new(&path)).unwrap();
-    let mut cfg = ControllerConfig::rigid_body();
+    let mut cfg = overrides(ControllerConfig::rigid_body());
     if let Some(v) = std::env::var("ITERS").ok().and_then(|s| s.parse::<usize>().ok()) {
         cfg.solver.max_iterations = v;
     }

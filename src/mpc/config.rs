@@ -25,7 +25,8 @@
 //!   "solver": {"max_iterations": 8, "time_budget": 0.02, "trust_region": 4.0,
 //!              "min_trust_region": 1e-3, "tolerance": 1e-4, "slack_penalty": 1000, "tube_penalty": 10,
 //!              "hard_tube_intervals": 1, "terminal_penalty": 100, "qp_max_iterations": 100,
-//!              "qp_iterative_refinement": true}
+//!              "qp_iterative_refinement": true, "qp_tolerance": 1e-7, "qp_equilibrate_iterations": 10,
+//!              "predicted_tolerance": 1e-9, "qp_lifted_states": false}
 //! }
 //! ```
 
@@ -175,6 +176,21 @@ pub struct SolverSettings {
     /// ~25 % of the QP time on the small unicycle QPs with unchanged closed-loop
     /// outcomes; the larger, denser 6-DOF QPs stall without it (InsufficientProgress).
     pub qp_iterative_refinement: bool,
+    /// Clarabel's gap and feasibility tolerances (tol_gap_abs, tol_gap_rel, tol_feas;
+    /// default 1e-7). The QP is one linearisation of an SCP: its optimum is only as
+    /// good as the model, and the merit test decides acceptance.
+    pub qp_tolerance: f64,
+    /// Clarabel's Ruiz equilibration passes (0: off; default 10).
+    pub qp_equilibrate_iterations: u32,
+    /// The SCP stops after an accepted step whose predicted merit decrease is below
+    /// this fraction of 1 + |merit| (default 1e-9: only when nothing is left).
+    pub predicted_tolerance: f64,
+    /// Stage states as QP variables tied by the linearised dynamics (equality rows), so
+    /// each state row reads only its interval's z_k and u_k: the same QP as the
+    /// condensed single-shooting one (its optimum is identical up to round-off) with a
+    /// block-sparse KKT system instead of rows dense in all earlier inputs (default
+    /// false).
+    pub qp_lifted_states: bool,
 }
 
 impl Default for SolverSettings {
@@ -191,6 +207,10 @@ impl Default for SolverSettings {
             terminal_penalty: 100.0,
             qp_max_iterations: 100,
             qp_iterative_refinement: true,
+            qp_tolerance: 1e-7,
+            qp_equilibrate_iterations: 10,
+            predicted_tolerance: 1e-9,
+            qp_lifted_states: false,
         }
     }
 }
@@ -473,7 +493,9 @@ impl ControllerConfig {
             "solver": {"max_iterations": s.max_iterations, "time_budget": s.time_budget, "trust_region": s.trust_region,
                 "min_trust_region": s.min_trust_region, "tolerance": s.tolerance, "slack_penalty": s.slack_penalty, "tube_penalty": s.tube_penalty,
                 "hard_tube_intervals": s.hard_tube_intervals, "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations,
-                "qp_iterative_refinement": s.qp_iterative_refinement},
+                "qp_iterative_refinement": s.qp_iterative_refinement, "qp_tolerance": s.qp_tolerance,
+                "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance,
+                "qp_lifted_states": s.qp_lifted_states},
         })
     }
 }
@@ -751,6 +773,10 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
             "terminal_penalty",
             "qp_max_iterations",
             "qp_iterative_refinement",
+            "qp_tolerance",
+            "qp_equilibrate_iterations",
+            "predicted_tolerance",
+            "qp_lifted_states",
         ];
         if let Some(m) = w.object(s, "solver", &keys) {
             let d = SolverSettings::default();
@@ -771,6 +797,11 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
                 w.bool_or(m, "solver", "qp_iterative_refinement", d.qp_iterative_refinement);
             solver.qp_max_iterations =
                 w.uint_or(m, "solver", "qp_max_iterations", d.qp_max_iterations as u64).clamp(1, 10_000) as u32;
+            solver.qp_tolerance = w.positive_or(m, "solver", "qp_tolerance", d.qp_tolerance);
+            solver.qp_equilibrate_iterations =
+                w.uint_or(m, "solver", "qp_equilibrate_iterations", d.qp_equilibrate_iterations as u64).min(100) as u32;
+            solver.predicted_tolerance = w.positive_or(m, "solver", "predicted_tolerance", d.predicted_tolerance);
+            solver.qp_lifted_states = w.bool_or(m, "solver", "qp_lifted_states", d.qp_lifted_states);
         }
     }
 

@@ -30,6 +30,30 @@
 //! The warm start is the paper's admissible candidate ũ (feasibility appendix, eq.
 //! optimal_input_t_plus_one_with_disturbances): the previous optimum shifted by one
 //! step with κ as its tail.
+//!
+//! Speed and memory (issue 4):
+//! - `solver.qp_lifted_states` (on in the paper controllers) writes the same SOCP with
+//!   the stage states z_1..z_N as extra variables tied by the linearised dynamics
+//!   z_{k+1} = z̄_{k+1} + Φ(z_k − z̄_k) + Γ(u_k − ū_k) (a zero cone), so that a row at an
+//!   inter-sample point of interval k reads only z_k and u_k through the local
+//!   sensitivities Φ_s, Γ_s instead of every earlier input through S_s: fewer nonzeros
+//!   and a block-sparse KKT system (the 6-DOF rows were dense in 60 inputs). The
+//!   optimum is the condensed one's up to round-off; the merit, the model cost and the
+//!   acceptance test are unchanged.
+//! - `solver.predicted_tolerance` stops the SCP after an accepted step whose predicted
+//!   merit decrease is below that fraction of 1 + |merit| (1e-4 in the paper
+//!   controllers: the first QP from a good warm start usually suffices). Both stay off
+//!   in `rigid_body_dnmpc.json`: on `rigid3d_swap4` either one (≈ 2.6× faster together
+//!   on two 6-DOF bodies) sends a neighbour pair around the other side of the central
+//!   obstacle, 156–170 hard connectivity substeps where the default has none.
+//! - One Clarabel solver per agent is kept and updated in place (`update_P/q/A/b`)
+//!   while the QP's sparsity pattern (its signature: cone sizes, row, variable and
+//!   nonzero counts) is unchanged; presolve leaves our finite b alone, so updates are
+//!   allowed. A new pattern (rows pruned or unpruned by reach, a body sensed) rebuilds
+//!   it. All buffers live in the per-agent `Workspace`, sized once by
+//!   [`DnmpcController::reserve`]; [`DnmpcController::solve_into`] writes into a reused
+//!   [`SolveOutput`]. Apart from rebuilds, the only allocations left in a solve are
+//!   Clarabel's (its timer map, one per QP): tests/mpc_alloc.rs counts them.
 
 use std::time::Instant;
 
@@ -178,9 +202,15 @@ struct CachedSolver {
 struct Workspace {
     ubar: Vec<f64>,
     ucand: Vec<f64>,
+    /// The previous optimum (valid when `DnmpcController::previous` is set).
+    uprev: Vec<f64>,
     zbar: Vec<f64>,
     zcand: Vec<f64>,
     sens: Vec<f64>,
+    /// Per point s: ∂z_s/∂z_k (n × n) and ∂z_s/∂u_k (n × m) from the stage point k that
+    /// starts its interval (the lifted QP's local sensitivities).
+    phi: Vec<f64>,
+    gam: Vec<f64>,
     instances: Vec<Instance>,
     centers: Vec<[f64; 3]>,
     /// Per (instance, point): which rows the QP carries (ROW_* bits).
@@ -227,7 +257,8 @@ pub struct DnmpcController {
     gain: Option<Vec<f64>>,
     /// ρ at each inter-sample point s = 0..=N·M.
     rho: Vec<f64>,
-    previous: Option<(f64, Vec<f64>)>,
+    /// t_k of the previous optimum (its inputs are in `ws.uprev`).
+    previous: Option<f64>,
     ws: Workspace,
     cache: Option<CachedSolver>,
 }
@@ -282,9 +313,12 @@ impl DnmpcController {
         let ws = Workspace {
             ubar: vec![0.0; nu],
             ucand: vec![0.0; nu],
+            uprev: vec![0.0; nu],
             zbar: vec![0.0; points * n],
             zcand: vec![0.0; points * n],
             sens: vec![0.0; points * n * nu],
+            phi: vec![0.0; points * n * n],
+            gam: vec![0.0; points * n * m],
             hess: vec![0.0; nu * nu],
             grad: vec![0.0; nu],
             tmp: vec![0.0; n * nu],
@@ -318,6 +352,47 @@ impl DnmpcController {
     pub fn design(&self) -> &AgentDesign {
         &self.design
     }
+    /// Size the workspace for up to `n_agents` agents (this one included) and
+    /// `n_obstacles` obstacles, so that the buffers never grow during a run (the
+    /// policy calls it with the scenario's counts). Without it they grow on first use.
+    pub fn reserve(&mut self, n_agents: usize, n_obstacles: usize) {
+        let (n, m, big_n) = (self.n, self.m, self.horizon);
+        let nu = big_n * m;
+        let pts = self.points();
+        let dim = self.model.as_dyn().position_indices().len();
+        // Inter-agent + connectivity per other agent, obstacles, workspace, pitch.
+        let inst = 2 * n_agents.saturating_sub(1) + n_obstacles + 2;
+        // (+ the lifted states and their dynamics rows, whether used or not.)
+        let nv = nu + 2 * inst * big_n + 1 + big_n * n;
+        // At most a tightened and an untightened row group of dim + 1 rows per point.
+        let point_rows = inst * pts * 2 * (dim + 1);
+        let rows = 2 * nu + (nv - nu) + point_rows + big_n * (m + 1) + n + 1 + big_n * n;
+        let per_row = nu.max(n + m) + 2;
+        let entries =
+            2 * nu + (nv - nu) + point_rows * per_row + big_n * m + n * nu.max(n) + 1 + big_n * n * (1 + n + m);
+        let cones = 3 + big_n + inst * pts * 2;
+        let ws = &mut self.ws;
+        let grow = |v: &mut Vec<usize>, k: usize| v.reserve(k.saturating_sub(v.len()));
+        ws.instances.reserve(inst.saturating_sub(ws.instances.len()));
+        ws.centers.reserve((inst * pts).saturating_sub(ws.centers.len()));
+        ws.rows.reserve((inst * pts).saturating_sub(ws.rows.len()));
+        grow(&mut ws.a_rows, entries);
+        grow(&mut ws.a_cols, entries);
+        grow(&mut ws.a_rowval, entries);
+        ws.a_vals.reserve(entries.saturating_sub(ws.a_vals.len()));
+        ws.a_nzval.reserve(entries.saturating_sub(ws.a_nzval.len()));
+        ws.b.reserve(rows.saturating_sub(ws.b.len()));
+        ws.q.reserve(nv.saturating_sub(ws.q.len()));
+        ws.cones.reserve(cones.saturating_sub(ws.cones.len()));
+        grow(&mut ws.signature, cones + 3);
+        grow(&mut ws.a_colptr, nv + 1);
+        grow(&mut ws.count, nv + 1);
+        grow(&mut ws.p_colptr, nv + 1);
+        let p_nnz = nu * (nu + 1) / 2 + big_n * n * (n + 1) / 2;
+        grow(&mut ws.p_rowval, p_nnz);
+        ws.p_nzval.reserve(p_nnz.saturating_sub(ws.p_nzval.len()));
+    }
+
     /// Forget the previous optimum (episode reset).
     pub fn reset(&mut self) {
         self.previous = None;
@@ -362,7 +437,7 @@ impl DnmpcController {
             self.sub,
             self.dt_sub,
             &mut self.ws.zbar,
-            Some(&mut self.ws.sens),
+            Some((&mut self.ws.sens, &mut self.ws.phi, &mut self.ws.gam)),
         );
     }
 
@@ -371,8 +446,61 @@ impl DnmpcController {
         rollout(self.model.as_dyn(), z0, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
     }
 
+    /// An output buffer sized for this controller, for [`Self::solve_into`].
+    pub fn new_output(&self) -> SolveOutput {
+        let points = self.points();
+        SolveOutput {
+            input: Vec::with_capacity(self.m),
+            plan: Plan {
+                agent: self.agent,
+                step: 0,
+                start_time: 0.0,
+                dt: self.dt_sub,
+                dim: self.model.as_dyn().position_indices().len(),
+                positions: Vec::with_capacity(points),
+            },
+            report: SolveReport {
+                agent: self.agent,
+                time: 0.0,
+                status: SolveStatus::IterationLimit,
+                qp_status: String::with_capacity(32),
+                scp_iterations: 0,
+                qp_iterations: 0,
+                wall_time_s: 0.0,
+                max_slack: 0.0,
+                max_nominal_slack: 0.0,
+                max_tightened_violation: 0.0,
+                max_nominal_violation: 0.0,
+                terminal_slack: 0.0,
+                terminal_softened: false,
+                fallback: Fallback::None,
+                margins: Margins::default(),
+                cost: 0.0,
+                merit: 0.0,
+                lyapunov: 0.0,
+                goal_directed_start: false,
+                solver_rebuilds: 0,
+                qp_wall_time_s: 0.0,
+                qp_variables: 0,
+                qp_rows: 0,
+                qp_cones: 0,
+                qp_nonzeros: 0,
+            },
+        }
+    }
+
     /// Solve the FHOCP at the sampling time of `view`, with the plans received so far.
     pub fn solve(&mut self, view: &LocalView, inbox: &PlanInbox) -> Result<SolveOutput, MpcError> {
+        let mut out = self.new_output();
+        self.solve_into(view, inbox, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Self::solve`] into a reused output buffer (from [`Self::new_output`]). Once the
+    /// buffers have grown to the problem's size, a solve whose QP sparsity pattern
+    /// matches the previous one allocates nothing (tests/mpc_alloc.rs counts); a pattern
+    /// change rebuilds the Clarabel solver, which allocates.
+    pub fn solve_into(&mut self, view: &LocalView, inbox: &PlanInbox, out: &mut SolveOutput) -> Result<(), MpcError> {
         let t0 = Instant::now();
         let (n, m) = (self.n, self.m);
         if view.state.len() != n || view.goal.len() != n || view.state.iter().chain(&view.goal).any(|x| !x.is_finite())
@@ -389,11 +517,14 @@ impl DnmpcController {
         self.collect_instances(view, inbox);
         self.select_rows(view);
 
-        let mut report = SolveReport {
+        let mut qp_status = std::mem::take(&mut out.report.qp_status);
+        qp_status.clear();
+        let report = &mut out.report;
+        *report = SolveReport {
             agent: self.agent,
             time: view.time,
             status: SolveStatus::IterationLimit,
-            qp_status: String::new(),
+            qp_status,
             scp_iterations: 0,
             qp_iterations: 0,
             wall_time_s: 0.0,
@@ -457,11 +588,13 @@ impl DnmpcController {
             report.solver_rebuilds += rebuilt as usize;
             let Some(cache) = self.cache.as_ref() else {
                 failed = true;
-                report.qp_status = "setup_failed".into();
+                report.qp_status.clear();
+                report.qp_status.push_str("setup_failed");
                 break;
             };
             let sol = &cache.solver.solution;
-            report.qp_status = format!("{:?}", sol.status);
+            report.qp_status.clear();
+            report.qp_status.push_str(status_name(sol.status));
             report.qp_iterations += sol.iterations;
             match sol.status {
                 SolverStatus::Solved | SolverStatus::AlmostSolved => {}
@@ -508,7 +641,7 @@ impl DnmpcController {
             let (cost_new, merit_new, first_new) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
             let predicted = merit - model_merit;
             let actual = merit - merit_new;
-            let small = 1e-9 * (1.0 + merit.abs());
+            let small = self.cfg.solver.predicted_tolerance * (1.0 + merit.abs());
             // A step must not make the applied interval less safe: the violation of
             // its (hard) constraints by the nonlinear rollout may not grow. The merit
             // alone can trade a linearisation error there against cost; this filter
@@ -557,28 +690,28 @@ impl DnmpcController {
         // Final nominal plan of the applied inputs (zbar is the rollout of ubar).
         report.cost = cost;
         report.merit = merit;
-        self.fill_margins(view, own_step, &mut report);
+        self.fill_margins(view, own_step, report);
         if !accepted_any {
             // No accepted QP: report the slack the applied plan needs (its violations
             // of the tightened and the untightened constraints).
             report.max_slack = report.max_tightened_violation;
             report.max_nominal_slack = report.max_nominal_violation;
         }
-        let input = self.ws.ubar[..m].to_vec();
+        out.input.clear();
+        out.input.extend_from_slice(&self.ws.ubar[..m]);
         let dynm = self.model.as_dyn();
-        let positions: Vec<[f64; 3]> =
-            (0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])).collect();
-        let plan = Plan {
-            agent: self.agent,
-            step: (view.time / self.cfg.sample_period).round().max(0.0) as u64,
-            start_time: view.time,
-            dt: self.dt_sub,
-            dim: dynm.position_indices().len(),
-            positions,
-        };
-        self.previous = Some((view.time, self.ws.ubar.clone()));
-        report.wall_time_s = t0.elapsed().as_secs_f64();
-        Ok(SolveOutput { input, plan, report })
+        let plan = &mut out.plan;
+        plan.agent = self.agent;
+        plan.step = (view.time / self.cfg.sample_period).round().max(0.0) as u64;
+        plan.start_time = view.time;
+        plan.dt = self.dt_sub;
+        plan.dim = dynm.position_indices().len();
+        plan.positions.clear();
+        plan.positions.extend((0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])));
+        self.ws.uprev.copy_from_slice(&self.ws.ubar);
+        self.previous = Some(view.time);
+        out.report.wall_time_s = t0.elapsed().as_secs_f64();
+        Ok(())
     }
 
     /// ũ of the feasibility appendix: shift the previous optimum by one step and append
@@ -587,9 +720,9 @@ impl DnmpcController {
     fn set_warm_start(&mut self, view: &LocalView) {
         let (n, m, big_n) = (self.n, self.m, self.horizon);
         let h = self.cfg.sample_period;
-        let shifted = match &self.previous {
-            Some((t_prev, u_prev)) if (view.time - t_prev - h).abs() < 1e-6 * h.max(1.0) => {
-                self.ws.ubar[..(big_n - 1) * m].copy_from_slice(&u_prev[m..]);
+        let shifted = match self.previous {
+            Some(t_prev) if (view.time - t_prev - h).abs() < 1e-6 * h.max(1.0) => {
+                self.ws.ubar[..(big_n - 1) * m].copy_from_slice(&self.ws.uprev[m..]);
                 true
             }
             _ => false,
@@ -604,16 +737,19 @@ impl DnmpcController {
         tail.copy_from_slice(&self.design.u_eq);
         if let (Some(k_gain), true) = (&self.gain, shifted) {
             let dynm = self.model.as_dyn();
-            let mut z = view.state.clone();
-            let mut next = vec![0.0; n];
+            let mut zbuf = [0.0; crate::dynamics::MAX_STATE];
+            let mut nbuf = [0.0; crate::dynamics::MAX_STATE];
+            let (z, next) = (&mut zbuf[..n], &mut nbuf[..n]);
+            z.copy_from_slice(&view.state);
             for k in 0..big_n - 1 {
                 for _ in 0..self.sub {
-                    rk4_step(dynm, &z, &self.ws.ubar[k * m..(k + 1) * m], None, self.dt_sub, &mut next);
-                    z.copy_from_slice(&next);
+                    rk4_step(dynm, z, &self.ws.ubar[k * m..(k + 1) * m], None, self.dt_sub, next);
+                    z.copy_from_slice(next);
                 }
             }
-            let mut e = vec![0.0; n];
-            dynm.error(&z, &view.goal, &mut e);
+            let mut ebuf = [0.0; crate::dynamics::MAX_STATE];
+            let e = &mut ebuf[..n];
+            dynm.error(z, &view.goal, e);
             for i in 0..m {
                 tail[i] += (0..n).map(|j| k_gain[i * n + j] * e[j]).sum::<f64>();
             }
@@ -948,7 +1084,15 @@ impl DnmpcController {
         // violation costs λ_tube and the part beyond the tube λ_nominal, exactly per
         // point (not a choice of the paper, whose tightened problem is assumed
         // feasible: see the reading guide).
-        let nv = nu + 2 * n_slack + soft as usize;
+        // Lifted (`solver.qp_lifted_states`): the stage states z_1..z_N are variables too
+        // (after the slacks), tied by the linearised dynamics as equality rows, and every
+        // state row reads z_k and u_k of its interval through the local sensitivities
+        // Φ_s, Γ_s instead of all earlier inputs through S_s. The same QP (its optimum
+        // is the condensed one's), with a block-sparse KKT system.
+        let lifted = self.cfg.solver.qp_lifted_states;
+        let nv_base = nu + 2 * n_slack + soft as usize;
+        let nv = nv_base + if lifted { big_n * n } else { 0 };
+        let zcol = |k: usize| nv_base + (k - 1) * n;
         let dynm = self.model.as_dyn();
         let pidx = dynm.position_indices();
         let dim = pidx.len();
@@ -970,8 +1114,70 @@ impl DnmpcController {
                 ws.a_vals.push($v);
             }};
         }
+        // Lifted: the entries of the linearised aᵀz_s (a on the state, `$sign` applied)
+        // on z_k and u_k of s's interval; returns Σ coefficient × linearisation point, so
+        // that aᵀz_s ≈ aᵀz̄_s + entries·x − returned.
+        macro_rules! lifted_row {
+            ($a:expr, $s:expr, $sign:expr) => {{
+                let (a, s, sign): (&[f64], usize, f64) = ($a, $s, $sign);
+                let k = (s - 1) / sub;
+                let phi = &ws.phi[s * n * n..(s + 1) * n * n];
+                let gam = &ws.gam[s * n * m..(s + 1) * n * m];
+                let mut cst = 0.0;
+                if k >= 1 {
+                    for l in 0..n {
+                        let mut g = 0.0;
+                        for i in 0..n {
+                            if a[i] != 0.0 {
+                                g += a[i] * phi[i * n + l];
+                            }
+                        }
+                        entry!(zcol(k) + l, sign * g);
+                        cst += g * ws.zbar[k * sub * n + l];
+                    }
+                }
+                for c in 0..m {
+                    let mut g = 0.0;
+                    for i in 0..n {
+                        if a[i] != 0.0 {
+                            g += a[i] * gam[i * m + c];
+                        }
+                    }
+                    entry!(k * m + c, sign * g);
+                    cst += g * ws.ubar[k * m + c];
+                }
+                cst
+            }};
+        }
         let slack_col = |inst: usize, k: usize| nu + inst * big_n + k;
         let nom_col = |inst: usize, k: usize| nu + n_slack + inst * big_n + k;
+        // --- lifted: the linearised dynamics z_{k+1} = z̄_{k+1} + Φ(z_k − z̄_k) + Γ(u_k − ū_k) ---
+        if lifted {
+            for k in 0..big_n {
+                let se = (k + 1) * sub;
+                let phi = &ws.phi[se * n * n..(se + 1) * n * n];
+                let gam = &ws.gam[se * n * m..(se + 1) * n * m];
+                for i in 0..n {
+                    let mut rhs = ws.zbar[se * n + i];
+                    if k >= 1 {
+                        for l in 0..n {
+                            entry!(zcol(k) + l, -phi[i * n + l]);
+                            rhs -= phi[i * n + l] * ws.zbar[k * sub * n + l];
+                        }
+                    }
+                    for c in 0..m {
+                        entry!(k * m + c, -gam[i * m + c]);
+                        rhs -= gam[i * m + c] * ws.ubar[k * m + c];
+                    }
+                    entry!(zcol(k + 1) + i, 1.0);
+                    ws.b.push(rhs);
+                    row += 1;
+                }
+            }
+            ws.cones.push(SupportedConeT::ZeroConeT(big_n * n));
+            ws.signature.push(big_n * n + 1_000_000);
+        }
+        let mut unit = [0.0; crate::dynamics::MAX_STATE];
         // --- nonnegative block ---
         let nonneg_start = row;
         for j in 0..nu {
@@ -982,7 +1188,7 @@ impl DnmpcController {
             ws.b.push(-ws.ubar[j] + delta);
             row += 1;
         }
-        for c in nu..nv {
+        for c in nu..nv_base {
             entry!(c, -1.0);
             ws.b.push(0.0);
             row += 1;
@@ -1006,16 +1212,23 @@ impl DnmpcController {
                 let bound = ws.instances[inst].bound;
                 if kind == Kind::Pitch {
                     let ip = dynm.pitch_index().unwrap_or(0);
-                    let su: f64 = (0..ncols).map(|j| sens[ip * nu + j] * ws.ubar[j]).sum();
+                    let su: f64 = if lifted { 0.0 } else { (0..ncols).map(|j| sens[ip * nu + j] * ws.ubar[j]).sum() };
                     for tube in [true, false] {
                         if mask & (if tube { ROW_TIGHT } else { ROW_NOMINAL }) == 0 {
                             continue;
                         }
                         let lim = if tube { bound - rho } else { bound };
                         for sign in [1.0, -1.0] {
-                            for j in 0..ncols {
-                                entry!(j, sign * sens[ip * nu + j]);
-                            }
+                            let su = if lifted {
+                                unit[..n].iter_mut().for_each(|x| *x = 0.0);
+                                unit[ip] = 1.0;
+                                lifted_row!(&unit[..n], s, sign)
+                            } else {
+                                for j in 0..ncols {
+                                    entry!(j, sign * sens[ip * nu + j]);
+                                }
+                                su
+                            };
                             if tube && mask & ROW_TUBE_SLACK != 0 {
                                 entry!(slack_col(inst, k), -1.0);
                             }
@@ -1038,12 +1251,14 @@ impl DnmpcController {
                 let chord = own_step + ws.instances[inst].other_step;
                 let n_off: f64 = (0..dim).map(|d| nrm[d] * (p[d] - c[d])).sum();
                 let mut nsu = 0.0;
-                for j in 0..ncols {
-                    let mut g = 0.0;
-                    for (d, &pi) in pidx.iter().enumerate() {
-                        g += nrm[d] * sens[pi * nu + j];
+                if !lifted {
+                    for j in 0..ncols {
+                        let mut g = 0.0;
+                        for (d, &pi) in pidx.iter().enumerate() {
+                            g += nrm[d] * sens[pi * nu + j];
+                        }
+                        nsu += g * ws.ubar[j];
                     }
-                    nsu += g * ws.ubar[j];
                 }
                 // n'(p̄ + S_p(u − ū) − c) + t + w ≥ req(ρ_s), and + w ≥ req(0).
                 for tube in [true, false] {
@@ -1052,12 +1267,20 @@ impl DnmpcController {
                     }
                     let r0 = if tube { bound + rho } else { bound };
                     let req = r0 + intersample_margin(r0, chord);
-                    for j in 0..ncols {
-                        let mut g = 0.0;
+                    if lifted {
+                        unit[..n].iter_mut().for_each(|x| *x = 0.0);
                         for (d, &pi) in pidx.iter().enumerate() {
-                            g += nrm[d] * sens[pi * nu + j];
+                            unit[pi] = nrm[d];
                         }
-                        entry!(j, -g);
+                        nsu = lifted_row!(&unit[..n], s, -1.0);
+                    } else {
+                        for j in 0..ncols {
+                            let mut g = 0.0;
+                            for (d, &pi) in pidx.iter().enumerate() {
+                                g += nrm[d] * sens[pi * nu + j];
+                            }
+                            entry!(j, -g);
+                        }
                     }
                     if tube && mask & ROW_TUBE_SLACK != 0 {
                         entry!(slack_col(inst, k), -1.0);
@@ -1115,9 +1338,15 @@ impl DnmpcController {
                     row += 1;
                     for (d, &pi) in pidx.iter().enumerate() {
                         let mut su = 0.0;
-                        for j in 0..ncols {
-                            su += sens[pi * nu + j] * ws.ubar[j];
-                            entry!(j, -sens[pi * nu + j]);
+                        if lifted {
+                            unit[..n].iter_mut().for_each(|x| *x = 0.0);
+                            unit[pi] = 1.0;
+                            su = lifted_row!(&unit[..n], s, -1.0);
+                        } else {
+                            for j in 0..ncols {
+                                su += sens[pi * nu + j] * ws.ubar[j];
+                                entry!(j, -sens[pi * nu + j]);
+                            }
                         }
                         ws.b.push(p[d] - su - c[d]);
                         row += 1;
@@ -1133,12 +1362,24 @@ impl DnmpcController {
         dynm.error(&ws.zbar[s_n * n..(s_n + 1) * n], &view.goal, &mut e[..n]);
         if terminal != TerminalConstraint::Off {
             if soft {
-                entry!(nv - 1, -1.0);
+                entry!(nv_base - 1, -1.0);
             }
             ws.b.push(self.design.eps_omega.sqrt());
             row += 1;
             let sens = &ws.sens[s_n * n * nu..(s_n + 1) * n * nu];
             for i in 0..n {
+                if lifted {
+                    // Lᵀ(ē_N + z_N − z̄_N)
+                    let mut off = 0.0;
+                    for l in 0..n {
+                        let lt = self.terminal_factor[i * n + l];
+                        off += lt * (e[l] - ws.zbar[s_n * n + l]);
+                        entry!(zcol(big_n) + l, -lt);
+                    }
+                    ws.b.push(off);
+                    row += 1;
+                    continue;
+                }
                 // row i of Lᵀ S_N, and Lᵀ(ē_N − S_N ū)
                 let mut off = 0.0;
                 for l in 0..n {
@@ -1185,6 +1426,54 @@ impl DnmpcController {
             ws.count[c] += 1;
         }
 
+        if lifted {
+            // --- cost: Σ_k w_k (c_k + z_k)ᵀW_k(c_k + z_k) + h Σ u_kᵀRu_k, c_k = ē_k − z̄_k ---
+            let sym = |w: &[f64], i: usize, j: usize, d: usize| 0.5 * (w[i * d + j] + w[j * d + i]);
+            ws.q.clear();
+            ws.q.extend(std::iter::repeat_n(0.0, nu));
+            for idx in 0..n_slack {
+                ws.q.push(if idx % big_n < hard_tube { lam_nominal } else { lam_tube });
+            }
+            ws.q.extend(std::iter::repeat_n(lam_nominal, n_slack));
+            if soft {
+                ws.q.push(self.cfg.solver.terminal_penalty);
+            }
+            for k in 1..=big_n {
+                let s = k * sub;
+                let (wmat, weight) = if k < big_n { (&self.q, h) } else { (&self.p, 1.0) };
+                dynm.error(&ws.zbar[s * n..(s + 1) * n], &view.goal, &mut e[..n]);
+                for i in 0..n {
+                    let mut acc = 0.0;
+                    for l in 0..n {
+                        acc += sym(wmat, i, l, n) * (e[l] - ws.zbar[s * n + l]);
+                    }
+                    ws.q.push(2.0 * weight * acc);
+                }
+            }
+            ws.p_colptr.clear();
+            ws.p_rowval.clear();
+            ws.p_nzval.clear();
+            ws.p_colptr.push(0);
+            for col in 0..nv {
+                if col < nu {
+                    let (k, b) = (col / m, col % m);
+                    for a in 0..=b {
+                        ws.p_rowval.push(k * m + a);
+                        ws.p_nzval.push(2.0 * h * sym(&self.r, a, b, m));
+                    }
+                } else if col >= nv_base {
+                    let k = (col - nv_base) / n + 1;
+                    let j = (col - nv_base) % n;
+                    let (wmat, weight) = if k < big_n { (&self.q, h) } else { (&self.p, 1.0) };
+                    for i in 0..=j {
+                        ws.p_rowval.push(zcol(k) + i);
+                        ws.p_nzval.push(2.0 * weight * sym(wmat, i, j, n));
+                    }
+                }
+                ws.p_colptr.push(ws.p_rowval.len());
+            }
+            return;
+        }
         // --- cost: H = Σ h S_kᵀQS_k + S_NᵀPS_N + h blockdiag(R), g = Σ h S_kᵀQc_k + S_NᵀPc_N ---
         ws.hess.iter_mut().for_each(|x| *x = 0.0);
         ws.grad.iter_mut().for_each(|x| *x = 0.0);
@@ -1280,9 +1569,12 @@ impl DnmpcController {
         let mut settings = DefaultSettings::<f64>::default();
         settings.verbose = false;
         settings.max_iter = self.cfg.solver.qp_max_iterations;
-        settings.tol_gap_abs = 1e-7;
-        settings.tol_gap_rel = 1e-7;
-        settings.tol_feas = 1e-7;
+        let tol = self.cfg.solver.qp_tolerance;
+        settings.tol_gap_abs = tol;
+        settings.tol_gap_rel = tol;
+        settings.tol_feas = tol;
+        settings.equilibrate_enable = self.cfg.solver.qp_equilibrate_iterations > 0;
+        settings.equilibrate_max_iter = self.cfg.solver.qp_equilibrate_iterations.max(1);
         settings.iterative_refinement_enable = self.cfg.solver.qp_iterative_refinement;
         match DefaultSolver::new(&p, &ws.q, &a, &ws.b, &ws.cones, settings) {
             Ok(mut solver) => {
@@ -1328,6 +1620,24 @@ impl DnmpcController {
     }
 }
 
+/// Clarabel's status as the report names it (no allocation).
+fn status_name(status: SolverStatus) -> &'static str {
+    match status {
+        SolverStatus::Unsolved => "Unsolved",
+        SolverStatus::Solved => "Solved",
+        SolverStatus::PrimalInfeasible => "PrimalInfeasible",
+        SolverStatus::DualInfeasible => "DualInfeasible",
+        SolverStatus::AlmostSolved => "AlmostSolved",
+        SolverStatus::AlmostPrimalInfeasible => "AlmostPrimalInfeasible",
+        SolverStatus::AlmostDualInfeasible => "AlmostDualInfeasible",
+        SolverStatus::MaxIterations => "MaxIterations",
+        SolverStatus::MaxTime => "MaxTime",
+        SolverStatus::NumericalError => "NumericalError",
+        SolverStatus::InsufficientProgress => "InsufficientProgress",
+        SolverStatus::CallbackTerminated => "CallbackTerminated",
+    }
+}
+
 /// Extra clearance so that the straight chord between two consecutive points, each
 /// at distance ≥ R + δ from a centre and at most L apart, stays at distance ≥ R:
 /// (R + δ)² − (L/2)² ≥ R².
@@ -1349,7 +1659,8 @@ fn quad(w: &[f64], x: &[f64], n: usize) -> f64 {
 }
 
 /// Roll the RK4 model out over the horizon (M sub-steps per interval), optionally with
-/// the sensitivities S_s = ∂z_s/∂u (n × N·m per point, row-major).
+/// the sensitivities S_s = ∂z_s/∂u (n × N·m per point, row-major) and the local ones
+/// Φ_s = ∂z_s/∂z_k, Γ_s = ∂z_s/∂u_k from the stage point k starting s's interval.
 #[allow(clippy::too_many_arguments)]
 fn rollout(
     model: &dyn Dynamics,
@@ -1359,7 +1670,7 @@ fn rollout(
     sub: usize,
     dt: f64,
     zs: &mut [f64],
-    sens: Option<&mut [f64]>,
+    sens: Option<(&mut [f64], &mut [f64], &mut [f64])>,
 ) {
     let n = model.n_state();
     let m = model.n_input();
@@ -1375,10 +1686,12 @@ fn rollout(
                 }
             }
         }
-        Some(sens) => {
+        Some((sens, phi, gam)) => {
             let mut pz = [0.0; crate::dynamics::MAX_STATE * crate::dynamics::MAX_STATE];
             let mut pu = [0.0; crate::dynamics::MAX_STATE * crate::dynamics::MAX_INPUT];
             sens[..n * nu].iter_mut().for_each(|x| *x = 0.0);
+            phi[..n * n].iter_mut().for_each(|x| *x = 0.0);
+            gam[..n * m].iter_mut().for_each(|x| *x = 0.0);
             for k in 0..horizon {
                 let ncols_prev = k * m;
                 for j in 0..sub {
@@ -1394,6 +1707,27 @@ fn rollout(
                             &mut pz[..n * n],
                             &mut pu[..n * m],
                         );
+                    }
+                    {
+                        // Φ_{s+1} = Φ_z Φ_s, Γ_{s+1} = Φ_z Γ_s + Φ_u, from Φ = I, Γ = 0 at
+                        // the interval's stage point.
+                        let (ph, pt) = phi.split_at_mut((s + 1) * n * n);
+                        let (gh, gt) = gam.split_at_mut((s + 1) * n * m);
+                        let (pn, gn) = (&mut pt[..n * n], &mut gt[..n * m]);
+                        let (pp, gp) = (&ph[s * n * n..], &gh[s * n * m..]);
+                        for i in 0..n {
+                            for c in 0..n {
+                                pn[i * n + c] = if j == 0 {
+                                    pz[i * n + c]
+                                } else {
+                                    (0..n).map(|l| pz[i * n + l] * pp[l * n + c]).sum()
+                                };
+                            }
+                            for c in 0..m {
+                                gn[i * m + c] = pu[i * m + c]
+                                    + if j == 0 { 0.0 } else { (0..n).map(|l| pz[i * n + l] * gp[l * m + c]).sum() };
+                            }
+                        }
                     }
                     let (head, tail) = sens.split_at_mut((s + 1) * n * nu);
                     let prev = &head[s * n * nu..];
@@ -1437,7 +1771,9 @@ mod tests {
         let pts = h * sub + 1;
         let mut zs = vec![0.0; pts * n];
         let mut sens = vec![0.0; pts * n * nu];
-        rollout(&model, &z0, &u, h, sub, 0.05, &mut zs, Some(&mut sens));
+        let mut phi = vec![0.0; pts * n * n];
+        let mut gam = vec![0.0; pts * n * m];
+        rollout(&model, &z0, &u, h, sub, 0.05, &mut zs, Some((&mut sens, &mut phi, &mut gam)));
         let mut zp = vec![0.0; pts * n];
         let mut zm = vec![0.0; pts * n];
         for j in 0..nu {
@@ -1450,6 +1786,20 @@ mod tests {
                 for i in 0..n {
                     let fd = (zp[s * n + i] - zm[s * n + i]) / 2e-6;
                     assert!((fd - sens[s * n * nu + i * nu + j]).abs() < 1e-6, "s {s} i {i} j {j}");
+                }
+            }
+        }
+        // The local sensitivities compose to the full ones: S_s = Φ_s S_{kM} + Γ_s E_k.
+        for s in 1..pts {
+            let k = (s - 1) / sub;
+            for i in 0..n {
+                for j in 0..nu {
+                    let mut v: f64 =
+                        (0..n).map(|l| phi[s * n * n + i * n + l] * sens[k * sub * n * nu + l * nu + j]).sum();
+                    if j / m == k {
+                        v += gam[s * n * m + i * m + j % m];
+                    }
+                    assert!((v - sens[s * n * nu + i * nu + j]).abs() < 1e-12, "s {s} i {i} j {j}");
                 }
             }
         }
