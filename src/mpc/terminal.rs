@@ -95,6 +95,33 @@ pub fn linearise_at_goal(
     GoalLinearisation { a, b, u_eq: u_eq.to_vec(), controllability_rank }
 }
 
+/// The spectral radius of a square matrix: from the real Schur form with a bounded
+/// number of QR sweeps (nalgebra's `complex_eigenvalues` iterates without limit and did
+/// not return for the closed loop of a hovering rigid body), else by Gelfand's formula
+/// ρ(M) = lim ‖M^k‖^(1/k) with k = 2^40 reached by repeated squaring (rescaled at each
+/// squaring so nothing overflows).
+pub fn spectral_radius(m: &DMatrix<f64>) -> f64 {
+    if let Some(schur) = nalgebra::linalg::Schur::try_new(m.clone(), f64::EPSILON, 10_000) {
+        return schur.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0, f64::max);
+    }
+    // log ρ ≈ (log ‖M^k‖) / k; track M^k / s_k with log s_k accumulated.
+    let mut p = m.clone();
+    let mut log_scale = 0.0;
+    let mut k = 1.0f64;
+    for _ in 0..40 {
+        let norm = p.norm();
+        if norm == 0.0 || !norm.is_finite() {
+            return if norm == 0.0 { 0.0 } else { f64::INFINITY };
+        }
+        p /= norm;
+        log_scale += norm.ln();
+        p = &p * &p;
+        log_scale *= 2.0;
+        k *= 2.0;
+    }
+    ((log_scale + p.norm().ln()) / k).exp()
+}
+
 /// Discrete LQR by DARE iteration P ← Q + AᵀPA − AᵀPB(R + BᵀPB)⁻¹BᵀPA.
 pub fn discrete_lqr(lin: &GoalLinearisation, q: &DMatrix<f64>, r: &DMatrix<f64>) -> Lqr {
     let (a, b) = (&lin.a, &lin.b);
@@ -117,7 +144,7 @@ pub fn discrete_lqr(lin: &GoalLinearisation, q: &DMatrix<f64>, r: &DMatrix<f64>)
             let s_inv = (r + &bt * &p * b).try_inverse().unwrap_or_else(|| DMatrix::zeros(b.ncols(), b.ncols()));
             let k = -(s_inv * &bt * &p * a);
             let closed = a + b * &k;
-            let spectral_radius = closed.complex_eigenvalues().iter().map(|c| c.norm()).fold(0.0, f64::max);
+            let spectral_radius = spectral_radius(&closed);
             if spectral_radius < 1.0 - 1e-9 {
                 return Lqr::Stabilizing { p, k, spectral_radius, iterations: it };
             }
@@ -138,6 +165,18 @@ pub fn discrete_lqr(lin: &GoalLinearisation, q: &DMatrix<f64>, r: &DMatrix<f64>)
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn spectral_radius_matches_known_spectra() {
+        // rotation by 30 degrees scaled by 0.9: eigenvalues 0.9 e^{±iπ/6}
+        let (c, s) = (0.9 * (std::f64::consts::PI / 6.0).cos(), 0.9 * (std::f64::consts::PI / 6.0).sin());
+        let m = DMatrix::from_row_slice(2, 2, &[c, -s, s, c]);
+        assert!((super::spectral_radius(&m) - 0.9).abs() < 1e-12);
+        // a Jordan block with eigenvalue 0.5 (non-normal: ‖M‖ > ρ)
+        let j = DMatrix::from_row_slice(2, 2, &[0.5, 10.0, 0.0, 0.5]);
+        assert!((super::spectral_radius(&j) - 0.5).abs() < 1e-9);
+    }
+
     use super::*;
     use crate::dynamics::{RigidBody, Unicycle};
 
