@@ -57,16 +57,17 @@ fn paper_scenario_is_the_papers_section_5() {
 }
 
 #[test]
-fn rigid_swap_scenario_swaps_to_antipodal_goals_with_mass_mismatch() {
+fn rigid_swap_scenario_translates_two_pairs_in_opposite_directions_with_mass_mismatch() {
     let s = load("rigid3d_swap4.json");
     assert_eq!(s.n_agents(), 4);
     assert!(s.obstacles.len() >= 3);
     assert_eq!(s.model().name(), "rigid_body");
-    for a in &s.agents {
-        // antipodal about the workspace centre
-        for k in 0..3 {
-            let c = s.workspace.center[k];
-            assert!((a.goal[k] - c + (a.initial[k] - c)).abs() < 1e-9, "{} not antipodal", a.name);
+    for (i, a) in s.agents.iter().enumerate() {
+        // pair 0/1 moves +x, pair 2/3 moves -x, by the same translation (distances within a pair kept)
+        let dx = if i < 2 { 9.7 } else { -9.7 };
+        assert!((a.goal[0] - a.initial[0] - dx).abs() < 1e-9, "{}", a.name);
+        for k in 1..3 {
+            assert!((a.goal[k] - a.initial[k]).abs() < 1e-9, "{}", a.name);
         }
         assert!((a.mismatch.mass_scale - 1.0).abs() <= 0.1 + 1e-12 && a.mismatch.mass_scale != 1.0);
     }

@@ -146,7 +146,8 @@ fn print_rigid_scenarios_in_the_world() {
     for path in ["configs/scenarios/rigid3d_swap4.json", "configs/scenarios/rigid3d_gravity_ring8.json"] {
         let scenario = Scenario::from_path(std::path::Path::new(path)).unwrap();
         let t0 = Instant::now();
-        match swarmpc::mpc::closed_loop::run(&scenario, &ControllerConfig::rigid_body(), None, None) {
+        let cfg = ControllerConfig::from_path(std::path::Path::new("configs/controllers/rigid3d_dnmpc.json")).unwrap();
+        match swarmpc::mpc::closed_loop::run(&scenario, &cfg, None, None) {
             Ok(w) => println!(
                 "{path}: {} steps in {:.1} s; solve median {:.2} ms p90 {:.2} ms max {:.2} ms; all_goals_reached {}; totals {}",
                 w.inputs.len(), t0.elapsed().as_secs_f64(), 1e3 * w.solve_time_median_s, 1e3 * w.solve_time_p90_s, 1e3 * w.solve_time_max_s,
@@ -164,7 +165,8 @@ fn explore_rigid_world() {
     let path = std::env::var("SCEN").unwrap_or_else(|_| "configs/scenarios/rigid3d_swap4.json".into());
     let steps: usize = std::env::var("STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(40);
     let scenario = Scenario::from_path(std::path::Path::new(&path)).unwrap();
-    let mut cfg = overrides(ControllerConfig::rigid_body());
+    let mut cfg =
+        overrides(ControllerConfig::from_path(std::path::Path::new("configs/controllers/rigid3d_dnmpc.json")).unwrap());
     if let Some(v) = std::env::var("ITERS").ok().and_then(|s| s.parse::<usize>().ok()) {
         cfg.solver.max_iterations = v;
     }

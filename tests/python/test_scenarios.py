@@ -50,12 +50,21 @@ def test_paper_scenario_matches_section_5():
     assert "workspace" in raw["description"].lower()
 
 
-def test_swap4_is_an_antipodal_rigid_body_swap_with_mass_mismatch():
+def test_swap4_pairs_fly_in_file_past_each_other_with_mass_mismatch():
     cfg = swarmpc.load_config(SCENARIOS / "rigid3d_swap4.json")
     assert cfg.model == "rigid_body" and cfg.n_agents == 4
     assert len(cfg.obstacles) >= 3
-    centre, _ = cfg.workspace
-    np.testing.assert_allclose(cfg.goals[:, :3], 2 * centre - cfg.initial_states[:, :3], atol=1e-12)
+    p0, g = cfg.initial_states[:, :3], cfg.goals[:, :3]
+    # pair 0/1 travels +x, pair 2/3 travels -x, each by the same translation
+    np.testing.assert_allclose(g - p0, [[9.7, 0, 0]] * 2 + [[-9.7, 0, 0]] * 2, atol=1e-12)
+    assert cfg.neighbours == [[1], [0], [3], [2]]
+    # in file: the pair's members share the line of travel, the leader ahead
+    np.testing.assert_array_equal(p0[0, 1:], p0[1, 1:])
+    assert p0[0, 0] > p0[1, 0] and p0[2, 0] < p0[3, 0]
+    # the central obstacle sits on both lines (a controller without avoidance hits it)
+    c, r = cfg.obstacles[0, :3], cfg.obstacles[0, 3]
+    for i in (0, 2):
+        assert np.linalg.norm((p0[i] - c)[1:]) < r + cfg.radii[i]
     raw = json.loads((SCENARIOS / "rigid3d_swap4.json").read_text())
     assert raw["disturbance"]["model"] == "uniform" and raw["disturbance"]["bound"] > 0
     scales = sorted(a["mismatch"]["mass_scale"] for a in raw["agents"])
