@@ -36,7 +36,7 @@ def test_reset_puts_agents_at_their_initial_states(paper_world):
 
 def test_step_returns_the_documented_fields(swap_world):
     info = swap_world.step(np.zeros((4, 6)))
-    assert info["step"] == 1 and info["time"] == pytest.approx(0.1)
+    assert info["step"] == 1 and info["time"] == pytest.approx(swap_world.config.control_period)
     assert info["applied"].shape == (4, 6) and info["saturated"].shape == (4,)
     assert set(info["margins"]) == KINDS
     assert set(info["violations"]) == KINDS and set(info["violations_tight"]) == KINDS
@@ -44,7 +44,7 @@ def test_step_returns_the_documented_fields(swap_world):
         assert info["margins"][kind].shape == (4,)
         assert info["violations"][kind].dtype == np.bool_
     assert isinstance(info["contacts"], list)
-    assert swap_world.time == pytest.approx(0.1) and swap_world.step_count == 1
+    assert swap_world.time == pytest.approx(swap_world.config.control_period) and swap_world.step_count == 1
 
 
 @pytest.mark.parametrize("bad", [np.zeros((3, 6)), np.zeros((4, 5)), np.zeros(24), np.zeros((4, 6, 1))])
