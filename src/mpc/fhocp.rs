@@ -151,6 +151,40 @@ pub struct SolveReport {
     pub qp_nonzeros: usize,
 }
 
+impl SolveReport {
+    /// A report before any work: status IterationLimit, no fallback, zero counts.
+    /// `qp_status` is passed in so a reused report keeps its string's allocation.
+    fn blank(agent: usize, qp_status: String) -> SolveReport {
+        SolveReport {
+            agent,
+            time: 0.0,
+            status: SolveStatus::IterationLimit,
+            qp_status,
+            scp_iterations: 0,
+            qp_iterations: 0,
+            wall_time_s: 0.0,
+            max_slack: 0.0,
+            max_nominal_slack: 0.0,
+            max_tightened_violation: 0.0,
+            max_nominal_violation: 0.0,
+            terminal_slack: 0.0,
+            terminal_softened: false,
+            fallback: Fallback::None,
+            margins: Margins::default(),
+            cost: 0.0,
+            merit: 0.0,
+            lyapunov: 0.0,
+            goal_directed_start: false,
+            solver_rebuilds: 0,
+            qp_wall_time_s: 0.0,
+            qp_variables: 0,
+            qp_rows: 0,
+            qp_cones: 0,
+            qp_nonzeros: 0,
+        }
+    }
+}
+
 /// The result of one solve: the input to apply over [t_k, t_k + h) and the plan to
 /// publish.
 #[derive(Clone, Debug)]
@@ -459,33 +493,7 @@ impl DnmpcController {
                 dim: self.model.as_dyn().position_indices().len(),
                 positions: Vec::with_capacity(points),
             },
-            report: SolveReport {
-                agent: self.agent,
-                time: 0.0,
-                status: SolveStatus::IterationLimit,
-                qp_status: String::with_capacity(32),
-                scp_iterations: 0,
-                qp_iterations: 0,
-                wall_time_s: 0.0,
-                max_slack: 0.0,
-                max_nominal_slack: 0.0,
-                max_tightened_violation: 0.0,
-                max_nominal_violation: 0.0,
-                terminal_slack: 0.0,
-                terminal_softened: false,
-                fallback: Fallback::None,
-                margins: Margins::default(),
-                cost: 0.0,
-                merit: 0.0,
-                lyapunov: 0.0,
-                goal_directed_start: false,
-                solver_rebuilds: 0,
-                qp_wall_time_s: 0.0,
-                qp_variables: 0,
-                qp_rows: 0,
-                qp_cones: 0,
-                qp_nonzeros: 0,
-            },
+            report: SolveReport::blank(self.agent, String::with_capacity(32)),
         }
     }
 
@@ -521,31 +529,9 @@ impl DnmpcController {
         qp_status.clear();
         let report = &mut out.report;
         *report = SolveReport {
-            agent: self.agent,
             time: view.time,
-            status: SolveStatus::IterationLimit,
-            qp_status,
-            scp_iterations: 0,
-            qp_iterations: 0,
-            wall_time_s: 0.0,
-            max_slack: 0.0,
-            max_nominal_slack: 0.0,
-            max_tightened_violation: 0.0,
-            max_nominal_violation: 0.0,
-            terminal_slack: 0.0,
-            terminal_softened: false,
-            fallback: Fallback::None,
-            margins: Margins::default(),
-            cost: 0.0,
-            merit: 0.0,
             lyapunov: self.lyapunov(&view.state, &view.goal),
-            solver_rebuilds: 0,
-            goal_directed_start: false,
-            qp_wall_time_s: 0.0,
-            qp_variables: 0,
-            qp_rows: 0,
-            qp_cones: 0,
-            qp_nonzeros: 0,
+            ..SolveReport::blank(self.agent, qp_status)
         };
 
         self.rollout_plan(&view.state);
