@@ -22,7 +22,7 @@
 //!   "inter_agent_stages": null,      // null: whole horizon; k: only the first k stages
 //!   "flow": {"mode": "sequential", "order": [2, 0, 1]} | {"mode": "concurrent"},
 //!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},
-//!   "solver": {"max_iterations": 8, "time_budget": 0.02, "trust_region": 4.0,
+//!   "solver": {"max_iterations": 8, "time_budget": null | 0.02, "trust_region": 4.0,
 //!              "min_trust_region": 1e-3, "tolerance": 1e-4, "slack_penalty": 1000, "tube_penalty": 10,
 //!              "hard_tube_intervals": 1, "terminal_penalty": 100, "qp_max_iterations": 100,
 //!              "qp_iterative_refinement": true, "qp_tolerance": 1e-7, "qp_equilibrate_iterations": 10,
@@ -146,8 +146,11 @@ pub struct Theory {
 pub struct SolverSettings {
     /// SCP iterations per solve (each one QP/SOCP), ≥ 1.
     pub max_iterations: usize,
-    /// Wall-clock budget per solve [s]; the SCP stops after the iteration in progress.
-    pub time_budget: f64,
+    /// Wall-clock budget per solve [s]; the SCP stops after the iteration in progress
+    /// (status `time_budget`). `None` (JSON `null`, the default): no budget, so a run's
+    /// result never depends on the machine's speed or load. A budget suits real-time use;
+    /// when it triggers, results are no longer reproducible across machines.
+    pub time_budget: Option<f64>,
     /// Initial trust-region half-width on each input component (∞-norm) [input units].
     pub trust_region: f64,
     /// The SCP stops when the trust region shrinks below this.
@@ -197,7 +200,7 @@ impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
             max_iterations: 8,
-            time_budget: 0.02,
+            time_budget: None,
             trust_region: 4.0,
             min_trust_region: 1e-3,
             tolerance: 1e-4,
@@ -784,7 +787,10 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
             if solver.max_iterations == 0 {
                 w.err("solver.max_iterations", "must be >= 1");
             }
-            solver.time_budget = w.positive_or(m, "solver", "time_budget", d.time_budget);
+            solver.time_budget = match m.get("time_budget") {
+                None | Some(Value::Null) => d.time_budget,
+                Some(_) => Some(w.positive_or(m, "solver", "time_budget", 1.0)),
+            };
             solver.trust_region = w.positive_or(m, "solver", "trust_region", d.trust_region);
             solver.min_trust_region = w.positive_or(m, "solver", "min_trust_region", d.min_trust_region);
             solver.tolerance = w.positive_or(m, "solver", "tolerance", d.tolerance);
@@ -882,5 +888,24 @@ mod tests {
             assert!(paths.iter().any(|p| p == want), "missing {want} in {paths:?}");
         }
         assert!(matches!(ControllerConfig::from_json_str("{"), Err(ConfigError::Syntax { .. })));
+    }
+
+    #[test]
+    fn time_budget_is_off_unless_set_and_must_be_positive() {
+        let with = |solver: &str| {
+            let mut v: Value =
+                serde_json::from_str(include_str!("../../configs/controllers/paper_dnmpc.json")).unwrap();
+            v["solver"] = serde_json::from_str(solver).unwrap();
+            ControllerConfig::from_value(&v)
+        };
+        assert_eq!(ControllerConfig::paper().solver.time_budget, None);
+        assert_eq!(with(r#"{}"#).unwrap().solver.time_budget, None);
+        assert_eq!(with(r#"{"time_budget": null}"#).unwrap().solver.time_budget, None);
+        assert_eq!(with(r#"{"time_budget": 0.25}"#).unwrap().solver.time_budget, Some(0.25));
+        let err = with(r#"{"time_budget": 0}"#).unwrap_err();
+        assert!(err.issues().iter().any(|i| i.path == "solver.time_budget"), "{err:?}");
+        // the round trip keeps "no budget"
+        let c = with(r#"{"time_budget": null}"#).unwrap();
+        assert_eq!(ControllerConfig::from_value(&c.to_json()).unwrap().solver.time_budget, None);
     }
 }
