@@ -34,8 +34,10 @@ fn breakdown(diagnostics: &[swarmpc::mpc::StepDiagnostics]) -> String {
         (1e3 * v.iter().sum::<f64>() / v.len().max(1) as f64, v.len())
     };
     let (upd, rbd) = (one(false), one(true));
+    let fallbacks: usize = reps.iter().map(|r| r.qp_solver_fallbacks).sum();
     format!(
-        "{statuses:?}; one-QP solves: updated {:.3} ms (n = {}), rebuilt {:.3} ms (n = {})\n  per solve: wall {:.3} ms, Clarabel {:.3} ms, SCP it {:.2}, QP it {:.1}, rebuilds {:.2}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
+        "{statuses:?}; structured-solver fallbacks {}; one-QP solves: updated {:.3} ms (n = {}), rebuilt {:.3} ms (n = {})\n  per solve: wall {:.3} ms, Clarabel {:.3} ms, SCP it {:.2}, QP it {:.1}, rebuilds {:.2}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
+        fallbacks,
         upd.0,
         upd.1,
         rbd.0,
@@ -52,7 +54,8 @@ fn breakdown(diagnostics: &[swarmpc::mpc::StepDiagnostics]) -> String {
     )
 }
 
-/// Measurement overrides from the environment: QPTOL, EQUIL, PREDTOL, ITERS, LIFTED, QPREFINE.
+/// Measurement overrides from the environment: QPTOL, EQUIL, PREDTOL, ITERS, LIFTED, QPREFINE,
+/// QPSOLVER=riccati.
 fn overrides(mut cfg: ControllerConfig) -> ControllerConfig {
     let envf = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
     if let Some(v) = envf("QPTOL") {
@@ -69,6 +72,10 @@ fn overrides(mut cfg: ControllerConfig) -> ControllerConfig {
     }
     if let Some(v) = envf("LIFTED") {
         cfg.solver.qp_lifted_states = v > 0.0;
+    }
+    if std::env::var("QPSOLVER").is_ok_and(|v| v == "riccati") {
+        cfg.solver.qp_lifted_states = true;
+        cfg.solver.qp_solver = swarmpc::mpc::config::QpSolver::Riccati;
     }
     if let Some(v) = envf("QPREFINE") {
         cfg.solver.qp_iterative_refinement = v > 0.0;
@@ -128,6 +135,9 @@ fn print_solve_times() {
             }
             Err(e) => println!("{name} world: {e}"),
         }
+    }
+    if std::env::var("SKIPRIGID").is_ok() {
+        return;
     }
     let t0 = Instant::now();
     let log = run_nominal(&rigid(), &overrides(ControllerConfig::rigid_body()), 50, 10).unwrap();

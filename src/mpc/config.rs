@@ -26,7 +26,8 @@
 //!              "min_trust_region": 1e-3, "tolerance": 1e-4, "slack_penalty": 1000, "tube_penalty": 10,
 //!              "hard_tube_intervals": 1, "terminal_penalty": 100, "qp_max_iterations": 100,
 //!              "qp_iterative_refinement": true, "qp_tolerance": 1e-7, "qp_equilibrate_iterations": 10,
-//!              "predicted_tolerance": 1e-9, "qp_lifted_states": false}
+//!              "predicted_tolerance": 1e-9, "qp_lifted_states": false,
+//!              "qp_solver": "clarabel" | "riccati"}
 //! }
 //! ```
 
@@ -85,6 +86,18 @@ pub enum TerminalConstraint {
     Soft,
     /// No terminal constraint (terminal cost only).
     Off,
+}
+
+/// Which solver takes each SCP subproblem (QP/SOCP).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum QpSolver {
+    /// Clarabel (general sparse interior point, with infeasibility detection).
+    Clarabel,
+    /// The stage-structured interior point of [`super::stage_ipm`] (Riccati recursion on
+    /// the lifted QP; needs `qp_lifted_states`). A QP it does not solve goes to Clarabel,
+    /// and the report counts it (`qp_solver_fallbacks`).
+    Riccati,
 }
 
 /// The constraint tightening E ⊖ X_s of eq. (b_restricted_constraint_set).
@@ -194,6 +207,8 @@ pub struct SolverSettings {
     /// block-sparse KKT system instead of rows dense in all earlier inputs (default
     /// false).
     pub qp_lifted_states: bool,
+    /// The subproblem solver (default Clarabel).
+    pub qp_solver: QpSolver,
 }
 
 impl Default for SolverSettings {
@@ -214,6 +229,7 @@ impl Default for SolverSettings {
             qp_equilibrate_iterations: 10,
             predicted_tolerance: 1e-9,
             qp_lifted_states: false,
+            qp_solver: QpSolver::Clarabel,
         }
     }
 }
@@ -498,7 +514,7 @@ impl ControllerConfig {
                 "hard_tube_intervals": s.hard_tube_intervals, "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations,
                 "qp_iterative_refinement": s.qp_iterative_refinement, "qp_tolerance": s.qp_tolerance,
                 "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance,
-                "qp_lifted_states": s.qp_lifted_states},
+                "qp_lifted_states": s.qp_lifted_states, "qp_solver": s.qp_solver},
         })
     }
 }
@@ -780,6 +796,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
             "qp_equilibrate_iterations",
             "predicted_tolerance",
             "qp_lifted_states",
+            "qp_solver",
         ];
         if let Some(m) = w.object(s, "solver", &keys) {
             let d = SolverSettings::default();
@@ -808,6 +825,17 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
                 w.uint_or(m, "solver", "qp_equilibrate_iterations", d.qp_equilibrate_iterations as u64).min(100) as u32;
             solver.predicted_tolerance = w.positive_or(m, "solver", "predicted_tolerance", d.predicted_tolerance);
             solver.qp_lifted_states = w.bool_or(m, "solver", "qp_lifted_states", d.qp_lifted_states);
+            solver.qp_solver = match w.string_or(m, "solver", "qp_solver", "clarabel").as_str() {
+                "clarabel" => QpSolver::Clarabel,
+                "riccati" => QpSolver::Riccati,
+                other => {
+                    w.err("solver.qp_solver", format!("unknown value `{other}`; expected clarabel or riccati"));
+                    QpSolver::Clarabel
+                }
+            };
+            if solver.qp_solver == QpSolver::Riccati && !solver.qp_lifted_states {
+                w.err("solver.qp_solver", "`riccati` needs solver.qp_lifted_states = true (it solves the lifted QP)");
+            }
         }
     }
 

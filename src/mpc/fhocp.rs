@@ -62,7 +62,7 @@ use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, S
 use serde::Serialize;
 
 use super::certificate::AgentDesign;
-use super::config::{ControllerConfig, TerminalConstraint};
+use super::config::{ControllerConfig, QpSolver, TerminalConstraint};
 use super::discretize::rk4_step_with_jacobians;
 use super::plans::{Plan, PlanInbox};
 use super::tube::TighteningProfile;
@@ -142,8 +142,11 @@ pub struct SolveReport {
     pub goal_directed_start: bool,
     /// Whether the Clarabel solver was rebuilt (vs. updated in place).
     pub solver_rebuilds: usize,
-    /// Wall time inside Clarabel (setup + solve) over all QPs of this solve [s].
+    /// Wall time inside the QP solver(s) (setup + solve) over all QPs of this solve [s].
     pub qp_wall_time_s: f64,
+    /// QPs of this solve that the structured solver (`qp_solver = "riccati"`) did not
+    /// solve and handed to Clarabel.
+    pub qp_solver_fallbacks: usize,
     /// Size of the last QP: variables, constraint rows, cones, nonzeros of A.
     pub qp_variables: usize,
     pub qp_rows: usize,
@@ -177,6 +180,7 @@ impl SolveReport {
             goal_directed_start: false,
             solver_rebuilds: 0,
             qp_wall_time_s: 0.0,
+            qp_solver_fallbacks: 0,
             qp_variables: 0,
             qp_rows: 0,
             qp_cones: 0,
@@ -226,6 +230,17 @@ struct Instance {
     other_step: f64,
 }
 
+/// What one QP solve returned (the solution is in `Workspace::qp_x`).
+struct QpRun {
+    /// Clarabel was (re)built for this QP.
+    rebuilt: bool,
+    /// None: Clarabel's setup failed.
+    status: Option<SolverStatus>,
+    iterations: u32,
+    /// The structured solver did not solve it; Clarabel did.
+    fallback: bool,
+}
+
 struct CachedSolver {
     signature: Vec<usize>,
     solver: DefaultSolver<f64>,
@@ -267,6 +282,13 @@ struct Workspace {
     tmp: Vec<f64>,
     count: Vec<usize>,
     signature: Vec<usize>,
+    /// The last QP's solution (original variable order), status and iterations.
+    qp_x: Vec<f64>,
+    /// Stage map of the lifted QP for the structured solver.
+    stage_map: Vec<(usize, usize)>,
+    stage_nx: Vec<usize>,
+    stage_nv: Vec<usize>,
+    stage_nb: Vec<usize>,
 }
 
 /// The DNMPC controller of one agent. It reads only a [`LocalView`] and the plans in
@@ -295,6 +317,7 @@ pub struct DnmpcController {
     previous: Option<f64>,
     ws: Workspace,
     cache: Option<CachedSolver>,
+    ipm: super::stage_ipm::StageIpm,
 }
 
 impl DnmpcController {
@@ -377,6 +400,7 @@ impl DnmpcController {
             previous: None,
             ws,
             cache: None,
+            ipm: Default::default(),
         })
     }
 
@@ -569,20 +593,21 @@ impl DnmpcController {
             report.qp_cones = self.ws.cones.len();
             report.qp_nonzeros = self.ws.a_vals.len();
             let tq = Instant::now();
-            let rebuilt = self.run_qp();
+            let run = self.run_qp();
             report.qp_wall_time_s += tq.elapsed().as_secs_f64();
-            report.solver_rebuilds += rebuilt as usize;
-            let Some(cache) = self.cache.as_ref() else {
+            report.solver_rebuilds += run.rebuilt as usize;
+            report.qp_solver_fallbacks += run.fallback as usize;
+            let Some(qp_status) = run.status else {
                 failed = true;
                 report.qp_status.clear();
                 report.qp_status.push_str("setup_failed");
                 break;
             };
-            let sol = &cache.solver.solution;
+            let sol_x = &self.ws.qp_x;
             report.qp_status.clear();
-            report.qp_status.push_str(status_name(sol.status));
-            report.qp_iterations += sol.iterations;
-            match sol.status {
+            report.qp_status.push_str(status_name(qp_status));
+            report.qp_iterations += run.iterations;
+            match qp_status {
                 SolverStatus::Solved | SolverStatus::AlmostSolved => {}
                 SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
                     if terminal == TerminalConstraint::Hard =>
@@ -596,12 +621,12 @@ impl DnmpcController {
                     break;
                 }
             }
-            if sol.x.iter().any(|x| !x.is_finite()) {
+            if sol_x.iter().any(|x| !x.is_finite()) {
                 failed = true;
                 break;
             }
             // Candidate inputs, projected onto the input ball against round-off.
-            self.ws.ucand.copy_from_slice(&sol.x[..nu]);
+            self.ws.ucand.copy_from_slice(&sol_x[..nu]);
             for k in 0..self.horizon {
                 let uk = &mut self.ws.ucand[k * m..(k + 1) * m];
                 let norm = uk.iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -611,12 +636,12 @@ impl DnmpcController {
             }
             let n_slack = self.ws.instances.len() * self.horizon;
             let slack_max =
-                (0..n_slack).map(|i| sol.x[nu + i].max(0.0) + sol.x[nu + n_slack + i].max(0.0)).fold(0.0f64, f64::max);
+                (0..n_slack).map(|i| sol_x[nu + i].max(0.0) + sol_x[nu + n_slack + i].max(0.0)).fold(0.0f64, f64::max);
             let slack_sum: f64 =
-                (0..n_slack).map(|i| self.tube_penalty_at(i % self.horizon) * sol.x[nu + i].max(0.0)).sum();
-            let excess_sum: f64 = sol.x[nu + n_slack..nu + 2 * n_slack].iter().map(|x| x.max(0.0)).sum();
-            let excess_max = sol.x[nu + n_slack..nu + 2 * n_slack].iter().fold(0.0f64, |a, b| a.max(*b));
-            let t_slack = if terminal == TerminalConstraint::Soft { sol.x[nu + 2 * n_slack].max(0.0) } else { 0.0 };
+                (0..n_slack).map(|i| self.tube_penalty_at(i % self.horizon) * sol_x[nu + i].max(0.0)).sum();
+            let excess_sum: f64 = sol_x[nu + n_slack..nu + 2 * n_slack].iter().map(|x| x.max(0.0)).sum();
+            let excess_max = sol_x[nu + n_slack..nu + 2 * n_slack].iter().fold(0.0f64, |a, b| a.max(*b));
+            let t_slack = if terminal == TerminalConstraint::Soft { sol_x[nu + 2 * n_slack].max(0.0) } else { 0.0 };
             let lam_nominal = self.penalties().1;
             let model_merit = self.model_cost(view)
                 + slack_sum
@@ -1531,10 +1556,107 @@ impl DnmpcController {
         }
     }
 
-    /// Solve the assembled QP, updating the cached Clarabel solver in place when the
-    /// structure is unchanged and presolve left the problem as given; returns whether
-    /// the solver was rebuilt.
-    fn run_qp(&mut self) -> bool {
+    /// Solve the assembled QP with the configured solver (the structured one falls back
+    /// to Clarabel); the solution is left in `ws.qp_x`.
+    fn run_qp(&mut self) -> QpRun {
+        if self.cfg.solver.qp_solver == QpSolver::Riccati && self.cfg.solver.qp_lifted_states {
+            if self.load_stage_qp() {
+                let settings = super::stage_ipm::StageIpmSettings {
+                    max_iterations: self.cfg.solver.qp_max_iterations.min(super::stage_ipm::STALL_ITERATIONS),
+                    tolerance: self.cfg.solver.qp_tolerance,
+                };
+                let status = self.ipm.solve(&settings);
+                if status == super::stage_ipm::StageIpmStatus::Solved {
+                    self.ws.qp_x.clear();
+                    self.ws.qp_x.extend_from_slice(&self.ipm.solution);
+                    return QpRun {
+                        rebuilt: false,
+                        status: Some(SolverStatus::Solved),
+                        iterations: self.ipm.iterations,
+                        fallback: false,
+                    };
+                }
+            }
+            let mut run = self.run_clarabel();
+            run.fallback = true;
+            return run;
+        }
+        self.run_clarabel()
+    }
+
+    /// Hand the assembled lifted QP to the structured solver: stage k = 0..N−1 owns z_k
+    /// (none at k = 0) and [u_k, tube slacks, nominal slacks] of interval k; stage N owns
+    /// z_N and the terminal slack.
+    fn load_stage_qp(&mut self) -> bool {
+        let (n, m, big_n) = (self.n, self.m, self.horizon);
+        let n_inst = self.ws.instances.len();
+        let n_slack = n_inst * big_n;
+        let nu = big_n * m;
+        let nv_total = self.ws.q.len();
+        let nv_base = nu + 2 * n_slack;
+        let soft = nv_total == nv_base + 1 + big_n * n;
+        if !soft && nv_total != nv_base + big_n * n {
+            return false;
+        }
+        let ws = &mut self.ws;
+        ws.stage_nx.clear();
+        ws.stage_nv.clear();
+        ws.stage_nb.clear();
+        for k in 0..=big_n {
+            ws.stage_nx.push(if k == 0 { 0 } else { n });
+            ws.stage_nv.push(if k < big_n { m + 2 * n_inst } else { soft as usize });
+            ws.stage_nb.push(if k < big_n { m } else { 0 });
+        }
+        let nxk = |k: usize| if k == 0 { 0 } else { n };
+        ws.stage_map.clear();
+        for col in 0..nv_total {
+            let entry = if col < nu {
+                let k = col / m;
+                (k, nxk(k) + col % m)
+            } else if col < nu + n_slack {
+                let (inst, k) = ((col - nu) / big_n, (col - nu) % big_n);
+                (k, nxk(k) + m + inst)
+            } else if col < nv_base {
+                let (inst, k) = ((col - nu - n_slack) / big_n, (col - nu - n_slack) % big_n);
+                (k, nxk(k) + m + n_inst + inst)
+            } else if soft && col == nv_base {
+                (big_n, n)
+            } else {
+                let j = col - nv_base - soft as usize;
+                (j / n + 1, j % n)
+            };
+            ws.stage_map.push(entry);
+        }
+        self.ipm.load(
+            &ws.stage_nx,
+            &ws.stage_nv,
+            &ws.stage_nb,
+            &ws.stage_map,
+            (&ws.p_colptr, &ws.p_rowval, &ws.p_nzval),
+            &ws.q,
+            (&ws.a_rows, &ws.a_cols, &ws.a_vals),
+            &ws.b,
+            &ws.cones,
+        )
+    }
+
+    /// Solve the assembled QP with Clarabel, updating the cached solver in place when the
+    /// structure is unchanged and presolve left the problem as given.
+    fn run_clarabel(&mut self) -> QpRun {
+        let rebuilt = self.clarabel_solve();
+        match self.cache.as_ref() {
+            None => QpRun { rebuilt, status: None, iterations: 0, fallback: false },
+            Some(cache) => {
+                let sol = &cache.solver.solution;
+                self.ws.qp_x.clear();
+                self.ws.qp_x.extend_from_slice(&sol.x);
+                QpRun { rebuilt, status: Some(sol.status), iterations: sol.iterations, fallback: false }
+            }
+        }
+    }
+
+    /// Returns whether the solver was rebuilt.
+    fn clarabel_solve(&mut self) -> bool {
         let ws = &self.ws;
         let nv = ws.q.len();
         let rows = ws.b.len();

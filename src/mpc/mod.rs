@@ -17,6 +17,7 @@ pub mod fhocp;
 pub mod flow;
 pub mod nominal;
 pub mod plans;
+pub mod stage_ipm;
 pub mod terminal;
 pub mod tube;
 

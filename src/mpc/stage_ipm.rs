@@ -1,0 +1,1569 @@
+//! A structure-exploiting interior-point solver for the lifted FHOCP QP
+//! (`solver.qp_solver = "riccati"`).
+//!
+//! The lifted SCP subproblem is a conic QP with optimal-control structure: stage k owns
+//! its state x_k (z_k; none at k = 0, where the state is measured) and its "controls"
+//! v_k (the inputs u_k followed by the slacks of interval k; at the last stage the
+//! terminal slack), the dynamics x_{k+1} = A_k x_k + B_k v_k + c_k couple consecutive
+//! stages, and every cost term and every inequality row reads the variables of one
+//! stage only. A primal-dual interior-point method (Mehrotra predictor-corrector,
+//! Nesterov–Todd scaling of the second-order cones, the standard symmetric-cone
+//! formulation) then needs, per iteration, one solve of an equality-constrained LQ
+//! problem whose stage Hessians are H_k + G_kᵀW_k⁻²G_k: a Riccati recursion costs
+//! O(N (n + m)³) instead of a sparse LDLᵀ of the whole KKT matrix.
+//!
+//! The solver reads the same data Clarabel gets (P, q, A, b and the cone list in
+//! Clarabel's order) plus a map from each variable to its stage, checks that the
+//! structure holds (every row within one stage, the zero cone being the dynamics),
+//! and solves the same problem: min ½xᵀPx + qᵀx s.t. Ax + s = b, s ∈ K. Its solution is
+//! checked against Clarabel's in `tests/mpc_guarantees.rs`. It has no infeasibility
+//! detection: a QP it does not solve within its iteration limit is handed to Clarabel
+//! (the fallback reported per solve), so infeasible hard terminal cones are still
+//! recognised and softened as before.
+//!
+//! All buffers are reused across solves; a solve allocates nothing once the buffers
+//! have grown to the problem's size.
+
+use clarabel::solver::SupportedConeT;
+
+/// Largest second-order cone handled (the 6-DOF terminal cone has 13 rows).
+const MAX_SOC: usize = 16;
+
+/// Iterations after which a structured solve counts as stalled and the QP goes to
+/// Clarabel: the paper's QPs converge in 14–25 (median 16); the 1–2 % that do not are
+/// stalls (complementarity closing before feasibility), better handed over than iterated.
+pub const STALL_ITERATIONS: u32 = 50;
+
+/// Why a structured solve stopped without an optimum.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StageIpmStatus {
+    Solved,
+    /// The problem does not have stage structure (a row spanning stages, an unknown cone).
+    NotStaged,
+    /// A Riccati factorization lost positive definiteness or a number was not finite.
+    NumericalError,
+    MaxIterations,
+}
+
+/// Settings of a structured solve.
+#[derive(Clone, Copy, Debug)]
+pub struct StageIpmSettings {
+    pub max_iterations: u32,
+    /// Relative tolerance on the residuals and the duality gap.
+    pub tolerance: f64,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Soc {
+    /// First row (within the inequality rows) and dimension.
+    start: usize,
+    dim: usize,
+    stage: usize,
+    /// Offset of its dense G block (dim × nc) over the nc stage-local columns listed at
+    /// `gcols[coff..coff + nc]` (the union of its rows' patterns).
+    goff: usize,
+    coff: usize,
+    nc: usize,
+}
+
+/// Problem data in stage order and the solver's reusable buffers.
+#[derive(Default)]
+pub struct StageIpm {
+    // --- structure ---
+    n_stages: usize,
+    nx: Vec<usize>,
+    nv: Vec<usize>,
+    /// Leading entries of v_k that enter the dynamics (the inputs).
+    nb: Vec<usize>,
+    off: Vec<usize>,
+    dim: usize,
+    /// Original variable index → stage-ordered index.
+    perm: Vec<usize>,
+    // --- data ---
+    /// Dense stage Hessians of ½xᵀPx ((nx+nv)² each) and their offsets.
+    h0: Vec<f64>,
+    hoff: Vec<usize>,
+    q: Vec<f64>,
+    /// Dynamics blocks: A_k (nx_{k+1} × nx_k), B_k (nx_{k+1} × nb_k), c_k.
+    a_dyn: Vec<f64>,
+    b_dyn: Vec<f64>,
+    c_dyn: Vec<f64>,
+    aoff: Vec<usize>,
+    boff: Vec<usize>,
+    coff: Vec<usize>,
+    /// Inequality rows G (CSR over stage-ordered columns) and h; nonnegative rows first.
+    g_ptr: Vec<usize>,
+    g_col: Vec<usize>,
+    g_val: Vec<f64>,
+    g_h: Vec<f64>,
+    row_stage: Vec<usize>,
+    n_lin: usize,
+    socs: Vec<Soc>,
+    gdense: Vec<f64>,
+    gcols: Vec<usize>,
+    // --- iterates and directions ---
+    x: Vec<f64>,
+    y: Vec<f64>,
+    s: Vec<f64>,
+    z: Vec<f64>,
+    dx: Vec<f64>,
+    dy: Vec<f64>,
+    ds: Vec<f64>,
+    dz: Vec<f64>,
+    dxa: Vec<f64>,
+    dsa: Vec<f64>,
+    dza: Vec<f64>,
+    rx: Vec<f64>,
+    ry: Vec<f64>,
+    rz: Vec<f64>,
+    lam: Vec<f64>,
+    /// Nonnegative rows: z/s (W⁻²); cones: W, W⁻¹, W⁻².
+    wlin: Vec<f64>,
+    wroot: Vec<f64>,
+    /// Cones: W = η(2vvᵀ − J), applied in this factored form (dense W² or W⁻² loses
+    /// accuracy near the cone boundary, where cond(W) = (v₀ + ‖v₁‖)²). v is stored
+    /// per row (like s and z), η per cone.
+    wv: Vec<f64>,
+    weta: Vec<f64>,
+    // --- Riccati ---
+    hk: Vec<f64>,
+    pk: Vec<f64>,
+    pv: Vec<f64>,
+    kk: Vec<f64>,
+    lvv: Vec<f64>,
+    kff: Vec<f64>,
+    xoff_p: Vec<usize>,
+    koff: Vec<usize>,
+    loff: Vec<usize>,
+    grad: Vec<f64>,
+    cvec: Vec<f64>,
+    t1: Vec<f64>,
+    t2: Vec<f64>,
+    t3: Vec<f64>,
+    t4: Vec<f64>,
+    tm: Vec<f64>,
+    tm2: Vec<f64>,
+    // --- separable variables (v beyond the inputs): eliminated blockwise before the
+    // Riccati recursion; blocks are the groups of them that share a row or a cost term.
+    /// Stage-ordered indices of the separable variables, grouped by block.
+    sig_idx: Vec<usize>,
+    /// Blocks (start in sig_idx, length), stage k's at blk_ptr[k]..blk_ptr[k+1].
+    blk: Vec<(usize, usize)>,
+    blk_ptr: Vec<usize>,
+    /// Per block: Cholesky factor of H_σσ (len²) and T = H_σσ⁻¹ H_σy (len × ny).
+    lsig: Vec<f64>,
+    tsig: Vec<f64>,
+    lsig_off: Vec<usize>,
+    tsig_off: Vec<usize>,
+    /// Per separable variable: H_σσ⁻¹ g_σ of the current solve.
+    gsig: Vec<f64>,
+    /// Reduced stage Hessians over y = (x, u) ((nx + nb)² each) and gradients.
+    hr: Vec<f64>,
+    hroff: Vec<usize>,
+    gr: Vec<f64>,
+    groff: Vec<usize>,
+    uf: Vec<usize>,
+    chol_tmp: Vec<f64>,
+    /// Solution in the original variable order.
+    pub solution: Vec<f64>,
+    pub iterations: u32,
+    /// Where the last solve failed (for diagnostics).
+    pub failure: &'static str,
+}
+
+/// Where each original variable lives: (stage, index within the stage's [x; v]).
+pub type StageMap = [(usize, usize)];
+
+impl StageIpm {
+    /// Load the conic QP (Clarabel's form: `P` upper-triangular CSC, `A` as row-ordered
+    /// triplets, `b`, `cones`) with `map` giving each variable's stage and local index,
+    /// `nx`/`nv` the stage sizes and `nb` the inputs entering the dynamics. Returns
+    /// false when the problem lacks the structure (the caller uses Clarabel instead).
+    #[allow(clippy::too_many_arguments)]
+    pub fn load(
+        &mut self,
+        nx: &[usize],
+        nv: &[usize],
+        nb: &[usize],
+        map: &StageMap,
+        p: (&[usize], &[usize], &[f64]),
+        q: &[f64],
+        a: (&[usize], &[usize], &[f64]),
+        b: &[f64],
+        cones: &[SupportedConeT<f64>],
+    ) -> bool {
+        let ns = nx.len();
+        if ns == 0 || nv.len() != ns || nb.len() != ns || nx[0] != 0 || q.len() != map.len() {
+            return false;
+        }
+        self.n_stages = ns;
+        self.nx.clear();
+        self.nx.extend_from_slice(nx);
+        self.nv.clear();
+        self.nv.extend_from_slice(nv);
+        self.nb.clear();
+        self.nb.extend_from_slice(nb);
+        self.off.clear();
+        self.hoff.clear();
+        let mut o = 0;
+        let mut ho = 0;
+        for k in 0..ns {
+            if nb[k] > nv[k] {
+                return false;
+            }
+            self.off.push(o);
+            self.hoff.push(ho);
+            o += nx[k] + nv[k];
+            ho += (nx[k] + nv[k]) * (nx[k] + nv[k]);
+        }
+        self.dim = o;
+        if map.len() != o {
+            return false;
+        }
+        self.perm.clear();
+        for &(k, l) in map {
+            if k >= ns || l >= nx[k] + nv[k] {
+                return false;
+            }
+            self.perm.push(self.off[k] + l);
+        }
+        // Cost.
+        reset(&mut self.h0, ho);
+        reset(&mut self.q, o);
+        for (j, &qj) in q.iter().enumerate() {
+            self.q[self.perm[j]] = qj;
+        }
+        let (pcol, prow, pval) = p;
+        for c in 0..map.len() {
+            for idx in pcol[c]..pcol[c + 1] {
+                let r = prow[idx];
+                let (gi, gj) = (self.perm[r], self.perm[c]);
+                let (ki, kj) = (map[r].0, map[c].0);
+                if ki != kj {
+                    return false;
+                }
+                let sd = nx[ki] + nv[ki];
+                let (li, lj) = (gi - self.off[ki], gj - self.off[ki]);
+                let base = self.hoff[ki];
+                self.h0[base + li * sd + lj] += pval[idx];
+                if li != lj {
+                    self.h0[base + lj * sd + li] += pval[idx];
+                }
+            }
+        }
+        // Dynamics blocks.
+        self.aoff.clear();
+        self.boff.clear();
+        self.coff.clear();
+        let (mut ao, mut bo, mut co) = (0, 0, 0);
+        for k in 0..ns - 1 {
+            self.aoff.push(ao);
+            self.boff.push(bo);
+            self.coff.push(co);
+            ao += nx[k + 1] * nx[k];
+            bo += nx[k + 1] * nb[k];
+            co += nx[k + 1];
+        }
+        reset(&mut self.a_dyn, ao);
+        reset(&mut self.b_dyn, bo);
+        reset(&mut self.c_dyn, co);
+        let n_eq: usize = nx[1..].iter().sum();
+        let (arow, acol, aval) = a;
+        let mut cone_iter = cones.iter();
+        let first = cone_iter.next();
+        match first {
+            Some(SupportedConeT::ZeroConeT(d)) if *d == n_eq => {}
+            _ => return false,
+        }
+        // Triplets are in row order: walk rows.
+        let mut t = 0;
+        let nnz = arow.len();
+        for r in 0..n_eq {
+            // Find the +1 entry on some x_{k+1}; the rest on stage k.
+            let t0 = t;
+            while t < nnz && arow[t] == r {
+                t += 1;
+            }
+            let mut target: Option<(usize, usize)> = None;
+            for idx in t0..t {
+                let (k, l) = map[acol[idx]];
+                if l < nx[k] && k >= 1 && aval[idx] == 1.0 && target.is_none() {
+                    // candidate: the state of stage k, if all others are in stage k-1
+                    let ok = (t0..t).all(|j| j == idx || map[acol[j]].0 == k - 1);
+                    if ok {
+                        target = Some((k, l));
+                    }
+                }
+            }
+            let Some((k1, i)) = target else { return false };
+            let k = k1 - 1;
+            self.c_dyn[self.coff[k] + i] = b[r];
+            for idx in t0..t {
+                let (kk, l) = map[acol[idx]];
+                if kk == k1 {
+                    continue;
+                }
+                if l < nx[k] {
+                    self.a_dyn[self.aoff[k] + i * nx[k] + l] = -aval[idx];
+                } else {
+                    let v = l - nx[k];
+                    if v >= nb[k] {
+                        return false;
+                    }
+                    self.b_dyn[self.boff[k] + i * nb[k] + v] = -aval[idx];
+                }
+            }
+        }
+        // Inequality rows.
+        self.g_ptr.clear();
+        self.g_col.clear();
+        self.g_val.clear();
+        self.g_h.clear();
+        self.row_stage.clear();
+        self.socs.clear();
+        self.gcols.clear();
+        self.g_ptr.push(0);
+        let mut r = n_eq;
+        let mut seen_soc = false;
+        let mut goff = 0;
+        self.n_lin = 0;
+        for cone in cone_iter {
+            let (d, is_soc) = match cone {
+                SupportedConeT::NonnegativeConeT(d) if !seen_soc => (*d, false),
+                SupportedConeT::SecondOrderConeT(d) => {
+                    seen_soc = true;
+                    (*d, true)
+                }
+                _ => return false,
+            };
+            let cone_start = self.g_h.len();
+            let mut cone_stage: Option<usize> = None;
+            for _ in 0..d {
+                let t0 = t;
+                while t < nnz && arow[t] == r {
+                    t += 1;
+                }
+                let mut st: Option<usize> = None;
+                for idx in t0..t {
+                    let k = map[acol[idx]].0;
+                    if st.is_some_and(|s| s != k) {
+                        return false;
+                    }
+                    st = Some(k);
+                    self.g_col.push(self.perm[acol[idx]]);
+                    self.g_val.push(aval[idx]);
+                }
+                // sort the row's entries by column (insertion sort: a handful of entries)
+                let rs = *self.g_ptr.last().unwrap_or(&0);
+                for i in rs + 1..self.g_col.len() {
+                    let mut j = i;
+                    while j > rs && self.g_col[j - 1] > self.g_col[j] {
+                        self.g_col.swap(j - 1, j);
+                        self.g_val.swap(j - 1, j);
+                        j -= 1;
+                    }
+                }
+                self.g_ptr.push(self.g_col.len());
+                self.g_h.push(b[r]);
+                if is_soc && st.is_some() {
+                    if cone_stage.is_some_and(|c| Some(c) != st) {
+                        return false;
+                    }
+                    cone_stage = st;
+                }
+                self.row_stage.push(st.unwrap_or(0));
+                r += 1;
+            }
+            if is_soc {
+                if d > MAX_SOC {
+                    return false;
+                }
+                let stage = cone_stage.unwrap_or(0);
+                // rows without entries (a cone's constant first row) take the cone's stage
+                for rr in cone_start..cone_start + d {
+                    self.row_stage[rr] = stage;
+                }
+                let coff = self.gcols.len();
+                let base = self.off[stage];
+                for rr in cone_start..cone_start + d {
+                    for idx in self.g_ptr[rr]..self.g_ptr[rr + 1] {
+                        let l = self.g_col[idx] - base;
+                        if !self.gcols[coff..].contains(&l) {
+                            self.gcols.push(l);
+                        }
+                    }
+                }
+                self.gcols[coff..].sort_unstable();
+                let nc = self.gcols.len() - coff;
+                self.socs.push(Soc { start: cone_start, dim: d, stage, goff, coff, nc });
+                goff += d * nc;
+            } else {
+                self.n_lin += d;
+            }
+        }
+        if t != nnz || r != b.len() {
+            return false;
+        }
+        reset(&mut self.gdense, goff);
+        for c in 0..self.socs.len() {
+            let sc = self.socs[c];
+            let base = self.off[sc.stage];
+            let cols = &self.gcols[sc.coff..sc.coff + sc.nc];
+            for i in 0..sc.dim {
+                let row = sc.start + i;
+                for idx in self.g_ptr[row]..self.g_ptr[row + 1] {
+                    let j = cols.iter().position(|&l| l == self.g_col[idx] - base).unwrap_or(0);
+                    self.gdense[sc.goff + i * sc.nc + j] += self.g_val[idx];
+                }
+            }
+        }
+        let m_rows = self.g_h.len();
+        for v in [
+            &mut self.s,
+            &mut self.z,
+            &mut self.ds,
+            &mut self.dz,
+            &mut self.dsa,
+            &mut self.dza,
+            &mut self.rz,
+            &mut self.lam,
+            &mut self.t3,
+            &mut self.t4,
+        ] {
+            reset(v, m_rows);
+        }
+        reset(&mut self.wlin, self.n_lin);
+        reset(&mut self.wroot, self.n_lin);
+        reset(&mut self.wv, m_rows);
+        reset(&mut self.weta, self.socs.len());
+        for v in [&mut self.x, &mut self.dx, &mut self.dxa, &mut self.rx, &mut self.grad, &mut self.t1, &mut self.t2] {
+            reset(v, o);
+        }
+        for v in [&mut self.y, &mut self.dy, &mut self.ry, &mut self.cvec] {
+            reset(v, n_eq);
+        }
+        // Separable blocks: union-find over the non-input v entries sharing a row or a
+        // cost entry.
+        self.uf.clear();
+        self.uf.extend(0..o);
+        let is_sig = |me: &Self, j: usize| -> bool {
+            let k = me.stage_of(j);
+            j - me.off[k] >= me.nx[k] + me.nb[k]
+        };
+        for r in 0..self.g_h.len() {
+            let mut first: Option<usize> = None;
+            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
+                let j = self.g_col[idx];
+                if is_sig(self, j) {
+                    match first {
+                        None => first = Some(j),
+                        Some(f) => uf_union(&mut self.uf, f, j),
+                    }
+                }
+            }
+        }
+        for c in 0..self.socs.len() {
+            // a cone couples all its rows
+            let sc = self.socs[c];
+            let mut first: Option<usize> = None;
+            for rr in sc.start..sc.start + sc.dim {
+                for idx in self.g_ptr[rr]..self.g_ptr[rr + 1] {
+                    let j = self.g_col[idx];
+                    if is_sig(self, j) {
+                        match first {
+                            None => first = Some(j),
+                            Some(f) => uf_union(&mut self.uf, f, j),
+                        }
+                    }
+                }
+            }
+        }
+        for k in 0..ns {
+            let sd = nx[k] + nv[k];
+            let ny = nx[k] + nb[k];
+            for i in ny..sd {
+                for j in ny..i {
+                    if self.h0[self.hoff[k] + i * sd + j] != 0.0 {
+                        uf_union(&mut self.uf, self.off[k] + i, self.off[k] + j);
+                    }
+                }
+            }
+        }
+        self.sig_idx.clear();
+        self.blk.clear();
+        self.blk_ptr.clear();
+        self.lsig_off.clear();
+        self.tsig_off.clear();
+        let (mut lso, mut tso) = (0, 0);
+        for k in 0..ns {
+            self.blk_ptr.push(self.blk.len());
+            let ny = nx[k] + nb[k];
+            let lo = self.off[k] + ny;
+            let hi = self.off[k] + nx[k] + nv[k];
+            for j in lo..hi {
+                let root = uf_find(&mut self.uf, j);
+                if root != j && (lo..j).any(|i| uf_find(&mut self.uf, i) == root) {
+                    continue; // its block was emitted with its first member
+                }
+                let start = self.sig_idx.len();
+                for i in j..hi {
+                    if uf_find(&mut self.uf, i) == root {
+                        self.sig_idx.push(i);
+                    }
+                }
+                let len = self.sig_idx.len() - start;
+                self.blk.push((start, len));
+                self.lsig_off.push(lso);
+                self.tsig_off.push(tso);
+                lso += len * len;
+                tso += len * ny;
+            }
+        }
+        self.blk_ptr.push(self.blk.len());
+        reset(&mut self.lsig, lso);
+        reset(&mut self.tsig, tso);
+        reset(&mut self.gsig, self.sig_idx.len());
+        self.hroff.clear();
+        self.groff.clear();
+        let (mut hro, mut gro) = (0, 0);
+        for k in 0..ns {
+            let ny = nx[k] + nb[k];
+            self.hroff.push(hro);
+            self.groff.push(gro);
+            hro += ny * ny;
+            gro += ny;
+        }
+        reset(&mut self.hr, hro);
+        reset(&mut self.gr, gro);
+        // Riccati buffers (controls: the nb inputs).
+        reset(&mut self.hk, ho);
+        self.xoff_p.clear();
+        self.koff.clear();
+        self.loff.clear();
+        let (mut po, mut kof, mut lof) = (0, 0, 0);
+        for k in 0..ns {
+            self.xoff_p.push(po);
+            self.koff.push(kof);
+            self.loff.push(lof);
+            po += nx[k] * nx[k];
+            kof += nb[k] * nx[k];
+            lof += nb[k] * nb[k];
+        }
+        reset(&mut self.pk, po);
+        reset(&mut self.kk, kof);
+        reset(&mut self.lvv, lof);
+        reset(&mut self.kff, nb.iter().sum());
+        reset(&mut self.pv, nx.iter().sum());
+        let maxsd = (0..ns).map(|k| nx[k] + nv[k]).max().unwrap_or(0);
+        reset(&mut self.tm, maxsd * maxsd.max(MAX_SOC));
+        reset(&mut self.tm2, maxsd * maxsd);
+        reset(&mut self.solution, map.len());
+        true
+    }
+
+    fn n_eq(&self) -> usize {
+        self.y.len()
+    }
+
+    /// Degree of the cone (nonnegative rows + second-order cones).
+    fn degree(&self) -> f64 {
+        (self.n_lin + self.socs.len()) as f64
+    }
+
+    /// Solve the loaded problem. The solution (original order) is in `solution`.
+    pub fn solve(&mut self, settings: &StageIpmSettings) -> StageIpmStatus {
+        self.iterations = 0;
+        if self.n_stages == 0 {
+            return StageIpmStatus::NotStaged;
+        }
+        // --- initial point: the LQ solve with W = I, then shift s and z into the cone ---
+        self.failure = "";
+        self.set_identity_scaling();
+        if !self.factor() {
+            self.failure = "initial factorization";
+            return StageIpmStatus::NumericalError;
+        }
+        // P x + Eᵀy + Gᵀ(Gx − h) = −q, E x = b  ⇒ gradient q − Gᵀh, dynamics c.
+        for j in 0..self.dim {
+            self.grad[j] = self.q[j];
+        }
+        for r in 0..self.g_h.len() {
+            let h = self.g_h[r];
+            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
+                self.grad[self.g_col[idx]] -= self.g_val[idx] * h;
+            }
+        }
+        self.cvec.copy_from_slice(&self.c_dyn);
+        self.riccati_solve();
+        self.x.copy_from_slice(&self.dx);
+        self.y.copy_from_slice(&self.dy);
+        // s = h − Gx, z = Gx − h, then shifted into the interior.
+        self.mul_g(true);
+        for r in 0..self.g_h.len() {
+            self.s[r] = self.g_h[r] - self.t3[r];
+            self.z[r] = -self.s[r];
+        }
+        shift_into_cone(&mut self.s, self.n_lin, &self.socs);
+        shift_into_cone(&mut self.z, self.n_lin, &self.socs);
+
+        let nu = self.degree();
+        let hnorm = inf_norm(&self.g_h).max(inf_norm(&self.c_dyn));
+        let qnorm = inf_norm(&self.q);
+        let tol = settings.tolerance;
+        for it in 0..settings.max_iterations {
+            self.iterations = it + 1;
+            // residuals
+            self.residuals();
+            let gap: f64 = self.s.iter().zip(&self.z).map(|(a, b)| a * b).sum();
+            let pcost = self.primal_cost();
+            let pres = inf_norm(&self.rz).max(inf_norm(&self.ry));
+            let dres = inf_norm(&self.rx);
+            if !(gap.is_finite() && pres.is_finite() && dres.is_finite()) {
+                self.failure = "residual not finite";
+                return StageIpmStatus::NumericalError;
+            }
+            if pres <= tol * (1.0 + hnorm) && dres <= tol * (1.0 + qnorm) && gap <= tol * (1.0 + pcost.abs()) {
+                self.write_solution();
+                return StageIpmStatus::Solved;
+            }
+            let mu = gap / nu;
+            // --- scaling and factorization ---
+            if !self.update_scaling() {
+                self.failure = "scaling";
+                return StageIpmStatus::NumericalError;
+            }
+            if !self.factor() {
+                self.failure = "factorization";
+                return StageIpmStatus::NumericalError;
+            }
+            // --- affine direction: d_c = −λ∘λ ---
+            self.cone_rhs(0.0, 0.0, false);
+            self.direction();
+            self.dxa.copy_from_slice(&self.dx);
+            self.dsa.copy_from_slice(&self.ds);
+            self.dza.copy_from_slice(&self.dz);
+            let a_aff = self.step_length(&self.dsa, &self.dza).min(1.0);
+            let mut gap_aff = 0.0;
+            for r in 0..self.s.len() {
+                gap_aff += (self.s[r] + a_aff * self.dsa[r]) * (self.z[r] + a_aff * self.dza[r]);
+            }
+            let sigma = (gap_aff / gap).clamp(0.0, 1.0).powi(3);
+
+            // --- combined direction ---
+            self.cone_rhs(sigma, mu, true);
+            self.direction();
+            let mut alpha = (0.99 * self.step_length(&self.ds, &self.dz)).min(1.0);
+            // Guard against round-off in the step length: the new point must be interior.
+            let mut tries = 0;
+            while !self.interior_after(alpha) {
+                alpha *= 0.5;
+                tries += 1;
+                if tries > 30 {
+                    self.failure = "no interior step";
+                    return StageIpmStatus::NumericalError;
+                }
+            }
+            for j in 0..self.dim {
+                self.x[j] += alpha * self.dx[j];
+            }
+            for j in 0..self.y.len() {
+                self.y[j] += alpha * self.dy[j];
+            }
+            for r in 0..self.s.len() {
+                self.s[r] += alpha * self.ds[r];
+                self.z[r] += alpha * self.dz[r];
+            }
+        }
+        StageIpmStatus::MaxIterations
+    }
+
+    fn write_solution(&mut self) {
+        for (j, &g) in self.perm.iter().enumerate() {
+            self.solution[j] = self.x[g];
+        }
+    }
+
+    fn primal_cost(&self) -> f64 {
+        let mut c = 0.0;
+        for k in 0..self.n_stages {
+            let sd = self.nx[k] + self.nv[k];
+            let o = self.off[k];
+            let h = &self.h0[self.hoff[k]..self.hoff[k] + sd * sd];
+            for i in 0..sd {
+                let mut acc = 0.0;
+                for j in 0..sd {
+                    acc += h[i * sd + j] * self.x[o + j];
+                }
+                c += 0.5 * self.x[o + i] * acc + self.q[o + i] * self.x[o + i];
+            }
+        }
+        c
+    }
+
+    /// t3 = G x (`use_x`) or G dx.
+    fn mul_g(&mut self, use_x: bool) {
+        let v = if use_x { &self.x } else { &self.dx };
+        for r in 0..self.g_h.len() {
+            let mut acc = 0.0;
+            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
+                acc += self.g_val[idx] * v[self.g_col[idx]];
+            }
+            self.t3[r] = acc;
+        }
+    }
+
+    /// r_x = Px + q + Eᵀy + Gᵀz, r_y = Ex − c (E x = x_{k+1} − A x_k − B v_k), r_z = Gx + s − h.
+    fn residuals(&mut self) {
+        for k in 0..self.n_stages {
+            let sd = self.nx[k] + self.nv[k];
+            let o = self.off[k];
+            let h = &self.h0[self.hoff[k]..self.hoff[k] + sd * sd];
+            for i in 0..sd {
+                let mut acc = self.q[o + i];
+                for j in 0..sd {
+                    acc += h[i * sd + j] * self.x[o + j];
+                }
+                self.rx[o + i] = acc;
+            }
+        }
+        let mut e = 0;
+        for k in 0..self.n_stages - 1 {
+            let (nxk, nx1, nbk) = (self.nx[k], self.nx[k + 1], self.nb[k]);
+            let a = &self.a_dyn[self.aoff[k]..];
+            let b = &self.b_dyn[self.boff[k]..];
+            let (ok, o1) = (self.off[k], self.off[k + 1]);
+            for i in 0..nx1 {
+                let yi = self.y[e + i];
+                let mut acc = self.x[o1 + i] - self.c_dyn[self.coff[k] + i];
+                self.rx[o1 + i] += yi;
+                for l in 0..nxk {
+                    acc -= a[i * nxk + l] * self.x[ok + l];
+                    self.rx[ok + l] -= a[i * nxk + l] * yi;
+                }
+                for c in 0..nbk {
+                    acc -= b[i * nbk + c] * self.x[ok + nxk + c];
+                    self.rx[ok + nxk + c] -= b[i * nbk + c] * yi;
+                }
+                self.ry[e + i] = acc;
+            }
+            e += nx1;
+        }
+        for r in 0..self.g_h.len() {
+            let mut acc = self.s[r] - self.g_h[r];
+            let zr = self.z[r];
+            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
+                acc += self.g_val[idx] * self.x[self.g_col[idx]];
+                self.rx[self.g_col[idx]] += self.g_val[idx] * zr;
+            }
+            self.rz[r] = acc;
+        }
+    }
+
+    fn set_identity_scaling(&mut self) {
+        self.wlin.iter_mut().for_each(|w| *w = 1.0);
+        self.wroot.iter_mut().for_each(|w| *w = 1.0);
+        for c in 0..self.socs.len() {
+            let sc = self.socs[c];
+            self.weta[c] = 1.0;
+            for i in 0..sc.dim {
+                self.wv[sc.start + i] = if i == 0 { 1.0 } else { 0.0 };
+            }
+        }
+        for r in 0..self.lam.len() {
+            self.lam[r] = 1.0;
+        }
+    }
+
+    /// Nesterov–Todd scaling at (s, z): nonnegative rows W² = s/z; cones
+    /// W = η(2vvᵀ − J) with W z = W⁻¹ s = λ.
+    fn update_scaling(&mut self) -> bool {
+        for r in 0..self.n_lin {
+            let (s, z) = (self.s[r], self.z[r]);
+            if !(s > 0.0 && z > 0.0) {
+                return false;
+            }
+            self.wlin[r] = z / s;
+            self.wroot[r] = (z / s).sqrt();
+            self.lam[r] = (s * z).sqrt();
+        }
+        for c in 0..self.socs.len() {
+            let sc = self.socs[c];
+            let d = sc.dim;
+            let s = &self.s[sc.start..sc.start + d];
+            let z = &self.z[sc.start..sc.start + d];
+            let sjs = soc_det(s);
+            let zjz = soc_det(z);
+            if !(sjs > 0.0 && zjz > 0.0 && s[0] > 0.0 && z[0] > 0.0) {
+                return false;
+            }
+            let (sn, zn) = (sjs.sqrt(), zjz.sqrt());
+            let mut dot = 0.0;
+            for i in 0..d {
+                dot += (s[i] / sn) * (z[i] / zn);
+            }
+            let gamma = ((1.0 + dot) / 2.0).sqrt();
+            let eta = (sjs / zjz).sqrt().sqrt();
+            // w̄ = (s̄ + J z̄) / (2γ), then v = (w̄ + e)/√(2(w̄₀ + 1)), the square root of
+            // the scaling point's quadratic representation (vᵀJv = 1).
+            let v = &mut self.wv[sc.start..sc.start + d];
+            v[0] = (s[0] / sn + z[0] / zn) / (2.0 * gamma);
+            for i in 1..d {
+                v[i] = (s[i] / sn - z[i] / zn) / (2.0 * gamma);
+            }
+            let vs = (2.0 * (v[0] + 1.0)).sqrt();
+            v[0] += 1.0;
+            for x in v.iter_mut() {
+                *x /= vs;
+            }
+            self.weta[c] = eta;
+            // λ = W z
+            let mut out = [0.0; MAX_SOC];
+            w_apply(v, eta, z, &mut out[..d]);
+            self.lam[sc.start..sc.start + d].copy_from_slice(&out[..d]);
+        }
+        true
+    }
+
+    /// Stage Hessians H0_k + G_kᵀW_k⁻²G_k and the Riccati factorization. False when a
+    /// reduced Hessian is not positive definite.
+    fn factor(&mut self) -> bool {
+        self.hk.copy_from_slice(&self.h0);
+        for r in 0..self.n_lin {
+            let k = self.row_stage[r];
+            let sd = self.nx[k] + self.nv[k];
+            let (base, o) = (self.hoff[k], self.off[k]);
+            let w = self.wlin[r];
+            let (p0, p1) = (self.g_ptr[r], self.g_ptr[r + 1]);
+            // upper triangle only (mirrored below); row entries are sorted by column
+            for a in p0..p1 {
+                let ra = base + (self.g_col[a] - o) * sd - o;
+                let va = w * self.g_val[a];
+                for bb in a..p1 {
+                    self.hk[ra + self.g_col[bb]] += va * self.g_val[bb];
+                }
+            }
+        }
+        for c in 0..self.socs.len() {
+            let sc = self.socs[c];
+            let (d, k, nc) = (sc.dim, sc.stage, sc.nc);
+            let sd = self.nx[k] + self.nv[k];
+            let g = &self.gdense[sc.goff..sc.goff + d * nc];
+            let v = &self.wv[sc.start..sc.start + d];
+            let eta = self.weta[c];
+            let cols = &self.gcols[sc.coff..sc.coff + nc];
+            // tm = W⁻¹ G (d × nc), column by column
+            let mut col = [0.0; MAX_SOC];
+            let mut out = [0.0; MAX_SOC];
+            for j in 0..nc {
+                for i in 0..d {
+                    col[i] = g[i * nc + j];
+                }
+                winv_apply(v, eta, &col[..d], &mut out[..d]);
+                for i in 0..d {
+                    self.tm[i * nc + j] = out[i];
+                }
+            }
+            // H[cols, cols] += (W⁻¹G)ᵀ(W⁻¹G)
+            let base = self.hoff[k];
+            for a in 0..nc {
+                let ra = base + cols[a] * sd;
+                for bcol in a..nc {
+                    let mut acc = 0.0;
+                    for i in 0..d {
+                        acc += self.tm[i * nc + a] * self.tm[i * nc + bcol];
+                    }
+                    self.hk[ra + cols[bcol]] += acc;
+                }
+            }
+        }
+        for k in 0..self.n_stages {
+            let sd = self.nx[k] + self.nv[k];
+            let h = &mut self.hk[self.hoff[k]..self.hoff[k] + sd * sd];
+            for i in 0..sd {
+                for j in 0..i {
+                    h[i * sd + j] = h[j * sd + i];
+                }
+            }
+        }
+        // Eliminate the separable blocks: H_yy − H_yσ H_σσ⁻¹ H_σy per stage.
+        for k in 0..self.n_stages {
+            let (nxk, nvk, nbk) = (self.nx[k], self.nv[k], self.nb[k]);
+            let (sd, ny) = (nxk + nvk, nxk + nbk);
+            let hb = self.hoff[k];
+            let o = self.off[k];
+            let hro = self.hroff[k];
+            for i in 0..ny {
+                for j in 0..ny {
+                    self.hr[hro + i * ny + j] = self.hk[hb + i * sd + j];
+                }
+            }
+            for bi in self.blk_ptr[k]..self.blk_ptr[k + 1] {
+                let (st, len) = self.blk[bi];
+                let (lo, to) = (self.lsig_off[bi], self.tsig_off[bi]);
+                for a in 0..len {
+                    let la = self.sig_idx[st + a] - o;
+                    for c in 0..len {
+                        let lc = self.sig_idx[st + c] - o;
+                        self.lsig[lo + a * len + c] = self.hk[hb + la * sd + lc];
+                    }
+                    self.lsig[lo + a * len + a] += 1e-11;
+                }
+                if !cholesky_regularised(&mut self.lsig[lo..lo + len * len], len, &mut self.chol_tmp) {
+                    return false;
+                }
+                // T = H_σσ⁻¹ H_σy, column by column
+                for c in 0..ny {
+                    for a in 0..len {
+                        self.t1[a] = self.hk[hb + (self.sig_idx[st + a] - o) * sd + c];
+                    }
+                    chol_solve(&self.lsig[lo..lo + len * len], len, &mut self.t1[..len]);
+                    for a in 0..len {
+                        self.tsig[to + a * ny + c] = self.t1[a];
+                    }
+                }
+                // hr −= H_yσ T
+                for i in 0..ny {
+                    for a in 0..len {
+                        let hia = self.hk[hb + i * sd + (self.sig_idx[st + a] - o)];
+                        if hia == 0.0 {
+                            continue;
+                        }
+                        for j in 0..ny {
+                            self.hr[hro + i * ny + j] -= hia * self.tsig[to + a * ny + j];
+                        }
+                    }
+                }
+            }
+        }
+        // Backward Riccati over the reduced matrices (controls: the inputs).
+        let ns = self.n_stages;
+        for k in (0..ns).rev() {
+            let (nxk, nbk) = (self.nx[k], self.nb[k]);
+            let ny = nxk + nbk;
+            let hro = self.hroff[k];
+            // Q blocks in tm2 (ny × ny): start from the reduced H_k.
+            self.tm2[..ny * ny].copy_from_slice(&self.hr[hro..hro + ny * ny]);
+            if k + 1 < ns {
+                let nx1 = self.nx[k + 1];
+                let f = &self.pk[self.xoff_p[k + 1]..self.xoff_p[k + 1] + nx1 * nx1];
+                let a = &self.a_dyn[self.aoff[k]..self.aoff[k] + nx1 * nxk];
+                let b = &self.b_dyn[self.boff[k]..self.boff[k] + nx1 * nbk];
+                // D = [A B] (nx1 × ny); add Dᵀ F D.
+                for i in 0..nx1 {
+                    for j in 0..ny {
+                        let mut acc = 0.0;
+                        for l in 0..nx1 {
+                            let dl = if j < nxk { a[l * nxk + j] } else { b[l * nbk + j - nxk] };
+                            acc += f[i * nx1 + l] * dl;
+                        }
+                        self.tm[i * ny + j] = acc;
+                    }
+                }
+                for i in 0..ny {
+                    for j in 0..ny {
+                        let mut acc = 0.0;
+                        for l in 0..nx1 {
+                            let di = if i < nxk { a[l * nxk + i] } else { b[l * nbk + i - nxk] };
+                            acc += di * self.tm[l * ny + j];
+                        }
+                        self.tm2[i * ny + j] += acc;
+                    }
+                }
+            }
+            // Quu → Cholesky (lower, row-major) in lvv.
+            let lo = self.loff[k];
+            for i in 0..nbk {
+                for j in 0..nbk {
+                    self.lvv[lo + i * nbk + j] = self.tm2[(nxk + i) * ny + nxk + j];
+                }
+                self.lvv[lo + i * nbk + i] += 1e-11;
+            }
+            if !cholesky_regularised(&mut self.lvv[lo..lo + nbk * nbk], nbk, &mut self.chol_tmp) {
+                return false;
+            }
+            // K = −Quu⁻¹ Qux (nb × nx), column by column.
+            let ko = self.koff[k];
+            for j in 0..nxk {
+                for i in 0..nbk {
+                    self.t1[i] = self.tm2[(nxk + i) * ny + j];
+                }
+                chol_solve(&self.lvv[lo..lo + nbk * nbk], nbk, &mut self.t1[..nbk]);
+                for i in 0..nbk {
+                    self.kk[ko + i * nxk + j] = -self.t1[i];
+                }
+            }
+            // P_k = Qxx + Quxᵀ K
+            let po = self.xoff_p[k];
+            for i in 0..nxk {
+                for j in 0..nxk {
+                    let mut acc = self.tm2[i * ny + j];
+                    for l in 0..nbk {
+                        acc += self.tm2[(nxk + l) * ny + i] * self.kk[ko + l * nxk + j];
+                    }
+                    self.pk[po + i * nxk + j] = acc;
+                }
+            }
+            for i in 0..nxk {
+                for j in 0..i {
+                    let v = 0.5 * (self.pk[po + i * nxk + j] + self.pk[po + j * nxk + i]);
+                    self.pk[po + i * nxk + j] = v;
+                    self.pk[po + j * nxk + i] = v;
+                }
+            }
+        }
+        true
+    }
+
+    /// Solve the LQ problem with gradient `grad` and dynamics offsets `cvec` over the
+    /// factored Hessians: the step in dx, the dynamics multipliers in dy.
+    fn riccati_solve(&mut self) {
+        let ns = self.n_stages;
+        // Reduced gradients g_y − H_yσ H_σσ⁻¹ g_σ.
+        for k in 0..ns {
+            let (nxk, nvk, nbk) = (self.nx[k], self.nv[k], self.nb[k]);
+            let (sd, ny) = (nxk + nvk, nxk + nbk);
+            let (o, hb, gro) = (self.off[k], self.hoff[k], self.groff[k]);
+            for i in 0..ny {
+                self.gr[gro + i] = self.grad[o + i];
+            }
+            for bi in self.blk_ptr[k]..self.blk_ptr[k + 1] {
+                let (st, len) = self.blk[bi];
+                let lo = self.lsig_off[bi];
+                for a in 0..len {
+                    self.gsig[st + a] = self.grad[self.sig_idx[st + a]];
+                }
+                chol_solve(&self.lsig[lo..lo + len * len], len, &mut self.gsig[st..st + len]);
+                for i in 0..ny {
+                    let mut acc = 0.0;
+                    for a in 0..len {
+                        acc += self.hk[hb + i * sd + (self.sig_idx[st + a] - o)] * self.gsig[st + a];
+                    }
+                    self.gr[gro + i] -= acc;
+                }
+            }
+        }
+        // Backward: p_k (in pv) and kff.
+        let mut vo_acc: usize = self.nb.iter().sum();
+        let mut xo_acc: usize = self.nx.iter().sum();
+        for k in (0..ns).rev() {
+            let (nxk, nbk) = (self.nx[k], self.nb[k]);
+            vo_acc -= nbk;
+            xo_acc -= nxk;
+            let gro = self.groff[k];
+            // qx in t1[..nxk], qu in t2[..nbk]
+            for i in 0..nxk {
+                self.t1[i] = self.gr[gro + i];
+            }
+            for i in 0..nbk {
+                self.t2[i] = self.gr[gro + nxk + i];
+            }
+            if k + 1 < ns {
+                let nx1 = self.nx[k + 1];
+                let f = &self.pk[self.xoff_p[k + 1]..];
+                let p1 = &self.pv[xo_acc + nxk..xo_acc + nxk + nx1];
+                let c = &self.cvec[self.coff[k]..self.coff[k] + nx1];
+                for i in 0..nx1 {
+                    let mut acc = p1[i];
+                    for l in 0..nx1 {
+                        acc += f[i * nx1 + l] * c[l];
+                    }
+                    self.tm[i] = acc;
+                }
+                let a = &self.a_dyn[self.aoff[k]..];
+                let b = &self.b_dyn[self.boff[k]..];
+                for l in 0..nx1 {
+                    let fl = self.tm[l];
+                    for i in 0..nxk {
+                        self.t1[i] += a[l * nxk + i] * fl;
+                    }
+                    for i in 0..nbk {
+                        self.t2[i] += b[l * nbk + i] * fl;
+                    }
+                }
+            }
+            // kff = −Quu⁻¹ qu
+            let lo = self.loff[k];
+            for i in 0..nbk {
+                self.kff[vo_acc + i] = self.t2[i];
+            }
+            chol_solve(&self.lvv[lo..lo + nbk * nbk], nbk, &mut self.kff[vo_acc..vo_acc + nbk]);
+            for i in 0..nbk {
+                self.kff[vo_acc + i] = -self.kff[vo_acc + i];
+            }
+            // p_k = qx + Kᵀ qu
+            let ko = self.koff[k];
+            for i in 0..nxk {
+                let mut acc = self.t1[i];
+                for l in 0..nbk {
+                    acc += self.kk[ko + l * nxk + i] * self.t2[l];
+                }
+                self.pv[xo_acc + i] = acc;
+            }
+        }
+        // Forward.
+        let mut vo = 0;
+        let mut xo = 0;
+        let mut e = 0;
+        for k in 0..ns {
+            let (nxk, nbk) = (self.nx[k], self.nb[k]);
+            let ny = nxk + nbk;
+            let o = self.off[k];
+            let ko = self.koff[k];
+            for i in 0..nbk {
+                let mut acc = self.kff[vo + i];
+                for j in 0..nxk {
+                    acc += self.kk[ko + i * nxk + j] * self.dx[o + j];
+                }
+                self.dx[o + nxk + i] = acc;
+            }
+            // separable: σ = −(H_σσ⁻¹g_σ + T y)
+            for bi in self.blk_ptr[k]..self.blk_ptr[k + 1] {
+                let (st, len) = self.blk[bi];
+                let to = self.tsig_off[bi];
+                for a in 0..len {
+                    let mut acc = self.gsig[st + a];
+                    for j in 0..ny {
+                        acc += self.tsig[to + a * ny + j] * self.dx[o + j];
+                    }
+                    self.dx[self.sig_idx[st + a]] = -acc;
+                }
+            }
+            if k + 1 < ns {
+                let nx1 = self.nx[k + 1];
+                let o1 = self.off[k + 1];
+                let a = &self.a_dyn[self.aoff[k]..];
+                let b = &self.b_dyn[self.boff[k]..];
+                for i in 0..nx1 {
+                    let mut acc = self.cvec[self.coff[k] + i];
+                    for l in 0..nxk {
+                        acc += a[i * nxk + l] * self.dx[o + l];
+                    }
+                    for c in 0..nbk {
+                        acc += b[i * nbk + c] * self.dx[o + nxk + c];
+                    }
+                    self.dx[o1 + i] = acc;
+                }
+                // multiplier of the dynamics rows: y_k = −(P_{k+1} x_{k+1} + p_{k+1})
+                let f = &self.pk[self.xoff_p[k + 1]..];
+                let p1 = &self.pv[xo + nxk..xo + nxk + nx1];
+                for i in 0..nx1 {
+                    let mut acc = p1[i];
+                    for l in 0..nx1 {
+                        acc += f[i * nx1 + l] * self.dx[o1 + l];
+                    }
+                    self.dy[e + i] = -acc;
+                }
+                e += nx1;
+            }
+            vo += nbk;
+            xo += nxk;
+        }
+    }
+
+    fn stage_of(&self, j: usize) -> usize {
+        match self.off[..self.n_stages].binary_search(&j) {
+            Ok(mut k) => {
+                // empty stages share an offset: take the last one starting here
+                while k + 1 < self.n_stages && self.off[k + 1] == j {
+                    k += 1;
+                }
+                k
+            }
+            Err(k) => k - 1,
+        }
+    }
+
+    /// The cone part of the right-hand side: t3 = λ \ d_c with
+    /// d_c = −λ∘λ (affine) or −λ∘λ − (W⁻¹Δs_a)∘(WΔz_a) + σμe (combined).
+    fn cone_rhs(&mut self, sigma: f64, mu: f64, combined: bool) {
+        for r in 0..self.n_lin {
+            let l = self.lam[r];
+            let mut dc = -l * l;
+            if combined {
+                let ws = self.wroot[r]; // sqrt(z/s) = W⁻¹
+                let a = self.dsa[r] * ws;
+                let b = self.dza[r] / ws;
+                dc += -a * b + sigma * mu;
+            }
+            self.t3[r] = dc / l;
+        }
+        let mut u = [0.0; MAX_SOC];
+        let mut v = [0.0; MAX_SOC];
+        let mut dcv = [0.0; MAX_SOC];
+        for c in 0..self.socs.len() {
+            let sc = self.socs[c];
+            let d = sc.dim;
+            let lam = &self.lam[sc.start..sc.start + d];
+            // λ∘λ
+            let ll0: f64 = lam.iter().map(|x| x * x).sum();
+            dcv[0] = -ll0;
+            for i in 1..d {
+                dcv[i] = -2.0 * lam[0] * lam[i];
+            }
+            if combined {
+                let (wv, eta) = (&self.wv[sc.start..sc.start + d], self.weta[c]);
+                winv_apply(wv, eta, &self.dsa[sc.start..sc.start + d], &mut u[..d]);
+                w_apply(wv, eta, &self.dza[sc.start..sc.start + d], &mut v[..d]);
+                let uv0: f64 = (0..d).map(|i| u[i] * v[i]).sum();
+                dcv[0] -= uv0;
+                for i in 1..d {
+                    dcv[i] -= u[0] * v[i] + v[0] * u[i];
+                }
+                dcv[0] += sigma * mu;
+            }
+            // λ \ d_c
+            let det = lam[0] * lam[0] - lam[1..].iter().map(|x| x * x).sum::<f64>();
+            let l1r1: f64 = (1..d).map(|i| lam[i] * dcv[i]).sum();
+            let u0 = (lam[0] * dcv[0] - l1r1) / det;
+            self.t3[sc.start] = u0;
+            for i in 1..d {
+                self.t3[sc.start + i] = (dcv[i] - u0 * lam[i]) / lam[0];
+            }
+        }
+    }
+
+    /// The Newton direction for the full residuals (in both the affine and the combined
+    /// step, as in CVXOPT's coneqp) and the cone right-hand side in t3 (λ \ d_c):
+    /// ξ = r_z + W(λ\d_c); LQ solve with H = P + GᵀW⁻²G, gradient r_x + GᵀW⁻²ξ and
+    /// dynamics −r_y; then Δz = W⁻²(GΔx + ξ) and
+    /// Δs = W(λ\d_c) − W²Δz (the linearised complementarity, exactly).
+    fn direction(&mut self) {
+        // wl = W(λ\d_c) in t4, ξ in ds.
+        for r in 0..self.n_lin {
+            // W = sqrt(s/z) = 1/sqrt(wlin)
+            self.t4[r] = self.t3[r] / self.wroot[r];
+        }
+        for c in 0..self.socs.len() {
+            let sc = self.socs[c];
+            let d = sc.dim;
+            let (wv, eta) = (&self.wv[sc.start..sc.start + d], self.weta[c]);
+            w_apply(wv, eta, &self.t3[sc.start..sc.start + d], &mut self.t4[sc.start..sc.start + d]);
+        }
+        for r in 0..self.g_h.len() {
+            self.ds[r] = self.rz[r] + self.t4[r];
+        }
+        // dz = W⁻² ξ (temporarily); gradient = r_x + Gᵀ dz
+        self.apply_wsq_inv_ds_into_dz();
+        for j in 0..self.dim {
+            self.grad[j] = self.rx[j];
+        }
+        for r in 0..self.g_h.len() {
+            let zr = self.dz[r];
+            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
+                self.grad[self.g_col[idx]] += self.g_val[idx] * zr;
+            }
+        }
+        for j in 0..self.n_eq() {
+            self.cvec[j] = -self.ry[j];
+        }
+        self.riccati_solve();
+        // Δz = W⁻²(GΔx + ξ)
+        self.mul_g(false);
+        for r in 0..self.g_h.len() {
+            self.ds[r] += self.t3[r];
+        }
+        self.apply_wsq_inv_ds_into_dz();
+        // Δs = wl − W²Δz
+        for r in 0..self.n_lin {
+            self.ds[r] = self.t4[r] - self.dz[r] / self.wlin[r];
+        }
+        let mut tmp = [0.0; MAX_SOC];
+        for c in 0..self.socs.len() {
+            let sc = self.socs[c];
+            let d = sc.dim;
+            let (wv, eta) = (&self.wv[sc.start..sc.start + d], self.weta[c]);
+            let mut w2dz = [0.0; MAX_SOC];
+            w_apply(wv, eta, &self.dz[sc.start..sc.start + d], &mut tmp[..d]);
+            w_apply(wv, eta, &tmp[..d], &mut w2dz[..d]);
+            for i in 0..d {
+                self.ds[sc.start + i] = self.t4[sc.start + i] - w2dz[i];
+            }
+        }
+    }
+
+    fn apply_wsq_inv_ds_into_dz(&mut self) {
+        for r in 0..self.n_lin {
+            self.dz[r] = self.wlin[r] * self.ds[r];
+        }
+        for c in 0..self.socs.len() {
+            let sc = self.socs[c];
+            let d = sc.dim;
+            let (wv, eta) = (&self.wv[sc.start..sc.start + d], self.weta[c]);
+            let mut tmp = [0.0; MAX_SOC];
+            winv_apply(wv, eta, &self.ds[sc.start..sc.start + d], &mut tmp[..d]);
+            winv_apply(wv, eta, &tmp[..d], &mut self.dz[sc.start..sc.start + d]);
+        }
+    }
+
+    /// s + αΔs and z + αΔz strictly inside the cone.
+    fn interior_after(&self, alpha: f64) -> bool {
+        for r in 0..self.n_lin {
+            if !(self.s[r] + alpha * self.ds[r] > 0.0 && self.z[r] + alpha * self.dz[r] > 0.0) {
+                return false;
+            }
+        }
+        let mut buf = [0.0; MAX_SOC];
+        for sc in &self.socs {
+            let d = sc.dim;
+            for (v, dv) in [(&self.s, &self.ds), (&self.z, &self.dz)] {
+                for i in 0..d {
+                    buf[i] = v[sc.start + i] + alpha * dv[sc.start + i];
+                }
+                if !soc_interior(&buf[..d]) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// Largest α with s + αΔs and z + αΔz in the cone (∞ capped at 1e30).
+    fn step_length(&self, ds: &[f64], dz: &[f64]) -> f64 {
+        let mut alpha = f64::INFINITY;
+        for r in 0..self.n_lin {
+            if ds[r] < 0.0 {
+                alpha = alpha.min(-self.s[r] / ds[r]);
+            }
+            if dz[r] < 0.0 {
+                alpha = alpha.min(-self.z[r] / dz[r]);
+            }
+        }
+        for sc in &self.socs {
+            let rg = sc.start..sc.start + sc.dim;
+            alpha = alpha.min(soc_step(&self.s[rg.clone()], &ds[rg.clone()]));
+            alpha = alpha.min(soc_step(&self.z[rg.clone()], &dz[rg]));
+        }
+        alpha.min(1e30)
+    }
+}
+
+fn reset(v: &mut Vec<f64>, n: usize) {
+    v.clear();
+    v.resize(n, 0.0);
+}
+
+fn inf_norm(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |a, b| a.max(b.abs()))
+}
+
+/// Shift v into the interior: v + (1 + α)e where α = −(smallest eigenvalue), if α ≥ 0.
+fn shift_into_cone(v: &mut [f64], n_lin: usize, socs: &[Soc]) {
+    let mut alpha = f64::NEG_INFINITY;
+    for &x in &v[..n_lin] {
+        alpha = alpha.max(-x);
+    }
+    for sc in socs {
+        let x = &v[sc.start..sc.start + sc.dim];
+        let nrm = x[1..].iter().map(|a| a * a).sum::<f64>().sqrt();
+        alpha = alpha.max(nrm - x[0]);
+    }
+    if alpha >= -1e-8 {
+        let shift = 1.0 + alpha.max(0.0);
+        for x in &mut v[..n_lin] {
+            *x += shift;
+        }
+        for sc in socs {
+            v[sc.start] += shift;
+        }
+    }
+}
+
+fn uf_find(p: &mut [usize], mut i: usize) -> usize {
+    while p[i] != i {
+        p[i] = p[p[i]];
+        i = p[i];
+    }
+    i
+}
+
+fn uf_union(p: &mut [usize], a: usize, b: usize) {
+    let (ra, rb) = (uf_find(p, a), uf_find(p, b));
+    if ra != rb {
+        p[ra.max(rb)] = ra.min(rb);
+    }
+}
+
+/// out = W x with W = η(2vvᵀ − J).
+fn w_apply(v: &[f64], eta: f64, x: &[f64], out: &mut [f64]) {
+    let vx: f64 = v.iter().zip(x).map(|(a, b)| a * b).sum();
+    out[0] = eta * (2.0 * v[0] * vx - x[0]);
+    for i in 1..v.len() {
+        out[i] = eta * (2.0 * v[i] * vx + x[i]);
+    }
+}
+
+/// out = W⁻¹ x = η⁻¹(2Jv(Jv)ᵀ − J) x.
+fn winv_apply(v: &[f64], eta: f64, x: &[f64], out: &mut [f64]) {
+    let jvx: f64 = v[0] * x[0] - v[1..].iter().zip(&x[1..]).map(|(a, b)| a * b).sum::<f64>();
+    let ie = 1.0 / eta;
+    let c = 2.0 * jvx * ie;
+    out[0] = c * v[0] - x[0] * ie;
+    for i in 1..v.len() {
+        out[i] = x[i] * ie - c * v[i];
+    }
+}
+
+/// x₀² − ‖x₁‖² as (x₀ − ‖x₁‖)(x₀ + ‖x₁‖), without the cancellation near the boundary.
+fn soc_det(x: &[f64]) -> f64 {
+    let r = x[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
+    (x[0] - r) * (x[0] + r)
+}
+
+/// x strictly inside the second-order cone.
+fn soc_interior(x: &[f64]) -> bool {
+    let r = x[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
+    x[0] - r > 0.0
+}
+
+/// Largest α ≥ 0 with x + αd in the second-order cone (x interior).
+fn soc_step(x: &[f64], d: &[f64]) -> f64 {
+    let a = d[0] * d[0] - d[1..].iter().map(|v| v * v).sum::<f64>();
+    let b = x[0] * d[0] - x[1..].iter().zip(&d[1..]).map(|(p, q)| p * q).sum::<f64>();
+    let c = soc_det(x).max(0.0);
+    // also the x0 + α d0 ≥ 0 branch
+    let lin = if d[0] < 0.0 { -x[0] / d[0] } else { f64::INFINITY };
+    let disc = b * b - a * c;
+    let root = if a.abs() < 1e-300 {
+        if b < 0.0 {
+            -c / (2.0 * b)
+        } else {
+            f64::INFINITY
+        }
+    } else if disc < 0.0 {
+        // no crossing (a > 0)
+        f64::INFINITY
+    } else if a > 0.0 && b >= 0.0 {
+        f64::INFINITY
+    } else {
+        let den = -b + disc.sqrt();
+        if den > 0.0 {
+            c / den
+        } else {
+            0.0
+        }
+    };
+    root.min(lin).max(0.0)
+}
+
+/// In-place Cholesky of a row-major symmetric matrix (lower triangle; the diagonal holds
+/// 1/L_ii for the solves): false if not PD.
+fn cholesky(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for l in 0..j {
+            d -= a[j * n + l] * a[j * n + l];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return false;
+        }
+        let inv = 1.0 / d.sqrt();
+        a[j * n + j] = inv;
+        for i in j + 1..n {
+            let mut v = a[i * n + j];
+            for l in 0..j {
+                v -= a[i * n + l] * a[j * n + l];
+            }
+            a[i * n + j] = v * inv;
+        }
+    }
+    true
+}
+
+/// Cholesky with a fallback: when the matrix is numerically semidefinite (W⁻² entries
+/// spanning many orders of magnitude near the optimum), retry with a diagonal shift
+/// of 1e-12, 1e-10, 1e-8 relative to the largest diagonal entry.
+fn cholesky_regularised(a: &mut [f64], n: usize, tmp: &mut Vec<f64>) -> bool {
+    tmp.clear();
+    tmp.extend_from_slice(a);
+    if cholesky(a, n) {
+        return true;
+    }
+    let dmax = (0..n).map(|i| tmp[i * n + i].abs()).fold(0.0, f64::max).max(1e-300);
+    for rel in [1e-12, 1e-10, 1e-8] {
+        a.copy_from_slice(tmp);
+        for i in 0..n {
+            a[i * n + i] += rel * dmax;
+        }
+        if cholesky(a, n) {
+            return true;
+        }
+    }
+    false
+}
+
+/// Solve (L Lᵀ) x = b in place.
+fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut v = b[i];
+        for j in 0..i {
+            v -= l[i * n + j] * b[j];
+        }
+        b[i] = v * l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for j in i + 1..n {
+            v -= l[j * n + i] * b[j];
+        }
+        b[i] = v * l[i * n + i];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nt_scaling_maps_z_and_s_to_the_same_point() {
+        let mut ipm = StageIpm::default();
+        ipm.n_lin = 0;
+        ipm.socs.push(Soc { start: 0, dim: 3, stage: 0, goff: 0, coff: 0, nc: 0 });
+        ipm.s = vec![2.0, 0.5, -0.7];
+        ipm.z = vec![1.5, -0.3, 0.9];
+        ipm.lam = vec![0.0; 3];
+        ipm.wv = vec![0.0; 3];
+        ipm.weta = vec![0.0; 1];
+        assert!(ipm.update_scaling());
+        let (v, eta) = (&ipm.wv, ipm.weta[0]);
+        let (mut wz, mut wis, mut back) = ([0.0; 3], [0.0; 3], [0.0; 3]);
+        w_apply(v, eta, &ipm.z, &mut wz);
+        winv_apply(v, eta, &ipm.s, &mut wis);
+        for i in 0..3 {
+            assert!((wz[i] - wis[i]).abs() < 1e-12, "{wz:?} vs {wis:?}");
+            assert!((wz[i] - ipm.lam[i]).abs() < 1e-12);
+        }
+        // W⁻¹(W x) = x
+        let x = [0.3, -1.2, 2.5];
+        w_apply(v, eta, &x, &mut wz);
+        winv_apply(v, eta, &wz, &mut back);
+        for i in 0..3 {
+            assert!((back[i] - x[i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn soc_step_stops_on_the_boundary() {
+        let x = [2.0, 0.0, 0.0];
+        let d = [0.0, 1.0, 0.0];
+        assert!((soc_step(&x, &d) - 2.0).abs() < 1e-12);
+        let d = [1.0, 0.5, 0.0];
+        assert_eq!(soc_step(&x, &d), f64::INFINITY);
+        let d = [-1.0, 0.0, 0.0];
+        assert!((soc_step(&x, &d) - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn cholesky_solves_a_spd_system() {
+        let mut a = vec![4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0];
+        let orig = a.clone();
+        assert!(cholesky(&mut a, 3));
+        let mut b = vec![1.0, 2.0, 3.0];
+        chol_solve(&a, 3, &mut b);
+        for i in 0..3 {
+            let v: f64 = (0..3).map(|j| orig[i * 3 + j] * b[j]).sum();
+            assert!((v - [1.0, 2.0, 3.0][i]).abs() < 1e-12);
+        }
+        let mut bad = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!cholesky(&mut bad, 2));
+    }
+}
