@@ -3,13 +3,17 @@
 //! `DnmpcController::solve_into` during the paper scenario's closed loop (nominal plant,
 //! sequential flow, plans exchanged), with the workspaces sized once
 //! (`DnmpcController::reserve`).
-//! - A solve that rebuilds the Clarabel solver (a new QP sparsity pattern, reported in
-//!   `SolveReport::solver_rebuilds`) allocates: that is the one allocating path.
-//! - Otherwise swarmpc allocates nothing; the only allocations left are inside
-//!   Clarabel 0.11: `IPSolver::solve` resets its "solve" timer, which drops the nested
-//!   timer maps, so re-inserting a timer key (`Timers::start_as_current`) allocates a
-//!   small hash table, at most once per QP. The check attributes every allocation by
-//!   its call stack (ALLOC_TRACE=1 prints the others) and asserts both facts.
+//! - A solve that (re)builds a QP solver's workspace allocates: Clarabel rebuilt for a
+//!   new sparsity pattern, or the structured solver's buffers grown for a QP larger than
+//!   any before (both reported in `SolveReport::solver_rebuilds`). That is the one
+//!   allocating path.
+//! - Otherwise swarmpc allocates nothing. The shipped controllers use the structured
+//!   solver (`qp_solver = "riccati"`), which allocates nothing once grown; the only
+//!   allocations left are inside Clarabel 0.11 when a QP falls back to it:
+//!   `IPSolver::solve` resets its "solve" timer, which drops the nested timer maps, so
+//!   re-inserting a timer key (`Timers::start_as_current`) allocates a small hash
+//!   table, at most once per QP. The check attributes every allocation by its call
+//!   stack (ALLOC_TRACE=1 prints the others) and asserts both facts.
 
 mod common;
 

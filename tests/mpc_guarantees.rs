@@ -208,3 +208,115 @@ fn lifted_and_condensed_qps_give_the_same_step() {
         }
     }
 }
+
+/// The structured interior point (`solver.qp_solver = "riccati"`) solves the same QP as
+/// Clarabel: one SCP iteration from the same warm start gives the same input and merit,
+/// at states along a closed loop (active input cones, obstacle and neighbour rows,
+/// published plans), for the unicycle and the 6-DOF rigid body. It must solve these
+/// QPs itself (no fallback to Clarabel), or the comparison would be Clarabel against
+/// itself.
+#[test]
+fn structured_and_clarabel_qp_solvers_give_the_same_step() {
+    use swarmpc::dynamics::rk4_step;
+    use swarmpc::mpc::config::QpSolver;
+    for (scenario, base, steps) in
+        [(paper_scenario(), ControllerConfig::paper(), 40), (rigid_scenario(), ControllerConfig::rigid_body(), 20)]
+    {
+        let n = scenario.n_agents();
+        let mut cfgs = Vec::new();
+        for solver in [QpSolver::Clarabel, QpSolver::Riccati] {
+            let mut cfg = base.clone();
+            cfg.solver.qp_lifted_states = true;
+            cfg.solver.qp_solver = solver;
+            cfgs.push(cfg);
+        }
+        let designs: Vec<_> = (0..n).map(|i| design_agent(&cfgs[0], &scenario, i).unwrap()).collect();
+        // The closed loop is driven by the Clarabel controllers.
+        let mut drivers: Vec<DnmpcController> = (0..n)
+            .map(|i| DnmpcController::new(&cfgs[0], scenario.agents[i].dynamics.clone(), designs[i].clone()).unwrap())
+            .collect();
+        let mut states: Vec<Vec<f64>> = scenario.agents.iter().map(|a| a.initial.clone()).collect();
+        let mut seen = vec![vec![false; scenario.obstacles.len()]; n];
+        let mut inbox = PlanInbox::new(n);
+        let h = scenario.timing.control_period;
+        let mut compared = 0;
+        for k in 0..steps {
+            let t = k as f64 * h;
+            let views: Vec<_> = (0..n).map(|i| local_view(&scenario, &states, i, t, &mut seen[i])).collect();
+            let mut inputs = Vec::new();
+            for i in 0..n {
+                if k % 4 == 1 {
+                    let mut step = Vec::new();
+                    for cfg in &cfgs {
+                        let mut one = cfg.clone();
+                        one.solver.max_iterations = 1;
+                        // Tight QP tolerance: inputs at an active trust-region bound sit
+                        // ~tol·1e2 inside it, and the merit's sensitivity there (slack
+                        // penalty 1000 through the geometry) is ~1e4 per unit input.
+                        one.solver.qp_tolerance = 1e-10;
+                        let mut c = DnmpcController::new(&one, scenario.agents[i].dynamics.clone(), designs[i].clone())
+                            .unwrap();
+                        let out = c.solve(&views[i], &inbox).unwrap();
+                        assert_eq!(out.report.fallback, Fallback::None, "{} agent {i} t {t:.1}", base.name);
+                        assert_eq!(out.report.qp_solver_fallbacks, 0, "{} agent {i} t {t:.1}", base.name);
+                        step.push((out.input, out.report.merit));
+                    }
+                    let (a, b) = (&step[0], &step[1]);
+                    let tol = 1e-4 * (1.0 + views[i].input_bound);
+                    for (x, y) in a.0.iter().zip(&b.0) {
+                        assert!(
+                            (x - y).abs() < tol,
+                            "{} agent {i} t {t:.1}: clarabel {:?} riccati {:?}",
+                            base.name,
+                            a.0,
+                            b.0
+                        );
+                    }
+                    assert!(
+                        (a.1 - b.1).abs() < 1e-4 * (1.0 + a.1.abs()),
+                        "{} agent {i} t {t:.1}: merit {} vs {} (inputs {:?} vs {:?})",
+                        base.name,
+                        a.1,
+                        b.1,
+                        a.0,
+                        b.0
+                    );
+                    compared += 1;
+                }
+                let out = drivers[i].solve(&views[i], &inbox).unwrap();
+                inbox.deliver(&out.plan);
+                inputs.push(out.input);
+            }
+            for i in 0..n {
+                let mut next = vec![0.0; states[i].len()];
+                rk4_step(scenario.agents[i].dynamics.as_dyn(), &states[i], &inputs[i], None, h, &mut next);
+                states[i] = next;
+            }
+        }
+        assert!(compared >= 10, "{compared}");
+    }
+}
+
+/// A structured solve that fails (here: one interior-point iteration) goes to Clarabel,
+/// and the report counts it; when Clarabel fails too, the documented fallback applies.
+#[test]
+fn structured_qp_failure_goes_to_clarabel_and_is_reported() {
+    let scenario = paper_scenario();
+    let mut cfg = ControllerConfig::paper();
+    assert_eq!(cfg.solver.qp_solver, swarmpc::mpc::config::QpSolver::Riccati);
+    let view = first_view(&scenario, 0);
+    let design = design_agent(&cfg, &scenario, 0).unwrap();
+    // Healthy: the structured solver takes the QP.
+    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design.clone()).unwrap();
+    let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
+    assert_eq!(out.report.qp_solver_fallbacks, 0);
+    assert_eq!(out.report.fallback, Fallback::None);
+    // One iteration: neither solver converges; the hold input is applied and both
+    // failures are in the report.
+    cfg.solver.qp_max_iterations = 1;
+    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
+    let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
+    assert_eq!(out.report.qp_solver_fallbacks, 1);
+    assert_eq!(out.report.status, SolveStatus::QpFailed);
+    assert_eq!(out.report.fallback, Fallback::HoldInput);
+}

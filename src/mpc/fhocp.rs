@@ -140,7 +140,9 @@ pub struct SolveReport {
     pub lyapunov: f64,
     /// The SCP started from the goal-directed candidate (unicycle) instead of ũ.
     pub goal_directed_start: bool,
-    /// Whether the Clarabel solver was rebuilt (vs. updated in place).
+    /// QPs of this solve whose solver workspace was (re)built, the one allocating path:
+    /// Clarabel rebuilt (a new sparsity pattern) or the structured solver's buffers grown
+    /// (a QP larger than any before).
     pub solver_rebuilds: usize,
     /// Wall time inside the QP solver(s) (setup + solve) over all QPs of this solve [s].
     pub qp_wall_time_s: f64,
@@ -1560,24 +1562,30 @@ impl DnmpcController {
     /// to Clarabel); the solution is left in `ws.qp_x`.
     fn run_qp(&mut self) -> QpRun {
         if self.cfg.solver.qp_solver == QpSolver::Riccati && self.cfg.solver.qp_lifted_states {
-            if self.load_stage_qp() {
+            let capacity = self.ipm.capacity();
+            let loaded = self.load_stage_qp();
+            // Buffers that grew (a QP larger than any before) count as a solver rebuild:
+            // the one allocating path, as with Clarabel.
+            let grew = self.ipm.capacity() != capacity;
+            if loaded {
                 let settings = super::stage_ipm::StageIpmSettings {
                     max_iterations: self.cfg.solver.qp_max_iterations.min(super::stage_ipm::STALL_ITERATIONS),
                     tolerance: self.cfg.solver.qp_tolerance,
                 };
                 let status = self.ipm.solve(&settings);
-                if status == super::stage_ipm::StageIpmStatus::Solved {
+                let solved = match status {
+                    super::stage_ipm::StageIpmStatus::Solved => Some(SolverStatus::Solved),
+                    super::stage_ipm::StageIpmStatus::AlmostSolved => Some(SolverStatus::AlmostSolved),
+                    _ => None,
+                };
+                if solved.is_some() {
                     self.ws.qp_x.clear();
                     self.ws.qp_x.extend_from_slice(&self.ipm.solution);
-                    return QpRun {
-                        rebuilt: false,
-                        status: Some(SolverStatus::Solved),
-                        iterations: self.ipm.iterations,
-                        fallback: false,
-                    };
+                    return QpRun { rebuilt: grew, status: solved, iterations: self.ipm.iterations, fallback: false };
                 }
             }
             let mut run = self.run_clarabel();
+            run.rebuilt |= grew;
             run.fallback = true;
             return run;
         }

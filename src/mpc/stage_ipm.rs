@@ -34,10 +34,17 @@ const MAX_SOC: usize = 16;
 /// stalls (complementarity closing before feasibility), better handed over than iterated.
 pub const STALL_ITERATIONS: u32 = 50;
 
+/// AlmostSolved: every residual within this factor of the tolerance (5e-5 relative with
+/// the shipped 1e-7, Clarabel's reduced gap tolerance).
+const REDUCED_TOLERANCE_FACTOR: f64 = 500.0;
+
 /// Why a structured solve stopped without an optimum.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StageIpmStatus {
     Solved,
+    /// The best iterate met the tolerance only within `REDUCED_TOLERANCE_FACTOR` (as
+    /// Clarabel's AlmostSolved) before the iterates degraded or the limit was reached.
+    AlmostSolved,
     /// The problem does not have stage structure (a row spanning stages, an unknown cone).
     NotStaged,
     /// A Riccati factorization lost positive definiteness or a number was not finite.
@@ -141,6 +148,13 @@ pub struct StageIpm {
     t2: Vec<f64>,
     t3: Vec<f64>,
     t4: Vec<f64>,
+    /// Right-hand side of a KKT solve and the saved first solution (refinement).
+    kx: Vec<f64>,
+    ky: Vec<f64>,
+    kz: Vec<f64>,
+    sx: Vec<f64>,
+    sy: Vec<f64>,
+    sz: Vec<f64>,
     tm: Vec<f64>,
     tm2: Vec<f64>,
     // --- separable variables (v beyond the inputs): eliminated blockwise before the
@@ -429,6 +443,8 @@ impl StageIpm {
             &mut self.lam,
             &mut self.t3,
             &mut self.t4,
+            &mut self.kz,
+            &mut self.sz,
         ] {
             reset(v, m_rows);
         }
@@ -439,7 +455,9 @@ impl StageIpm {
         for v in [&mut self.x, &mut self.dx, &mut self.dxa, &mut self.rx, &mut self.grad, &mut self.t1, &mut self.t2] {
             reset(v, o);
         }
-        for v in [&mut self.y, &mut self.dy, &mut self.ry, &mut self.cvec] {
+        reset(&mut self.kx, o);
+        reset(&mut self.sx, o);
+        for v in [&mut self.y, &mut self.dy, &mut self.ry, &mut self.cvec, &mut self.ky, &mut self.sy] {
             reset(v, n_eq);
         }
         // Separable blocks: union-find over the non-input v entries sharing a row or a
@@ -561,6 +579,89 @@ impl StageIpm {
         true
     }
 
+    /// Sum of the buffers' capacities: a change across `load` means it allocated.
+    pub fn capacity(&self) -> usize {
+        self.nx.capacity()
+            + self.nv.capacity()
+            + self.nb.capacity()
+            + self.off.capacity()
+            + self.perm.capacity()
+            + self.h0.capacity()
+            + self.hoff.capacity()
+            + self.q.capacity()
+            + self.a_dyn.capacity()
+            + self.b_dyn.capacity()
+            + self.c_dyn.capacity()
+            + self.aoff.capacity()
+            + self.boff.capacity()
+            + self.coff.capacity()
+            + self.g_ptr.capacity()
+            + self.g_col.capacity()
+            + self.g_val.capacity()
+            + self.g_h.capacity()
+            + self.row_stage.capacity()
+            + self.socs.capacity()
+            + self.gdense.capacity()
+            + self.gcols.capacity()
+            + self.x.capacity()
+            + self.y.capacity()
+            + self.s.capacity()
+            + self.z.capacity()
+            + self.dx.capacity()
+            + self.dy.capacity()
+            + self.ds.capacity()
+            + self.dz.capacity()
+            + self.dxa.capacity()
+            + self.dsa.capacity()
+            + self.dza.capacity()
+            + self.rx.capacity()
+            + self.ry.capacity()
+            + self.rz.capacity()
+            + self.lam.capacity()
+            + self.wlin.capacity()
+            + self.wroot.capacity()
+            + self.wv.capacity()
+            + self.weta.capacity()
+            + self.hk.capacity()
+            + self.pk.capacity()
+            + self.pv.capacity()
+            + self.kk.capacity()
+            + self.lvv.capacity()
+            + self.kff.capacity()
+            + self.xoff_p.capacity()
+            + self.koff.capacity()
+            + self.loff.capacity()
+            + self.grad.capacity()
+            + self.cvec.capacity()
+            + self.t1.capacity()
+            + self.t2.capacity()
+            + self.t3.capacity()
+            + self.t4.capacity()
+            + self.tm.capacity()
+            + self.tm2.capacity()
+            + self.sig_idx.capacity()
+            + self.blk.capacity()
+            + self.blk_ptr.capacity()
+            + self.lsig.capacity()
+            + self.tsig.capacity()
+            + self.lsig_off.capacity()
+            + self.tsig_off.capacity()
+            + self.gsig.capacity()
+            + self.hr.capacity()
+            + self.hroff.capacity()
+            + self.gr.capacity()
+            + self.groff.capacity()
+            + self.uf.capacity()
+            + self.chol_tmp.capacity()
+            + self.solution.capacity()
+            + self.kx.capacity()
+            + self.ky.capacity()
+            + self.kz.capacity()
+            + self.sx.capacity()
+            + self.sy.capacity()
+            + self.sz.capacity()
+    }
+
     fn n_eq(&self) -> usize {
         self.y.len()
     }
@@ -610,9 +711,15 @@ impl StageIpm {
         let hnorm = inf_norm(&self.g_h).max(inf_norm(&self.c_dyn));
         let qnorm = inf_norm(&self.q);
         let tol = settings.tolerance;
-        for it in 0..settings.max_iterations {
+        // The best iterate so far by its worst residual relative to the tolerance: near
+        // the optimum the W⁻² entries reach ~1e12 and the Newton directions lose the dual
+        // residual, so a solve that gets close and then degrades returns that iterate as
+        // AlmostSolved (Clarabel's reduced tolerances), not a failure.
+        let mut best = f64::INFINITY;
+        let mut best_it = 0;
+        let mut failure = StageIpmStatus::MaxIterations;
+        'iterations: for it in 0..settings.max_iterations {
             self.iterations = it + 1;
-            // residuals
             self.residuals();
             let gap: f64 = self.s.iter().zip(&self.z).map(|(a, b)| a * b).sum();
             let pcost = self.primal_cost();
@@ -620,21 +727,33 @@ impl StageIpm {
             let dres = inf_norm(&self.rx);
             if !(gap.is_finite() && pres.is_finite() && dres.is_finite()) {
                 self.failure = "residual not finite";
-                return StageIpmStatus::NumericalError;
+                failure = StageIpmStatus::NumericalError;
+                break;
             }
-            if pres <= tol * (1.0 + hnorm) && dres <= tol * (1.0 + qnorm) && gap <= tol * (1.0 + pcost.abs()) {
+            let ratio = (pres / (1.0 + hnorm)).max(dres / (1.0 + qnorm)).max(gap.max(0.0) / (1.0 + pcost.abs())) / tol;
+            if ratio <= 1.0 {
                 self.write_solution();
                 return StageIpmStatus::Solved;
+            }
+            if ratio < best {
+                best = ratio;
+                best_it = it;
+                self.write_solution();
+            } else if best <= REDUCED_TOLERANCE_FACTOR && it >= best_it + 5 {
+                self.failure = "stalled near the optimum";
+                break;
             }
             let mu = gap / nu;
             // --- scaling and factorization ---
             if !self.update_scaling() {
                 self.failure = "scaling";
-                return StageIpmStatus::NumericalError;
+                failure = StageIpmStatus::NumericalError;
+                break;
             }
             if !self.factor() {
                 self.failure = "factorization";
-                return StageIpmStatus::NumericalError;
+                failure = StageIpmStatus::NumericalError;
+                break;
             }
             // --- affine direction: d_c = −λ∘λ ---
             self.cone_rhs(0.0, 0.0, false);
@@ -648,7 +767,6 @@ impl StageIpm {
                 gap_aff += (self.s[r] + a_aff * self.dsa[r]) * (self.z[r] + a_aff * self.dza[r]);
             }
             let sigma = (gap_aff / gap).clamp(0.0, 1.0).powi(3);
-
             // --- combined direction ---
             self.cone_rhs(sigma, mu, true);
             self.direction();
@@ -660,7 +778,8 @@ impl StageIpm {
                 tries += 1;
                 if tries > 30 {
                     self.failure = "no interior step";
-                    return StageIpmStatus::NumericalError;
+                    failure = StageIpmStatus::NumericalError;
+                    break 'iterations;
                 }
             }
             for j in 0..self.dim {
@@ -674,7 +793,10 @@ impl StageIpm {
                 self.z[r] += alpha * self.dz[r];
             }
         }
-        StageIpmStatus::MaxIterations
+        if best <= REDUCED_TOLERANCE_FACTOR {
+            return StageIpmStatus::AlmostSolved; // `solution` holds the best iterate
+        }
+        failure
     }
 
     fn write_solution(&mut self) {
@@ -1212,7 +1334,7 @@ impl StageIpm {
                 dcv[0] += sigma * mu;
             }
             // λ \ d_c
-            let det = lam[0] * lam[0] - lam[1..].iter().map(|x| x * x).sum::<f64>();
+            let det = soc_det(lam);
             let l1r1: f64 = (1..d).map(|i| lam[i] * dcv[i]).sum();
             let u0 = (lam[0] * dcv[0] - l1r1) / det;
             self.t3[sc.start] = u0;
@@ -1228,7 +1350,7 @@ impl StageIpm {
     /// dynamics −r_y; then Δz = W⁻²(GΔx + ξ) and
     /// Δs = W(λ\d_c) − W²Δz (the linearised complementarity, exactly).
     fn direction(&mut self) {
-        // wl = W(λ\d_c) in t4, ξ in ds.
+        // wl = W(λ\d_c) in t4.
         for r in 0..self.n_lin {
             // W = sqrt(s/z) = 1/sqrt(wlin)
             self.t4[r] = self.t3[r] / self.wroot[r];
@@ -1239,14 +1361,43 @@ impl StageIpm {
             let (wv, eta) = (&self.wv[sc.start..sc.start + d], self.weta[c]);
             w_apply(wv, eta, &self.t3[sc.start..sc.start + d], &mut self.t4[sc.start..sc.start + d]);
         }
+        self.kx.copy_from_slice(&self.rx);
+        self.ky.copy_from_slice(&self.ry);
         for r in 0..self.g_h.len() {
-            self.ds[r] = self.rz[r] + self.t4[r];
+            self.kz[r] = self.rz[r] + self.t4[r];
         }
-        // dz = W⁻² ξ (temporarily); gradient = r_x + Gᵀ dz
-        self.apply_wsq_inv_ds_into_dz();
+        self.solve_kkt();
+        // One step of iterative refinement on the unreduced system: H = P + GᵀW⁻²G is
+        // formed in floating point with W⁻² entries up to ~1e12 near the optimum, and the
+        // dual residual is what that rounding loses (as in CVXOPT's coneqp for SOCPs).
+        self.sx.copy_from_slice(&self.dx);
+        self.sy.copy_from_slice(&self.dy);
+        self.sz.copy_from_slice(&self.dz);
+        self.kkt_residual();
+        self.solve_kkt();
         for j in 0..self.dim {
-            self.grad[j] = self.rx[j];
+            self.dx[j] += self.sx[j];
         }
+        for j in 0..self.dy.len() {
+            self.dy[j] += self.sy[j];
+        }
+        for r in 0..self.dz.len() {
+            self.dz[r] += self.sz[r];
+        }
+        // Δs = wl − W²Δz
+        self.apply_wsq(true);
+        for r in 0..self.g_h.len() {
+            self.ds[r] = self.t4[r] - self.t3[r];
+        }
+    }
+
+    /// Solve P Δx + EᵀΔy + GᵀΔz = −kx, EΔx = −ky, GΔx − W²Δz = −kz into dx, dy, dz:
+    /// Δz = W⁻²(GΔx + kz), and the LQ problem with H = P + GᵀW⁻²G, gradient
+    /// kx + GᵀW⁻²kz and dynamics −ky gives Δx, Δy.
+    fn solve_kkt(&mut self) {
+        self.ds.copy_from_slice(&self.kz);
+        self.apply_wsq_inv_ds_into_dz();
+        self.grad.copy_from_slice(&self.kx);
         for r in 0..self.g_h.len() {
             let zr = self.dz[r];
             for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
@@ -1254,30 +1405,79 @@ impl StageIpm {
             }
         }
         for j in 0..self.n_eq() {
-            self.cvec[j] = -self.ry[j];
+            self.cvec[j] = -self.ky[j];
         }
         self.riccati_solve();
-        // Δz = W⁻²(GΔx + ξ)
         self.mul_g(false);
         for r in 0..self.g_h.len() {
-            self.ds[r] += self.t3[r];
+            self.ds[r] = self.t3[r] + self.kz[r];
         }
         self.apply_wsq_inv_ds_into_dz();
-        // Δs = wl − W²Δz
+    }
+
+    /// The residual of the unreduced Newton system at (sx, sy, sz), as the right-hand
+    /// side (kx, ky, kz) of the correction: kx = P sx + Eᵀsy + Gᵀsz + r_x,
+    /// ky = E sx + r_y, kz = G sx − W² sz + (r_z + wl).
+    fn kkt_residual(&mut self) {
+        for k in 0..self.n_stages {
+            let sd = self.nx[k] + self.nv[k];
+            let o = self.off[k];
+            let h = &self.h0[self.hoff[k]..self.hoff[k] + sd * sd];
+            for i in 0..sd {
+                let mut acc = self.rx[o + i];
+                for j in 0..sd {
+                    acc += h[i * sd + j] * self.sx[o + j];
+                }
+                self.kx[o + i] = acc;
+            }
+        }
+        let mut e = 0;
+        for k in 0..self.n_stages - 1 {
+            let (nxk, nx1, nbk) = (self.nx[k], self.nx[k + 1], self.nb[k]);
+            let a = &self.a_dyn[self.aoff[k]..];
+            let b = &self.b_dyn[self.boff[k]..];
+            let (ok, o1) = (self.off[k], self.off[k + 1]);
+            for i in 0..nx1 {
+                let yi = self.sy[e + i];
+                let mut acc = self.sx[o1 + i] + self.ry[e + i];
+                self.kx[o1 + i] += yi;
+                for l in 0..nxk {
+                    acc -= a[i * nxk + l] * self.sx[ok + l];
+                    self.kx[ok + l] -= a[i * nxk + l] * yi;
+                }
+                for c in 0..nbk {
+                    acc -= b[i * nbk + c] * self.sx[ok + nxk + c];
+                    self.kx[ok + nxk + c] -= b[i * nbk + c] * yi;
+                }
+                self.ky[e + i] = acc;
+            }
+            e += nx1;
+        }
+        self.apply_wsq(false);
+        for r in 0..self.g_h.len() {
+            let mut acc = self.rz[r] + self.t4[r] - self.t3[r];
+            let zr = self.sz[r];
+            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
+                acc += self.g_val[idx] * self.sx[self.g_col[idx]];
+                self.kx[self.g_col[idx]] += self.g_val[idx] * zr;
+            }
+            self.kz[r] = acc;
+        }
+    }
+
+    /// t3 = W² dz (`from_dz`) or W² sz.
+    fn apply_wsq(&mut self, from_dz: bool) {
+        let v = if from_dz { &self.dz } else { &self.sz };
         for r in 0..self.n_lin {
-            self.ds[r] = self.t4[r] - self.dz[r] / self.wlin[r];
+            self.t3[r] = v[r] / self.wlin[r];
         }
         let mut tmp = [0.0; MAX_SOC];
         for c in 0..self.socs.len() {
             let sc = self.socs[c];
             let d = sc.dim;
             let (wv, eta) = (&self.wv[sc.start..sc.start + d], self.weta[c]);
-            let mut w2dz = [0.0; MAX_SOC];
-            w_apply(wv, eta, &self.dz[sc.start..sc.start + d], &mut tmp[..d]);
-            w_apply(wv, eta, &tmp[..d], &mut w2dz[..d]);
-            for i in 0..d {
-                self.ds[sc.start + i] = self.t4[sc.start + i] - w2dz[i];
-            }
+            w_apply(wv, eta, &v[sc.start..sc.start + d], &mut tmp[..d]);
+            w_apply(wv, eta, &tmp[..d], &mut self.t3[sc.start..sc.start + d]);
         }
     }
 
