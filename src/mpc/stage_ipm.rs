@@ -38,6 +38,10 @@ pub const STALL_ITERATIONS: u32 = 50;
 /// the shipped 1e-7, Clarabel's reduced gap tolerance).
 const REDUCED_TOLERANCE_FACTOR: f64 = 500.0;
 
+/// Newton directions are refined once the worst residual is within this factor of the
+/// tolerance (earlier, the linear-solve error is far below the residuals).
+const REFINE_NEAR: f64 = 1e4;
+
 /// Why a structured solve stopped without an optimum.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StageIpmStatus {
@@ -178,6 +182,10 @@ pub struct StageIpm {
     groff: Vec<usize>,
     uf: Vec<usize>,
     chol_tmp: Vec<f64>,
+    /// Newton-system errors (dual, primal) below which a direction is not refined: a
+    /// hundredth of the convergence tolerances.
+    refine_below: (f64, f64),
+    refine_now: bool,
     /// Solution in the original variable order.
     pub solution: Vec<f64>,
     pub iterations: u32,
@@ -711,6 +719,7 @@ impl StageIpm {
         let hnorm = inf_norm(&self.g_h).max(inf_norm(&self.c_dyn));
         let qnorm = inf_norm(&self.q);
         let tol = settings.tolerance;
+        self.refine_below = (0.01 * tol * (1.0 + qnorm), 0.01 * tol * (1.0 + hnorm));
         // The best iterate so far by its worst residual relative to the tolerance: near
         // the optimum the W⁻² entries reach ~1e12 and the Newton directions lose the dual
         // residual, so a solve that gets close and then degrades returns that iterate as
@@ -744,6 +753,7 @@ impl StageIpm {
                 break;
             }
             let mu = gap / nu;
+            self.refine_now = ratio < REFINE_NEAR;
             // --- scaling and factorization ---
             if !self.update_scaling() {
                 self.failure = "scaling";
@@ -1370,19 +1380,35 @@ impl StageIpm {
         // One step of iterative refinement on the unreduced system: H = P + GᵀW⁻²G is
         // formed in floating point with W⁻² entries up to ~1e12 near the optimum, and the
         // dual residual is what that rounding loses (as in CVXOPT's coneqp for SOCPs).
+        // Only in the last iterations (residuals within REFINE_NEAR of the tolerance), and
+        // only when the first solve's error is not far below the tolerance.
+        if !self.refine_now {
+            self.apply_wsq(true);
+            for r in 0..self.g_h.len() {
+                self.ds[r] = self.t4[r] - self.t3[r];
+            }
+            return;
+        }
         self.sx.copy_from_slice(&self.dx);
         self.sy.copy_from_slice(&self.dy);
         self.sz.copy_from_slice(&self.dz);
         self.kkt_residual();
-        self.solve_kkt();
-        for j in 0..self.dim {
-            self.dx[j] += self.sx[j];
-        }
-        for j in 0..self.dy.len() {
-            self.dy[j] += self.sy[j];
-        }
-        for r in 0..self.dz.len() {
-            self.dz[r] += self.sz[r];
+        let (dtol, ptol) = self.refine_below;
+        if inf_norm(&self.kx) > dtol || inf_norm(&self.ky).max(inf_norm(&self.kz)) > ptol {
+            self.solve_kkt();
+            for j in 0..self.dim {
+                self.dx[j] += self.sx[j];
+            }
+            for j in 0..self.dy.len() {
+                self.dy[j] += self.sy[j];
+            }
+            for r in 0..self.dz.len() {
+                self.dz[r] += self.sz[r];
+            }
+        } else {
+            self.dx.copy_from_slice(&self.sx);
+            self.dy.copy_from_slice(&self.sy);
+            self.dz.copy_from_slice(&self.sz);
         }
         // Δs = wl − W²Δz
         self.apply_wsq(true);
