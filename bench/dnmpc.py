@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""DNMPC benchmark: the Rust controller (SCP on Clarabel, src/mpc/) against the same
+"""DNMPC benchmark: the Rust controller (SCP; its QPs solved by the stage-structured
+interior point of src/mpc/stage_ipm.rs, Clarabel as the fallback) against the same
 FHOCP formulated in CasADi and solved by IPOPT (bench/casadi_fhocp.py), issue 4.
 
 Both controllers drive the same plant (a `swarmpc.World`: Rapier, same disturbance,
@@ -348,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
         "rigid": {"label": f"6-DOF two spheres ({rigid_steps} steps, N=10)"},
     }
     res["machine"]["loadavg_start"] = list(os.getloadavg())
-    print(f"swarmpc DNMPC benchmark: Rust SCP/Clarabel vs CasADi/IPOPT; {res['machine']['platform']}, "
+    print(f"swarmpc DNMPC benchmark: Rust SCP (structured IPM, Clarabel fallback) vs CasADi/IPOPT; {res['machine']['platform']}, "
           f"{os.cpu_count()} CPUs visible, load average {os.getloadavg()[0]:.2f}; threads {res['machine']['threads']} "
           "(both controllers single-threaded: Rust sequential flow, IPOPT/MUMPS with one BLAS thread)")
     if CASADI_ERROR is None:

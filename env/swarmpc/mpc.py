@@ -617,7 +617,7 @@ def _write_csv(path: Path, header: Sequence[str], rows: Any) -> Path:
 
 REPORT_FIELDS = ("status", "qp_status", "scp_iterations", "qp_iterations", "wall_time_s", "max_slack",
                  "max_nominal_slack", "max_tightened_violation", "terminal_slack", "terminal_softened",
-                 "fallback", "cost", "merit", "lyapunov", "solver_rebuilds")
+                 "fallback", "cost", "merit", "lyapunov", "solver_rebuilds", "qp_solver_fallbacks")
 MARGIN_FIELDS = ("inter_agent", "connectivity", "obstacle", "workspace", "pitch", "terminal")
 
 

@@ -21,7 +21,7 @@ EPS = 0.01
 # The Rust DNMPC (src/mpc/) is still being tuned; a claim the committed DNMPC does not
 # meet yet is xfail(strict=True) with the measured numbers, so that meeting it fails
 # the marker and the marker goes. The assertions are the paper's, not loosened.
-IN_PROGRESS = "Rust DNMPC in progress, measured after the solver merge (Dec 12): "
+IN_PROGRESS = "Rust DNMPC in progress, measured with the structured QP solver (Dec 13): "
 
 # ‖u‖ ≤ ū up to the interior-point solver's feasibility tolerance (the world projects
 # anything beyond onto the ball and counts it as saturation).
@@ -127,13 +127,13 @@ def _assert_enters_and_stays(run):
             f"({e['exits_after_first_entry']} exits; inside to the end from {e['inside_from_time']})")
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "each agent enters Ω at 2.2-2.6 s and leaves it once (inside from 4.9-5.0 s to the end): the sinusoidal w pushes a resting unicycle sideways (V ≈ 0.0037 > ε_Ω) and the SCP, linearised at v ≈ 0, cannot see the turn-move-turn manoeuvre")
+@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "agents 1 and 2 enter Ω at 2.5/2.3 s and leave it once at 4.3 s (inside from 5.0/5.1 s to the end; agent 3 stays from 2.3 s): the sinusoidal w pushes a resting unicycle sideways (V ≈ 0.0037 > ε_Ω) and the SCP, linearised at v ≈ 0, cannot see the turn-move-turn manoeuvre")
 def test_lyapunov_falls_below_eps_omega_and_stays_there_in_10s(run10):
     _assert_enters_and_stays(run10)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "each agent enters Ω at 2.2-2.6 s and leaves it once (inside from 4.9-5.0 s through 100 s); see the 10 s test")
+@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "agents 1 and 2 leave Ω once at 4.3 s (inside from 5.0/5.1 s through 100 s); see the 10 s test")
 def test_lyapunov_stays_below_eps_omega_once_entered_through_100s(run100):
     assert run100.steps == 1000 and run100.times[-1] == pytest.approx(100.0)
     _assert_enters_and_stays(run100)
