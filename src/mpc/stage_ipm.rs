@@ -168,7 +168,8 @@ pub struct StageIpm {
     /// Blocks (start in sig_idx, length), stage k's at blk_ptr[k]..blk_ptr[k+1].
     blk: Vec<(usize, usize)>,
     blk_ptr: Vec<usize>,
-    /// Per block: Cholesky factor of H_σσ (len²) and T = H_σσ⁻¹ H_σy (len × ny).
+    /// Per block: H_σσ⁻¹ (len², explicit: the blocks have 1 or 2 rows) and
+    /// T = H_σσ⁻¹ H_σy (len × ny).
     lsig: Vec<f64>,
     tsig: Vec<f64>,
     lsig_off: Vec<usize>,
@@ -1040,17 +1041,17 @@ impl StageIpm {
                     }
                     self.lsig[lo + a * len + a] += 1e-11;
                 }
-                if !cholesky_regularised(&mut self.lsig[lo..lo + len * len], len, &mut self.chol_tmp) {
+                if !invert_spd(&mut self.lsig[lo..lo + len * len], len, &mut self.chol_tmp) {
                     return false;
                 }
-                // T = H_σσ⁻¹ H_σy, column by column
-                for c in 0..ny {
-                    for a in 0..len {
-                        self.t1[a] = self.hk[hb + (self.sig_idx[st + a] - o) * sd + c];
-                    }
-                    chol_solve(&self.lsig[lo..lo + len * len], len, &mut self.t1[..len]);
-                    for a in 0..len {
-                        self.tsig[to + a * ny + c] = self.t1[a];
+                // T = H_σσ⁻¹ H_σy
+                for a in 0..len {
+                    for c in 0..ny {
+                        let mut acc = 0.0;
+                        for b in 0..len {
+                            acc += self.lsig[lo + a * len + b] * self.hk[hb + (self.sig_idx[st + b] - o) * sd + c];
+                        }
+                        self.tsig[to + a * ny + c] = acc;
                     }
                 }
                 // hr −= H_yσ T
@@ -1162,9 +1163,12 @@ impl StageIpm {
                 let (st, len) = self.blk[bi];
                 let lo = self.lsig_off[bi];
                 for a in 0..len {
-                    self.gsig[st + a] = self.grad[self.sig_idx[st + a]];
+                    let mut acc = 0.0;
+                    for b in 0..len {
+                        acc += self.lsig[lo + a * len + b] * self.grad[self.sig_idx[st + b]];
+                    }
+                    self.gsig[st + a] = acc;
                 }
-                chol_solve(&self.lsig[lo..lo + len * len], len, &mut self.gsig[st..st + len]);
                 for i in 0..ny {
                     let mut acc = 0.0;
                     for a in 0..len {
@@ -1717,6 +1721,52 @@ fn cholesky_regularised(a: &mut [f64], n: usize, tmp: &mut Vec<f64>) -> bool {
     false
 }
 
+/// Invert a small symmetric positive definite matrix in place (closed forms for 1 × 1
+/// and 2 × 2, Cholesky otherwise; `tmp` is scratch): false if it is not PD even after
+/// the shifts of `cholesky_regularised`.
+fn invert_spd(a: &mut [f64], n: usize, tmp: &mut Vec<f64>) -> bool {
+    match n {
+        0 => true,
+        1 if a[0] > 0.0 && a[0].is_finite() => {
+            a[0] = 1.0 / a[0];
+            true
+        }
+        2 => {
+            let (p, q, r) = (a[0], 0.5 * (a[1] + a[2]), a[3]);
+            let det = p * r - q * q;
+            if p > 0.0 && det > 1e-14 * p * r && det.is_finite() {
+                a[0] = r / det;
+                a[1] = -q / det;
+                a[2] = -q / det;
+                a[3] = p / det;
+                return true;
+            }
+            invert_by_cholesky(a, n, tmp)
+        }
+        _ => invert_by_cholesky(a, n, tmp),
+    }
+}
+
+fn invert_by_cholesky(a: &mut [f64], n: usize, tmp: &mut Vec<f64>) -> bool {
+    if !cholesky_regularised(a, n, tmp) {
+        return false;
+    }
+    // tmp holds the original; reuse it for the inverse, column by column.
+    tmp.clear();
+    tmp.resize(n * n + n, 0.0);
+    for c in 0..n {
+        let col = &mut tmp[n * n..];
+        col.iter_mut().for_each(|x| *x = 0.0);
+        col[c] = 1.0;
+        chol_solve(a, n, col);
+        for r in 0..n {
+            tmp[r * n + c] = tmp[n * n + r];
+        }
+    }
+    a.copy_from_slice(&tmp[..n * n]);
+    true
+}
+
 /// Solve (L Lᵀ) x = b in place.
 fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
     for i in 0..n {
@@ -1776,6 +1826,24 @@ mod tests {
         assert_eq!(soc_step(&x, &d), f64::INFINITY);
         let d = [-1.0, 0.0, 0.0];
         assert!((soc_step(&x, &d) - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn small_spd_inverses_are_inverses() {
+        let mut tmp = Vec::new();
+        for m in [vec![2.5], vec![4.0, 1.0, 1.0, 3.0], vec![4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0]] {
+            let n = (m.len() as f64).sqrt() as usize;
+            let mut inv = m.clone();
+            assert!(invert_spd(&mut inv, n, &mut tmp));
+            for i in 0..n {
+                for j in 0..n {
+                    let v: f64 = (0..n).map(|l| m[i * n + l] * inv[l * n + j]).sum();
+                    assert!((v - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12, "{m:?}");
+                }
+            }
+        }
+        let mut bad = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!invert_spd(&mut bad, 2, &mut tmp));
     }
 
     #[test]

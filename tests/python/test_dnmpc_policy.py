@@ -63,7 +63,9 @@ def test_diagnostics_carry_every_solve_report_field(config):
                       "measured_bandwidth_bits_per_s", "dropped_messages"}
     for r in d["reports"]:
         assert set(r) >= {"status", "qp_status", "scp_iterations", "wall_time_s", "max_slack", "fallback",
-                          "margins", "lyapunov"}
+                          "margins", "lyapunov", "qp_solver_fallbacks", "solver_rebuilds"}
+        # the shipped controller's structured QP solver takes these QPs itself
+        assert r["qp_solver_fallbacks"] == 0 and r["qp_status"] in {"Solved", "AlmostSolved"}
 
 
 def test_reset_starts_a_fresh_episode(config):
