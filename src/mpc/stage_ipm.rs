@@ -102,6 +102,9 @@ pub struct StageIpm {
     aoff: Vec<usize>,
     boff: Vec<usize>,
     coff: Vec<usize>,
+    /// D_k = [A_k B_k] (nx_{k+1} × (nx_k + nb_k), row-major), for the Riccati factorization.
+    d_dyn: Vec<f64>,
+    doff: Vec<usize>,
     /// Inequality rows G (CSR over stage-ordered columns) and h; nonnegative rows first.
     g_ptr: Vec<usize>,
     g_col: Vec<usize>,
@@ -334,6 +337,25 @@ impl StageIpm {
                         return false;
                     }
                     self.b_dyn[self.boff[k] + i * nb[k] + v] = -aval[idx];
+                }
+            }
+        }
+        self.doff.clear();
+        let mut dof = 0;
+        for k in 0..ns - 1 {
+            self.doff.push(dof);
+            dof += nx[k + 1] * (nx[k] + nb[k]);
+        }
+        reset(&mut self.d_dyn, dof);
+        for k in 0..ns - 1 {
+            let (nxk, nx1, nbk) = (nx[k], nx[k + 1], nb[k]);
+            let ny = nxk + nbk;
+            for i in 0..nx1 {
+                for l in 0..nxk {
+                    self.d_dyn[self.doff[k] + i * ny + l] = self.a_dyn[self.aoff[k] + i * nxk + l];
+                }
+                for c in 0..nbk {
+                    self.d_dyn[self.doff[k] + i * ny + nxk + c] = self.b_dyn[self.boff[k] + i * nbk + c];
                 }
             }
         }
@@ -663,6 +685,8 @@ impl StageIpm {
             + self.uf.capacity()
             + self.chol_tmp.capacity()
             + self.solution.capacity()
+            + self.d_dyn.capacity()
+            + self.doff.capacity()
             + self.kx.capacity()
             + self.ky.capacity()
             + self.kz.capacity()
@@ -960,6 +984,14 @@ impl StageIpm {
     /// Stage Hessians H0_k + G_kᵀW_k⁻²G_k and the Riccati factorization. False when a
     /// reduced Hessian is not positive definite.
     fn factor(&mut self) -> bool {
+        self.hessian_rows();
+        self.hessian_cones();
+        self.mirror_hessians();
+        self.eliminate_separable() && self.riccati_factor()
+    }
+
+    /// H_k = P_k + Σ (z/s) g gᵀ over the nonnegative rows (upper triangles).
+    fn hessian_rows(&mut self) {
         self.hk.copy_from_slice(&self.h0);
         for r in 0..self.n_lin {
             let k = self.row_stage[r];
@@ -976,6 +1008,10 @@ impl StageIpm {
                 }
             }
         }
+    }
+
+    /// H_k += (W⁻¹G_c)ᵀ(W⁻¹G_c) over the second-order cones (upper triangles).
+    fn hessian_cones(&mut self) {
         for c in 0..self.socs.len() {
             let sc = self.socs[c];
             let (d, k, nc) = (sc.dim, sc.stage, sc.nc);
@@ -1009,6 +1045,9 @@ impl StageIpm {
                 }
             }
         }
+    }
+
+    fn mirror_hessians(&mut self) {
         for k in 0..self.n_stages {
             let sd = self.nx[k] + self.nv[k];
             let h = &mut self.hk[self.hoff[k]..self.hoff[k] + sd * sd];
@@ -1018,6 +1057,9 @@ impl StageIpm {
                 }
             }
         }
+    }
+
+    fn eliminate_separable(&mut self) -> bool {
         // Eliminate the separable blocks: H_yy − H_yσ H_σσ⁻¹ H_σy per stage.
         for k in 0..self.n_stages {
             let (nxk, nvk, nbk) = (self.nx[k], self.nv[k], self.nb[k]);
@@ -1068,6 +1110,10 @@ impl StageIpm {
                 }
             }
         }
+        true
+    }
+
+    fn riccati_factor(&mut self) -> bool {
         // Backward Riccati over the reduced matrices (controls: the inputs).
         let ns = self.n_stages;
         for k in (0..ns).rev() {
@@ -1079,27 +1125,29 @@ impl StageIpm {
             if k + 1 < ns {
                 let nx1 = self.nx[k + 1];
                 let f = &self.pk[self.xoff_p[k + 1]..self.xoff_p[k + 1] + nx1 * nx1];
-                let a = &self.a_dyn[self.aoff[k]..self.aoff[k] + nx1 * nxk];
-                let b = &self.b_dyn[self.boff[k]..self.boff[k] + nx1 * nbk];
-                // D = [A B] (nx1 × ny); add Dᵀ F D.
+                // D = [A B] (nx1 × ny, row-major, built at load); add Dᵀ F D.
+                let dm = &self.d_dyn[self.doff[k]..self.doff[k] + nx1 * ny];
+                self.tm[..nx1 * ny].iter_mut().for_each(|x| *x = 0.0);
                 for i in 0..nx1 {
-                    for j in 0..ny {
-                        let mut acc = 0.0;
-                        for l in 0..nx1 {
-                            let dl = if j < nxk { a[l * nxk + j] } else { b[l * nbk + j - nxk] };
-                            acc += f[i * nx1 + l] * dl;
+                    for l in 0..nx1 {
+                        let fil = f[i * nx1 + l];
+                        let (tr, dr) = (&mut self.tm[i * ny..(i + 1) * ny], &dm[l * ny..(l + 1) * ny]);
+                        for (t, d) in tr.iter_mut().zip(dr) {
+                            *t += fil * d;
                         }
-                        self.tm[i * ny + j] = acc;
                     }
                 }
-                for i in 0..ny {
-                    for j in 0..ny {
-                        let mut acc = 0.0;
-                        for l in 0..nx1 {
-                            let di = if i < nxk { a[l * nxk + i] } else { b[l * nbk + i - nxk] };
-                            acc += di * self.tm[l * ny + j];
+                for l in 0..nx1 {
+                    let tr = &self.tm[l * ny..(l + 1) * ny];
+                    for i in 0..ny {
+                        let di = dm[l * ny + i];
+                        if di == 0.0 {
+                            continue;
                         }
-                        self.tm2[i * ny + j] += acc;
+                        let qr = &mut self.tm2[i * ny..(i + 1) * ny];
+                        for (q, t) in qr.iter_mut().zip(tr) {
+                            *q += di * t;
+                        }
                     }
                 }
             }
