@@ -740,7 +740,7 @@ impl StageIpm {
         shift_into_cone(&mut self.s, self.n_lin, &self.socs);
         shift_into_cone(&mut self.z, self.n_lin, &self.socs);
 
-        let nu = self.degree();
+        let nu = self.degree().max(1.0);
         let hnorm = inf_norm(&self.g_h).max(inf_norm(&self.c_dyn));
         let qnorm = inf_norm(&self.q);
         let tol = settings.tolerance;
@@ -1001,6 +1001,7 @@ impl StageIpm {
             let (p0, p1) = (self.g_ptr[r], self.g_ptr[r + 1]);
             // upper triangle only (mirrored below); row entries are sorted by column
             for a in p0..p1 {
+                // hoff[k] ≥ off[k] (Σ sd² ≥ Σ sd), so this never underflows
                 let ra = base + (self.g_col[a] - o) * sd - o;
                 let va = w * self.g_val[a];
                 for bb in a..p1 {
