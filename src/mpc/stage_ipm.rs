@@ -77,6 +77,28 @@ struct Soc {
     nc: usize,
 }
 
+/// The problem's linear operators, borrowed field by field from a [`StageIpm`] (`kkt!`) so
+/// that its iterates and residual buffers stay free to borrow.
+macro_rules! kkt {
+    ($s:ident) => {
+        Kkt {
+            nx: &$s.nx,
+            nv: &$s.nv,
+            nb: &$s.nb,
+            off: &$s.off,
+            hoff: &$s.hoff,
+            h0: &$s.h0,
+            a_dyn: &$s.a_dyn,
+            b_dyn: &$s.b_dyn,
+            aoff: &$s.aoff,
+            boff: &$s.boff,
+            g_ptr: &$s.g_ptr,
+            g_col: &$s.g_col,
+            g_val: &$s.g_val,
+        }
+    };
+}
+
 /// Problem data in stage order and the solver's reusable buffers.
 #[derive(Default)]
 pub struct StageIpm {
@@ -871,49 +893,15 @@ impl StageIpm {
 
     /// r_x = Px + q + Eᵀy + Gᵀz, r_y = Ex − c (E x = x_{k+1} − A x_k − B v_k), r_z = Gx + s − h.
     fn residuals(&mut self) {
-        for k in 0..self.n_stages {
-            let sd = self.nx[k] + self.nv[k];
-            let o = self.off[k];
-            let h = &self.h0[self.hoff[k]..self.hoff[k] + sd * sd];
-            for i in 0..sd {
-                let mut acc = self.q[o + i];
-                for j in 0..sd {
-                    acc += h[i * sd + j] * self.x[o + j];
-                }
-                self.rx[o + i] = acc;
-            }
-        }
-        let mut e = 0;
-        for k in 0..self.n_stages - 1 {
-            let (nxk, nx1, nbk) = (self.nx[k], self.nx[k + 1], self.nb[k]);
-            let a = &self.a_dyn[self.aoff[k]..];
-            let b = &self.b_dyn[self.boff[k]..];
-            let (ok, o1) = (self.off[k], self.off[k + 1]);
-            for i in 0..nx1 {
-                let yi = self.y[e + i];
-                let mut acc = self.x[o1 + i] - self.c_dyn[self.coff[k] + i];
-                self.rx[o1 + i] += yi;
-                for l in 0..nxk {
-                    acc -= a[i * nxk + l] * self.x[ok + l];
-                    self.rx[ok + l] -= a[i * nxk + l] * yi;
-                }
-                for c in 0..nbk {
-                    acc -= b[i * nbk + c] * self.x[ok + nxk + c];
-                    self.rx[ok + nxk + c] -= b[i * nbk + c] * yi;
-                }
-                self.ry[e + i] = acc;
-            }
-            e += nx1;
+        self.rx.copy_from_slice(&self.q);
+        for (ry, c) in self.ry.iter_mut().zip(&self.c_dyn) {
+            *ry = -c;
         }
         for r in 0..self.g_h.len() {
-            let mut acc = self.s[r] - self.g_h[r];
-            let zr = self.z[r];
-            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
-                acc += self.g_val[idx] * self.x[self.g_col[idx]];
-                self.rx[self.g_col[idx]] += self.g_val[idx] * zr;
-            }
-            self.rz[r] = acc;
+            self.rz[r] = self.s[r] - self.g_h[r];
         }
+        let kkt = kkt!(self);
+        kkt.add_product(&self.x, &self.y, &self.z, &mut self.rx, &mut self.ry, &mut self.rz);
     }
 
     fn set_identity_scaling(&mut self) {
@@ -1498,50 +1486,14 @@ impl StageIpm {
     /// side (kx, ky, kz) of the correction: kx = P sx + Eᵀsy + Gᵀsz + r_x,
     /// ky = E sx + r_y, kz = G sx − W² sz + (r_z + wl).
     fn kkt_residual(&mut self) {
-        for k in 0..self.n_stages {
-            let sd = self.nx[k] + self.nv[k];
-            let o = self.off[k];
-            let h = &self.h0[self.hoff[k]..self.hoff[k] + sd * sd];
-            for i in 0..sd {
-                let mut acc = self.rx[o + i];
-                for j in 0..sd {
-                    acc += h[i * sd + j] * self.sx[o + j];
-                }
-                self.kx[o + i] = acc;
-            }
-        }
-        let mut e = 0;
-        for k in 0..self.n_stages - 1 {
-            let (nxk, nx1, nbk) = (self.nx[k], self.nx[k + 1], self.nb[k]);
-            let a = &self.a_dyn[self.aoff[k]..];
-            let b = &self.b_dyn[self.boff[k]..];
-            let (ok, o1) = (self.off[k], self.off[k + 1]);
-            for i in 0..nx1 {
-                let yi = self.sy[e + i];
-                let mut acc = self.sx[o1 + i] + self.ry[e + i];
-                self.kx[o1 + i] += yi;
-                for l in 0..nxk {
-                    acc -= a[i * nxk + l] * self.sx[ok + l];
-                    self.kx[ok + l] -= a[i * nxk + l] * yi;
-                }
-                for c in 0..nbk {
-                    acc -= b[i * nbk + c] * self.sx[ok + nxk + c];
-                    self.kx[ok + nxk + c] -= b[i * nbk + c] * yi;
-                }
-                self.ky[e + i] = acc;
-            }
-            e += nx1;
-        }
         self.apply_wsq(false);
+        self.kx.copy_from_slice(&self.rx);
+        self.ky.copy_from_slice(&self.ry);
         for r in 0..self.g_h.len() {
-            let mut acc = self.rz[r] + self.t4[r] - self.t3[r];
-            let zr = self.sz[r];
-            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
-                acc += self.g_val[idx] * self.sx[self.g_col[idx]];
-                self.kx[self.g_col[idx]] += self.g_val[idx] * zr;
-            }
-            self.kz[r] = acc;
+            self.kz[r] = self.rz[r] + self.t4[r] - self.t3[r];
         }
+        let kkt = kkt!(self);
+        kkt.add_product(&self.sx, &self.sy, &self.sz, &mut self.kx, &mut self.ky, &mut self.kz);
     }
 
     /// t3 = W² dz (`from_dz`) or W² sz.
@@ -1643,6 +1595,72 @@ fn shift_into_cone(v: &mut [f64], n_lin: usize, socs: &[Soc]) {
         }
         for sc in socs {
             v[sc.start] += shift;
+        }
+    }
+}
+
+struct Kkt<'a> {
+    nx: &'a [usize],
+    nv: &'a [usize],
+    nb: &'a [usize],
+    off: &'a [usize],
+    hoff: &'a [usize],
+    h0: &'a [f64],
+    a_dyn: &'a [f64],
+    b_dyn: &'a [f64],
+    aoff: &'a [usize],
+    boff: &'a [usize],
+    g_ptr: &'a [usize],
+    g_col: &'a [usize],
+    g_val: &'a [f64],
+}
+
+impl Kkt<'_> {
+    /// out_x += P x + Eᵀy + Gᵀz, out_y += E x (E x = x_{k+1} − A x_k − B v_k), out_z += G x.
+    fn add_product(&self, x: &[f64], y: &[f64], z: &[f64], out_x: &mut [f64], out_y: &mut [f64], out_z: &mut [f64]) {
+        let ns = self.nx.len();
+        for k in 0..ns {
+            let sd = self.nx[k] + self.nv[k];
+            let o = self.off[k];
+            let h = &self.h0[self.hoff[k]..self.hoff[k] + sd * sd];
+            for i in 0..sd {
+                let mut acc = 0.0;
+                for j in 0..sd {
+                    acc += h[i * sd + j] * x[o + j];
+                }
+                out_x[o + i] += acc;
+            }
+        }
+        let mut e = 0;
+        for k in 0..ns - 1 {
+            let (nxk, nx1, nbk) = (self.nx[k], self.nx[k + 1], self.nb[k]);
+            let a = &self.a_dyn[self.aoff[k]..];
+            let b = &self.b_dyn[self.boff[k]..];
+            let (ok, o1) = (self.off[k], self.off[k + 1]);
+            for i in 0..nx1 {
+                let yi = y[e + i];
+                let mut acc = x[o1 + i];
+                out_x[o1 + i] += yi;
+                for l in 0..nxk {
+                    acc -= a[i * nxk + l] * x[ok + l];
+                    out_x[ok + l] -= a[i * nxk + l] * yi;
+                }
+                for c in 0..nbk {
+                    acc -= b[i * nbk + c] * x[ok + nxk + c];
+                    out_x[ok + nxk + c] -= b[i * nbk + c] * yi;
+                }
+                out_y[e + i] += acc;
+            }
+            e += nx1;
+        }
+        for r in 0..out_z.len() {
+            let mut acc = 0.0;
+            let zr = z[r];
+            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
+                acc += self.g_val[idx] * x[self.g_col[idx]];
+                out_x[self.g_col[idx]] += self.g_val[idx] * zr;
+            }
+            out_z[r] += acc;
         }
     }
 }
