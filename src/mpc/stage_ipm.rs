@@ -1884,6 +1884,68 @@ mod tests {
         }
     }
 
+    /// min ½(x₁² + u²) s.t. x₁ = u + 1 and one constraint on u: variables [u, x₁], u in
+    /// stage 0, x₁ the state of stage 1.
+    fn tiny(cone_rows: &[(Vec<(usize, f64)>, f64)], cones: &[SupportedConeT<f64>]) -> (bool, StageIpmStatus, Vec<f64>) {
+        let mut rows = vec![0usize, 0];
+        let mut cols = vec![1usize, 0];
+        let mut vals = vec![1.0, -1.0];
+        let mut b = vec![1.0];
+        for (r, (entries, rhs)) in cone_rows.iter().enumerate() {
+            for &(c, v) in entries {
+                rows.push(r + 1);
+                cols.push(c);
+                vals.push(v);
+            }
+            b.push(*rhs);
+        }
+        let mut all = vec![SupportedConeT::ZeroConeT(1)];
+        all.extend_from_slice(cones);
+        let mut ipm = StageIpm::default();
+        let loaded = ipm.load(
+            &[0, 1],
+            &[1, 0],
+            &[1, 0],
+            &[(0, 0), (1, 0)],
+            (&[0, 1, 2], &[0, 1], &[1.0, 1.0]),
+            &[0.0, 0.0],
+            (&rows, &cols, &vals),
+            &b,
+            &all,
+        );
+        if !loaded {
+            return (false, StageIpmStatus::NotStaged, vec![]);
+        }
+        let st = ipm.solve(&StageIpmSettings { max_iterations: 50, tolerance: 1e-9 });
+        (true, st, ipm.solution.clone())
+    }
+
+    #[test]
+    fn solves_tiny_staged_qps_with_known_optima() {
+        // unconstrained optimum u = −0.5; with u ≥ 0 (−u + s = 0): u = 0, x₁ = 1
+        let (ok, st, x) = tiny(&[(vec![(0, -1.0)], 0.0)], &[SupportedConeT::NonnegativeConeT(1)]);
+        assert!(ok && st == StageIpmStatus::Solved, "{st:?}");
+        assert!(x[0].abs() < 1e-6 && (x[1] - 1.0).abs() < 1e-6, "{x:?}");
+        // an inactive bound u ≤ 1: the unconstrained optimum
+        let (ok, st, x) = tiny(&[(vec![(0, 1.0)], 1.0)], &[SupportedConeT::NonnegativeConeT(1)]);
+        assert!(ok && st == StageIpmStatus::Solved, "{st:?}");
+        assert!((x[0] + 0.5).abs() < 1e-6 && (x[1] - 0.5).abs() < 1e-6, "{x:?}");
+        // ‖u‖ ≤ 0.3 as the cone (0.3, u): u = −0.3, x₁ = 0.7
+        let (ok, st, x) = tiny(&[(vec![], 0.3), (vec![(0, -1.0)], 0.0)], &[SupportedConeT::SecondOrderConeT(2)]);
+        assert!(ok && st == StageIpmStatus::Solved, "{st:?}");
+        assert!((x[0] + 0.3).abs() < 1e-6 && (x[1] - 0.7).abs() < 1e-6, "{x:?}");
+    }
+
+    #[test]
+    fn rejects_rows_that_span_stages() {
+        // u + x₁ ≤ 1 reads stage 0 and stage 1: not staged, Clarabel takes such a QP
+        let (ok, _, _) = tiny(&[(vec![(0, 1.0), (1, 1.0)], 1.0)], &[SupportedConeT::NonnegativeConeT(1)]);
+        assert!(!ok);
+        // a cone kind it does not handle
+        let (ok, _, _) = tiny(&[(vec![(0, 1.0)], 1.0)], &[SupportedConeT::ExponentialConeT()]);
+        assert!(!ok);
+    }
+
     #[test]
     fn soc_step_stops_on_the_boundary() {
         let x = [2.0, 0.0, 0.0];
