@@ -1,5 +1,7 @@
 //! One agent's FHOCP (eqs. mpc_position_based_cost_2 – mpc_terminal_set), solved by
-//! sequential convex programming with Clarabel.
+//! sequential convex programming; each SOCP goes to the stage-structured interior point
+//! of [`super::stage_ipm`] (`solver.qp_solver = "riccati"`, the shipped controllers) or
+//! to Clarabel (the default in code, and the fallback of the structured solver).
 //!
 //! Each SCP iteration linearises the RK4 prediction model about the current iterate
 //! (single shooting: the predicted states are affine in the inputs through the
@@ -46,6 +48,9 @@
 //!   in `rigid_body_dnmpc.json`: on `rigid3d_swap4` either one (≈ 2.6× faster together
 //!   on two 6-DOF bodies) sends a neighbour pair around the other side of the central
 //!   obstacle, 156–170 hard connectivity substeps where the default has none.
+//! - `solver.qp_solver = "riccati"` hands the lifted SOCP to [`super::stage_ipm`] (one
+//!   Riccati recursion per Newton system); a QP it does not solve goes to Clarabel and
+//!   is counted in `SolveReport::qp_solver_fallbacks`.
 //! - One Clarabel solver per agent is kept and updated in place (`update_P/q/A/b`)
 //!   while the QP's sparsity pattern (its signature: cone sizes, row, variable and
 //!   nonzero counts) is unchanged; presolve leaves our finite b alone, so updates are

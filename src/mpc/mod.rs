@@ -1,7 +1,8 @@
 //! The paper's robust decentralized NMPC (section 4): per-agent FHOCPs with tightened
-//! constraints and terminal sets, solved by sequential convex programming with
-//! Clarabel, exchanged plans in a sequential or concurrent flow, and the theory
-//! certificate of Theorem 2.
+//! constraints and terminal sets, solved by sequential convex programming (each SOCP by
+//! the stage-structured interior point of [`stage_ipm`], Clarabel as its fallback),
+//! exchanged plans in a sequential or concurrent flow, and the theory certificate of
+//! Theorem 2.
 //!
 //! Data flow: [`config`] (controller JSON) → [`certificate::design_agent`] (terminal
 //! ingredients, L_g, ε values) → [`fhocp::DnmpcController`] (one agent: LocalView +
