@@ -186,15 +186,17 @@ pub struct SolverSettings {
     pub hard_tube_intervals: usize,
     /// Exact penalty weight on the soft terminal-set slack.
     pub terminal_penalty: f64,
-    /// Interior-point iteration limit of each Clarabel solve.
+    /// Interior-point iteration limit of each QP solve (Clarabel; the structured solver
+    /// uses at most `stage_ipm::STALL_ITERATIONS` = 50 of them before handing over).
     pub qp_max_iterations: u32,
     /// Clarabel's iterative refinement of the KKT solves (default true). Off saves
     /// ~25 % of the QP time on the small unicycle QPs with unchanged closed-loop
     /// outcomes; the larger, denser 6-DOF QPs stall without it (InsufficientProgress).
     pub qp_iterative_refinement: bool,
-    /// Clarabel's gap and feasibility tolerances (tol_gap_abs, tol_gap_rel, tol_feas;
-    /// default 1e-7). The QP is one linearisation of an SCP: its optimum is only as
-    /// good as the model, and the merit test decides acceptance.
+    /// Gap and feasibility tolerances of the QP solve (Clarabel's tol_gap_abs,
+    /// tol_gap_rel, tol_feas; the structured solver's relative residual and gap
+    /// tolerance; default 1e-7). The QP is one linearisation of an SCP: its optimum is
+    /// only as good as the model, and the merit test decides acceptance.
     pub qp_tolerance: f64,
     /// Clarabel's Ruiz equilibration passes (0: off; default 10).
     pub qp_equilibrate_iterations: u32,
