@@ -320,3 +320,20 @@ fn structured_qp_failure_goes_to_clarabel_and_is_reported() {
     assert_eq!(out.report.status, SolveStatus::QpFailed);
     assert_eq!(out.report.fallback, Fallback::HoldInput);
 }
+
+/// `planned_inputs` is the input sequence of the applied plan: none before the first
+/// solve, then N·m numbers whose first m are the applied input.
+#[test]
+fn planned_inputs_are_the_applied_plans_input_sequence() {
+    let scenario = paper_scenario();
+    let cfg = ControllerConfig::paper();
+    let design = design_agent(&cfg, &scenario, 0).unwrap();
+    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
+    assert!(c.planned_inputs().is_none());
+    let out = c.solve(&first_view(&scenario, 0), &PlanInbox::new(3)).unwrap();
+    let seq = c.planned_inputs().unwrap();
+    assert_eq!(seq.len(), cfg.horizon_steps * 2);
+    assert_eq!(&seq[..2], &out.input[..]);
+    c.reset();
+    assert!(c.planned_inputs().is_none());
+}

@@ -206,6 +206,10 @@ class Dnmpc:
     def act(self, world: World) -> tuple[_F64, dict[str, Any]]:
         """Solve every agent's FHOCP on its local view of `world` (in the configured flow):
         (inputs of shape (n_agents, n_input), the step's diagnostics dict)."""
+    def plans(self) -> list[dict[str, Any] | None]:
+        """The plan each agent published at the last `act` (None before): `agent`,
+        `step`, `start_time`, `dt`, `times` (P,), `positions` (P, dim), `inputs`
+        (N, n_input), the input sequence whose rollout the positions are."""
     def lyapunov(self, world: World) -> list[float]:
         """V_i = e_iᵀ P_i e_i of each agent in `world`."""
     @property

@@ -411,6 +411,12 @@ impl DnmpcController {
         })
     }
 
+    /// The input sequence u_0..u_{N−1} (N × m, row-major) of the last solve's applied
+    /// plan (the one whose positions were published); None before the first solve.
+    pub fn planned_inputs(&self) -> Option<&[f64]> {
+        self.previous.map(|_| &self.ws.uprev[..])
+    }
+
     pub fn agent(&self) -> usize {
         self.agent
     }

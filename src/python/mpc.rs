@@ -117,6 +117,36 @@ impl PyDnmpc {
         Ok((actions, d))
     }
 
+    /// The plan each agent published at the last `act`: None before the first, else a
+    /// dict with `agent`, `step` (sampling step k), `start_time` t_k, `dt` (spacing of
+    /// the predicted points), `times` (P,), `positions` (P, dim) and `inputs` (N, n_input),
+    /// the input sequence whose rollout the positions are.
+    fn plans<'py>(&self, py: Python<'py>) -> PyResult<Vec<Option<Bound<'py, PyAny>>>> {
+        let plans = self.inner.published_plans();
+        let mut out = Vec::with_capacity(plans.len());
+        for (i, plan) in plans.into_iter().enumerate() {
+            let Some(plan) = plan else {
+                out.push(None);
+                continue;
+            };
+            let d = pyo3::types::PyDict::new(py);
+            d.set_item("agent", plan.agent)?;
+            d.set_item("step", plan.step)?;
+            d.set_item("start_time", plan.start_time)?;
+            d.set_item("dt", plan.dt)?;
+            let n_pts = plan.positions.len();
+            let times: Vec<f64> = (0..n_pts).map(|s| plan.start_time + s as f64 * plan.dt).collect();
+            d.set_item("times", PyArray1::from_vec(py, times))?;
+            let pos: Vec<f64> = plan.positions.iter().flat_map(|p| p[..plan.dim].iter().copied()).collect();
+            d.set_item("positions", PyArray1::from_vec(py, pos).reshape([n_pts, plan.dim])?)?;
+            let inputs = self.inner.controller(i).and_then(|c| c.planned_inputs()).unwrap_or(&[]).to_vec();
+            let rows = inputs.len() / self.n_input.max(1);
+            d.set_item("inputs", PyArray1::from_vec(py, inputs).reshape([rows, self.n_input])?)?;
+            out.push(Some(d.into_any()));
+        }
+        Ok(out)
+    }
+
     /// V_i = e_iᵀ P_i e_i of each agent at the given states (n_agents, n_state).
     fn lyapunov(&self, world: PyRef<'_, PyWorld>) -> Vec<f64> {
         let s = world.inner.scenario();

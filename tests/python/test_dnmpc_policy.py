@@ -214,3 +214,44 @@ def test_the_dnmpc_stub_matches_the_binding():
     stub = {n.name for n in cls.body if isinstance(n, ast.FunctionDef) and not n.name.startswith("_")}
     runtime = {n for n in dir(swarmpc._core.Dnmpc) if not n.startswith("_")}
     assert stub == runtime
+
+
+def _unicycle_rk4(z, u, dt):
+    def f(x):
+        return np.array([u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]])
+
+    k1 = f(z)
+    k2 = f(z + 0.5 * dt * k1)
+    k3 = f(z + 0.5 * dt * k2)
+    k4 = f(z + dt * k3)
+    return z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def test_plans_are_the_published_positions_and_the_input_sequence_behind_them(config):
+    world = swarmpc.World(config)
+    world.reset()
+    policy = DnmpcPolicy(world, controller="paper")
+    policy.reset(world)
+    assert policy.plans() == [None] * config.n_agents
+    for _ in range(3):  # a few steps in, so that the plans use their neighbours' plans
+        world.step(policy.act())
+    states = np.array(world.states, dtype=float)
+    u = policy.act()
+    plans = policy.plans()
+    n_steps, points = 6, 4  # paper controller: T_p / h = 6 intervals, 4 inter-sample points each
+    for i, p in enumerate(plans):
+        assert p["agent"] == i and p["step"] == 3
+        assert p["start_time"] == pytest.approx(world.time)
+        assert p["positions"].shape == (n_steps * points + 1, 2)
+        assert p["times"].shape == (n_steps * points + 1,)
+        assert p["times"][-1] - p["times"][0] == pytest.approx(0.6)
+        assert p["inputs"].shape == (n_steps, 2)
+        np.testing.assert_array_equal(p["inputs"][0], u[i])
+        # the positions are the nominal RK4 rollout of the inputs from the measured state
+        z = states[i].copy()
+        np.testing.assert_allclose(p["positions"][0], z[:2], atol=1e-12)
+        for k in range(n_steps):
+            for s in range(points):
+                z = _unicycle_rk4(z, p["inputs"][k], p["dt"])
+                np.testing.assert_allclose(p["positions"][k * points + s + 1], z[:2], atol=1e-9)
+        assert np.all(np.linalg.norm(p["inputs"], axis=1) <= 8 * np.sqrt(2) + 1e-9)

@@ -65,7 +65,8 @@ class DnmpcPolicy:
     per agent: status, qp_status, scp_iterations, wall_time_s, max_slack, fallback,
     margins, lyapunov, …; ``bytes_received``, bandwidths, ``dropped_messages``), and
     ``history`` holds every step's since the last reset (``keep_history=False`` turns
-    the history off).
+    the history off); ``plans()`` gives each agent's published plan (predicted
+    positions and the input sequence) of the last step.
     """
 
     def __init__(self, env_or_world: Any = None, controller: Any = "paper", keep_history: bool = True) -> None:
@@ -161,6 +162,14 @@ class DnmpcPolicy:
         u = self.act(observation)
         i = self._agent_names.index(agent) if isinstance(agent, str) else int(agent)
         return u[i].copy()
+
+    def plans(self) -> list[dict[str, Any] | None]:
+        """The plan each agent published at the last ``act`` (None before the first):
+        ``times`` (P,), ``positions`` (P, dim) of the predicted trajectory its neighbours
+        received, and ``inputs`` (N, n_input), the optimal input sequence whose first row
+        was applied; plus ``agent``, ``step``, ``start_time``, ``dt``."""
+        self._require()
+        return self.core.plans()
 
     def lyapunov(self, world: Any = None) -> list[float]:
         """V_i = e_iᵀ P_i e_i of each agent in ``world`` (default: the bound world)."""
