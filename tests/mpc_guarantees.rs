@@ -69,6 +69,12 @@ fn rigid_body_terminal_ingredients_come_from_lqr() {
     }
 }
 
+/// Agent i's controller for `cfg`, designed for `scenario`.
+fn controller(cfg: &ControllerConfig, scenario: &Scenario, i: usize) -> DnmpcController {
+    let design = design_agent(cfg, scenario, i).unwrap();
+    DnmpcController::new(cfg, scenario.agents[i].dynamics.clone(), design).unwrap()
+}
+
 fn first_view(scenario: &Scenario, i: usize) -> swarmpc::world::LocalView {
     let states: Vec<Vec<f64>> = scenario.agents.iter().map(|a| a.initial.clone()).collect();
     let mut seen = vec![false; scenario.obstacles.len()];
@@ -80,8 +86,7 @@ fn hard_terminal_set_out_of_reach_is_softened_and_reported() {
     let scenario = paper_scenario();
     let mut cfg = ControllerConfig::paper();
     cfg.terminal_constraint = TerminalConstraint::Hard;
-    let design = design_agent(&cfg, &scenario, 0).unwrap();
-    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
+    let mut c = controller(&cfg, &scenario, 0);
     let out = c.solve(&first_view(&scenario, 0), &PlanInbox::new(3)).unwrap();
     assert!(out.report.terminal_softened, "{:?}", out.report);
     assert!(out.report.margins.terminal.unwrap() < 0.0);
@@ -91,8 +96,7 @@ fn hard_terminal_set_out_of_reach_is_softened_and_reported() {
 fn impossible_constraint_is_softened_never_a_panic() {
     let scenario = paper_scenario();
     let cfg = ControllerConfig::paper();
-    let design = design_agent(&cfg, &scenario, 0).unwrap();
-    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
+    let mut c = controller(&cfg, &scenario, 0);
     let mut view = first_view(&scenario, 0);
     // An obstacle centred on the agent: clearance 1.51 is impossible within 0.1 s.
     view.obstacles.push(swarmpc::world::ReconstructedObstacle {
@@ -116,8 +120,7 @@ fn qp_failure_falls_back_to_hold_then_to_the_shifted_candidate() {
     let scenario = paper_scenario();
     let mut cfg = ControllerConfig::paper();
     cfg.solver.qp_max_iterations = 1; // Clarabel cannot converge in one iteration
-    let design = design_agent(&cfg, &scenario, 0).unwrap();
-    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
+    let mut c = controller(&cfg, &scenario, 0);
     let view = first_view(&scenario, 0);
     let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
     assert_eq!(out.report.status, SolveStatus::QpFailed);
@@ -305,16 +308,15 @@ fn structured_qp_failure_goes_to_clarabel_and_is_reported() {
     let mut cfg = ControllerConfig::paper();
     assert_eq!(cfg.solver.qp_solver, swarmpc::mpc::config::QpSolver::Riccati);
     let view = first_view(&scenario, 0);
-    let design = design_agent(&cfg, &scenario, 0).unwrap();
     // Healthy: the structured solver takes the QP.
-    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design.clone()).unwrap();
+    let mut c = controller(&cfg, &scenario, 0);
     let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
     assert_eq!(out.report.qp_solver_fallbacks, 0);
     assert_eq!(out.report.fallback, Fallback::None);
     // One iteration: neither solver converges; the hold input is applied and both
     // failures are in the report.
     cfg.solver.qp_max_iterations = 1;
-    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
+    let mut c = controller(&cfg, &scenario, 0);
     let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
     assert_eq!(out.report.qp_solver_fallbacks, 1);
     assert_eq!(out.report.status, SolveStatus::QpFailed);
@@ -327,8 +329,7 @@ fn structured_qp_failure_goes_to_clarabel_and_is_reported() {
 fn planned_inputs_are_the_applied_plans_input_sequence() {
     let scenario = paper_scenario();
     let cfg = ControllerConfig::paper();
-    let design = design_agent(&cfg, &scenario, 0).unwrap();
-    let mut c = DnmpcController::new(&cfg, scenario.agents[0].dynamics.clone(), design).unwrap();
+    let mut c = controller(&cfg, &scenario, 0);
     assert!(c.planned_inputs().is_none());
     let out = c.solve(&first_view(&scenario, 0), &PlanInbox::new(3)).unwrap();
     let seq = c.planned_inputs().unwrap();
