@@ -217,22 +217,38 @@ fn lifted_and_condensed_qps_give_the_same_step() {
 /// at states along a closed loop (active input cones, obstacle and neighbour rows,
 /// published plans), for the unicycle and the 6-DOF rigid body. It must solve these
 /// QPs itself (no fallback to Clarabel), or the comparison would be Clarabel against
-/// itself.
+/// itself. Constraint screening (`solver.qp_screening`) must not change the step
+/// either: with the structured solver at the shipped margin, and with Clarabel at 0
+/// (every row with a positive margin left out, so that solutions violate screened
+/// rows and the re-solve path runs; Clarabel because the re-solved QPs of that extreme
+/// are the degenerate ones on which the structured solver stops at AlmostSolved,
+/// whose accuracy the merit comparison cannot tell from a different step). Both must
+/// have left rows out and the latter re-solved.
 #[test]
 fn structured_and_clarabel_qp_solvers_give_the_same_step() {
     use swarmpc::dynamics::rk4_step;
     use swarmpc::mpc::config::QpSolver;
+    let mut total_resolves = 0;
     for (scenario, base, steps) in
         [(paper_scenario(), ControllerConfig::paper(), 40), (rigid_scenario(), ControllerConfig::rigid_body(), 20)]
     {
         let n = scenario.n_agents();
+        let shipped = base.solver.qp_screening.expect("the shipped controllers screen rows");
         let mut cfgs = Vec::new();
-        for solver in [QpSolver::Clarabel, QpSolver::Riccati] {
+        for (solver, screening) in [
+            (QpSolver::Clarabel, None),
+            (QpSolver::Riccati, None),
+            (QpSolver::Riccati, Some(shipped)),
+            (QpSolver::Clarabel, Some(0.0)),
+        ] {
             let mut cfg = base.clone();
             cfg.solver.qp_lifted_states = true;
             cfg.solver.qp_solver = solver;
+            cfg.solver.qp_screening = screening;
             cfgs.push(cfg);
         }
+        let mut left_out = vec![0; cfgs.len()];
+        let mut resolves = vec![0; cfgs.len()];
         let designs: Vec<_> = (0..n).map(|i| design_agent(&cfgs[0], &scenario, i).unwrap()).collect();
         // The closed loop is driven by the Clarabel controllers.
         let mut drivers: Vec<DnmpcController> = (0..n)
@@ -262,28 +278,27 @@ fn structured_and_clarabel_qp_solvers_give_the_same_step() {
                         let out = c.solve(&views[i], &inbox).unwrap();
                         assert_eq!(out.report.fallback, Fallback::None, "{} agent {i} t {t:.1}", base.name);
                         assert_eq!(out.report.qp_solver_fallbacks, 0, "{} agent {i} t {t:.1}", base.name);
+                        let c = step.len();
+                        left_out[c] += out.report.qp_screened_rows;
+                        resolves[c] += out.report.qp_screening_resolves;
                         step.push((out.input, out.report.merit));
                     }
-                    let (a, b) = (&step[0], &step[1]);
-                    let tol = 1e-4 * (1.0 + views[i].input_bound);
-                    for (x, y) in a.0.iter().zip(&b.0) {
+                    let a = &step[0];
+                    for (c, b) in step.iter().enumerate().skip(1) {
+                        let what = format!("{} agent {i} t {t:.1} variant {c}", base.name);
+                        let tol = 1e-4 * (1.0 + views[i].input_bound);
+                        for (x, y) in a.0.iter().zip(&b.0) {
+                            assert!((x - y).abs() < tol, "{what}: clarabel {:?} riccati {:?}", a.0, b.0);
+                        }
                         assert!(
-                            (x - y).abs() < tol,
-                            "{} agent {i} t {t:.1}: clarabel {:?} riccati {:?}",
-                            base.name,
+                            (a.1 - b.1).abs() < 1e-4 * (1.0 + a.1.abs()),
+                            "{what}: merit {} vs {} (inputs {:?} vs {:?})",
+                            a.1,
+                            b.1,
                             a.0,
                             b.0
                         );
                     }
-                    assert!(
-                        (a.1 - b.1).abs() < 1e-4 * (1.0 + a.1.abs()),
-                        "{} agent {i} t {t:.1}: merit {} vs {} (inputs {:?} vs {:?})",
-                        base.name,
-                        a.1,
-                        b.1,
-                        a.0,
-                        b.0
-                    );
                     compared += 1;
                 }
                 let out = drivers[i].solve(&views[i], &inbox).unwrap();
@@ -297,7 +312,13 @@ fn structured_and_clarabel_qp_solvers_give_the_same_step() {
             }
         }
         assert!(compared >= 10, "{compared}");
+        assert_eq!((left_out[0], left_out[1]), (0, 0), "{}", base.name);
+        assert!(left_out[2] > 0 && left_out[3] > 0, "{}: rows left out {left_out:?}", base.name);
+        assert_eq!(resolves[..2], [0, 0], "{}", base.name);
+        total_resolves += resolves[3];
     }
+    // (the 6-DOF pair moves too little per step for its screened rows to come back)
+    assert!(total_resolves > 0, "the re-solve path never ran");
 }
 
 /// A structured solve that fails (here: one interior-point iteration) goes to Clarabel,

@@ -35,8 +35,22 @@ fn breakdown(diagnostics: &[swarmpc::mpc::StepDiagnostics]) -> String {
     };
     let (upd, rbd) = (one(false), one(true));
     let fallbacks: usize = reps.iter().map(|r| r.qp_solver_fallbacks).sum();
+    let resolves: usize = reps.iter().map(|r| r.qp_screening_resolves).sum();
+    let screened = reps.iter().map(|r| r.qp_screened_rows as f64).sum::<f64>() / reps.len().max(1) as f64;
+    if std::env::var("RESOLVEDBG").is_ok() {
+        let v: Vec<String> = reps
+            .iter()
+            .filter(|r| r.qp_screening_resolves > 0)
+            .map(|r| format!("{:.1}/{}:{}", r.time, r.agent, r.qp_screening_resolves))
+            .collect();
+        eprintln!("RESOLVES {}", v.join(" "));
+    }
+    let mut scp_hist: std::collections::BTreeMap<usize, usize> = Default::default();
+    for r in &reps {
+        *scp_hist.entry(r.scp_iterations).or_default() += 1;
+    }
     format!(
-        "{statuses:?}; structured-solver fallbacks {}; one-QP solves: updated {:.3} ms (n = {}), rebuilt {:.3} ms (n = {})\n  per solve: wall {:.3} ms, Clarabel {:.3} ms, SCP it {:.2}, QP it {:.1}, rebuilds {:.2}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
+        "{statuses:?}; SCP iterations {scp_hist:?}; screening re-solves {resolves}, rows left out {screened:.0}; structured-solver fallbacks {}; one-QP solves: updated {:.3} ms (n = {}), rebuilt {:.3} ms (n = {})\n  per solve: wall {:.3} ms, Clarabel {:.3} ms, SCP it {:.2}, QP it {:.1}, rebuilds {:.2}; QP vars {:.0} rows {:.0} cones {:.0} nnz {:.0}",
         fallbacks,
         upd.0,
         upd.1,
@@ -76,6 +90,9 @@ fn overrides(mut cfg: ControllerConfig) -> ControllerConfig {
     if std::env::var("QPSOLVER").is_ok_and(|v| v == "riccati") {
         cfg.solver.qp_lifted_states = true;
         cfg.solver.qp_solver = swarmpc::mpc::config::QpSolver::Riccati;
+    }
+    if let Some(v) = envf("QPSCREEN") {
+        cfg.solver.qp_screening = (v >= 0.0).then_some(v);
     }
     if let Some(v) = envf("QPREFINE") {
         cfg.solver.qp_iterative_refinement = v > 0.0;

@@ -617,7 +617,8 @@ def _write_csv(path: Path, header: Sequence[str], rows: Any) -> Path:
 
 REPORT_FIELDS = ("status", "qp_status", "scp_iterations", "qp_iterations", "wall_time_s", "max_slack",
                  "max_nominal_slack", "max_tightened_violation", "terminal_slack", "terminal_softened",
-                 "fallback", "cost", "merit", "lyapunov", "solver_rebuilds", "qp_solver_fallbacks")
+                 "fallback", "cost", "merit", "lyapunov", "solver_rebuilds", "qp_solver_fallbacks",
+                 "qp_screening_resolves", "qp_screened_rows")
 MARGIN_FIELDS = ("inter_agent", "connectivity", "obstacle", "workspace", "pitch", "terminal")
 
 

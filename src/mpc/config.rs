@@ -27,7 +27,7 @@
 //!              "hard_tube_intervals": 1, "terminal_penalty": 100, "qp_max_iterations": 100,
 //!              "qp_iterative_refinement": true, "qp_tolerance": 1e-7, "qp_equilibrate_iterations": 10,
 //!              "predicted_tolerance": 1e-9, "qp_lifted_states": false,
-//!              "qp_solver": "clarabel" | "riccati"}
+//!              "qp_solver": "clarabel" | "riccati", "qp_screening": null | 0.5}
 //! }
 //! ```
 
@@ -211,6 +211,15 @@ pub struct SolverSettings {
     pub qp_lifted_states: bool,
     /// The subproblem solver (default Clarabel).
     pub qp_solver: QpSolver,
+    /// Constraint screening of the QP, a margin in the constraint's units (metres;
+    /// radians for pitch). A state-constraint row whose margin at the SCP's
+    /// linearisation point exceeds it is left out of the QP; the QP's solution is then
+    /// checked against every row left out (its linearised form, with the solution's
+    /// slacks), and the ones it violates are added and the QP solved again. The QP
+    /// without a row is a relaxation of the full one, so a solution that meets every
+    /// row left out is the full QP's optimum: the step is unchanged, only its cost.
+    /// `None` (JSON `null`, the default): every row is in the QP.
+    pub qp_screening: Option<f64>,
 }
 
 impl Default for SolverSettings {
@@ -232,6 +241,7 @@ impl Default for SolverSettings {
             predicted_tolerance: 1e-9,
             qp_lifted_states: false,
             qp_solver: QpSolver::Clarabel,
+            qp_screening: None,
         }
     }
 }
@@ -516,7 +526,7 @@ impl ControllerConfig {
                 "hard_tube_intervals": s.hard_tube_intervals, "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations,
                 "qp_iterative_refinement": s.qp_iterative_refinement, "qp_tolerance": s.qp_tolerance,
                 "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance,
-                "qp_lifted_states": s.qp_lifted_states, "qp_solver": s.qp_solver},
+                "qp_lifted_states": s.qp_lifted_states, "qp_solver": s.qp_solver, "qp_screening": s.qp_screening},
         })
     }
 }
@@ -799,6 +809,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
             "predicted_tolerance",
             "qp_lifted_states",
             "qp_solver",
+            "qp_screening",
         ];
         if let Some(m) = w.object(s, "solver", &keys) {
             let d = SolverSettings::default();
@@ -834,6 +845,17 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
                     w.err("solver.qp_solver", format!("unknown value `{other}`; expected clarabel or riccati"));
                     QpSolver::Clarabel
                 }
+            };
+            solver.qp_screening = match m.get("qp_screening") {
+                None | Some(Value::Null) => d.qp_screening,
+                Some(v) => match w.number(v, "solver.qp_screening") {
+                    Some(x) if x.is_finite() && x >= 0.0 => Some(x),
+                    Some(x) => {
+                        w.err("solver.qp_screening", format!("must be a finite number >= 0 or null, got {x}"));
+                        None
+                    }
+                    None => None,
+                },
             };
             if solver.qp_solver == QpSolver::Riccati && !solver.qp_lifted_states {
                 w.err("solver.qp_solver", "`riccati` needs solver.qp_lifted_states = true (it solves the lifted QP)");

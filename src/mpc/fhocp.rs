@@ -154,6 +154,11 @@ pub struct SolveReport {
     /// QPs of this solve that the structured solver (`qp_solver = "riccati"`) did not
     /// solve and handed to Clarabel.
     pub qp_solver_fallbacks: usize,
+    /// QPs solved again because their solution violated a row that screening
+    /// (`solver.qp_screening`) had left out; each re-solve carries the violated rows.
+    pub qp_screening_resolves: usize,
+    /// State-constraint rows screening left out of the last QP (its solution met them).
+    pub qp_screened_rows: usize,
     /// Size of the last QP: variables, constraint rows, cones, nonzeros of A.
     pub qp_variables: usize,
     pub qp_rows: usize,
@@ -188,6 +193,8 @@ impl SolveReport {
             solver_rebuilds: 0,
             qp_wall_time_s: 0.0,
             qp_solver_fallbacks: 0,
+            qp_screening_resolves: 0,
+            qp_screened_rows: 0,
             qp_variables: 0,
             qp_rows: 0,
             qp_cones: 0,
@@ -209,6 +216,16 @@ const RHO_CAP: f64 = 1e3;
 
 /// Violation of the applied interval's constraints below which a step counts as safe [m].
 const FIRST_INTERVAL_TOL: f64 = 1e-6;
+
+/// Re-solves of one SCP iteration's QP after screened rows were found violated, before
+/// every row goes back into the QP.
+const MAX_SCREENING_RESOLVES: usize = 2;
+
+/// Violation of a screened row at the QP's solution above which it goes back in.
+const SCREENING_TOL: f64 = 1e-9;
+
+/// No QP column (a slack that no row of the QP uses).
+const NO_COL: usize = usize::MAX;
 
 /// The tightened row (Z_i ⊖ X_s) is present at this point.
 const ROW_TIGHT: u8 = 1;
@@ -269,8 +286,21 @@ struct Workspace {
     gam: Vec<f64>,
     instances: Vec<Instance>,
     centers: Vec<[f64; 3]>,
-    /// Per (instance, point): which rows the QP carries (ROW_* bits).
+    /// Per (instance, point): which rows the FHOCP has (ROW_* bits); the merit and the
+    /// margins read these.
     rows: Vec<u8>,
+    /// The subset the current QP carries (`solver.qp_screening` leaves out rows far
+    /// from active; equal to `rows` without screening).
+    qp_rows: Vec<u8>,
+    /// QP columns of the tube slack t and the nominal slack w per (instance, interval)
+    /// (`NO_COL`: no row of the QP uses it, so it is left out), their stage order in
+    /// the QP (all t, then all w), and how many of them there are.
+    tcol: Vec<usize>,
+    wcol: Vec<usize>,
+    n_slack_cols: usize,
+    /// Per point: how far the last QP's solution moved the position from its
+    /// linearisation point (screening keeps rows within that much more of active).
+    moved: Vec<f64>,
     // QP data: triplets in row order, then CSC.
     a_rows: Vec<usize>,
     a_cols: Vec<usize>,
@@ -447,6 +477,10 @@ impl DnmpcController {
         ws.instances.reserve(inst.saturating_sub(ws.instances.len()));
         ws.centers.reserve((inst * pts).saturating_sub(ws.centers.len()));
         ws.rows.reserve((inst * pts).saturating_sub(ws.rows.len()));
+        ws.qp_rows.reserve((inst * pts).saturating_sub(ws.qp_rows.len()));
+        ws.moved.reserve(pts.saturating_sub(ws.moved.len()));
+        grow(&mut ws.tcol, inst * big_n);
+        grow(&mut ws.wcol, inst * big_n);
         grow(&mut ws.a_rows, entries);
         grow(&mut ws.a_cols, entries);
         grow(&mut ws.a_rowval, entries);
@@ -467,6 +501,8 @@ impl DnmpcController {
     /// Forget the previous optimum (episode reset).
     pub fn reset(&mut self) {
         self.previous = None;
+        // the screening margins adapt to the last QP's moves: episode state too
+        self.ws.moved.iter_mut().for_each(|x| *x = 0.0);
     }
 
     /// (penalty on the tube part of a violation, penalty on the part beyond the tube).
@@ -600,16 +636,36 @@ impl DnmpcController {
                 break;
             }
             report.scp_iterations = it + 1;
-            self.build_qp(view, delta, terminal, own_step);
-            report.qp_variables = self.ws.q.len();
-            report.qp_rows = self.ws.b.len();
-            report.qp_cones = self.ws.cones.len();
-            report.qp_nonzeros = self.ws.a_vals.len();
-            let tq = Instant::now();
-            let run = self.run_qp();
-            report.qp_wall_time_s += tq.elapsed().as_secs_f64();
-            report.solver_rebuilds += run.rebuilt as usize;
-            report.qp_solver_fallbacks += run.fallback as usize;
+            self.screen_rows(own_step);
+            let mut resolves = 0;
+            let run = loop {
+                self.build_qp(view, delta, terminal, own_step);
+                report.qp_variables = self.ws.q.len();
+                report.qp_rows = self.ws.b.len();
+                report.qp_cones = self.ws.cones.len();
+                report.qp_nonzeros = self.ws.a_vals.len();
+                let tq = Instant::now();
+                let run = self.run_qp();
+                report.qp_wall_time_s += tq.elapsed().as_secs_f64();
+                report.solver_rebuilds += run.rebuilt as usize;
+                report.qp_solver_fallbacks += run.fallback as usize;
+                if !matches!(run.status, Some(SolverStatus::Solved | SolverStatus::AlmostSolved)) {
+                    break run;
+                }
+                // Rows left out that the solution violates go back in, and the QP is
+                // solved again; after MAX_SCREENING_RESOLVES every row goes back.
+                let restored = self.restore_violated_rows(own_step);
+                if restored == 0 {
+                    break run;
+                }
+                report.qp_iterations += run.iterations;
+                report.qp_screening_resolves += 1;
+                resolves += 1;
+                if resolves >= MAX_SCREENING_RESOLVES {
+                    self.ws.qp_rows.copy_from_slice(&self.ws.rows);
+                }
+            };
+            report.qp_screened_rows = self.screened_row_count();
             let Some(qp_status) = run.status else {
                 failed = true;
                 report.qp_status.clear();
@@ -648,13 +704,14 @@ impl DnmpcController {
                 }
             }
             let n_slack = self.ws.instances.len() * self.horizon;
-            let slack_max =
-                (0..n_slack).map(|i| sol_x[nu + i].max(0.0) + sol_x[nu + n_slack + i].max(0.0)).fold(0.0f64, f64::max);
-            let slack_sum: f64 =
-                (0..n_slack).map(|i| self.tube_penalty_at(i % self.horizon) * sol_x[nu + i].max(0.0)).sum();
-            let excess_sum: f64 = sol_x[nu + n_slack..nu + 2 * n_slack].iter().map(|x| x.max(0.0)).sum();
-            let excess_max = sol_x[nu + n_slack..nu + 2 * n_slack].iter().fold(0.0f64, |a, b| a.max(*b));
-            let t_slack = if terminal == TerminalConstraint::Soft { sol_x[nu + 2 * n_slack].max(0.0) } else { 0.0 };
+            let col = |c: usize| if c == NO_COL { 0.0 } else { sol_x[c].max(0.0) };
+            let (tcol, wcol) = (&self.ws.tcol, &self.ws.wcol);
+            let slack_max = (0..n_slack).map(|i| col(tcol[i]) + col(wcol[i])).fold(0.0f64, f64::max);
+            let slack_sum: f64 = (0..n_slack).map(|i| self.tube_penalty_at(i % self.horizon) * col(tcol[i])).sum();
+            let excess_sum: f64 = (0..n_slack).map(|i| col(wcol[i])).sum();
+            let excess_max = (0..n_slack).map(|i| col(wcol[i])).fold(0.0f64, f64::max);
+            let t_slack =
+                if terminal == TerminalConstraint::Soft { sol_x[nu + self.ws.n_slack_cols].max(0.0) } else { 0.0 };
             let lam_nominal = self.penalties().1;
             let model_merit = self.model_cost(view)
                 + slack_sum
@@ -959,6 +1016,134 @@ impl DnmpcController {
         }
     }
 
+    /// The rows of the next QP: those of `rows`, less (with `solver.qp_screening` = τ)
+    /// each row whose margin at the linearisation point z̄ exceeds τ.
+    fn screen_rows(&mut self, own_step: f64) {
+        let ws = &mut self.ws;
+        ws.qp_rows.clear();
+        ws.qp_rows.extend_from_slice(&ws.rows);
+        let Some(tau) = self.cfg.solver.qp_screening else { return };
+        let (n, pts) = (self.n, self.points());
+        self.ws.moved.resize(pts, 0.0);
+        for inst in 0..self.ws.instances.len() {
+            for s in 1..pts {
+                let mask = self.ws.rows[inst * pts + s];
+                if mask == 0 {
+                    continue;
+                }
+                let tau = tau + self.ws.moved[s];
+                let z = &self.ws.zbar[s * n..(s + 1) * n];
+                let mut keep = mask;
+                if mask & ROW_TIGHT != 0 && self.tightened_margin(inst, s, z, own_step) > tau {
+                    keep &= !(ROW_TIGHT | ROW_TUBE_SLACK);
+                }
+                if mask & ROW_NOMINAL != 0 && self.margin_with(inst, s, z, own_step, 0.0) > tau {
+                    keep &= !ROW_NOMINAL;
+                }
+                self.ws.qp_rows[inst * pts + s] = keep;
+            }
+        }
+    }
+
+    /// State-constraint rows (tightened or untightened, per instance and point) that the
+    /// FHOCP has and the current QP does not.
+    fn screened_row_count(&self) -> usize {
+        let bits = |m: u8| (m & ROW_TIGHT != 0) as usize + (m & ROW_NOMINAL != 0) as usize;
+        self.ws.rows.iter().zip(&self.ws.qp_rows).map(|(&a, &b)| bits(a) - bits(b)).sum()
+    }
+
+    /// Put back into `qp_rows` every screened row that the QP solution `ws.qp_x`
+    /// violates (by more than `SCREENING_TOL`) in the QP's own linearised form, with the
+    /// solution's slacks of that constraint and interval; returns how many.
+    fn restore_violated_rows(&mut self, own_step: f64) -> usize {
+        let (n, m, big_n, sub) = (self.n, self.m, self.horizon, self.sub);
+        let nu = big_n * m;
+        let pts = self.points();
+        let n_inst = self.ws.instances.len();
+        let lifted = self.cfg.solver.qp_lifted_states;
+        let dynm = self.model.as_dyn();
+        let pidx = dynm.position_indices();
+        let ws = &mut self.ws;
+        let x = &ws.qp_x;
+        // the lifted states follow the slacks (and the terminal slack, if any)
+        let zcol0 = x.len().saturating_sub(big_n * n);
+        let mut restored = 0;
+        let mut zl = [0.0; crate::dynamics::MAX_STATE];
+        ws.moved.resize(pts, 0.0);
+        for s in 1..pts {
+            // the QP's linearised state at point s
+            let k = (s - 1) / sub;
+            zl[..n].copy_from_slice(&ws.zbar[s * n..(s + 1) * n]);
+            if lifted {
+                let phi = &ws.phi[s * n * n..(s + 1) * n * n];
+                let gam = &ws.gam[s * n * m..(s + 1) * n * m];
+                for i in 0..n {
+                    if k >= 1 {
+                        for l in 0..n {
+                            zl[i] += phi[i * n + l] * (x[zcol0 + (k - 1) * n + l] - ws.zbar[k * sub * n + l]);
+                        }
+                    }
+                    for c in 0..m {
+                        zl[i] += gam[i * m + c] * (x[k * m + c] - ws.ubar[k * m + c]);
+                    }
+                }
+            } else {
+                let sens = &ws.sens[s * n * nu..(s + 1) * n * nu];
+                for i in 0..n {
+                    for j in 0..(k + 1) * m {
+                        zl[i] += sens[i * nu + j] * (x[j] - ws.ubar[j]);
+                    }
+                }
+            }
+            let pl = dynm.position(&zl[..n]);
+            let pbar = dynm.position(&ws.zbar[s * n..(s + 1) * n]);
+            ws.moved[s] = crate::geometry::dist(pl, pbar);
+            for inst in 0..n_inst {
+                let (full, have) = (ws.rows[inst * pts + s], ws.qp_rows[inst * pts + s]);
+                let missing = full & !have;
+                if missing & (ROW_TIGHT | ROW_NOMINAL) == 0 {
+                    continue;
+                }
+                let ins = &ws.instances[inst];
+                let c = ws.centers[inst * pts + s];
+                let value = |c: usize| if c == NO_COL { 0.0 } else { x[c] };
+                let t = value(ws.tcol[inst * big_n + k]);
+                let w = value(ws.wcol[inst * big_n + k]);
+                for tight in [true, false] {
+                    let bit = if tight { ROW_TIGHT } else { ROW_NOMINAL };
+                    if missing & bit == 0 {
+                        continue;
+                    }
+                    let rho = if tight { self.rho[s] } else { 0.0 };
+                    let slack = w + if tight && full & ROW_TUBE_SLACK != 0 { t } else { 0.0 };
+                    let violation = match ins.kind {
+                        Kind::InterAgent | Kind::Obstacle => {
+                            // the half-space at the linearisation point's normal
+                            let len = crate::geometry::dist(pbar, c);
+                            let mut lin = 0.0;
+                            for d in 0..pidx.len() {
+                                let nd = if len < 1e-9 { (d == 0) as u8 as f64 } else { (pbar[d] - c[d]) / len };
+                                lin += nd * (pl[d] - c[d]);
+                            }
+                            let r0 = ins.bound + rho;
+                            r0 + intersample_margin(r0, own_step + ins.other_step) - lin - slack
+                        }
+                        Kind::Connectivity | Kind::Workspace => {
+                            crate::geometry::dist(pl, c) - (ins.bound - rho) - slack
+                        }
+                        Kind::Pitch => zl[dynm.pitch_index().unwrap_or(0)].abs() - (ins.bound - rho) - slack,
+                    };
+                    if violation > SCREENING_TOL {
+                        let add = if tight { ROW_TIGHT | (full & ROW_TUBE_SLACK) } else { ROW_NOMINAL };
+                        ws.qp_rows[inst * pts + s] |= add;
+                        restored += 1;
+                    }
+                }
+            }
+        }
+        restored
+    }
+
     /// An a-priori bound on the nominal speed ‖ṗ‖: ū for the unicycle (v is an input
     /// component); none for rigid bodies.
     fn speed_bound(&self, ubound: f64) -> Option<f64> {
@@ -1114,7 +1299,33 @@ impl DnmpcController {
         // Φ_s, Γ_s instead of all earlier inputs through S_s. The same QP (its optimum
         // is the condensed one's), with a block-sparse KKT system.
         let lifted = self.cfg.solver.qp_lifted_states;
-        let nv_base = nu + 2 * n_slack + soft as usize;
+        // Slack columns that some row uses: t where an interval has a tightened row
+        // with the tube slack, w where it has any row (every row carries w).
+        self.ws.tcol.clear();
+        self.ws.tcol.resize(n_slack, NO_COL);
+        self.ws.wcol.clear();
+        self.ws.wcol.resize(n_slack, NO_COL);
+        for inst in 0..n_inst {
+            for s in 1..pts {
+                let mask = self.ws.qp_rows[inst * pts + s];
+                let k = (s - 1) / sub;
+                if mask & ROW_TUBE_SLACK != 0 {
+                    self.ws.tcol[inst * big_n + k] = 0;
+                }
+                if mask != 0 {
+                    self.ws.wcol[inst * big_n + k] = 0;
+                }
+            }
+        }
+        let mut next = nu;
+        for slot in self.ws.tcol.iter_mut().chain(self.ws.wcol.iter_mut()) {
+            if *slot != NO_COL {
+                *slot = next;
+                next += 1;
+            }
+        }
+        self.ws.n_slack_cols = next - nu;
+        let nv_base = next + soft as usize;
         let nv = nv_base + if lifted { big_n * n } else { 0 };
         let zcol = |k: usize| nv_base + (k - 1) * n;
         let dynm = self.model.as_dyn();
@@ -1173,8 +1384,9 @@ impl DnmpcController {
                 cst
             }};
         }
-        let slack_col = |inst: usize, k: usize| nu + inst * big_n + k;
-        let nom_col = |inst: usize, k: usize| nu + n_slack + inst * big_n + k;
+        let (tcol, wcol) = (&ws.tcol, &ws.wcol);
+        let slack_col = |inst: usize, k: usize| tcol[inst * big_n + k];
+        let nom_col = |inst: usize, k: usize| wcol[inst * big_n + k];
         // --- lifted: the linearised dynamics z_{k+1} = z̄_{k+1} + Φ(z_k − z̄_k) + Γ(u_k − ū_k) ---
         if lifted {
             for k in 0..big_n {
@@ -1224,7 +1436,7 @@ impl DnmpcController {
                 continue;
             }
             for s in 1..=active.min(pts - 1) {
-                let mask = ws.rows[inst * pts + s];
+                let mask = ws.qp_rows[inst * pts + s];
                 if mask == 0 {
                     continue;
                 }
@@ -1338,7 +1550,7 @@ impl DnmpcController {
             }
             let active = ws.instances[inst].active_points;
             for s in 1..=active.min(pts - 1) {
-                let mask = ws.rows[inst * pts + s];
+                let mask = ws.qp_rows[inst * pts + s];
                 if mask == 0 {
                     continue;
                 }
@@ -1455,10 +1667,10 @@ impl DnmpcController {
             let sym = |w: &[f64], i: usize, j: usize, d: usize| 0.5 * (w[i * d + j] + w[j * d + i]);
             ws.q.clear();
             ws.q.extend(std::iter::repeat_n(0.0, nu));
-            for idx in 0..n_slack {
+            for idx in (0..n_slack).filter(|&i| ws.tcol[i] != NO_COL) {
                 ws.q.push(if idx % big_n < hard_tube { lam_nominal } else { lam_tube });
             }
-            ws.q.extend(std::iter::repeat_n(lam_nominal, n_slack));
+            ws.q.extend(ws.wcol.iter().filter(|&&c| c != NO_COL).map(|_| lam_nominal));
             if soft {
                 ws.q.push(self.cfg.solver.terminal_penalty);
             }
@@ -1546,10 +1758,10 @@ impl DnmpcController {
         }
         ws.q.clear();
         ws.q.extend(ws.grad.iter().map(|g| 2.0 * g));
-        for idx in 0..n_slack {
+        for idx in (0..n_slack).filter(|&i| ws.tcol[i] != NO_COL) {
             ws.q.push(if idx % big_n < hard_tube { lam_nominal } else { lam_tube });
         }
-        ws.q.extend(std::iter::repeat(lam_nominal).take(n_slack));
+        ws.q.extend(ws.wcol.iter().filter(|&&c| c != NO_COL).map(|_| lam_nominal));
         if soft {
             ws.q.push(self.cfg.solver.terminal_penalty);
         }
@@ -1609,42 +1821,52 @@ impl DnmpcController {
     fn load_stage_qp(&mut self) -> bool {
         let (n, m, big_n) = (self.n, self.m, self.horizon);
         let n_inst = self.ws.instances.len();
-        let n_slack = n_inst * big_n;
         let nu = big_n * m;
         let nv_total = self.ws.q.len();
-        let nv_base = nu + 2 * n_slack;
+        let nv_base = nu + self.ws.n_slack_cols;
         let soft = nv_total == nv_base + 1 + big_n * n;
         if !soft && nv_total != nv_base + big_n * n {
             return false;
         }
         let ws = &mut self.ws;
+        let nxk = |k: usize| if k == 0 { 0 } else { n };
         ws.stage_nx.clear();
         ws.stage_nv.clear();
         ws.stage_nb.clear();
         for k in 0..=big_n {
-            ws.stage_nx.push(if k == 0 { 0 } else { n });
-            ws.stage_nv.push(if k < big_n { m + 2 * n_inst } else { soft as usize });
+            ws.stage_nx.push(nxk(k));
+            ws.stage_nv.push(if k < big_n { m } else { soft as usize });
             ws.stage_nb.push(if k < big_n { m } else { 0 });
         }
-        let nxk = |k: usize| if k == 0 { 0 } else { n };
         ws.stage_map.clear();
-        for col in 0..nv_total {
-            let entry = if col < nu {
-                let k = col / m;
-                (k, nxk(k) + col % m)
-            } else if col < nu + n_slack {
-                let (inst, k) = ((col - nu) / big_n, (col - nu) % big_n);
-                (k, nxk(k) + m + inst)
-            } else if col < nv_base {
-                let (inst, k) = ((col - nu - n_slack) / big_n, (col - nu - n_slack) % big_n);
-                (k, nxk(k) + m + n_inst + inst)
-            } else if soft && col == nv_base {
-                (big_n, n)
-            } else {
-                let j = col - nv_base - soft as usize;
-                (j / n + 1, j % n)
-            };
-            ws.stage_map.push(entry);
+        ws.stage_map.resize(nv_total, (0, 0));
+        for col in 0..nu {
+            let k = col / m;
+            ws.stage_map[col] = (k, nxk(k) + col % m);
+        }
+        // the slacks of interval k join stage k after its inputs (t, then w)
+        for inst_k in 0..n_inst * big_n {
+            let c = ws.tcol[inst_k];
+            if c != NO_COL {
+                let k = inst_k % big_n;
+                ws.stage_map[c] = (k, nxk(k) + ws.stage_nv[k]);
+                ws.stage_nv[k] += 1;
+            }
+        }
+        for inst_k in 0..n_inst * big_n {
+            let c = ws.wcol[inst_k];
+            if c != NO_COL {
+                let k = inst_k % big_n;
+                ws.stage_map[c] = (k, nxk(k) + ws.stage_nv[k]);
+                ws.stage_nv[k] += 1;
+            }
+        }
+        if soft {
+            ws.stage_map[nv_base] = (big_n, n);
+        }
+        for col in nv_base + soft as usize..nv_total {
+            let j = col - nv_base - soft as usize;
+            ws.stage_map[col] = (j / n + 1, j % n);
         }
         self.ipm.load(
             &ws.stage_nx,
