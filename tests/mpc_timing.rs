@@ -37,14 +37,6 @@ fn breakdown(diagnostics: &[swarmpc::mpc::StepDiagnostics]) -> String {
     let fallbacks: usize = reps.iter().map(|r| r.qp_solver_fallbacks).sum();
     let resolves: usize = reps.iter().map(|r| r.qp_screening_resolves).sum();
     let screened = reps.iter().map(|r| r.qp_screened_rows as f64).sum::<f64>() / reps.len().max(1) as f64;
-    if std::env::var("RESOLVEDBG").is_ok() {
-        let v: Vec<String> = reps
-            .iter()
-            .filter(|r| r.qp_screening_resolves > 0)
-            .map(|r| format!("{:.1}/{}:{}", r.time, r.agent, r.qp_screening_resolves))
-            .collect();
-        eprintln!("RESOLVES {}", v.join(" "));
-    }
     let mut scp_hist: std::collections::BTreeMap<usize, usize> = Default::default();
     for r in &reps {
         *scp_hist.entry(r.scp_iterations).or_default() += 1;

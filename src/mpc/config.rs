@@ -960,4 +960,32 @@ mod tests {
         let c = with(r#"{"time_budget": null}"#).unwrap();
         assert_eq!(ControllerConfig::from_value(&c.to_json()).unwrap().solver.time_budget, None);
     }
+
+    #[test]
+    fn qp_screening_and_the_structured_solver_are_validated() {
+        let with = |solver: &str| {
+            let mut v: Value =
+                serde_json::from_str(include_str!("../../configs/controllers/paper_dnmpc.json")).unwrap();
+            v["solver"] = serde_json::from_str(solver).unwrap();
+            ControllerConfig::from_value(&v)
+        };
+        assert_eq!(ControllerConfig::paper().solver.qp_screening, Some(0.1));
+        assert_eq!(with(r#"{}"#).unwrap().solver.qp_screening, None);
+        assert_eq!(with(r#"{"qp_screening": null}"#).unwrap().solver.qp_screening, None);
+        assert_eq!(with(r#"{"qp_screening": 0}"#).unwrap().solver.qp_screening, Some(0.0));
+        for bad in [r#"{"qp_screening": -0.1}"#, r#"{"qp_screening": "far"}"#] {
+            let err = with(bad).unwrap_err();
+            assert!(err.issues().iter().any(|i| i.path == "solver.qp_screening"), "{bad}: {err:?}");
+        }
+        let err = with(r#"{"qp_solver": "riccati"}"#).unwrap_err();
+        assert!(
+            err.issues().iter().any(|i| i.path == "solver.qp_solver" && i.message.contains("qp_lifted_states")),
+            "{err:?}"
+        );
+        let err = with(r#"{"qp_solver": "osqp"}"#).unwrap_err();
+        assert!(err.issues().iter().any(|i| i.path == "solver.qp_solver"), "{err:?}");
+        // the round trip keeps the margin
+        let c = ControllerConfig::paper();
+        assert_eq!(ControllerConfig::from_value(&c.to_json()).unwrap().solver.qp_screening, Some(0.1));
+    }
 }
