@@ -122,9 +122,53 @@ pub fn spectral_radius(m: &DMatrix<f64>) -> f64 {
     ((log_scale + p.norm().ln()) / k).exp()
 }
 
-/// Discrete LQR by DARE iteration P ← Q + AᵀPA − AᵀPB(R + BᵀPB)⁻¹BᵀPA.
+/// A mode of A with |λ| ≥ 1 that B cannot reach (the PBH test: rank [A − λI, B] < n),
+/// as (λ, that rank); None when (A, B) is stabilizable (or A's eigenvalues are not
+/// available, when the DARE iteration decides).
+pub fn unstabilizable_mode(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Option<(nalgebra::Complex<f64>, usize)> {
+    use nalgebra::Complex;
+    let n = a.nrows();
+    let schur = nalgebra::linalg::Schur::try_new(a.clone(), f64::EPSILON, 10_000)?;
+    let scale = a.norm().max(b.norm()).max(1.0);
+    for lambda in schur.complex_eigenvalues().iter() {
+        if lambda.norm() < 1.0 - 1e-9 {
+            continue;
+        }
+        let mut m = DMatrix::<Complex<f64>>::zeros(n, n + b.ncols());
+        for i in 0..n {
+            for j in 0..n {
+                m[(i, j)] = Complex::new(a[(i, j)], 0.0) - if i == j { *lambda } else { Complex::new(0.0, 0.0) };
+            }
+            for j in 0..b.ncols() {
+                m[(i, n + j)] = Complex::new(b[(i, j)], 0.0);
+            }
+        }
+        let rank = m.svd(false, false).singular_values.iter().filter(|&&s| s > 1e-9 * scale).count();
+        if rank < n {
+            return Some((*lambda, rank));
+        }
+    }
+    None
+}
+
+/// Discrete LQR by DARE iteration P ← Q + AᵀPA − AᵀPB(R + BᵀPB)⁻¹BᵀPA, after the PBH
+/// test (an unreachable mode with |λ| ≥ 1 ends it at once: the iteration would only
+/// grow P for its 20,000 steps).
 pub fn discrete_lqr(lin: &GoalLinearisation, q: &DMatrix<f64>, r: &DMatrix<f64>) -> Lqr {
     let (a, b) = (&lin.a, &lin.b);
+    if let Some((lambda, rank)) = unstabilizable_mode(a, b) {
+        return Lqr::NotStabilizable {
+            reason: format!(
+                "the linearisation at the goal is not stabilizable: its mode λ = {:.6}{:+.6}i (|λ| = {:.6} >= 1) is \
+                 uncontrollable (PBH rank of [A − λI, B] is {rank} of {}; controllability rank {})",
+                lambda.re,
+                lambda.im,
+                lambda.norm(),
+                a.nrows(),
+                lin.controllability_rank
+            ),
+        };
+    }
     let mut p = q.clone();
     let at = a.transpose();
     let bt = b.transpose();
@@ -179,6 +223,22 @@ mod tests {
 
     use super::*;
     use crate::dynamics::{RigidBody, Unicycle};
+
+    #[test]
+    fn pbh_test_finds_the_unreachable_unstable_modes_only() {
+        let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+        // the mode 2 is unstable and B cannot reach it
+        let a = DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 0.5]);
+        let (lambda, rank) = unstabilizable_mode(&a, &b).expect("not stabilizable");
+        assert!((lambda.norm() - 2.0).abs() < 1e-12 && rank == 1, "{lambda} {rank}");
+        // the unreachable mode 0.5 is stable, the unstable mode 2 reachable: stabilizable
+        let a = DMatrix::from_row_slice(2, 2, &[0.5, 0.0, 0.0, 2.0]);
+        assert!(unstabilizable_mode(&a, &b).is_none());
+        // the unicycle at rest: A = I, B reaches 2 of 3 directions (λ = 1 on the circle)
+        let lin = linearise_at_goal(&Unicycle, &[6.0, 3.5, 0.0], &[0.0, 0.0], 0.1, 4);
+        let (lambda, rank) = unstabilizable_mode(&lin.a, &lin.b).expect("not stabilizable");
+        assert!((lambda.norm() - 1.0).abs() < 1e-9 && rank == 2, "{lambda} {rank}");
+    }
 
     #[test]
     fn unicycle_at_goal_is_not_stabilizable_rigid_body_is() {
