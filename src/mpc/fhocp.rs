@@ -292,6 +292,8 @@ struct Workspace {
     /// The subset the current QP carries (`solver.qp_screening` leaves out rows far
     /// from active; equal to `rows` without screening).
     qp_rows: Vec<u8>,
+    /// Screened rows near active at the last QP's solution (`restore_violated_rows`).
+    near: Vec<u8>,
     /// QP columns of the tube slack t and the nominal slack w per (instance, interval)
     /// (`NO_COL`: no row of the QP uses it, so it is left out), their stage order in
     /// the QP (all t, then all w), and how many of them there are.
@@ -478,6 +480,7 @@ impl DnmpcController {
         ws.centers.reserve((inst * pts).saturating_sub(ws.centers.len()));
         ws.rows.reserve((inst * pts).saturating_sub(ws.rows.len()));
         ws.qp_rows.reserve((inst * pts).saturating_sub(ws.qp_rows.len()));
+        ws.near.reserve((inst * pts).saturating_sub(ws.near.len()));
         ws.moved.reserve(pts.saturating_sub(ws.moved.len()));
         grow(&mut ws.tcol, inst * big_n);
         grow(&mut ws.wcol, inst * big_n);
@@ -1052,10 +1055,14 @@ impl DnmpcController {
         self.ws.rows.iter().zip(&self.ws.qp_rows).map(|(&a, &b)| bits(a) - bits(b)).sum()
     }
 
-    /// Put back into `qp_rows` every screened row that the QP solution `ws.qp_x`
-    /// violates (by more than `SCREENING_TOL`) in the QP's own linearised form, with the
-    /// solution's slacks of that constraint and interval; returns how many.
+    /// Check the QP solution `ws.qp_x` against every screened row, in the QP's own
+    /// linearised form with the solution's slacks of that constraint and interval, and
+    /// return how many it violates (by more than `SCREENING_TOL`). When some are, every
+    /// screened row within the screening margin of active at the solution goes back into
+    /// `qp_rows` with them (rows about to become active after the re-solve: fewer
+    /// cascades of re-solves).
     fn restore_violated_rows(&mut self, own_step: f64) -> usize {
+        let near = self.cfg.solver.qp_screening.unwrap_or(0.0);
         let (n, m, big_n, sub) = (self.n, self.m, self.horizon, self.sub);
         let nu = big_n * m;
         let pts = self.points();
@@ -1070,6 +1077,8 @@ impl DnmpcController {
         let mut restored = 0;
         let mut zl = [0.0; crate::dynamics::MAX_STATE];
         ws.moved.resize(pts, 0.0);
+        ws.near.clear();
+        ws.near.resize(ws.rows.len(), 0);
         for s in 1..pts {
             // the QP's linearised state at point s
             let k = (s - 1) / sub;
@@ -1133,12 +1142,17 @@ impl DnmpcController {
                         }
                         Kind::Pitch => zl[dynm.pitch_index().unwrap_or(0)].abs() - (ins.bound - rho) - slack,
                     };
-                    if violation > SCREENING_TOL {
+                    if violation > -near {
                         let add = if tight { ROW_TIGHT | (full & ROW_TUBE_SLACK) } else { ROW_NOMINAL };
-                        ws.qp_rows[inst * pts + s] |= add;
-                        restored += 1;
+                        ws.near[inst * pts + s] |= add;
+                        restored += (violation > SCREENING_TOL) as usize;
                     }
                 }
+            }
+        }
+        if restored > 0 {
+            for (q, n) in ws.qp_rows.iter_mut().zip(&ws.near) {
+                *q |= n;
             }
         }
         restored

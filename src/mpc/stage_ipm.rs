@@ -32,6 +32,10 @@ const MAX_SOC: usize = 16;
 /// Iterations after which a structured solve counts as stalled and the QP goes to
 /// Clarabel: the paper's QPs converge in 14–25 (median 16); the 1–2 % that do not are
 /// stalls (complementarity closing before feasibility), better handed over than iterated.
+/// Iterative-refinement corrections per Newton direction at most (each one only while
+/// it halves the error).
+const REFINE_STEPS: usize = 3;
+
 pub const STALL_ITERATIONS: u32 = 50;
 
 /// AlmostSolved: every residual within this factor of the tolerance (5e-5 relative with
@@ -1430,12 +1434,20 @@ impl StageIpm {
             }
             return;
         }
-        self.sx.copy_from_slice(&self.dx);
-        self.sy.copy_from_slice(&self.dy);
-        self.sz.copy_from_slice(&self.dz);
-        self.kkt_residual();
         let (dtol, ptol) = self.refine_below;
-        if inf_norm(&self.kx) > dtol || inf_norm(&self.ky).max(inf_norm(&self.kz)) > ptol {
+        let mut last = f64::INFINITY;
+        for _ in 0..REFINE_STEPS {
+            self.sx.copy_from_slice(&self.dx);
+            self.sy.copy_from_slice(&self.dy);
+            self.sz.copy_from_slice(&self.dz);
+            self.kkt_residual();
+            let (de, pe) = (inf_norm(&self.kx), inf_norm(&self.ky).max(inf_norm(&self.kz)));
+            // stop when accurate, or when a correction no longer reduces the error
+            let err = (de / dtol).max(pe / ptol);
+            if err <= 1.0 || err >= 0.5 * last {
+                break;
+            }
+            last = err;
             self.solve_kkt();
             for j in 0..self.dim {
                 self.dx[j] += self.sx[j];
@@ -1446,10 +1458,6 @@ impl StageIpm {
             for r in 0..self.dz.len() {
                 self.dz[r] += self.sz[r];
             }
-        } else {
-            self.dx.copy_from_slice(&self.sx);
-            self.dy.copy_from_slice(&self.sy);
-            self.dz.copy_from_slice(&self.sz);
         }
         // Δs = wl − W²Δz
         self.apply_wsq(true);

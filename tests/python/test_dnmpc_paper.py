@@ -127,14 +127,18 @@ def _assert_enters_and_stays(run):
             f"({e['exits_after_first_entry']} exits; inside to the end from {e['inside_from_time']})")
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "agents 1 and 2 enter Ω at 2.5/2.3 s and leave it once at 4.3 s (inside from 5.0/5.1 s to the end; agent 3 stays from 2.3 s): the sinusoidal w pushes a resting unicycle sideways (V ≈ 0.0037 > ε_Ω) and the SCP, linearised at v ≈ 0, cannot see the turn-move-turn manoeuvre")
 def test_lyapunov_falls_below_eps_omega_and_stays_there_in_10s(run10):
     _assert_enters_and_stays(run10)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "agents 1 and 2 leave Ω once at 4.3 s (inside from 5.0/5.1 s through 100 s); see the 10 s test")
 def test_lyapunov_stays_below_eps_omega_once_entered_through_100s(run100):
+    # Met, but narrowly (Dec 13): the agents enter Ω at 2.2-2.5 s and stay; agent 0's
+    # largest V after entry is 0.003494 at 97.3 s against ε_Ω = 0.0035, and its per-10 s
+    # peak creeps up (0.0014 at 10-20 s to 0.0035 at 90-100 s). The unicycle's
+    # linearisation at rest is not stabilizable, so no theorem holds V down: the zero-mean
+    # w walks a resting agent sideways until the soft terminal penalty (which acts only
+    # outside Ω) pushes back at the boundary. See the README's "Not yet met".
     assert run100.steps == 1000 and run100.times[-1] == pytest.approx(100.0)
     _assert_enters_and_stays(run100)
 
@@ -158,7 +162,7 @@ def test_every_solve_is_reported(run10):
     assert 0.0 < s["solve_time_s"]["median"] <= s["solve_time_s"]["p90"] <= s["solve_time_s"]["max"]
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "authors'-code variant: obstacle min margin 0.00993 < ε (1 tight substep, no hard violation)")
+@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "authors'-code variant: obstacle min margin 0.00992 < ε (1 tight substep, no hard violation)")
 def test_the_authors_code_variant_meets_every_10s_claim(config):
     # The authors' MATLAB choice: inter-agent constraints on the first 2 of 6 stages only
     # (configs/controllers/paper_dnmpc_authors_code.json). Every other value is the paper's.
