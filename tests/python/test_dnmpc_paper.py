@@ -10,6 +10,8 @@ margin ≥ ε) and at the control steps from the logged states.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -162,17 +164,29 @@ def test_every_solve_is_reported(run10):
     assert 0.0 < s["solve_time_s"]["median"] <= s["solve_time_s"]["p90"] <= s["solve_time_s"]["max"]
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "authors'-code variant: obstacle min margin 0.00992 < ε (1 tight substep, no hard violation)")
-def test_the_authors_code_variant_meets_every_10s_claim(config):
-    # The authors' MATLAB choice: inter-agent constraints on the first 2 of 6 stages only
-    # (configs/controllers/paper_dnmpc_authors_code.json). Every other value is the paper's.
-    run = swarmpc.run_dnmpc(config, controller="paper_dnmpc_authors_code")
+def _assert_every_10s_claim(run):
     assert_goals_reached(run)
     assert_distances_within_bounds_at_substeps(run)
     assert_distances_within_bounds_at_control_steps(run)
     assert_obstacle_distances_at_least_1_51(run)
     assert_inputs_within_bound(run)
     _assert_enters_and_stays(run)
+
+
+@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "authors'-code variant: obstacle min margin 0.00992 < ε (1 tight substep, agent 3 passing its obstacle near 0.7 s; no hard violation): the paper's w̄ = 0.1 sizes the tube, but w = 0.1 sin(2t)[1,1,1] has 2-norm up to 0.1·√3, so the real deviation can exceed ρ(s); with w̄ = 0.1·√3 the variant meets every claim (next test)")
+def test_the_authors_code_variant_meets_every_10s_claim(config):
+    # The authors' MATLAB choice: inter-agent constraints on the first 2 of 6 stages only
+    # (configs/controllers/paper_dnmpc_authors_code.json). Every other value is the paper's.
+    _assert_every_10s_claim(swarmpc.run_dnmpc(config, controller="paper_dnmpc_authors_code"))
+
+
+def test_the_authors_code_variant_with_the_disturbances_true_bound_meets_every_10s_claim(config):
+    # The same variant with the tube sized by the disturbance's actual 2-norm bound,
+    # ‖0.1 sin(2t)[1,1,1]‖ ≤ 0.1·√3, instead of the paper's scalar w̄ = 0.1.
+    text, _ = swarmpc.mpc.resolve_controller("paper_dnmpc_authors_code")
+    ctrl = json.loads(text)
+    ctrl["theory"]["disturbance_bound"] = 0.1 * np.sqrt(3.0)
+    _assert_every_10s_claim(swarmpc.run_dnmpc(config, controller=ctrl))
 
 
 def test_certify_reports_the_papers_largest_disturbance_and_tube_radius(config):
