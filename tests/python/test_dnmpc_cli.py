@@ -62,7 +62,8 @@ def test_run_dnmpc_writes_trajectories_diagnostics_metrics_and_figures(tmp_path,
     assert len(traj["times"]) == 13 and len(traj["inputs"]) == 12 and traj["seed"] == 1
     with (out / "diagnostics.csv").open() as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 12 * 3 and {"status", "wall_time_s", "fallback", "max_slack"} <= set(rows[0])
+    assert len(rows) == 12 * 3 and {"status", "wall_time_s", "fallback", "max_slack", "qp_solver_fallbacks",
+                                    "qp_screening_resolves", "qp_screened_rows"} <= set(rows[0])
     with (out / "trajectory.csv").open() as f:
         assert len(list(csv.DictReader(f))) == 13 * 3
     metrics = json.loads((out / "metrics.json").read_text())

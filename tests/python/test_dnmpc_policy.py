@@ -63,9 +63,12 @@ def test_diagnostics_carry_every_solve_report_field(config):
                       "measured_bandwidth_bits_per_s", "dropped_messages"}
     for r in d["reports"]:
         assert set(r) >= {"status", "qp_status", "scp_iterations", "wall_time_s", "max_slack", "fallback",
-                          "margins", "lyapunov", "qp_solver_fallbacks", "solver_rebuilds"}
+                          "margins", "lyapunov", "qp_solver_fallbacks", "solver_rebuilds",
+                          "qp_screening_resolves", "qp_screened_rows", "qp_rows"}
         # the shipped controller's structured QP solver takes these QPs itself
         assert r["qp_solver_fallbacks"] == 0 and r["qp_status"] in {"Solved", "AlmostSolved"}
+        # and screens rows: far-from-active ones are left out of its QPs
+        assert r["qp_screened_rows"] > 0 and r["qp_screening_resolves"] >= 0
 
 
 def test_reset_starts_a_fresh_episode(config):
