@@ -83,6 +83,9 @@ fn overrides(mut cfg: ControllerConfig) -> ControllerConfig {
         cfg.solver.qp_lifted_states = true;
         cfg.solver.qp_solver = swarmpc::mpc::config::QpSolver::Riccati;
     }
+    if let Some(v) = envf("TRUST") {
+        cfg.solver.trust_region = v;
+    }
     if let Some(v) = envf("QPSCREEN") {
         cfg.solver.qp_screening = (v >= 0.0).then_some(v);
     }
