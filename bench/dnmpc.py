@@ -367,6 +367,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"casadi is not installed ({CASADI_ERROR}): printing the Rust numbers only "
               "(pip install 'swarmpc[bench]' or pip install casadi)")
 
+    # Both controllers drive a World, whose boundary tiles are built once per process and
+    # shared: build them before any timing, so that neither side pays for it (it used to
+    # fall in the first Rust run only).
+    for c in (paper_cfg, rigid_cfg):
+        _core.World(c)
     # Rust: paper closed loop, timed as the whole call (the first call of the process is
     # the reported one; repeats show the spread).
     print(f"running Rust paper closed loop ({paper_steps} steps) x{args.repeat} ...", flush=True)

@@ -140,13 +140,41 @@ impl BoundaryShape {
             let nn = crate::geometry::norm(n);
             let dplane = (crate::geometry::dot(n, a) / nn).abs();
             min_face_distance = min_face_distance.min(dplane);
-            if let Some(hull) = SharedShape::convex_hull(&pts) {
-                parts.push((Pose::IDENTITY, hull));
+            if let Some(tile) = prism_tile(&pts).or_else(|| SharedShape::convex_hull(&pts)) {
+                parts.push((Pose::IDENTITY, tile));
             }
         }
         let tiles = parts.len();
         BoundaryShape { shape: SharedShape::compound(parts), sagitta: radius - min_face_distance, tiles }
     }
+}
+
+/// The convex polyhedron of one tile from its known faces (`pts`: inner and outer
+/// vertex of each triangle corner, interleaved): the inner and the outer triangle and
+/// the three side quads (two triangles each), every triangle wound to face away from the
+/// tile's centroid. The same solid as the convex hull of the six points, built without
+/// the general hull algorithm (which made the boundary a tenth of a paper closed loop's
+/// time, once per process).
+fn prism_tile(pts: &[Vector]) -> Option<SharedShape> {
+    if pts.len() != 6 {
+        return None;
+    }
+    let i = |k: usize| 2 * k as u32;
+    let o = |k: usize| 2 * k as u32 + 1;
+    let mut tris = vec![[i(0), i(1), i(2)], [o(0), o(1), o(2)]];
+    for k in 0..3 {
+        let l = (k + 1) % 3;
+        tris.push([i(k), i(l), o(l)]);
+        tris.push([i(k), o(l), o(k)]);
+    }
+    let centroid = pts.iter().fold(Vector::ZERO, |acc, p| acc + *p) / 6.0;
+    for t in &mut tris {
+        let (a, b, c) = (pts[t[0] as usize], pts[t[1] as usize], pts[t[2] as usize]);
+        if (b - a).cross(c - a).dot(a - centroid) < 0.0 {
+            t.swap(1, 2);
+        }
+    }
+    SharedShape::convex_mesh(pts.to_vec(), &tris)
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -167,5 +195,40 @@ mod tests {
         let b = BoundaryShape::new(10.0, 5.0);
         assert_eq!(b.tiles, 20 * 4usize.pow(SUBDIVISIONS));
         assert!(b.sagitta > 0.0 && b.sagitta < 0.01 * 10.0, "sagitta {}", b.sagitta);
+    }
+
+    #[test]
+    fn prism_tiles_are_the_convex_hulls_of_their_corners() {
+        // Same solid: the same support point in every direction, for tiles all round.
+        let (v, f) = icosphere(2);
+        let (r, th) = (10.0, 5.0);
+        for tri in f.iter().step_by(7) {
+            let mut pts = Vec::new();
+            for &k in tri {
+                let d = v[k];
+                pts.push(Vector::new(d[0] * r, d[1] * r, d[2] * r));
+                pts.push(Vector::new(d[0] * (r + th), d[1] * (r + th), d[2] * (r + th)));
+            }
+            let tile = prism_tile(&pts).expect("a tile");
+            let hull = SharedShape::convex_hull(&pts).expect("a hull");
+            let (tile, hull) = (tile.as_convex_polyhedron().unwrap(), hull.as_convex_polyhedron().unwrap());
+            assert_eq!(tile.faces().len(), hull.faces().len());
+            // the same outward face normals (contacts use them, the support points do not)
+            for face in tile.faces() {
+                assert!(
+                    hull.faces().iter().any(|h| (h.normal - face.normal).length() < 1e-9),
+                    "tile normal {:?} is not a hull normal",
+                    face.normal
+                );
+            }
+            for a in 0..12 {
+                for b in 0..6 {
+                    let (th1, ph) = (a as f64 * 0.5236, b as f64 * 0.5236 - 1.3);
+                    let d = Vector::new(ph.cos() * th1.cos(), ph.cos() * th1.sin(), ph.sin());
+                    let (p, q) = (tile.local_support_point(d), hull.local_support_point(d));
+                    assert!((p - q).length() < 1e-9, "{p:?} {q:?} along {d:?}");
+                }
+            }
+        }
     }
 }
