@@ -87,11 +87,11 @@ macro_rules! kkt {
     ($s:ident) => {
         Kkt {
             nx: &$s.nx,
-            nv: &$s.nv,
             nb: &$s.nb,
             off: &$s.off,
-            hoff: &$s.hoff,
-            h0: &$s.h0,
+            p_ptr: &$s.p_ptr,
+            p_col: &$s.p_col,
+            p_val: &$s.p_val,
             a_dyn: &$s.a_dyn,
             b_dyn: &$s.b_dyn,
             aoff: &$s.aoff,
@@ -120,6 +120,11 @@ pub struct StageIpm {
     /// Dense stage Hessians of ½xᵀPx ((nx+nv)² each) and their offsets.
     h0: Vec<f64>,
     hoff: Vec<usize>,
+    /// P in CSR over the stage-ordered variables (its nonzeros only: the dense stage
+    /// blocks are mostly zero), for the products with P.
+    p_ptr: Vec<usize>,
+    p_col: Vec<usize>,
+    p_val: Vec<f64>,
     q: Vec<f64>,
     /// Dynamics blocks: A_k (nx_{k+1} × nx_k), B_k (nx_{k+1} × nb_k), c_k.
     a_dyn: Vec<f64>,
@@ -166,7 +171,6 @@ pub struct StageIpm {
     wv: Vec<f64>,
     weta: Vec<f64>,
     // --- Riccati ---
-    hk: Vec<f64>,
     pk: Vec<f64>,
     pv: Vec<f64>,
     kk: Vec<f64>,
@@ -205,9 +209,23 @@ pub struct StageIpm {
     tsig_off: Vec<usize>,
     /// Per separable variable: H_σσ⁻¹ g_σ of the current solve.
     gsig: Vec<f64>,
-    /// Reduced stage Hessians over y = (x, u) ((nx + nb)² each) and gradients.
-    hr: Vec<f64>,
+    /// The pieces of H = P + GᵀW⁻²G the elimination needs (see `load`): reduced stage
+    /// Hessians over y = (x, u) ((nx + nb)² each, at hroff; upper triangles until
+    /// `eliminate_separable`), then per block H_σσ (upper triangle, at hq_ss + lsig_off)
+    /// and H_σy (len × ny, at hq_sy + tsig_off); `hq0` holds P's share.
+    hq: Vec<f64>,
+    hq0: Vec<f64>,
+    hq_ss: usize,
+    hq_sy: usize,
     hroff: Vec<usize>,
+    /// Places in `hq` of the upper-triangle entry pairs of each nonnegative row (in the
+    /// order of `hessian`'s pair loop) and of each cone's nc × nc Gram matrix (upper
+    /// triangle, from cone_toff).
+    row_tgt: Vec<usize>,
+    cone_tgt: Vec<usize>,
+    cone_toff: Vec<usize>,
+    /// Per variable: (block, position in the block) for a separable one (load only).
+    sig_pos: Vec<(usize, usize)>,
     gr: Vec<f64>,
     groff: Vec<usize>,
     uf: Vec<usize>,
@@ -301,6 +319,23 @@ impl StageIpm {
                 if li != lj {
                     self.h0[base + lj * sd + li] += pval[idx];
                 }
+            }
+        }
+        self.p_ptr.clear();
+        self.p_col.clear();
+        self.p_val.clear();
+        self.p_ptr.push(0);
+        for k in 0..ns {
+            let sd = nx[k] + nv[k];
+            for i in 0..sd {
+                for j in 0..sd {
+                    let h = self.h0[self.hoff[k] + i * sd + j];
+                    if h != 0.0 {
+                        self.p_col.push(self.off[k] + j);
+                        self.p_val.push(h);
+                    }
+                }
+                self.p_ptr.push(self.p_col.len());
             }
         }
         // Dynamics blocks.
@@ -608,10 +643,66 @@ impl StageIpm {
             hro += ny * ny;
             gro += ny;
         }
-        reset(&mut self.hr, hro);
         reset(&mut self.gr, gro);
+        // The Newton-system Hessian H = P + GᵀW⁻²G is only ever needed as the pieces the
+        // elimination reads: per stage the upper triangle of H_yy, per block the upper
+        // triangle of H_σσ and H_σy (no other pair of a stage's variables shares a row or
+        // a cost entry). They live side by side in `hq` (H_yy at hroff, H_σσ at
+        // hq_ss + lsig_off, H_σy at hq_sy + tsig_off), and every pair a cost entry, a
+        // nonnegative row or a cone contributes to gets its place in `hq` here, once,
+        // instead of a dense (nx+nv)² stage Hessian per iteration.
+        self.sig_pos.clear();
+        self.sig_pos.resize(o, (usize::MAX, 0));
+        for k in 0..ns {
+            for bi in self.blk_ptr[k]..self.blk_ptr[k + 1] {
+                let (st, len) = self.blk[bi];
+                for a in 0..len {
+                    self.sig_pos[self.sig_idx[st + a]] = (bi, a);
+                }
+            }
+        }
+        self.hq_ss = hro;
+        self.hq_sy = hro + lso;
+        reset(&mut self.hq0, hro + lso + tso);
+        reset(&mut self.hq, hro + lso + tso);
+        for k in 0..ns {
+            let sd = nx[k] + nv[k];
+            for i in 0..sd {
+                for j in i..sd {
+                    let h = self.h0[self.hoff[k] + i * sd + j];
+                    if h != 0.0 {
+                        let Some(t) = self.hq_target(k, i, j) else { return false };
+                        self.hq0[t] += h;
+                    }
+                }
+            }
+        }
+        self.row_tgt.clear();
+        for r in 0..self.n_lin {
+            let k = self.row_stage[r];
+            let o = self.off[k];
+            let (p0, p1) = (self.g_ptr[r], self.g_ptr[r + 1]);
+            for a in p0..p1 {
+                for bb in a..p1 {
+                    let Some(t) = self.hq_target(k, self.g_col[a] - o, self.g_col[bb] - o) else { return false };
+                    self.row_tgt.push(t);
+                }
+            }
+        }
+        self.cone_tgt.clear();
+        self.cone_toff.clear();
+        for c in 0..self.socs.len() {
+            let sc = self.socs[c];
+            self.cone_toff.push(self.cone_tgt.len());
+            for a in 0..sc.nc {
+                for bb in a..sc.nc {
+                    let (la, lb) = (self.gcols[sc.coff + a], self.gcols[sc.coff + bb]);
+                    let Some(t) = self.hq_target(sc.stage, la, lb) else { return false };
+                    self.cone_tgt.push(t);
+                }
+            }
+        }
         // Riccati buffers (controls: the nb inputs).
-        reset(&mut self.hk, ho);
         self.xoff_p.clear();
         self.koff.clear();
         self.loff.clear();
@@ -645,6 +736,9 @@ impl StageIpm {
             + self.perm.capacity()
             + self.h0.capacity()
             + self.hoff.capacity()
+            + self.p_ptr.capacity()
+            + self.p_col.capacity()
+            + self.p_val.capacity()
             + self.q.capacity()
             + self.a_dyn.capacity()
             + self.b_dyn.capacity()
@@ -679,7 +773,6 @@ impl StageIpm {
             + self.wroot.capacity()
             + self.wv.capacity()
             + self.weta.capacity()
-            + self.hk.capacity()
             + self.pk.capacity()
             + self.pv.capacity()
             + self.kk.capacity()
@@ -704,7 +797,12 @@ impl StageIpm {
             + self.lsig_off.capacity()
             + self.tsig_off.capacity()
             + self.gsig.capacity()
-            + self.hr.capacity()
+            + self.hq.capacity()
+            + self.hq0.capacity()
+            + self.row_tgt.capacity()
+            + self.cone_tgt.capacity()
+            + self.cone_toff.capacity()
+            + self.sig_pos.capacity()
             + self.hroff.capacity()
             + self.gr.capacity()
             + self.groff.capacity()
@@ -868,17 +966,13 @@ impl StageIpm {
 
     fn primal_cost(&self) -> f64 {
         let mut c = 0.0;
-        for k in 0..self.n_stages {
-            let sd = self.nx[k] + self.nv[k];
-            let o = self.off[k];
-            let h = &self.h0[self.hoff[k]..self.hoff[k] + sd * sd];
-            for i in 0..sd {
-                let mut acc = 0.0;
-                for j in 0..sd {
-                    acc += h[i * sd + j] * self.x[o + j];
-                }
-                c += 0.5 * self.x[o + i] * acc + self.q[o + i] * self.x[o + i];
+        for (i, (&xi, &qi)) in self.x.iter().zip(&self.q).enumerate() {
+            let (p0, p1) = (self.p_ptr[i], self.p_ptr[i + 1]);
+            let mut acc = 0.0;
+            for (&j, &h) in self.p_col[p0..p1].iter().zip(&self.p_val[p0..p1]) {
+                acc += h * self.x[j];
             }
+            c += 0.5 * xi * acc + qi * xi;
         }
         c
     }
@@ -976,77 +1070,70 @@ impl StageIpm {
     /// Stage Hessians H0_k + G_kᵀW_k⁻²G_k and the Riccati factorization. False when a
     /// reduced Hessian is not positive definite.
     fn factor(&mut self) -> bool {
-        self.hessian_rows();
-        self.hessian_cones();
-        self.mirror_hessians();
+        self.hessian();
         self.eliminate_separable() && self.riccati_factor()
     }
 
-    /// H_k = P_k + Σ (z/s) g gᵀ over the nonnegative rows (upper triangles).
-    fn hessian_rows(&mut self) {
-        self.hk.copy_from_slice(&self.h0);
-        for r in 0..self.n_lin {
-            let k = self.row_stage[r];
-            let sd = self.nx[k] + self.nv[k];
-            let (base, o) = (self.hoff[k], self.off[k]);
-            let w = self.wlin[r];
-            let (p0, p1) = (self.g_ptr[r], self.g_ptr[r + 1]);
-            // upper triangle only (mirrored below); row entries are sorted by column
-            for a in p0..p1 {
-                // hoff[k] ≥ off[k] (Σ sd² ≥ Σ sd), so this never underflows
-                let ra = base + (self.g_col[a] - o) * sd - o;
-                let va = w * self.g_val[a];
-                for bb in a..p1 {
-                    self.hk[ra + self.g_col[bb]] += va * self.g_val[bb];
+    /// Place in `hq` of the (i, j) entry (stage-local, i ≤ j) of stage k's Hessian; None
+    /// for two separable variables of different blocks (no row or cost entry couples them).
+    fn hq_target(&self, k: usize, i: usize, j: usize) -> Option<usize> {
+        let ny = self.nx[k] + self.nb[k];
+        let o = self.off[k];
+        if j < ny {
+            return Some(self.hroff[k] + i * ny + j);
+        }
+        let (bj, pj) = self.sig_pos[o + j];
+        if i < ny {
+            return Some(self.hq_sy + self.tsig_off[bj] + pj * ny + i);
+        }
+        let (bi, pi) = self.sig_pos[o + i];
+        (bi == bj).then(|| self.hq_ss + self.lsig_off[bj] + pi * self.blk[bj].1 + pj)
+    }
+
+    /// hq = P + Σ (z/s) g gᵀ over the nonnegative rows + (W⁻¹G_c)ᵀ(W⁻¹G_c) over the
+    /// cones, in the pieces of `hq` (upper triangles), each entry summed in the order of
+    /// the dense stage Hessian it replaces.
+    fn hessian(&mut self) {
+        self.hq.copy_from_slice(&self.hq0);
+        let hq = &mut self.hq[..];
+        let mut tgt = self.row_tgt.iter();
+        for (r, &w) in self.wlin.iter().enumerate() {
+            let vals = &self.g_val[self.g_ptr[r]..self.g_ptr[r + 1]];
+            for (a, &ga) in vals.iter().enumerate() {
+                let va = w * ga;
+                for (&gb, &t) in vals[a..].iter().zip(&mut tgt) {
+                    hq[t] += va * gb;
                 }
             }
         }
-    }
-
-    /// H_k += (W⁻¹G_c)ᵀ(W⁻¹G_c) over the second-order cones (upper triangles).
-    fn hessian_cones(&mut self) {
-        for c in 0..self.socs.len() {
-            let sc = self.socs[c];
-            let (d, k, nc) = (sc.dim, sc.stage, sc.nc);
-            let sd = self.nx[k] + self.nv[k];
+        for (c, sc) in self.socs.iter().enumerate() {
+            let (d, nc) = (sc.dim, sc.nc);
             let g = &self.gdense[sc.goff..sc.goff + d * nc];
             let v = &self.wv[sc.start..sc.start + d];
-            let eta = self.weta[c];
-            let cols = &self.gcols[sc.coff..sc.coff + nc];
-            // tm = W⁻¹ G (d × nc), column by column
-            let mut col = [0.0; MAX_SOC];
-            let mut out = [0.0; MAX_SOC];
-            for j in 0..nc {
-                for i in 0..d {
-                    col[i] = g[i * nc + j];
+            let ie = 1.0 / self.weta[c];
+            // tm = (W⁻¹G)ᵀ (nc × d, so that the Gram products below read rows), column j
+            // of G mapped as `winv_apply` does
+            let tm = &mut self.tm[..nc * d];
+            for (j, out) in tm.chunks_exact_mut(d).enumerate() {
+                let mut v1x1 = 0.0;
+                for i in 1..d {
+                    v1x1 += v[i] * g[i * nc + j];
                 }
-                winv_apply(v, eta, &col[..d], &mut out[..d]);
-                for i in 0..d {
-                    self.tm[i * nc + j] = out[i];
+                let cj = 2.0 * (v[0] * g[j] - v1x1) * ie;
+                out[0] = cj * v[0] - g[j] * ie;
+                for i in 1..d {
+                    out[i] = g[i * nc + j] * ie - cj * v[i];
                 }
             }
-            // H[cols, cols] += (W⁻¹G)ᵀ(W⁻¹G)
-            let base = self.hoff[k];
+            let mut tgt = self.cone_tgt[self.cone_toff[c]..].iter();
             for a in 0..nc {
-                let ra = base + cols[a] * sd;
-                for bcol in a..nc {
+                let ta = &tm[a * d..(a + 1) * d];
+                for (tb, &t) in tm[a * d..].chunks_exact(d).zip(&mut tgt) {
                     let mut acc = 0.0;
-                    for i in 0..d {
-                        acc += self.tm[i * nc + a] * self.tm[i * nc + bcol];
+                    for (x, y) in ta.iter().zip(tb) {
+                        acc += x * y;
                     }
-                    self.hk[ra + cols[bcol]] += acc;
-                }
-            }
-        }
-    }
-
-    fn mirror_hessians(&mut self) {
-        for k in 0..self.n_stages {
-            let sd = self.nx[k] + self.nv[k];
-            let h = &mut self.hk[self.hoff[k]..self.hoff[k] + sd * sd];
-            for i in 0..sd {
-                for j in 0..i {
-                    h[i * sd + j] = h[j * sd + i];
+                    hq[t] += acc;
                 }
             }
         }
@@ -1054,50 +1141,52 @@ impl StageIpm {
 
     fn eliminate_separable(&mut self) -> bool {
         // Eliminate the separable blocks: H_yy − H_yσ H_σσ⁻¹ H_σy per stage.
+        let (hr, rest) = self.hq.split_at_mut(self.hq_ss);
+        let (hss, hsy) = rest.split_at_mut(self.hq_sy - self.hq_ss);
         for k in 0..self.n_stages {
-            let (nxk, nvk, nbk) = (self.nx[k], self.nv[k], self.nb[k]);
-            let (sd, ny) = (nxk + nvk, nxk + nbk);
-            let hb = self.hoff[k];
-            let o = self.off[k];
-            let hro = self.hroff[k];
-            for i in 0..ny {
-                for j in 0..ny {
-                    self.hr[hro + i * ny + j] = self.hk[hb + i * sd + j];
+            let ny = self.nx[k] + self.nb[k];
+            let hr = &mut hr[self.hroff[k]..self.hroff[k] + ny * ny];
+            for i in 1..ny {
+                for j in 0..i {
+                    hr[i * ny + j] = hr[j * ny + i];
                 }
             }
             for bi in self.blk_ptr[k]..self.blk_ptr[k + 1] {
-                let (st, len) = self.blk[bi];
+                let len = self.blk[bi].1;
                 let (lo, to) = (self.lsig_off[bi], self.tsig_off[bi]);
+                let lsig = &mut self.lsig[lo..lo + len * len];
+                let hs = &hss[lo..lo + len * len];
                 for a in 0..len {
-                    let la = self.sig_idx[st + a] - o;
                     for c in 0..len {
-                        let lc = self.sig_idx[st + c] - o;
-                        self.lsig[lo + a * len + c] = self.hk[hb + la * sd + lc];
+                        lsig[a * len + c] = hs[a.min(c) * len + a.max(c)];
                     }
-                    self.lsig[lo + a * len + a] += 1e-11;
+                    lsig[a * len + a] += 1e-11;
                 }
-                if !invert_spd(&mut self.lsig[lo..lo + len * len], len, &mut self.chol_tmp) {
+                if !invert_spd(lsig, len, &mut self.chol_tmp) {
                     return false;
                 }
                 // T = H_σσ⁻¹ H_σy
+                let hsy = &hsy[to..to + len * ny];
+                let tsig = &mut self.tsig[to..to + len * ny];
                 for a in 0..len {
                     for c in 0..ny {
                         let mut acc = 0.0;
                         for b in 0..len {
-                            acc += self.lsig[lo + a * len + b] * self.hk[hb + (self.sig_idx[st + b] - o) * sd + c];
+                            acc += lsig[a * len + b] * hsy[b * ny + c];
                         }
-                        self.tsig[to + a * ny + c] = acc;
+                        tsig[a * ny + c] = acc;
                     }
                 }
                 // hr −= H_yσ T
                 for i in 0..ny {
+                    let hri = &mut hr[i * ny..(i + 1) * ny];
                     for a in 0..len {
-                        let hia = self.hk[hb + i * sd + (self.sig_idx[st + a] - o)];
+                        let hia = hsy[a * ny + i];
                         if hia == 0.0 {
                             continue;
                         }
-                        for j in 0..ny {
-                            self.hr[hro + i * ny + j] -= hia * self.tsig[to + a * ny + j];
+                        for (h, t) in hri.iter_mut().zip(&tsig[a * ny..(a + 1) * ny]) {
+                            *h -= hia * t;
                         }
                     }
                 }
@@ -1114,7 +1203,7 @@ impl StageIpm {
             let ny = nxk + nbk;
             let hro = self.hroff[k];
             // Q blocks in tm2 (ny × ny): start from the reduced H_k.
-            self.tm2[..ny * ny].copy_from_slice(&self.hr[hro..hro + ny * ny]);
+            self.tm2[..ny * ny].copy_from_slice(&self.hq[hro..hro + ny * ny]);
             if k + 1 < ns {
                 let nx1 = self.nx[k + 1];
                 let f = &self.pk[self.xoff_p[k + 1]..self.xoff_p[k + 1] + nx1 * nx1];
@@ -1194,9 +1283,9 @@ impl StageIpm {
         let ns = self.n_stages;
         // Reduced gradients g_y − H_yσ H_σσ⁻¹ g_σ.
         for k in 0..ns {
-            let (nxk, nvk, nbk) = (self.nx[k], self.nv[k], self.nb[k]);
-            let (sd, ny) = (nxk + nvk, nxk + nbk);
-            let (o, hb, gro) = (self.off[k], self.hoff[k], self.groff[k]);
+            let (nxk, nbk) = (self.nx[k], self.nb[k]);
+            let ny = nxk + nbk;
+            let (o, gro) = (self.off[k], self.groff[k]);
             for i in 0..ny {
                 self.gr[gro + i] = self.grad[o + i];
             }
@@ -1210,10 +1299,11 @@ impl StageIpm {
                     }
                     self.gsig[st + a] = acc;
                 }
+                let hsy = &self.hq[self.hq_sy + self.tsig_off[bi]..];
                 for i in 0..ny {
                     let mut acc = 0.0;
                     for a in 0..len {
-                        acc += self.hk[hb + i * sd + (self.sig_idx[st + a] - o)] * self.gsig[st + a];
+                        acc += hsy[a * ny + i] * self.gsig[st + a];
                     }
                     self.gr[gro + i] -= acc;
                 }
@@ -1609,11 +1699,11 @@ fn shift_into_cone(v: &mut [f64], n_lin: usize, socs: &[Soc]) {
 
 struct Kkt<'a> {
     nx: &'a [usize],
-    nv: &'a [usize],
     nb: &'a [usize],
     off: &'a [usize],
-    hoff: &'a [usize],
-    h0: &'a [f64],
+    p_ptr: &'a [usize],
+    p_col: &'a [usize],
+    p_val: &'a [f64],
     a_dyn: &'a [f64],
     b_dyn: &'a [f64],
     aoff: &'a [usize],
@@ -1627,17 +1717,13 @@ impl Kkt<'_> {
     /// out_x += P x + Eᵀy + Gᵀz, out_y += E x (E x = x_{k+1} − A x_k − B v_k), out_z += G x.
     fn add_product(&self, x: &[f64], y: &[f64], z: &[f64], out_x: &mut [f64], out_y: &mut [f64], out_z: &mut [f64]) {
         let ns = self.nx.len();
-        for k in 0..ns {
-            let sd = self.nx[k] + self.nv[k];
-            let o = self.off[k];
-            let h = &self.h0[self.hoff[k]..self.hoff[k] + sd * sd];
-            for i in 0..sd {
-                let mut acc = 0.0;
-                for j in 0..sd {
-                    acc += h[i * sd + j] * x[o + j];
-                }
-                out_x[o + i] += acc;
+        for (i, ox) in out_x.iter_mut().enumerate() {
+            let (p0, p1) = (self.p_ptr[i], self.p_ptr[i + 1]);
+            let mut acc = 0.0;
+            for (&j, &h) in self.p_col[p0..p1].iter().zip(&self.p_val[p0..p1]) {
+                acc += h * x[j];
             }
+            *ox += acc;
         }
         let mut e = 0;
         for k in 0..ns - 1 {
