@@ -481,7 +481,7 @@ impl StageIpm {
                 r += 1;
             }
             if is_soc {
-                if d > MAX_SOC {
+                if d == 0 || d > MAX_SOC {
                     return false;
                 }
                 let stage = cone_stage.unwrap_or(0);
@@ -1282,143 +1282,125 @@ impl StageIpm {
     fn riccati_solve(&mut self) {
         let ns = self.n_stages;
         // Reduced gradients g_y − H_yσ H_σσ⁻¹ g_σ.
+        let hsy_all = &self.hq[self.hq_sy..];
         for k in 0..ns {
-            let (nxk, nbk) = (self.nx[k], self.nb[k]);
-            let ny = nxk + nbk;
-            let (o, gro) = (self.off[k], self.groff[k]);
-            for i in 0..ny {
-                self.gr[gro + i] = self.grad[o + i];
-            }
+            let ny = self.nx[k] + self.nb[k];
+            let o = self.off[k];
+            let gr = &mut self.gr[self.groff[k]..self.groff[k] + ny];
+            gr.copy_from_slice(&self.grad[o..o + ny]);
             for bi in self.blk_ptr[k]..self.blk_ptr[k + 1] {
                 let (st, len) = self.blk[bi];
-                let lo = self.lsig_off[bi];
-                for a in 0..len {
+                let lsig = &self.lsig[self.lsig_off[bi]..][..len * len];
+                let idx = &self.sig_idx[st..st + len];
+                let gsig = &mut self.gsig[st..st + len];
+                for (g, lrow) in gsig.iter_mut().zip(lsig.chunks_exact(len)) {
                     let mut acc = 0.0;
-                    for b in 0..len {
-                        acc += self.lsig[lo + a * len + b] * self.grad[self.sig_idx[st + b]];
+                    for (l, &j) in lrow.iter().zip(idx) {
+                        acc += l * self.grad[j];
                     }
-                    self.gsig[st + a] = acc;
+                    *g = acc;
                 }
-                let hsy = &self.hq[self.hq_sy + self.tsig_off[bi]..];
-                for i in 0..ny {
+                let hsy = &hsy_all[self.tsig_off[bi]..][..len * ny];
+                for (i, g) in gr.iter_mut().enumerate() {
                     let mut acc = 0.0;
-                    for a in 0..len {
-                        acc += hsy[a * ny + i] * self.gsig[st + a];
+                    for (a, &gs) in gsig.iter().enumerate() {
+                        acc += hsy[a * ny + i] * gs;
                     }
-                    self.gr[gro + i] -= acc;
+                    *g -= acc;
                 }
             }
         }
-        // Backward: p_k (in pv) and kff.
-        let mut vo_acc: usize = self.nb.iter().sum();
-        let mut xo_acc: usize = self.nx.iter().sum();
+        // Backward: p_k (in pv) and kff; the stage gradient q = (q_x, q_u) accumulates
+        // Dᵀ(P_{k+1} c_k + p_{k+1}) in place.
+        let mut vo = self.kff.len();
+        let mut xo = self.pv.len();
         for k in (0..ns).rev() {
             let (nxk, nbk) = (self.nx[k], self.nb[k]);
-            vo_acc -= nbk;
-            xo_acc -= nxk;
-            let gro = self.groff[k];
-            // qx in t1[..nxk], qu in t2[..nbk]
-            for i in 0..nxk {
-                self.t1[i] = self.gr[gro + i];
-            }
-            for i in 0..nbk {
-                self.t2[i] = self.gr[gro + nxk + i];
-            }
+            let ny = nxk + nbk;
+            vo -= nbk;
+            xo -= nxk;
+            let q = &mut self.gr[self.groff[k]..self.groff[k] + ny];
             if k + 1 < ns {
                 let nx1 = self.nx[k + 1];
-                let f = &self.pk[self.xoff_p[k + 1]..];
-                let p1 = &self.pv[xo_acc + nxk..xo_acc + nxk + nx1];
-                let c = &self.cvec[self.coff[k]..self.coff[k] + nx1];
-                for i in 0..nx1 {
-                    let mut acc = p1[i];
-                    for l in 0..nx1 {
-                        acc += f[i * nx1 + l] * c[l];
+                let f = &self.pk[self.xoff_p[k + 1]..][..nx1 * nx1];
+                let p1 = &self.pv[xo + nxk..][..nx1];
+                let c = &self.cvec[self.coff[k]..][..nx1];
+                let dm = &self.d_dyn[self.doff[k]..][..nx1 * ny];
+                for (l, &p) in p1.iter().enumerate() {
+                    let (frow, drow) = (&f[l * nx1..(l + 1) * nx1], &dm[l * ny..(l + 1) * ny]);
+                    let mut fl = p;
+                    for (fv, cv) in frow.iter().zip(c) {
+                        fl += fv * cv;
                     }
-                    self.tm[i] = acc;
-                }
-                let a = &self.a_dyn[self.aoff[k]..];
-                let b = &self.b_dyn[self.boff[k]..];
-                for l in 0..nx1 {
-                    let fl = self.tm[l];
-                    for i in 0..nxk {
-                        self.t1[i] += a[l * nxk + i] * fl;
-                    }
-                    for i in 0..nbk {
-                        self.t2[i] += b[l * nbk + i] * fl;
+                    for (qi, di) in q.iter_mut().zip(drow) {
+                        *qi += di * fl;
                     }
                 }
             }
+            let (qx, qu) = q.split_at(nxk);
             // kff = −Quu⁻¹ qu
-            let lo = self.loff[k];
-            for i in 0..nbk {
-                self.kff[vo_acc + i] = self.t2[i];
-            }
-            chol_solve(&self.lvv[lo..lo + nbk * nbk], nbk, &mut self.kff[vo_acc..vo_acc + nbk]);
-            for i in 0..nbk {
-                self.kff[vo_acc + i] = -self.kff[vo_acc + i];
-            }
+            let kff = &mut self.kff[vo..vo + nbk];
+            kff.copy_from_slice(qu);
+            chol_solve(&self.lvv[self.loff[k]..][..nbk * nbk], nbk, kff);
+            kff.iter_mut().for_each(|x| *x = -*x);
             // p_k = qx + Kᵀ qu
-            let ko = self.koff[k];
-            for i in 0..nxk {
-                let mut acc = self.t1[i];
-                for l in 0..nbk {
-                    acc += self.kk[ko + l * nxk + i] * self.t2[l];
+            let kk = &self.kk[self.koff[k]..][..nbk * nxk];
+            for (i, (p, &qxi)) in self.pv[xo..xo + nxk].iter_mut().zip(qx).enumerate() {
+                let mut acc = qxi;
+                for (l, &qul) in qu.iter().enumerate() {
+                    acc += kk[l * nxk + i] * qul;
                 }
-                self.pv[xo_acc + i] = acc;
+                *p = acc;
             }
         }
         // Forward.
-        let mut vo = 0;
-        let mut xo = 0;
-        let mut e = 0;
+        let (mut vo, mut xo, mut e) = (0, 0, 0);
         for k in 0..ns {
             let (nxk, nbk) = (self.nx[k], self.nb[k]);
             let ny = nxk + nbk;
             let o = self.off[k];
-            let ko = self.koff[k];
-            for i in 0..nbk {
-                let mut acc = self.kff[vo + i];
-                for j in 0..nxk {
-                    acc += self.kk[ko + i * nxk + j] * self.dx[o + j];
+            let kk = &self.kk[self.koff[k]..][..nbk * nxk];
+            let (xk, uk) = self.dx[o..o + ny].split_at_mut(nxk);
+            for (i, (u, &kf)) in uk.iter_mut().zip(&self.kff[vo..vo + nbk]).enumerate() {
+                let mut acc = kf;
+                for (kv, xv) in kk[i * nxk..(i + 1) * nxk].iter().zip(&*xk) {
+                    acc += kv * xv;
                 }
-                self.dx[o + nxk + i] = acc;
+                *u = acc;
             }
             // separable: σ = −(H_σσ⁻¹g_σ + T y)
             for bi in self.blk_ptr[k]..self.blk_ptr[k + 1] {
                 let (st, len) = self.blk[bi];
-                let to = self.tsig_off[bi];
+                let tsig = &self.tsig[self.tsig_off[bi]..][..len * ny];
                 for a in 0..len {
-                    let mut acc = self.gsig[st + a];
-                    for j in 0..ny {
-                        acc += self.tsig[to + a * ny + j] * self.dx[o + j];
-                    }
+                    let y = &self.dx[o..o + ny];
+                    let acc =
+                        tsig[a * ny..(a + 1) * ny].iter().zip(y).fold(self.gsig[st + a], |acc, (t, x)| acc + t * x);
                     self.dx[self.sig_idx[st + a]] = -acc;
                 }
             }
             if k + 1 < ns {
                 let nx1 = self.nx[k + 1];
-                let o1 = self.off[k + 1];
-                let a = &self.a_dyn[self.aoff[k]..];
-                let b = &self.b_dyn[self.boff[k]..];
-                for i in 0..nx1 {
-                    let mut acc = self.cvec[self.coff[k] + i];
-                    for l in 0..nxk {
-                        acc += a[i * nxk + l] * self.dx[o + l];
+                let (head, tail) = self.dx.split_at_mut(self.off[k + 1]);
+                let (y, x1) = (&head[o..o + ny], &mut tail[..nx1]);
+                let dm = &self.d_dyn[self.doff[k]..][..nx1 * ny];
+                let c = &self.cvec[self.coff[k]..][..nx1];
+                for (i, (xi, &ci)) in x1.iter_mut().zip(c).enumerate() {
+                    let mut acc = ci;
+                    for (dv, yv) in dm[i * ny..(i + 1) * ny].iter().zip(y) {
+                        acc += dv * yv;
                     }
-                    for c in 0..nbk {
-                        acc += b[i * nbk + c] * self.dx[o + nxk + c];
-                    }
-                    self.dx[o1 + i] = acc;
+                    *xi = acc;
                 }
                 // multiplier of the dynamics rows: y_k = −(P_{k+1} x_{k+1} + p_{k+1})
-                let f = &self.pk[self.xoff_p[k + 1]..];
+                let f = &self.pk[self.xoff_p[k + 1]..][..nx1 * nx1];
                 let p1 = &self.pv[xo + nxk..xo + nxk + nx1];
-                for i in 0..nx1 {
-                    let mut acc = p1[i];
-                    for l in 0..nx1 {
-                        acc += f[i * nx1 + l] * self.dx[o1 + l];
+                for (i, (dy, &p)) in self.dy[e..e + nx1].iter_mut().zip(p1).enumerate() {
+                    let mut acc = p;
+                    for (fv, xv) in f[i * nx1..(i + 1) * nx1].iter().zip(&*x1) {
+                        acc += fv * xv;
                     }
-                    self.dy[e + i] = -acc;
+                    *dy = -acc;
                 }
                 e += nx1;
             }
@@ -1774,8 +1756,20 @@ fn uf_union(p: &mut [usize], a: usize, b: usize) {
     }
 }
 
+// The cone kernels below run a few times per cone and Newton solve on 3-dimensional
+// cones mostly: inlined, with that case in straight-line code (the same sums in the same
+// order as the general loops, so the same results).
+
 /// out = W x with W = η(2vvᵀ − J).
+#[inline]
 fn w_apply(v: &[f64], eta: f64, x: &[f64], out: &mut [f64]) {
+    if let ([v0, v1, v2], [x0, x1, x2], [o0, o1, o2]) = (v, x, &mut *out) {
+        let vx = v0 * x0 + v1 * x1 + v2 * x2;
+        *o0 = eta * (2.0 * v0 * vx - x0);
+        *o1 = eta * (2.0 * v1 * vx + x1);
+        *o2 = eta * (2.0 * v2 * vx + x2);
+        return;
+    }
     let vx: f64 = v.iter().zip(x).map(|(a, b)| a * b).sum();
     out[0] = eta * (2.0 * v[0] * vx - x[0]);
     for i in 1..v.len() {
@@ -1784,7 +1778,17 @@ fn w_apply(v: &[f64], eta: f64, x: &[f64], out: &mut [f64]) {
 }
 
 /// out = W⁻¹ x = η⁻¹(2Jv(Jv)ᵀ − J) x.
+#[inline]
 fn winv_apply(v: &[f64], eta: f64, x: &[f64], out: &mut [f64]) {
+    if let ([v0, v1, v2], [x0, x1, x2], [o0, o1, o2]) = (v, x, &mut *out) {
+        let jvx = v0 * x0 - (v1 * x1 + v2 * x2);
+        let ie = 1.0 / eta;
+        let c = 2.0 * jvx * ie;
+        *o0 = c * v0 - x0 * ie;
+        *o1 = x1 * ie - c * v1;
+        *o2 = x2 * ie - c * v2;
+        return;
+    }
     let jvx: f64 = v[0] * x[0] - v[1..].iter().zip(&x[1..]).map(|(a, b)| a * b).sum::<f64>();
     let ie = 1.0 / eta;
     let c = 2.0 * jvx * ie;
@@ -1795,21 +1799,39 @@ fn winv_apply(v: &[f64], eta: f64, x: &[f64], out: &mut [f64]) {
 }
 
 /// x₀² − ‖x₁‖² as (x₀ − ‖x₁‖)(x₀ + ‖x₁‖), without the cancellation near the boundary.
+#[inline]
 fn soc_det(x: &[f64]) -> f64 {
-    let r = x[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
+    let r = soc_norm1(x);
     (x[0] - r) * (x[0] + r)
 }
 
 /// x strictly inside the second-order cone.
+#[inline]
 fn soc_interior(x: &[f64]) -> bool {
-    let r = x[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
+    let r = soc_norm1(x);
     x[0] - r > 0.0
 }
 
+/// ‖x₁‖ (x = (x₀, x₁)).
+#[inline]
+fn soc_norm1(x: &[f64]) -> f64 {
+    if let [_, x1, x2] = x {
+        return (x1 * x1 + x2 * x2).sqrt();
+    }
+    x[1..].iter().map(|v| v * v).sum::<f64>().sqrt()
+}
+
 /// Largest α ≥ 0 with x + αd in the second-order cone (x interior).
+#[inline]
 fn soc_step(x: &[f64], d: &[f64]) -> f64 {
-    let a = d[0] * d[0] - d[1..].iter().map(|v| v * v).sum::<f64>();
-    let b = x[0] * d[0] - x[1..].iter().zip(&d[1..]).map(|(p, q)| p * q).sum::<f64>();
+    let (a, b) = if let ([x0, x1, x2], [d0, d1, d2]) = (x, d) {
+        (d0 * d0 - (d1 * d1 + d2 * d2), x0 * d0 - (x1 * d1 + x2 * d2))
+    } else {
+        (
+            d[0] * d[0] - d[1..].iter().map(|v| v * v).sum::<f64>(),
+            x[0] * d[0] - x[1..].iter().zip(&d[1..]).map(|(p, q)| p * q).sum::<f64>(),
+        )
+    };
     let c = soc_det(x).max(0.0);
     // also the x0 + α d0 ≥ 0 branch
     let lin = if d[0] < 0.0 { -x[0] / d[0] } else { f64::INFINITY };
