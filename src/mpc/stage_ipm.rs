@@ -99,6 +99,8 @@ macro_rules! kkt {
             g_ptr: &$s.g_ptr,
             g_col: &$s.g_col,
             g_val: &$s.g_val,
+            gt_ptr: &$s.gt_ptr,
+            gt_entry: &$s.gt_entry,
         }
     };
 }
@@ -141,6 +143,11 @@ pub struct StageIpm {
     g_col: Vec<usize>,
     g_val: Vec<f64>,
     g_h: Vec<f64>,
+    /// Gᵀ (CSC of G: per column its rows in increasing order): the products Gᵀz gather
+    /// per column, rather than scatter per row into entries that many rows share (a
+    /// chain of dependent stores); the sums keep the row order.
+    gt_ptr: Vec<usize>,
+    gt_entry: Vec<(usize, f64)>,
     row_stage: Vec<usize>,
     n_lin: usize,
     socs: Vec<Soc>,
@@ -222,6 +229,10 @@ pub struct StageIpm {
     /// order of `hessian`'s pair loop) and of each cone's nc × nc Gram matrix (upper
     /// triangle, from cone_toff).
     row_tgt: Vec<usize>,
+    /// The nonnegative rows' terms gathered per place in `hq` (from hq_ptr; in row
+    /// order): (row, g_a, g_b) adds (z/s)_row g_a g_b.
+    hq_ptr: Vec<usize>,
+    hq_terms: Vec<(usize, f64, f64)>,
     cone_tgt: Vec<usize>,
     cone_toff: Vec<usize>,
     /// Per variable: (block, position in the block) for a separable one (load only).
@@ -524,6 +535,25 @@ impl StageIpm {
             }
         }
         let m_rows = self.g_h.len();
+        self.gt_ptr.clear();
+        self.gt_ptr.resize(o + 1, 0);
+        for &c in &self.g_col {
+            self.gt_ptr[c + 1] += 1;
+        }
+        for j in 0..o {
+            self.gt_ptr[j + 1] += self.gt_ptr[j];
+        }
+        self.gt_entry.clear();
+        self.gt_entry.resize(self.g_col.len(), (0, 0.0));
+        self.uf.clear();
+        self.uf.extend_from_slice(&self.gt_ptr[..o]);
+        for r in 0..m_rows {
+            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
+                let c = self.g_col[idx];
+                self.gt_entry[self.uf[c]] = (r, self.g_val[idx]);
+                self.uf[c] += 1;
+            }
+        }
         for v in [
             &mut self.s,
             &mut self.z,
@@ -689,6 +719,33 @@ impl StageIpm {
                 }
             }
         }
+        self.hq_ptr.clear();
+        self.hq_ptr.resize(self.hq.len() + 1, 0);
+        for &t in &self.row_tgt {
+            self.hq_ptr[t + 1] += 1;
+        }
+        for t in 0..self.hq.len() {
+            self.hq_ptr[t + 1] += self.hq_ptr[t];
+        }
+        self.hq_terms.clear();
+        self.hq_terms.resize(self.row_tgt.len(), (0, 0.0, 0.0));
+        {
+            // fill in row order (uf as the per-place cursor)
+            self.uf.clear();
+            self.uf.extend_from_slice(&self.hq_ptr[..self.hq.len()]);
+            let mut p = 0;
+            for r in 0..self.n_lin {
+                let (p0, p1) = (self.g_ptr[r], self.g_ptr[r + 1]);
+                for a in p0..p1 {
+                    for bb in a..p1 {
+                        let t = self.row_tgt[p];
+                        self.hq_terms[self.uf[t]] = (r, self.g_val[a], self.g_val[bb]);
+                        self.uf[t] += 1;
+                        p += 1;
+                    }
+                }
+            }
+        }
         self.cone_tgt.clear();
         self.cone_toff.clear();
         for c in 0..self.socs.len() {
@@ -800,6 +857,10 @@ impl StageIpm {
             + self.hq.capacity()
             + self.hq0.capacity()
             + self.row_tgt.capacity()
+            + self.hq_ptr.capacity()
+            + self.hq_terms.capacity()
+            + self.gt_ptr.capacity()
+            + self.gt_entry.capacity()
             + self.cone_tgt.capacity()
             + self.cone_toff.capacity()
             + self.sig_pos.capacity()
@@ -980,12 +1041,13 @@ impl StageIpm {
     /// t3 = G x (`use_x`) or G dx.
     fn mul_g(&mut self, use_x: bool) {
         let v = if use_x { &self.x } else { &self.dx };
-        for r in 0..self.g_h.len() {
+        for (r, t) in self.t3.iter_mut().enumerate() {
+            let (p0, p1) = (self.g_ptr[r], self.g_ptr[r + 1]);
             let mut acc = 0.0;
-            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
-                acc += self.g_val[idx] * v[self.g_col[idx]];
+            for (&c, &g) in self.g_col[p0..p1].iter().zip(&self.g_val[p0..p1]) {
+                acc += g * v[c];
             }
-            self.t3[r] = acc;
+            *t = acc;
         }
     }
 
@@ -1094,17 +1156,13 @@ impl StageIpm {
     /// cones, in the pieces of `hq` (upper triangles), each entry summed in the order of
     /// the dense stage Hessian it replaces.
     fn hessian(&mut self) {
-        self.hq.copy_from_slice(&self.hq0);
         let hq = &mut self.hq[..];
-        let mut tgt = self.row_tgt.iter();
-        for (r, &w) in self.wlin.iter().enumerate() {
-            let vals = &self.g_val[self.g_ptr[r]..self.g_ptr[r + 1]];
-            for (a, &ga) in vals.iter().enumerate() {
-                let va = w * ga;
-                for (&gb, &t) in vals[a..].iter().zip(&mut tgt) {
-                    hq[t] += va * gb;
-                }
+        for (t, h) in hq.iter_mut().enumerate() {
+            let mut acc = self.hq0[t];
+            for &(r, ga, gb) in &self.hq_terms[self.hq_ptr[t]..self.hq_ptr[t + 1]] {
+                acc += self.wlin[r] * ga * gb;
             }
+            *h = acc;
         }
         for (c, sc) in self.socs.iter().enumerate() {
             let (d, nc) = (sc.dim, sc.nc);
@@ -1544,12 +1602,12 @@ impl StageIpm {
     fn solve_kkt(&mut self) {
         self.ds.copy_from_slice(&self.kz);
         self.apply_wsq_inv_ds_into_dz();
-        self.grad.copy_from_slice(&self.kx);
-        for r in 0..self.g_h.len() {
-            let zr = self.dz[r];
-            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
-                self.grad[self.g_col[idx]] += self.g_val[idx] * zr;
+        for (j, (g, &kx)) in self.grad.iter_mut().zip(&self.kx).enumerate() {
+            let mut acc = kx;
+            for &(r, v) in &self.gt_entry[self.gt_ptr[j]..self.gt_ptr[j + 1]] {
+                acc += v * self.dz[r];
             }
+            *g = acc;
         }
         for j in 0..self.n_eq() {
             self.cvec[j] = -self.ky[j];
@@ -1693,6 +1751,8 @@ struct Kkt<'a> {
     g_ptr: &'a [usize],
     g_col: &'a [usize],
     g_val: &'a [f64],
+    gt_ptr: &'a [usize],
+    gt_entry: &'a [(usize, f64)],
 }
 
 impl Kkt<'_> {
@@ -1729,14 +1789,20 @@ impl Kkt<'_> {
             }
             e += nx1;
         }
-        for r in 0..out_z.len() {
+        for (r, oz) in out_z.iter_mut().enumerate() {
+            let (p0, p1) = (self.g_ptr[r], self.g_ptr[r + 1]);
             let mut acc = 0.0;
-            let zr = z[r];
-            for idx in self.g_ptr[r]..self.g_ptr[r + 1] {
-                acc += self.g_val[idx] * x[self.g_col[idx]];
-                out_x[self.g_col[idx]] += self.g_val[idx] * zr;
+            for (&c, &g) in self.g_col[p0..p1].iter().zip(&self.g_val[p0..p1]) {
+                acc += g * x[c];
             }
-            out_z[r] += acc;
+            *oz += acc;
+        }
+        for (j, ox) in out_x.iter_mut().enumerate() {
+            let mut acc = *ox;
+            for &(r, g) in &self.gt_entry[self.gt_ptr[j]..self.gt_ptr[j + 1]] {
+                acc += g * z[r];
+            }
+            *ox = acc;
         }
     }
 }
