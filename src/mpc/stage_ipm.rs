@@ -983,8 +983,8 @@ impl StageIpm {
             self.dza.copy_from_slice(&self.dz);
             let a_aff = self.step_length(&self.dsa, &self.dza).min(1.0);
             let mut gap_aff = 0.0;
-            for r in 0..self.s.len() {
-                gap_aff += (self.s[r] + a_aff * self.dsa[r]) * (self.z[r] + a_aff * self.dza[r]);
+            for ((s, dsa), (z, dza)) in self.s.iter().zip(&self.dsa).zip(self.z.iter().zip(&self.dza)) {
+                gap_aff += (s + a_aff * dsa) * (z + a_aff * dza);
             }
             let sigma = (gap_aff / gap).clamp(0.0, 1.0).powi(3);
             // --- combined direction ---
@@ -1002,15 +1002,12 @@ impl StageIpm {
                     break 'iterations;
                 }
             }
-            for j in 0..self.dim {
-                self.x[j] += alpha * self.dx[j];
-            }
-            for j in 0..self.y.len() {
-                self.y[j] += alpha * self.dy[j];
-            }
-            for r in 0..self.s.len() {
-                self.s[r] += alpha * self.ds[r];
-                self.z[r] += alpha * self.dz[r];
+            for (v, d) in
+                [(&mut self.x, &self.dx), (&mut self.y, &self.dy), (&mut self.s, &self.ds), (&mut self.z, &self.dz)]
+            {
+                for (v, d) in v.iter_mut().zip(d) {
+                    *v += alpha * d;
+                }
             }
         }
         if best <= REDUCED_TOLERANCE_FACTOR {
@@ -1082,14 +1079,16 @@ impl StageIpm {
     /// Nesterov–Todd scaling at (s, z): nonnegative rows W² = s/z; cones
     /// W = η(2vvᵀ − J) with W z = W⁻¹ s = λ.
     fn update_scaling(&mut self) -> bool {
-        for r in 0..self.n_lin {
-            let (s, z) = (self.s[r], self.z[r]);
+        let nl = self.n_lin;
+        let lin =
+            self.s[..nl].iter().zip(&self.z[..nl]).zip(self.wlin.iter_mut().zip(&mut self.wroot)).zip(&mut self.lam);
+        for (((&s, &z), (wl, wr)), l) in lin {
             if !(s > 0.0 && z > 0.0) {
                 return false;
             }
-            self.wlin[r] = z / s;
-            self.wroot[r] = (z / s).sqrt();
-            self.lam[r] = (s * z).sqrt();
+            *wl = z / s;
+            *wr = (z / s).sqrt();
+            *l = (s * z).sqrt();
         }
         for c in 0..self.socs.len() {
             let sc = self.socs[c];
@@ -1292,43 +1291,43 @@ impl StageIpm {
                 }
             }
             // Quu → Cholesky (lower, row-major) in lvv.
-            let lo = self.loff[k];
-            for i in 0..nbk {
-                for j in 0..nbk {
-                    self.lvv[lo + i * nbk + j] = self.tm2[(nxk + i) * ny + nxk + j];
-                }
-                self.lvv[lo + i * nbk + i] += 1e-11;
+            let q = &self.tm2[..ny * ny];
+            let lvv = &mut self.lvv[self.loff[k]..][..nbk * nbk];
+            for (i, lrow) in lvv.chunks_exact_mut(nbk.max(1)).enumerate() {
+                lrow.copy_from_slice(&q[(nxk + i) * ny + nxk..(nxk + i + 1) * ny]);
+                lrow[i] += 1e-11;
             }
-            if !cholesky_regularised(&mut self.lvv[lo..lo + nbk * nbk], nbk, &mut self.chol_tmp) {
+            if !cholesky_regularised(lvv, nbk, &mut self.chol_tmp) {
                 return false;
             }
             // K = −Quu⁻¹ Qux (nb × nx), column by column.
-            let ko = self.koff[k];
+            let kk = &mut self.kk[self.koff[k]..][..nbk * nxk];
+            let col = &mut self.t1[..nbk];
             for j in 0..nxk {
-                for i in 0..nbk {
-                    self.t1[i] = self.tm2[(nxk + i) * ny + j];
+                for (i, c) in col.iter_mut().enumerate() {
+                    *c = q[(nxk + i) * ny + j];
                 }
-                chol_solve(&self.lvv[lo..lo + nbk * nbk], nbk, &mut self.t1[..nbk]);
-                for i in 0..nbk {
-                    self.kk[ko + i * nxk + j] = -self.t1[i];
+                chol_solve(lvv, nbk, col);
+                for (i, c) in col.iter().enumerate() {
+                    kk[i * nxk + j] = -c;
                 }
             }
             // P_k = Qxx + Quxᵀ K
-            let po = self.xoff_p[k];
+            let pk = &mut self.pk[self.xoff_p[k]..][..nxk * nxk];
             for i in 0..nxk {
                 for j in 0..nxk {
-                    let mut acc = self.tm2[i * ny + j];
+                    let mut acc = q[i * ny + j];
                     for l in 0..nbk {
-                        acc += self.tm2[(nxk + l) * ny + i] * self.kk[ko + l * nxk + j];
+                        acc += q[(nxk + l) * ny + i] * kk[l * nxk + j];
                     }
-                    self.pk[po + i * nxk + j] = acc;
+                    pk[i * nxk + j] = acc;
                 }
             }
             for i in 0..nxk {
                 for j in 0..i {
-                    let v = 0.5 * (self.pk[po + i * nxk + j] + self.pk[po + j * nxk + i]);
-                    self.pk[po + i * nxk + j] = v;
-                    self.pk[po + j * nxk + i] = v;
+                    let v = 0.5 * (pk[i * nxk + j] + pk[j * nxk + i]);
+                    pk[i * nxk + j] = v;
+                    pk[j * nxk + i] = v;
                 }
             }
         }
@@ -1483,16 +1482,18 @@ impl StageIpm {
     /// The cone part of the right-hand side: t3 = λ \ d_c with
     /// d_c = −λ∘λ (affine) or −λ∘λ − (W⁻¹Δs_a)∘(WΔz_a) + σμe (combined).
     fn cone_rhs(&mut self, sigma: f64, mu: f64, combined: bool) {
-        for r in 0..self.n_lin {
-            let l = self.lam[r];
-            let mut dc = -l * l;
-            if combined {
-                let ws = self.wroot[r]; // sqrt(z/s) = W⁻¹
-                let a = self.dsa[r] * ws;
-                let b = self.dza[r] / ws;
-                dc += -a * b + sigma * mu;
+        let nl = self.n_lin;
+        if combined {
+            let lin = self.t3[..nl].iter_mut().zip(&self.lam).zip(&self.wroot).zip(self.dsa.iter().zip(&self.dza));
+            for (((t, &l), &ws), (&dsa, &dza)) in lin {
+                // ws = sqrt(z/s) = W⁻¹
+                let (a, b) = (dsa * ws, dza / ws);
+                *t = (-l * l + (-a * b + sigma * mu)) / l;
             }
-            self.t3[r] = dc / l;
+        } else {
+            for (t, &l) in self.t3[..nl].iter_mut().zip(&self.lam) {
+                *t = -l * l / l;
+            }
         }
         let mut u = [0.0; MAX_SOC];
         let mut v = [0.0; MAX_SOC];
@@ -1536,9 +1537,9 @@ impl StageIpm {
     /// Δs = W(λ\d_c) − W²Δz (the linearised complementarity, exactly).
     fn direction(&mut self) {
         // wl = W(λ\d_c) in t4.
-        for r in 0..self.n_lin {
+        for ((t4, t3), wr) in self.t4.iter_mut().zip(&self.t3).zip(&self.wroot) {
             // W = sqrt(s/z) = 1/sqrt(wlin)
-            self.t4[r] = self.t3[r] / self.wroot[r];
+            *t4 = t3 / wr;
         }
         for c in 0..self.socs.len() {
             let sc = self.socs[c];
@@ -1548,8 +1549,8 @@ impl StageIpm {
         }
         self.kx.copy_from_slice(&self.rx);
         self.ky.copy_from_slice(&self.ry);
-        for r in 0..self.g_h.len() {
-            self.kz[r] = self.rz[r] + self.t4[r];
+        for ((kz, rz), t4) in self.kz.iter_mut().zip(&self.rz).zip(&self.t4) {
+            *kz = rz + t4;
         }
         self.solve_kkt();
         // One step of iterative refinement on the unreduced system: H = P + GᵀW⁻²G is
@@ -1559,8 +1560,8 @@ impl StageIpm {
         // only when the first solve's error is not far below the tolerance.
         if !self.refine_now {
             self.apply_wsq(true);
-            for r in 0..self.g_h.len() {
-                self.ds[r] = self.t4[r] - self.t3[r];
+            for ((ds, t4), t3) in self.ds.iter_mut().zip(&self.t4).zip(&self.t3) {
+                *ds = t4 - t3;
             }
             return;
         }
@@ -1579,20 +1580,16 @@ impl StageIpm {
             }
             last = err;
             self.solve_kkt();
-            for j in 0..self.dim {
-                self.dx[j] += self.sx[j];
-            }
-            for j in 0..self.dy.len() {
-                self.dy[j] += self.sy[j];
-            }
-            for r in 0..self.dz.len() {
-                self.dz[r] += self.sz[r];
+            for (d, s) in [(&mut self.dx, &self.sx), (&mut self.dy, &self.sy), (&mut self.dz, &self.sz)] {
+                for (d, s) in d.iter_mut().zip(s) {
+                    *d += s;
+                }
             }
         }
         // Δs = wl − W²Δz
         self.apply_wsq(true);
-        for r in 0..self.g_h.len() {
-            self.ds[r] = self.t4[r] - self.t3[r];
+        for ((ds, t4), t3) in self.ds.iter_mut().zip(&self.t4).zip(&self.t3) {
+            *ds = t4 - t3;
         }
     }
 
@@ -1614,8 +1611,8 @@ impl StageIpm {
         }
         self.riccati_solve();
         self.mul_g(false);
-        for r in 0..self.g_h.len() {
-            self.ds[r] = self.t3[r] + self.kz[r];
+        for ((ds, t3), kz) in self.ds.iter_mut().zip(&self.t3).zip(&self.kz) {
+            *ds = t3 + kz;
         }
         self.apply_wsq_inv_ds_into_dz();
     }
@@ -1637,8 +1634,8 @@ impl StageIpm {
     /// t3 = W² dz (`from_dz`) or W² sz.
     fn apply_wsq(&mut self, from_dz: bool) {
         let v = if from_dz { &self.dz } else { &self.sz };
-        for r in 0..self.n_lin {
-            self.t3[r] = v[r] / self.wlin[r];
+        for ((t, x), w) in self.t3.iter_mut().zip(v).zip(&self.wlin) {
+            *t = x / w;
         }
         let mut tmp = [0.0; MAX_SOC];
         for c in 0..self.socs.len() {
@@ -1651,8 +1648,8 @@ impl StageIpm {
     }
 
     fn apply_wsq_inv_ds_into_dz(&mut self) {
-        for r in 0..self.n_lin {
-            self.dz[r] = self.wlin[r] * self.ds[r];
+        for ((dz, w), ds) in self.dz.iter_mut().zip(&self.wlin).zip(&self.ds) {
+            *dz = w * ds;
         }
         for c in 0..self.socs.len() {
             let sc = self.socs[c];
@@ -1666,8 +1663,10 @@ impl StageIpm {
 
     /// s + αΔs and z + αΔz strictly inside the cone.
     fn interior_after(&self, alpha: f64) -> bool {
-        for r in 0..self.n_lin {
-            if !(self.s[r] + alpha * self.ds[r] > 0.0 && self.z[r] + alpha * self.dz[r] > 0.0) {
+        let nl = self.n_lin;
+        let lin = self.s[..nl].iter().zip(&self.ds).zip(self.z.iter().zip(&self.dz));
+        for ((s, ds), (z, dz)) in lin {
+            if !(s + alpha * ds > 0.0 && z + alpha * dz > 0.0) {
                 return false;
             }
         }
@@ -1689,12 +1688,13 @@ impl StageIpm {
     /// Largest α with s + αΔs and z + αΔz in the cone (∞ capped at 1e30).
     fn step_length(&self, ds: &[f64], dz: &[f64]) -> f64 {
         let mut alpha = f64::INFINITY;
-        for r in 0..self.n_lin {
-            if ds[r] < 0.0 {
-                alpha = alpha.min(-self.s[r] / ds[r]);
+        let nl = self.n_lin;
+        for ((s, &ds), (z, &dz)) in self.s[..nl].iter().zip(ds).zip(self.z.iter().zip(dz)) {
+            if ds < 0.0 {
+                alpha = alpha.min(-s / ds);
             }
-            if dz[r] < 0.0 {
-                alpha = alpha.min(-self.z[r] / dz[r]);
+            if dz < 0.0 {
+                alpha = alpha.min(-z / dz);
             }
         }
         for sc in &self.socs {
