@@ -1101,18 +1101,21 @@ impl StageIpm {
                 return false;
             }
             let (sn, zn) = (sjs.sqrt(), zjz.sqrt());
+            // the normalised s̄ = s/√(sᵀJs), z̄ = z/√(zᵀJz), each divided once
+            let (mut sb, mut zb) = ([0.0; MAX_SOC], [0.0; MAX_SOC]);
             let mut dot = 0.0;
             for i in 0..d {
-                dot += (s[i] / sn) * (z[i] / zn);
+                (sb[i], zb[i]) = (s[i] / sn, z[i] / zn);
+                dot += sb[i] * zb[i];
             }
             let gamma = ((1.0 + dot) / 2.0).sqrt();
             let eta = (sjs / zjz).sqrt().sqrt();
             // w̄ = (s̄ + J z̄) / (2γ), then v = (w̄ + e)/√(2(w̄₀ + 1)), the square root of
             // the scaling point's quadratic representation (vᵀJv = 1).
             let v = &mut self.wv[sc.start..sc.start + d];
-            v[0] = (s[0] / sn + z[0] / zn) / (2.0 * gamma);
+            v[0] = (sb[0] + zb[0]) / (2.0 * gamma);
             for i in 1..d {
-                v[i] = (s[i] / sn - z[i] / zn) / (2.0 * gamma);
+                v[i] = (sb[i] - zb[i]) / (2.0 * gamma);
             }
             let vs = (2.0 * (v[0] + 1.0)).sqrt();
             v[0] += 1.0;
@@ -1121,9 +1124,7 @@ impl StageIpm {
             }
             self.weta[c] = eta;
             // λ = W z
-            let mut out = [0.0; MAX_SOC];
-            w_apply(v, eta, z, &mut out[..d]);
-            self.lam[sc.start..sc.start + d].copy_from_slice(&out[..d]);
+            w_apply(v, eta, z, &mut self.lam[sc.start..sc.start + d]);
         }
         true
     }
@@ -1137,6 +1138,7 @@ impl StageIpm {
 
     /// Place in `hq` of the (i, j) entry (stage-local, i ≤ j) of stage k's Hessian; None
     /// for two separable variables of different blocks (no row or cost entry couples them).
+    #[inline]
     fn hq_target(&self, k: usize, i: usize, j: usize) -> Option<usize> {
         let ny = self.nx[k] + self.nb[k];
         let o = self.off[k];
