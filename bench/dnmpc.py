@@ -265,8 +265,8 @@ def print_report(res: dict) -> None:
                 continue
             extra = f" (build {r['build_s']:.3f} s)" if ctl == "casadi" else ""
             reps = ""
-            if ctl == "rust" and r.get("repeats"):
-                reps = "  repeats: " + ", ".join(f"{x:.3f}" for x in r["repeats"]) + " s"
+            if r.get("repeats"):
+                reps = "  (median of runs " + ", ".join(f"{x:.3f}" for x in r["repeats"]) + " s)"
             print(f"{d['label']:<34}{ctl:<8}{r['closed_loop_s']:>9.3f} s{extra}{reps}")
     print()
     print("== speed-ups (CasADi/IPOPT time ÷ Rust time) ==")
@@ -320,7 +320,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="short runs (paper 3 s, 6-DOF 15 steps)")
     ap.add_argument("--duration", type=float, default=None, help="paper closed loop length [s] (default 10)")
     ap.add_argument("--rigid-steps", type=int, default=None, help="6-DOF closed-loop steps (default 50)")
-    ap.add_argument("--repeat", type=int, default=3, help="Rust paper closed-loop repeats (first one is reported)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="paper closed-loop runs of each controller, alternating (the medians are compared)")
     ap.add_argument("--seed", type=int, default=None, help="world seed (default: the scenario's)")
     ap.add_argument("--check", action="store_true", help="print the first-step agreement check")
     ap.add_argument("--primal-only", action="store_true", help="IPOPT warm start without multipliers")
@@ -372,20 +373,28 @@ def main(argv: list[str] | None = None) -> int:
     # fall in the first Rust run only).
     for c in (paper_cfg, rigid_cfg):
         _core.World(c)
-    # Rust: paper closed loop, timed as the whole call (the first call of the process is
-    # the reported one; repeats show the spread).
-    print(f"running Rust paper closed loop ({paper_steps} steps) x{args.repeat} ...", flush=True)
-    rust_paper = run_rust(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed)
-    repeats = [rust_paper["closed_loop_s"]]
-    for _ in range(max(0, args.repeat - 1)):
-        repeats.append(run_rust(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed)["closed_loop_s"])
-    rust_paper["repeats"] = repeats
-    res["paper"]["rust"] = rust_paper
-    # Each case's two controllers run back to back, so that they see similar machine load.
-    if CASADI_ERROR is None:
-        print(f"running CasADi/IPOPT paper closed loop ({paper_steps} steps) ...", flush=True)
-        res["paper"]["casadi"] = run_casadi(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed, dual, args.jit,
-                                            not args.no_guard)
+    # The paper closed loop, timed as the whole call, R times with the two controllers
+    # alternating so that both see the same machine load; the ratio is that of the
+    # medians (one run of each moves by ±20 % on this shared machine). The tables of
+    # solve times and violations come from the first run of each.
+    rust_reps: list[float] = []
+    casadi_reps: list[float] = []
+    for rep in range(max(1, args.repeat)):
+        print(f"running Rust paper closed loop ({paper_steps} steps), run {rep + 1}/{max(1, args.repeat)} ...",
+              flush=True)
+        r = run_rust(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed)
+        rust_reps.append(r["closed_loop_s"])
+        res["paper"].setdefault("rust", r)
+        if CASADI_ERROR is None:
+            print(f"running CasADi/IPOPT paper closed loop ({paper_steps} steps), run {rep + 1} ...", flush=True)
+            c = run_casadi(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed, dual, args.jit, not args.no_guard)
+            casadi_reps.append(c["closed_loop_s"])
+            res["paper"].setdefault("casadi", c)
+    res["paper"]["rust"]["repeats"] = rust_reps
+    res["paper"]["rust"]["closed_loop_s"] = float(np.median(rust_reps))
+    if casadi_reps:
+        res["paper"]["casadi"]["repeats"] = casadi_reps
+        res["paper"]["casadi"]["closed_loop_s"] = float(np.median(casadi_reps))
     print(f"running Rust 6-DOF closed loop ({rigid_steps} steps) ...", flush=True)
     res["rigid"]["rust"] = run_rust(rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed)
     if CASADI_ERROR is None:
@@ -396,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
     rp, rr = res["paper"]["rust"], res["rigid"]["rust"]
     cp = res["paper"].get("casadi")
     targets = [
-        {"name": "paper closed loop >= 20x faster than CasADi/IPOPT (same run, whole call)",
+        {"name": "paper closed loop >= 20x faster than CasADi/IPOPT (same process, whole call, medians)",
          "value": f"{cp['closed_loop_s'] / rp['closed_loop_s']:.1f}x" if cp else "n/a (no casadi)",
          "met": (cp['closed_loop_s'] / rp['closed_loop_s'] >= 20.0) if cp else None},
         {"name": f"paper closed loop ({duration:g} s) near 0.134 s on one core (10,000x the paper's 1340 s)",
