@@ -942,14 +942,15 @@ mod tests {
         assert!(matches!(ControllerConfig::from_json_str("{"), Err(ConfigError::Syntax { .. })));
     }
 
+    /// The paper controller with its `solver` object replaced by `solver` (JSON).
+    fn with(solver: &str) -> Result<ControllerConfig, ConfigError> {
+        let mut v: Value = serde_json::from_str(include_str!("../../configs/controllers/paper_dnmpc.json")).unwrap();
+        v["solver"] = serde_json::from_str(solver).unwrap();
+        ControllerConfig::from_value(&v)
+    }
+
     #[test]
     fn time_budget_is_off_unless_set_and_must_be_positive() {
-        let with = |solver: &str| {
-            let mut v: Value =
-                serde_json::from_str(include_str!("../../configs/controllers/paper_dnmpc.json")).unwrap();
-            v["solver"] = serde_json::from_str(solver).unwrap();
-            ControllerConfig::from_value(&v)
-        };
         assert_eq!(ControllerConfig::paper().solver.time_budget, None);
         assert_eq!(with(r#"{}"#).unwrap().solver.time_budget, None);
         assert_eq!(with(r#"{"time_budget": null}"#).unwrap().solver.time_budget, None);
@@ -963,12 +964,6 @@ mod tests {
 
     #[test]
     fn qp_screening_and_the_structured_solver_are_validated() {
-        let with = |solver: &str| {
-            let mut v: Value =
-                serde_json::from_str(include_str!("../../configs/controllers/paper_dnmpc.json")).unwrap();
-            v["solver"] = serde_json::from_str(solver).unwrap();
-            ControllerConfig::from_value(&v)
-        };
         assert_eq!(ControllerConfig::paper().solver.qp_screening, Some(0.1));
         assert_eq!(with(r#"{}"#).unwrap().solver.qp_screening, None);
         assert_eq!(with(r#"{"qp_screening": null}"#).unwrap().solver.qp_screening, None);

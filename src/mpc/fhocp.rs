@@ -1653,14 +1653,7 @@ impl DnmpcController {
         ws.signature.push(row);
         ws.signature.push(ws.a_vals.len());
         // --- CSC of A by a stable counting sort on the column (rows stay increasing) ---
-        ws.count.clear();
-        ws.count.resize(nv + 1, 0);
-        for &c in &ws.a_cols {
-            ws.count[c + 1] += 1;
-        }
-        for c in 0..nv {
-            ws.count[c + 1] += ws.count[c];
-        }
+        super::stage_ipm::column_offsets(&ws.a_cols, nv, &mut ws.count);
         ws.a_colptr.clear();
         ws.a_colptr.extend_from_slice(&ws.count);
         let nnz = ws.a_vals.len();
@@ -1859,20 +1852,14 @@ impl DnmpcController {
             ws.stage_map[col] = (k, nxk(k) + col % m);
         }
         // the slacks of interval k join stage k after its inputs (t, then w)
-        for inst_k in 0..n_inst * big_n {
-            let c = ws.tcol[inst_k];
-            if c != NO_COL {
-                let k = inst_k % big_n;
-                ws.stage_map[c] = (k, nxk(k) + ws.stage_nv[k]);
-                ws.stage_nv[k] += 1;
-            }
-        }
-        for inst_k in 0..n_inst * big_n {
-            let c = ws.wcol[inst_k];
-            if c != NO_COL {
-                let k = inst_k % big_n;
-                ws.stage_map[c] = (k, nxk(k) + ws.stage_nv[k]);
-                ws.stage_nv[k] += 1;
+        for tube in [true, false] {
+            for inst_k in 0..n_inst * big_n {
+                let c = if tube { ws.tcol[inst_k] } else { ws.wcol[inst_k] };
+                if c != NO_COL {
+                    let k = inst_k % big_n;
+                    ws.stage_map[c] = (k, nxk(k) + ws.stage_nv[k]);
+                    ws.stage_nv[k] += 1;
+                }
             }
         }
         if soft {

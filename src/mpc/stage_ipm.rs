@@ -535,14 +535,7 @@ impl StageIpm {
             }
         }
         let m_rows = self.g_h.len();
-        self.gt_ptr.clear();
-        self.gt_ptr.resize(o + 1, 0);
-        for &c in &self.g_col {
-            self.gt_ptr[c + 1] += 1;
-        }
-        for j in 0..o {
-            self.gt_ptr[j + 1] += self.gt_ptr[j];
-        }
+        column_offsets(&self.g_col, o, &mut self.gt_ptr);
         self.gt_entry.clear();
         self.gt_entry.resize(self.g_col.len(), (0, 0.0));
         self.uf.clear();
@@ -1705,6 +1698,19 @@ impl StageIpm {
             alpha = alpha.min(soc_step(&self.z[rg.clone()], &dz[rg]));
         }
         alpha.min(1e30)
+    }
+}
+
+/// Start offsets (`ptr`, n + 1 entries) of each column's entries when the entries with
+/// column indices `cols` are sorted by column (a counting sort's first pass: CSR to CSC).
+pub(super) fn column_offsets(cols: &[usize], n: usize, ptr: &mut Vec<usize>) {
+    ptr.clear();
+    ptr.resize(n + 1, 0);
+    for &c in cols {
+        ptr[c + 1] += 1;
+    }
+    for j in 0..n {
+        ptr[j + 1] += ptr[j];
     }
 }
 
