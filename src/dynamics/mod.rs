@@ -25,6 +25,10 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
     fn n_input(&self) -> usize;
     /// True when the model lives in the plane z = 0 (positions have z = 0).
     fn planar(&self) -> bool;
+    /// Names of the state components, in order (CSV headers, plots).
+    fn state_names(&self) -> &'static [&'static str];
+    /// Names of the input components, in order.
+    fn input_names(&self) -> &'static [&'static str];
     /// ż = f(z, u).
     fn f(&self, z: &[f64], u: &[f64], dz: &mut [f64]);
     /// ∂f/∂z and ∂f/∂u at (z, u).
@@ -180,6 +184,20 @@ pub(crate) mod test_util {
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn every_state_and_input_component_has_one_name() {
+        let rigid = RigidBody::solid_sphere(1.0, 0.5);
+        for m in [&Unicycle as &dyn Dynamics, &rigid] {
+            assert_eq!(m.state_names().len(), m.n_state(), "{}", m.name());
+            assert_eq!(m.input_names().len(), m.n_input(), "{}", m.name());
+            let mut names = m.state_names().to_vec();
+            names.sort_unstable();
+            names.dedup();
+            assert_eq!(names.len(), m.n_state(), "{}: state names repeat", m.name());
+            assert_eq!(m.position_indices().len(), if m.planar() { 2 } else { 3 }, "{}", m.name());
+        }
+    }
 
     #[test]
     fn wrap_angle_maps_to_half_open_interval() {

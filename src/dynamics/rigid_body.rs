@@ -46,6 +46,12 @@ impl Dynamics for RigidBody {
     fn planar(&self) -> bool {
         false
     }
+    fn state_names(&self) -> &'static [&'static str] {
+        &["px", "py", "pz", "phi", "theta", "psi", "vx", "vy", "vz", "wx", "wy", "wz"]
+    }
+    fn input_names(&self) -> &'static [&'static str] {
+        &["fx", "fy", "fz", "tx", "ty", "tz"]
+    }
     fn f(&self, z: &[f64], u: &[f64], dz: &mut [f64]) {
         let jq = euler_rate_matrix(z[3], z[4]);
         let w = [z[9], z[10], z[11]];

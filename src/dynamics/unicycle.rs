@@ -20,6 +20,12 @@ impl Dynamics for Unicycle {
     fn planar(&self) -> bool {
         true
     }
+    fn state_names(&self) -> &'static [&'static str] {
+        &["x", "y", "theta"]
+    }
+    fn input_names(&self) -> &'static [&'static str] {
+        &["v", "omega"]
+    }
     fn f(&self, z: &[f64], u: &[f64], dz: &mut [f64]) {
         let (s, c) = z[2].sin_cos();
         dz[0] = u[0] * c;

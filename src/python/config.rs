@@ -106,6 +106,30 @@ impl PyConfig {
     fn n_input(&self) -> usize {
         self.inner.model().n_input()
     }
+    /// Names of z's components (the model's).
+    #[getter]
+    fn state_names(&self) -> Vec<&'static str> {
+        self.inner.model().state_names().to_vec()
+    }
+    #[getter]
+    fn input_names(&self) -> Vec<&'static str> {
+        self.inner.model().input_names().to_vec()
+    }
+    /// Indices of p in z (2 for planar models).
+    #[getter]
+    fn position_indices(&self) -> Vec<usize> {
+        self.inner.model().position_indices().to_vec()
+    }
+    /// Indices of the angles wrapped to (−π, π] in errors z − z_des.
+    #[getter]
+    fn wrapped_angle_indices(&self) -> Vec<usize> {
+        self.inner.model().wrapped_angle_indices().to_vec()
+    }
+    /// True when the model lives in the plane z = 0.
+    #[getter]
+    fn planar(&self) -> bool {
+        self.inner.model().planar()
+    }
     #[getter]
     fn control_period(&self) -> f64 {
         self.inner.timing.control_period
