@@ -28,7 +28,7 @@ use rapier3d_f64::prelude::*;
 use serde_json::{json, Value};
 
 pub use contacts::{ContactEvent, ContactInterval, ContactKind};
-pub use view::{LocalView, ReconstructedObstacle, SensedAgent};
+pub use view::{AgentStates, LocalView, ReconstructedObstacle, SensedAgent};
 
 use crate::config::Scenario;
 use crate::dynamics::rigid_body::{euler_from_quaternion, quaternion_from_euler};
@@ -827,45 +827,14 @@ impl World {
 
     /// The local view of agent i: all a decentralised controller may read.
     pub fn local_view(&self, i: usize) -> LocalView {
-        let mut view = LocalView {
-            agent: i,
-            time: 0.0,
-            state: Vec::new(),
-            goal: Vec::new(),
-            radius: 0.0,
-            sensing_range: 0.0,
-            detection_range: 0.0,
-            input_bound: 0.0,
-            epsilon: 0.0,
-            neighbours: Vec::new(),
-            sensed: Vec::new(),
-            obstacles: Vec::new(),
-            workspace: self.scenario.workspace.clone(),
-        };
+        let mut view = LocalView::empty(i, self.scenario.workspace.clone());
         self.local_view_into(i, &mut view);
         view
     }
 
     /// [`World::local_view`] written into `view`, reusing its buffers.
     pub fn local_view_into(&self, i: usize, view: &mut LocalView) {
-        let a = &self.scenario.agents[i];
-        let ns = self.n_state();
         let neighbours = &self.scenario.neighbours[i];
-        view.agent = i;
-        view.time = self.time;
-        view.state.clear();
-        view.state.resize(ns, 0.0);
-        self.state_into(i, &mut view.state);
-        view.goal.clear();
-        view.goal.extend_from_slice(&a.goal);
-        view.radius = a.radius;
-        view.sensing_range = a.sensing_range;
-        view.detection_range = a.detection_range;
-        view.input_bound = a.input_bound;
-        view.epsilon = self.scenario.epsilon;
-        view.neighbours.clear();
-        view.neighbours.extend_from_slice(neighbours);
-        let mut k = 0;
         let p_i = self.positions[i];
         // candidates j in index order: every agent, or (large worlds) those in the 27
         // cells around i and N_i
@@ -887,40 +856,7 @@ impl World {
         }
         let all = self.grid.is_empty();
         let candidates = (0..if all { self.n_agents() } else { near.len() }).map(|k| if all { k } else { near[k] });
-        for j in candidates {
-            let b = &self.scenario.agents[j];
-            if j == i {
-                continue;
-            }
-            let in_range = dist(p_i, self.positions[j]) < a.sensing_range;
-            let is_neighbour = neighbours.contains(&j);
-            if in_range || is_neighbour {
-                if k == view.sensed.len() {
-                    view.sensed.push(SensedAgent {
-                        index: j,
-                        radius: 0.0,
-                        state: Vec::with_capacity(ns),
-                        position: [0.0; 3],
-                        is_neighbour: false,
-                        in_range: false,
-                    });
-                }
-                let s = &mut view.sensed[k];
-                s.index = j;
-                s.radius = b.radius;
-                s.state.clear();
-                s.state.resize(ns, 0.0);
-                self.state_into(j, &mut s.state);
-                s.position = self.positions[j];
-                s.is_neighbour = is_neighbour;
-                s.in_range = in_range;
-                k += 1;
-            }
-        }
-        view.sensed.truncate(k);
-        view.obstacles.clear();
-        view.obstacles.extend(self.reconstructed[i].iter().flatten().cloned());
-        view.workspace.clone_from(&self.scenario.workspace);
+        view.fill(&self.scenario, i, self, candidates, self.reconstructed[i].iter().flatten().cloned());
     }
 
     /// Surface points agent i sensed in the last scan.
@@ -981,6 +917,21 @@ impl World {
             dt: self.scenario.timing.control_period / self.scenario.timing.substeps as f64,
             epsilon: self.scenario.epsilon,
         }
+    }
+}
+
+impl AgentStates for World {
+    fn time(&self) -> f64 {
+        self.time
+    }
+    fn n_state(&self) -> usize {
+        self.model.as_dyn().n_state()
+    }
+    fn position(&self, j: usize) -> [f64; 3] {
+        self.positions[j]
+    }
+    fn state_into(&self, j: usize, z: &mut [f64]) {
+        World::state_into(self, j, z);
     }
 }
 

@@ -2,7 +2,8 @@
 //! simple reference laws) read only this type, so "no global information" is enforced
 //! by construction: there is no path from a `LocalView` to the world.
 
-use crate::config::Workspace;
+use crate::config::{Scenario, Workspace};
+use crate::geometry::dist;
 
 /// The measured state of another agent j ∈ R_i(t) ∪ N_i (Assumption 4, item 1).
 #[derive(Clone, Debug, PartialEq)]
@@ -57,4 +58,106 @@ pub struct LocalView {
     pub obstacles: Vec<ReconstructedObstacle>,
     /// The workspace boundary B(p_W, r_W) (known a priori).
     pub workspace: Workspace,
+}
+
+/// The agents' states at one time, as [`LocalView::fill`] reads them: the world's plant,
+/// or the nominal plant's true states.
+pub trait AgentStates {
+    fn time(&self) -> f64;
+    fn n_state(&self) -> usize;
+    /// p_j(t).
+    fn position(&self, j: usize) -> [f64; 3];
+    /// z_j(t) written into `z` (length n_state).
+    fn state_into(&self, j: usize, z: &mut [f64]);
+}
+
+impl LocalView {
+    /// A view with empty buffers, to be filled by [`LocalView::fill`].
+    pub fn empty(agent: usize, workspace: Workspace) -> LocalView {
+        LocalView {
+            agent,
+            time: 0.0,
+            state: Vec::new(),
+            goal: Vec::new(),
+            radius: 0.0,
+            sensing_range: 0.0,
+            detection_range: 0.0,
+            input_bound: 0.0,
+            epsilon: 0.0,
+            neighbours: Vec::new(),
+            sensed: Vec::new(),
+            obstacles: Vec::new(),
+            workspace,
+        }
+    }
+
+    /// Agent i's view at `agents.time()`, reusing this view's buffers: own data, N_i, and
+    /// every agent in R_i(t) ∪ N_i among `candidates` (increasing indices, a superset of
+    /// R_i(t) ∪ N_i: all agents, or a grid neighbourhood plus N_i). The obstacles are
+    /// what the caller's sensing gives: sphere fits of ray hits (the world) or the true
+    /// obstacles (ideal sensing); sensing is the one thing in which the two plants'
+    /// views differ.
+    pub fn fill(
+        &mut self,
+        scenario: &Scenario,
+        i: usize,
+        agents: &impl AgentStates,
+        candidates: impl Iterator<Item = usize>,
+        obstacles: impl Iterator<Item = ReconstructedObstacle>,
+    ) {
+        let a = &scenario.agents[i];
+        let ns = agents.n_state();
+        let neighbours = &scenario.neighbours[i];
+        self.agent = i;
+        self.time = agents.time();
+        self.state.clear();
+        self.state.resize(ns, 0.0);
+        agents.state_into(i, &mut self.state);
+        self.goal.clear();
+        self.goal.extend_from_slice(&a.goal);
+        self.radius = a.radius;
+        self.sensing_range = a.sensing_range;
+        self.detection_range = a.detection_range;
+        self.input_bound = a.input_bound;
+        self.epsilon = scenario.epsilon;
+        self.neighbours.clear();
+        self.neighbours.extend_from_slice(neighbours);
+        let mut k = 0;
+        let p_i = agents.position(i);
+        for j in candidates {
+            let b = &scenario.agents[j];
+            if j == i {
+                continue;
+            }
+            let p_j = agents.position(j);
+            let in_range = dist(p_i, p_j) < a.sensing_range;
+            let is_neighbour = neighbours.contains(&j);
+            if in_range || is_neighbour {
+                if k == self.sensed.len() {
+                    self.sensed.push(SensedAgent {
+                        index: j,
+                        radius: 0.0,
+                        state: Vec::with_capacity(ns),
+                        position: [0.0; 3],
+                        is_neighbour: false,
+                        in_range: false,
+                    });
+                }
+                let s = &mut self.sensed[k];
+                s.index = j;
+                s.radius = b.radius;
+                s.state.clear();
+                s.state.resize(ns, 0.0);
+                agents.state_into(j, &mut s.state);
+                s.position = p_j;
+                s.is_neighbour = is_neighbour;
+                s.in_range = in_range;
+                k += 1;
+            }
+        }
+        self.sensed.truncate(k);
+        self.obstacles.clear();
+        self.obstacles.extend(obstacles);
+        self.workspace.clone_from(&scenario.workspace);
+    }
 }
