@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import swarmpc
 from swarmpc import _core
+from swarmpc.rewards import KINDS
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_SCENARIO = ROOT / "configs" / "scenarios" / "paper_unicycle.json"
@@ -51,7 +52,6 @@ RIGID_SCENARIO = """{"name": "two_spheres", "workspace": {"center": [0, 0, 0], "
   "disturbance": {"model": "uniform", "bound": 0.0001},
   "timing": {"control_period": 0.1, "substeps": 10}}"""
 PAPER_MATLAB_SECONDS = 1340.0
-KINDS = ("collision", "connectivity", "obstacle", "boundary", "singularity")
 
 IPOPT_OPTIONS = {
     "ipopt.print_level": 0,
@@ -84,7 +84,7 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
 
 
 def pct(values: list[float]) -> dict[str, float]:
-    """Median, p90, max with the rule of closed_loop.rs (sorted, index round((n−1)q))."""
+    """Median, p90, max with the rule of src/rollout/ (sorted, index round((n−1)q))."""
     t = sorted(values)
     if not t:
         return {"median": float("nan"), "p90": float("nan"), "max": float("nan"), "n": 0}
@@ -144,26 +144,38 @@ def order_of(ctrl: dict, n: int) -> list[int]:
     return list(flow.get("order") or range(n))
 
 
+class CasadiPolicy:
+    """The CasADi/IPOPT agents as a policy: sequential flow over the world's local views,
+    each agent's plan published at once (later agents of the step use it)."""
+
+    def __init__(self, agents: list, order: list[int]) -> None:
+        self.agents, self.order = agents, order
+        self.infos: list[dict] = []
+
+    def reset(self, world: Any, seed: int | None = None) -> None:
+        self.world = world
+        self.plans: list = [None] * len(self.agents)
+
+    def act(self, observations: Any = None) -> np.ndarray:
+        u = np.zeros((self.world.n_agents, self.world.n_input))
+        for i in self.order:
+            ui, plan, info = self.agents[i].solve(self.world.local_view(i), self.plans)
+            self.plans[i] = plan
+            u[i] = ui
+            self.infos.append(info)
+        return u
+
+
 def run_casadi(cfg: Any, controller: Path, steps: int, seed: int | None, dual: bool, jit: bool,
                guard: bool = True) -> dict:
     """The CasADi/IPOPT DNMPC closed loop on a World: sequential flow, local views."""
     t0 = time.perf_counter()
     agents, ctrl, build = build_casadi(cfg, controller, dual, jit, guard)
-    world = _core.World(cfg)
-    world.reset(seed)
-    order = order_of(ctrl, cfg.n_agents)
-    plans: list = [None] * cfg.n_agents
-    infos: list[dict] = []
-    for _ in range(steps):
-        u = np.zeros((cfg.n_agents, cfg.n_input))
-        for i in order:
-            ui, plan, info = agents[i].solve(world.local_view(i), plans)
-            plans[i] = plan  # published at once: later agents of this step use it
-            u[i] = ui
-            infos.append(info)
-        world.step(u)
+    policy = CasadiPolicy(agents, order_of(ctrl, cfg.n_agents))
+    run = swarmpc.run_policy(cfg, policy, steps=steps, seed=seed, controller=None, name="casadi", sensed_points=False)
     wall = time.perf_counter() - t0
-    m = world.episode_metrics()
+    infos = policy.infos
+    m = run.episode_metrics
     status: dict[str, int] = {}
     for r in infos:
         status[r["status"]] = status.get(r["status"], 0) + 1

@@ -14,6 +14,7 @@ pub mod safety;
 pub use config::{ConfigError, ConfigIssue, Scenario};
 pub mod mpc;
 pub mod observation;
+pub mod rollout;
 pub mod world;
 
 #[cfg(feature = "python")]

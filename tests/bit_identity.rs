@@ -13,10 +13,9 @@ use std::path::Path;
 use serde_json::Value;
 use swarmpc::batch::{Batch, TaskSettings};
 use swarmpc::config::random::{random_scenario, RandomRanges};
-use swarmpc::mpc::closed_loop::{run, RunLog};
-use swarmpc::mpc::nominal::run_nominal;
 use swarmpc::mpc::{ControllerConfig, StepDiagnostics};
 use swarmpc::rng::Rng;
+use swarmpc::rollout::{run, Plant, RunLog};
 use swarmpc::Scenario;
 
 const GOLDEN: &str = "tests/data/bit_identity.json";
@@ -149,27 +148,28 @@ fn cases() -> BTreeMap<String, String> {
         ("rigid3d_gravity_ring8.json", "rigid3d_dnmpc.json", Some(40)),
     ];
     for (s, c, steps) in pairs {
-        let log = run(&scenario(s), &controller(c), steps, None).unwrap();
+        let log = run(&scenario(s), &controller(c), Plant::World, steps, None).unwrap();
         out.insert(format!("world/{s}/{c}"), hash_world_log(&log));
     }
     let paper = scenario("paper_unicycle.json");
-    let log = run(&paper, &controller("paper_dnmpc.json"), Some(40), Some(3)).unwrap();
+    let log = run(&paper, &controller("paper_dnmpc.json"), Plant::World, Some(40), Some(3)).unwrap();
     out.insert("world/paper_unicycle.json/paper_dnmpc.json/seed3".into(), hash_world_log(&log));
-    let log = run_nominal(&paper, &controller("paper_dnmpc.json"), 100, 10).unwrap();
-    let m = without_timings(serde_json::to_value(&log.metrics).unwrap());
+    let log =
+        run(&paper, &controller("paper_dnmpc.json"), Plant::Nominal { fine_substeps: 10 }, Some(100), None).unwrap();
+    let m = without_timings(serde_json::to_value(&log.nominal_metrics).unwrap());
     let h = hash_run(&log.times, &log.states, &log.inputs, &log.lyapunov, &log.diagnostics, &m);
     out.insert("nominal/paper_unicycle.json/paper_dnmpc.json".into(), h);
 
     // Random scenarios: the DNMPC of each model (the paper controller needs 3 agents for
     // its flow order) and the RL task.
     let uni = random("unicycle", 3, 2, 7);
-    let log = run(&uni, &controller("paper_dnmpc.json"), Some(30), None).unwrap();
+    let log = run(&uni, &controller("paper_dnmpc.json"), Plant::World, Some(30), None).unwrap();
     out.insert("world/random_unicycle_3_2_7/paper_dnmpc.json".into(), hash_world_log(&log));
     for seed in [1, 2] {
         let rb = random("rigid_body", 4, 2, seed);
         let mut cfg = controller("rigid_body_dnmpc.json");
         cfg.sample_period = rb.timing.control_period;
-        let log = run(&rb, &cfg, Some(30), None).unwrap();
+        let log = run(&rb, &cfg, Plant::World, Some(30), None).unwrap();
         out.insert(format!("world/random_rigid_body_4_2_{seed}/rigid_body_dnmpc.json"), hash_world_log(&log));
     }
     let task = r#"{"max_cycles": 40}"#;

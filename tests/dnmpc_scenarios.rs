@@ -5,15 +5,15 @@
 
 use std::path::Path;
 
-use swarmpc::mpc::closed_loop::run;
 use swarmpc::mpc::ControllerConfig;
+use swarmpc::rollout::{run, Plant};
 use swarmpc::Scenario;
 
 fn solves(scenario_file: &str) {
     let scenario = Scenario::from_path(&Path::new("configs/scenarios").join(scenario_file)).unwrap();
     let cfg = ControllerConfig::from_path(Path::new("configs/controllers/rigid3d_dnmpc.json")).unwrap();
-    let log = run(&scenario, &cfg, None, None).unwrap();
-    let m = &log.episode_metrics;
+    let log = run(&scenario, &cfg, Plant::World, None, None).unwrap();
+    let m = log.episode_metrics.as_ref().unwrap();
     assert_eq!(m["all_goals_reached"], true, "{scenario_file}: {m}");
     for kind in ["boundary", "collision", "connectivity", "obstacle", "singularity"] {
         assert_eq!(m["totals"][kind]["hard_violating_substeps"], 0, "{scenario_file} {kind}: {}", m["totals"][kind]);

@@ -21,8 +21,8 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use swarmpc::dynamics::rk4_step;
-use swarmpc::mpc::nominal::local_view;
 use swarmpc::mpc::{design_agent, ControllerConfig, DnmpcController, PlanInbox};
+use swarmpc::rollout::ideal_local_view;
 
 struct Counting;
 
@@ -107,7 +107,8 @@ fn solves_that_reuse_the_qp_solver_allocate_nothing_but_clarabels_timer_map() {
         let mut next = vec![0.0; 3];
         for k in 0..100 {
             let t = k as f64 * h;
-            let views: Vec<_> = (0..n_agents).map(|i| local_view(&scenario, &states, i, t, &mut seen[i])).collect();
+            let views: Vec<_> =
+                (0..n_agents).map(|i| ideal_local_view(&scenario, &states, i, t, &mut seen[i])).collect();
             let mut u = vec![[0.0; 2]; n_agents];
             for &i in &order {
                 let (res, (timer, other)) =

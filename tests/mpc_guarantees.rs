@@ -5,8 +5,8 @@
 mod common;
 
 use swarmpc::mpc::config::{FlowMode, TerminalConstraint};
-use swarmpc::mpc::nominal::{local_view, run_nominal};
 use swarmpc::mpc::{certify, design_agent, ControllerConfig, DnmpcController, Fallback, PlanInbox, SolveStatus};
+use swarmpc::rollout::{ideal_local_view, run, Plant};
 use swarmpc::Scenario;
 
 fn paper_scenario() -> Scenario {
@@ -78,7 +78,7 @@ fn controller(cfg: &ControllerConfig, scenario: &Scenario, i: usize) -> DnmpcCon
 fn first_view(scenario: &Scenario, i: usize) -> swarmpc::world::LocalView {
     let states: Vec<Vec<f64>> = scenario.agents.iter().map(|a| a.initial.clone()).collect();
     let mut seen = vec![false; scenario.obstacles.len()];
-    local_view(scenario, &states, i, 0.0, &mut seen)
+    ideal_local_view(scenario, &states, i, 0.0, &mut seen)
 }
 
 #[test]
@@ -136,7 +136,7 @@ fn qp_failure_falls_back_to_hold_then_to_the_shifted_candidate() {
 fn sequential_flow_passes_fresh_plans_and_concurrent_flow_is_deterministic() {
     let scenario = paper_scenario();
     let cfg = ControllerConfig::paper();
-    let log = run_nominal(&scenario, &cfg, 3, 4).unwrap();
+    let log = run(&scenario, &cfg, Plant::Nominal { fine_substeps: 4 }, Some(3), None).unwrap();
     // Order 3, 1, 2: agent 3 (index 2) solves first with no plans at step 0; agent 1
     // then receives agent 3's fresh plan.
     let d0 = &log.diagnostics[0];
@@ -146,20 +146,20 @@ fn sequential_flow_passes_fresh_plans_and_concurrent_flow_is_deterministic() {
 
     let mut conc = cfg.clone();
     conc.flow = FlowMode::Concurrent;
-    let a = run_nominal(&scenario, &conc, 3, 4).unwrap();
-    let b = run_nominal(&scenario, &conc, 3, 4).unwrap();
+    let a = run(&scenario, &conc, Plant::Nominal { fine_substeps: 4 }, Some(3), None).unwrap();
+    let b = run(&scenario, &conc, Plant::Nominal { fine_substeps: 4 }, Some(3), None).unwrap();
     assert_eq!(a.states, b.states);
     assert!(a.diagnostics[0].bytes_received.iter().all(|x| *x == 0));
     assert!(a.diagnostics[1].bytes_received.iter().all(|x| *x > 0));
 
     let mut faulty = cfg.clone();
     faulty.communication.delay_steps = 2;
-    let f = run_nominal(&scenario, &faulty, 4, 4).unwrap();
+    let f = run(&scenario, &faulty, Plant::Nominal { fine_substeps: 4 }, Some(4), None).unwrap();
     assert!(f.diagnostics[1].bytes_received.iter().all(|x| *x == 0));
     assert!(f.diagnostics[2].bytes_received.iter().sum::<usize>() > 0);
     let mut dropped = cfg;
     dropped.communication.drop_probability = 1.0;
-    let g = run_nominal(&scenario, &dropped, 3, 4).unwrap();
+    let g = run(&scenario, &dropped, Plant::Nominal { fine_substeps: 4 }, Some(3), None).unwrap();
     assert!(g.diagnostics.iter().all(|d| d.bytes_received.iter().all(|x| *x == 0)));
     assert!(g.diagnostics[1].dropped_messages > 0);
 }
@@ -168,8 +168,8 @@ fn sequential_flow_passes_fresh_plans_and_concurrent_flow_is_deterministic() {
 fn rigid_bodies_move_towards_their_goals_without_violations() {
     let scenario = rigid_scenario();
     let cfg = ControllerConfig::rigid_body();
-    let log = run_nominal(&scenario, &cfg, 15, 10).unwrap();
-    let m = &log.metrics;
+    let log = run(&scenario, &cfg, Plant::Nominal { fine_substeps: 10 }, Some(15), None).unwrap();
+    let m = log.nominal_metrics.as_ref().unwrap();
     eprintln!("{}", serde_json::to_string(m).unwrap());
     assert!(m.min_pair_gap > 0.0 && m.min_obstacle_gap > 0.0);
     for i in 0..2 {
@@ -261,7 +261,7 @@ fn structured_and_clarabel_qp_solvers_give_the_same_step() {
         let mut compared = 0;
         for k in 0..steps {
             let t = k as f64 * h;
-            let views: Vec<_> = (0..n).map(|i| local_view(&scenario, &states, i, t, &mut seen[i])).collect();
+            let views: Vec<_> = (0..n).map(|i| ideal_local_view(&scenario, &states, i, t, &mut seen[i])).collect();
             let mut inputs = Vec::new();
             for i in 0..n {
                 if k % 4 == 1 {

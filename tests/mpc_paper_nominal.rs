@@ -3,8 +3,8 @@
 
 mod common;
 
-use swarmpc::mpc::nominal::run_nominal;
 use swarmpc::mpc::ControllerConfig;
+use swarmpc::rollout::{run, Plant};
 use swarmpc::Scenario;
 
 fn paper_scenario(duration: f64) -> Scenario {
@@ -16,8 +16,8 @@ fn paper_scenario(duration: f64) -> Scenario {
 fn paper_scenario_keeps_connectivity_clearance_and_input_bound_between_samples() {
     let scenario = paper_scenario(10.0);
     let cfg = ControllerConfig::paper();
-    let log = run_nominal(&scenario, &cfg, 100, 20).expect("runs");
-    let m = &log.metrics;
+    let log = run(&scenario, &cfg, Plant::Nominal { fine_substeps: 20 }, Some(100), None).expect("runs");
+    let m = log.nominal_metrics.as_ref().unwrap();
     eprintln!("{}", serde_json::to_string_pretty(m).unwrap());
     assert!(m.min_neighbour_distance >= 1.01 && m.max_neighbour_distance <= 1.99, "{m:?}");
     assert!(m.min_obstacle_center_distance >= 1.51, "{m:?}");
@@ -33,8 +33,13 @@ fn paper_scenario_keeps_connectivity_clearance_and_input_bound_between_samples()
 fn paper_scenario_reaches_all_goals_in_10s() {
     let scenario = paper_scenario(10.0);
     for cfg in [ControllerConfig::paper()] {
-        let log = run_nominal(&scenario, &cfg, 100, 20).expect("runs");
-        assert!(log.metrics.goal_reached.iter().all(|g| *g), "{}: {:?}", cfg.name, log.metrics.final_position_error);
+        let log = run(&scenario, &cfg, Plant::Nominal { fine_substeps: 20 }, Some(100), None).expect("runs");
+        assert!(
+            log.nominal_metrics.as_ref().unwrap().goal_reached.iter().all(|g| *g),
+            "{}: {:?}",
+            cfg.name,
+            log.nominal_metrics.as_ref().unwrap().final_position_error
+        );
     }
 }
 
@@ -63,7 +68,7 @@ fn explore() {
         cfg.solver.max_iterations = v as usize;
     }
     let steps: usize = std::env::var("STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
-    let log = run_nominal(&scenario, &cfg, steps, 20).expect("runs");
+    let log = run(&scenario, &cfg, Plant::Nominal { fine_substeps: 20 }, Some(steps), None).expect("runs");
     for k in (0..log.states.len()).step_by(5) {
         let s = &log.states[k];
         let r: Vec<String> =
@@ -123,5 +128,5 @@ fn explore() {
             }
         }
     }
-    eprintln!("{}", serde_json::to_string_pretty(&log.metrics).unwrap());
+    eprintln!("{}", serde_json::to_string_pretty(&log.nominal_metrics).unwrap());
 }

@@ -7,8 +7,8 @@ mod common;
 
 use std::time::Instant;
 
-use swarmpc::mpc::nominal::run_nominal;
 use swarmpc::mpc::ControllerConfig;
+use swarmpc::rollout::{run, Plant};
 use swarmpc::Scenario;
 
 fn paper(duration: f64) -> Scenario {
@@ -122,17 +122,17 @@ fn print_solve_times() {
     ] {
         let cfg = overrides(cfg);
         let t0 = Instant::now();
-        let log = run_nominal(&paper(10.0), &cfg, 100, 20).unwrap();
-        let m = &log.metrics;
+        let log = run(&paper(10.0), &cfg, Plant::Nominal { fine_substeps: 20 }, Some(100), None).unwrap();
+        let m = log.nominal_metrics.as_ref().unwrap();
         println!(
             "{name} nominal 10 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; goals {:?} final errors {:.2?}; neighbour [{:.3}, {:.3}] obstacle-centre min {:.3}; softened {} fallback {}",
-            t0.elapsed().as_secs_f64(), 1e3 * m.solve_time_median_s, 1e3 * m.solve_time_p90_s, 1e3 * m.solve_time_max_s,
+            t0.elapsed().as_secs_f64(), 1e3 * log.solve_time_median_s, 1e3 * log.solve_time_p90_s, 1e3 * log.solve_time_max_s,
             m.goal_reached, m.final_position_error, m.min_neighbour_distance, m.max_neighbour_distance, m.min_obstacle_center_distance,
             m.softened_solves, m.fallback_solves
         );
         println!("  {}", breakdown(&log.diagnostics));
         let t0 = Instant::now();
-        match swarmpc::mpc::closed_loop::run(&paper(10.0), &cfg, Some(100), None) {
+        match run(&paper(10.0), &cfg, Plant::World, Some(100), None) {
             Ok(w) => {
                 println!(
                     "{name} world 10 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; all goals {}; totals {}",
@@ -140,8 +140,8 @@ fn print_solve_times() {
                     1e3 * w.solve_time_median_s,
                     1e3 * w.solve_time_p90_s,
                     1e3 * w.solve_time_max_s,
-                    w.episode_metrics["all_goals_reached"],
-                    w.episode_metrics["totals"]
+                    w.episode_metrics.as_ref().unwrap()["all_goals_reached"],
+                    w.episode_metrics.as_ref().unwrap()["totals"]
                 );
                 println!("  {}", breakdown(&w.diagnostics));
             }
@@ -152,11 +152,13 @@ fn print_solve_times() {
         return;
     }
     let t0 = Instant::now();
-    let log = run_nominal(&rigid(), &overrides(ControllerConfig::rigid_body()), 50, 10).unwrap();
-    let m = &log.metrics;
+    let log =
+        run(&rigid(), &overrides(ControllerConfig::rigid_body()), Plant::Nominal { fine_substeps: 10 }, Some(50), None)
+            .unwrap();
+    let m = log.nominal_metrics.as_ref().unwrap();
     println!(
         "rigid_body_dnmpc (2 agents, horizon 10) nominal 5 s: whole loop {:.3} s; solve median {:.3} ms p90 {:.3} ms max {:.3} ms; goals {:?} errors {:.3?}; min pair gap {:.3} obstacle gap {:.3}; softened {} fallback {}",
-        t0.elapsed().as_secs_f64(), 1e3 * m.solve_time_median_s, 1e3 * m.solve_time_p90_s, 1e3 * m.solve_time_max_s,
+        t0.elapsed().as_secs_f64(), 1e3 * log.solve_time_median_s, 1e3 * log.solve_time_p90_s, 1e3 * log.solve_time_max_s,
         m.goal_reached, m.final_position_error, m.min_pair_gap, m.min_obstacle_gap, m.softened_solves, m.fallback_solves
     );
     println!("  {}", breakdown(&log.diagnostics));
@@ -169,11 +171,11 @@ fn print_rigid_scenarios_in_the_world() {
         let scenario = Scenario::from_path(std::path::Path::new(path)).unwrap();
         let t0 = Instant::now();
         let cfg = ControllerConfig::from_path(std::path::Path::new("configs/controllers/rigid3d_dnmpc.json")).unwrap();
-        match swarmpc::mpc::closed_loop::run(&scenario, &cfg, None, None) {
+        match run(&scenario, &cfg, Plant::World, None, None) {
             Ok(w) => println!(
                 "{path}: {} steps in {:.1} s; solve median {:.2} ms p90 {:.2} ms max {:.2} ms; all_goals_reached {}; totals {}",
                 w.inputs.len(), t0.elapsed().as_secs_f64(), 1e3 * w.solve_time_median_s, 1e3 * w.solve_time_p90_s, 1e3 * w.solve_time_max_s,
-                w.episode_metrics["all_goals_reached"], w.episode_metrics["totals"]
+                w.episode_metrics.as_ref().unwrap()["all_goals_reached"], w.episode_metrics.as_ref().unwrap()["totals"]
             ),
             Err(e) => println!("{path}: {e}"),
         }
@@ -199,7 +201,7 @@ fn explore_rigid_world() {
         cfg.solver.hard_tube_intervals = v;
     }
     let t0 = Instant::now();
-    let w = swarmpc::mpc::closed_loop::run(&scenario, &cfg, Some(steps), None).unwrap();
+    let w = run(&scenario, &cfg, Plant::World, Some(steps), None).unwrap();
     let reps: Vec<_> = w.diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
     let nr = reps.len() as f64;
     let avg = |f: &dyn Fn(&swarmpc::mpc::SolveReport) -> f64| reps.iter().map(|r| f(r)).sum::<f64>() / nr;
@@ -226,5 +228,9 @@ fn explore_rigid_world() {
             }
         }
     }
-    println!("all_goals_reached {}; totals {}", w.episode_metrics["all_goals_reached"], w.episode_metrics["totals"]);
+    println!(
+        "all_goals_reached {}; totals {}",
+        w.episode_metrics.as_ref().unwrap()["all_goals_reached"],
+        w.episode_metrics.as_ref().unwrap()["totals"]
+    );
 }

@@ -3,8 +3,8 @@
 
 mod common;
 
-use swarmpc::mpc::closed_loop::run;
 use swarmpc::mpc::ControllerConfig;
+use swarmpc::rollout::{run, Plant};
 use swarmpc::Scenario;
 
 fn paper() -> Scenario {
@@ -17,8 +17,8 @@ fn paper() -> Scenario {
 fn authors_variant_reaches_all_goals_in_the_world_without_hard_violations() {
     let cfg =
         ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc_authors_code.json")).unwrap();
-    let log = run(&paper(), &cfg, Some(60), None).unwrap();
-    let m = &log.episode_metrics;
+    let log = run(&paper(), &cfg, Plant::World, Some(60), None).unwrap();
+    let m = log.episode_metrics.as_ref().unwrap();
     assert_eq!(m["all_goals_reached"], true, "{m}");
     for kind in ["boundary", "collision", "connectivity", "obstacle"] {
         assert_eq!(m["totals"][kind]["hard_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
@@ -41,8 +41,8 @@ fn authors_variant_reaches_all_goals_in_the_world_without_hard_violations() {
 fn paper_formulation_reaches_all_goals_in_the_world_within_the_papers_bounds() {
     let cfg = ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc.json")).unwrap();
     assert_eq!(cfg.inter_agent_stages, None);
-    let log = run(&paper(), &cfg, Some(100), None).unwrap();
-    let m = &log.episode_metrics;
+    let log = run(&paper(), &cfg, Plant::World, Some(100), None).unwrap();
+    let m = log.episode_metrics.as_ref().unwrap();
     assert_eq!(m["all_goals_reached"], true, "{m}");
     for kind in ["boundary", "collision", "connectivity", "obstacle"] {
         assert_eq!(m["totals"][kind]["hard_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
@@ -67,8 +67,8 @@ fn paper_formulation_keeps_every_agent_in_the_terminal_set_over_100s() {
     let cfg = ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc.json")).unwrap();
     let mut sc = paper();
     sc.episode.duration = 100.0;
-    let log = run(&sc, &cfg, Some(1000), None).unwrap();
-    let m = &log.episode_metrics;
+    let log = run(&sc, &cfg, Plant::World, Some(1000), None).unwrap();
+    let m = log.episode_metrics.as_ref().unwrap();
     assert_eq!(m["all_goals_reached"], true, "{m}");
     for kind in ["boundary", "collision", "connectivity", "obstacle"] {
         assert_eq!(m["totals"][kind]["tight_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
@@ -110,14 +110,14 @@ fn explore_world() {
     let steps = envf("STEPS").map_or(100, |v| v as usize);
     let mut sc = paper();
     sc.episode.duration = steps as f64 * 0.1;
-    let log = run(&sc, &cfg, Some(steps), None).unwrap();
+    let log = run(&sc, &cfg, Plant::World, Some(steps), None).unwrap();
     for k in (0..log.states.len()).step_by(5) {
         let s = &log.states[k];
         let r: Vec<String> =
             (0..3).map(|i| format!("({:.2},{:.2},{:.2})", s[3 * i], s[3 * i + 1], s[3 * i + 2])).collect();
         eprintln!("t={:.1} {} V={:.4?}", log.times[k], r.join(" "), log.lyapunov[k]);
     }
-    let m = &log.episode_metrics;
+    let m = log.episode_metrics.as_ref().unwrap();
     eprintln!("goals {} totals {}", m["all_goals_reached"], m["totals"]);
     if std::env::var("VIOL").is_ok() {
         for (k, d) in log.diagnostics.iter().enumerate() {

@@ -2,8 +2,9 @@
 
 The compiled core (`swarmpc._core`, Rust: Rapier physics, exact margins, DNMPC) does the
 work; this package adds config loading, the scenario generator, reference policies,
-plotting and the `swarmpc` command line; `swarmpc.mpc` wraps the DNMPC (certify,
-closed-loop runs) and `swarmpc.figures` draws the paper's section 5 figures.
+plotting and the `swarmpc` command line; `swarmpc.certificate` and `swarmpc.runs` wrap the
+DNMPC (certify, closed-loop runs; `swarmpc.mpc` gathers them) and `swarmpc.figures` draws
+the paper's section 5 figures.
 
 >>> import swarmpc
 >>> cfg = swarmpc.load_config("configs/scenarios/paper_unicycle.json")  # doctest: +SKIP
@@ -23,7 +24,8 @@ from ._core import (
     World,
 )
 from .config import load_config
-from .mpc import RunResult, certify, run_dnmpc, run_policy
+from .certificate import certify
+from .runs import RunResult, run_dnmpc, run_policy
 
 
 def _version() -> str:

@@ -58,6 +58,21 @@ class Config:
     @property
     def n_input(self) -> int: ...
     @property
+    def state_names(self) -> list[str]:
+        """Names of z's components (unicycle: x, y, theta; rigid body: px, ..., wz)."""
+    @property
+    def input_names(self) -> list[str]:
+        """Names of u's components (unicycle: v, omega; rigid body: fx, ..., tz)."""
+    @property
+    def position_indices(self) -> list[int]:
+        """Indices of the position p in z (2 for planar models, 3 otherwise)."""
+    @property
+    def wrapped_angle_indices(self) -> list[int]:
+        """Indices of the angles wrapped to (-pi, pi] in errors z - z_des."""
+    @property
+    def planar(self) -> bool:
+        """True when the model lives in the plane z = 0 (positions have z = 0)."""
+    @property
     def control_period(self) -> float:
         """h [s], the zero-order-hold period of one `World.step`."""
     @property
@@ -111,6 +126,10 @@ class Config:
     @property
     def disturbance_bound(self) -> float:
         """w̄ = sup_t ‖w(t)‖ of the scenario's disturbance."""
+
+def kind_names() -> list[str]:
+    """The safety kinds ("collision", "connectivity", "obstacle", "boundary",
+    "singularity"), in the order of every per-kind array of the core."""
 
 def random_scenario(n_agents: int, n_obstacles: int, seed: int, ranges_json: str = "{}") -> Config:
     """A random scenario that passes validation (rejection sampling).
@@ -176,18 +195,52 @@ class World:
 # The DNMPC (src/mpc/, binding src/python/mpc.rs). `controller_json` is the text of a
 # controller config (configs/controllers/*.json); `swarmpc.mpc` resolves names and paths.
 
-def run_dnmpc(config: Config, controller_json: str, steps: int | None = None, seed: int | None = None) -> dict[str, Any]:
+def run_dnmpc(
+    config: Config,
+    controller_json: str,
+    steps: int | None = None,
+    seed: int | None = None,
+    scans: bool = False,
+    label: str | None = None,
+) -> dict[str, Any]:
     """Run the DNMPC in closed loop with the world, entirely in Rust (GIL released).
 
-    Returns the run log: {"scenario", "controller", "n_agents", "n_state", "n_input",
+    Returns the run log (src/rollout/): {"scenario", "policy" ("dnmpc"), "controller"
+    (`label`, default the config's name), "seed", "n_agents", "n_state", "n_input",
     "control_period", "times" (k = 0..steps), "states" (per step, flattened
-    n_agents × n_state), "inputs" (per step), "lyapunov" (V_i per step), "eps_omega"
-    (per agent), "diagnostics" (per step: {"time", "reports" (per agent), "bytes_received",
+    n_agents × n_state), "inputs" (per step), "applied" and "saturated" (per step, what
+    the world applied), "lyapunov" (V_i per step), "eps_omega" (per agent), "diagnostics"
+    (per step: {"time", "reports" (per agent), "bytes_received",
     "paper_bandwidth_bits_per_s", "measured_bandwidth_bits_per_s", "dropped_messages"}),
-    "episode_metrics" (the world's, substep resolution), "solve_time_median_s",
-    "solve_time_p90_s", "solve_time_max_s"}. Raises ConfigError for an invalid controller
-    config or one that does not fit the scenario, SolverError when the loop cannot go on.
+    "scans" (with `scans`: per step and agent, the sensed points of the last scan; else
+    None), "episode_metrics" (the world's, substep resolution), "nominal_metrics" (None),
+    "solve_time_median_s", "solve_time_p90_s", "solve_time_max_s", "summary" (the run
+    summary, see `swarmpc.RunResult.summary`)}. Raises ConfigError for an invalid
+    controller config or one that does not fit the scenario, SolverError when the loop
+    cannot go on.
     """
+
+class RunRecorder:
+    """The core's run log for a policy stepped from Python: `step` steps the world and
+    logs the step as `run_dnmpc` does; V_i and ε_Ω come from `meter`, the solver
+    diagnostics from `meter`'s last `act` (when the policy is that DNMPC)."""
+
+    def __init__(
+        self,
+        world: World,
+        meter: Dnmpc | None = None,
+        policy: str = "policy",
+        controller: str | None = None,
+        seed: int | None = None,
+        scans: bool = False,
+    ) -> None: ...
+    def step(self, actions: npt.ArrayLike) -> dict[str, Any]:
+        """`World.step(actions)` on the recorder's world, logged; returns its dict."""
+    def finish(self) -> dict[str, Any]:
+        """The run log with the episode metrics and the summary, as `run_dnmpc` returns it."""
+    @property
+    def steps(self) -> int:
+        """Control steps logged so far."""
 
 def certify(config: Config, controller_json: str) -> dict[str, Any]:
     """The theory certificate: {"controller", "scenario", "sample_period",

@@ -19,16 +19,15 @@ from typing import Any
 
 import numpy as np
 
-from ._core import Config, ConfigError, SwarmpcError, World
+from ._core import Config, ConfigError, SwarmpcError
 from .config import load_config
 from .policies import POLICIES, make_policy
-from .records import TrajectoryRecorder, write_json
+from .records import write_json
+from .rewards import KINDS
 
 EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_INVALID = 2
-
-KINDS = ("collision", "connectivity", "obstacle", "boundary", "singularity")
 
 
 def format_issues(err: ConfigError) -> list[str]:
@@ -81,16 +80,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def run_closed_loop(world: World, policy: Any, steps: int) -> TrajectoryRecorder:
-    """Step `world` `steps` times with `policy` acting on the agents' states."""
-    rec = TrajectoryRecorder(world)
-    for _ in range(steps):
-        actions = np.asarray(policy.act(world.states), dtype=np.float64)
-        info = world.step(actions)
-        rec.record(world, actions, info)
-    return rec
-
-
 def violation_summary(metrics: dict[str, Any]) -> list[str]:
     """Per kind: hard and ε-tightened violating substeps and the minimum margin."""
     lines = []
@@ -122,24 +111,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    world = World(cfg)
-    world.reset(args.seed)
-    policy = make_policy(args.policy)
-    policy.reset(world, args.seed)
-    rec = run_closed_loop(world, policy, steps)
-    metrics = world.episode_metrics()
+    from .runs import run_policy
+
+    run = run_policy(cfg, make_policy(args.policy), steps=steps, seed=args.seed, controller=None, name=args.policy,
+                     sensed_points=False)
+    metrics = run.episode_metrics
 
     meta = {"scenario": cfg.name, "config": str(args.config), "policy": args.policy, "seed": args.seed,
             "control_period": cfg.control_period, "steps": steps}
-    write_json(out / "trajectory.json", rec.to_dict(**meta))
+    trajectory = {"agents": list(cfg.agent_names), "times": run.times, "positions": run.positions,
+                  "states": run.states, "actions": run.inputs, "applied": run.applied, "saturated": run.saturated}
+    write_json(out / "trajectory.json", {**meta, **trajectory})
     write_json(out / "metrics.json", {**meta, **metrics})
 
     from .plotting import plot_top_view
 
-    plot_top_view(cfg, rec.positions_array(), out / "trajectories.png",
+    plot_top_view(cfg, run.positions, out / "trajectories.png",
                   title=f"{cfg.name}: {args.policy}, {steps} steps ({steps * cfg.control_period:g} s), top view")
 
-    print(f"{cfg.name}: {args.policy}, {steps} steps, t = {world.time:g} s -> {out}/")
+    print(f"{cfg.name}: {args.policy}, {steps} steps, t = {run.times[-1]:g} s -> {out}/")
     print("\n".join(violation_summary(metrics)))
     return EXIT_OK
 
@@ -156,7 +146,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
     cfg = _load_or_report(args.config)
     if cfg is None:
         return EXIT_INVALID
-    from .mpc import certify, format_certificate
+    from .certificate import certify, format_certificate
 
     try:
         cert = certify(cfg, args.controller)
@@ -187,25 +177,27 @@ def cmd_run(args: argparse.Namespace) -> int:
     if steps < 0:
         print(f"--steps must be >= 0, got {steps}", file=sys.stderr)
         return EXIT_INVALID
-    from . import mpc
+    from .certificate import certify
     from .figures import plot_all
+    from .runlog import format_summary, write_run
+    from .runs import run_dnmpc, run_policy
 
     out = Path(args.out)
     certificate = None
     if args.policy == "dnmpc":
-        # The fast path: the whole closed loop in Rust; the scans for the trajectory
-        # figure come from replaying the logged inputs in a world of the same seed.
+        # The fast path: the whole closed loop in Rust, logging the scans for the
+        # trajectory figure.
         try:
-            certificate = mpc.certify(cfg, args.controller)
+            certificate = certify(cfg, args.controller)
         except ConfigError as e:
             return _report_controller(args, e)
-        run = mpc.run_dnmpc(cfg, args.controller, steps=steps, seed=args.seed, sensed_points=True)
+        run = run_dnmpc(cfg, args.controller, steps=steps, seed=args.seed, sensed_points=True)
     else:
-        run = mpc.run_policy(cfg, make_policy(args.policy), steps=steps, seed=args.seed,
-                             controller=args.controller, name=args.policy)
-    written = mpc.write_run(run, out, certificate=certificate)
+        run = run_policy(cfg, make_policy(args.policy), steps=steps, seed=args.seed,
+                         controller=args.controller, name=args.policy)
+    written = write_run(run, out, certificate=certificate)
     written += plot_all(run, out)
-    print("\n".join(mpc.format_summary(run.summary())))
+    print("\n".join(format_summary(run.summary())))
     print(f"  wrote {len(written)} files to {out}/: {', '.join(p.name for p in written)}")
     return EXIT_OK
 

@@ -1,6 +1,6 @@
 """The paper's section 5 figures of a closed-loop run, headless (matplotlib Agg).
 
-One PNG per figure, each from a :class:`swarmpc.mpc.RunResult`:
+One PNG per figure, each from a :class:`swarmpc.runs.RunResult`:
 
 - ``trajectories.png``  x–y trajectories with obstacles, the sensed surface points,
   starts, goals and the agents' bodies at a few instants;

@@ -7,16 +7,14 @@
 //! Data flow: [`config`] (controller JSON) → [`certificate::design_agent`] (terminal
 //! ingredients, L_g, ε values) → [`fhocp::DnmpcController`] (one agent: LocalView +
 //! received plans → input, plan, report) → [`flow::DnmpcPolicy`] (all agents: order,
-//! plan exchange, faults, bandwidth) → [`nominal`] (closed loop on the nominal model,
-//! no world).
+//! plan exchange, faults, bandwidth). The closed loops (world or nominal plant) are
+//! `crate::rollout`'s.
 
 pub mod certificate;
-pub mod closed_loop;
 pub mod config;
 pub mod discretize;
 pub mod fhocp;
 pub mod flow;
-pub mod nominal;
 pub mod plans;
 pub mod stage_ipm;
 pub mod terminal;

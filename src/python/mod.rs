@@ -7,6 +7,7 @@ mod convert;
 mod errors;
 mod mpc;
 mod observation;
+mod rollout;
 pub(crate) mod world;
 
 use pyo3::prelude::*;
@@ -17,7 +18,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<config::PyConfig>()?;
     m.add_class::<world::PyWorld>()?;
     m.add_function(wrap_pyfunction!(config::random_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(world::kind_names, m)?)?;
     mpc::register(m)?;
+    rollout::register(m)?;
     batch::register(m)?;
     observation::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

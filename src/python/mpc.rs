@@ -1,6 +1,7 @@
 //! Binding of the DNMPC: the whole closed loop in Rust (`run_dnmpc`), the theory
 //! certificate (`certify`), and a step-wise policy (`Dnmpc`) that reads each agent's
-//! local view from a `World` and returns the inputs with per-agent solver diagnostics.
+//! local view from a `World` and returns the inputs with per-agent solver diagnostics
+//! (kept for a `RunRecorder` too, see `rollout.rs`).
 
 use numpy::PyArray1;
 use numpy::PyArrayMethods;
@@ -9,37 +10,51 @@ use pyo3::prelude::*;
 use super::config::PyConfig;
 use super::convert::json_to_py;
 use super::errors::{config_error, internal_error, solver_error};
+use super::rollout::log_to_py;
 use super::world::PyWorld;
-use crate::mpc::{closed_loop, ControllerConfig, DnmpcPolicy, MpcError};
+use crate::mpc::{ControllerConfig, DnmpcPolicy, MpcError, StepDiagnostics};
+use crate::rollout::{self, Plant};
 
 fn controller_from(py: Python<'_>, controller_json: &str) -> PyResult<ControllerConfig> {
     ControllerConfig::from_json_str(controller_json).map_err(|e| config_error(py, &e))
 }
 
-fn mpc_error(py: Python<'_>, e: MpcError) -> PyErr {
+pub(crate) fn mpc_error(py: Python<'_>, e: MpcError) -> PyErr {
     match e {
         MpcError::Config(c) => config_error(py, &c),
         other => solver_error(py, other.to_string()),
     }
 }
 
-/// Run the DNMPC in closed loop with the world, entirely in Rust (GIL released).
+/// Run the DNMPC in closed loop with the world, entirely in Rust (GIL released); the
+/// run log with its summary. `scans`: log each step's sensed points; `label`: the
+/// controller's name in the log (default: the config's `name`).
 #[pyfunction]
-#[pyo3(signature = (config, controller_json, steps = None, seed = None))]
+#[pyo3(signature = (config, controller_json, steps = None, seed = None, scans = false, label = None))]
 pub fn run_dnmpc<'py>(
     py: Python<'py>,
     config: &PyConfig,
     controller_json: &str,
     steps: Option<usize>,
     seed: Option<u64>,
+    scans: bool,
+    label: Option<String>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let cfg = controller_from(py, controller_json)?;
     let scenario = config.inner.clone();
     let r = py.detach(move || {
-        std::panic::catch_unwind(move || closed_loop::run(&scenario, &cfg, steps, seed).map(|log| log.to_json()))
+        std::panic::catch_unwind(move || {
+            let run = if scans { rollout::run_with_scans } else { rollout::run };
+            run(&scenario, &cfg, Plant::World, steps, seed)
+        })
     });
     match r {
-        Ok(Ok(v)) => json_to_py(py, &v),
+        Ok(Ok(mut log)) => {
+            if label.is_some() {
+                log.controller = label;
+            }
+            log_to_py(py, &config.inner, &log)
+        }
         Ok(Err(e)) => Err(mpc_error(py, e)),
         Err(_) => Err(internal_error(py, "internal error in the DNMPC closed loop".into())),
     }
@@ -63,9 +78,11 @@ pub fn certify<'py>(py: Python<'py>, config: &PyConfig, controller_json: &str) -
 /// The DNMPC of all agents of one scenario, stepped from Python.
 #[pyclass(name = "Dnmpc", module = "swarmpc._core")]
 pub struct PyDnmpc {
-    inner: DnmpcPolicy,
-    n_agents: usize,
-    n_input: usize,
+    pub(crate) inner: DnmpcPolicy,
+    pub(crate) n_agents: usize,
+    pub(crate) n_input: usize,
+    /// The diagnostics of the last `act` until a `RunRecorder` takes them.
+    pub(crate) last: Option<StepDiagnostics>,
 }
 
 #[pymethods]
@@ -75,13 +92,14 @@ impl PyDnmpc {
         let cfg = controller_from(py, controller_json)?;
         let s = &config.inner;
         let inner = DnmpcPolicy::new(s, &cfg).map_err(|e| mpc_error(py, e))?;
-        Ok(PyDnmpc { inner, n_agents: s.n_agents(), n_input: s.model().n_input() })
+        Ok(PyDnmpc { inner, n_agents: s.n_agents(), n_input: s.model().n_input(), last: None })
     }
 
     /// Forget plans and warm starts (call at every episode start).
     #[pyo3(signature = (seed = None))]
     fn reset(&mut self, seed: Option<u64>) {
         self.inner.reset(seed);
+        self.last = None;
     }
 
     /// Solve every agent's FHOCP on its local view of `world` (in the configured flow)
@@ -114,6 +132,7 @@ impl PyDnmpc {
         };
         let actions = PyArray1::from_vec(py, u).reshape([self.n_agents, self.n_input])?.into_any();
         let d = json_to_py(py, &serde_json::to_value(&diag).unwrap_or(serde_json::Value::Null))?;
+        self.last = Some(diag);
         Ok((actions, d))
     }
 

@@ -16,7 +16,7 @@ pub struct PyWorld {
     pub(crate) config: Py<PyConfig>,
 }
 
-fn report_to_py<'py>(py: Python<'py>, r: StepReport, n: usize, m: usize) -> PyResult<Bound<'py, PyDict>> {
+pub(crate) fn report_to_py<'py>(py: Python<'py>, r: StepReport, n: usize, m: usize) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("time", r.time)?;
     d.set_item("step", r.step)?;
@@ -56,6 +56,40 @@ fn report_to_py<'py>(py: Python<'py>, r: StepReport, n: usize, m: usize) -> PyRe
 }
 
 impl PyWorld {
+    /// Actions of shape (n_agents, n_input) as a row-major buffer; ActionError otherwise.
+    pub(crate) fn actions_from<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Vec<f64>> {
+        let n = self.inner.n_agents();
+        let m = self.inner.n_input();
+        let arr: PyArrayLikeDyn<'py, f64, AllowTypeChange> = actions.extract().map_err(|_| {
+            action_error(
+                py,
+                format!(
+                    "actions must be a numeric array of shape ({n}, {m}), got {}",
+                    actions.get_type().name().map(|s| s.to_string()).unwrap_or_default()
+                ),
+            )
+        })?;
+        let shape = arr.shape().to_vec();
+        if shape != [n, m] {
+            return Err(action_error(
+                py,
+                format!("actions must have shape ({n}, {m}) = (n_agents, n_input), got {shape:?}"),
+            ));
+        }
+        Ok(arr.as_array().iter().copied().collect())
+    }
+
+    /// One control step with row-major actions, the GIL released.
+    pub(crate) fn step_flat(&mut self, py: Python<'_>, flat: &[f64]) -> PyResult<StepReport> {
+        let w = &mut self.inner;
+        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| w.step(flat))));
+        match r {
+            Ok(Ok(rep)) => Ok(rep),
+            Ok(Err(e)) => Err(action_error(py, e.to_string())),
+            Err(_) => Err(internal_error(py, "internal error in step".into())),
+        }
+    }
+
     fn check_agent(&self, i: usize) -> PyResult<()> {
         if i >= self.inner.n_agents() {
             return Err(pyo3::exceptions::PyIndexError::new_err(format!(
@@ -89,32 +123,9 @@ impl PyWorld {
 
     /// Apply float64 actions of shape (n_agents, n_input) for one control period.
     fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
-        let n = self.inner.n_agents();
-        let m = self.inner.n_input();
-        let arr: PyArrayLikeDyn<'py, f64, AllowTypeChange> = actions.extract().map_err(|_| {
-            action_error(
-                py,
-                format!(
-                    "actions must be a numeric array of shape ({n}, {m}), got {}",
-                    actions.get_type().name().map(|s| s.to_string()).unwrap_or_default()
-                ),
-            )
-        })?;
-        let shape = arr.shape().to_vec();
-        if shape != [n, m] {
-            return Err(action_error(
-                py,
-                format!("actions must have shape ({n}, {m}) = (n_agents, n_input), got {shape:?}"),
-            ));
-        }
-        let flat: Vec<f64> = arr.as_array().iter().copied().collect();
-        let w = &mut self.inner;
-        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| w.step(&flat))));
-        match r {
-            Ok(Ok(rep)) => report_to_py(py, rep, n, m),
-            Ok(Err(e)) => Err(action_error(py, e.to_string())),
-            Err(_) => Err(internal_error(py, "internal error in step".into())),
-        }
+        let flat = self.actions_from(py, actions)?;
+        let report = self.step_flat(py, &flat)?;
+        report_to_py(py, report, self.inner.n_agents(), self.inner.n_input())
     }
 
     fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
@@ -219,4 +230,10 @@ impl PyWorld {
             self.inner.step_count()
         )
     }
+}
+
+/// Names of the safety kinds, in the order of every per-kind array of the core.
+#[pyfunction]
+pub fn kind_names() -> Vec<&'static str> {
+    KINDS.map(|k| k.name()).to_vec()
 }

@@ -183,7 +183,7 @@ def test_the_authors_code_variant_meets_every_10s_claim(config):
 def test_the_authors_code_variant_with_the_disturbances_true_bound_meets_every_10s_claim(config):
     # The same variant with the tube sized by the disturbance's actual 2-norm bound,
     # ‖0.1 sin(2t)[1,1,1]‖ ≤ 0.1·√3, instead of the paper's scalar w̄ = 0.1.
-    text, _ = swarmpc.mpc.resolve_controller("paper_dnmpc_authors_code")
+    text, _ = swarmpc.controllers.resolve_controller("paper_dnmpc_authors_code")
     ctrl = json.loads(text)
     ctrl["theory"]["disturbance_bound"] = 0.1 * np.sqrt(3.0)
     _assert_every_10s_claim(swarmpc.run_dnmpc(config, controller=ctrl))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import swarmpc
-from swarmpc import mpc
+from swarmpc import controllers
 from swarmpc.policies import POLICIES, DnmpcPolicy, Policy, make_policy
 from conftest import REPO, SCENARIOS
 
@@ -80,7 +80,7 @@ def test_reset_starts_a_fresh_episode(config):
 
 
 def test_core_reset_alone_makes_episodes_bit_identical(config):
-    text, _ = mpc.resolve_controller("paper")
+    text, _ = controllers.resolve_controller("paper")
     core = swarmpc._core.Dnmpc(config, text)
     episodes = []
     for _ in range(2):
@@ -169,36 +169,36 @@ def test_pettingzoo_aec_api_computes_each_round_once_and_hands_out_rows(config):
 
 def test_controller_names_paths_and_dicts_resolve_to_the_same_config(config):
     path = REPO / "configs" / "controllers" / "paper_dnmpc.json"
-    by_name, _ = mpc.resolve_controller("paper")
+    by_name, _ = controllers.resolve_controller("paper")
     assert json.loads(by_name) == json.loads(path.read_text())
-    assert json.loads(mpc.resolve_controller("paper_dnmpc")[0]) == json.loads(by_name)
-    assert json.loads(mpc.resolve_controller(str(path))[0]) == json.loads(by_name)
-    assert json.loads(mpc.resolve_controller(path)[0]) == json.loads(by_name)
-    assert json.loads(mpc.resolve_controller(json.loads(by_name))[0]) == json.loads(by_name)
-    assert {"paper", "paper_dnmpc_authors_code", "rigid_body"} <= set(mpc.available_controllers())
+    assert json.loads(controllers.resolve_controller("paper_dnmpc")[0]) == json.loads(by_name)
+    assert json.loads(controllers.resolve_controller(str(path))[0]) == json.loads(by_name)
+    assert json.loads(controllers.resolve_controller(path)[0]) == json.loads(by_name)
+    assert json.loads(controllers.resolve_controller(json.loads(by_name))[0]) == json.loads(by_name)
+    assert {"paper", "paper_dnmpc_authors_code", "rigid_body"} <= set(controllers.available_controllers())
 
 
 def test_an_unknown_controller_name_is_a_config_error_listing_the_known_ones():
     with pytest.raises(swarmpc.ConfigError, match="unknown controller 'nope'.*known names: .*paper") as info:
-        mpc.resolve_controller("nope")
+        controllers.resolve_controller("nope")
     assert info.value.issues[0][0] == "controller"
 
 
 def test_controllers_resolve_from_an_environment_folder(tmp_path, monkeypatch):
     text = (REPO / "configs" / "controllers" / "paper_dnmpc.json").read_text()
     (tmp_path / "mine_dnmpc.json").write_text(text)
-    monkeypatch.setenv(mpc.CONTROLLERS_ENV, str(tmp_path))
+    monkeypatch.setenv(controllers.CONTROLLERS_ENV, str(tmp_path))
     monkeypatch.chdir(tmp_path)
-    assert json.loads(mpc.resolve_controller("mine")[0]) == json.loads(text)
+    assert json.loads(controllers.resolve_controller("mine")[0]) == json.loads(text)
 
 
 def test_without_any_controller_folder_a_name_fails_clearly(monkeypatch):
     # An installed package away from the repository (no shipped controllers/ folder).
-    monkeypatch.setattr(mpc, "controller_dirs", lambda: [])
+    monkeypatch.setattr(controllers, "controller_dirs", lambda: [])
     with pytest.raises(swarmpc.ConfigError, match="no folder found.*SWARMPC_CONTROLLERS"):
-        mpc.resolve_controller("paper")
+        controllers.resolve_controller("paper")
     path = REPO / "configs" / "controllers" / "paper_dnmpc.json"
-    assert mpc.resolve_controller(path)[0] == path.read_text()  # paths and dicts still work
+    assert controllers.resolve_controller(path)[0] == path.read_text()  # paths and dicts still work
 
 
 def test_an_invalid_controller_dict_is_a_config_error(config):

@@ -70,7 +70,7 @@ class DnmpcPolicy:
     """
 
     def __init__(self, env_or_world: Any = None, controller: Any = "paper", keep_history: bool = True) -> None:
-        from ..mpc import resolve_controller
+        from ..controllers import resolve_controller
 
         self.controller_json, self.controller_label = resolve_controller(controller)
         self.keep_history = keep_history
