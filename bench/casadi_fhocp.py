@@ -44,6 +44,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from swarmpc.model import wrap_angle
 
 RHO_CAP = 1e3  # as src/mpc/fhocp.rs
 FAR = 100.0  # offset of an inactive separation slot's centre [m]
@@ -53,12 +54,6 @@ def intersample_margin(required: float, chord: float) -> float:
     """Clearance so that the chord between two points at ≥ R + δ stays at ≥ R."""
     r = max(required, 0.0)
     return math.sqrt(r * r + 0.25 * chord * chord) - r
-
-
-def wrap(a: float) -> float:
-    """Wrap to (−π, π]."""
-    r = (a + math.pi) % (2.0 * math.pi) - math.pi
-    return r + 2.0 * math.pi if r <= -math.pi else r
 
 
 def matrix_from_config(spec: Any, dim: int) -> np.ndarray:
@@ -140,8 +135,9 @@ class CasadiAgent:
         self.M = M = max(1, int(controller.get("intersample_points", 4)))
         self.P = P = N * M
         self.dt = dt = h / M
-        self.dim = 2 if self.model == "unicycle" else 3
-        self.wrapped = [2] if self.model == "unicycle" else [3, 5]
+        self.position_indices = list(config.position_indices)
+        self.dim = len(self.position_indices)
+        self.wrapped = list(config.wrapped_angle_indices)
         solver_cfg = controller.get("solver", {})
         self.lam_nom = float(solver_cfg.get("slack_penalty", 1000.0))
         self.lam_tube = min(float(solver_cfg.get("tube_penalty", 10.0)), self.lam_nom)
@@ -299,7 +295,7 @@ class CasadiAgent:
 
         Qd, Rd, Pd = ca.DM(self.Q), ca.DM(self.R), ca.DM(self.Pm)
         err = lambda zs: zs - goal
-        pidx = [0, 1] if self.model == "unicycle" else [0, 1, 2]
+        pidx = self.position_indices
         lim = math.pi / 2 - self.eps
 
         def margins(q: int, kind: str, s: int, zs: ca.SX) -> tuple[list, list]:
@@ -425,7 +421,7 @@ class CasadiAgent:
                 zs = np.asarray(self.rollout_fn(x0, U.T))
                 e = zs[:, (N - 1) * self.M] - np.asarray(view["goal"], dtype=float)
                 for i in self.wrapped:
-                    e[i] = wrap(e[i])
+                    e[i] = wrap_angle(e[i])
                 U[N - 1] = self.u_eq + self.K @ e
             # slacks and multipliers shifted by one interval (the last block repeats)
             for k in range(N):
@@ -462,7 +458,7 @@ class CasadiAgent:
         x0 = np.asarray(view["state"], dtype=float)
         goal = np.asarray(view["goal"], dtype=float).copy()
         for i in self.wrapped:
-            goal[i] = x0[i] - wrap(x0[i] - goal[i])
+            goal[i] = x0[i] - wrap_angle(x0[i] - goal[i])
         p[self.p_index["x0"]] = x0
         p[self.p_index["goal"]] = goal
         eps = float(view["epsilon"])

@@ -173,7 +173,7 @@ class NavigationParallelEnv(ParallelEnv):
         self.possible_agents = agent_names(cfg.n_agents)
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self.layout = ObservationLayout(self._task.layout(self.world), 2 if cfg.model == "unicycle" else 3)
+        self.layout = ObservationLayout(self._task.layout(self.world), 2 if cfg.planar else 3)
         obs_space = spaces.observation_space(self.layout)
         self._obs_spaces = {a: obs_space for a in self.possible_agents}
         self._act_spaces = {a: spaces.action_space(float(cfg.input_bounds[i]), cfg.n_input)

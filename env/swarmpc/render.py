@@ -85,7 +85,7 @@ class Renderer:
         from matplotlib.patches import Circle
 
         cfg = world.config
-        planar = cfg.model == "unicycle"
+        planar = cfg.planar
         proj = Projection(planar, self.view)
         n = world.n_agents
         pos = world.positions

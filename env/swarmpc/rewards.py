@@ -19,8 +19,11 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Union
 
-#: Order of the margin/cost kinds in the arrays of `swarmpc.VectorEnv` (last axis of 5).
-KINDS: tuple[str, ...] = ("collision", "connectivity", "obstacle", "boundary", "singularity")
+from ._core import kind_names
+
+#: The safety kinds, in the core's order: the margin/cost columns of `swarmpc.VectorEnv`
+#: (last axis of 5) and every per-kind array.
+KINDS: tuple[str, ...] = tuple(kind_names())
 
 Weights = Union[float, Sequence[float]]
 

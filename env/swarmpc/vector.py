@@ -81,7 +81,7 @@ class VectorEnv:
         self.n_input = self._batch.n_input
         self.possible_agents = agent_names(self.n_agents)
         self.layout = ObservationLayout(_core.observation_layout(cfg, self.options.settings_json()),
-                                        2 if cfg.model == "unicycle" else 3)
+                                        2 if cfg.planar else 3)
         #: Per-agent spaces (identical across envs).
         self.single_observation_space = spaces.observation_space(self.layout)
         bounds = np.asarray(cfg.input_bounds, dtype=np.float32)

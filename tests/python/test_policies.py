@@ -7,7 +7,7 @@ import pytest
 
 import swarmpc
 from swarmpc.policies import POLICIES, GoalPDPolicy, Policy, ZeroPolicy, make_policy
-from swarmpc.policies.simple import wrap_angle
+from swarmpc.model import wrap_angle
 from conftest import SCENARIOS
 
 

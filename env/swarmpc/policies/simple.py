@@ -11,12 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from ..model import wrap_angle
 from .base import stack_states, world_of
-
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=np.float64), 2.0 * np.pi)
 
 
 class ZeroPolicy:
