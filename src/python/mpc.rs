@@ -19,7 +19,7 @@ fn controller_from(py: Python<'_>, controller_json: &str) -> PyResult<Controller
     ControllerConfig::from_json_str(controller_json).map_err(|e| config_error(py, &e))
 }
 
-pub(crate) fn mpc_error(py: Python<'_>, e: MpcError) -> PyErr {
+fn mpc_error(py: Python<'_>, e: MpcError) -> PyErr {
     match e {
         MpcError::Config(c) => config_error(py, &c),
         other => solver_error(py, other.to_string()),

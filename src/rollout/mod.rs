@@ -102,7 +102,7 @@ fn lyapunov_of(meter: &DnmpcPolicy, scenario: &Scenario, states: &[f64], n: usiz
         .collect()
 }
 
-/// The sample of sorted `values` at quantile q: index round((n − 1) q).
+/// The value of the sorted samples `sorted` at quantile q: index round((n − 1) q).
 pub fn percentile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return 0.0;

@@ -11,6 +11,7 @@ use serde_json::Value;
 use super::RunLog;
 use crate::config::Scenario;
 use crate::geometry::dist;
+use crate::mpc::SolveReport;
 use crate::safety::KINDS;
 
 /// Substeps that violated a kind's hard limit and its ε-tightened limit.
@@ -118,120 +119,164 @@ fn name_of(v: &impl Serialize) -> String {
     }
 }
 
+/// Extremes of the distances at the control steps (infinite: no such pair or obstacle).
+struct StepDistances {
+    min_pair: f64,
+    min_neighbour: f64,
+    max_neighbour: f64,
+    min_obstacle_centre: f64,
+}
+
+fn is_neighbour_pair(scenario: &Scenario, i: usize, j: usize) -> bool {
+    scenario.neighbours[i].contains(&j) || scenario.neighbours[j].contains(&i)
+}
+
+fn step_distances(scenario: &Scenario, log: &RunLog) -> StepDistances {
+    let (n_agents, ns) = (log.n_agents, log.n_state);
+    let mut d = StepDistances {
+        min_pair: f64::INFINITY,
+        min_neighbour: f64::INFINITY,
+        max_neighbour: f64::NEG_INFINITY,
+        min_obstacle_centre: f64::INFINITY,
+    };
+    for z in &log.states {
+        let p: Vec<[f64; 3]> =
+            (0..n_agents).map(|i| scenario.agents[i].dynamics.as_dyn().position(&z[i * ns..(i + 1) * ns])).collect();
+        for i in 0..n_agents {
+            for j in i + 1..n_agents {
+                let dij = dist(p[i], p[j]);
+                d.min_pair = d.min_pair.min(dij);
+                if is_neighbour_pair(scenario, i, j) {
+                    d.min_neighbour = d.min_neighbour.min(dij);
+                    d.max_neighbour = d.max_neighbour.max(dij);
+                }
+            }
+            for o in &scenario.obstacles {
+                d.min_obstacle_centre = d.min_obstacle_centre.min(dist(p[i], o.center));
+            }
+        }
+    }
+    d
+}
+
+/// The paper's bounds (collision r_i + r_j + ε, connectivity d − ε, obstacle
+/// r_i + r_O + ε), each the smallest over its pairs; None without such a pair.
+fn bounds(scenario: &Scenario) -> [Option<f64>; 3] {
+    let n = scenario.n_agents();
+    let eps = scenario.epsilon;
+    let a = &scenario.agents;
+    let pairs = || (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j)));
+    let collision = pairs().map(|(i, j)| a[i].radius + a[j].radius + eps).reduce(f64::min);
+    let connectivity = pairs()
+        .filter(|&(i, j)| is_neighbour_pair(scenario, i, j))
+        .map(|(i, j)| {
+            let d = [(i, j), (j, i)]
+                .into_iter()
+                .filter(|&(x, y)| scenario.neighbours[x].contains(&y))
+                .map(|(x, _)| a[x].sensing_range)
+                .fold(f64::INFINITY, f64::min);
+            d - eps
+        })
+        .reduce(f64::min);
+    let obstacle =
+        (0..n).flat_map(|i| scenario.obstacles.iter().map(move |o| a[i].radius + o.radius + eps)).reduce(f64::min);
+    [collision, connectivity, obstacle]
+}
+
+/// (max ‖u_i‖, max ‖u_i‖ / ū_i) over the run; 0 without steps (norms are ≥ 0).
+fn input_extremes(scenario: &Scenario, log: &RunLog) -> (f64, f64) {
+    let ni = log.n_input;
+    let (mut max_u, mut max_ratio) = (0.0f64, 0.0f64);
+    for u in &log.inputs {
+        for (i, a) in scenario.agents.iter().enumerate() {
+            let norm = u[i * ni..(i + 1) * ni].iter().map(|x| x * x).sum::<f64>().sqrt();
+            max_u = max_u.max(norm);
+            max_ratio = max_ratio.max(norm / a.input_bound);
+        }
+    }
+    (max_u, max_ratio)
+}
+
+/// ‖e_i‖ at the last sample, e = z − z_des with the model's angle wrapping.
+fn final_error_norms(scenario: &Scenario, log: &RunLog) -> Vec<f64> {
+    let ns = log.n_state;
+    let Some(z) = log.states.last() else {
+        return Vec::new();
+    };
+    let mut e = vec![0.0; ns];
+    (0..log.n_agents)
+        .map(|i| {
+            let a = &scenario.agents[i];
+            a.dynamics.as_dyn().error(&z[i * ns..(i + 1) * ns], &a.goal, &mut e);
+            e.iter().map(|x| x * x).sum::<f64>().sqrt()
+        })
+        .collect()
+}
+
+/// Substeps violating each kind present in the episode metrics' totals.
+fn violations(totals: &Value) -> BTreeMap<String, Violations> {
+    let Some(t) = totals.as_object() else {
+        return BTreeMap::new();
+    };
+    t.iter()
+        .map(|(kind, v)| {
+            let count = |key: &str| v[key].as_u64().unwrap_or(0);
+            let counts =
+                Violations { hard: count("hard_violating_substeps"), tight: count("tight_violating_substeps") };
+            (kind.clone(), counts)
+        })
+        .collect()
+}
+
+/// The solver part of the summary: percentiles, status and fallback counts, max slacks.
+struct SolverStats {
+    times: SolveTimes,
+    status: BTreeMap<String, usize>,
+    fallbacks: BTreeMap<String, usize>,
+    max_slack: f64,
+    max_nominal_slack: f64,
+}
+
+fn solver_stats(log: &RunLog) -> SolverStats {
+    let reports: Vec<&SolveReport> = log.diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
+    let mut status = BTreeMap::new();
+    let mut fallbacks = BTreeMap::new();
+    for r in &reports {
+        *status.entry(name_of(&r.status)).or_insert(0) += 1;
+        let fallback = name_of(&r.fallback);
+        if fallback != "none" {
+            *fallbacks.entry(fallback).or_insert(0) += 1;
+        }
+    }
+    let max_of = |f: fn(&SolveReport) -> f64| reports.iter().map(|r| f(r)).reduce(f64::max).unwrap_or(0.0);
+    SolverStats {
+        times: SolveTimes { median: log.solve_time_median_s, p90: log.solve_time_p90_s, max: log.solve_time_max_s },
+        status,
+        fallbacks,
+        max_slack: max_of(|r| r.max_slack),
+        max_nominal_slack: max_of(|r| r.max_nominal_slack),
+    }
+}
+
 impl RunSummary {
     /// The summary of `log`, a run of `scenario`.
     pub fn new(scenario: &Scenario, log: &RunLog) -> RunSummary {
-        let n_agents = log.n_agents;
-        let (ns, ni) = (log.n_state, log.n_input);
-        let eps = scenario.epsilon;
-        let nb = &scenario.neighbours;
-        let position =
-            |k: usize, i: usize| scenario.agents[i].dynamics.as_dyn().position(&log.states[k][i * ns..(i + 1) * ns]);
-        let pairs: Vec<(usize, usize)> = (0..n_agents).flat_map(|i| (i + 1..n_agents).map(move |j| (i, j))).collect();
-        let is_neighbour_pair = |&(i, j): &(usize, usize)| nb[i].contains(&j) || nb[j].contains(&i);
-
-        let (mut min_pair, mut min_nb, mut max_nb) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-        let mut min_obs = f64::INFINITY;
-        for k in 0..log.states.len() {
-            let p: Vec<[f64; 3]> = (0..n_agents).map(|i| position(k, i)).collect();
-            for pair in &pairs {
-                let d = dist(p[pair.0], p[pair.1]);
-                min_pair = min_pair.min(d);
-                if is_neighbour_pair(pair) {
-                    min_nb = min_nb.min(d);
-                    max_nb = max_nb.max(d);
-                }
-            }
-            for pi in &p {
-                for o in &scenario.obstacles {
-                    min_obs = min_obs.min(dist(*pi, o.center));
-                }
-            }
-        }
-        let radius = |i: usize| scenario.agents[i].radius;
-        let collision_bound = pairs.iter().map(|&(i, j)| radius(i) + radius(j) + eps).reduce(f64::min);
-        let connectivity_bound = pairs
-            .iter()
-            .filter(|p| is_neighbour_pair(p))
-            .map(|&(i, j)| {
-                let d = [(i, j), (j, i)]
-                    .iter()
-                    .filter(|(a, b)| nb[*a].contains(b))
-                    .map(|&(a, _)| scenario.agents[a].sensing_range)
-                    .fold(f64::INFINITY, f64::min);
-                d - eps
-            })
-            .reduce(f64::min);
-        let has_obstacles = !scenario.obstacles.is_empty();
-        let obstacle_bound = (0..n_agents)
-            .flat_map(|i| scenario.obstacles.iter().map(move |o| radius(i) + o.radius + eps))
-            .reduce(f64::min);
-
-        // norms are ≥ 0, so 0 is the value of a run without steps and a neutral start
-        let (mut max_u, mut max_ratio) = (0.0f64, 0.0f64);
-        for u in &log.inputs {
-            for i in 0..n_agents {
-                let norm = u[i * ni..(i + 1) * ni].iter().map(|x| x * x).sum::<f64>().sqrt();
-                max_u = max_u.max(norm);
-                max_ratio = max_ratio.max(norm / scenario.agents[i].input_bound);
-            }
-        }
-        let input_bound = scenario.agents.iter().map(|a| a.input_bound).fold(f64::INFINITY, f64::min);
-
-        let final_error_norms = log.states.last().map_or_else(Vec::new, |z| {
-            (0..n_agents)
-                .map(|i| {
-                    let model = scenario.agents[i].dynamics.as_dyn();
-                    let mut e = vec![0.0; ns];
-                    model.error(&z[i * ns..(i + 1) * ns], &scenario.agents[i].goal, &mut e);
-                    e.iter().map(|x| x * x).sum::<f64>().sqrt()
-                })
-                .collect()
-        });
-
+        let d = step_distances(scenario, log);
+        let [collision_bound, connectivity_bound, obstacle_bound] = bounds(scenario);
+        let (max_input_norm, max_input_norm_over_bound) = input_extremes(scenario, log);
         let null = Value::Null;
         let metrics = log.episode_metrics.as_ref().unwrap_or(&null);
         let totals = &metrics["totals"];
-        let total_min = |kind: &str| totals[kind]["min"].as_f64();
         let agents = metrics["agents"].as_array().map_or(&[][..], Vec::as_slice);
         let goals_reached = match (&log.episode_metrics, &log.nominal_metrics) {
             (None, Some(m)) => m.goal_reached.iter().filter(|g| **g).count(),
             _ => agents.iter().filter(|a| a["goal_reached"].as_bool() == Some(true)).count(),
         };
-        let violations_substep = totals
-            .as_object()
-            .map(|t| {
-                t.iter()
-                    .map(|(kind, v)| {
-                        let count = |key: &str| v[key].as_u64().unwrap_or(0);
-                        (
-                            kind.clone(),
-                            Violations {
-                                hard: count("hard_violating_substeps"),
-                                tight: count("tight_violating_substeps"),
-                            },
-                        )
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
-        let [collision, connectivity, obstacle, boundary, singularity] = KINDS.map(|k| total_min(k.name()));
-
+        let [collision, connectivity, obstacle, boundary, singularity] =
+            KINDS.map(|k| totals[k.name()]["min"].as_f64());
         let terminal_set = terminal_entries(log);
-        let with_v = !log.lyapunov.is_empty() && !log.eps_omega.is_empty();
-        let reports: Vec<_> = log.diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
-        let with_diag = !log.diagnostics.is_empty();
-        let count_by = |name: &dyn Fn(&crate::mpc::SolveReport) -> Option<String>| {
-            let mut counts = BTreeMap::new();
-            for r in &reports {
-                if let Some(n) = name(r) {
-                    *counts.entry(n).or_insert(0) += 1;
-                }
-            }
-            counts
-        };
-        let max_of =
-            |f: &dyn Fn(&crate::mpc::SolveReport) -> f64| reports.iter().map(|r| f(r)).reduce(f64::max).unwrap_or(0.0);
+        let with_v = !terminal_set.is_empty();
+        let solver = (!log.diagnostics.is_empty()).then(|| solver_stats(log));
         RunSummary {
             scenario: scenario.name.clone(),
             policy: log.policy.clone(),
@@ -240,45 +285,38 @@ impl RunSummary {
             steps: log.steps(),
             duration: log.times.last().zip(log.times.first()).map_or(0.0, |(b, a)| b - a),
             goals_reached,
-            n_agents,
+            n_agents: log.n_agents,
             time_to_goal: agents.iter().map(|a| a["time_to_goal"].as_f64()).collect(),
-            final_error_norms,
-            min_pair_distance: finite(min_pair),
-            min_neighbour_distance: finite(min_nb),
-            max_neighbour_distance: finite(max_nb),
+            final_error_norms: final_error_norms(scenario, log),
+            min_pair_distance: finite(d.min_pair),
+            min_neighbour_distance: finite(d.min_neighbour),
+            max_neighbour_distance: finite(d.max_neighbour),
             collision_bound,
             connectivity_bound,
-            min_obstacle_centre_distance: if has_obstacles { finite(min_obs) } else { None },
+            min_obstacle_centre_distance: finite(d.min_obstacle_centre),
             obstacle_bound,
-            max_input_norm: max_u,
-            max_input_norm_over_bound: max_ratio,
-            input_bound,
+            max_input_norm,
+            max_input_norm_over_bound,
+            input_bound: scenario.agents.iter().map(|a| a.input_bound).fold(f64::INFINITY, f64::min),
             min_collision_margin_substep: collision,
             min_connectivity_margin_substep: connectivity,
             min_obstacle_margin_substep: obstacle,
             min_boundary_margin_substep: boundary,
             min_singularity_margin_substep: singularity,
-            epsilon: eps,
-            violations_substep,
+            epsilon: scenario.epsilon,
+            violations_substep: violations(totals),
             contacts: metrics["contacts"].as_array().map_or(0, Vec::len),
+            // the latest time from which an agent stays in Ω; None if one never settles
             all_inside_terminal_set_from: with_v.then(|| {
-                terminal_set
-                    .iter()
-                    .map(|e| e.inside_from_time)
-                    .try_fold(f64::NEG_INFINITY, |acc, t| t.map(|t| acc.max(t)))
-                    .filter(|_| !terminal_set.is_empty())
+                terminal_set.iter().try_fold(f64::NEG_INFINITY, |latest, e| e.inside_from_time.map(|t| latest.max(t)))
             }),
             all_stay_after_first_entry: with_v.then(|| terminal_set.iter().all(|e| e.stays_after_first_entry)),
             terminal_set,
-            solve_time_s: with_diag.then(|| SolveTimes {
-                median: log.solve_time_median_s,
-                p90: log.solve_time_p90_s,
-                max: log.solve_time_max_s,
-            }),
-            solver_status: with_diag.then(|| count_by(&|r| Some(name_of(&r.status)))),
-            fallbacks: with_diag.then(|| count_by(&|r| Some(name_of(&r.fallback)).filter(|n| n != "none"))),
-            max_slack: with_diag.then(|| max_of(&|r| r.max_slack)),
-            max_nominal_slack: with_diag.then(|| max_of(&|r| r.max_nominal_slack)),
+            solve_time_s: solver.as_ref().map(|s| s.times.clone()),
+            solver_status: solver.as_ref().map(|s| s.status.clone()),
+            fallbacks: solver.as_ref().map(|s| s.fallbacks.clone()),
+            max_slack: solver.as_ref().map(|s| s.max_slack),
+            max_nominal_slack: solver.as_ref().map(|s| s.max_nominal_slack),
         }
     }
 
