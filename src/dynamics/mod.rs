@@ -41,6 +41,30 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
     fn disturbance_dim(&self) -> usize;
     fn disturbance_offset(&self) -> usize;
 
+    /// An a-priori bound on the nominal speed ‖ṗ‖ under inputs with ‖u‖ ≤ `input_bound`,
+    /// if the model has one (a controller omits constraints no prediction can reach).
+    fn speed_bound(&self, _input_bound: f64) -> Option<f64> {
+        None
+    }
+
+    /// A second starting point for an MPC's sequential convex programming, for models
+    /// whose linearisation at rest cannot see the manoeuvre to the goal: an input
+    /// sequence (`inputs`, N × n_input row-major, N = inputs.len() / n_input) that steers
+    /// from `state` towards `goal` with ‖u_k‖ ≤ `input_bound`, each input held over one
+    /// `sample_period` of `substeps` RK4 steps. Returns false, leaving `inputs` alone,
+    /// when the model has none.
+    fn goal_directed_inputs(
+        &self,
+        _state: &[f64],
+        _goal: &[f64],
+        _input_bound: f64,
+        _sample_period: f64,
+        _substeps: usize,
+        _inputs: &mut [f64],
+    ) -> bool {
+        false
+    }
+
     /// Position p as a 3-vector (z = 0 for planar models).
     fn position(&self, z: &[f64]) -> [f64; 3] {
         let idx = self.position_indices();

@@ -2,7 +2,7 @@
 //! State z = [x, y, θ], input u = [v, ω]; the disturbance enters all three state
 //! derivatives (the paper's w(t)·[1, 1, 1]).
 
-use super::Dynamics;
+use super::{rk4_step, wrap_angle, Dynamics};
 
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Unicycle;
@@ -51,6 +51,52 @@ impl Dynamics for Unicycle {
     fn disturbance_offset(&self) -> usize {
         0
     }
+    /// |v| ≤ ‖u‖ ≤ ū: the speed is an input component.
+    fn speed_bound(&self, input_bound: f64) -> Option<f64> {
+        Some(input_bound)
+    }
+    /// Turn towards the goal and go: linearised at v ≈ 0 the position is insensitive to
+    /// the heading, so an SCP started from a standing candidate cannot see a turn. Per
+    /// interval, ω turns the heading to the goal bearing within the interval and
+    /// v = min(dist/h, ū) scaled by cos(heading error); near the goal (5 cm) it turns
+    /// to the goal heading.
+    fn goal_directed_inputs(
+        &self,
+        state: &[f64],
+        goal: &[f64],
+        input_bound: f64,
+        sample_period: f64,
+        substeps: usize,
+        inputs: &mut [f64],
+    ) -> bool {
+        let h = sample_period;
+        let ub = input_bound;
+        let dt_sub = sample_period / substeps as f64;
+        let mut z = [state[0], state[1], state[2]];
+        let mut next = [0.0; 3];
+        for k in 0..inputs.len() / 2 {
+            let (dx, dy) = (goal[0] - z[0], goal[1] - z[1]);
+            let dist = (dx * dx + dy * dy).sqrt();
+            let (mut v, mut w) = if dist < 0.05 {
+                (0.0, wrap_angle(goal[2] - z[2]) / h)
+            } else {
+                let herr = wrap_angle(dy.atan2(dx) - z[2]);
+                ((dist / h).min(ub) * herr.cos().max(0.0), herr / h)
+            };
+            let norm = (v * v + w * w).sqrt();
+            if norm > ub {
+                v *= ub / norm;
+                w *= ub / norm;
+            }
+            inputs[2 * k] = v;
+            inputs[2 * k + 1] = w;
+            for _ in 0..substeps {
+                rk4_step(self, &z, &[v, w], None, dt_sub, &mut next);
+                z = next;
+            }
+        }
+        true
+    }
 }
 
 #[cfg(test)]
@@ -64,5 +110,25 @@ mod tests {
         for (z, u) in [([0.1, -2.0, 0.7], [3.0, -1.2]), ([5.0, 1.0, -2.9], [-0.5, 4.0])] {
             assert!(jacobian_fd_error(&m, &z, &u) < 1e-7);
         }
+    }
+
+    #[test]
+    fn goal_directed_inputs_stay_in_the_input_ball_and_approach_the_goal() {
+        let m = Unicycle;
+        let (z0, goal, ub, h, sub) = ([0.0, 0.0, 0.0], [0.0, 3.0, 0.0], 2.0, 0.1, 5);
+        let mut u = vec![0.0; 10 * 2];
+        assert!(m.goal_directed_inputs(&z0, &goal, ub, h, sub, &mut u));
+        let mut z = z0;
+        let mut next = [0.0; 3];
+        for uk in u.chunks(2) {
+            assert!((uk[0] * uk[0] + uk[1] * uk[1]).sqrt() <= ub * (1.0 + 1e-12));
+            for _ in 0..sub {
+                rk4_step(&m, &z, uk, None, h / sub as f64, &mut next);
+                z = next;
+            }
+        }
+        let dist = ((z[0] - goal[0]).powi(2) + (z[1] - goal[1]).powi(2)).sqrt();
+        assert!(dist < 2.5, "ends {dist} m from the goal, 3 m at the start");
+        assert_eq!(m.speed_bound(ub), Some(ub));
     }
 }

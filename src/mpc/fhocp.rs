@@ -143,7 +143,8 @@ pub struct SolveReport {
     pub merit: f64,
     /// V_i(e_i(t_k)) = eᵀPe at the measured state.
     pub lyapunov: f64,
-    /// The SCP started from the goal-directed candidate (unicycle) instead of ũ.
+    /// The SCP started from the model's goal-directed candidate
+    /// ([`crate::dynamics::Dynamics::goal_directed_inputs`]) instead of ũ.
     pub goal_directed_start: bool,
     /// QPs of this solve whose solver workspace was (re)built, the one allocating path:
     /// Clarabel rebuilt (a new sparsity pattern) or the structured solver's buffers grown
@@ -613,11 +614,11 @@ impl DnmpcController {
         self.rollout_plan(&view.state);
         let own_step = self.own_step_bound(ubound);
         let (mut cost, mut merit, mut first_viol) = self.merit(&self.ws.zbar, &self.ws.ubar, view, own_step);
-        // A second starting point for the unicycle: linearised at v ≈ 0 its position is
-        // insensitive to the heading, so an SCP started from a standing candidate cannot
-        // see a turn-then-go manoeuvre. The better of the two (by merit) starts the SCP;
-        // ũ remains the fallback.
-        if self.unicycle_goal_directed_candidate(view) {
+        // A second starting point where the model offers one (the unicycle: linearised
+        // at v ≈ 0 its position is insensitive to the heading, so an SCP started from a
+        // standing candidate cannot see a turn-then-go manoeuvre). The better of the two
+        // (by merit) starts the SCP; ũ remains the fallback.
+        if self.goal_directed_candidate(view) {
             self.rollout_candidate(&view.state);
             let (c2, m2, f2) = self.merit(&self.ws.zcand, &self.ws.ucand, view, own_step);
             if m2 < merit && f2 <= first_viol.max(FIRST_INTERVAL_TOL) {
@@ -849,39 +850,17 @@ impl DnmpcController {
         }
     }
 
-    /// Fill `ucand` with a turn-towards-the-goal-and-go input sequence (unicycle only):
-    /// ω turns the heading to the goal bearing within one interval, v = min(dist/h, ū)
-    /// scaled by cos(heading error); near the goal it turns to the goal heading.
-    fn unicycle_goal_directed_candidate(&mut self, view: &LocalView) -> bool {
-        if self.model.as_dyn().name() != "unicycle" {
-            return false;
-        }
-        let h = self.cfg.sample_period;
-        let ub = view.input_bound;
-        let mut z = [view.state[0], view.state[1], view.state[2]];
-        let mut next = [0.0; 3];
-        for k in 0..self.horizon {
-            let (dx, dy) = (view.goal[0] - z[0], view.goal[1] - z[1]);
-            let dist = (dx * dx + dy * dy).sqrt();
-            let (mut v, mut w) = if dist < 0.05 {
-                (0.0, crate::dynamics::wrap_angle(view.goal[2] - z[2]) / h)
-            } else {
-                let herr = crate::dynamics::wrap_angle(dy.atan2(dx) - z[2]);
-                ((dist / h).min(ub) * herr.cos().max(0.0), herr / h)
-            };
-            let norm = (v * v + w * w).sqrt();
-            if norm > ub {
-                v *= ub / norm;
-                w *= ub / norm;
-            }
-            self.ws.ucand[2 * k] = v;
-            self.ws.ucand[2 * k + 1] = w;
-            for _ in 0..self.sub {
-                rk4_step(self.model.as_dyn(), &z, &[v, w], None, self.dt_sub, &mut next);
-                z = next;
-            }
-        }
-        true
+    /// Fill `ucand` with the model's goal-directed input sequence, if it has one
+    /// ([`crate::dynamics::Dynamics::goal_directed_inputs`]); false when it has none.
+    fn goal_directed_candidate(&mut self, view: &LocalView) -> bool {
+        self.model.as_dyn().goal_directed_inputs(
+            &view.state,
+            &view.goal,
+            view.input_bound,
+            self.cfg.sample_period,
+            self.sub,
+            &mut self.ws.ucand,
+        )
     }
 
     /// The constraint instances of this solve and the other bodies' positions at every
@@ -1158,10 +1137,11 @@ impl DnmpcController {
         restored
     }
 
-    /// An a-priori bound on the nominal speed ‖ṗ‖: ū for the unicycle (v is an input
-    /// component); none for rigid bodies.
+    /// An a-priori bound on the nominal speed ‖ṗ‖, where the model has one
+    /// ([`crate::dynamics::Dynamics::speed_bound`]: ū for the unicycle, whose speed is an
+    /// input component; none for rigid bodies).
     fn speed_bound(&self, ubound: f64) -> Option<f64> {
-        (self.model.as_dyn().name() == "unicycle").then_some(ubound)
+        self.model.as_dyn().speed_bound(ubound)
     }
 
     /// Upper bound on the own displacement between consecutive inter-sample points:
