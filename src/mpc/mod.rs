@@ -6,13 +6,15 @@
 //!
 //! Data flow: [`config`] (controller JSON) → [`certificate::design_agent`] (terminal
 //! ingredients, L_g, ε values) → [`fhocp::DnmpcController`] (one agent: LocalView +
-//! received plans → input, plan, report) → [`flow::DnmpcPolicy`] (all agents: order,
+//! received plans → input, plan, report; its QP rows are written by `constraints`, one
+//! file per constraint family) → [`flow::DnmpcPolicy`] (all agents: order,
 //! plan exchange, faults, bandwidth) → [`nominal`] (closed loop on the nominal model,
 //! no world).
 
 pub mod certificate;
 pub mod closed_loop;
 pub mod config;
+mod constraints;
 pub mod discretize;
 pub mod fhocp;
 pub mod flow;

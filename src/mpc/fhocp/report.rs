@@ -1,0 +1,164 @@
+//! What one FHOCP solve hands back: the input to apply, the plan to publish and the
+//! report of how the SCP went (status, fallback, margins of the applied plan, QP sizes
+//! and solver counters).
+
+use clarabel::solver::SolverStatus;
+use serde::Serialize;
+
+use crate::mpc::plans::Plan;
+
+/// Why the SCP stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolveStatus {
+    /// Step below tolerance or no predicted improvement left.
+    Converged,
+    IterationLimit,
+    TimeBudget,
+    /// The trust region shrank below its minimum (no acceptable step).
+    TrustRegionCollapsed,
+    /// A QP failed; the best accepted iterate (or the fallback) is applied.
+    QpFailed,
+}
+
+/// What was applied when the optimisation did not produce an iterate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fallback {
+    None,
+    /// ũ: previous optimum shifted one step, κ tail (or the hold input without κ).
+    ShiftedCandidate,
+    /// No previous optimum: the hold input (u_eq: zero for the unicycle) over the horizon.
+    HoldInput,
+}
+
+/// Minimum margins of the applied plan to the untightened constraints Z_i over all
+/// inter-sample points (negative: violated by the nominal prediction). `None` when the
+/// constraint kind is absent.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Margins {
+    pub inter_agent: Option<f64>,
+    pub connectivity: Option<f64>,
+    pub obstacle: Option<f64>,
+    pub workspace: Option<f64>,
+    pub pitch: Option<f64>,
+    /// √ε_Ω − ‖Lᵀe_N‖ (negative: the predicted terminal state is outside Ω).
+    pub terminal: Option<f64>,
+}
+
+/// The diagnostics of one FHOCP solve.
+#[derive(Clone, Debug, Serialize)]
+pub struct SolveReport {
+    pub agent: usize,
+    pub time: f64,
+    pub status: SolveStatus,
+    /// Clarabel's status of the last QP.
+    pub qp_status: String,
+    pub scp_iterations: usize,
+    pub qp_iterations: u32,
+    pub wall_time_s: f64,
+    /// Largest slack of the state constraints in the last accepted QP.
+    pub max_slack: f64,
+    /// Largest slack beyond the tube (a violation of the untightened Z_i) in that QP.
+    pub max_nominal_slack: f64,
+    /// Largest violation of the tightened constraints by the applied nominal plan.
+    pub max_tightened_violation: f64,
+    /// Largest violation of the untightened Z_i by the applied nominal plan.
+    pub max_nominal_violation: f64,
+    pub terminal_slack: f64,
+    /// A hard terminal cone made the QP infeasible and was softened.
+    pub terminal_softened: bool,
+    pub fallback: Fallback,
+    pub margins: Margins,
+    /// J_i of the applied plan and the penalised merit.
+    pub cost: f64,
+    pub merit: f64,
+    /// V_i(e_i(t_k)) = eᵀPe at the measured state.
+    pub lyapunov: f64,
+    /// The SCP started from the model's goal-directed candidate
+    /// ([`crate::dynamics::Dynamics::goal_directed_inputs`]) instead of ũ.
+    pub goal_directed_start: bool,
+    /// QPs of this solve whose solver workspace was (re)built, the one allocating path:
+    /// Clarabel rebuilt (a new sparsity pattern) or the structured solver's buffers grown
+    /// (a QP larger than any before).
+    pub solver_rebuilds: usize,
+    /// Wall time inside the QP solver(s) (setup + solve) over all QPs of this solve [s].
+    pub qp_wall_time_s: f64,
+    /// QPs of this solve that the structured solver (`qp_solver = "riccati"`) did not
+    /// solve and handed to Clarabel.
+    pub qp_solver_fallbacks: usize,
+    /// QPs solved again because their solution violated a row that screening
+    /// (`solver.qp_screening`) had left out; each re-solve carries the violated rows.
+    pub qp_screening_resolves: usize,
+    /// State-constraint rows screening left out of the last QP (its solution met them).
+    pub qp_screened_rows: usize,
+    /// Size of the last QP: variables, constraint rows, cones, nonzeros of A.
+    pub qp_variables: usize,
+    pub qp_rows: usize,
+    pub qp_cones: usize,
+    pub qp_nonzeros: usize,
+}
+
+impl SolveReport {
+    /// A report before any work: status IterationLimit, no fallback, zero counts.
+    /// `qp_status` is passed in so a reused report keeps its string's allocation.
+    pub(super) fn blank(agent: usize, qp_status: String) -> SolveReport {
+        SolveReport {
+            agent,
+            time: 0.0,
+            status: SolveStatus::IterationLimit,
+            qp_status,
+            scp_iterations: 0,
+            qp_iterations: 0,
+            wall_time_s: 0.0,
+            max_slack: 0.0,
+            max_nominal_slack: 0.0,
+            max_tightened_violation: 0.0,
+            max_nominal_violation: 0.0,
+            terminal_slack: 0.0,
+            terminal_softened: false,
+            fallback: Fallback::None,
+            margins: Margins::default(),
+            cost: 0.0,
+            merit: 0.0,
+            lyapunov: 0.0,
+            goal_directed_start: false,
+            solver_rebuilds: 0,
+            qp_wall_time_s: 0.0,
+            qp_solver_fallbacks: 0,
+            qp_screening_resolves: 0,
+            qp_screened_rows: 0,
+            qp_variables: 0,
+            qp_rows: 0,
+            qp_cones: 0,
+            qp_nonzeros: 0,
+        }
+    }
+}
+
+/// The result of one solve: the input to apply over [t_k, t_k + h) and the plan to
+/// publish.
+#[derive(Clone, Debug)]
+pub struct SolveOutput {
+    pub input: Vec<f64>,
+    pub plan: Plan,
+    pub report: SolveReport,
+}
+
+/// Clarabel's status as the report names it (no allocation).
+pub(super) fn status_name(status: SolverStatus) -> &'static str {
+    match status {
+        SolverStatus::Unsolved => "Unsolved",
+        SolverStatus::Solved => "Solved",
+        SolverStatus::PrimalInfeasible => "PrimalInfeasible",
+        SolverStatus::DualInfeasible => "DualInfeasible",
+        SolverStatus::AlmostSolved => "AlmostSolved",
+        SolverStatus::AlmostPrimalInfeasible => "AlmostPrimalInfeasible",
+        SolverStatus::AlmostDualInfeasible => "AlmostDualInfeasible",
+        SolverStatus::MaxIterations => "MaxIterations",
+        SolverStatus::MaxTime => "MaxTime",
+        SolverStatus::NumericalError => "NumericalError",
+        SolverStatus::InsufficientProgress => "InsufficientProgress",
+        SolverStatus::CallbackTerminated => "CallbackTerminated",
+    }
+}

@@ -1,0 +1,120 @@
+//! The preallocated buffers of one agent's controller: the plan and its linearisation,
+//! the constraint instances and their row masks, the QP data (triplets, CSC, cost) and
+//! the structured solver's stage map. [`DnmpcController::reserve`] sizes them once, so
+//! that a solve allocates nothing while the QP's pattern is unchanged.
+
+use clarabel::solver::SupportedConeT;
+
+use super::DnmpcController;
+use crate::mpc::constraints::Instance;
+
+/// No QP column (a slack that no row of the QP uses).
+pub(super) const NO_COL: usize = usize::MAX;
+
+/// Preallocated buffers of one agent's controller.
+#[derive(Default)]
+pub(super) struct Workspace {
+    pub(super) ubar: Vec<f64>,
+    pub(super) ucand: Vec<f64>,
+    /// The previous optimum (valid when `DnmpcController::previous` is set).
+    pub(super) uprev: Vec<f64>,
+    pub(super) zbar: Vec<f64>,
+    pub(super) zcand: Vec<f64>,
+    pub(super) sens: Vec<f64>,
+    /// Per point s: ∂z_s/∂z_k (n × n) and ∂z_s/∂u_k (n × m) from the stage point k that
+    /// starts its interval (the lifted QP's local sensitivities).
+    pub(super) phi: Vec<f64>,
+    pub(super) gam: Vec<f64>,
+    pub(super) instances: Vec<Instance>,
+    pub(super) centers: Vec<[f64; 3]>,
+    /// Per (instance, point): which rows the FHOCP has (ROW_* bits); the merit and the
+    /// margins read these.
+    pub(super) rows: Vec<u8>,
+    /// The subset the current QP carries (`solver.qp_screening` leaves out rows far
+    /// from active; equal to `rows` without screening).
+    pub(super) qp_rows: Vec<u8>,
+    /// Screened rows near active at the last QP's solution (`restore_violated_rows`).
+    pub(super) near: Vec<u8>,
+    /// QP columns of the tube slack t and the nominal slack w per (instance, interval)
+    /// (`NO_COL`: no row of the QP uses it, so it is left out), their stage order in
+    /// the QP (all t, then all w), and how many of them there are.
+    pub(super) tcol: Vec<usize>,
+    pub(super) wcol: Vec<usize>,
+    pub(super) n_slack_cols: usize,
+    /// Per point: how far the last QP's solution moved the position from its
+    /// linearisation point (screening keeps rows within that much more of active).
+    pub(super) moved: Vec<f64>,
+    // QP data: triplets in row order, then CSC.
+    pub(super) a_rows: Vec<usize>,
+    pub(super) a_cols: Vec<usize>,
+    pub(super) a_vals: Vec<f64>,
+    pub(super) b: Vec<f64>,
+    pub(super) q: Vec<f64>,
+    pub(super) cones: Vec<SupportedConeT<f64>>,
+    pub(super) a_colptr: Vec<usize>,
+    pub(super) a_rowval: Vec<usize>,
+    pub(super) a_nzval: Vec<f64>,
+    pub(super) p_colptr: Vec<usize>,
+    pub(super) p_rowval: Vec<usize>,
+    pub(super) p_nzval: Vec<f64>,
+    pub(super) hess: Vec<f64>,
+    pub(super) grad: Vec<f64>,
+    pub(super) tmp: Vec<f64>,
+    pub(super) count: Vec<usize>,
+    pub(super) signature: Vec<usize>,
+    /// The last QP's solution (original variable order), status and iterations.
+    pub(super) qp_x: Vec<f64>,
+    /// Stage map of the lifted QP for the structured solver.
+    pub(super) stage_map: Vec<(usize, usize)>,
+    pub(super) stage_nx: Vec<usize>,
+    pub(super) stage_nv: Vec<usize>,
+    pub(super) stage_nb: Vec<usize>,
+}
+
+impl DnmpcController {
+    /// Size the workspace for up to `n_agents` agents (this one included) and
+    /// `n_obstacles` obstacles, so that the buffers never grow during a run (the
+    /// policy calls it with the scenario's counts). Without it they grow on first use.
+    pub fn reserve(&mut self, n_agents: usize, n_obstacles: usize) {
+        let (n, m, big_n) = (self.n, self.m, self.horizon);
+        let nu = big_n * m;
+        let pts = self.points();
+        let dim = self.model.as_dyn().position_indices().len();
+        // Inter-agent + connectivity per other agent, obstacles, workspace, pitch.
+        let inst = 2 * n_agents.saturating_sub(1) + n_obstacles + 2;
+        // (+ the lifted states and their dynamics rows, whether used or not.)
+        let nv = nu + 2 * inst * big_n + 1 + big_n * n;
+        // At most a tightened and an untightened row group of dim + 1 rows per point.
+        let point_rows = inst * pts * 2 * (dim + 1);
+        let rows = 2 * nu + (nv - nu) + point_rows + big_n * (m + 1) + n + 1 + big_n * n;
+        let per_row = nu.max(n + m) + 2;
+        let entries =
+            2 * nu + (nv - nu) + point_rows * per_row + big_n * m + n * nu.max(n) + 1 + big_n * n * (1 + n + m);
+        let cones = 3 + big_n + inst * pts * 2;
+        let ws = &mut self.ws;
+        let grow = |v: &mut Vec<usize>, k: usize| v.reserve(k.saturating_sub(v.len()));
+        ws.instances.reserve(inst.saturating_sub(ws.instances.len()));
+        ws.centers.reserve((inst * pts).saturating_sub(ws.centers.len()));
+        ws.rows.reserve((inst * pts).saturating_sub(ws.rows.len()));
+        ws.qp_rows.reserve((inst * pts).saturating_sub(ws.qp_rows.len()));
+        ws.near.reserve((inst * pts).saturating_sub(ws.near.len()));
+        ws.moved.reserve(pts.saturating_sub(ws.moved.len()));
+        grow(&mut ws.tcol, inst * big_n);
+        grow(&mut ws.wcol, inst * big_n);
+        grow(&mut ws.a_rows, entries);
+        grow(&mut ws.a_cols, entries);
+        grow(&mut ws.a_rowval, entries);
+        ws.a_vals.reserve(entries.saturating_sub(ws.a_vals.len()));
+        ws.a_nzval.reserve(entries.saturating_sub(ws.a_nzval.len()));
+        ws.b.reserve(rows.saturating_sub(ws.b.len()));
+        ws.q.reserve(nv.saturating_sub(ws.q.len()));
+        ws.cones.reserve(cones.saturating_sub(ws.cones.len()));
+        grow(&mut ws.signature, cones + 3);
+        grow(&mut ws.a_colptr, nv + 1);
+        grow(&mut ws.count, nv + 1);
+        grow(&mut ws.p_colptr, nv + 1);
+        let p_nnz = nu * (nu + 1) / 2 + big_n * n * (n + 1) / 2;
+        grow(&mut ws.p_rowval, p_nnz);
+        ws.p_nzval.reserve(p_nnz.saturating_sub(ws.p_nzval.len()));
+    }
+}
