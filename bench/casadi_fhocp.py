@@ -1,4 +1,4 @@
-"""One agent's FHOCP of the DNMPC (src/mpc/fhocp.rs) as a CasADi NLP solved by IPOPT.
+"""One agent's FHOCP of the DNMPC (src/mpc/fhocp/) as a CasADi NLP solved by IPOPT.
 
 The problem is the one the Rust controller solves, written as the natural nonlinear
 program instead of a sequence of convex programs:
@@ -45,7 +45,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-RHO_CAP = 1e3  # as src/mpc/fhocp.rs
+RHO_CAP = 1e3  # as src/mpc/fhocp/mod.rs
 FAR = 100.0  # offset of an inactive separation slot's centre [m]
 
 
@@ -194,8 +194,8 @@ class CasadiAgent:
     # ------------------------------------------------------------------ structure
 
     def _row_kinds(self, s: int) -> tuple[bool, bool, bool]:
-        """(tight row, tight row carries t, nominal row) at point s (fhocp.rs select_rows,
-        without the exact pruning of rows no trajectory can activate)."""
+        """(tight row, tight row carries t, nominal row) at point s (fhocp/instances.rs
+        select_rows, without the exact pruning of rows no trajectory can activate)."""
         k = (s - 1) // self.M
         if k < self.hard or self.rho[s] <= 0.0:
             return True, False, False
@@ -370,7 +370,7 @@ class CasadiAgent:
         # The same J and exact-penalty merit of an input sequence alone, on its nonlinear
         # rollout from the measured state (the slacks at their optimum: per constraint and
         # interval w = the largest untightened violation, t = the rest of the tightened
-        # one), as fhocp.rs `merit` evaluates it; used to compare IPOPT's result with the
+        # one), as fhocp/merit.rs `merit` evaluates it; used to compare IPOPT's result with the
         # shifted candidate ũ.
         Us = ca.SX.sym("U", m, N)
         zr = self.rollout_fn(x0, Us)
