@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """DNMPC benchmark: the Rust controller (SCP; its QPs solved by the stage-structured
-interior point of src/mpc/stage_ipm.rs, Clarabel as the fallback) against the same
+interior point of src/mpc/qp/, Clarabel as the fallback) against the same
 FHOCP formulated in CasADi and solved by IPOPT (bench/casadi_fhocp.py), issue 4.
 
 Both controllers drive the same plant (a `swarmpc.World`: Rapier, same disturbance,

@@ -8,6 +8,7 @@ pub mod batch;
 pub mod config;
 pub mod dynamics;
 pub mod geometry;
+pub mod linalg;
 pub mod rng;
 pub mod safety;
 

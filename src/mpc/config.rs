@@ -94,7 +94,7 @@ pub enum TerminalConstraint {
 pub enum QpSolver {
     /// Clarabel (general sparse interior point, with infeasibility detection).
     Clarabel,
-    /// The stage-structured interior point of [`super::stage_ipm`] (Riccati recursion on
+    /// The stage-structured interior point of [`super::qp`] (Riccati recursion on
     /// the lifted QP; needs `qp_lifted_states`). A QP it does not solve goes to Clarabel,
     /// and the report counts it (`qp_solver_fallbacks`).
     Riccati,
@@ -187,7 +187,7 @@ pub struct SolverSettings {
     /// Exact penalty weight on the soft terminal-set slack.
     pub terminal_penalty: f64,
     /// Interior-point iteration limit of each QP solve (Clarabel; the structured solver
-    /// uses at most `stage_ipm::STALL_ITERATIONS` = 50 of them before handing over).
+    /// uses at most `qp::STALL_ITERATIONS` = 50 of them before handing over).
     pub qp_max_iterations: u32,
     /// Clarabel's iterative refinement of the KKT solves (default true). Off saves
     /// ~25 % of the QP time on the small unicycle QPs with unchanged closed-loop

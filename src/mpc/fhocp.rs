@@ -1,6 +1,6 @@
 //! One agent's FHOCP (eqs. mpc_position_based_cost_2 – mpc_terminal_set), solved by
 //! sequential convex programming; each SOCP goes to the stage-structured interior point
-//! of [`super::stage_ipm`] (`solver.qp_solver = "riccati"`, the shipped controllers) or
+//! of [`super::qp`] (`solver.qp_solver = "riccati"`, the shipped controllers) or
 //! to Clarabel (the default in code, and the fallback of the structured solver).
 //!
 //! Each SCP iteration linearises the RK4 prediction model about the current iterate
@@ -48,7 +48,7 @@
 //!   in `rigid_body_dnmpc.json`: on `rigid3d_swap4` either one (≈ 2.6× faster together
 //!   on two 6-DOF bodies) sends a neighbour pair around the other side of the central
 //!   obstacle, 156–170 hard connectivity substeps where the default has none.
-//! - `solver.qp_solver = "riccati"` hands the lifted SOCP to [`super::stage_ipm`] (one
+//! - `solver.qp_solver = "riccati"` hands the lifted SOCP to [`super::qp`] (one
 //!   Riccati recursion per Newton system); a QP it does not solve goes to Clarabel and
 //!   is counted in `SolveReport::qp_solver_fallbacks`.
 //! - One Clarabel solver per agent is kept and updated in place (`update_P/q/A/b`)
@@ -356,7 +356,7 @@ pub struct DnmpcController {
     previous: Option<f64>,
     ws: Workspace,
     cache: Option<CachedSolver>,
-    ipm: super::stage_ipm::StageIpm,
+    ipm: super::qp::StageIpm,
 }
 
 impl DnmpcController {
@@ -1653,7 +1653,7 @@ impl DnmpcController {
         ws.signature.push(row);
         ws.signature.push(ws.a_vals.len());
         // --- CSC of A by a stable counting sort on the column (rows stay increasing) ---
-        super::stage_ipm::column_offsets(&ws.a_cols, nv, &mut ws.count);
+        super::qp::column_offsets(&ws.a_cols, nv, &mut ws.count);
         ws.a_colptr.clear();
         ws.a_colptr.extend_from_slice(&ws.count);
         let nnz = ws.a_vals.len();
@@ -1798,14 +1798,14 @@ impl DnmpcController {
             // the one allocating path, as with Clarabel.
             let grew = self.ipm.capacity() != capacity;
             if loaded {
-                let settings = super::stage_ipm::StageIpmSettings {
-                    max_iterations: self.cfg.solver.qp_max_iterations.min(super::stage_ipm::STALL_ITERATIONS),
+                let settings = super::qp::StageIpmSettings {
+                    max_iterations: self.cfg.solver.qp_max_iterations.min(super::qp::STALL_ITERATIONS),
                     tolerance: self.cfg.solver.qp_tolerance,
                 };
                 let status = self.ipm.solve(&settings);
                 let solved = match status {
-                    super::stage_ipm::StageIpmStatus::Solved => Some(SolverStatus::Solved),
-                    super::stage_ipm::StageIpmStatus::AlmostSolved => Some(SolverStatus::AlmostSolved),
+                    super::qp::StageIpmStatus::Solved => Some(SolverStatus::Solved),
+                    super::qp::StageIpmStatus::AlmostSolved => Some(SolverStatus::AlmostSolved),
                     _ => None,
                 };
                 if solved.is_some() {
@@ -1869,17 +1869,19 @@ impl DnmpcController {
             let j = col - nv_base - soft as usize;
             ws.stage_map[col] = (j / n + 1, j % n);
         }
-        self.ipm.load(
-            &ws.stage_nx,
-            &ws.stage_nv,
-            &ws.stage_nb,
-            &ws.stage_map,
-            (&ws.p_colptr, &ws.p_rowval, &ws.p_nzval),
-            &ws.q,
-            (&ws.a_rows, &ws.a_cols, &ws.a_vals),
-            &ws.b,
-            &ws.cones,
-        )
+        self.ipm
+            .load(
+                &ws.stage_nx,
+                &ws.stage_nv,
+                &ws.stage_nb,
+                &ws.stage_map,
+                (&ws.p_colptr, &ws.p_rowval, &ws.p_nzval),
+                &ws.q,
+                (&ws.a_rows, &ws.a_cols, &ws.a_vals),
+                &ws.b,
+                &ws.cones,
+            )
+            .is_ok()
     }
 
     /// Solve the assembled QP with Clarabel, updating the cached solver in place when the

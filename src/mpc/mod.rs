@@ -1,6 +1,6 @@
 //! The paper's robust decentralized NMPC (section 4): per-agent FHOCPs with tightened
 //! constraints and terminal sets, solved by sequential convex programming (each SOCP by
-//! the stage-structured interior point of [`stage_ipm`], Clarabel as its fallback),
+//! the stage-structured interior point of [`qp`], Clarabel as its fallback),
 //! exchanged plans in a sequential or concurrent flow, and the theory certificate of
 //! Theorem 2.
 //!
@@ -18,7 +18,7 @@ pub mod fhocp;
 pub mod flow;
 pub mod nominal;
 pub mod plans;
-pub mod stage_ipm;
+pub mod qp;
 pub mod terminal;
 pub mod tube;
 

@@ -1,0 +1,189 @@
+//! Dense kernels on small row-major matrices: Cholesky factorisation (plain and with a
+//! diagonal-shift fallback), the solve with its factor, and the inverse of a small
+//! symmetric positive definite matrix. They serve the structured QP solver's Riccati
+//! recursion and slack elimination (`mpc::qp`), where the matrices are a stage's inputs
+//! (a few rows) or a block of slacks (one or two rows), so plain loops beat a general
+//! library call. Everything else in the crate that factors a matrix once (terminal
+//! design, certificate) uses nalgebra.
+//!
+//! The factor's diagonal holds 1/L_ii rather than L_ii, so the solves multiply instead of
+//! divide.
+
+/// Diagonal shifts tried, in order, when a matrix fails to factor, relative to its
+/// largest diagonal entry (dimensionless). Near a QP's optimum the Newton system's
+/// Hessian mixes W⁻² entries over many orders of magnitude and becomes numerically
+/// semidefinite; the smallest shift that restores a factor perturbs the solve least, and
+/// 1e-8 is where the perturbation would start to show in the tolerances (1e-7 shipped).
+const CHOLESKY_SHIFTS: [f64; 3] = [1e-12, 1e-10, 1e-8];
+
+/// Floor of the largest diagonal entry that the shifts are relative to, so that a zero
+/// matrix still gets a positive (if tiny) shift.
+const SHIFT_SCALE_FLOOR: f64 = 1e-300;
+
+/// A 2 × 2 matrix is inverted in closed form only while its determinant is at least
+/// this fraction of the diagonal product (dimensionless: 1 − ρ² for correlation ρ);
+/// below it the closed form cancels catastrophically and Cholesky with its shifts is used.
+const MIN_RELATIVE_DET_2X2: f64 = 1e-14;
+
+/// In-place Cholesky of a row-major symmetric matrix (lower triangle; the diagonal holds
+/// 1/L_ii for the solves): false if not PD.
+pub fn cholesky(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for l in 0..j {
+            d -= a[j * n + l] * a[j * n + l];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return false;
+        }
+        let inv = 1.0 / d.sqrt();
+        a[j * n + j] = inv;
+        for i in j + 1..n {
+            let mut v = a[i * n + j];
+            for l in 0..j {
+                v -= a[i * n + l] * a[j * n + l];
+            }
+            a[i * n + j] = v * inv;
+        }
+    }
+    true
+}
+
+/// Cholesky with a fallback: when the matrix is numerically semidefinite, retry with the
+/// diagonal shifts of [`CHOLESKY_SHIFTS`] relative to the largest diagonal entry. `tmp`
+/// is scratch (it holds the original matrix afterwards).
+pub fn cholesky_regularised(a: &mut [f64], n: usize, tmp: &mut Vec<f64>) -> bool {
+    tmp.clear();
+    tmp.extend_from_slice(a);
+    if cholesky(a, n) {
+        return true;
+    }
+    let dmax = (0..n).map(|i| tmp[i * n + i].abs()).fold(0.0, f64::max).max(SHIFT_SCALE_FLOOR);
+    for rel in CHOLESKY_SHIFTS {
+        a.copy_from_slice(tmp);
+        for i in 0..n {
+            a[i * n + i] += rel * dmax;
+        }
+        if cholesky(a, n) {
+            return true;
+        }
+    }
+    false
+}
+
+/// Invert a small symmetric positive definite matrix in place (closed forms for 1 × 1
+/// and 2 × 2, Cholesky otherwise; `tmp` is scratch): false if it is not PD even after
+/// the shifts of [`cholesky_regularised`].
+pub fn invert_spd(a: &mut [f64], n: usize, tmp: &mut Vec<f64>) -> bool {
+    match n {
+        0 => true,
+        1 if a[0] > 0.0 && a[0].is_finite() => {
+            a[0] = 1.0 / a[0];
+            true
+        }
+        2 => {
+            let (p, q, r) = (a[0], 0.5 * (a[1] + a[2]), a[3]);
+            let det = p * r - q * q;
+            if p > 0.0 && det > MIN_RELATIVE_DET_2X2 * p * r && det.is_finite() {
+                a[0] = r / det;
+                a[1] = -q / det;
+                a[2] = -q / det;
+                a[3] = p / det;
+                return true;
+            }
+            invert_by_cholesky(a, n, tmp)
+        }
+        _ => invert_by_cholesky(a, n, tmp),
+    }
+}
+
+fn invert_by_cholesky(a: &mut [f64], n: usize, tmp: &mut Vec<f64>) -> bool {
+    if !cholesky_regularised(a, n, tmp) {
+        return false;
+    }
+    // tmp holds the original; reuse it for the inverse, column by column.
+    tmp.clear();
+    tmp.resize(n * n + n, 0.0);
+    for c in 0..n {
+        let col = &mut tmp[n * n..];
+        col.iter_mut().for_each(|x| *x = 0.0);
+        col[c] = 1.0;
+        chol_solve(a, n, col);
+        for r in 0..n {
+            tmp[r * n + c] = tmp[n * n + r];
+        }
+    }
+    a.copy_from_slice(&tmp[..n * n]);
+    true
+}
+
+/// Solve (L Lᵀ) x = b in place, with L from [`cholesky`].
+pub fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut v = b[i];
+        for j in 0..i {
+            v -= l[i * n + j] * b[j];
+        }
+        b[i] = v * l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for j in i + 1..n {
+            v -= l[j * n + i] * b[j];
+        }
+        b[i] = v * l[i * n + i];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_spd_inverses_are_inverses() {
+        let mut tmp = Vec::new();
+        for m in [vec![2.5], vec![4.0, 1.0, 1.0, 3.0], vec![4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0]] {
+            let n = (m.len() as f64).sqrt() as usize;
+            let mut inv = m.clone();
+            assert!(invert_spd(&mut inv, n, &mut tmp));
+            for i in 0..n {
+                for j in 0..n {
+                    let v: f64 = (0..n).map(|l| m[i * n + l] * inv[l * n + j]).sum();
+                    assert!((v - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12, "{m:?}");
+                }
+            }
+        }
+        let mut bad = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!invert_spd(&mut bad, 2, &mut tmp));
+    }
+
+    #[test]
+    fn cholesky_solves_a_spd_system() {
+        let mut a = vec![4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0];
+        let orig = a.clone();
+        assert!(cholesky(&mut a, 3));
+        let mut b = vec![1.0, 2.0, 3.0];
+        chol_solve(&a, 3, &mut b);
+        for i in 0..3 {
+            let v: f64 = (0..3).map(|j| orig[i * 3 + j] * b[j]).sum();
+            assert!((v - [1.0, 2.0, 3.0][i]).abs() < 1e-12);
+        }
+        let mut bad = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!cholesky(&mut bad, 2));
+    }
+
+    #[test]
+    fn a_semidefinite_matrix_factors_after_a_shift() {
+        // rank one: plain Cholesky fails on the second pivot, a relative shift rescues it
+        let mut a = vec![1.0, 1.0, 1.0, 1.0];
+        let mut plain = a.clone();
+        assert!(!cholesky(&mut plain, 2));
+        let mut tmp = Vec::new();
+        assert!(cholesky_regularised(&mut a, 2, &mut tmp));
+        let mut b = vec![1.0, 1.0];
+        chol_solve(&a, 2, &mut b);
+        // x solves the shifted system; along the range of A it is the exact solution
+        let residual = (b[0] + b[1] - 1.0).abs();
+        assert!(b.iter().all(|v| v.is_finite()) && residual < 1e-6, "{b:?}");
+    }
+}
