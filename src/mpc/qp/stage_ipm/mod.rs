@@ -228,7 +228,10 @@ impl StageIpm {
         (self.lay.n_lin + self.lay.socs.len()) as f64
     }
 
-    /// Solve the loaded problem. The solution (original order) is in `solution`.
+    /// Solve the loaded problem. The solution (original order) is in `solution`: after
+    /// `Solved` the optimum, after `AlmostSolved` the best iterate; after `MaxIterations`
+    /// or `NumericalError` the best iterate evaluated (what it held before when none was),
+    /// always finite.
     pub fn solve(&mut self, settings: &StageIpmSettings) -> StageIpmStatus {
         self.iterations = 0;
         if self.lay.n_stages == 0 {
