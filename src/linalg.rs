@@ -50,7 +50,7 @@ pub fn cholesky(a: &mut [f64], n: usize) -> bool {
 }
 
 /// Cholesky with a fallback: when the matrix is numerically semidefinite, retry with the
-/// diagonal shifts of [`CHOLESKY_SHIFTS`] relative to the largest diagonal entry. `tmp`
+/// diagonal shifts of `CHOLESKY_SHIFTS` relative to the largest diagonal entry. `tmp`
 /// is scratch (it holds the original matrix afterwards).
 pub fn cholesky_regularised(a: &mut [f64], n: usize, tmp: &mut Vec<f64>) -> bool {
     tmp.clear();
