@@ -1869,19 +1869,17 @@ impl DnmpcController {
             let j = col - nv_base - soft as usize;
             ws.stage_map[col] = (j / n + 1, j % n);
         }
-        self.ipm
-            .load(
-                &ws.stage_nx,
-                &ws.stage_nv,
-                &ws.stage_nb,
-                &ws.stage_map,
-                (&ws.p_colptr, &ws.p_rowval, &ws.p_nzval),
-                &ws.q,
-                (&ws.a_rows, &ws.a_cols, &ws.a_vals),
-                &ws.b,
-                &ws.cones,
-            )
-            .is_ok()
+        self.ipm.load(
+            &ws.stage_nx,
+            &ws.stage_nv,
+            &ws.stage_nb,
+            &ws.stage_map,
+            (&ws.p_colptr, &ws.p_rowval, &ws.p_nzval),
+            &ws.q,
+            (&ws.a_rows, &ws.a_cols, &ws.a_vals),
+            &ws.b,
+            &ws.cones,
+        ) == Ok(())
     }
 
     /// Solve the assembled QP with Clarabel, updating the cached solver in place when the
