@@ -1,6 +1,6 @@
 //! One agent's FHOCP (eqs. mpc_position_based_cost_2 – mpc_terminal_set), solved by
 //! sequential convex programming; each SOCP goes to the stage-structured interior point
-//! of [`super::stage_ipm`] (`solver.qp_solver = "riccati"`, the shipped controllers) or
+//! of [`super::qp`] (`solver.qp_solver = "riccati"`, the shipped controllers) or
 //! to Clarabel (the default in code, and the fallback of the structured solver).
 //!
 //! Each SCP iteration linearises the RK4 prediction model about the current iterate
@@ -48,7 +48,7 @@
 //!   in `rigid_body_dnmpc.json`: on `rigid3d_swap4` either one (≈ 2.6× faster together
 //!   on two 6-DOF bodies) sends a neighbour pair around the other side of the central
 //!   obstacle, 156–170 hard connectivity substeps where the default has none.
-//! - `solver.qp_solver = "riccati"` hands the lifted SOCP to [`super::stage_ipm`] (one
+//! - `solver.qp_solver = "riccati"` hands the lifted SOCP to [`super::qp`] (one
 //!   Riccati recursion per Newton system); a QP it does not solve goes to Clarabel and
 //!   is counted in `SolveReport::qp_solver_fallbacks`.
 //! - One Clarabel solver per agent is kept and updated in place (`update_P/q/A/b`)
@@ -92,7 +92,7 @@ use self::workspace::{Workspace, NO_COL};
 use super::certificate::AgentDesign;
 use super::config::{ControllerConfig, TerminalConstraint};
 use super::plans::{Plan, PlanInbox};
-use super::stage_ipm;
+use super::qp;
 use super::tube::TighteningProfile;
 use super::MpcError;
 use crate::dynamics::DynamicsModel;
@@ -134,7 +134,7 @@ pub struct DnmpcController {
     previous: Option<f64>,
     ws: Workspace,
     cache: Option<CachedSolver>,
-    ipm: stage_ipm::StageIpm,
+    ipm: qp::StageIpm,
 }
 
 impl DnmpcController {

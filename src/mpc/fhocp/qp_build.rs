@@ -173,7 +173,7 @@ impl DnmpcController {
     /// CSC of A by a stable counting sort on the column (rows stay increasing).
     fn compress_constraints(&mut self, nv: usize) {
         let ws = &mut self.ws;
-        crate::mpc::stage_ipm::column_offsets(&ws.a_cols, nv, &mut ws.count);
+        crate::mpc::qp::column_offsets(&ws.a_cols, nv, &mut ws.count);
         ws.a_colptr.clear();
         ws.a_colptr.extend_from_slice(&ws.count);
         let nnz = ws.a_vals.len();

@@ -1,5 +1,5 @@
 //! Solving one assembled QP: the stage-structured interior point
-//! ([`crate::mpc::stage_ipm`], `solver.qp_solver = "riccati"` with the lifted QP) with
+//! ([`crate::mpc::qp`], `solver.qp_solver = "riccati"` with the lifted QP) with
 //! Clarabel as its fallback, or Clarabel alone. One Clarabel solver per agent is kept
 //! and updated in place (`update_P/q/A/b`) while the QP's pattern signature is
 //! unchanged; a new pattern rebuilds it. The solution is left in `Workspace::qp_x`.
@@ -10,7 +10,7 @@ use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus};
 use super::workspace::NO_COL;
 use super::DnmpcController;
 use crate::mpc::config::QpSolver;
-use crate::mpc::stage_ipm;
+use crate::mpc::qp;
 
 /// What one QP solve returned (the solution is in `Workspace::qp_x`).
 pub(super) struct QpRun {
@@ -40,14 +40,14 @@ impl DnmpcController {
             // the one allocating path, as with Clarabel.
             let grew = self.ipm.capacity() != capacity;
             if loaded {
-                let settings = stage_ipm::StageIpmSettings {
-                    max_iterations: self.cfg.solver.qp_max_iterations.min(stage_ipm::STALL_ITERATIONS),
+                let settings = qp::StageIpmSettings {
+                    max_iterations: self.cfg.solver.qp_max_iterations.min(qp::STALL_ITERATIONS),
                     tolerance: self.cfg.solver.qp_tolerance,
                 };
                 let status = self.ipm.solve(&settings);
                 let solved = match status {
-                    stage_ipm::StageIpmStatus::Solved => Some(SolverStatus::Solved),
-                    stage_ipm::StageIpmStatus::AlmostSolved => Some(SolverStatus::AlmostSolved),
+                    qp::StageIpmStatus::Solved => Some(SolverStatus::Solved),
+                    qp::StageIpmStatus::AlmostSolved => Some(SolverStatus::AlmostSolved),
                     _ => None,
                 };
                 if solved.is_some() {
@@ -121,7 +121,7 @@ impl DnmpcController {
             (&ws.a_rows, &ws.a_cols, &ws.a_vals),
             &ws.b,
             &ws.cones,
-        )
+        ) == Ok(())
     }
 
     /// Solve the assembled QP with Clarabel, updating the cached solver in place when the
