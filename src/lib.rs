@@ -4,7 +4,6 @@
 //! The pure core has no Python dependency; `src/python/` (feature `python`) is the
 //! binding layer only.
 
-pub mod batch;
 pub mod config;
 pub mod dynamics;
 pub mod geometry;
@@ -13,7 +12,7 @@ pub mod safety;
 
 pub use config::{ConfigError, ConfigIssue, Scenario};
 pub mod mpc;
-pub mod observation;
+pub mod task;
 pub mod world;
 
 #[cfg(feature = "python")]

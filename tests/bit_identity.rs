@@ -11,12 +11,12 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde_json::Value;
-use swarmpc::batch::{Batch, TaskSettings};
 use swarmpc::config::random::{random_scenario, RandomRanges};
 use swarmpc::mpc::closed_loop::{run, RunLog};
 use swarmpc::mpc::nominal::run_nominal;
 use swarmpc::mpc::{ControllerConfig, StepDiagnostics};
 use swarmpc::rng::Rng;
+use swarmpc::task::{Batch, TaskSettings};
 use swarmpc::Scenario;
 
 const GOLDEN: &str = "tests/data/bit_identity.json";

@@ -10,8 +10,8 @@ use super::config::PyConfig;
 use super::convert::json_to_py;
 use super::errors::{action_error, config_error, internal_error};
 use super::world::PyWorld;
-use crate::batch::{kind_names, Batch, StepOut, Task, TaskSettings};
-use crate::safety::KINDS;
+use crate::safety::{kind_names, KINDS};
+use crate::task::{Batch, StepOut, Task, TaskSettings};
 use crate::world::{ContactKind, StepReport};
 
 fn f32_array<'py>(py: Python<'py>, data: Vec<f32>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
@@ -142,7 +142,7 @@ fn step_out_to_py<'py>(py: Python<'py>, o: StepOut, n: usize, m: usize, d: usize
 }
 
 /// The learning task of one world: observations, rewards, costs, terminations, seeds
-/// and scenario randomisation (src/batch.rs). The world is passed to each call.
+/// and scenario randomisation (src/task/). The world is passed to each call.
 #[pyclass(name = "Task", module = "swarmpc._core")]
 pub struct PyTask {
     inner: Task,
@@ -157,7 +157,7 @@ impl PyTask {
         Task::new(s, &world.inner).map(|inner| PyTask { inner }).map_err(|e| config_error(py, &e))
     }
 
-    /// Start an episode (see src/batch.rs for the seed sequence). With randomisation,
+    /// Start an episode (see src/task/mod.rs for the seed sequence). With randomisation,
     /// `world` is rebuilt in place on a fresh scenario. Returns obs (n_agents, obs_dim).
     #[pyo3(signature = (world, seed = None))]
     fn reset<'py>(
@@ -351,7 +351,7 @@ impl PyTask {
     }
 }
 
-/// Many worlds stepped in parallel (rayon) with automatic reset (src/batch.rs).
+/// Many worlds stepped in parallel (rayon) with automatic reset (src/task/batch.rs).
 #[pyclass(name = "Batch", module = "swarmpc._core")]
 pub struct PyBatch {
     inner: Batch,
@@ -505,7 +505,7 @@ impl PyBatch {
 }
 
 impl PyBatch {
-    fn env(&self, b: usize) -> PyResult<&crate::batch::Env> {
+    fn env(&self, b: usize) -> PyResult<&crate::task::Env> {
         self.inner.envs.get(b).ok_or_else(|| {
             pyo3::exceptions::PyIndexError::new_err(format!("env index {b} out of range 0..{}", self.inner.num_envs()))
         })

@@ -3,11 +3,11 @@ use pyo3::prelude::*;
 
 use super::config::PyConfig;
 use super::errors::config_error;
-use crate::batch::{Task, TaskSettings};
+use crate::task::{Task, TaskSettings};
 use crate::world::World;
 
 /// (name, offset, length, slot_size) of each block of the observation vector for a
-/// config and task settings (see src/observation.rs for what each block holds).
+/// config and task settings (see src/task/observation.rs for what each block holds).
 #[pyfunction]
 #[pyo3(signature = (config, settings_json = "{}"))]
 fn observation_layout(

@@ -43,6 +43,12 @@ impl Kind {
     }
 }
 
+/// The kinds' names in the order of [`KINDS`] (the order of the RL task's `costs` and
+/// `margins` rows).
+pub fn kind_names() -> [&'static str; 5] {
+    KINDS.map(Kind::name)
+}
+
 /// Counts for one limit (hard or tightened).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ViolationStats {

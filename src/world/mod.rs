@@ -1100,11 +1100,6 @@ fn v3(a: [f64; 3]) -> Vector {
     Vector::new(a[0], a[1], a[2])
 }
 
-/// Convenience: kinds of margins as names, in the order of [`KINDS`].
-pub fn kind_names() -> [&'static str; 5] {
-    KINDS.map(Kind::name)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,291 @@
+//! Many worlds stepped together (rayon), each an [`Env`] (a world and its task), with
+//! automatic resets that keep each env's final observation and episode record.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use crate::config::{ConfigError, Scenario};
+use crate::world::{ActionError, EpisodeRecord, World};
+
+use super::settings::{invalid, TaskSettings};
+use super::task::Task;
+
+/// One world and its task.
+pub struct Env {
+    pub world: World,
+    pub task: Task,
+}
+
+impl Env {
+    pub fn new(scenario: Scenario, settings: TaskSettings) -> Result<Env, ConfigError> {
+        let world = World::new(scenario);
+        let task = Task::new(settings, &world)?;
+        Ok(Env { world, task })
+    }
+}
+
+/// Outputs of one batched step, arrays of shape (num_envs, n_agents, …) flattened.
+#[derive(Clone, Debug, Default)]
+pub struct BatchOut {
+    pub obs: Vec<f32>,
+    pub reward: Vec<f64>,
+    pub cost: Vec<f64>,
+    pub costs: Vec<f64>,
+    pub margins: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    pub goal_reached: Vec<bool>,
+    /// (num_envs,): the episode ended this step and the env was reset.
+    pub done: Vec<bool>,
+}
+
+/// Many worlds stepped together; an env whose agents are all done is reset at once,
+/// keeping its final observation and episode metrics.
+pub struct Batch {
+    pub envs: Vec<Env>,
+    n_agents: usize,
+    n_input: usize,
+    obs_dim: usize,
+    /// (num_envs × n_agents × obs_dim): the last observation of each env's previous episode.
+    pub final_obs: Vec<f32>,
+    /// Each env's previous episode's metrics record (`to_json` gives the metrics).
+    pub final_metrics: Vec<Option<Arc<EpisodeRecord>>>,
+}
+
+impl Batch {
+    /// `num_envs` copies of `scenario`; env b's seed sequence starts at `seed + b`.
+    pub fn new(scenario: Scenario, settings: TaskSettings, num_envs: usize, seed: u64) -> Result<Batch, ConfigError> {
+        if num_envs == 0 {
+            return Err(invalid("num_envs", "must be >= 1".into()));
+        }
+        let first = Env::new(scenario.clone(), settings.clone())?;
+        let (n_agents, n_input, obs_dim) =
+            (first.world.n_agents(), first.world.n_input(), first.task.obs_dim(&first.world));
+        let mut envs = vec![first];
+        envs.extend(
+            (1..num_envs)
+                .into_par_iter()
+                .map(|_| Env::new(scenario.clone(), settings.clone()))
+                .collect::<Result<Vec<_>, _>>()?,
+        );
+        let mut b = Batch {
+            final_obs: vec![0.0; num_envs * n_agents * obs_dim],
+            final_metrics: vec![None; num_envs],
+            envs,
+            n_agents,
+            n_input,
+            obs_dim,
+        };
+        b.reset(Some(seed), None)?;
+        Ok(b)
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+    pub fn n_agents(&self) -> usize {
+        self.n_agents
+    }
+    pub fn n_input(&self) -> usize {
+        self.n_input
+    }
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Reset the envs in `indices` (all when `None`). With `seed = Some(s)`, env b's
+    /// sequence restarts at s + b; otherwise each takes its next seed. Returns the
+    /// observations of all envs (num_envs × n_agents × obs_dim).
+    pub fn reset(&mut self, seed: Option<u64>, indices: Option<&[usize]>) -> Result<Vec<f32>, ConfigError> {
+        let nb = self.envs.len();
+        let mut selected = vec![indices.is_none(); nb];
+        if let Some(ix) = indices {
+            for &b in ix {
+                if b >= nb {
+                    return Err(invalid("indices", format!("env index {b} out of range 0..{nb}")));
+                }
+                selected[b] = true;
+            }
+        }
+        let per = self.n_agents * self.obs_dim;
+        let results: Vec<Result<Option<Vec<f32>>, ConfigError>> = self
+            .envs
+            .par_iter_mut()
+            .enumerate()
+            .map(|(b, e)| {
+                if selected[b] {
+                    e.task.reset(&mut e.world, seed.map(|s| s.wrapping_add(b as u64))).map(Some)
+                } else {
+                    Ok(None)
+                }
+            })
+            .collect();
+        let mut obs = vec![0.0f32; nb * per];
+        for (b, r) in results.into_iter().enumerate() {
+            let o = match r? {
+                Some(o) => o,
+                None => self.envs[b].task.observe_all(&self.envs[b].world),
+            };
+            obs[b * per..(b + 1) * per].copy_from_slice(&o);
+        }
+        Ok(obs)
+    }
+
+    /// Step every env with `actions` (num_envs × n_agents × n_input, finite: checked).
+    pub fn step(&mut self, actions: &[f64]) -> Result<BatchOut, ActionError> {
+        let (nb, n, m) = (self.envs.len(), self.n_agents, self.n_input);
+        if actions.len() != nb * n * m {
+            return Err(ActionError::Shape { expected: nb * n * m, got: actions.len(), n_agents: n, n_input: m });
+        }
+        if let Some(k) = actions.iter().position(|x| !x.is_finite()) {
+            return Err(ActionError::NonFinite { agent: (k / m) % n, component: k % m, value: actions[k] });
+        }
+        let d = self.obs_dim;
+        let mut o = BatchOut {
+            obs: vec![0.0; nb * n * d],
+            reward: vec![0.0; nb * n],
+            cost: vec![0.0; nb * n],
+            costs: vec![0.0; nb * n * 5],
+            margins: vec![0.0; nb * n * 5],
+            terminated: vec![false; nb * n],
+            truncated: vec![false; nb * n],
+            goal_reached: vec![false; nb * n],
+            done: vec![false; nb],
+        };
+        // Each env writes its rows of the outputs where it runs (one rayon task per chunk
+        // of envs, so that small worlds are not dominated by task overhead).
+        let rows = Rows {
+            obs: o.obs.chunks_mut(n * d),
+            reward: o.reward.chunks_mut(n),
+            cost: o.cost.chunks_mut(n),
+            costs: o.costs.chunks_mut(n * 5),
+            margins: o.margins.chunks_mut(n * 5),
+            terminated: o.terminated.chunks_mut(n),
+            truncated: o.truncated.chunks_mut(n),
+            goal_reached: o.goal_reached.chunks_mut(n),
+            done: o.done.iter_mut(),
+            final_obs: self.final_obs.chunks_mut(n * d),
+            final_metrics: self.final_metrics.iter_mut(),
+        };
+        let jobs: Vec<_> = self.envs.iter_mut().zip(actions.chunks(n * m)).zip(rows).collect();
+        let results: Vec<Result<(), String>> = jobs
+            .into_par_iter()
+            .with_min_len(ENVS_PER_TASK)
+            .map(|((e, a), r)| {
+                let out = e.task.step_in_place(&mut e.world, a).map_err(|x| x.to_string())?;
+                r.obs.copy_from_slice(&out.obs);
+                r.reward.copy_from_slice(&out.reward);
+                r.cost.copy_from_slice(&out.cost);
+                r.costs.copy_from_slice(&out.costs);
+                r.margins.copy_from_slice(&out.margins);
+                r.terminated.copy_from_slice(&out.terminated);
+                r.truncated.copy_from_slice(&out.truncated);
+                r.goal_reached.copy_from_slice(&out.goal_reached);
+                if e.task.all_done() {
+                    *r.final_metrics = Some(Arc::new(e.world.take_episode()));
+                    r.final_obs.copy_from_slice(r.obs);
+                    let reset_obs = e.task.reset(&mut e.world, None).map_err(|x| x.to_string())?;
+                    r.obs.copy_from_slice(&reset_obs);
+                    *r.done = true;
+                }
+                Ok(())
+            })
+            .collect();
+        for (b, r) in results.into_iter().enumerate() {
+            // Errors here are resets of randomised scenarios that the generator could
+            // not satisfy; reported as a shape-free action error would hide them, so panic
+            // (the binding turns it into InternalError with the message).
+            r.unwrap_or_else(|msg| panic!("env {b}: {msg}"));
+        }
+        Ok(o)
+    }
+}
+
+/// Envs per rayon task in [`Batch::step`].
+const ENVS_PER_TASK: usize = 8;
+
+/// One env's rows of a batched step's outputs, as iterators over all envs' rows.
+struct Rows<'a> {
+    obs: std::slice::ChunksMut<'a, f32>,
+    reward: std::slice::ChunksMut<'a, f64>,
+    cost: std::slice::ChunksMut<'a, f64>,
+    costs: std::slice::ChunksMut<'a, f64>,
+    margins: std::slice::ChunksMut<'a, f64>,
+    terminated: std::slice::ChunksMut<'a, bool>,
+    truncated: std::slice::ChunksMut<'a, bool>,
+    goal_reached: std::slice::ChunksMut<'a, bool>,
+    done: std::slice::IterMut<'a, bool>,
+    final_obs: std::slice::ChunksMut<'a, f32>,
+    final_metrics: std::slice::IterMut<'a, Option<Arc<EpisodeRecord>>>,
+}
+
+struct Row<'a> {
+    obs: &'a mut [f32],
+    reward: &'a mut [f64],
+    cost: &'a mut [f64],
+    costs: &'a mut [f64],
+    margins: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    goal_reached: &'a mut [bool],
+    done: &'a mut bool,
+    final_obs: &'a mut [f32],
+    final_metrics: &'a mut Option<Arc<EpisodeRecord>>,
+}
+
+impl<'a> Iterator for Rows<'a> {
+    type Item = Row<'a>;
+    fn next(&mut self) -> Option<Row<'a>> {
+        Some(Row {
+            obs: self.obs.next()?,
+            reward: self.reward.next()?,
+            cost: self.cost.next()?,
+            costs: self.costs.next()?,
+            margins: self.margins.next()?,
+            terminated: self.terminated.next()?,
+            truncated: self.truncated.next()?,
+            goal_reached: self.goal_reached.next()?,
+            done: self.done.next()?,
+            final_obs: self.final_obs.next()?,
+            final_metrics: self.final_metrics.next()?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use crate::task::paper_scenario;
+
+    #[test]
+    fn batch_equals_single_envs_bit_for_bit() {
+        let settings = TaskSettings { max_cycles: Some(7), ..Default::default() };
+        let mut batch = Batch::new(paper_scenario(), settings.clone(), 3, 11).unwrap();
+        let mut singles: Vec<Env> = (0..3).map(|_| Env::new(paper_scenario(), settings.clone()).unwrap()).collect();
+        for (b, e) in singles.iter_mut().enumerate() {
+            e.task.reset(&mut e.world, Some(11 + b as u64)).unwrap();
+        }
+        let (n, m) = (batch.n_agents(), batch.n_input());
+        let mut rng = Rng::new(5);
+        for step in 0..16 {
+            let actions: Vec<f64> = (0..3 * n * m).map(|_| rng.range(-3.0, 3.0)).collect();
+            let bo = batch.step(&actions).unwrap();
+            let per = n * batch.obs_dim();
+            for (b, e) in singles.iter_mut().enumerate() {
+                let so = e.task.step(&mut e.world, &actions[b * n * m..(b + 1) * n * m]).unwrap();
+                assert_eq!(&bo.reward[b * n..(b + 1) * n], &so.reward[..], "step {step} env {b}");
+                if e.task.all_done() {
+                    assert!(bo.done[b]);
+                    assert_eq!(&batch.final_obs[b * per..(b + 1) * per], &so.obs[..]);
+                    let o = e.task.reset(&mut e.world, None).unwrap();
+                    assert_eq!(&bo.obs[b * per..(b + 1) * per], &o[..]);
+                } else {
+                    assert!(!bo.done[b]);
+                    assert_eq!(&bo.obs[b * per..(b + 1) * per], &so.obs[..]);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,283 @@
+//! The non-physics state of an episode ([`Task`]): observations, rewards, costs,
+//! terminations, the episode seed sequence and scenario randomisation.
+
+use crate::config::random::random_scenario;
+use crate::config::ConfigError;
+use crate::dynamics::MAX_STATE;
+use crate::rng::Rng;
+use crate::safety::KINDS;
+use crate::world::{ActionError, LocalView, StepReport, World};
+
+use super::observation::{ObservationSpec, Observer};
+use super::settings::{Resolved, TaskSettings};
+
+/// What one step of the task returns, per agent (row-major over agents).
+#[derive(Clone, Debug)]
+pub struct StepOut {
+    /// n_agents × obs_dim.
+    pub obs: Vec<f32>,
+    pub reward: Vec<f64>,
+    /// Sum over the cost kinds of `costs`.
+    pub cost: Vec<f64>,
+    /// n_agents × 5: 1 where the hard limit of that kind was violated this step.
+    pub costs: Vec<f64>,
+    /// n_agents × 5: the step's minimum margins (+∞ where a kind has no partner).
+    pub margins: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    pub goal_reached: Vec<bool>,
+    /// The world's own report (applied inputs, tightened violations, contacts).
+    pub report: StepReport,
+}
+
+impl StepOut {
+    fn empty() -> StepOut {
+        StepOut {
+            obs: Vec::new(),
+            reward: Vec::new(),
+            cost: Vec::new(),
+            costs: Vec::new(),
+            margins: Vec::new(),
+            terminated: Vec::new(),
+            truncated: Vec::new(),
+            goal_reached: Vec::new(),
+            report: StepReport::empty(),
+        }
+    }
+}
+
+/// The non-physics state of an episode.
+#[derive(Clone, Debug)]
+pub struct Task {
+    settings: TaskSettings,
+    resolved: Resolved,
+    pub observer: Observer,
+    base_seed: u64,
+    episode: u64,
+    started: bool,
+    /// Terminated or truncated agents (they receive zero input until the next reset).
+    done: Vec<bool>,
+    goal_paid: Vec<bool>,
+    scratch: Vec<f64>,
+    /// The last step's outputs (buffers reused from step to step).
+    out: StepOut,
+    /// Scratch local view for the observations.
+    view: Option<LocalView>,
+}
+
+impl Task {
+    pub fn new(settings: TaskSettings, world: &World) -> Result<Task, ConfigError> {
+        let sc = world.scenario();
+        let resolved = Resolved::new(&settings, sc)?;
+        let mut spec = ObservationSpec::default_for(sc);
+        let o = &settings.observation;
+        if resolved.randomize.is_some() {
+            // Neighbour sets change with the scenario: room for every other agent, up to 8.
+            spec.max_neighbours = (sc.n_agents() - 1).clamp(1, 8);
+            spec.k_obstacles = resolved.randomize.as_ref().map_or(1, |r| r.0).clamp(1, 4);
+        }
+        spec.max_neighbours = o.max_neighbours.unwrap_or(spec.max_neighbours);
+        spec.k_agents = o.k_agents.unwrap_or(spec.k_agents);
+        spec.k_obstacles = o.k_obstacles.unwrap_or(spec.k_obstacles);
+        let n = world.n_agents();
+        Ok(Task {
+            observer: Observer::new(spec, world),
+            base_seed: sc.seed,
+            episode: 0,
+            started: false,
+            done: vec![false; n],
+            goal_paid: vec![false; n],
+            scratch: vec![0.0; n * world.n_input()],
+            out: StepOut::empty(),
+            view: None,
+            settings,
+            resolved,
+        })
+    }
+
+    pub fn settings(&self) -> &TaskSettings {
+        &self.settings
+    }
+    pub fn max_cycles(&self) -> usize {
+        self.resolved.max_cycles
+    }
+    pub fn obs_dim(&self, world: &World) -> usize {
+        self.observer.dim(world)
+    }
+    pub fn done(&self) -> &[bool] {
+        &self.done
+    }
+    pub fn all_done(&self) -> bool {
+        self.done.iter().all(|&d| d)
+    }
+    pub fn randomized(&self) -> bool {
+        self.resolved.randomize.is_some()
+    }
+
+    /// The seed of the episode that the next `reset(seed)` starts.
+    fn next_seed(&mut self, seed: Option<u64>) -> u64 {
+        match seed {
+            Some(s) => {
+                self.base_seed = s;
+                self.episode = 0;
+            }
+            None if !self.started => self.episode = 0,
+            None => self.episode += 1,
+        }
+        self.started = true;
+        if self.episode == 0 {
+            self.base_seed
+        } else {
+            Rng::derive(self.base_seed, self.episode).next_u64()
+        }
+    }
+
+    /// Start an episode; with randomisation on, `world` is rebuilt on a fresh scenario.
+    /// Returns the initial observations (n_agents × obs_dim).
+    pub fn reset(&mut self, world: &mut World, seed: Option<u64>) -> Result<Vec<f32>, ConfigError> {
+        let s = self.next_seed(seed);
+        if let Some((n_obstacles, ranges)) = &self.resolved.randomize {
+            let sc = random_scenario(world.n_agents(), *n_obstacles, s, ranges)?;
+            *world = World::new(sc);
+        }
+        world.reset(Some(s));
+        self.observer.reset(world);
+        self.done.iter_mut().for_each(|d| *d = false);
+        self.goal_paid.iter_mut().for_each(|d| *d = false);
+        Ok(self.observe_all(world))
+    }
+
+    pub fn observe_all(&self, world: &World) -> Vec<f32> {
+        let d = self.obs_dim(world);
+        let mut out = vec![0.0f32; world.n_agents() * d];
+        for (i, o) in out.chunks_mut(d).enumerate() {
+            self.observer.observe(world, i, o);
+        }
+        out
+    }
+
+    /// Observations of every agent into `out` (n_agents × obs_dim), reusing a scratch view.
+    fn observe_into(observer: &Observer, view: &mut Option<LocalView>, world: &World, out: &mut Vec<f32>) {
+        let d = observer.dim(world);
+        out.clear();
+        out.resize(world.n_agents() * d, 0.0);
+        for (i, o) in out.chunks_mut(d).enumerate() {
+            match view {
+                Some(v) => world.local_view_into(i, v),
+                None => *view = Some(world.local_view(i)),
+            }
+            observer.observe_view(world, view.as_ref().expect("view set above"), o);
+        }
+    }
+
+    /// The outputs of the last [`Task::step_in_place`] (or [`Task::step`]).
+    pub fn last_out(&self) -> &StepOut {
+        &self.out
+    }
+
+    /// One control step. Agents already done get zero input, zero reward and zero cost.
+    pub fn step(&mut self, world: &mut World, actions: &[f64]) -> Result<StepOut, ActionError> {
+        self.step_in_place(world, actions).cloned()
+    }
+
+    /// [`Task::step`] into the task's own output buffers (no allocation once sized).
+    pub fn step_in_place(&mut self, world: &mut World, actions: &[f64]) -> Result<&StepOut, ActionError> {
+        let n = world.n_agents();
+        let m = world.n_input();
+        let ns = world.n_state();
+        if actions.len() != n * m {
+            return Err(ActionError::Shape { expected: n * m, got: actions.len(), n_agents: n, n_input: m });
+        }
+        self.scratch.copy_from_slice(actions);
+        for i in 0..n {
+            if self.done[i] {
+                self.scratch[i * m..(i + 1) * m].iter_mut().for_each(|x| *x = 0.0);
+            }
+        }
+        self.observer.before_step(world);
+        world.step_into(&self.scratch, &mut self.out.report)?;
+        self.observer.after_step(world, &self.out.report.applied);
+        let rs = &self.resolved;
+        let h = world.scenario().timing.control_period;
+        let settled = world.settled_since();
+        let out = &mut self.out;
+        Self::observe_into(&self.observer, &mut self.view, world, &mut out.obs);
+        fn fill<T: Copy>(v: &mut Vec<T>, n: usize, x: T) {
+            v.clear();
+            v.resize(n, x);
+        }
+        fill(&mut out.reward, n, 0.0);
+        fill(&mut out.cost, n, 0.0);
+        fill(&mut out.costs, n * 5, 0.0);
+        fill(&mut out.margins, n * 5, 0.0);
+        fill(&mut out.terminated, n, false);
+        fill(&mut out.truncated, n, false);
+        out.goal_reached.clear();
+        out.goal_reached.extend(settled.iter().map(Option::is_some));
+        let model = world.model();
+        let mut z = [0.0; MAX_STATE];
+        let mut e = [0.0; MAX_STATE];
+        let truncate = world.step_count() >= rs.max_cycles;
+        for i in 0..n {
+            for k in KINDS {
+                out.margins[i * 5 + k as usize] = out.report.margins.get(k, i);
+            }
+            if self.done[i] {
+                continue;
+            }
+            let sc = world.scenario();
+            world.state_into_slice(i, &mut z[..ns]);
+            model.error(&z[..ns], &sc.agents[i].goal, &mut e[..ns]);
+            let u = &out.report.applied[i * m..(i + 1) * m];
+            let running: f64 = (0..ns).map(|c| rs.q[c] * e[c] * e[c]).sum::<f64>()
+                + (0..m).map(|c| rs.r[c] * u[c] * u[c]).sum::<f64>();
+            let mut reward = -running * h;
+            let mut terminate = false;
+            for k in KINDS {
+                let kk = k as usize;
+                if out.report.violations[kk][i] {
+                    reward -= rs.penalty[kk];
+                    terminate |= rs.terminate_kinds[kk];
+                    if rs.cost_kinds[kk] {
+                        out.costs[i * 5 + kk] = 1.0;
+                        out.cost[i] += 1.0;
+                    }
+                }
+            }
+            if out.goal_reached[i] && !self.goal_paid[i] {
+                self.goal_paid[i] = true;
+                reward += rs.goal_bonus;
+            }
+            if rs.terminate_on_goal {
+                if let Some(t0) = settled[i] {
+                    terminate |= world.time() - t0 >= rs.settle_time - 1e-9;
+                }
+            }
+            out.reward[i] = reward;
+            out.terminated[i] = terminate;
+            out.truncated[i] = !terminate && truncate;
+            self.done[i] = terminate || truncate;
+        }
+        Ok(&self.out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::task::{paper_scenario, Env, TaskSettings};
+
+    #[test]
+    fn randomised_resets_are_seeded() {
+        let settings: TaskSettings = TaskSettings::from_json_str(r#"{"randomize": {"n_obstacles": 2}}"#).unwrap();
+        let mut a = Env::new(paper_scenario(), settings.clone()).unwrap();
+        let mut b = Env::new(paper_scenario(), settings).unwrap();
+        let oa = a.task.reset(&mut a.world, Some(3)).unwrap();
+        let ob = b.task.reset(&mut b.world, Some(3)).unwrap();
+        assert_eq!(oa, ob);
+        assert_eq!(a.world.scenario(), b.world.scenario());
+        assert_ne!(a.world.scenario().agents[0].initial, paper_scenario().agents[0].initial);
+        let first = a.world.scenario().clone();
+        a.task.reset(&mut a.world, None).unwrap();
+        assert_ne!(&first, a.world.scenario());
+    }
+}
