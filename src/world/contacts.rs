@@ -1,7 +1,20 @@
 //! Rapier contacts mapped to the project's pairs (agent–agent, agent–obstacle,
-//! agent–boundary), with start and stop times.
+//! agent–boundary), confirmed on the exact geometry at each substep's end, with start
+//! and stop times (see DEVELOPERS.md, "Contacts versus exact margins").
 
 use rapier3d_f64::prelude::*;
+
+use super::World;
+use crate::geometry::dist;
+use crate::safety::Kind;
+
+/// A pair is in contact when Rapier's deepest contact point is closer than this [m]
+/// (the solver's allowed penetration is 1 mm; resting bodies sit at ~1e-4).
+pub const CONTACT_DISTANCE: f64 = 1e-3;
+
+/// Agent pairs whose monitored clearance is within this of [`CONTACT_DISTANCE`] get the
+/// exact contact test (the monitor's clearance and the contact gap round differently).
+pub(super) const CLOSE_SLACK: f64 = 1e-9;
 
 /// What a collider is, stored in its `user_data`: kind in the high 64 bits, index low.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -66,13 +79,17 @@ pub struct ContactEvent {
     pub time: f64,
 }
 
-/// A contact over an interval; `stop` is `None` while it lasts.
+/// A contact over an interval, as the episode metrics list it (`contacts`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ContactInterval {
     pub kind: ContactKind,
+    /// The agent (the lower index for `Agent`).
     pub a: usize,
+    /// The other agent (`Agent`), the obstacle (`Obstacle`), 0 (`Boundary`).
     pub b: usize,
+    /// End of the first substep in contact [s].
     pub start: f64,
+    /// End of the first substep out of contact [s]; `None` while it lasts.
     pub stop: Option<f64>,
 }
 
@@ -94,4 +111,123 @@ pub fn classify_pair(
         }
         _ => return None,
     })
+}
+
+impl World {
+    /// Contact bookkeeping at the end of a substep (rigid bodies). Rapier's narrow phase
+    /// gives the candidate pairs; a pair is in contact when it touches within
+    /// [`CONTACT_DISTANCE`]: measured on the exact spheres for agent–agent and
+    /// agent–obstacle pairs (at the substep's end), and by Rapier's deepest contact point
+    /// for the tiled boundary (the physical wall). Rapier's own collision events are not
+    /// used: they also fire on predictive contacts, e.g. one substep before a fast body
+    /// touches.
+    pub(super) fn update_contacts(&mut self, t: f64, out: &mut Vec<ContactEvent>) {
+        let colliders = &self.physics.colliders;
+        let radius = |i: usize| self.scenario.agents[i].radius;
+        let mut active = std::mem::take(&mut self.active_scratch);
+        active.clear();
+        for pair in self.physics.contact_pairs() {
+            let Some(key) = classify_pair(colliders, pair.collider1, pair.collider2) else { continue };
+            let gap = match key {
+                (ContactKind::Agent, i, j) => dist(self.positions[i], self.positions[j]) - radius(i) - radius(j),
+                (ContactKind::Obstacle, i, l) => {
+                    let o = &self.scenario.obstacles[l];
+                    dist(self.positions[i], o.center) - radius(i) - o.radius
+                }
+                (ContactKind::Boundary, _, _) => pair.find_deepest_contact().map_or(f64::INFINITY, |(_, c)| c.dist),
+            };
+            if gap <= CONTACT_DISTANCE {
+                active.push(key);
+            }
+        }
+        self.apply_active_contacts(&mut active, t, out);
+        self.active_scratch = active;
+    }
+
+    /// Contact bookkeeping at the end of a substep (kinematic unicycles), on the exact
+    /// geometry only: agent–agent and agent–obstacle spheres, and the exact workspace
+    /// sphere, each in contact when its clearance is at most [`CONTACT_DISTANCE`].
+    /// Kinematic bodies do not react to contacts, so there is no physical wall to consult.
+    pub(super) fn update_contacts_exact(&mut self, t: f64, out: &mut Vec<ContactEvent>) {
+        let radius = |i: usize| self.scenario.agents[i].radius;
+        let mut active = std::mem::take(&mut self.active_scratch);
+        active.clear();
+        for &(i, j) in &self.close_pairs {
+            if dist(self.positions[i], self.positions[j]) - radius(i) - radius(j) <= CONTACT_DISTANCE {
+                active.push((ContactKind::Agent, i, j));
+            }
+        }
+        let boundary = &self.monitor.current().per_agent[Kind::Boundary as usize];
+        for i in 0..self.n_agents() {
+            for (l, o) in self.scenario.obstacles.iter().enumerate() {
+                if dist(self.positions[i], o.center) - radius(i) - o.radius <= CONTACT_DISTANCE {
+                    active.push((ContactKind::Obstacle, i, l));
+                }
+            }
+            if boundary[i] <= CONTACT_DISTANCE {
+                active.push((ContactKind::Boundary, i, 0));
+            }
+        }
+        self.apply_active_contacts(&mut active, t, out);
+        self.active_scratch = active;
+    }
+
+    /// Start and stop events: the changes between the open contacts and `active`.
+    fn apply_active_contacts(
+        &mut self,
+        active: &mut Vec<(ContactKind, usize, usize)>,
+        t: f64,
+        out: &mut Vec<ContactEvent>,
+    ) {
+        active.sort_unstable();
+        active.dedup();
+        if !self.open_contacts.is_empty() {
+            let stopped: Vec<_> =
+                self.open_contacts.keys().filter(|k| active.binary_search(k).is_err()).copied().collect();
+            for key in stopped {
+                self.open_contacts.remove(&key);
+                if let Some(iv) =
+                    self.contact_log.iter_mut().rev().find(|iv| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none())
+                {
+                    iv.stop = Some(t);
+                }
+                out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: false, time: t });
+            }
+        }
+        for &key in active.iter() {
+            if let std::collections::btree_map::Entry::Vacant(e) = self.open_contacts.entry(key) {
+                e.insert(t);
+                self.contact_log.push(ContactInterval { kind: key.0, a: key.1, b: key.2, start: t, stop: None });
+                out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: true, time: t });
+            }
+        }
+    }
+
+    /// Count this substep's contacts: each (kind, agent) in an open contact once, into
+    /// the episode's `contact_substeps` and the step's `in_contact`.
+    pub(super) fn count_touches(&mut self, in_contact: &mut [Vec<bool>; 5]) {
+        // (kind, agent) pairs in contact at this substep, each counted once
+        self.touch_scratch.clear();
+        for &(kind, a, b) in self.open_contacts.keys() {
+            let k = contact_kind_to_safety(kind) as usize;
+            self.touch_scratch.push((k, a));
+            if kind == ContactKind::Agent {
+                self.touch_scratch.push((k, b));
+            }
+        }
+        self.touch_scratch.sort_unstable();
+        self.touch_scratch.dedup();
+        for &(k, i) in &self.touch_scratch {
+            self.contact_substeps[k][i] += 1;
+            in_contact[k][i] = true;
+        }
+    }
+}
+
+fn contact_kind_to_safety(k: ContactKind) -> Kind {
+    match k {
+        ContactKind::Agent => Kind::Collision,
+        ContactKind::Obstacle => Kind::Obstacle,
+        ContactKind::Boundary => Kind::Boundary,
+    }
 }

@@ -2,8 +2,11 @@
 //! least-squares sphere (or, for planar agents, circle) fit per obstacle.
 
 use nalgebra::{Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector4};
+use rapier3d_f64::parry::query::{Ray, RayCast};
 
 use super::view::ReconstructedObstacle;
+use super::{v3, World};
+use crate::geometry::dist;
 
 /// Running least-squares fit of a sphere ‖q − c‖² = r² to points q, through the
 /// linear (Kåsa) form 2 c·q + k = ‖q‖² with k = r² − ‖c‖². The normal equations are
@@ -111,6 +114,76 @@ fn well_conditioned_solve<const D: usize>(
         return None;
     }
     m.cholesky().map(|c| c.solve(v))
+}
+
+impl World {
+    /// Ray-cast obstacle sensing of every agent (once per control step). Each ray is cast
+    /// on every obstacle ball within reach (the same `Ball::cast_ray` at the same collider
+    /// pose that Rapier's query pipeline calls) and keeps the nearest hit before b_i.
+    pub(super) fn scan(&mut self) {
+        let n = self.n_agents();
+        let noise = self.scenario.sensing.noise_std;
+        let planar = self.model.as_dyn().planar();
+        for i in 0..n {
+            self.last_scan[i].clear();
+            let b = self.scenario.agents[i].detection_range;
+            // No obstacle surface within b_i: no ray can hit, skip casting (same result,
+            // and the noise stream is only drawn on hits, so replay is unchanged).
+            let p = self.positions[i];
+            if !self.scenario.obstacles.iter().any(|o| dist(p, o.center) - o.radius < b) {
+                continue;
+            }
+            // obstacles a ray of length b could reach (with room for rounding)
+            self.ray_candidates.clear();
+            let reach = b * (1.0 + 1e-9) + 1e-9;
+            let fits = &self.fits[i];
+            self.ray_candidates.extend(
+                self.scenario
+                    .obstacles
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, o)| dist(p, o.center) - o.radius < reach)
+                    .map(|(l, _)| (l, fits[l].n_points)),
+            );
+            let mut added = false;
+            let origin = v3(p);
+            for d in &self.directions {
+                let ray = Ray::new(origin, v3(*d));
+                // solid = false: an agent inside an obstacle still sees its surface.
+                let mut best: Option<(usize, f64)> = None;
+                for &(l, _) in &self.ray_candidates {
+                    let (pose, ball) = &self.obstacle_shapes[l];
+                    let max = best.map_or(b, |x| x.1);
+                    if let Some(toi) = ball.cast_ray(pose, &ray, max, false) {
+                        if best.is_none_or(|x| toi < x.1) {
+                            best = Some((l, toi));
+                        }
+                    }
+                }
+                let Some((l, toi)) = best.filter(|x| x.1 < b) else { continue };
+                let mut q = [origin.x + d[0] * toi, origin.y + d[1] * toi, origin.z + d[2] * toi];
+                if noise > 0.0 {
+                    let rng = &mut self.sensing_rngs[i];
+                    q[0] += noise * rng.normal();
+                    q[1] += noise * rng.normal();
+                    if !planar {
+                        q[2] += noise * rng.normal();
+                    }
+                }
+                self.fits[i][l].add(q);
+                self.last_scan[i].push(q);
+                added = true;
+            }
+            if added {
+                // refresh the fits that got points (fits are cumulative: the others keep theirs)
+                for &(l, before) in &self.ray_candidates {
+                    if self.fits[i][l].n_points != before {
+                        self.reconstructed[i][l] = self.fits[i][l].reconstruct(l);
+                    }
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -1,8 +1,15 @@
 //! What one agent may know: its local view. Controllers (the DNMPC of `mpc/`, the
 //! simple reference laws) read only this type, so "no global information" is enforced
-//! by construction: there is no path from a `LocalView` to the world.
+//! by construction: there is no path from a `LocalView` to the world. The world builds
+//! views here ([`World::local_view`]); large worlds find the sensed agents through a
+//! uniform grid of the agents.
 
+use super::World;
 use crate::config::Workspace;
+use crate::geometry::dist;
+
+/// Worlds with more agents than this find the agents within d_i through a uniform grid.
+const GRID_MIN_AGENTS: usize = 64;
 
 /// The measured state of another agent j ∈ R_i(t) ∪ N_i (Assumption 4, item 1).
 #[derive(Clone, Debug, PartialEq)]
@@ -57,4 +64,162 @@ pub struct LocalView {
     pub obstacles: Vec<ReconstructedObstacle>,
     /// The workspace boundary B(p_W, r_W) (known a priori).
     pub workspace: Workspace,
+}
+
+impl World {
+    /// The local view of agent i: all a decentralised controller may read.
+    pub fn local_view(&self, i: usize) -> LocalView {
+        let mut view = LocalView {
+            agent: i,
+            time: 0.0,
+            state: Vec::new(),
+            goal: Vec::new(),
+            radius: 0.0,
+            sensing_range: 0.0,
+            detection_range: 0.0,
+            input_bound: 0.0,
+            epsilon: 0.0,
+            neighbours: Vec::new(),
+            sensed: Vec::new(),
+            obstacles: Vec::new(),
+            workspace: self.scenario.workspace.clone(),
+        };
+        self.local_view_into(i, &mut view);
+        view
+    }
+
+    /// [`World::local_view`] written into `view`, reusing its buffers.
+    pub fn local_view_into(&self, i: usize, view: &mut LocalView) {
+        let a = &self.scenario.agents[i];
+        let ns = self.n_state();
+        let neighbours = &self.scenario.neighbours[i];
+        view.agent = i;
+        view.time = self.time;
+        view.state.clear();
+        view.state.resize(ns, 0.0);
+        self.state_into(i, &mut view.state);
+        view.goal.clear();
+        view.goal.extend_from_slice(&a.goal);
+        view.radius = a.radius;
+        view.sensing_range = a.sensing_range;
+        view.detection_range = a.detection_range;
+        view.input_bound = a.input_bound;
+        view.epsilon = self.scenario.epsilon;
+        view.neighbours.clear();
+        view.neighbours.extend_from_slice(neighbours);
+        let mut k = 0;
+        let p_i = self.positions[i];
+        // candidates j in index order: every agent, or (large worlds) those in the 27
+        // cells around i and N_i
+        let mut near = Vec::new();
+        if !self.grid.is_empty() {
+            let c = grid_key(p_i, self.grid_cell);
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let key = [c[0] + dx, c[1] + dy, c[2] + dz];
+                        let lo = self.grid.partition_point(|e| e.0 < key);
+                        near.extend(self.grid[lo..].iter().take_while(|e| e.0 == key).map(|e| e.1));
+                    }
+                }
+            }
+            near.extend_from_slice(neighbours);
+            near.sort_unstable();
+            near.dedup();
+        }
+        let all = self.grid.is_empty();
+        let candidates = (0..if all { self.n_agents() } else { near.len() }).map(|k| if all { k } else { near[k] });
+        for j in candidates {
+            let b = &self.scenario.agents[j];
+            if j == i {
+                continue;
+            }
+            let in_range = dist(p_i, self.positions[j]) < a.sensing_range;
+            let is_neighbour = neighbours.contains(&j);
+            if in_range || is_neighbour {
+                if k == view.sensed.len() {
+                    view.sensed.push(SensedAgent {
+                        index: j,
+                        radius: 0.0,
+                        state: Vec::with_capacity(ns),
+                        position: [0.0; 3],
+                        is_neighbour: false,
+                        in_range: false,
+                    });
+                }
+                let s = &mut view.sensed[k];
+                s.index = j;
+                s.radius = b.radius;
+                s.state.clear();
+                s.state.resize(ns, 0.0);
+                self.state_into(j, &mut s.state);
+                s.position = self.positions[j];
+                s.is_neighbour = is_neighbour;
+                s.in_range = in_range;
+                k += 1;
+            }
+        }
+        view.sensed.truncate(k);
+        view.obstacles.clear();
+        view.obstacles.extend(self.reconstructed[i].iter().flatten().cloned());
+        view.workspace.clone_from(&self.scenario.workspace);
+    }
+
+    /// Rebuild the agent grid (large worlds only) after the positions changed.
+    pub(super) fn update_grid(&mut self) {
+        let n = self.n_agents();
+        self.grid.clear();
+        if n <= GRID_MIN_AGENTS {
+            return;
+        }
+        let d = self.scenario.agents.iter().map(|a| a.sensing_range).fold(0.0, f64::max);
+        // wider than d by a margin, so that rounding cannot put two agents closer than d
+        // two cells apart
+        self.grid_cell = d * (1.0 + 1e-9) + 1e-9;
+        let cell = self.grid_cell;
+        self.grid.extend(self.positions.iter().enumerate().map(|(i, p)| (grid_key(*p, cell), i)));
+        self.grid.sort_unstable();
+    }
+}
+
+/// The grid cell of a point for cells of width `cell`.
+fn grid_key(p: [f64; 3], cell: f64) -> [i64; 3] {
+    p.map(|x| (x / cell).floor() as i64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Scenario;
+    use crate::rng::Rng;
+
+    /// Large worlds search the sensed agents through a grid: the views must equal the
+    /// all-agents search.
+    #[test]
+    fn grid_search_gives_the_same_local_views() {
+        let cols = 12;
+        let agents: Vec<_> = (0..cols * cols)
+            .map(|k| {
+                let (x, y) = ((k % cols) as f64 * 1.5 - 8.0, (k / cols) as f64 * 1.5 - 8.0);
+                serde_json::json!({"name": format!("a{k}"), "radius": 0.5, "sensing_range": 2.0 + 0.01 * (k % 7) as f64,
+                    "detection_range": 3.0, "dynamics": {"model": "unicycle"}, "input_bound": 5.0,
+                    "initial": [x, y, 0.0], "goal": [x + 1.0, y, 0.0]})
+            })
+            .collect();
+        let v = serde_json::json!({"workspace": {"center": [0, 0, 0], "radius": 40.0}, "obstacles": [],
+            "agents": agents, "timing": {"control_period": 0.1, "substeps": 2}});
+        let mut world = World::new(Scenario::from_value(&v).unwrap());
+        assert!(!world.grid.is_empty());
+        let mut rng = Rng::new(1);
+        for _ in 0..30 {
+            let u: Vec<f64> = (0..2 * cols * cols).map(|_| rng.range(-4.0, 4.0)).collect();
+            world.step(&u).unwrap();
+            let mut brute = std::mem::take(&mut world.grid);
+            let all: Vec<_> = (0..world.n_agents()).map(|i| world.local_view(i)).collect();
+            std::mem::swap(&mut world.grid, &mut brute);
+            for (i, view) in all.iter().enumerate() {
+                assert_eq!(&world.local_view(i), view, "agent {i}");
+            }
+        }
+    }
 }
