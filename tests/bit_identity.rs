@@ -135,7 +135,7 @@ fn hash_batch(scenario: &Scenario, settings: &str, steps: usize) -> String {
     }
     h.f32s(&batch.final_obs);
     for m in batch.final_metrics.iter().flatten() {
-        h.text(&m.to_json().to_string());
+        h.text(&m.metrics().to_json().to_string());
     }
     h.hex()
 }

@@ -7,6 +7,7 @@ use std::path::Path;
 
 use swarmpc::mpc::closed_loop::run;
 use swarmpc::mpc::ControllerConfig;
+use swarmpc::safety::Kind;
 use swarmpc::Scenario;
 
 fn solves(scenario_file: &str) {
@@ -14,9 +15,10 @@ fn solves(scenario_file: &str) {
     let cfg = ControllerConfig::from_path(Path::new("configs/controllers/rigid3d_dnmpc.json")).unwrap();
     let log = run(&scenario, &cfg, None, None).unwrap();
     let m = &log.episode_metrics;
-    assert_eq!(m["all_goals_reached"], true, "{scenario_file}: {m}");
-    for kind in ["boundary", "collision", "connectivity", "obstacle", "singularity"] {
-        assert_eq!(m["totals"][kind]["hard_violating_substeps"], 0, "{scenario_file} {kind}: {}", m["totals"][kind]);
+    assert!(m.all_goals_reached, "{scenario_file}: {m}");
+    for kind in [Kind::Boundary, Kind::Collision, Kind::Connectivity, Kind::Obstacle, Kind::Singularity] {
+        let total = m.totals.get(kind);
+        assert_eq!(total.hard_violating_substeps, 0, "{scenario_file} {}: {total:?}", kind.name());
     }
     for (k, u) in log.inputs.iter().enumerate() {
         for (i, a) in u.chunks(6).enumerate() {

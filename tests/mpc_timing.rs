@@ -140,8 +140,8 @@ fn print_solve_times() {
                     1e3 * w.solve_time_median_s,
                     1e3 * w.solve_time_p90_s,
                     1e3 * w.solve_time_max_s,
-                    w.episode_metrics["all_goals_reached"],
-                    w.episode_metrics["totals"]
+                    w.episode_metrics.all_goals_reached,
+                    serde_json::to_value(&w.episode_metrics.totals).unwrap()
                 );
                 println!("  {}", breakdown(&w.diagnostics));
             }
@@ -173,7 +173,7 @@ fn print_rigid_scenarios_in_the_world() {
             Ok(w) => println!(
                 "{path}: {} steps in {:.1} s; solve median {:.2} ms p90 {:.2} ms max {:.2} ms; all_goals_reached {}; totals {}",
                 w.inputs.len(), t0.elapsed().as_secs_f64(), 1e3 * w.solve_time_median_s, 1e3 * w.solve_time_p90_s, 1e3 * w.solve_time_max_s,
-                w.episode_metrics["all_goals_reached"], w.episode_metrics["totals"]
+                w.episode_metrics.all_goals_reached, serde_json::to_value(&w.episode_metrics.totals).unwrap()
             ),
             Err(e) => println!("{path}: {e}"),
         }
@@ -226,5 +226,9 @@ fn explore_rigid_world() {
             }
         }
     }
-    println!("all_goals_reached {}; totals {}", w.episode_metrics["all_goals_reached"], w.episode_metrics["totals"]);
+    println!(
+        "all_goals_reached {}; totals {}",
+        w.episode_metrics.all_goals_reached,
+        serde_json::to_value(&w.episode_metrics.totals).unwrap()
+    );
 }

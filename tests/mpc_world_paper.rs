@@ -5,6 +5,7 @@ mod common;
 
 use swarmpc::mpc::closed_loop::run;
 use swarmpc::mpc::ControllerConfig;
+use swarmpc::safety::Kind;
 use swarmpc::Scenario;
 
 fn paper() -> Scenario {
@@ -19,9 +20,9 @@ fn authors_variant_reaches_all_goals_in_the_world_without_hard_violations() {
         ControllerConfig::from_path(std::path::Path::new("configs/controllers/paper_dnmpc_authors_code.json")).unwrap();
     let log = run(&paper(), &cfg, Some(60), None).unwrap();
     let m = &log.episode_metrics;
-    assert_eq!(m["all_goals_reached"], true, "{m}");
-    for kind in ["boundary", "collision", "connectivity", "obstacle"] {
-        assert_eq!(m["totals"][kind]["hard_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
+    assert!(m.all_goals_reached, "{m}");
+    for kind in [Kind::Boundary, Kind::Collision, Kind::Connectivity, Kind::Obstacle] {
+        assert_eq!(m.totals.get(kind).hard_violating_substeps, 0, "{}: {:?}", kind.name(), m.totals.get(kind));
     }
     let ubar = 8.0 * 2f64.sqrt();
     for u in &log.inputs {
@@ -43,10 +44,10 @@ fn paper_formulation_reaches_all_goals_in_the_world_within_the_papers_bounds() {
     assert_eq!(cfg.inter_agent_stages, None);
     let log = run(&paper(), &cfg, Some(100), None).unwrap();
     let m = &log.episode_metrics;
-    assert_eq!(m["all_goals_reached"], true, "{m}");
-    for kind in ["boundary", "collision", "connectivity", "obstacle"] {
-        assert_eq!(m["totals"][kind]["hard_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
-        assert_eq!(m["totals"][kind]["tight_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
+    assert!(m.all_goals_reached, "{m}");
+    for kind in [Kind::Boundary, Kind::Collision, Kind::Connectivity, Kind::Obstacle] {
+        assert_eq!(m.totals.get(kind).hard_violating_substeps, 0, "{}: {:?}", kind.name(), m.totals.get(kind));
+        assert_eq!(m.totals.get(kind).tight_violating_substeps, 0, "{}: {:?}", kind.name(), m.totals.get(kind));
     }
     let ubar = 8.0 * 2f64.sqrt();
     for u in &log.inputs {
@@ -69,9 +70,9 @@ fn paper_formulation_keeps_every_agent_in_the_terminal_set_over_100s() {
     sc.episode.duration = 100.0;
     let log = run(&sc, &cfg, Some(1000), None).unwrap();
     let m = &log.episode_metrics;
-    assert_eq!(m["all_goals_reached"], true, "{m}");
-    for kind in ["boundary", "collision", "connectivity", "obstacle"] {
-        assert_eq!(m["totals"][kind]["tight_violating_substeps"], 0, "{kind}: {}", m["totals"][kind]);
+    assert!(m.all_goals_reached, "{m}");
+    for kind in [Kind::Boundary, Kind::Collision, Kind::Connectivity, Kind::Obstacle] {
+        assert_eq!(m.totals.get(kind).tight_violating_substeps, 0, "{}: {:?}", kind.name(), m.totals.get(kind));
     }
     for i in 0..3 {
         let after: Vec<(f64, f64)> =
@@ -118,7 +119,7 @@ fn explore_world() {
         eprintln!("t={:.1} {} V={:.4?}", log.times[k], r.join(" "), log.lyapunov[k]);
     }
     let m = &log.episode_metrics;
-    eprintln!("goals {} totals {}", m["all_goals_reached"], m["totals"]);
+    eprintln!("goals {} totals {}", m.all_goals_reached, serde_json::to_value(&m.totals).unwrap());
     if std::env::var("VIOL").is_ok() {
         for (k, d) in log.diagnostics.iter().enumerate() {
             for r in &d.reports {

@@ -113,7 +113,7 @@ fn no_agent_leaves_the_workspace_under_maximal_outward_force() {
     assert!(boundary_contacts >= 6, "every agent should have hit the boundary");
     // the exact metric agrees that nobody crossed the hard limit
     let m = world.episode_metrics();
-    assert_eq!(m["totals"]["boundary"]["hard_violating_substeps"], 0);
+    assert_eq!(m.totals.boundary.hard_violating_substeps, 0);
 }
 
 #[test]
@@ -158,16 +158,16 @@ fn scripted_rigid_body_collision_reports_contact_events() {
     assert!(t0 > 0.5 && t0 < 1.5 && t1 > 1.5 && t1 < 2.0, "contact from {t0} to {t1}");
     assert!(contact_steps >= 3, "{contact_steps}");
     let m = world.episode_metrics();
-    let contacts = m["contacts"].as_array().unwrap();
+    let contacts = &m.contacts;
     assert_eq!(contacts.len(), 1);
-    assert_eq!(contacts[0]["kind"], "agent");
-    assert!((contacts[0]["start"].as_f64().unwrap() - t0).abs() < 1e-12);
-    assert!(m["agents"][0]["margins"]["collision"]["contact_substeps"].as_u64().unwrap() > 0);
-    assert!(m["totals"]["collision"]["min"].as_f64().unwrap() < 1e-3);
-    assert!(m["totals"]["collision"]["tight_violating_substeps"].as_u64().unwrap() > 0);
+    assert_eq!(contacts[0].kind, ContactKind::Agent);
+    assert!((contacts[0].start - t0).abs() < 1e-12);
+    assert!(m.agents[0].margins.collision.contact_substeps.unwrap() > 0);
+    assert!(m.totals.collision.min < 1e-3);
+    assert!(m.totals.collision.tight_violating_substeps > 0);
     // never near the obstacle
-    assert_eq!(m["totals"]["obstacle"]["hard_violating_substeps"], 0);
-    assert_eq!(m["totals"]["obstacle"]["contact_substeps"], 0);
+    assert_eq!(m.totals.obstacle.hard_violating_substeps, 0);
+    assert_eq!(m.totals.obstacle.contact_substeps, Some(0));
 }
 
 #[test]
@@ -198,12 +198,12 @@ fn kinematic_unicycles_pass_through_obstacles_and_the_metrics_show_it() {
     assert!((start.time - 0.63).abs() < 1e-9, "start {}", start.time);
     assert!((stop.time - 1.38).abs() < 1e-9, "stop {}", stop.time);
     let m = world.episode_metrics();
-    let hard = &m["agents"][0]["margins"]["obstacle"]["hard"];
+    let hard = &m.agents[0].margins.obstacle.hard;
     // margin ≤ 0 while ‖x‖ ≤ 1.5: 0.75 s of the 2 s, at 0.01 s substeps
-    assert!((hard["violation_time"].as_f64().unwrap() - 0.75).abs() <= 0.021, "{hard}");
-    assert!((hard["first_violation_time"].as_f64().unwrap() - 0.63).abs() <= 0.011);
-    assert!((m["agents"][0]["margins"]["obstacle"]["min"].as_f64().unwrap() + 1.5).abs() < 1e-9);
-    assert_eq!(m["agents"][1]["margins"]["obstacle"]["hard"]["violating_substeps"], 0);
+    assert!((hard.violation_time - 0.75).abs() <= 0.021, "{hard:?}");
+    assert!((hard.first_violation_time.unwrap() - 0.63).abs() <= 0.011);
+    assert!((m.agents[0].margins.obstacle.min + 1.5).abs() < 1e-9);
+    assert_eq!(m.agents[1].margins.obstacle.hard.violating_substeps, 0);
 }
 
 #[test]
@@ -339,10 +339,10 @@ fn inputs_beyond_the_bound_are_projected_and_counted() {
     assert_eq!(r.saturated, vec![true, false]);
     assert_eq!(&r.applied[2..], &[3.0, 4.0]);
     let m = w.episode_metrics();
-    assert_eq!(m["agents"][0]["saturation_count"], 1);
-    assert_eq!(m["agents"][1]["saturation_count"], 0);
+    assert_eq!(m.agents[0].saturation_count, 1);
+    assert_eq!(m.agents[1].saturation_count, 0);
     // effort ∫‖u‖² dt over one step of h = 0.1
-    assert!((m["agents"][0]["control_effort"].as_f64().unwrap() - 400.0 * 0.1).abs() < 1e-9);
+    assert!((m.agents[0].control_effort - 400.0 * 0.1).abs() < 1e-9);
 }
 
 #[test]
@@ -371,8 +371,8 @@ fn goal_reached_and_time_to_goal_are_reported() {
         w.step(&[0.0, 0.0, 0.0, 0.0]).unwrap();
     }
     let m = w.episode_metrics();
-    assert_eq!(m["agents"][0]["goal_reached"], true);
-    assert_eq!(m["agents"][0]["time_to_goal"], 0.0);
-    assert_eq!(m["agents"][1]["goal_reached"], false);
-    assert_eq!(m["all_goals_reached"], false);
+    assert!(m.agents[0].goal_reached);
+    assert_eq!(m.agents[0].time_to_goal, Some(0.0));
+    assert!(!m.agents[1].goal_reached);
+    assert!(!m.all_goals_reached);
 }

@@ -1,6 +1,6 @@
 //! The DNMPC in closed loop with the Rapier world: each step, every agent's local
 //! view comes from the world, the policy solves, the world steps. Output types are
-//! plain (Vec<f64>, serde_json::Value) for the Python binding and the CLI.
+//! plain serialisable data (Vec<f64>, typed records) for the Python binding and the CLI.
 
 use serde::Serialize;
 
@@ -8,7 +8,7 @@ use super::config::ControllerConfig;
 use super::flow::{DnmpcPolicy, StepDiagnostics};
 use super::MpcError;
 use crate::config::Scenario;
-use crate::world::World;
+use crate::world::{EpisodeMetrics, World};
 
 /// Everything logged by a closed-loop run with the world.
 #[derive(Clone, Debug, Serialize)]
@@ -30,7 +30,7 @@ pub struct RunLog {
     pub eps_omega: Vec<f64>,
     pub diagnostics: Vec<StepDiagnostics>,
     /// The world's episode metrics (safety at substep resolution).
-    pub episode_metrics: serde_json::Value,
+    pub episode_metrics: EpisodeMetrics,
     pub solve_time_median_s: f64,
     pub solve_time_p90_s: f64,
     pub solve_time_max_s: f64,

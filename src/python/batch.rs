@@ -441,7 +441,7 @@ impl PyBatch {
                 self.inner.num_envs()
             ))),
             Some(None) => Ok(py.None().into_bound(py)),
-            Some(Some(v)) => json_to_py(py, &v.to_json()),
+            Some(Some(v)) => json_to_py(py, &v.metrics().to_json()),
         }
     }
     /// The record of env `b`'s previous episode (None before its first ends): a handle
@@ -458,7 +458,7 @@ impl PyBatch {
     /// Episode metrics so far of env `b`'s running episode.
     fn episode_metrics<'py>(&self, py: Python<'py>, b: usize) -> PyResult<Bound<'py, PyAny>> {
         let e = self.env(b)?;
-        json_to_py(py, &e.world.episode_metrics())
+        json_to_py(py, &e.world.episode_metrics().to_json())
     }
     /// The scenario env `b` runs now (differs per env and episode with randomisation).
     fn config(&self, b: usize) -> PyResult<PyConfig> {
@@ -522,7 +522,7 @@ pub struct PyEpisodeRecord {
 impl PyEpisodeRecord {
     /// The episode metrics (the same dict as `World.episode_metrics()` at the episode's end).
     fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        json_to_py(py, &self.inner.to_json())
+        json_to_py(py, &self.inner.metrics().to_json())
     }
 }
 

@@ -118,7 +118,7 @@ impl PyWorld {
     }
 
     fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let v = guard(py, || self.inner.episode_metrics())?;
+        let v = guard(py, || self.inner.episode_metrics().to_json())?;
         json_to_py(py, &v)
     }
 

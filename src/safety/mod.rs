@@ -5,14 +5,18 @@
 //! limits: the hard limit of Problem 1 (violation: margin ≤ 0, since Problem 1's
 //! inequalities are strict) and the ε-tightened set Z_i (violation: margin < ε).
 
-use std::f64::consts::FRAC_PI_2;
+mod stats;
 
 use std::collections::BTreeMap;
+use std::f64::consts::FRAC_PI_2;
 
-use serde_json::{json, Value};
+use serde::Serialize;
+
+pub use stats::{AgentPair, KindTotal, MarginStats, ObstaclePair, PairMetrics, ViolationStats};
 
 use crate::config::Scenario;
 use crate::geometry::dist;
+pub(crate) use stats::finite_or_null;
 
 /// The specifications of Problem 1 that have a geometric margin.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -49,62 +53,36 @@ pub fn kind_names() -> [&'static str; 5] {
     KINDS.map(Kind::name)
 }
 
-/// Counts for one limit (hard or tightened).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ViolationStats {
-    pub violating_substeps: u64,
-    pub violation_time: f64,
-    pub first_violation_time: Option<f64>,
+/// One value per kind, as named fields (serialised as an object keyed by [`Kind::name`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PerKind<T> {
+    pub collision: T,
+    pub connectivity: T,
+    pub obstacle: T,
+    pub boundary: T,
+    pub singularity: T,
 }
 
-impl ViolationStats {
-    fn record(&mut self, violated: bool, t: f64, dt: f64) {
-        if violated {
-            self.violating_substeps += 1;
-            self.violation_time += dt;
-            if self.first_violation_time.is_none() {
-                self.first_violation_time = Some(t);
-            }
+impl<T> PerKind<T> {
+    /// `f(kind)` for each kind, in the order of [`KINDS`].
+    pub fn from_fn(mut f: impl FnMut(Kind) -> T) -> PerKind<T> {
+        PerKind {
+            collision: f(Kind::Collision),
+            connectivity: f(Kind::Connectivity),
+            obstacle: f(Kind::Obstacle),
+            boundary: f(Kind::Boundary),
+            singularity: f(Kind::Singularity),
         }
     }
-    fn to_json(&self) -> Value {
-        json!({"violating_substeps": self.violating_substeps, "violation_time": self.violation_time,
-               "first_violation_time": self.first_violation_time})
-    }
-}
 
-/// Episode statistics of one margin (an agent's kind, or one pair).
-#[derive(Clone, Debug, PartialEq)]
-pub struct MarginStats {
-    pub min: f64,
-    pub hard: ViolationStats,
-    pub tight: ViolationStats,
-}
-
-impl Default for MarginStats {
-    fn default() -> Self {
-        MarginStats { min: f64::INFINITY, hard: ViolationStats::default(), tight: ViolationStats::default() }
-    }
-}
-
-impl MarginStats {
-    fn record(&mut self, margin: f64, eps: f64, t: f64, dt: f64) {
-        if margin < self.min {
-            self.min = margin;
+    pub fn get(&self, kind: Kind) -> &T {
+        match kind {
+            Kind::Collision => &self.collision,
+            Kind::Connectivity => &self.connectivity,
+            Kind::Obstacle => &self.obstacle,
+            Kind::Boundary => &self.boundary,
+            Kind::Singularity => &self.singularity,
         }
-        self.hard.record(margin <= 0.0, t, dt);
-        self.tight.record(margin < eps, t, dt);
-    }
-    fn to_json(&self) -> Value {
-        json!({"min": finite_or_null(self.min), "hard": self.hard.to_json(), "tight": self.tight.to_json()})
-    }
-}
-
-fn finite_or_null(x: f64) -> Value {
-    if x.is_finite() {
-        json!(x)
-    } else {
-        Value::Null
     }
 }
 
@@ -345,63 +323,46 @@ impl SafetyMonitor {
         self.substeps += 1;
     }
 
-    pub fn to_json(&self) -> Value {
-        let n = self.n;
-        let agents: Vec<Value> = (0..n)
-            .map(|i| {
-                let mut m = serde_json::Map::new();
-                for kind in KINDS {
-                    m.insert(kind.name().to_string(), self.agents[kind as usize][i].to_json());
-                }
-                Value::Object(m)
-            })
-            .collect();
-        let mut totals = serde_json::Map::new();
-        for kind in KINDS {
-            let stats = &self.agents[kind as usize];
-            let min = stats.iter().map(|s| s.min).fold(f64::INFINITY, f64::min);
-            totals.insert(
-                kind.name().to_string(),
-                json!({
-                    "min": finite_or_null(min),
-                    "hard_violating_substeps": stats.iter().map(|s| s.hard.violating_substeps).sum::<u64>(),
-                    "tight_violating_substeps": stats.iter().map(|s| s.tight.violating_substeps).sum::<u64>(),
-                    "hard_violation_time": stats.iter().map(|s| s.hard.violation_time).sum::<f64>(),
-                    "first_violation_time": stats.iter().filter_map(|s| s.hard.first_violation_time).fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.min(t)))),
-                }),
-            );
+    /// One kind's totals over all agents (`contact_substeps` is the world's to fill).
+    pub fn total(&self, kind: Kind) -> KindTotal {
+        let stats = &self.agents[kind as usize];
+        KindTotal {
+            min: stats.iter().map(|s| s.min).fold(f64::INFINITY, f64::min),
+            hard_violating_substeps: stats.iter().map(|s| s.hard.violating_substeps).sum::<u64>(),
+            tight_violating_substeps: stats.iter().map(|s| s.tight.violating_substeps).sum::<u64>(),
+            hard_violation_time: stats.iter().map(|s| s.hard.violation_time).sum::<f64>(),
+            first_violation_time: stats
+                .iter()
+                .filter_map(|s| s.hard.first_violation_time)
+                .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.min(t)))),
+            contact_substeps: None,
         }
-        let mut collision_pairs = Vec::new();
+    }
+
+    /// The statistics of every pair: all agent pairs, N_i and agent–obstacle.
+    pub fn pairs(&self) -> PairMetrics {
+        let n = self.n;
+        let mut collision = Vec::new();
         for i in 0..n {
             for j in (i + 1)..n {
-                let s = self.collision_pair(i, j);
-                let mut v = s.to_json();
-                v["a"] = json!(i);
-                v["b"] = json!(j);
-                collision_pairs.push(v);
+                collision.push(AgentPair::new(i, j, self.collision_pair(i, j)));
             }
         }
-        let connectivity_pairs: Vec<Value> = self
-            .connectivity_pairs
-            .iter()
-            .map(|(i, j, s)| {
-                let mut v = s.to_json();
-                v["a"] = json!(i);
-                v["b"] = json!(j);
-                v
-            })
-            .collect();
+        let connectivity = self.connectivity_pairs.iter().map(|(i, j, s)| AgentPair::new(*i, *j, s.clone())).collect();
         let l = self.spec.obstacles.len();
-        let obstacle_pairs: Vec<Value> = (0..n * l)
+        let obstacle = (0..n * l)
             .map(|k| {
-                let mut v = self.obstacle_pairs[k].to_json();
-                v["agent"] = json!(k / l.max(1));
-                v["obstacle"] = json!(k % l.max(1));
-                v
+                let s = &self.obstacle_pairs[k];
+                ObstaclePair {
+                    agent: k / l.max(1),
+                    obstacle: k % l.max(1),
+                    min: s.min,
+                    hard: s.hard.clone(),
+                    tight: s.tight.clone(),
+                }
             })
             .collect();
-        json!({"agents": agents, "totals": totals,
-               "pairs": {"collision": collision_pairs, "connectivity": connectivity_pairs, "obstacle": obstacle_pairs}})
+        PairMetrics { collision, connectivity, obstacle }
     }
 }
 

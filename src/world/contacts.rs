@@ -3,6 +3,7 @@
 //! and stop times (see DEVELOPERS.md, "Contacts versus exact margins").
 
 use rapier3d_f64::prelude::*;
+use serde::Serialize;
 
 use super::World;
 use crate::geometry::dist;
@@ -15,6 +16,9 @@ pub const CONTACT_DISTANCE: f64 = 1e-3;
 /// Agent pairs whose monitored clearance is within this of [`CONTACT_DISTANCE`] get the
 /// exact contact test (the monitor's clearance and the contact gap round differently).
 pub(super) const CLOSE_SLACK: f64 = 1e-9;
+
+/// The margin kinds whose pairs can be in contact (the kinds of [`ContactKind`]).
+pub(super) const CONTACT_KINDS: [Kind; 3] = [Kind::Collision, Kind::Obstacle, Kind::Boundary];
 
 /// What a collider is, stored in its `user_data`: kind in the high 64 bits, index low.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -50,8 +54,9 @@ impl ColliderKind {
     }
 }
 
-/// The kind of a contact pair.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+/// The kind of a contact pair (serialised as its [`ContactKind::name`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum ContactKind {
     Agent,
     Obstacle,
@@ -80,7 +85,7 @@ pub struct ContactEvent {
 }
 
 /// A contact over an interval, as the episode metrics list it (`contacts`).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ContactInterval {
     pub kind: ContactKind,
     /// The agent (the lower index for `Agent`).

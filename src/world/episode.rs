@@ -1,15 +1,107 @@
-//! The episode's metrics, built from the safety monitor's statistics and the world's
-//! own bookkeeping (contacts, effort, saturation, goal status).
+//! The episode's metrics: one typed record ([`EpisodeMetrics`]) built from the safety
+//! monitor's statistics and the world's own bookkeeping (contacts, effort, saturation,
+//! goal status), serialised with serde. Its JSON (`to_json`) is what Python receives as
+//! a dict and the README's metrics table describes.
+//!
+//! Units: times in seconds, margins in metres (the singularity margin in radians).
+//! Conventions: a minimum `min` of +∞ means the margin was never evaluated (no
+//! neighbours, no obstacles, no pitch) and is `null` in the JSON; `None` times (first
+//! violation, time to goal, a contact's stop) are `null`; contact fields exist only for
+//! the kinds that have contacts (collision, obstacle, boundary).
 
-use serde_json::{json, Value};
+use std::fmt;
 
+use serde::Serialize;
+use serde_json::Value;
+
+use super::contacts::CONTACT_KINDS;
 use super::{ContactInterval, World};
-use crate::safety::{Kind, SafetyMonitor};
+use crate::safety::{finite_or_null, KindTotal, PairMetrics, PerKind, SafetyMonitor, ViolationStats};
+
+/// An episode's metrics so far ([`World::episode_metrics`], [`EpisodeRecord::metrics`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EpisodeMetrics {
+    /// Time at the end of the last control step [s] (0 after reset).
+    pub time: f64,
+    /// Control steps taken.
+    pub steps: usize,
+    /// Physics substeps at whose ends the margins were evaluated.
+    pub substeps: u64,
+    /// ε of the tightened sets Z_i [m].
+    pub epsilon: f64,
+    /// Per agent, in the scenario's order.
+    pub agents: Vec<AgentMetrics>,
+    /// Per kind, over all agents.
+    pub totals: KindTotals,
+    /// Per agent pair (collision, connectivity) and agent–obstacle pair.
+    pub pairs: PairMetrics,
+    /// Every contact of the episode, in order of start (open ones have `stop: None`).
+    pub contacts: Vec<ContactInterval>,
+    /// Every agent is within its goal tolerances at the last control step.
+    pub all_goals_reached: bool,
+}
+
+/// One agent's metrics.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct AgentMetrics {
+    /// The agent's name in the scenario.
+    pub name: String,
+    /// Within its goal tolerances at the last control step.
+    pub goal_reached: bool,
+    /// The time since which it has stayed within its goal tolerances [s]; `None` while
+    /// outside them.
+    pub time_to_goal: Option<f64>,
+    /// ∫‖u_i‖² dt of the applied (projected) inputs.
+    pub control_effort: f64,
+    /// Control steps whose input was projected onto ‖u_i‖ ≤ ū_i.
+    pub saturation_count: u64,
+    /// The agent's margin statistics per kind (min over its partners at each substep).
+    pub margins: AgentMargins,
+}
+
+/// One agent's statistics of one kind's margin.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct KindMargin {
+    /// Minimum over the substeps; +∞ (`null`) when never evaluated.
+    #[serde(serialize_with = "finite_or_null")]
+    pub min: f64,
+    /// Against the hard limit of Problem 1 (violated when margin ≤ 0).
+    pub hard: ViolationStats,
+    /// Against the ε-tightened set Z_i (violated when margin < ε).
+    pub tight: ViolationStats,
+    /// Substeps at whose end the agent was in contact of this kind (collision, obstacle,
+    /// boundary; `None`, and absent from the JSON, for the other kinds).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub contact_substeps: Option<u64>,
+    /// `contact_substeps` × the substep length [s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub contact_time: Option<f64>,
+}
+
+/// An agent's margin statistics, one field per kind.
+pub type AgentMargins = PerKind<KindMargin>;
+
+/// The totals over all agents, one field per kind.
+pub type KindTotals = PerKind<KindTotal>;
+
+impl EpisodeMetrics {
+    /// The JSON form (serde): what Python receives as a dict.
+    pub fn to_json(&self) -> Value {
+        serde_json::to_value(self).expect("episode metrics have string keys only")
+    }
+}
+
+impl fmt::Display for EpisodeMetrics {
+    /// The JSON form, compact.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.to_json())
+    }
+}
 
 impl World {
     /// Episode metrics so far (see the README's metrics table).
-    pub fn episode_metrics(&self) -> Value {
-        self.metrics_parts().to_json()
+    pub fn episode_metrics(&self) -> EpisodeMetrics {
+        self.metrics_parts().metrics()
     }
 
     /// The episode's metrics record, taken out of the world (no copy): for a world that is
@@ -50,7 +142,8 @@ impl World {
 }
 
 /// What an episode's metrics are made of, taken out of a world at the episode's end
-/// ([`World::take_episode`]): the JSON is built only when asked for ([`EpisodeRecord::to_json`]).
+/// ([`World::take_episode`]): the record is built only when asked for
+/// ([`EpisodeRecord::metrics`]).
 #[derive(Clone, Debug)]
 pub struct EpisodeRecord {
     monitor: SafetyMonitor,
@@ -68,7 +161,7 @@ pub struct EpisodeRecord {
 
 impl EpisodeRecord {
     /// The metrics, exactly as [`World::episode_metrics`] gave them at the episode's end.
-    pub fn to_json(&self) -> Value {
+    pub fn metrics(&self) -> EpisodeMetrics {
         MetricsParts {
             monitor: &self.monitor,
             contact_substeps: &self.contact_substeps,
@@ -82,7 +175,7 @@ impl EpisodeRecord {
             dt: self.dt,
             epsilon: self.epsilon,
         }
-        .to_json()
+        .metrics()
     }
 }
 
@@ -96,53 +189,50 @@ struct MetricsParts<'a> {
     names: Vec<&'a str>,
     time: f64,
     steps: usize,
+    /// The substep length [s].
     dt: f64,
     epsilon: f64,
 }
 
 impl MetricsParts<'_> {
-    fn to_json(&self) -> Value {
-        let mut safety = self.monitor.to_json();
+    fn metrics(&self) -> EpisodeMetrics {
         let dt = self.dt;
-        let n = self.names.len();
-        for i in 0..n {
-            for kind in [Kind::Collision, Kind::Obstacle, Kind::Boundary] {
-                let c = self.contact_substeps[kind as usize][i];
-                safety["agents"][i][kind.name()]["contact_substeps"] = json!(c);
-                safety["agents"][i][kind.name()]["contact_time"] = json!(c as f64 * dt);
-            }
-        }
-        for kind in [Kind::Collision, Kind::Obstacle, Kind::Boundary] {
-            let total: u64 = self.contact_substeps[kind as usize].iter().sum();
-            safety["totals"][kind.name()]["contact_substeps"] = json!(total);
-        }
-        let agents: Vec<Value> = (0..n)
-            .map(|i| {
-                json!({
-                    "name": self.names[i],
-                    "goal_reached": self.settled_since[i].is_some(),
-                    "time_to_goal": self.settled_since[i],
-                    "control_effort": self.effort[i],
-                    "saturation_count": self.saturation_count[i],
-                    "margins": safety["agents"][i],
-                })
+        let agents = (0..self.names.len())
+            .map(|i| AgentMetrics {
+                name: self.names[i].to_string(),
+                goal_reached: self.settled_since[i].is_some(),
+                time_to_goal: self.settled_since[i],
+                control_effort: self.effort[i],
+                saturation_count: self.saturation_count[i],
+                margins: PerKind::from_fn(|kind| {
+                    let s = &self.monitor.agents[kind as usize][i];
+                    let contact = CONTACT_KINDS.contains(&kind).then(|| self.contact_substeps[kind as usize][i]);
+                    KindMargin {
+                        min: s.min,
+                        hard: s.hard.clone(),
+                        tight: s.tight.clone(),
+                        contact_substeps: contact,
+                        contact_time: contact.map(|c| c as f64 * dt),
+                    }
+                }),
             })
             .collect();
-        let contacts: Vec<Value> = self
-            .contact_log
-            .iter()
-            .map(|c| json!({"kind": c.kind.name(), "a": c.a, "b": c.b, "start": c.start, "stop": c.stop}))
-            .collect();
-        json!({
-            "time": self.time,
-            "steps": self.steps,
-            "substeps": self.monitor.substeps,
-            "epsilon": self.epsilon,
-            "agents": agents,
-            "totals": safety["totals"],
-            "pairs": safety["pairs"],
-            "contacts": contacts,
-            "all_goals_reached": self.settled_since.iter().all(|s| s.is_some()),
-        })
+        let totals = PerKind::from_fn(|kind| KindTotal {
+            contact_substeps: CONTACT_KINDS
+                .contains(&kind)
+                .then(|| self.contact_substeps[kind as usize].iter().sum::<u64>()),
+            ..self.monitor.total(kind)
+        });
+        EpisodeMetrics {
+            time: self.time,
+            steps: self.steps,
+            substeps: self.monitor.substeps,
+            epsilon: self.epsilon,
+            agents,
+            totals,
+            pairs: self.monitor.pairs(),
+            contacts: self.contact_log.to_vec(),
+            all_goals_reached: self.settled_since.iter().all(|s| s.is_some()),
+        }
     }
 }

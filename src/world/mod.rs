@@ -49,7 +49,7 @@ use rapier3d_f64::parry::shape::Ball;
 use rapier3d_f64::prelude::*;
 
 pub use contacts::{ContactEvent, ContactInterval, ContactKind, CONTACT_DISTANCE};
-pub use episode::EpisodeRecord;
+pub use episode::{AgentMargins, AgentMetrics, EpisodeMetrics, EpisodeRecord, KindMargin, KindTotals};
 pub use plant::{ActionError, StepReport};
 pub use view::{LocalView, ReconstructedObstacle, SensedAgent};
 
