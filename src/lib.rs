@@ -4,17 +4,17 @@
 //! The pure core has no Python dependency; `src/python/` (feature `python`) is the
 //! binding layer only.
 
-pub mod batch;
 pub mod config;
 pub mod dynamics;
 pub mod geometry;
+pub mod linalg;
 pub mod rng;
 pub mod safety;
 
 pub use config::{ConfigError, ConfigIssue, Scenario};
 pub mod mpc;
-pub mod observation;
 pub mod rollout;
+pub mod task;
 pub mod world;
 
 #[cfg(feature = "python")]

@@ -11,11 +11,11 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde_json::Value;
-use swarmpc::batch::{Batch, TaskSettings};
 use swarmpc::config::random::{random_scenario, RandomRanges};
 use swarmpc::mpc::{ControllerConfig, StepDiagnostics};
 use swarmpc::rng::Rng;
 use swarmpc::rollout::{run, Plant, RunLog};
+use swarmpc::task::{Batch, TaskSettings};
 use swarmpc::Scenario;
 
 const GOLDEN: &str = "tests/data/bit_identity.json";
@@ -134,7 +134,7 @@ fn hash_batch(scenario: &Scenario, settings: &str, steps: usize) -> String {
     }
     h.f32s(&batch.final_obs);
     for m in batch.final_metrics.iter().flatten() {
-        h.text(&m.to_json().to_string());
+        h.text(&m.metrics().to_json().to_string());
     }
     h.hex()
 }

@@ -1,22 +1,24 @@
 //! The paper's robust decentralized NMPC (section 4): per-agent FHOCPs with tightened
 //! constraints and terminal sets, solved by sequential convex programming (each SOCP by
-//! the stage-structured interior point of [`stage_ipm`], Clarabel as its fallback),
+//! the stage-structured interior point of [`qp`], Clarabel as its fallback),
 //! exchanged plans in a sequential or concurrent flow, and the theory certificate of
 //! Theorem 2.
 //!
 //! Data flow: [`config`] (controller JSON) → [`certificate::design_agent`] (terminal
 //! ingredients, L_g, ε values) → [`fhocp::DnmpcController`] (one agent: LocalView +
-//! received plans → input, plan, report) → [`flow::DnmpcPolicy`] (all agents: order,
+//! received plans → input, plan, report; its QP rows are written by `constraints`, one
+//! file per constraint family) → [`flow::DnmpcPolicy`] (all agents: order,
 //! plan exchange, faults, bandwidth). The closed loops (world or nominal plant) are
 //! `crate::rollout`'s.
 
 pub mod certificate;
 pub mod config;
+mod constraints;
 pub mod discretize;
 pub mod fhocp;
 pub mod flow;
 pub mod plans;
-pub mod stage_ipm;
+pub mod qp;
 pub mod terminal;
 pub mod tube;
 

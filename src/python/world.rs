@@ -129,7 +129,7 @@ impl PyWorld {
     }
 
     fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let v = guard(py, || self.inner.episode_metrics())?;
+        let v = guard(py, || self.inner.episode_metrics().to_json())?;
         json_to_py(py, &v)
     }
 
@@ -235,5 +235,5 @@ impl PyWorld {
 /// Names of the safety kinds, in the order of every per-kind array of the core.
 #[pyfunction]
 pub fn kind_names() -> Vec<&'static str> {
-    KINDS.map(|k| k.name()).to_vec()
+    crate::safety::kind_names().to_vec()
 }

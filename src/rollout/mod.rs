@@ -21,7 +21,7 @@ pub use summary::RunSummary;
 
 use crate::config::Scenario;
 use crate::mpc::{ControllerConfig, DnmpcPolicy, MpcError, StepDiagnostics};
-use crate::world::{LocalView, World};
+use crate::world::{EpisodeMetrics, LocalView, World};
 use nominal::NominalPlant;
 
 /// What the controller acts on.
@@ -68,7 +68,7 @@ pub struct RunLog {
     /// scan; None unless asked for (world plant only).
     pub scans: Option<Vec<Vec<Vec<[f64; 3]>>>>,
     /// The world's episode metrics (world plant: safety at substep resolution).
-    pub episode_metrics: Option<Value>,
+    pub episode_metrics: Option<EpisodeMetrics>,
     /// Worst values at the nominal plant's sub-step resolution (nominal plant).
     pub nominal_metrics: Option<RunMetrics>,
     pub solve_time_median_s: f64,
@@ -213,7 +213,7 @@ impl Recorder {
     }
 
     /// The finished log, with the plant's metrics and the solve-time percentiles.
-    pub fn finish(mut self, episode_metrics: Option<Value>, nominal_metrics: Option<RunMetrics>) -> RunLog {
+    pub fn finish(mut self, episode_metrics: Option<EpisodeMetrics>, nominal_metrics: Option<RunMetrics>) -> RunLog {
         let log = &mut self.log;
         let mut t: Vec<f64> = log.diagnostics.iter().flat_map(|d| d.reports.iter().map(|r| r.wall_time_s)).collect();
         t.sort_by(|a, b| a.total_cmp(b));

@@ -13,6 +13,7 @@ use crate::config::Scenario;
 use crate::geometry::dist;
 use crate::mpc::SolveReport;
 use crate::safety::KINDS;
+use crate::world::KindTotals;
 
 /// Substeps that violated a kind's hard limit and its ε-tightened limit.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -213,17 +214,13 @@ fn final_error_norms(scenario: &Scenario, log: &RunLog) -> Vec<f64> {
         .collect()
 }
 
-/// Substeps violating each kind present in the episode metrics' totals.
-fn violations(totals: &Value) -> BTreeMap<String, Violations> {
-    let Some(t) = totals.as_object() else {
-        return BTreeMap::new();
-    };
-    t.iter()
-        .map(|(kind, v)| {
-            let count = |key: &str| v[key].as_u64().unwrap_or(0);
-            let counts =
-                Violations { hard: count("hard_violating_substeps"), tight: count("tight_violating_substeps") };
-            (kind.clone(), counts)
+/// Substeps violating each kind, from the episode metrics' totals.
+fn violations(totals: &KindTotals) -> BTreeMap<String, Violations> {
+    KINDS
+        .iter()
+        .map(|&k| {
+            let t = totals.get(k);
+            (k.name().to_string(), Violations { hard: t.hard_violating_substeps, tight: t.tight_violating_substeps })
         })
         .collect()
 }
@@ -264,16 +261,15 @@ impl RunSummary {
         let d = step_distances(scenario, log);
         let [collision_bound, connectivity_bound, obstacle_bound] = bounds(scenario);
         let (max_input_norm, max_input_norm_over_bound) = input_extremes(scenario, log);
-        let null = Value::Null;
-        let metrics = log.episode_metrics.as_ref().unwrap_or(&null);
-        let totals = &metrics["totals"];
-        let agents = metrics["agents"].as_array().map_or(&[][..], Vec::as_slice);
-        let goals_reached = match (&log.episode_metrics, &log.nominal_metrics) {
+        let metrics = log.episode_metrics.as_ref();
+        let totals = metrics.map(|m| &m.totals);
+        let agents = metrics.map_or(&[][..], |m| m.agents.as_slice());
+        let goals_reached = match (metrics, &log.nominal_metrics) {
             (None, Some(m)) => m.goal_reached.iter().filter(|g| **g).count(),
-            _ => agents.iter().filter(|a| a["goal_reached"].as_bool() == Some(true)).count(),
+            _ => agents.iter().filter(|a| a.goal_reached).count(),
         };
         let [collision, connectivity, obstacle, boundary, singularity] =
-            KINDS.map(|k| totals[k.name()]["min"].as_f64());
+            KINDS.map(|k| totals.and_then(|t| finite(t.get(k).min)));
         let terminal_set = terminal_entries(log);
         let with_v = !terminal_set.is_empty();
         let solver = (!log.diagnostics.is_empty()).then(|| solver_stats(log));
@@ -286,7 +282,7 @@ impl RunSummary {
             duration: log.times.last().zip(log.times.first()).map_or(0.0, |(b, a)| b - a),
             goals_reached,
             n_agents: log.n_agents,
-            time_to_goal: agents.iter().map(|a| a["time_to_goal"].as_f64()).collect(),
+            time_to_goal: agents.iter().map(|a| a.time_to_goal).collect(),
             final_error_norms: final_error_norms(scenario, log),
             min_pair_distance: finite(d.min_pair),
             min_neighbour_distance: finite(d.min_neighbour),
@@ -304,8 +300,8 @@ impl RunSummary {
             min_boundary_margin_substep: boundary,
             min_singularity_margin_substep: singularity,
             epsilon: scenario.epsilon,
-            violations_substep: violations(totals),
-            contacts: metrics["contacts"].as_array().map_or(0, Vec::len),
+            violations_substep: totals.map(violations).unwrap_or_default(),
+            contacts: metrics.map_or(0, |m| m.contacts.len()),
             // the latest time from which an agent stays in Ω; None if one never settles
             all_inside_terminal_set_from: with_v.then(|| {
                 terminal_set.iter().try_fold(f64::NEG_INFINITY, |latest, e| e.inside_from_time.map(|t| latest.max(t)))
