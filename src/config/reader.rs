@@ -1,6 +1,8 @@
 //! A JSON walker that records every problem with its field path, so that a config
 //! reports all of its violations at once (`agents[2].radius: must be > 0, got -1`).
 
+use std::ops::RangeInclusive;
+
 use serde_json::{Map, Value};
 
 use super::ConfigIssue;
@@ -151,6 +153,17 @@ impl Reader {
                 }
             },
         }
+    }
+
+    /// Optional count with a default that must lie in `range`: a value outside it is
+    /// reported with the range and the default is returned (never clamped).
+    pub fn count_or(&mut self, m: &Obj, path: &str, key: &str, default: u64, range: RangeInclusive<u64>) -> u64 {
+        let x = self.uint_or(m, path, key, default);
+        if !range.contains(&x) {
+            self.err(join(path, key), format!("must be in {}..={}, got {x}", range.start(), range.end()));
+            return default;
+        }
+        x
     }
 
     pub fn string_or(&mut self, m: &Obj, path: &str, key: &str, default: &str) -> String {

@@ -110,16 +110,24 @@ pub struct AgentConfig {
 /// Control sampling and physics resolution.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Timing {
-    /// h [s]: inputs are held constant over one control period (zero-order hold).
+    /// h [s]: inputs are held constant over one control period (zero-order hold); > 0,
+    /// default 0.1. A controller bound to the scenario runs at this period.
     pub control_period: f64,
-    /// Physics substeps per control period (safety metrics are evaluated at each).
+    /// Physics substeps per control period (safety metrics are evaluated at each); in
+    /// 1..=[`MAX_SUBSTEPS`], default 10.
     pub substeps: u32,
 }
+
+/// Upper bound of `timing.substeps`: 1000 substeps of h = 0.1 s are a 0.1 ms physics
+/// step, far below the time scales of the agents and of the stiffest contact (240 Hz);
+/// more only slows the world down.
+pub const MAX_SUBSTEPS: u64 = 1000;
 
 /// Episode length and goal tolerances.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Episode {
-    /// Episode duration [s]; the number of control steps is duration / h rounded.
+    /// Episode duration [s]; the number of control steps is duration / h rounded, so it
+    /// must be at least h / 2 (one step); default 10.
     pub duration: f64,
     /// ‖p − p_des‖ tolerance [m] for "goal reached".
     pub goal_position_tolerance: f64,
@@ -133,13 +141,23 @@ pub struct Episode {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sensing {
     /// Rays per agent per control step (a ring in the plane for planar models,
-    /// a Fibonacci sphere otherwise).
+    /// a Fibonacci sphere otherwise); in 1..=[`MAX_RAYS`], default 64.
     pub rays: u32,
-    /// Standard deviation [m] of isotropic Gaussian noise added to each sensed point.
+    /// Standard deviation [m] of isotropic Gaussian noise added to each sensed point;
+    /// >= 0, default 0.
     pub noise_std: f64,
-    /// Sensed points kept per agent and obstacle for rendering (the fit uses all).
+    /// Sensed points kept per agent and obstacle for rendering (the fit uses all); in
+    /// 1..=[`MAX_KEPT_POINTS`], default 256.
     pub max_points: u32,
 }
+
+/// Upper bound of `sensing.rays`: 100 000 rays on a Fibonacci sphere are 0.65° apart,
+/// as dense as a 64-beam lidar's scan; every ray is cast each control step for each agent.
+pub const MAX_RAYS: u64 = 100_000;
+
+/// Upper bound of `sensing.max_points`: a plot shows a few thousand points per obstacle
+/// at most, and the buffer is held for every agent and obstacle pair.
+pub const MAX_KEPT_POINTS: u64 = 10_000;
 
 /// A validated scenario.
 #[derive(Clone, Debug, PartialEq)]
@@ -197,7 +215,7 @@ impl Scenario {
         self.agents[0].dynamics.as_dyn()
     }
     pub fn steps(&self) -> usize {
-        (self.episode.duration / self.timing.control_period).round().max(1.0) as usize
+        (self.episode.duration / self.timing.control_period).round() as usize
     }
     /// The disturbance acting on agent `i`.
     pub fn disturbance_of(&self, i: usize) -> &Disturbance {
@@ -489,7 +507,7 @@ pub(super) fn parse(r: &mut Reader, v: &Value) -> Option<Scenario> {
     if let Some(t) = top.get("timing") {
         if let Some(m) = r.object(t, "timing", &["control_period", "substeps"]) {
             timing.control_period = r.f64_or(m, "timing", "control_period", 0.1);
-            timing.substeps = r.uint_or(m, "timing", "substeps", 10).min(u32::MAX as u64) as u32;
+            timing.substeps = r.count_or(m, "timing", "substeps", 10, 1..=MAX_SUBSTEPS) as u32;
         }
     }
     let mut episode =
@@ -506,9 +524,9 @@ pub(super) fn parse(r: &mut Reader, v: &Value) -> Option<Scenario> {
     let mut sensing = Sensing { rays: 64, noise_std: 0.0, max_points: 256 };
     if let Some(s) = top.get("sensing") {
         if let Some(m) = r.object(s, "sensing", &["rays", "noise_std", "max_points"]) {
-            sensing.rays = r.uint_or(m, "sensing", "rays", 64).min(u32::MAX as u64) as u32;
+            sensing.rays = r.count_or(m, "sensing", "rays", 64, 1..=MAX_RAYS) as u32;
             sensing.noise_std = r.f64_or(m, "sensing", "noise_std", 0.0);
-            sensing.max_points = r.uint_or(m, "sensing", "max_points", 256).min(u32::MAX as u64) as u32;
+            sensing.max_points = r.count_or(m, "sensing", "max_points", 256, 1..=MAX_KEPT_POINTS) as u32;
         }
     }
 

@@ -49,17 +49,21 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
     positive(r, "epsilon".into(), eps);
     positive(r, "workspace.radius".into(), s.workspace.radius);
     positive(r, "timing.control_period".into(), s.timing.control_period);
-    if s.timing.substeps == 0 {
-        r.err("timing.substeps", "must be >= 1, got 0");
-    }
     positive(r, "episode.duration".into(), s.episode.duration);
+    let (duration, h) = (s.episode.duration, s.timing.control_period);
+    if duration > 0.0 && h > 0.0 && (duration / h).round() < 1.0 {
+        r.err(
+            "episode.duration",
+            format!(
+                "must be >= h/2 = {} s (one control step of timing.control_period = {h} s), got {duration}",
+                h / 2.0
+            ),
+        );
+    }
     positive(r, "episode.goal_position_tolerance".into(), s.episode.goal_position_tolerance);
     positive(r, "episode.goal_angle_tolerance".into(), s.episode.goal_angle_tolerance);
     positive(r, "episode.goal_speed_tolerance".into(), s.episode.goal_speed_tolerance);
     non_negative(r, "sensing.noise_std".into(), s.sensing.noise_std);
-    if s.sensing.rays == 0 {
-        r.err("sensing.rays", "must be >= 1, got 0");
-    }
     for (l, o) in s.obstacles.iter().enumerate() {
         positive(r, join(&index("obstacles", l), "radius"), o.radius);
     }
