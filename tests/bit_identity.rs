@@ -168,7 +168,7 @@ fn cases() -> BTreeMap<String, String> {
     for seed in [1, 2] {
         let rb = random("rigid_body", 4, 2, seed);
         let mut cfg = controller("rigid_body_dnmpc.json");
-        cfg.sample_period = rb.timing.control_period;
+        cfg.sample_period = Some(rb.timing.control_period);
         let log = run(&rb, &cfg, Some(30), None).unwrap();
         out.insert(format!("world/random_rigid_body_4_2_{seed}/rigid_body_dnmpc.json"), hash_world_log(&log));
     }

@@ -354,7 +354,7 @@ fn planned_inputs_are_the_applied_plans_input_sequence() {
     assert!(c.planned_inputs().is_none());
     let out = c.solve(&first_view(&scenario, 0), &PlanInbox::new(3)).unwrap();
     let seq = c.planned_inputs().unwrap();
-    assert_eq!(seq.len(), cfg.horizon_steps * 2);
+    assert_eq!(seq.len(), c.design().horizon.steps * 2);
     assert_eq!(&seq[..2], &out.input[..]);
     c.reset();
     assert!(c.planned_inputs().is_none());

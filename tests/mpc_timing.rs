@@ -61,7 +61,7 @@ fn breakdown(diagnostics: &[swarmpc::mpc::StepDiagnostics]) -> String {
 }
 
 /// Measurement overrides from the environment: QPTOL, EQUIL, PREDTOL, ITERS, LIFTED, QPREFINE,
-/// QPSOLVER=riccati.
+/// QPSOLVER=riccati|clarabel.
 fn overrides(mut cfg: ControllerConfig) -> ControllerConfig {
     let envf = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
     if let Some(v) = envf("QPTOL") {
@@ -79,9 +79,13 @@ fn overrides(mut cfg: ControllerConfig) -> ControllerConfig {
     if let Some(v) = envf("LIFTED") {
         cfg.solver.qp_lifted_states = v > 0.0;
     }
-    if std::env::var("QPSOLVER").is_ok_and(|v| v == "riccati") {
-        cfg.solver.qp_lifted_states = true;
-        cfg.solver.qp_solver = swarmpc::mpc::config::QpSolver::Riccati;
+    match std::env::var("QPSOLVER").as_deref() {
+        Ok("riccati") => {
+            cfg.solver.qp_lifted_states = true;
+            cfg.solver.qp_solver = swarmpc::mpc::config::QpSolver::Riccati;
+        }
+        Ok("clarabel") => cfg.solver.qp_solver = swarmpc::mpc::config::QpSolver::Clarabel,
+        _ => {}
     }
     if let Some(v) = envf("TRUST") {
         cfg.solver.trust_region = v;

@@ -6,7 +6,7 @@
 use nalgebra::DMatrix;
 use serde::Serialize;
 
-use super::config::{Constant, ControllerConfig, TerminalWeight};
+use super::config::{Constant, ControllerConfig, Horizon, TerminalWeight};
 use super::terminal::{discrete_lqr, equilibrium_input, linearise_at_goal, Lqr};
 use super::tube::{largest_admissible_disturbance, TighteningProfile};
 use super::MpcError;
@@ -19,6 +19,8 @@ use crate::rng::Rng;
 #[derive(Clone, Debug)]
 pub struct AgentDesign {
     pub agent: usize,
+    /// h, T_p and N on the scenario the design is for.
+    pub horizon: Horizon,
     /// P of V(e) = eᵀPe.
     pub p: DMatrix<f64>,
     /// K of κ(e) = u_eq + K e, when the linearisation at the goal is stabilizable.
@@ -165,9 +167,8 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
         return Err(MpcError::BadAgent { agent, n_agents: scenario.n_agents() });
     };
     let model = a.dynamics.as_dyn();
-    cfg.check_against(model.n_state(), model.n_input(), scenario.timing.control_period)?;
-    let h = cfg.sample_period;
-    let tp = cfg.prediction_horizon;
+    let horizon = cfg.check_against(scenario)?;
+    let (h, tp) = (horizon.sample_period, horizon.prediction_horizon);
     let q = cfg.q.to_nalgebra();
     let r = cfg.r.to_nalgebra();
 
@@ -230,7 +231,7 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
         (Some(x), _, _) => (Some(x), "user".to_string()),
         (None, Some(k), TerminalWeight::Lqr) => {
             let rho = TighteningProfile::new(cfg.tightening.clone(), disturbance_bound, lipschitz_g, h).radius(tp - h);
-            let value = level_set_psi(cfg, scenario, agent, &p, k, &u_eq, rho);
+            let value = level_set_psi(cfg, h, scenario, agent, &p, k, &u_eq, rho);
             (Some(value), format!("computed: largest eᵀPe level set where κ meets ‖u‖ ≤ ū and the constraints tightened by ρ(T_p − h) = {rho:.4}, then checked (sampled) for the decrease condition (phi_psi)"))
         }
         _ => (None, "not available (no terminal feedback κ and no user value)".to_string()),
@@ -265,6 +266,7 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
     };
     Ok(AgentDesign {
         agent,
+        horizon,
         p,
         terminal_gain,
         u_eq,
@@ -285,8 +287,10 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
 /// Largest c with {eᵀPe ≤ c} ⊂ Φ (input bound under κ, tightened constraints at the
 /// goal), shrunk until a sampled check of the discrete decrease condition
 /// V(e⁺) − V(e) + h F(e, κ(e)) ≤ 0 passes on its boundary.
+#[allow(clippy::too_many_arguments)]
 fn level_set_psi(
     cfg: &ControllerConfig,
+    h: f64,
     scenario: &Scenario,
     agent: usize,
     p: &DMatrix<f64>,
@@ -342,7 +346,6 @@ fn level_set_psi(
     // Sampled decrease check on the boundary {eᵀPe = c}.
     let q = cfg.q.to_nalgebra();
     let r = cfg.r.to_nalgebra();
-    let h = cfg.sample_period;
     let mut rng = Rng::derive(scenario.seed, 0x5053);
     let chol = match p.clone().cholesky() {
         Some(ch) => ch,
@@ -394,8 +397,8 @@ fn level_set_psi(
 /// `swarmpc certify`: the certificate of `cfg` on every agent of `scenario`.
 pub fn certify(scenario: &Scenario, cfg: &ControllerConfig) -> Result<Certificate, MpcError> {
     let mut agents = Vec::new();
-    let h = cfg.sample_period;
-    let tp = cfg.prediction_horizon;
+    let horizon = cfg.check_against(scenario)?;
+    let (h, tp) = (horizon.sample_period, horizon.prediction_horizon);
     let eps = scenario.epsilon;
     for i in 0..scenario.n_agents() {
         let d = design_agent(cfg, scenario, i)?;
@@ -403,7 +406,7 @@ pub fn certify(scenario: &Scenario, cfg: &ControllerConfig) -> Result<Certificat
         let model = a.dynamics.as_dyn();
         let profile = TighteningProfile::new(cfg.tightening.clone(), d.disturbance_bound, d.lipschitz_g, h);
         let mut tube = Vec::new();
-        for k in 1..=cfg.horizon_steps {
+        for k in 1..=horizon.steps {
             let s = h * k as f64;
             let rho = profile.radius(s);
             let mut why = Vec::new();

@@ -369,9 +369,9 @@ impl DnmpcController {
                 message: format!("Q/R/P do not fit the model ({n} states, {m} inputs)"),
             });
         }
-        let horizon = cfg.horizon_steps;
+        let horizon = design.horizon.steps;
         let sub = cfg.intersample_points.max(1);
-        let dt_sub = cfg.sample_period / sub as f64;
+        let dt_sub = design.horizon.sample_period / sub as f64;
         let chol = design
             .p
             .clone()
@@ -399,7 +399,7 @@ impl DnmpcController {
             cfg.tightening.clone(),
             design.disturbance_bound,
             design.lipschitz_g,
-            cfg.sample_period,
+            design.horizon.sample_period,
         );
         // ρ is capped at a scale of the problem (1e3 m): beyond it every tightened set is
         // empty anyway, and the cap keeps the QP data well scaled (no huge finite b).
@@ -454,6 +454,10 @@ impl DnmpcController {
     }
     pub fn design(&self) -> &AgentDesign {
         &self.design
+    }
+    /// h [s], the scenario's control period (the design's time grid).
+    pub fn sample_period(&self) -> f64 {
+        self.design.horizon.sample_period
     }
     /// Size the workspace for up to `n_agents` agents (this one included) and
     /// `n_obstacles` obstacles, so that the buffers never grow during a run (the
@@ -786,7 +790,7 @@ impl DnmpcController {
         let dynm = self.model.as_dyn();
         let plan = &mut out.plan;
         plan.agent = self.agent;
-        plan.step = (view.time / self.cfg.sample_period).round().max(0.0) as u64;
+        plan.step = (view.time / self.sample_period()).round().max(0.0) as u64;
         plan.start_time = view.time;
         plan.dt = self.dt_sub;
         plan.dim = dynm.position_indices().len();
@@ -803,7 +807,7 @@ impl DnmpcController {
     /// u = 0 keeps the state, the equilibrium of the goal's linearisation).
     fn set_warm_start(&mut self, view: &LocalView) {
         let (n, m, big_n) = (self.n, self.m, self.horizon);
-        let h = self.cfg.sample_period;
+        let h = self.sample_period();
         let shifted = match self.previous {
             Some(t_prev) if (view.time - t_prev - h).abs() < 1e-6 * h.max(1.0) => {
                 self.ws.ubar[..(big_n - 1) * m].copy_from_slice(&self.ws.uprev[m..]);
@@ -856,7 +860,7 @@ impl DnmpcController {
         if self.model.as_dyn().name() != "unicycle" {
             return false;
         }
-        let h = self.cfg.sample_period;
+        let h = self.sample_period();
         let ub = view.input_bound;
         let mut z = [view.state[0], view.state[1], view.state[2]];
         let mut next = [0.0; 3];
@@ -923,7 +927,7 @@ impl DnmpcController {
         // Constraints that no predicted point can reach are omitted (exactly: they are
         // inactive at every point). This needs an a-priori speed bound, which only the
         // unicycle has (|v| ≤ ‖u‖ ≤ ū): reach ≤ ū·T_p.
-        let reach = self.speed_bound(view.input_bound).map(|v| v * self.cfg.prediction_horizon);
+        let reach = self.speed_bound(view.input_bound).map(|v| v * self.design.horizon.prediction_horizon);
         let rho_max = self.rho.iter().copied().fold(0.0, f64::max);
         let p0 = self.model.as_dyn().position(&view.state);
         let own_step = self.speed_bound(view.input_bound).map_or(0.0, |v| v * self.dt_sub);
@@ -1212,7 +1216,7 @@ impl DnmpcController {
     fn merit(&self, zs: &[f64], us: &[f64], view: &LocalView, own_step: f64) -> (f64, f64, f64) {
         let (n, m) = (self.n, self.m);
         let dynm = self.model.as_dyn();
-        let h = self.cfg.sample_period;
+        let h = self.sample_period();
         let mut e = [0.0; crate::dynamics::MAX_STATE];
         let mut cost = 0.0;
         for k in 0..self.horizon {
@@ -1269,7 +1273,7 @@ impl DnmpcController {
         let (n, m, nu) = (self.n, self.m, self.horizon * self.m);
         let u = &self.ws.ucand;
         let dynm = self.model.as_dyn();
-        let h = self.cfg.sample_period;
+        let h = self.sample_period();
         let mut e = [0.0; crate::dynamics::MAX_STATE];
         let mut cost = 0.0;
         for k in 0..=self.horizon {
@@ -1345,7 +1349,7 @@ impl DnmpcController {
         let dynm = self.model.as_dyn();
         let pidx = dynm.position_indices();
         let dim = pidx.len();
-        let h = self.cfg.sample_period;
+        let h = self.sample_period();
         let (lam_tube, lam_nominal) = self.penalties();
         let hard_tube = self.cfg.solver.hard_tube_intervals;
         let ws = &mut self.ws;

@@ -58,6 +58,7 @@ pub struct DnmpcPolicy {
 impl DnmpcPolicy {
     pub fn new(scenario: &Scenario, cfg: &ControllerConfig) -> Result<Self, MpcError> {
         let n_agents = scenario.n_agents();
+        let horizon = cfg.check_against(scenario)?;
         let mut controllers = Vec::with_capacity(n_agents);
         for i in 0..n_agents {
             let design = design_agent(cfg, scenario, i)?;
@@ -65,15 +66,9 @@ impl DnmpcPolicy {
             c.reserve(n_agents, scenario.obstacles.len());
             controllers.push(c);
         }
+        // check_against made `order` a permutation of the agents
         let order = match &cfg.flow {
-            FlowMode::Sequential { order: Some(o) } => {
-                let mut sorted = o.clone();
-                sorted.sort_unstable();
-                if sorted != (0..n_agents).collect::<Vec<_>>() {
-                    return Err(MpcError::Flow(format!("flow.order {o:?} must be a permutation of 0..{n_agents}")));
-                }
-                o.clone()
-            }
+            FlowMode::Sequential { order: Some(o) } => o.clone(),
             _ => (0..n_agents).collect(),
         };
         Ok(DnmpcPolicy {
@@ -86,8 +81,8 @@ impl DnmpcPolicy {
             rng: Rng::derive(cfg.communication.seed, 0xD809),
             step: 0,
             n_input: scenario.agents[0].dynamics.as_dyn().n_input(),
-            horizon_ratio: cfg.horizon_steps as f64,
-            frequency: 1.0 / cfg.sample_period,
+            horizon_ratio: horizon.steps as f64,
+            frequency: 1.0 / horizon.sample_period,
         })
     }
 

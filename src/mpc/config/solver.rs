@@ -1,0 +1,255 @@
+//! The `solver` section: the sequential convex programming (SCP) of each FHOCP solve and
+//! the solver of its QP/SOCP subproblems.
+//!
+//! ```json
+//! "solver": {"max_iterations": 3, "time_budget": null, "trust_region": 4.0, "tube_penalty": 0.02,
+//!            "qp_iterative_refinement": false, "predicted_tolerance": 1e-4}
+//! ```
+//! The defaults are the settings every shipped controller shares (the stage-structured
+//! solver on the lifted QP with screening); a shipped file states only its own choices.
+
+use serde_json::{json, Map, Value};
+
+use crate::config::reader::Reader;
+
+/// Upper bound of `solver.max_iterations`: each SCP iteration is a QP solve; the shipped
+/// controllers use 3–6 and the benchmark's converged reference solve 200.
+pub const MAX_SCP_ITERATIONS: u64 = 1000;
+
+/// Upper bound of `solver.qp_max_iterations`: interior points converge in tens of
+/// iterations (Clarabel's own limit is 200); one that has not in 10 000 will not.
+pub const MAX_QP_ITERATIONS: u64 = 10_000;
+
+/// Upper bound of `solver.qp_equilibrate_iterations`: Ruiz equilibration settles in a
+/// few passes (Clarabel's default is 10).
+pub const MAX_EQUILIBRATE_ITERATIONS: u64 = 100;
+
+/// Which solver takes each SCP subproblem (QP/SOCP).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum QpSolver {
+    /// Clarabel (general sparse interior point, with infeasibility detection).
+    Clarabel,
+    /// The stage-structured interior point of [`crate::mpc::stage_ipm`] (Riccati
+    /// recursion on the lifted QP; needs `qp_lifted_states`). A QP it does not solve
+    /// goes to Clarabel, and the report counts it (`qp_solver_fallbacks`).
+    Riccati,
+}
+
+/// Sequential-convex-programming settings (`solver`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverSettings {
+    /// `max_iterations`: SCP iterations per solve (each one QP/SOCP); in
+    /// 1..=[`MAX_SCP_ITERATIONS`], default 8.
+    pub max_iterations: usize,
+    /// `time_budget`: wall-clock budget per solve [s], > 0; the SCP stops after the
+    /// iteration in progress (status `time_budget`). `None` (JSON `null`, the default):
+    /// no budget, so a run's result never depends on the machine's speed or load. A
+    /// budget suits real-time use; when it triggers, results are no longer reproducible
+    /// across machines.
+    pub time_budget: Option<f64>,
+    /// `trust_region`: initial trust-region half-width on each input component (∞-norm)
+    /// [input units], > 0, default 4.
+    pub trust_region: f64,
+    /// `min_trust_region`: the SCP stops when the trust region shrinks below this
+    /// [input units], > 0, default 1e-3.
+    pub min_trust_region: f64,
+    /// `tolerance`: stop when the accepted step's ∞-norm is below this [input units],
+    /// > 0, default 1e-4.
+    pub tolerance: f64,
+    /// `slack_penalty`: exact (L1) penalty weight on state-constraint slacks [cost per
+    /// metre (radian for pitch)], > 0, default 1000.
+    pub slack_penalty: f64,
+    /// `tube_penalty`: penalty weight on the part of a violation inside the tube
+    /// (between the tightened and the untightened constraint) [cost per metre], > 0 and
+    /// <= slack_penalty, default 10. With the paper's constants the tightened
+    /// sets are empty late in the horizon, so this part is often unavoidable; a lower
+    /// weight keeps it from dominating the cost while Z_i itself keeps the full exact
+    /// penalty.
+    pub tube_penalty: f64,
+    /// `hard_tube_intervals`: sampling intervals, from the first, whose tube part keeps
+    /// the full `slack_penalty`; in 0..=N (checked when the controller is bound to a
+    /// scenario), default 1. Only the first interval's input is applied before the next
+    /// solve, and its tube (ρ(h), 0.016 m with the paper's constants) is what keeps the
+    /// real state inside Z_i against w until then; later intervals are re-planned and
+    /// their (often empty) tightened sets get `tube_penalty`.
+    pub hard_tube_intervals: usize,
+    /// `terminal_penalty`: exact penalty weight on the soft terminal-set slack, > 0,
+    /// default 100.
+    pub terminal_penalty: f64,
+    /// `qp_max_iterations`: interior-point iteration limit of each QP solve (Clarabel;
+    /// the structured solver uses at most `stage_ipm::STALL_ITERATIONS` = 50 of them
+    /// before handing over); in 1..=[`MAX_QP_ITERATIONS`], default 100.
+    pub qp_max_iterations: u32,
+    /// `qp_iterative_refinement`: Clarabel's iterative refinement of the KKT solves
+    /// (default true). Off saves ~25 % of the QP time on the small unicycle QPs with
+    /// unchanged closed-loop outcomes; the larger, denser 6-DOF QPs stall without it
+    /// (InsufficientProgress).
+    pub qp_iterative_refinement: bool,
+    /// `qp_tolerance`: gap and feasibility tolerances of the QP solve (Clarabel's
+    /// tol_gap_abs, tol_gap_rel, tol_feas; the structured solver's relative residual and
+    /// gap tolerance), > 0, default 1e-7. The QP is one linearisation of an SCP: its
+    /// optimum is only as good as the model, and the merit test decides acceptance.
+    pub qp_tolerance: f64,
+    /// `qp_equilibrate_iterations`: Clarabel's Ruiz equilibration passes (0: off); in
+    /// 0..=[`MAX_EQUILIBRATE_ITERATIONS`], default 10.
+    pub qp_equilibrate_iterations: u32,
+    /// `predicted_tolerance`: the SCP stops after an accepted step whose predicted merit
+    /// decrease is below this fraction of 1 + |merit|, > 0 (default 1e-9: only when
+    /// nothing is left; the shipped controllers stop earlier, at 1e-4 and 1e-3).
+    pub predicted_tolerance: f64,
+    /// `qp_lifted_states`: stage states as QP variables tied by the linearised dynamics
+    /// (equality rows), so each state row reads only its interval's z_k and u_k: the same
+    /// QP as the condensed single-shooting one (its optimum is identical up to
+    /// round-off) with a block-sparse KKT system instead of rows dense in all earlier
+    /// inputs (default true; false: the condensed QP, for `qp_solver = "clarabel"`).
+    pub qp_lifted_states: bool,
+    /// `qp_solver`: the subproblem solver, `"riccati"` (the default) or `"clarabel"`.
+    pub qp_solver: QpSolver,
+    /// `qp_screening`: constraint screening of the QP, a margin >= 0 in the constraint's
+    /// units (metres; radians for pitch), default 0.1. A state-constraint row whose
+    /// margin at the SCP's linearisation point exceeds it is left out of the QP; the
+    /// QP's solution is then checked against every row left out (its linearised form,
+    /// with the solution's slacks), and the ones it violates are added and the QP solved
+    /// again. The QP without a row is a relaxation of the full one, so a solution that
+    /// meets every row left out is the full QP's optimum: the step is unchanged, only its
+    /// cost. `None` (JSON `null`): every row is in the QP.
+    pub qp_screening: Option<f64>,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        SolverSettings {
+            max_iterations: 8,
+            time_budget: None,
+            trust_region: 4.0,
+            min_trust_region: 1e-3,
+            tolerance: 1e-4,
+            slack_penalty: 1000.0,
+            tube_penalty: 10.0,
+            hard_tube_intervals: 1,
+            terminal_penalty: 100.0,
+            qp_max_iterations: 100,
+            qp_iterative_refinement: true,
+            qp_tolerance: 1e-7,
+            qp_equilibrate_iterations: 10,
+            predicted_tolerance: 1e-9,
+            qp_lifted_states: true,
+            qp_solver: QpSolver::Riccati,
+            qp_screening: Some(0.1),
+        }
+    }
+}
+
+const KEYS: &[&str] = &[
+    "max_iterations",
+    "time_budget",
+    "trust_region",
+    "min_trust_region",
+    "tolerance",
+    "slack_penalty",
+    "tube_penalty",
+    "hard_tube_intervals",
+    "terminal_penalty",
+    "qp_max_iterations",
+    "qp_iterative_refinement",
+    "qp_tolerance",
+    "qp_equilibrate_iterations",
+    "predicted_tolerance",
+    "qp_lifted_states",
+    "qp_solver",
+    "qp_screening",
+];
+
+fn qp_solver_name(s: QpSolver) -> &'static str {
+    match s {
+        QpSolver::Clarabel => "clarabel",
+        QpSolver::Riccati => "riccati",
+    }
+}
+
+/// The `solver` section (`hard_tube_intervals` <= N is checked when the controller is
+/// bound to a scenario).
+pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSettings {
+    let mut solver = SolverSettings::default();
+    let Some(s) = top.get("solver") else { return solver };
+    let Some(m) = w.object(s, "solver", KEYS) else { return solver };
+    let d = SolverSettings::default();
+    solver.max_iterations =
+        w.count_or(m, "solver", "max_iterations", d.max_iterations as u64, 1..=MAX_SCP_ITERATIONS) as usize;
+    solver.time_budget = match m.get("time_budget") {
+        None => d.time_budget,
+        Some(Value::Null) => None,
+        Some(_) => Some(w.positive_or(m, "solver", "time_budget", 1.0)),
+    };
+    solver.trust_region = w.positive_or(m, "solver", "trust_region", d.trust_region);
+    solver.min_trust_region = w.positive_or(m, "solver", "min_trust_region", d.min_trust_region);
+    solver.tolerance = w.positive_or(m, "solver", "tolerance", d.tolerance);
+    solver.slack_penalty = w.positive_or(m, "solver", "slack_penalty", d.slack_penalty);
+    solver.terminal_penalty = w.positive_or(m, "solver", "terminal_penalty", d.terminal_penalty);
+    solver.tube_penalty = w.positive_or(m, "solver", "tube_penalty", d.tube_penalty);
+    solver.hard_tube_intervals = w.uint_or(m, "solver", "hard_tube_intervals", d.hard_tube_intervals as u64) as usize;
+    solver.qp_iterative_refinement = w.bool_or(m, "solver", "qp_iterative_refinement", d.qp_iterative_refinement);
+    solver.qp_max_iterations =
+        w.count_or(m, "solver", "qp_max_iterations", d.qp_max_iterations as u64, 1..=MAX_QP_ITERATIONS) as u32;
+    solver.qp_tolerance = w.positive_or(m, "solver", "qp_tolerance", d.qp_tolerance);
+    solver.qp_equilibrate_iterations = w.count_or(
+        m,
+        "solver",
+        "qp_equilibrate_iterations",
+        d.qp_equilibrate_iterations as u64,
+        0..=MAX_EQUILIBRATE_ITERATIONS,
+    ) as u32;
+    solver.predicted_tolerance = w.positive_or(m, "solver", "predicted_tolerance", d.predicted_tolerance);
+    solver.qp_lifted_states = w.bool_or(m, "solver", "qp_lifted_states", d.qp_lifted_states);
+    solver.qp_solver = match w.string_or(m, "solver", "qp_solver", qp_solver_name(d.qp_solver)).as_str() {
+        "clarabel" => QpSolver::Clarabel,
+        "riccati" => QpSolver::Riccati,
+        other => {
+            w.err("solver.qp_solver", format!("unknown value `{other}`; expected clarabel or riccati"));
+            d.qp_solver
+        }
+    };
+    solver.qp_screening = match m.get("qp_screening") {
+        None => d.qp_screening,
+        Some(Value::Null) => None,
+        Some(v) => match w.number(v, "solver.qp_screening") {
+            Some(x) if x.is_finite() && x >= 0.0 => Some(x),
+            Some(x) => {
+                w.err("solver.qp_screening", format!("must be a finite number >= 0 or null, got {x}"));
+                None
+            }
+            None => None,
+        },
+    };
+    if solver.tube_penalty > solver.slack_penalty {
+        w.err(
+            "solver.tube_penalty",
+            format!(
+                "must be <= solver.slack_penalty ({}): a violation inside the tube costs at most one outside it, got {}",
+                solver.slack_penalty, solver.tube_penalty
+            ),
+        );
+    }
+    if solver.qp_solver == QpSolver::Riccati && !solver.qp_lifted_states {
+        if m.contains_key("qp_solver") {
+            w.err("solver.qp_solver", "`riccati` needs solver.qp_lifted_states = true (it solves the lifted QP)");
+        } else {
+            w.err(
+                "solver.qp_lifted_states",
+                "false (the condensed QP) needs solver.qp_solver = \"clarabel\": the default `riccati` solves the lifted QP only",
+            );
+        }
+    }
+    solver
+}
+
+/// The `solver` section as JSON.
+pub(super) fn solver_to_json(s: &SolverSettings) -> Value {
+    json!({"max_iterations": s.max_iterations, "time_budget": s.time_budget, "trust_region": s.trust_region,
+        "min_trust_region": s.min_trust_region, "tolerance": s.tolerance, "slack_penalty": s.slack_penalty, "tube_penalty": s.tube_penalty,
+        "hard_tube_intervals": s.hard_tube_intervals, "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations,
+        "qp_iterative_refinement": s.qp_iterative_refinement, "qp_tolerance": s.qp_tolerance,
+        "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance,
+        "qp_lifted_states": s.qp_lifted_states, "qp_solver": s.qp_solver, "qp_screening": s.qp_screening})
+}

@@ -1,0 +1,79 @@
+//! The `tightening` section: the constraint tightening E ⊖ X_s of eq.
+//! (b_restricted_constraint_set), by the tube radius ρ(s) at time s into the horizon.
+//!
+//! ```json
+//! "tightening": "paper"            // or "none", or {"schedule": [rho_1, .., rho_N]}
+//! ```
+
+use serde_json::{json, Map, Value};
+
+use crate::config::reader::Reader;
+use crate::config::ConfigIssue;
+
+/// The constraint tightening E ⊖ X_s of eq. (b_restricted_constraint_set)
+/// (`tightening`, default `"paper"`).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Tightening {
+    /// ρ(s) = (w̄ / L_g)(e^{L_g s} − 1) (Lemma diff_state_from_same_conditions).
+    Paper,
+    /// No tightening (nominal MPC).
+    None,
+    /// ρ [m] at the stage times h, 2h, …, T_p (one radius per stage, each >= 0; the
+    /// length is checked against N when the controller is bound to a scenario); linear
+    /// in between, ρ(0) = 0.
+    Schedule(Vec<f64>),
+}
+
+/// The `tightening` section (the schedule's length is checked by [`schedule_issue`]).
+pub(super) fn parse_tightening(w: &mut Reader, top: &Map<String, Value>) -> Tightening {
+    match top.get("tightening") {
+        None => Tightening::Paper,
+        Some(Value::String(s)) if s == "paper" => Tightening::Paper,
+        Some(Value::String(s)) if s == "none" => Tightening::None,
+        Some(Value::String(s)) => {
+            w.err(
+                "tightening",
+                format!("unknown value `{s}`; expected \"paper\", \"none\" or {{\"schedule\": [...]}}"),
+            );
+            Tightening::Paper
+        }
+        Some(x) => match w.object(x, "tightening", &["schedule"]) {
+            Some(m) => match m.get("schedule") {
+                None => {
+                    w.err("tightening.schedule", "is required");
+                    Tightening::Paper
+                }
+                Some(s) => match w.vector(s, "tightening.schedule", &[]) {
+                    Some(s) => {
+                        if let Some((k, x)) = s.iter().enumerate().find(|(_, x)| **x < 0.0) {
+                            w.err(format!("tightening.schedule[{k}]"), format!("must be >= 0, got {x}"));
+                        }
+                        Tightening::Schedule(s)
+                    }
+                    None => Tightening::Paper,
+                },
+            },
+            None => Tightening::Paper,
+        },
+    }
+}
+
+/// A schedule must give one radius per stage of a horizon of `horizon_steps` stages.
+pub(super) fn schedule_issue(t: &Tightening, horizon_steps: usize) -> Option<ConfigIssue> {
+    match t {
+        Tightening::Schedule(s) if s.len() != horizon_steps => Some(ConfigIssue {
+            path: "tightening.schedule".into(),
+            message: format!("must have one radius per stage ({horizon_steps}), got {}", s.len()),
+        }),
+        _ => None,
+    }
+}
+
+/// The `tightening` section as JSON.
+pub(super) fn tightening_to_json(t: &Tightening) -> Value {
+    match t {
+        Tightening::Paper => json!("paper"),
+        Tightening::None => json!("none"),
+        Tightening::Schedule(s) => json!({"schedule": s}),
+    }
+}
