@@ -127,16 +127,18 @@ def rk4(f, z, u, dt):
 class CasadiAgent:
     """Agent i's FHOCP as a parametric IPOPT NLP, built once."""
 
-    def __init__(self, config: Any, controller: dict, certificate_agent: dict, agent: int,
+    def __init__(self, config: Any, controller: dict, certificate: dict, agent: int,
                  n_obstacle_slots: int, ipopt_options: dict, dual_warm_start: bool = False,
                  jit: bool = False, guard: bool = True) -> None:
         self.i = agent
         self.model = config.model
         n, m = config.n_state, config.n_input
         self.n, self.m = n, m
-        h = float(controller["sample_period"])
+        certificate_agent = certificate["agents"][agent]
+        # h and T_p as the Rust controller resolved them (h is the scenario's)
+        h = float(certificate["sample_period"])
         self.h = h
-        self.N = N = int(round(float(controller["prediction_horizon"]) / h))
+        self.N = N = int(round(float(certificate["prediction_horizon"]) / h))
         self.M = M = max(1, int(controller.get("intersample_points", 4)))
         self.P = P = N * M
         self.dt = dt = h / M

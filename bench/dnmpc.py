@@ -134,7 +134,7 @@ def build_casadi(cfg: Any, controller: Path, dual: bool, jit: bool, guard: bool 
     cert = _core.certify(cfg, text)
     opts = dict(IPOPT_OPTIONS, **(IPOPT_WARM if dual else {}))
     n_obs = max(1, int(np.asarray(cfg.obstacles).reshape(-1, 4).shape[0]))
-    agents = [CasadiAgent(cfg, ctrl, cert["agents"][i], i, n_obs, opts, dual_warm_start=dual, jit=jit, guard=guard)
+    agents = [CasadiAgent(cfg, ctrl, cert, i, n_obs, opts, dual_warm_start=dual, jit=jit, guard=guard)
               for i in range(cfg.n_agents)]
     return agents, ctrl, time.perf_counter() - t0
 
