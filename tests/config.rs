@@ -1,9 +1,16 @@
-//! Scenario configs: the shipped files are valid and faithful, and round-trip.
+//! Scenario and controller configs: the shipped files are valid and faithful, and
+//! round-trip; every count has a stated range and a value outside it is reported with
+//! its field path, never clamped; a controller is checked against the scenario it is
+//! bound to, whose h it takes.
 
 use std::f64::consts::SQRT_2;
+use std::path::Path;
 
+use serde_json::{json, Value};
 use swarmpc::config::Disturbance;
-use swarmpc::Scenario;
+use swarmpc::mpc::config::{Horizon, QpSolver, SolverSettings};
+use swarmpc::mpc::{ControllerConfig, DnmpcPolicy, MpcError};
+use swarmpc::{ConfigError, Scenario};
 
 fn load(name: &str) -> Scenario {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenarios").join(name);
@@ -117,4 +124,310 @@ fn all_violations_are_reported_at_once_with_paths() {
         assert!(text.contains(needle), "missing `{needle}` in:\n{text}");
     }
     assert!(e.issues().len() >= 3);
+}
+
+// ---------------------------------------------------------------- shared helpers
+
+fn repo(path: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+fn json_file(path: &str) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(repo(path)).unwrap()).unwrap()
+}
+
+/// `v` with the value at the dotted `path` set (objects on the way are created).
+fn set(mut v: Value, path: &str, x: Value) -> Value {
+    let mut at = &mut v;
+    let keys: Vec<&str> = path.split('.').collect();
+    for k in &keys[..keys.len() - 1] {
+        if at.get(*k).is_none() {
+            at[*k] = json!({});
+        }
+        at = &mut at[*k];
+    }
+    at[keys[keys.len() - 1]] = x;
+    v
+}
+
+/// The issue at `path` whose message contains every one of `words` (fails otherwise).
+fn assert_issue(err: &ConfigError, path: &str, words: &[&str]) {
+    let issues = err.issues();
+    assert!(
+        issues.iter().any(|i| i.path == path && words.iter().all(|w| i.message.contains(w))),
+        "no issue at `{path}` containing {words:?} in {issues:?}"
+    );
+}
+
+/// The paper scenario's JSON with `path` set to `x`, parsed.
+fn paper_scenario_with(path: &str, x: Value) -> Result<Scenario, ConfigError> {
+    Scenario::from_value(&set(json_file("configs/scenarios/paper_unicycle.json"), path, x))
+}
+
+/// The paper controller's JSON with `path` set to `x`, parsed.
+fn paper_controller_with(path: &str, x: Value) -> Result<ControllerConfig, ConfigError> {
+    ControllerConfig::from_value(&set(json_file("configs/controllers/paper_dnmpc.json"), path, x))
+}
+
+/// The paper controller with `path` set to `x`, checked against the paper scenario.
+fn bound_paper_controller_with(path: &str, x: Value) -> Result<Horizon, ConfigError> {
+    paper_controller_with(path, x).unwrap().check_against(&load("paper_unicycle.json"))
+}
+
+fn shipped_controllers() -> Vec<(String, ControllerConfig)> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(repo("configs/controllers")).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().and_then(|e| e.to_str()) == Some("json") {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            let c = ControllerConfig::from_path(&p).unwrap_or_else(|e| panic!("{name}: {e}"));
+            out.push((name, c));
+        }
+    }
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    assert!(out.len() >= 4);
+    out
+}
+
+// ---------------------------------------------------------------- scenario ranges
+
+#[test]
+fn timing_substeps_outside_their_range_are_reported_not_clamped() {
+    for bad in [0u64, swarmpc::config::MAX_SUBSTEPS + 1] {
+        let err = paper_scenario_with("timing.substeps", json!(bad)).unwrap_err();
+        assert_issue(&err, "timing.substeps", &["must be in 1..=1000", &format!("got {bad}")]);
+    }
+    assert_eq!(paper_scenario_with("timing.substeps", json!(1000)).unwrap().timing.substeps, 1000);
+}
+
+#[test]
+fn sensing_rays_outside_their_range_are_reported_not_clamped() {
+    for bad in [0u64, swarmpc::config::MAX_RAYS + 1, u64::from(u32::MAX) + 1] {
+        let err = paper_scenario_with("sensing.rays", json!(bad)).unwrap_err();
+        assert_issue(&err, "sensing.rays", &["must be in 1..=100000", &format!("got {bad}")]);
+    }
+}
+
+#[test]
+fn sensing_max_points_outside_their_range_are_reported_not_clamped() {
+    for bad in [0u64, swarmpc::config::MAX_KEPT_POINTS + 1] {
+        let err = paper_scenario_with("sensing.max_points", json!(bad)).unwrap_err();
+        assert_issue(&err, "sensing.max_points", &["must be in 1..=10000", &format!("got {bad}")]);
+    }
+}
+
+#[test]
+fn an_episode_shorter_than_half_a_control_period_is_reported() {
+    let err = paper_scenario_with("episode.duration", json!(0.04)).unwrap_err();
+    assert_issue(&err, "episode.duration", &["h/2 = 0.05", "got 0.04"]);
+    assert_eq!(paper_scenario_with("episode.duration", json!(0.06)).unwrap().steps(), 1);
+}
+
+// ---------------------------------------------------------------- controller ranges
+
+#[test]
+fn solver_qp_max_iterations_outside_their_range_are_reported_not_clamped() {
+    for bad in [0, 20_000] {
+        let err = paper_controller_with("solver.qp_max_iterations", json!(bad)).unwrap_err();
+        assert_issue(&err, "solver.qp_max_iterations", &["must be in 1..=10000", &format!("got {bad}")]);
+    }
+    let e = paper_controller_with("solver.qp_max_iterations", json!(20_000)).unwrap_err();
+    assert!(e.to_string().contains("solver.qp_max_iterations: must be in 1..=10000, got 20000"), "{e}");
+}
+
+#[test]
+fn solver_qp_equilibrate_iterations_outside_their_range_are_reported_not_clamped() {
+    let err = paper_controller_with("solver.qp_equilibrate_iterations", json!(101)).unwrap_err();
+    assert_issue(&err, "solver.qp_equilibrate_iterations", &["must be in 0..=100", "got 101"]);
+    let ok = paper_controller_with("solver.qp_equilibrate_iterations", json!(0)).unwrap();
+    assert_eq!(ok.solver.qp_equilibrate_iterations, 0);
+}
+
+#[test]
+fn solver_max_iterations_outside_their_range_are_reported() {
+    for bad in [0, 1001] {
+        let err = paper_controller_with("solver.max_iterations", json!(bad)).unwrap_err();
+        assert_issue(&err, "solver.max_iterations", &["must be in 1..=1000", &format!("got {bad}")]);
+    }
+}
+
+#[test]
+fn theory_samples_outside_their_range_are_reported_not_clamped() {
+    for bad in [0, 1_000_001] {
+        let err = paper_controller_with("theory.samples", json!(bad)).unwrap_err();
+        assert_issue(&err, "theory.samples", &["must be in 1..=1000000", &format!("got {bad}")]);
+    }
+}
+
+#[test]
+fn communication_delay_steps_outside_their_range_are_reported_not_clamped() {
+    let err = paper_controller_with("communication.delay_steps", json!(1001)).unwrap_err();
+    assert_issue(&err, "communication.delay_steps", &["must be in 0..=1000", "got 1001"]);
+}
+
+#[test]
+fn intersample_points_outside_their_range_are_reported() {
+    for bad in [0, 17] {
+        let err = paper_controller_with("intersample_points", json!(bad)).unwrap_err();
+        assert_issue(&err, "intersample_points", &["must be in 1..=16", &format!("got {bad}")]);
+    }
+}
+
+#[test]
+fn a_horizon_of_more_than_100_steps_is_reported() {
+    // with h in the file the check runs at load, without it when bound to the scenario
+    let err = paper_controller_with("prediction_horizon", json!(10.1)).unwrap();
+    let err = err.check_against(&load("paper_unicycle.json")).unwrap_err();
+    assert_issue(&err, "prediction_horizon", &["at most 100 steps", "got 10.1 (101 steps)"]);
+    let v = set(json_file("configs/controllers/paper_dnmpc.json"), "prediction_horizon", json!(10.1));
+    let err = ControllerConfig::from_value(&set(v, "sample_period", json!(0.1))).unwrap_err();
+    assert_issue(&err, "prediction_horizon", &["at most 100 steps"]);
+    assert_eq!(bound_paper_controller_with("prediction_horizon", json!(10.0)).unwrap().steps, 100);
+}
+
+#[test]
+fn a_horizon_that_is_not_a_multiple_of_h_is_reported_when_bound() {
+    let err = bound_paper_controller_with("prediction_horizon", json!(0.65)).unwrap_err();
+    assert_issue(&err, "prediction_horizon", &["integer multiple of h (0.1 s)", "got 0.65"]);
+}
+
+#[test]
+fn stage_counts_beyond_the_horizon_are_reported_when_bound() {
+    let err = bound_paper_controller_with("inter_agent_stages", json!(7)).unwrap_err();
+    assert_issue(&err, "inter_agent_stages", &["must be in 1..=6", "got 7"]);
+    let err = bound_paper_controller_with("solver.hard_tube_intervals", json!(7)).unwrap_err();
+    assert_issue(&err, "solver.hard_tube_intervals", &["must be in 0..=6", "got 7"]);
+    let err = bound_paper_controller_with("tightening", json!({"schedule": [0.1, 0.2]})).unwrap_err();
+    assert_issue(&err, "tightening.schedule", &["one radius per stage (6)", "got 2"]);
+}
+
+#[test]
+fn a_tube_penalty_above_the_slack_penalty_is_reported() {
+    let err = paper_controller_with("solver.tube_penalty", json!(2000.0)).unwrap_err();
+    assert_issue(&err, "solver.tube_penalty", &["<= solver.slack_penalty (1000)", "got 2000"]);
+}
+
+// ---------------------------------------------------------------- binding to a scenario
+
+#[test]
+fn a_controller_without_sample_period_takes_the_scenarios_h() {
+    let paper = ControllerConfig::paper();
+    assert_eq!(paper.sample_period, None);
+    let h = paper.check_against(&load("paper_unicycle.json")).unwrap();
+    assert_eq!(h, Horizon { sample_period: 0.1, prediction_horizon: 0.6, steps: 6 });
+    let rigid3d = ControllerConfig::from_path(&repo("configs/controllers/rigid3d_dnmpc.json")).unwrap();
+    let h = rigid3d.check_against(&load("rigid3d_swap4.json")).unwrap();
+    assert_eq!(h, Horizon { sample_period: 0.05, prediction_horizon: 0.5, steps: 10 });
+    // the default T_p is 6 h of the scenario
+    let mut v = json_file("configs/controllers/rigid3d_dnmpc.json");
+    v.as_object_mut().unwrap().remove("prediction_horizon");
+    let h = ControllerConfig::from_value(&v).unwrap().check_against(&load("rigid3d_swap4.json")).unwrap();
+    assert_eq!((h.steps, h.prediction_horizon), (6, 6.0 * 0.05));
+}
+
+#[test]
+fn a_sample_period_that_differs_from_the_scenarios_h_is_a_config_error() {
+    let err = bound_paper_controller_with("sample_period", json!(0.05)).unwrap_err();
+    assert_issue(&err, "sample_period", &["timing.control_period (0.1 s)", "got 0.05"]);
+    assert!(bound_paper_controller_with("sample_period", json!(0.1)).is_ok());
+    // the policy and the certificate refuse it the same way
+    let cfg = paper_controller_with("sample_period", json!(0.05)).unwrap();
+    let scenario = load("paper_unicycle.json");
+    assert!(
+        matches!(DnmpcPolicy::new(&scenario, &cfg), Err(MpcError::Config(e)) if e.issues()[0].path == "sample_period")
+    );
+    assert!(matches!(swarmpc::mpc::certify(&scenario, &cfg), Err(MpcError::Config(_))));
+}
+
+#[test]
+fn every_shipped_pairing_binds_and_no_shipped_controller_repeats_h() {
+    let pairs = [
+        ("paper_dnmpc.json", "paper_unicycle.json"),
+        ("paper_dnmpc_authors_code.json", "paper_unicycle.json"),
+        ("rigid3d_dnmpc.json", "rigid3d_swap4.json"),
+        ("rigid3d_dnmpc.json", "rigid3d_gravity_ring8.json"),
+    ];
+    for (c, s) in pairs {
+        let cfg = ControllerConfig::from_path(&repo("configs/controllers").join(c)).unwrap();
+        cfg.check_against(&load(s)).unwrap_or_else(|e| panic!("{c} on {s}: {e}"));
+    }
+    let ranges = swarmpc::config::random::RandomRanges::from_json_str(r#"{"model": "rigid_body"}"#).unwrap();
+    let generated = swarmpc::config::random::random_scenario(4, 2, 1, &ranges).unwrap();
+    ControllerConfig::rigid_body().check_against(&generated).unwrap();
+    for (name, c) in shipped_controllers() {
+        assert_eq!(c.sample_period, None, "{name} repeats the scenario's h");
+    }
+}
+
+#[test]
+fn a_flow_order_that_is_not_a_permutation_of_the_agents_is_a_config_error() {
+    let err = bound_paper_controller_with("flow.order", json!([0, 1])).unwrap_err();
+    assert_issue(&err, "flow.order", &["permutation", "0..3", "got 2 indices"]);
+    let err = bound_paper_controller_with("flow.order", json!([0, 1, 3])).unwrap_err();
+    assert_issue(&err, "flow.order[2]", &["agent 3 does not exist"]);
+    // before any controller is designed
+    let cfg = paper_controller_with("flow.order", json!([0, 1])).unwrap();
+    let r = DnmpcPolicy::new(&load("paper_unicycle.json"), &cfg);
+    assert!(matches!(r, Err(MpcError::Config(e)) if e.issues()[0].path == "flow.order"));
+}
+
+#[test]
+fn a_controller_for_another_model_is_a_config_error_naming_the_model() {
+    let err = ControllerConfig::rigid_body().check_against(&load("paper_unicycle.json")).unwrap_err();
+    assert_issue(&err, "cost.Q", &["12×12", "`unicycle` model has 3 states"]);
+    assert_issue(&err, "cost.R", &["6×6", "`unicycle` model has 2 inputs"]);
+    let err = ControllerConfig::paper().check_against(&load("rigid3d_swap4.json")).unwrap_err();
+    assert_issue(&err, "cost.P", &["`rigid_body` model has 12 states"]);
+}
+
+// ---------------------------------------------------------------- defaults and round trips
+
+#[test]
+fn every_shipped_controller_round_trips_through_to_json() {
+    for (name, c) in shipped_controllers() {
+        let again = ControllerConfig::from_value(&c.to_json()).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(again, c, "{name} does not round-trip");
+    }
+}
+
+/// The leaves of a JSON value by dotted path.
+fn leaves(v: &Value, path: String, out: &mut Vec<(String, Value)>) {
+    match v {
+        Value::Object(m) => {
+            for (k, x) in m {
+                leaves(x, if path.is_empty() { k.clone() } else { format!("{path}.{k}") }, out);
+            }
+        }
+        other => out.push((path, other.clone())),
+    }
+}
+
+#[test]
+fn a_setting_every_shipped_controller_shares_is_the_code_default() {
+    let shipped: Vec<Vec<(String, Value)>> = shipped_controllers()
+        .iter()
+        .map(|(_, c)| {
+            let mut l = Vec::new();
+            leaves(&c.to_json(), String::new(), &mut l);
+            l
+        })
+        .collect();
+    let minimal = json!({"cost": {"Q": {"diag": [1, 1, 1]}, "R": {"diag": [1, 1]}, "P": "lqr"}});
+    let mut defaults = Vec::new();
+    leaves(&ControllerConfig::from_value(&minimal).unwrap().to_json(), String::new(), &mut defaults);
+    let mut shared = 0;
+    for (path, default) in defaults.iter().filter(|(p, _)| !p.starts_with("cost")) {
+        let values: Vec<&Value> = shipped.iter().map(|l| &l.iter().find(|(p, _)| p == path).unwrap().1).collect();
+        if values.iter().all(|v| *v == values[0]) {
+            assert_eq!(
+                values[0], default,
+                "every shipped controller sets `{path}` to {}; the code default is {default}",
+                values[0]
+            );
+            shared += 1;
+        }
+    }
+    assert!(shared >= 10, "{shared}");
+    let d = SolverSettings::default();
+    assert_eq!((d.qp_solver, d.qp_lifted_states, d.qp_screening), (QpSolver::Riccati, true, Some(0.1)));
 }
