@@ -61,20 +61,13 @@ def wrap(a: float) -> float:
     return r + 2.0 * math.pi if r <= -math.pi else r
 
 
-def matrix_from_config(spec: Any, dim: int) -> np.ndarray:
-    """A weight matrix in the controller-config schema (src/mpc/config.rs)."""
-    if isinstance(spec, list):
-        return np.asarray(spec, dtype=float)
-    scale = float(spec.get("scale", 1.0))
-    if "diag" in spec:
-        a = np.diag(np.asarray(spec["diag"], dtype=float))
-    else:
-        a = np.asarray(spec["matrix"], dtype=float)
-        if spec.get("symmetrize", False):
-            a = 0.5 * (a + a.T)
+def matrix_from_config(rows: Any, dim: int) -> np.ndarray:
+    """A weight matrix as the core resolves it (`_core.controller_settings`: rows, scaled
+    and symmetrised)."""
+    a = np.asarray(rows, dtype=float)
     if a.shape != (dim, dim):
         raise ValueError(f"weight matrix has shape {a.shape}, expected {(dim, dim)}")
-    return scale * a
+    return a
 
 
 @dataclass
@@ -125,7 +118,11 @@ def rk4(f, z, u, dt):
 
 
 class CasadiAgent:
-    """Agent i's FHOCP as a parametric IPOPT NLP, built once."""
+    """Agent i's FHOCP as a parametric IPOPT NLP, built once.
+
+    ``controller`` is the config as the core resolves it (``_core.controller_settings``,
+    every default filled in) and ``certificate`` its certificate on ``config``.
+    """
 
     def __init__(self, config: Any, controller: dict, certificate: dict, agent: int,
                  n_obstacle_slots: int, ipopt_options: dict, dual_warm_start: bool = False,
@@ -139,17 +136,17 @@ class CasadiAgent:
         h = float(certificate["sample_period"])
         self.h = h
         self.N = N = int(round(float(certificate["prediction_horizon"]) / h))
-        self.M = M = max(1, int(controller.get("intersample_points", 4)))
+        self.M = M = int(controller["intersample_points"])
         self.P = P = N * M
         self.dt = dt = h / M
         self.dim = 2 if self.model == "unicycle" else 3
         self.wrapped = [2] if self.model == "unicycle" else [3, 5]
-        solver_cfg = controller.get("solver", {})
-        self.lam_nom = float(solver_cfg.get("slack_penalty", 1000.0))
-        self.lam_tube = min(float(solver_cfg.get("tube_penalty", 10.0)), self.lam_nom)
-        self.hard = int(solver_cfg.get("hard_tube_intervals", 1))
-        self.lam_term = float(solver_cfg.get("terminal_penalty", 100.0))
-        terminal = controller.get("terminal", {}).get("constraint", "soft")
+        solver_cfg = controller["solver"]
+        self.lam_nom = float(solver_cfg["slack_penalty"])
+        self.lam_tube = float(solver_cfg["tube_penalty"])
+        self.hard = int(solver_cfg["hard_tube_intervals"])
+        self.lam_term = float(solver_cfg["terminal_penalty"])
+        terminal = controller["terminal"]["constraint"]
         self.terminal = terminal
         ias = controller.get("inter_agent_stages")
         self.inter_points = P if ias is None else min(int(ias), N) * M
@@ -162,7 +159,7 @@ class CasadiAgent:
         self.eps_omega = float(certificate_agent["eps_omega"]["value"])
         wbar = float(certificate_agent["disturbance_bound"]["value"])
         lg = float(certificate_agent["lipschitz_g"]["value"])
-        tight = controller.get("tightening", "paper")
+        tight = controller["tightening"]
         s_times = dt * np.arange(P + 1)
         if tight == "paper":
             rho = wbar * s_times if abs(lg) < 1e-12 else wbar / lg * np.expm1(lg * s_times)

@@ -129,7 +129,7 @@ def run_rust(cfg: Any, controller: Path, steps: int, seed: int | None) -> dict:
 
 def build_casadi(cfg: Any, controller: Path, dual: bool, jit: bool, guard: bool = True) -> tuple[list, dict, float]:
     text = controller.read_text()
-    ctrl = json.loads(text)
+    ctrl = _core.controller_settings(text)  # every default as the core fills it in
     t0 = time.perf_counter()
     cert = _core.certify(cfg, text)
     opts = dict(IPOPT_OPTIONS, **(IPOPT_WARM if dual else {}))

@@ -197,6 +197,11 @@ def certify(config: Config, controller_json: str) -> dict[str, Any]:
     "tightened_sets_empty_at_any_stage", "first_empty_stage",
     "largest_admissible_disturbance", "condition3_holds", "ultimate_bound"), "notes"}."""
 
+def controller_settings(controller_json: str) -> dict[str, Any]:
+    """The controller config as the core reads it: every default filled in, matrices
+    written out as rows, "sample_period" and "prediction_horizon" None where the
+    scenario gives them. Raises ConfigError for an invalid config."""
+
 class Dnmpc:
     """The DNMPC of all agents of one scenario, stepped from Python."""
 

@@ -60,6 +60,14 @@ pub fn certify<'py>(py: Python<'py>, config: &PyConfig, controller_json: &str) -
     }
 }
 
+/// The controller config as the core reads it: every default filled in, matrices
+/// written out, h and T_p null where the scenario gives them.
+#[pyfunction]
+pub fn controller_settings<'py>(py: Python<'py>, controller_json: &str) -> PyResult<Bound<'py, PyAny>> {
+    let cfg = controller_from(py, controller_json)?;
+    json_to_py(py, &cfg.to_json())
+}
+
 /// The DNMPC of all agents of one scenario, stepped from Python.
 #[pyclass(name = "Dnmpc", module = "swarmpc._core")]
 pub struct PyDnmpc {
@@ -168,5 +176,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyDnmpc>()?;
     m.add_function(wrap_pyfunction!(run_dnmpc, m)?)?;
     m.add_function(wrap_pyfunction!(certify, m)?)?;
+    m.add_function(wrap_pyfunction!(controller_settings, m)?)?;
     Ok(())
 }
