@@ -1,7 +1,9 @@
-"""One test per condition a scenario config must satisfy (issue 2, section 1).
+"""One test per condition a scenario or controller config must satisfy.
 
 Each test breaks one condition of a valid config and checks that the ConfigError names
-the field path and the violated condition. Paths follow `agents[2].radius`.
+the field path and the violated condition. Paths follow `agents[2].radius`. A count
+outside its range is reported with the range, never clamped; a controller is checked
+against the scenario it is bound to (its h, agents and model) before anything runs.
 """
 
 from __future__ import annotations
@@ -12,7 +14,10 @@ import math
 import pytest
 
 import swarmpc
-from conftest import has_issue, issues_of
+from conftest import REPO, SCENARIOS, has_issue, issues_of
+
+CONTROLLERS = REPO / "configs" / "controllers"
+PAPER = SCENARIOS / "paper_unicycle.json"
 
 
 def test_base_configs_are_valid(rigid, unicycle):
@@ -244,8 +249,112 @@ def test_load_config_rejects_other_types():
         swarmpc.load_config(42)
 
 
+@pytest.mark.parametrize(
+    ("where", "value", "limit"),
+    [
+        (("timing", "substeps"), 0, "1..=1000"),
+        (("timing", "substeps"), 1001, "1..=1000"),
+        (("sensing", "rays"), 0, "1..=100000"),
+        (("sensing", "rays"), 2**32, "1..=100000"),
+        (("sensing", "max_points"), 0, "1..=10000"),
+        (("sensing", "max_points"), 10001, "1..=10000"),
+    ],
+)
+def test_a_count_outside_its_range_is_reported_not_clamped(unicycle, where, value, limit):
+    unicycle.setdefault(where[0], {})
+    _set(unicycle, where, value)
+    assert has_issue(issues_of(unicycle), ".".join(where), f"must be in {limit}", f"got {value}")
+
+
+def test_an_episode_shorter_than_one_control_step_is_rejected(unicycle):
+    unicycle["episode"]["duration"] = 0.04
+    assert has_issue(issues_of(unicycle), "episode.duration", "h/2", "got 0.04")
+
+
+# ------------------------------------------------------------------ controller configs
+
+
+def paper_controller() -> dict:
+    return json.loads((CONTROLLERS / "paper_dnmpc.json").read_text())
+
+
+def controller_issues(controller: dict, scenario=PAPER) -> list[tuple[str, str]]:
+    """The (path, message) issues of a controller bound to `scenario` (fails if it fits)."""
+    with pytest.raises(swarmpc.ConfigError) as info:
+        swarmpc.certify(scenario, controller=controller)
+    return [(str(p), str(m)) for p, m in info.value.issues]
+
+
+@pytest.mark.parametrize(
+    ("where", "value", "words"),
+    [
+        (("solver", "qp_max_iterations"), 20000, ["must be in 1..=10000", "got 20000"]),
+        (("solver", "qp_equilibrate_iterations"), 101, ["must be in 0..=100", "got 101"]),
+        (("solver", "max_iterations"), 0, ["must be in 1..=1000", "got 0"]),
+        (("theory", "samples"), 1_000_001, ["must be in 1..=1000000", "got 1000001"]),
+        (("communication", "delay_steps"), 1001, ["must be in 0..=1000", "got 1001"]),
+        (("intersample_points",), 17, ["must be in 1..=16", "got 17"]),
+        (("prediction_horizon",), 10.1, ["at most 100 steps", "101 steps"]),
+        (("prediction_horizon",), 0.65, ["integer multiple of h", "got 0.65"]),
+        (("inter_agent_stages",), 7, ["must be in 1..=6", "got 7"]),
+        (("solver", "hard_tube_intervals"), 7, ["must be in 0..=6", "got 7"]),
+        (("solver", "tube_penalty"), 2000.0, ["slack_penalty", "got 2000"]),
+        (("tightening",), {"schedule": [0.1, 0.2]}, ["one radius per stage (6)", "got 2"]),
+    ],
+)
+def test_a_controller_value_out_of_range_is_a_config_error_naming_the_field(where, value, words):
+    c = paper_controller()
+    _set(c, where, value)
+    path = ".".join(where) + (".schedule" if where == ("tightening",) else "")
+    assert has_issue(controller_issues(c), path, *words)
+
+
+def test_a_controller_without_sample_period_runs_at_the_scenarios_h():
+    for name in ("paper_dnmpc", "paper_dnmpc_authors_code", "rigid3d_dnmpc", "rigid_body_dnmpc"):
+        assert "sample_period" not in json.loads((CONTROLLERS / f"{name}.json").read_text()), name
+    cert = swarmpc.certify(SCENARIOS / "rigid3d_swap4.json", controller="rigid3d")
+    assert (cert["sample_period"], cert["prediction_horizon"], len(cert["agents"][0]["tube"])) == (0.05, 0.5, 10)
+
+
+def test_a_sample_period_other_than_the_scenarios_h_is_a_config_error():
+    c = paper_controller()
+    c["sample_period"] = 0.05
+    assert has_issue(controller_issues(c), "sample_period", "timing.control_period (0.1 s)", "got 0.05")
+    c["sample_period"] = 0.1
+    assert swarmpc.certify(PAPER, controller=c)["sample_period"] == 0.1
+
+
+def test_a_flow_order_that_is_not_a_permutation_of_the_agents_is_a_config_error():
+    from swarmpc.policies import DnmpcPolicy
+
+    c = paper_controller()
+    c["flow"]["order"] = [0, 1]
+    assert has_issue(controller_issues(c), "flow.order", "permutation", "0..3")
+    with pytest.raises(swarmpc.ConfigError, match="flow.order"):
+        DnmpcPolicy(swarmpc.World(swarmpc.load_config(PAPER)), controller=c)
+
+
+def test_a_controller_for_another_model_is_a_config_error_naming_the_model():
+    rigid = json.loads((CONTROLLERS / "rigid_body_dnmpc.json").read_text())
+    issues = controller_issues(rigid)
+    assert has_issue(issues, "cost.Q", "`unicycle` model has 3 states")
+    assert has_issue(issues, "cost.R", "`unicycle` model has 2 inputs")
+
+
 def _set(cfg, where, value):
     obj = cfg
     for key in where[:-1]:
         obj = obj[key]
     obj[where[-1]] = value
+
+
+def test_controller_settings_are_the_configs_resolved_values():
+    from swarmpc import _core
+
+    text = (CONTROLLERS / "rigid3d_dnmpc.json").read_text()
+    s = _core.controller_settings(text)
+    assert s["sample_period"] is None and s["prediction_horizon"] == 0.5
+    assert (s["solver"]["qp_solver"], s["solver"]["qp_lifted_states"], s["solver"]["qp_screening"]) == ("riccati", True, 0.1)
+    assert len(s["cost"]["Q"]) == 12 and s["intersample_points"] == 3
+    with pytest.raises(swarmpc.ConfigError, match="solver.qp_max_iterations"):
+        _core.controller_settings(json.dumps({**json.loads(text), "solver": {"qp_max_iterations": 0}}))
