@@ -171,15 +171,10 @@ impl ControllerConfig {
     }
 
     /// Parse and validate; a config that states h is also checked for its time grid
-    /// (the rest of the checks need the scenario: [`ControllerConfig::check_against`]).
+    /// (the other checks need the scenario: [`ControllerConfig::check_against`]).
     pub fn from_value(v: &Value) -> Result<ControllerConfig, ConfigError> {
         let mut w = Reader::default();
         let cfg = parse(&mut w, v);
-        if let Some(c) = &cfg {
-            if let Some(h) = c.sample_period {
-                c.time_grid(h, &mut w.issues);
-            }
-        }
         match cfg {
             Some(c) if w.issues.is_empty() => Ok(c),
             _ => {
@@ -201,27 +196,21 @@ impl ControllerConfig {
 
     /// The time grid at h, and the problems of T_p and of the counts that N bounds.
     fn time_grid(&self, h: f64, issues: &mut Vec<ConfigIssue>) -> Option<Horizon> {
-        let tp = self.prediction_horizon.unwrap_or(6.0 * h);
-        let ratio = tp / h;
-        let steps = ratio.round();
-        if (ratio - steps).abs() > 1e-6 || steps < 1.0 {
-            issues.push(issue(
-                "prediction_horizon",
-                format!("must be a positive integer multiple of h ({h} s), got {tp}"),
-            ));
-            return None;
+        let tp = prediction_horizon_or_default(self.prediction_horizon, h);
+        match horizon_steps(h, tp) {
+            Ok(steps) => {
+                self.stage_issues(steps, issues);
+                Some(Horizon { sample_period: h, prediction_horizon: tp, steps })
+            }
+            Err(i) => {
+                issues.push(i);
+                None
+            }
         }
-        if steps > MAX_HORIZON_STEPS as f64 {
-            issues.push(issue(
-                "prediction_horizon",
-                format!(
-                    "must be at most {MAX_HORIZON_STEPS} steps of h ({} s at h = {h} s), got {tp} ({steps} steps)",
-                    MAX_HORIZON_STEPS as f64 * h
-                ),
-            ));
-            return None;
-        }
-        let steps = steps as usize;
+    }
+
+    /// The counts that a horizon of `steps` stages bounds.
+    fn stage_issues(&self, steps: usize, issues: &mut Vec<ConfigIssue>) {
         issues.extend(tightening::schedule_issue(&self.tightening, steps));
         if let Some(k) = self.inter_agent_stages {
             if k > steps {
@@ -237,7 +226,6 @@ impl ControllerConfig {
                 format!("must be in 0..={steps} (the horizon's stages), got {}", self.solver.hard_tube_intervals),
             ));
         }
-        Some(Horizon { sample_period: h, prediction_horizon: tp, steps })
     }
 
     /// The time grid on a scenario whose h is `control_period`: `sample_period`, when
@@ -319,6 +307,30 @@ impl ControllerConfig {
     }
 }
 
+/// T_p as given, else 6 h.
+fn prediction_horizon_or_default(tp: Option<f64>, h: f64) -> f64 {
+    tp.unwrap_or(6.0 * h)
+}
+
+/// N = T_p / h, or the problem with T_p.
+fn horizon_steps(h: f64, tp: f64) -> Result<usize, ConfigIssue> {
+    let ratio = tp / h;
+    let steps = ratio.round();
+    if (ratio - steps).abs() > 1e-6 || steps < 1.0 {
+        return Err(issue("prediction_horizon", format!("must be a positive integer multiple of h ({h} s), got {tp}")));
+    }
+    if steps > MAX_HORIZON_STEPS as f64 {
+        return Err(issue(
+            "prediction_horizon",
+            format!(
+                "must be at most {MAX_HORIZON_STEPS} steps of h ({} s at h = {h} s), got {tp} ({steps} steps)",
+                MAX_HORIZON_STEPS as f64 * h
+            ),
+        ));
+    }
+    Ok(steps as usize)
+}
+
 /// An optional number > 0 at the top level; absent or null: `None`.
 fn optional_positive(w: &mut Reader, top: &Map<String, Value>, key: &str) -> Option<f64> {
     match top.get(key) {
@@ -340,6 +352,10 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
     let description = w.string_or(top, "", "description", "");
     let sample_period = optional_positive(w, top, "sample_period");
     let prediction_horizon = optional_positive(w, top, "prediction_horizon");
+    // with h in the file the time grid is checked at once, else when bound to a scenario
+    let steps = sample_period.and_then(|h| {
+        horizon_steps(h, prediction_horizon_or_default(prediction_horizon, h)).map_err(|i| w.issues.push(i)).ok()
+    });
     let (q, r, p) = weights::parse_cost(w, top);
     let terminal = terminal::parse_terminal(w, top, matches!(p, Some(TerminalWeight::Matrix(_))));
     let tightening = tightening::parse_tightening(w, top);
@@ -360,7 +376,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
     let solver = solver::parse_solver(w, top);
 
     let (q, r, p) = (q?, r?, p?);
-    Some(ControllerConfig {
+    let cfg = ControllerConfig {
         name,
         description,
         sample_period,
@@ -378,7 +394,11 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
         flow,
         communication,
         solver,
-    })
+    };
+    if let Some(steps) = steps {
+        cfg.stage_issues(steps, &mut w.issues);
+    }
+    Some(cfg)
 }
 
 #[cfg(test)]
