@@ -129,12 +129,12 @@ def run_rust(cfg: Any, controller: Path, steps: int, seed: int | None) -> dict:
 
 def build_casadi(cfg: Any, controller: Path, dual: bool, jit: bool, guard: bool = True) -> tuple[list, dict, float]:
     text = controller.read_text()
-    ctrl = json.loads(text)
+    ctrl = _core.controller_settings(text)  # every default as the core fills it in
     t0 = time.perf_counter()
     cert = _core.certify(cfg, text)
     opts = dict(IPOPT_OPTIONS, **(IPOPT_WARM if dual else {}))
     n_obs = max(1, int(np.asarray(cfg.obstacles).reshape(-1, 4).shape[0]))
-    agents = [CasadiAgent(cfg, ctrl, cert["agents"][i], i, n_obs, opts, dual_warm_start=dual, jit=jit, guard=guard)
+    agents = [CasadiAgent(cfg, ctrl, cert, i, n_obs, opts, dual_warm_start=dual, jit=jit, guard=guard)
               for i in range(cfg.n_agents)]
     return agents, ctrl, time.perf_counter() - t0
 

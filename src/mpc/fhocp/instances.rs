@@ -49,7 +49,7 @@ impl DnmpcController {
         // Constraints that no predicted point can reach are omitted (exactly: they are
         // inactive at every point). This needs an a-priori speed bound v̄ from the model
         // (the unicycle has one: |v| ≤ ‖u‖ ≤ ū): reach ≤ v̄·T_p.
-        let reach = self.speed_bound(view.input_bound).map(|v| v * self.cfg.prediction_horizon);
+        let reach = self.speed_bound(view.input_bound).map(|v| v * self.design.horizon.prediction_horizon);
         let rho_max = self.rho.iter().copied().fold(0.0, f64::max);
         let p0 = self.model.as_dyn().position(&view.state);
         let own_step = self.speed_bound(view.input_bound).map_or(0.0, |v| v * self.dt_sub);

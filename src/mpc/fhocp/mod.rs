@@ -147,9 +147,9 @@ impl DnmpcController {
                 message: format!("Q/R/P do not fit the model ({n} states, {m} inputs)"),
             });
         }
-        let horizon = cfg.horizon_steps;
+        let horizon = design.horizon.steps;
         let sub = cfg.intersample_points.max(1);
-        let dt_sub = cfg.sample_period / sub as f64;
+        let dt_sub = design.horizon.sample_period / sub as f64;
         let chol = design
             .p
             .clone()
@@ -177,7 +177,7 @@ impl DnmpcController {
             cfg.tightening.clone(),
             design.disturbance_bound,
             design.lipschitz_g,
-            cfg.sample_period,
+            design.horizon.sample_period,
         );
         // ρ is capped at a scale of the problem (1e3 m): beyond it every tightened set is
         // empty anyway, and the cap keeps the QP data well scaled (no huge finite b).
@@ -232,6 +232,10 @@ impl DnmpcController {
     }
     pub fn design(&self) -> &AgentDesign {
         &self.design
+    }
+    /// h [s], the scenario's control period (the design's time grid).
+    pub fn sample_period(&self) -> f64 {
+        self.design.horizon.sample_period
     }
 
     /// Forget the previous optimum (episode reset).
@@ -500,7 +504,7 @@ impl DnmpcController {
         let dynm = self.model.as_dyn();
         let plan = &mut out.plan;
         plan.agent = self.agent;
-        plan.step = (view.time / self.cfg.sample_period).round().max(0.0) as u64;
+        plan.step = (view.time / self.sample_period()).round().max(0.0) as u64;
         plan.start_time = view.time;
         plan.dt = self.dt_sub;
         plan.dim = dynm.position_indices().len();

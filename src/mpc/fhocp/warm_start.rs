@@ -14,7 +14,7 @@ impl DnmpcController {
     /// u = 0 keeps the state, the equilibrium of the goal's linearisation).
     pub(super) fn set_warm_start(&mut self, view: &LocalView) {
         let (n, m, big_n) = (self.n, self.m, self.horizon);
-        let h = self.cfg.sample_period;
+        let h = self.sample_period();
         let shifted = match self.previous {
             Some(t_prev) if (view.time - t_prev - h).abs() < 1e-6 * h.max(1.0) => {
                 self.ws.ubar[..(big_n - 1) * m].copy_from_slice(&self.ws.uprev[m..]);
@@ -67,7 +67,7 @@ impl DnmpcController {
             &view.state,
             &view.goal,
             view.input_bound,
-            self.cfg.sample_period,
+            self.sample_period(),
             self.sub,
             &mut self.ws.ucand,
         )
