@@ -30,7 +30,7 @@ impl DnmpcController {
     pub(super) fn merit(&self, zs: &[f64], us: &[f64], view: &LocalView, own_step: f64) -> (f64, f64, f64) {
         let (n, m) = (self.n, self.m);
         let dynm = self.model.as_dyn();
-        let h = self.cfg.sample_period;
+        let h = self.sample_period();
         let mut e = [0.0; crate::dynamics::MAX_STATE];
         let mut cost = 0.0;
         for k in 0..self.horizon {
@@ -87,7 +87,7 @@ impl DnmpcController {
         let (n, m, nu) = (self.n, self.m, self.horizon * self.m);
         let u = &self.ws.ucand;
         let dynm = self.model.as_dyn();
-        let h = self.cfg.sample_period;
+        let h = self.sample_period();
         let mut e = [0.0; crate::dynamics::MAX_STATE];
         let mut cost = 0.0;
         for k in 0..=self.horizon {

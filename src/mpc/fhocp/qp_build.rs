@@ -213,7 +213,7 @@ impl DnmpcController {
     fn lifted_cost(&mut self, view: &LocalView, soft: bool, nv_base: usize, nv: usize) {
         let (n, m, big_n, sub) = (self.n, self.m, self.horizon, self.sub);
         let nu = big_n * m;
-        let h = self.cfg.sample_period;
+        let h = self.sample_period();
         let zcol = |k: usize| nv_base + (k - 1) * n;
         let sym = |w: &[f64], i: usize, j: usize, d: usize| 0.5 * (w[i * d + j] + w[j * d + i]);
         let mut e = [0.0; crate::dynamics::MAX_STATE];
@@ -264,7 +264,7 @@ impl DnmpcController {
     fn condensed_cost(&mut self, view: &LocalView, soft: bool, nv: usize) {
         let (n, m, big_n, sub) = (self.n, self.m, self.horizon, self.sub);
         let nu = big_n * m;
-        let h = self.cfg.sample_period;
+        let h = self.sample_period();
         let mut e = [0.0; crate::dynamics::MAX_STATE];
         let dynm = self.model.as_dyn();
         let ws = &mut self.ws;

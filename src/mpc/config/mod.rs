@@ -1,0 +1,509 @@
+//! Controller configs (`configs/controllers/*.json`): serde_json in, a validated
+//! [`ControllerConfig`] out, with every problem reported at once at its field path
+//! (`cost.Q.matrix[1]: must have 3 elements, got 2`), in the style of the scenario
+//! configs (`crate::config`). Nothing out of range is clamped: it is reported with the
+//! range it violates.
+//!
+//! One file per section of the JSON, each with the section's types (a doc line per
+//! field: meaning, unit, default, valid range) and its parser: `weights` (`cost`),
+//! `terminal`, `tightening`, `theory`, `flow`, `communication` and `solver`. This file
+//! holds the top level and the checks against the scenario a controller is bound to
+//! ([`ControllerConfig::check_against`], which also resolves the time grid
+//! [`Horizon`]).
+//!
+//! Schema (all fields optional unless marked; units SI):
+//! ```json
+//! {
+//!   "name": "paper_dnmpc", "description": "...",
+//!   "sample_period": 0.1,            // h [s]; absent: the scenario's timing.control_period
+//!   "prediction_horizon": 0.6,       // T_p [s], an integer multiple of h
+//!   "cost": {"Q": .., "R": .., "P": ..},                                  // required, weights.rs
+//!   "terminal": {"constraint": "soft", "eps_omega": 0.0035, "eps_psi": 0.0582},  // terminal.rs
+//!   "tightening": "paper",                                                // tightening.rs
+//!   "theory": {"lipschitz_g": 8.5883, "lipschitz_v": "estimate", ..},     // theory.rs
+//!   "intersample_points": 4,         // constrained points per sampling interval
+//!   "inter_agent_stages": null,      // null: whole horizon; k: only the first k stages
+//!   "flow": {"mode": "sequential", "order": [2, 0, 1]},                   // flow.rs
+//!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},  // communication.rs
+//!   "solver": {"max_iterations": 3, "tube_penalty": 0.02, ..}             // solver.rs
+//! }
+//! ```
+
+mod communication;
+mod flow;
+mod solver;
+mod terminal;
+mod theory;
+mod tightening;
+mod weights;
+
+pub use communication::{Communication, MAX_DELAY_STEPS};
+pub use flow::FlowMode;
+pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
+pub use terminal::TerminalConstraint;
+pub use theory::{Constant, Theory, MAX_THEORY_SAMPLES};
+pub use tightening::Tightening;
+pub use weights::{SquareMatrix, TerminalWeight};
+
+use serde_json::{Map, Value};
+
+use crate::config::reader::Reader;
+use crate::config::{ConfigError, ConfigIssue, Scenario};
+
+/// Upper bound of N = T_p / h: the condensed QP's sensitivities hold (N·M + 1)·n·N·m
+/// numbers per agent (about 90 MB at N = 100, M = 16 for the 6-DOF body) and its Hessian
+/// is dense in N·m; NMPC horizons are tens of steps (the shipped ones 6 and 10).
+pub const MAX_HORIZON_STEPS: usize = 100;
+
+/// Upper bound of `intersample_points`: the rows of the QP grow with N·M, and 16 points
+/// per interval already resolve the motion between samples finer than the plant's
+/// substeps do.
+pub const MAX_INTERSAMPLE_POINTS: u64 = 16;
+
+/// The controller's time grid on one scenario, resolved by
+/// [`ControllerConfig::check_against`]: every part of the controller reads h, T_p and
+/// N from here.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Horizon {
+    /// h [s]: the scenario's `timing.control_period`.
+    pub sample_period: f64,
+    /// T_p [s].
+    pub prediction_horizon: f64,
+    /// N = T_p / h, in 1..=[`MAX_HORIZON_STEPS`].
+    pub steps: usize,
+}
+
+/// A validated controller config (per-agent settings, shared by all agents of a run).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerConfig {
+    /// `name`: label in reports and certificates (default `"dnmpc"`).
+    pub name: String,
+    /// `description`: free text (default empty).
+    pub description: String,
+    /// `sample_period`: h [s], > 0. `None` (absent or null, the default): the
+    /// `timing.control_period` of the scenario the controller is bound to; a value must
+    /// equal that period (the scenario's h is the one number that is used).
+    pub sample_period: Option<f64>,
+    /// `prediction_horizon`: T_p [s], an integer multiple N·h of h with N in
+    /// 1..=[`MAX_HORIZON_STEPS`]; `None` (absent or null, the default): 6 h.
+    pub prediction_horizon: Option<f64>,
+    /// `cost.Q`: Q of F(e, u) = eᵀQe + uᵀRu (eq. F_i_def), n×n symmetric positive
+    /// definite; required.
+    pub q: SquareMatrix,
+    /// `cost.R`: R, m×m symmetric positive definite; required.
+    pub r: SquareMatrix,
+    /// `cost.P`: P of V(e) = eᵀPe (eq. V_i_def), n×n symmetric positive definite or
+    /// `"lqr"`; required.
+    pub p: TerminalWeight,
+    /// `terminal.constraint` (default soft).
+    pub terminal_constraint: TerminalConstraint,
+    /// `terminal.eps_omega`: ε_Ω > 0, < ε_Ψ; `None` with P = "lqr": chosen by the
+    /// certificate (largest value meeting Theorem condition 3). Required with a user P
+    /// unless the terminal constraint is off.
+    pub eps_omega: Option<f64>,
+    /// `terminal.eps_psi`: ε_Ψ > 0; `None` with P = "lqr": computed by the certificate.
+    pub eps_psi: Option<f64>,
+    /// `tightening` (default `"paper"`).
+    pub tightening: Tightening,
+    /// `theory`.
+    pub theory: Theory,
+    /// `intersample_points`: M, the constrained points per sampling interval; in
+    /// 1..=[`MAX_INTERSAMPLE_POINTS`], default 4.
+    pub intersample_points: usize,
+    /// `inter_agent_stages`: collision and connectivity constraints on the first k stages
+    /// only, k in 1..=N; `None` (null, the default): on every stage.
+    pub inter_agent_stages: Option<usize>,
+    /// `flow` (default sequential in index order).
+    pub flow: FlowMode,
+    /// `communication` (default: no faults).
+    pub communication: Communication,
+    /// `solver`.
+    pub solver: SolverSettings,
+}
+
+const TOP_KEYS: &[&str] = &[
+    "name",
+    "description",
+    "sample_period",
+    "prediction_horizon",
+    "cost",
+    "terminal",
+    "tightening",
+    "theory",
+    "intersample_points",
+    "inter_agent_stages",
+    "flow",
+    "communication",
+    "solver",
+];
+
+fn issue(path: &str, message: String) -> ConfigIssue {
+    ConfigIssue { path: path.into(), message }
+}
+
+impl ControllerConfig {
+    pub fn from_json_str(text: &str) -> Result<ControllerConfig, ConfigError> {
+        let value: Value = serde_json::from_str(text).map_err(|e| ConfigError::Syntax {
+            line: e.line(),
+            column: e.column(),
+            message: e.to_string(),
+        })?;
+        ControllerConfig::from_value(&value)
+    }
+
+    pub fn from_path(path: &std::path::Path) -> Result<ControllerConfig, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::Io { path: path.display().to_string(), message: e.to_string() })?;
+        ControllerConfig::from_json_str(&text)
+    }
+
+    /// The paper's section 5 controller (`configs/controllers/paper_dnmpc.json`),
+    /// compiled in so that tests and the CLI need no file.
+    pub fn paper() -> ControllerConfig {
+        ControllerConfig::from_json_str(include_str!("../../../configs/controllers/paper_dnmpc.json"))
+            .expect("the bundled paper controller config is valid")
+    }
+
+    /// The 6-DOF rigid-body controller (`configs/controllers/rigid_body_dnmpc.json`).
+    pub fn rigid_body() -> ControllerConfig {
+        ControllerConfig::from_json_str(include_str!("../../../configs/controllers/rigid_body_dnmpc.json"))
+            .expect("the bundled rigid-body controller config is valid")
+    }
+
+    /// Parse and validate; a config that states h is also checked for its time grid
+    /// (the other checks need the scenario: [`ControllerConfig::check_against`]).
+    pub fn from_value(v: &Value) -> Result<ControllerConfig, ConfigError> {
+        let mut w = Reader::default();
+        let cfg = parse(&mut w, v);
+        match cfg {
+            Some(c) if w.issues.is_empty() => Ok(c),
+            _ => {
+                if w.issues.is_empty() {
+                    w.err("", "invalid controller config");
+                }
+                Err(ConfigError::Invalid(w.issues))
+            }
+        }
+    }
+
+    /// Input dimension implied by R, state dimension implied by Q.
+    pub fn n_state(&self) -> usize {
+        self.q.dim
+    }
+    pub fn n_input(&self) -> usize {
+        self.r.dim
+    }
+
+    /// The time grid at h, and the problems of T_p and of the counts that N bounds.
+    fn time_grid(&self, h: f64, issues: &mut Vec<ConfigIssue>) -> Option<Horizon> {
+        let tp = prediction_horizon_or_default(self.prediction_horizon, h);
+        match horizon_steps(h, tp) {
+            Ok(steps) => {
+                self.stage_issues(steps, issues);
+                Some(Horizon { sample_period: h, prediction_horizon: tp, steps })
+            }
+            Err(i) => {
+                issues.push(i);
+                None
+            }
+        }
+    }
+
+    /// The counts that a horizon of `steps` stages bounds.
+    fn stage_issues(&self, steps: usize, issues: &mut Vec<ConfigIssue>) {
+        issues.extend(tightening::schedule_issue(&self.tightening, steps));
+        if let Some(k) = self.inter_agent_stages {
+            if k > steps {
+                issues.push(issue(
+                    "inter_agent_stages",
+                    format!("must be in 1..={steps} (the horizon's stages), got {k}"),
+                ));
+            }
+        }
+        if self.solver.hard_tube_intervals > steps {
+            issues.push(issue(
+                "solver.hard_tube_intervals",
+                format!("must be in 0..={steps} (the horizon's stages), got {}", self.solver.hard_tube_intervals),
+            ));
+        }
+    }
+
+    /// The time grid on a scenario whose h is `control_period`: `sample_period`, when
+    /// given, must equal it.
+    pub fn horizon(&self, control_period: f64) -> Result<Horizon, ConfigError> {
+        let mut issues = Vec::new();
+        let horizon = self.horizon_into(control_period, &mut issues);
+        match horizon {
+            Some(h) if issues.is_empty() => Ok(h),
+            _ => Err(ConfigError::Invalid(issues)),
+        }
+    }
+
+    fn horizon_into(&self, control_period: f64, issues: &mut Vec<ConfigIssue>) -> Option<Horizon> {
+        if let Some(h) = self.sample_period {
+            if (h - control_period).abs() > 1e-9 {
+                issues.push(issue(
+                    "sample_period",
+                    format!(
+                        "must equal the scenario's timing.control_period ({control_period} s) or be left out, got {h}"
+                    ),
+                ));
+            }
+        }
+        self.time_grid(control_period, issues)
+    }
+
+    /// Check that this config fits a scenario (its model's dimensions, its agents, its
+    /// control period) and resolve the time grid; called whenever a controller is
+    /// built or certified for a scenario.
+    pub fn check_against(&self, scenario: &Scenario) -> Result<Horizon, ConfigError> {
+        let model = scenario.model();
+        let (n_state, n_input, name) = (model.n_state(), model.n_input(), model.name());
+        let mut issues = Vec::new();
+        if self.q.dim != n_state {
+            issues.push(issue(
+                "cost.Q",
+                format!("is {0}×{0} but the scenario's `{name}` model has {n_state} states", self.q.dim),
+            ));
+        }
+        if self.r.dim != n_input {
+            issues.push(issue(
+                "cost.R",
+                format!("is {0}×{0} but the scenario's `{name}` model has {n_input} inputs", self.r.dim),
+            ));
+        }
+        if let TerminalWeight::Matrix(p) = &self.p {
+            if p.dim != n_state {
+                issues.push(issue(
+                    "cost.P",
+                    format!("is {0}×{0} but the scenario's `{name}` model has {n_state} states", p.dim),
+                ));
+            }
+        }
+        issues.extend(flow::order_issues(&self.flow, scenario.n_agents()));
+        let horizon = self.horizon_into(scenario.timing.control_period, &mut issues);
+        match horizon {
+            Some(h) if issues.is_empty() => Ok(h),
+            _ => Err(ConfigError::Invalid(issues)),
+        }
+    }
+
+    /// The config as JSON (resolved values; matrices written out; h and T_p as given,
+    /// null when taken from the scenario).
+    pub fn to_json(&self) -> Value {
+        serde_json::json!({
+            "name": self.name, "description": self.description,
+            "sample_period": self.sample_period, "prediction_horizon": self.prediction_horizon,
+            "cost": weights::cost_to_json(&self.q, &self.r, &self.p),
+            "terminal": terminal::terminal_to_json(self.terminal_constraint, self.eps_omega, self.eps_psi),
+            "tightening": tightening::tightening_to_json(&self.tightening),
+            "theory": theory::theory_to_json(&self.theory),
+            "intersample_points": self.intersample_points,
+            "inter_agent_stages": self.inter_agent_stages,
+            "flow": flow::flow_to_json(&self.flow),
+            "communication": communication::communication_to_json(&self.communication),
+            "solver": solver::solver_to_json(&self.solver),
+        })
+    }
+}
+
+/// T_p as given, else 6 h.
+fn prediction_horizon_or_default(tp: Option<f64>, h: f64) -> f64 {
+    tp.unwrap_or(6.0 * h)
+}
+
+/// N = T_p / h, or the problem with T_p.
+fn horizon_steps(h: f64, tp: f64) -> Result<usize, ConfigIssue> {
+    let ratio = tp / h;
+    let steps = ratio.round();
+    if (ratio - steps).abs() > 1e-6 || steps < 1.0 {
+        return Err(issue("prediction_horizon", format!("must be a positive integer multiple of h ({h} s), got {tp}")));
+    }
+    if steps > MAX_HORIZON_STEPS as f64 {
+        return Err(issue(
+            "prediction_horizon",
+            format!(
+                "must be at most {MAX_HORIZON_STEPS} steps of h ({} s at h = {h} s), got {tp} ({steps} steps)",
+                MAX_HORIZON_STEPS as f64 * h
+            ),
+        ));
+    }
+    Ok(steps as usize)
+}
+
+/// An optional number > 0 at the top level; absent or null: `None`.
+fn optional_positive(w: &mut Reader, top: &Map<String, Value>, key: &str) -> Option<f64> {
+    match top.get(key) {
+        None | Some(Value::Null) => None,
+        Some(v) => match w.number(v, key) {
+            Some(x) if x > 0.0 => Some(x),
+            Some(x) => {
+                w.err(key, format!("must be > 0, got {x}"));
+                None
+            }
+            None => None,
+        },
+    }
+}
+
+fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
+    let top = w.object(v, "", TOP_KEYS)?;
+    let name = w.string_or(top, "", "name", "dnmpc");
+    let description = w.string_or(top, "", "description", "");
+    let sample_period = optional_positive(w, top, "sample_period");
+    let prediction_horizon = optional_positive(w, top, "prediction_horizon");
+    // with h in the file the time grid is checked at once, else when bound to a scenario
+    let steps = sample_period.and_then(|h| {
+        horizon_steps(h, prediction_horizon_or_default(prediction_horizon, h)).map_err(|i| w.issues.push(i)).ok()
+    });
+    let (q, r, p) = weights::parse_cost(w, top);
+    let terminal = terminal::parse_terminal(w, top, matches!(p, Some(TerminalWeight::Matrix(_))));
+    let tightening = tightening::parse_tightening(w, top);
+    let theory = theory::parse_theory(w, top);
+    let intersample_points = w.count_or(top, "", "intersample_points", 4, 1..=MAX_INTERSAMPLE_POINTS) as usize;
+    let inter_agent_stages = match top.get("inter_agent_stages") {
+        None | Some(Value::Null) => None,
+        Some(v) => match v.as_u64() {
+            Some(k) if k >= 1 => Some(k as usize),
+            _ => {
+                w.err("inter_agent_stages", format!("must be null (whole horizon) or an integer >= 1, got {v}"));
+                None
+            }
+        },
+    };
+    let flow = flow::parse_flow(w, top);
+    let communication = communication::parse_communication(w, top);
+    let solver = solver::parse_solver(w, top);
+
+    let (q, r, p) = (q?, r?, p?);
+    let cfg = ControllerConfig {
+        name,
+        description,
+        sample_period,
+        prediction_horizon,
+        q,
+        r,
+        p,
+        terminal_constraint: terminal.constraint,
+        eps_omega: terminal.eps_omega,
+        eps_psi: terminal.eps_psi,
+        tightening,
+        theory,
+        intersample_points,
+        inter_agent_stages,
+        flow,
+        communication,
+        solver,
+    };
+    if let Some(steps) = steps {
+        cfg.stage_issues(steps, &mut w.issues);
+    }
+    Some(cfg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_config_is_the_authors_symmetrised_matrices() {
+        let c = ControllerConfig::paper();
+        assert_eq!(c.horizon(0.1).unwrap().steps, 6);
+        let TerminalWeight::Matrix(p) = &c.p else { panic!("P is a matrix") };
+        // The paper prints λ_max(P) = 0.4710: that is σ_max of the unsymmetrised 0.5·M.
+        // The quadratic form's matrix (0.5·M symmetrised) has λ_max = 0.4669.
+        let lmax = p.to_nalgebra().symmetric_eigenvalues().max();
+        assert!((lmax - 0.4669).abs() < 1e-4, "λ_max(P) = {lmax}");
+        let m: nalgebra::DMatrix<f64> = nalgebra::DMatrix::from_row_slice(
+            3,
+            3,
+            &[0.7349, 0.0506, 0.0034, 0.1260, 0.7349, 0.0710, 0.2113, 0.1336, 0.7349],
+        ) * 0.5;
+        let smax: f64 = m.singular_values().max();
+        assert!((smax - 0.4710).abs() < 1e-4);
+        assert!((c.q.get(0, 1) - 0.7 * 0.5 * (0.0506 + 0.1260)).abs() < 1e-12);
+        assert!((c.r.get(0, 0) - 0.025).abs() < 1e-12 && (c.r.get(1, 1) - 0.005).abs() < 1e-12);
+        assert_eq!(c.flow, FlowMode::Sequential { order: Some(vec![2, 0, 1]) });
+        let rb = ControllerConfig::rigid_body();
+        assert_eq!(rb.horizon(0.1).unwrap().steps, 10);
+        assert_eq!(rb.p, TerminalWeight::Lqr);
+        // round trip through to_json
+        let back = ControllerConfig::from_value(&c.to_json()).unwrap();
+        assert_eq!(back.q, c.q);
+        assert_eq!(back.tightening, c.tightening);
+    }
+
+    #[test]
+    fn bad_values_are_reported_with_field_paths() {
+        let text = r#"{"sample_period": 0.1, "prediction_horizon": 0.25,
+            "cost": {"Q": [[1, 2], [0, 1]], "R": {"diag": [1, -1]}, "P": "lqq"},
+            "terminal": {"constraint": "firm"}, "tightening": {"schedule": [0.1, -1]},
+            "flow": {"mode": "sequential", "order": [0, 0]}, "solver": {"max_iterations": 0}, "extra": 1}"#;
+        let err = ControllerConfig::from_json_str(text).unwrap_err();
+        let paths: Vec<String> = err.issues().iter().map(|i| i.path.clone()).collect();
+        for want in [
+            "prediction_horizon",
+            "cost.Q",
+            "cost.R",
+            "cost.P",
+            "terminal.constraint",
+            "tightening.schedule[1]",
+            "flow.order[1]",
+            "solver.max_iterations",
+            "extra",
+        ] {
+            assert!(paths.iter().any(|p| p == want), "missing {want} in {paths:?}");
+        }
+        assert!(matches!(ControllerConfig::from_json_str("{"), Err(ConfigError::Syntax { .. })));
+    }
+
+    /// The paper controller with its `solver` object replaced by `solver` (JSON).
+    fn with(solver: &str) -> Result<ControllerConfig, ConfigError> {
+        let mut v: Value = serde_json::from_str(include_str!("../../../configs/controllers/paper_dnmpc.json")).unwrap();
+        v["solver"] = serde_json::from_str(solver).unwrap();
+        ControllerConfig::from_value(&v)
+    }
+
+    #[test]
+    fn time_budget_is_off_unless_set_and_must_be_positive() {
+        assert_eq!(ControllerConfig::paper().solver.time_budget, None);
+        assert_eq!(with(r#"{}"#).unwrap().solver.time_budget, None);
+        assert_eq!(with(r#"{"time_budget": null}"#).unwrap().solver.time_budget, None);
+        assert_eq!(with(r#"{"time_budget": 0.25}"#).unwrap().solver.time_budget, Some(0.25));
+        let err = with(r#"{"time_budget": 0}"#).unwrap_err();
+        assert!(err.issues().iter().any(|i| i.path == "solver.time_budget"), "{err:?}");
+        // the round trip keeps "no budget"
+        let c = with(r#"{"time_budget": null}"#).unwrap();
+        assert_eq!(ControllerConfig::from_value(&c.to_json()).unwrap().solver.time_budget, None);
+    }
+
+    #[test]
+    fn qp_screening_and_the_structured_solver_are_validated() {
+        assert_eq!(ControllerConfig::paper().solver.qp_screening, Some(0.1));
+        // screening is on by default, as in every shipped controller; null turns it off
+        assert_eq!(with(r#"{}"#).unwrap().solver.qp_screening, Some(0.1));
+        assert_eq!(with(r#"{"qp_screening": null}"#).unwrap().solver.qp_screening, None);
+        assert_eq!(with(r#"{"qp_screening": 0}"#).unwrap().solver.qp_screening, Some(0.0));
+        for bad in [r#"{"qp_screening": -0.1}"#, r#"{"qp_screening": "far"}"#] {
+            let err = with(bad).unwrap_err();
+            assert!(err.issues().iter().any(|i| i.path == "solver.qp_screening"), "{bad}: {err:?}");
+        }
+        let err = with(r#"{"qp_solver": "riccati", "qp_lifted_states": false}"#).unwrap_err();
+        assert!(
+            err.issues().iter().any(|i| i.path == "solver.qp_solver" && i.message.contains("qp_lifted_states")),
+            "{err:?}"
+        );
+        // the condensed QP alone names the solver it needs
+        let err = with(r#"{"qp_lifted_states": false}"#).unwrap_err();
+        assert!(
+            err.issues().iter().any(|i| i.path == "solver.qp_lifted_states" && i.message.contains("clarabel")),
+            "{err:?}"
+        );
+        assert!(with(r#"{"qp_lifted_states": false, "qp_solver": "clarabel"}"#).is_ok());
+        let err = with(r#"{"qp_solver": "osqp"}"#).unwrap_err();
+        assert!(err.issues().iter().any(|i| i.path == "solver.qp_solver"), "{err:?}");
+        // the round trip keeps the margin
+        let c = ControllerConfig::paper();
+        assert_eq!(ControllerConfig::from_value(&c.to_json()).unwrap().solver.qp_screening, Some(0.1));
+    }
+}
