@@ -193,7 +193,7 @@ class World:
     def config(self) -> Config: ...
 
 # The DNMPC (src/mpc/, binding src/python/mpc.rs). `controller_json` is the text of a
-# controller config (configs/controllers/*.json); `swarmpc.mpc` resolves names and paths.
+# controller config (configs/controllers/*.json); `swarmpc.controllers` resolves names and paths.
 
 def run_dnmpc(
     config: Config,
