@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """DNMPC benchmark: the Rust controller (SCP; its QPs solved by the stage-structured
 interior point of src/mpc/qp/, Clarabel as the fallback) against the same
-FHOCP formulated in CasADi and solved by IPOPT (bench/casadi_fhocp.py), issue 4.
+FHOCP formulated in CasADi and solved by IPOPT (bench/casadi_fhocp.py).
 
 Both controllers drive the same plant (a `swarmpc.World`: Rapier, same disturbance,
 same seed) in the paper's sequential flow, each agent reading only its local view and
@@ -298,7 +298,7 @@ def print_report(res: dict) -> None:
                              f"  solves with more obstacle estimates than slots {r['solves_with_dropped_obstacles']}")
                 print(f"{'':<34}{ctl:<8}status {r['status']}  fallbacks {fb}{extra}")
     print()
-    print("== targets (issue 4) ==")
+    print("== targets ==")
     for t in res["targets"]:
         print(f"  [{'met' if t['met'] else 'MISSED' if t['met'] is not None else 'n/a'}] {t['name']}: {t['value']}")
 

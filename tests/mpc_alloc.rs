@@ -1,4 +1,4 @@
-//! "The loop allocates nothing" (issue 4) as a check: a counting global allocator
+//! "The loop allocates nothing" as a check: a counting global allocator
 //! counts the heap allocations made on this thread inside
 //! `DnmpcController::solve_into` during the paper scenario's closed loop (nominal plant,
 //! sequential flow, plans exchanged), with the workspaces sized once

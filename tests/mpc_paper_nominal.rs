@@ -26,9 +26,9 @@ fn paper_scenario_keeps_connectivity_clearance_and_input_bound_between_samples()
 }
 
 /// The paper's claim that all agents reach their goals, with the paper's whole-horizon
-/// inter-agent and connectivity constraints (it used to deadlock in front of the
-/// obstacle gap while the tube part of late-stage violations was charged the full
-/// penalty; see `solver.hard_tube_intervals` / `tube_penalty` in the config).
+/// inter-agent and connectivity constraints. The agents deadlock in front of the obstacle
+/// gap when the tube part of late-stage violations is charged the full penalty, which is
+/// why `solver.hard_tube_intervals` / `tube_penalty` exist (see the config).
 #[test]
 fn paper_scenario_reaches_all_goals_in_10s() {
     let scenario = paper_scenario(10.0);

@@ -221,7 +221,7 @@ class Dnmpc:
     def eps_omega(self) -> list[float]:
         """ε_Ω of each agent's terminal set."""
 
-# --- The learning task and batched worlds (src/batch.rs, src/observation.rs; issue 3) ---
+# --- The learning task and batched worlds (src/task/) ---
 
 _F32 = npt.NDArray[np.float32]
 

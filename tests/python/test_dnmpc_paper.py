@@ -20,10 +20,10 @@ from conftest import SCENARIOS
 
 PAPER = SCENARIOS / "paper_unicycle.json"
 EPS = 0.01
-# The Rust DNMPC (src/mpc/) is still being tuned; a claim the committed DNMPC does not
-# meet yet is xfail(strict=True) with the measured numbers, so that meeting it fails
-# the marker and the marker goes. The assertions are the paper's, not loosened.
-IN_PROGRESS = "Rust DNMPC in progress, measured with the structured QP solver (Dec 13): "
+# A claim the DNMPC does not meet is xfail(strict=True) with the measured numbers, so that
+# meeting it fails the marker and the marker goes. The assertions are the paper's, not
+# loosened.
+NOT_MET = "not met by the DNMPC with the structured QP solver: "
 
 # ‖u‖ ≤ ū up to the interior-point solver's feasibility tolerance (the world projects
 # anything beyond onto the ball and counts it as saturation).
@@ -135,7 +135,7 @@ def test_lyapunov_falls_below_eps_omega_and_stays_there_in_10s(run10):
 
 @pytest.mark.slow
 def test_lyapunov_stays_below_eps_omega_once_entered_through_100s(run100):
-    # Met, but narrowly (Dec 13): the agents enter Ω at 2.2-2.5 s and stay; agent 0's
+    # Met, but narrowly: the agents enter Ω at 2.2-2.5 s and stay; agent 0's
     # largest V after entry is 0.003494 at 97.3 s against ε_Ω = 0.0035, and its per-10 s
     # peak creeps up (0.0014 at 10-20 s to 0.0035 at 90-100 s). The unicycle's
     # linearisation at rest is not stabilizable, so no theorem holds V down: the zero-mean
@@ -173,7 +173,7 @@ def _assert_every_10s_claim(run):
     _assert_enters_and_stays(run)
 
 
-@pytest.mark.xfail(strict=True, reason=IN_PROGRESS + "authors'-code variant: obstacle min margin 0.00992 < ε (1 tight substep, agent 3 passing its obstacle near 0.7 s; no hard violation): the paper's w̄ = 0.1 sizes the tube, but w = 0.1 sin(2t)[1,1,1] has 2-norm up to 0.1·√3, so the real deviation can exceed ρ(s); with w̄ = 0.1·√3 the variant meets every claim (next test)")
+@pytest.mark.xfail(strict=True, reason=NOT_MET + "authors'-code variant: obstacle min margin 0.00992 < ε (1 tight substep, agent 3 passing its obstacle near 0.7 s; no hard violation): the paper's w̄ = 0.1 sizes the tube, but w = 0.1 sin(2t)[1,1,1] has 2-norm up to 0.1·√3, so the real deviation can exceed ρ(s); with w̄ = 0.1·√3 the variant meets every claim (next test)")
 def test_the_authors_code_variant_meets_every_10s_claim(config):
     # The authors' MATLAB choice: inter-agent constraints on the first 2 of 6 stages only
     # (configs/controllers/paper_dnmpc_authors_code.json). Every other value is the paper's.

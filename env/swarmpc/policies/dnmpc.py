@@ -116,8 +116,8 @@ class DnmpcPolicy:
         self._require()
         # A fresh core controller (~35 ms for the paper scenario) besides `Dnmpc.reset`:
         # an episode must not depend on the ones before it, whatever solver state the
-        # core keeps (at 5a637f4 its reset alone left the next episode's first inputs
-        # ~1e-9 off; tests/python/test_dnmpc_policy.py checks the core's reset as well).
+        # core keeps (tests/python/test_dnmpc_policy.py checks that the core's reset alone
+        # gives the same episodes too).
         self._bind(self._world)
         self.core.reset(seed)
         self.last_diagnostics = None
