@@ -92,9 +92,7 @@ def rigid_body_f(mass: float, inertia: np.ndarray, gravity: np.ndarray):
         w = z[9:12]
         sp, cp, st, ct = ca.sin(phi), ca.cos(phi), ca.sin(theta), ca.cos(theta)
         tt = st / ct
-        eul = ca.vertcat(w[0] + sp * tt * w[1] + cp * tt * w[2],
-                         cp * w[1] - sp * w[2],
-                         (sp * w[1] + cp * w[2]) / ct)
+        eul = ca.vertcat(w[0] + sp * tt * w[1] + cp * tt * w[2], cp * w[1] - sp * w[2], (sp * w[1] + cp * w[2]) / ct)
         acc = ca.vertcat(*[u[i] / mass + gravity[i] for i in range(3)])
         iw = ca.vertcat(*[inertia[i] * w[i] for i in range(3)])
         gyro = ca.cross(w, iw)
@@ -119,9 +117,18 @@ class CasadiAgent:
     every default filled in) and ``certificate`` its certificate on ``config``.
     """
 
-    def __init__(self, config: Any, controller: dict, certificate: dict, agent: int,
-                 n_obstacle_slots: int, ipopt_options: dict, dual_warm_start: bool = False,
-                 jit: bool = False, guard: bool = True) -> None:
+    def __init__(
+        self,
+        config: Any,
+        controller: dict,
+        certificate: dict,
+        agent: int,
+        n_obstacle_slots: int,
+        ipopt_options: dict,
+        dual_warm_start: bool = False,
+        jit: bool = False,
+        guard: bool = True,
+    ) -> None:
         self.i = agent
         self.model = config.model
         n, m = config.n_state, config.n_input
@@ -130,7 +137,7 @@ class CasadiAgent:
         # h and T_p as the Rust controller resolved them (h is the scenario's)
         h = float(certificate["sample_period"])
         self.h = h
-        self.N = N = int(round(float(certificate["prediction_horizon"]) / h))
+        self.N = N = round(float(certificate["prediction_horizon"]) / h)
         self.M = M = int(controller["intersample_points"])
         self.P = P = N * M
         self.dt = dt = h / M
@@ -164,9 +171,20 @@ class CasadiAgent:
         else:
             stages = list(tight["schedule"])
             x = s_times / h
-            at = lambda k: 0.0 if k == 0 else stages[min(k - 1, len(stages) - 1)]
-            rho = np.array([at(int(np.floor(v))) * (1 - (v - np.floor(v))) + at(int(np.floor(v)) + 1) * (v - np.floor(v))
-                            for v in x]) if stages else np.zeros(P + 1)
+
+            def at(k):
+                return 0.0 if k == 0 else stages[min(k - 1, len(stages) - 1)]
+
+            rho = (
+                np.array(
+                    [
+                        at(int(np.floor(v))) * (1 - (v - np.floor(v))) + at(int(np.floor(v)) + 1) * (v - np.floor(v))
+                        for v in x
+                    ]
+                )
+                if stages
+                else np.zeros(P + 1)
+            )
         self.rho = np.minimum(rho, RHO_CAP)
         self.ubar = float(config.input_bounds[agent])
         self.radius = float(config.radii[agent])
@@ -176,8 +194,9 @@ class CasadiAgent:
         if self.model == "unicycle":
             self.f = unicycle_f
         else:
-            self.f = rigid_body_f(float(config.masses[agent]), np.asarray(config.inertias[agent]),
-                                  np.asarray(config.gravity[agent]))
+            self.f = rigid_body_f(
+                float(config.masses[agent]), np.asarray(config.inertias[agent]), np.asarray(config.gravity[agent])
+            )
         self.dual_warm_start = dual_warm_start
         self.guard = guard
         t0 = time.perf_counter()
@@ -241,7 +260,7 @@ class CasadiAgent:
         x0 = param("x0", n)
         goal = param("goal", n)
         centres, bt, bn = {}, {}, {}
-        for q, (kind, j) in enumerate(self.inst):
+        for q, (kind, _j) in enumerate(self.inst):
             if kind == "pitch":
                 continue
             centres[q] = ca.reshape(param(f"c{q}", dim * P), dim, P)
@@ -293,7 +312,10 @@ class CasadiAgent:
         self.x_slices = [slice(b.start + m, b.start + m + n) for b in self.x_blocks]
 
         Qd, Rd, Pd = ca.DM(self.Q), ca.DM(self.R), ca.DM(self.Pm)
-        err = lambda zs: zs - goal
+
+        def err(zs):
+            return zs - goal
+
         pidx = self.position_indices
         lim = math.pi / 2 - self.eps
 
@@ -314,7 +336,7 @@ class CasadiAgent:
         g, lbg, ubg = [], [], []
         self.g_blocks: list[slice] = []
         goff = 0
-        states = [x0] + Xk
+        states = [x0, *Xk]
         for k in range(N):
             gstart = goff
             e = err(states[k])
@@ -325,9 +347,9 @@ class CasadiAgent:
             ubg += [0.0] * n
             g.append(ca.dot(Uk[k], Uk[k]))
             lbg.append(-np.inf)
-            ubg.append(self.ubar ** 2)
+            ubg.append(self.ubar**2)
             goff += n + 1
-            for q, (kind, j) in enumerate(self.inst):
+            for q, (kind, _j) in enumerate(self.inst):
                 wq = Wk[k][q]
                 tq = Tk[k][q] if Tk[k] is not None else None
                 for jj in range(1, M + 1):
@@ -375,7 +397,7 @@ class CasadiAgent:
             e = err(zr[:, k * M])
             Jr += self.h * (ca.mtimes([e.T, Qd, e]) + ca.mtimes([Us[:, k].T, Rd, Us[:, k]]))
             lam_k = self.lam_nom if k < self.hard else self.lam_tube
-            for q, (kind, j) in enumerate(self.inst):
+            for q, (kind, _j) in enumerate(self.inst):
                 w_viol, t_viol = 0, 0
                 for jj in range(1, M + 1):
                     s = k * M + jj
@@ -415,7 +437,7 @@ class CasadiAgent:
         lam_g = lam_x = None
         if shifted:
             prev = self.prev
-            U[:N - 1] = prev["U"][1:]
+            U[: N - 1] = prev["U"][1:]
             if self.K is not None:
                 zs = np.asarray(self.rollout_fn(x0, U.T))
                 e = zs[:, (N - 1) * self.M] - np.asarray(view["goal"], dtype=float)
@@ -438,7 +460,7 @@ class CasadiAgent:
                     sx, dx = self.x_blocks[min(k + 1, N - 1)], self.x_blocks[k]
                     if (sx.stop - sx.start) == (dx.stop - dx.start):
                         lam_x[dx] = prev["lam_x"][sx]
-                lam_g[self.g_blocks[-1].stop:] = prev["lam_g"][self.g_blocks[-1].stop:]
+                lam_g[self.g_blocks[-1].stop :] = prev["lam_g"][self.g_blocks[-1].stop :]
                 lam_x[self.i_tT] = prev["lam_x"][self.i_tT]
             xw[self.i_tT] = prev["x"][self.i_tT]
         for k in range(N):
@@ -549,8 +571,12 @@ class CasadiAgent:
         st = self.solver.stats()
         status = st.get("return_status", "?")
         x = np.asarray(sol["x"]).ravel()
-        ok = np.all(np.isfinite(x)) and status in ("Solve_Succeeded", "Solved_To_Acceptable_Level",
-                                                   "Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
+        ok = np.all(np.isfinite(x)) and status in (
+            "Solve_Succeeded",
+            "Solved_To_Acceptable_Level",
+            "Maximum_Iterations_Exceeded",
+            "Maximum_CpuTime_Exceeded",
+        )
         fallback = None
         if not ok:
             x = xw
@@ -573,24 +599,35 @@ class CasadiAgent:
         x0 = np.asarray(view["state"], dtype=float)
         zs = np.asarray(self.rollout_fn(x0, U.T))
         pos = np.zeros((self.P + 1, 3))
-        pos[:, :self.dim] = zs[:self.dim, :].T
+        pos[:, : self.dim] = zs[: self.dim, :].T
         plan = Plan(self.i, float(view["time"]), self.dt, pos)
         solved = fallback is None
-        self.prev = {"U": U, "x": x,
-                     "lam_g": np.asarray(sol["lam_g"]).ravel() if solved else np.zeros(self.n_g),
-                     "lam_x": np.asarray(sol["lam_x"]).ravel() if solved else np.zeros(self.n_x)}
+        self.prev = {
+            "U": U,
+            "x": x,
+            "lam_g": np.asarray(sol["lam_g"]).ravel() if solved else np.zeros(self.n_g),
+            "lam_x": np.asarray(sol["lam_x"]).ravel() if solved else np.zeros(self.n_x),
+        }
         self.prev_time = float(view["time"])
         wall = time.perf_counter() - t0
         info = {
-            "agent": self.i, "time": float(view["time"]), "status": status, "fallback": fallback,
-            "iterations": int(st.get("iter_count", -1)), "wall_time_s": wall, "solver_call_s": t_solver,
-            "cost": J, "merit": merit,
+            "agent": self.i,
+            "time": float(view["time"]),
+            "status": status,
+            "fallback": fallback,
+            "iterations": int(st.get("iter_count", -1)),
+            "wall_time_s": wall,
+            "solver_call_s": t_solver,
+            "cost": J,
+            "merit": merit,
             # IPOPT's slacks (None where its solution was not applied): the largest, and w of
             # the applied interval (the violation of its tightened rows the NLP accepts)
-            "max_slack": float(max([0.0] + [float(np.max(x[b][self.m + self.n:])) for b in self.x_blocks]))
-            if solved else None,
-            "max_first_interval_slack": float(np.max(x[self.x_blocks[0]][self.m + self.n:], initial=0.0))
-            if solved else None,
+            "max_slack": float(max([0.0] + [float(np.max(x[b][self.m + self.n :])) for b in self.x_blocks]))
+            if solved
+            else None,
+            "max_first_interval_slack": float(np.max(x[self.x_blocks[0]][self.m + self.n :], initial=0.0))
+            if solved
+            else None,
             "terminal_slack": float(x[self.i_tT]) if solved else None,
             "dropped_obstacles": self.dropped_obstacles,
         }

@@ -88,14 +88,20 @@ def pct(values: list[float]) -> dict[str, float]:
     t = sorted(values)
     if not t:
         return {"median": float("nan"), "p90": float("nan"), "max": float("nan"), "n": 0}
-    pick = lambda q: t[int(round((len(t) - 1) * q))]
+
+    def pick(q):
+        return t[round((len(t) - 1) * q)]
+
     return {"median": pick(0.5), "p90": pick(0.9), "max": t[-1], "n": len(t)}
 
 
 def violations(metrics: dict) -> dict[str, dict[str, int]]:
     tot = metrics["totals"]
-    return {k: {"hard": int(tot[k]["hard_violating_substeps"]), "tight": int(tot[k]["tight_violating_substeps"])}
-            for k in KINDS if k in tot}
+    return {
+        k: {"hard": int(tot[k]["hard_violating_substeps"]), "tight": int(tot[k]["tight_violating_substeps"])}
+        for k in KINDS
+        if k in tot
+    }
 
 
 def goals(metrics: dict) -> list[bool]:
@@ -122,9 +128,17 @@ def run_rust(cfg: Any, controller: Path, steps: int, seed: int | None) -> dict:
     status: dict[str, int] = {}
     for r in run.reports():
         status[r["status"]] = status.get(r["status"], 0) + 1
-    return {"closed_loop_s": wall, "solve_s": pct(solves), "solves": solves, "violations": violations(m),
-            "goals": goals(m), "all_goals": bool(m["all_goals_reached"]), "status": status,
-            "fallbacks": run.fallback_counts(), "steps": steps}
+    return {
+        "closed_loop_s": wall,
+        "solve_s": pct(solves),
+        "solves": solves,
+        "violations": violations(m),
+        "goals": goals(m),
+        "all_goals": bool(m["all_goals_reached"]),
+        "status": status,
+        "fallbacks": run.fallback_counts(),
+        "steps": steps,
+    }
 
 
 def build_casadi(cfg: Any, controller: Path, dual: bool, jit: bool, guard: bool = True) -> tuple[list, dict, float]:
@@ -134,8 +148,10 @@ def build_casadi(cfg: Any, controller: Path, dual: bool, jit: bool, guard: bool 
     cert = _core.certify(cfg, text)
     opts = dict(IPOPT_OPTIONS, **(IPOPT_WARM if dual else {}))
     n_obs = max(1, int(np.asarray(cfg.obstacles).reshape(-1, 4).shape[0]))
-    agents = [CasadiAgent(cfg, ctrl, cert, i, n_obs, opts, dual_warm_start=dual, jit=jit, guard=guard)
-              for i in range(cfg.n_agents)]
+    agents = [
+        CasadiAgent(cfg, ctrl, cert, i, n_obs, opts, dual_warm_start=dual, jit=jit, guard=guard)
+        for i in range(cfg.n_agents)
+    ]
     return agents, ctrl, time.perf_counter() - t0
 
 
@@ -166,8 +182,9 @@ class CasadiPolicy:
         return u
 
 
-def run_casadi(cfg: Any, controller: Path, steps: int, seed: int | None, dual: bool, jit: bool,
-               guard: bool = True) -> dict:
+def run_casadi(
+    cfg: Any, controller: Path, steps: int, seed: int | None, dual: bool, jit: bool, guard: bool = True
+) -> dict:
     """The CasADi/IPOPT DNMPC closed loop on a World: sequential flow, local views."""
     t0 = time.perf_counter()
     agents, ctrl, build = build_casadi(cfg, controller, dual, jit, guard)
@@ -179,16 +196,25 @@ def run_casadi(cfg: Any, controller: Path, steps: int, seed: int | None, dual: b
     status: dict[str, int] = {}
     for r in infos:
         status[r["status"]] = status.get(r["status"], 0) + 1
-    return {"closed_loop_s": wall, "build_s": build, "solve_s": pct([r["wall_time_s"] for r in infos]),
-            "solver_call_s": pct([r["solver_call_s"] for r in infos]),
-            "iterations": pct([float(r["iterations"]) for r in infos]),
-            "solves": [r["wall_time_s"] for r in infos], "violations": violations(m), "goals": goals(m),
-            "all_goals": bool(m["all_goals_reached"]), "status": status,
-            "fallbacks": {k: sum(r["fallback"] == k for r in infos) for k in ("kept_candidate", "solver_failed")},
-            "max_first_interval_slack": max((r["max_first_interval_slack"] for r in infos
-                                             if r["max_first_interval_slack"] is not None), default=0.0),
-            "solves_with_dropped_obstacles": sum(r["dropped_obstacles"] > 0 for r in infos), "steps": steps,
-            "nlp_size": {"variables": agents[0].n_x, "constraints": agents[0].n_g, "parameters": agents[0].n_p}}
+    return {
+        "closed_loop_s": wall,
+        "build_s": build,
+        "solve_s": pct([r["wall_time_s"] for r in infos]),
+        "solver_call_s": pct([r["solver_call_s"] for r in infos]),
+        "iterations": pct([float(r["iterations"]) for r in infos]),
+        "solves": [r["wall_time_s"] for r in infos],
+        "violations": violations(m),
+        "goals": goals(m),
+        "all_goals": bool(m["all_goals_reached"]),
+        "status": status,
+        "fallbacks": {k: sum(r["fallback"] == k for r in infos) for k in ("kept_candidate", "solver_failed")},
+        "max_first_interval_slack": max(
+            (r["max_first_interval_slack"] for r in infos if r["max_first_interval_slack"] is not None), default=0.0
+        ),
+        "solves_with_dropped_obstacles": sum(r["dropped_obstacles"] > 0 for r in infos),
+        "steps": steps,
+        "nlp_size": {"variables": agents[0].n_x, "constraints": agents[0].n_g, "parameters": agents[0].n_p},
+    }
 
 
 # --------------------------------------------------------------------------- agreement check
@@ -209,8 +235,11 @@ def check(cfg: Any, controller: Path, seed: int | None, dual: bool, label: str, 
     agents, ctrl, _ = build_casadi(cfg, controller, dual, False)
     order = order_of(ctrl, cfg.n_agents)
     replay = swarmpc.run_dnmpc(cfg, str(controller), steps=later_step, seed=seed).inputs
-    variants = [("t=0, as configured", False), ("t=0, converged, concurrent", False),
-                (f"t={later_step * cfg.control_period:g}s, converged, concurrent", True)]
+    variants = [
+        ("t=0, as configured", False),
+        ("t=0, converged, concurrent", False),
+        (f"t={later_step * cfg.control_period:g}s, converged, concurrent", True),
+    ]
     for variant, later in variants:
         c = json.loads(controller.read_text())
         if "converged" in variant:
@@ -233,14 +262,25 @@ def check(cfg: Any, controller: Path, seed: int | None, dual: bool, label: str, 
             if variant == "t=0, as configured":
                 plans[i] = plan
             rep = diag["reports"][i]
-            rows.append({"case": label, "variant": variant, "agent": i, "obstacles_in_view": len(view["obstacles"]),
-                         "u_rust": [float(x) for x in ur[i]],
-                         "u_casadi": [float(x) for x in ui], "du_norm": float(np.linalg.norm(ur[i] - ui)),
-                         "du_rel": float(np.linalg.norm(ur[i] - ui) / max(np.linalg.norm(ui), 1e-12)),
-                         "cost_rust": float(rep["cost"]), "cost_casadi": info["cost"],
-                         "merit_rust": float(rep["merit"]), "merit_casadi": info["merit"],
-                         "rust_status": rep["status"], "rust_scp_iterations": int(rep["scp_iterations"]),
-                         "ipopt_status": info["status"] + (f" ({info['fallback']})" if info["fallback"] else "")})
+            rows.append(
+                {
+                    "case": label,
+                    "variant": variant,
+                    "agent": i,
+                    "obstacles_in_view": len(view["obstacles"]),
+                    "u_rust": [float(x) for x in ur[i]],
+                    "u_casadi": [float(x) for x in ui],
+                    "du_norm": float(np.linalg.norm(ur[i] - ui)),
+                    "du_rel": float(np.linalg.norm(ur[i] - ui) / max(np.linalg.norm(ui), 1e-12)),
+                    "cost_rust": float(rep["cost"]),
+                    "cost_casadi": info["cost"],
+                    "merit_rust": float(rep["merit"]),
+                    "merit_casadi": info["merit"],
+                    "rust_status": rep["status"],
+                    "rust_scp_iterations": int(rep["scp_iterations"]),
+                    "ipopt_status": info["status"] + (f" ({info['fallback']})" if info["fallback"] else ""),
+                }
+            )
     return rows
 
 
@@ -265,8 +305,10 @@ def print_report(res: dict) -> None:
             print(f"{name:<34}{ctl:<16}{s['n']:>6}{ms(s['median']):>11}{ms(s['p90']):>11}{ms(s['max']):>11}")
             if ctl == "casadi":
                 c = r["solver_call_s"]
-                print(f"{'':<34}{'  nlpsol call':<16}{c['n']:>6}{ms(c['median']):>11}{ms(c['p90']):>11}{ms(c['max']):>11}"
-                      f"   (IPOPT iterations median {r['iterations']['median']:.0f}, max {r['iterations']['max']:.0f})")
+                print(
+                    f"{'':<34}{'  nlpsol call':<16}{c['n']:>6}{ms(c['median']):>11}{ms(c['p90']):>11}{ms(c['max']):>11}"
+                    f"   (IPOPT iterations median {r['iterations']['median']:.0f}, max {r['iterations']['max']:.0f})"
+                )
     print()
     print("== closed loop (whole call, one core; CasADi: incl. certificate + NLP build) ==")
     for case in ("paper", "rigid"):
@@ -286,9 +328,11 @@ def print_report(res: dict) -> None:
         d = res.get(case, {})
         if d.get("rust") and d.get("casadi"):
             r, c = d["rust"], d["casadi"]
-            print(f"{d['label']:<34}solve median {c['solve_s']['median'] / r['solve_s']['median']:8.1f}x   "
-                  f"p90 {c['solve_s']['p90'] / r['solve_s']['p90']:8.1f}x   "
-                  f"closed loop {c['closed_loop_s'] / r['closed_loop_s']:8.1f}x")
+            print(
+                f"{d['label']:<34}solve median {c['solve_s']['median'] / r['solve_s']['median']:8.1f}x   "
+                f"p90 {c['solve_s']['p90'] / r['solve_s']['p90']:8.1f}x   "
+                f"closed loop {c['closed_loop_s'] / r['closed_loop_s']:8.1f}x"
+            )
     print()
     print("== violating substeps (hard: margin <= 0 / tight: margin < eps) and goals ==")
     for case in ("paper", "rigid"):
@@ -306,8 +350,10 @@ def print_report(res: dict) -> None:
                 fb = r["fallbacks"]
                 extra = ""
                 if ctl == "casadi":
-                    extra = (f"  max first-interval slack {r['max_first_interval_slack']:.3g} m"
-                             f"  solves with more obstacle estimates than slots {r['solves_with_dropped_obstacles']}")
+                    extra = (
+                        f"  max first-interval slack {r['max_first_interval_slack']:.3g} m"
+                        f"  solves with more obstacle estimates than slots {r['solves_with_dropped_obstacles']}"
+                    )
                 print(f"{'':<34}{ctl:<8}status {r['status']}  fallbacks {fb}{extra}")
     print()
     print("== targets ==")
@@ -318,13 +364,20 @@ def print_report(res: dict) -> None:
 def print_check(rows: list[dict]) -> None:
     print()
     print("== agreement at the first control step (same state, same information) ==")
-    print(f"{'case':<8}{'variant':<32}{'obs':>4}{'agent':>6}  {'u_rust':<26}{'u_casadi':<26}{'|du|':>9}{'J_rust':>10}{'J_ipopt':>10}"
-          f"{'merit_rust':>12}{'merit_ipopt':>12}  rust status (SCP its) / ipopt")
+    print(
+        f"{'case':<8}{'variant':<32}{'obs':>4}{'agent':>6}  {'u_rust':<26}{'u_casadi':<26}{'|du|':>9}{'J_rust':>10}{'J_ipopt':>10}"
+        f"{'merit_rust':>12}{'merit_ipopt':>12}  rust status (SCP its) / ipopt"
+    )
     for r in rows:
-        fu = lambda u: "[" + ", ".join(f"{x:+.4f}" for x in u[:3]) + (", …]" if len(u) > 3 else "]")
-        print(f"{r['case']:<8}{r['variant']:<32}{r['obstacles_in_view']:>4}{r['agent']:>6}  {fu(r['u_rust']):<26}{fu(r['u_casadi']):<26}"
-              f"{r['du_norm']:>9.2e}{r['cost_rust']:>10.4f}{r['cost_casadi']:>10.4f}{r['merit_rust']:>12.4f}"
-              f"{r['merit_casadi']:>12.4f}  {r['rust_status']} ({r['rust_scp_iterations']}) / {r['ipopt_status']}")
+
+        def fu(u):
+            return "[" + ", ".join(f"{x:+.4f}" for x in u[:3]) + (", …]" if len(u) > 3 else "]")
+
+        print(
+            f"{r['case']:<8}{r['variant']:<32}{r['obstacles_in_view']:>4}{r['agent']:>6}  {fu(r['u_rust']):<26}{fu(r['u_casadi']):<26}"
+            f"{r['du_norm']:>9.2e}{r['cost_rust']:>10.4f}{r['cost_casadi']:>10.4f}{r['merit_rust']:>12.4f}"
+            f"{r['merit_casadi']:>12.4f}  {r['rust_status']} ({r['rust_scp_iterations']}) / {r['ipopt_status']}"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -332,13 +385,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="short runs (paper 3 s, 6-DOF 15 steps)")
     ap.add_argument("--duration", type=float, default=None, help="paper closed loop length [s] (default 10)")
     ap.add_argument("--rigid-steps", type=int, default=None, help="6-DOF closed-loop steps (default 50)")
-    ap.add_argument("--repeat", type=int, default=3,
-                    help="paper closed-loop runs of each controller, alternating (the medians are compared)")
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="paper closed-loop runs of each controller, alternating (the medians are compared)",
+    )
     ap.add_argument("--seed", type=int, default=None, help="world seed (default: the scenario's)")
     ap.add_argument("--check", action="store_true", help="print the first-step agreement check")
     ap.add_argument("--primal-only", action="store_true", help="IPOPT warm start without multipliers")
-    ap.add_argument("--no-guard", action="store_true",
-                    help="apply IPOPT's solution even where its merit is worse than the shifted candidate's")
+    ap.add_argument(
+        "--no-guard",
+        action="store_true",
+        help="apply IPOPT's solution even where its merit is worse than the shifted candidate's",
+    )
     ap.add_argument("--jit", action="store_true", help="JIT-compile the CasADi functions (needs a C compiler)")
     ap.add_argument("--no-casadi", action="store_true", help="Rust numbers only (as without casadi installed)")
     ap.add_argument("--json", metavar="OUT", help="write the numbers as JSON")
@@ -352,33 +412,45 @@ def main(argv: list[str] | None = None) -> int:
 
     paper_cfg = swarmpc.load_config(PAPER_SCENARIO)
     rigid_cfg = _core.Config.from_json(RIGID_SCENARIO)
-    paper_steps = int(round(duration / paper_cfg.control_period))
+    paper_steps = round(duration / paper_cfg.control_period)
     res: dict[str, Any] = {
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpus": os.cpu_count(), "threads": {v: os.environ.get(v) for v in
-                                                        ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "RAYON_NUM_THREADS")}},
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+            "threads": {v: os.environ.get(v) for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "RAYON_NUM_THREADS")},
+        },
         "paper": {"label": f"paper unicycles ({duration:g} s, N=6)"},
         "rigid": {"label": f"6-DOF two spheres ({rigid_steps} steps, N=10)"},
     }
     res["machine"]["loadavg_start"] = list(os.getloadavg())
-    print(f"swarmpc DNMPC benchmark: Rust SCP (structured IPM, Clarabel fallback) vs CasADi/IPOPT; {res['machine']['platform']}, "
-          f"{os.cpu_count()} CPUs visible, load average {os.getloadavg()[0]:.2f}; threads {res['machine']['threads']} "
-          "(both controllers single-threaded: Rust sequential flow, IPOPT/MUMPS with one BLAS thread)")
+    print(
+        f"swarmpc DNMPC benchmark: Rust SCP (structured IPM, Clarabel fallback) vs CasADi/IPOPT; {res['machine']['platform']}, "
+        f"{os.cpu_count()} CPUs visible, load average {os.getloadavg()[0]:.2f}; threads {res['machine']['threads']} "
+        "(both controllers single-threaded: Rust sequential flow, IPOPT/MUMPS with one BLAS thread)"
+    )
     if CASADI_ERROR is None:
         import casadi as ca
 
         res["casadi_version"] = ca.__version__
         opts = dict(IPOPT_OPTIONS, **(IPOPT_WARM if dual else {}))
-        print(f"casadi {ca.__version__}; IPOPT options {opts}; "
-              f"warm start: shifted primal{' + shifted multipliers (lam_g, lam_x)' if dual else ''}; "
-              f"jit {'on' if args.jit else 'off'}; "
-              + ("IPOPT's solution applied as returned" if args.no_guard else
-                 "IPOPT's solution applied unless the shifted candidate has a lower merit"))
+        print(
+            f"casadi {ca.__version__}; IPOPT options {opts}; "
+            f"warm start: shifted primal{' + shifted multipliers (lam_g, lam_x)' if dual else ''}; "
+            f"jit {'on' if args.jit else 'off'}; "
+            + (
+                "IPOPT's solution applied as returned"
+                if args.no_guard
+                else "IPOPT's solution applied unless the shifted candidate has a lower merit"
+            )
+        )
         res["ipopt_options"] = opts
     else:
-        print(f"casadi is not installed ({CASADI_ERROR}): printing the Rust numbers only "
-              "(pip install 'swarmpc[bench]' or pip install casadi)")
+        print(
+            f"casadi is not installed ({CASADI_ERROR}): printing the Rust numbers only "
+            "(pip install 'swarmpc[bench]' or pip install casadi)"
+        )
 
     # Both controllers drive a World, whose boundary tiles are built once per process and
     # shared: build them before any timing, so that neither side pays for it (it used to
@@ -392,8 +464,9 @@ def main(argv: list[str] | None = None) -> int:
     rust_reps: list[float] = []
     casadi_reps: list[float] = []
     for rep in range(max(1, args.repeat)):
-        print(f"running Rust paper closed loop ({paper_steps} steps), run {rep + 1}/{max(1, args.repeat)} ...",
-              flush=True)
+        print(
+            f"running Rust paper closed loop ({paper_steps} steps), run {rep + 1}/{max(1, args.repeat)} ...", flush=True
+        )
         r = run_rust(paper_cfg, PAPER_CONTROLLER, paper_steps, args.seed)
         rust_reps.append(r["closed_loop_s"])
         res["paper"].setdefault("rust", r)
@@ -411,29 +484,42 @@ def main(argv: list[str] | None = None) -> int:
     res["rigid"]["rust"] = run_rust(rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed)
     if CASADI_ERROR is None:
         print(f"running CasADi/IPOPT 6-DOF closed loop ({rigid_steps} steps) ...", flush=True)
-        res["rigid"]["casadi"] = run_casadi(rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed, dual, args.jit,
-                                            not args.no_guard)
+        res["rigid"]["casadi"] = run_casadi(
+            rigid_cfg, RIGID_CONTROLLER, rigid_steps, args.seed, dual, args.jit, not args.no_guard
+        )
 
     rp, rr = res["paper"]["rust"], res["rigid"]["rust"]
     cp = res["paper"].get("casadi")
     targets = [
-        {"name": "paper closed loop >= 20x faster than CasADi/IPOPT (same process, whole call, medians)",
-         "value": f"{cp['closed_loop_s'] / rp['closed_loop_s']:.1f}x" if cp else "n/a (no casadi)",
-         "met": (cp['closed_loop_s'] / rp['closed_loop_s'] >= 20.0) if cp else None},
-        {"name": f"paper closed loop ({duration:g} s) near 0.134 s on one core (10,000x the paper's 1340 s)",
-         "value": f"{rp['closed_loop_s']:.3f} s = {PAPER_MATLAB_SECONDS / rp['closed_loop_s']:.0f}x the paper's 1340 s"
-         + ("" if duration == 10.0 else " (not the 10 s run)"),
-         "met": (rp["closed_loop_s"] <= 0.134) if duration == 10.0 else None},
-        {"name": "unicycle solve median <= 0.5 ms", "value": f"{ms(rp['solve_s']['median'])} ms",
-         "met": rp["solve_s"]["median"] <= 0.5e-3},
-        {"name": "6-DOF solve median <= 2 ms", "value": f"{ms(rr['solve_s']['median'])} ms",
-         "met": rr["solve_s"]["median"] <= 2e-3},
+        {
+            "name": "paper closed loop >= 20x faster than CasADi/IPOPT (same process, whole call, medians)",
+            "value": f"{cp['closed_loop_s'] / rp['closed_loop_s']:.1f}x" if cp else "n/a (no casadi)",
+            "met": (cp["closed_loop_s"] / rp["closed_loop_s"] >= 20.0) if cp else None,
+        },
+        {
+            "name": f"paper closed loop ({duration:g} s) near 0.134 s on one core (10,000x the paper's 1340 s)",
+            "value": f"{rp['closed_loop_s']:.3f} s = {PAPER_MATLAB_SECONDS / rp['closed_loop_s']:.0f}x the paper's 1340 s"
+            + ("" if duration == 10.0 else " (not the 10 s run)"),
+            "met": (rp["closed_loop_s"] <= 0.134) if duration == 10.0 else None,
+        },
+        {
+            "name": "unicycle solve median <= 0.5 ms",
+            "value": f"{ms(rp['solve_s']['median'])} ms",
+            "met": rp["solve_s"]["median"] <= 0.5e-3,
+        },
+        {
+            "name": "6-DOF solve median <= 2 ms",
+            "value": f"{ms(rr['solve_s']['median'])} ms",
+            "met": rr["solve_s"]["median"] <= 2e-3,
+        },
     ]
     res["targets"] = targets
     res["machine"]["loadavg_end"] = list(os.getloadavg())
     print_report(res)
-    print(f"\nload average (1 min) at start {res['machine']['loadavg_start'][0]:.2f}, at end "
-          f"{res['machine']['loadavg_end'][0]:.2f} on {os.cpu_count()} CPUs (timings are noisy on a shared machine)")
+    print(
+        f"\nload average (1 min) at start {res['machine']['loadavg_start'][0]:.2f}, at end "
+        f"{res['machine']['loadavg_end'][0]:.2f} on {os.cpu_count()} CPUs (timings are noisy on a shared machine)"
+    )
 
     if args.check:
         if CASADI_ERROR is None:

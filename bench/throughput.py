@@ -27,7 +27,6 @@ import platform
 import time
 
 import numpy as np
-
 import swarmpc
 from swarmpc import _core, navigation_v0
 
@@ -48,13 +47,29 @@ def grid_scenario(n: int, substeps: int = 2, rays: int = 12) -> dict:
     pts = [((k % cols) * 1.5, (k // cols) * 1.5) for k in range(n)]
     cx = sum(p[0] for p in pts) / n
     cy = sum(p[1] for p in pts) / n
-    agents = [{"name": f"agent_{k}", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0,
-               "dynamics": {"model": "unicycle"}, "input_bound": 5.0,
-               "initial": [x - cx - 1.5, y - cy, 0.0], "goal": [x - cx + 1.5, y - cy, 0.0]} for k, (x, y) in enumerate(pts)]
+    agents = [
+        {
+            "name": f"agent_{k}",
+            "radius": 0.5,
+            "sensing_range": 2.0,
+            "detection_range": 4.0,
+            "dynamics": {"model": "unicycle"},
+            "input_bound": 5.0,
+            "initial": [x - cx - 1.5, y - cy, 0.0],
+            "goal": [x - cx + 1.5, y - cy, 0.0],
+        }
+        for k, (x, y) in enumerate(pts)
+    ]
     radius = math.hypot(cols * 1.5 / 2 + 3.0, cols * 1.5 / 2) + 3.0
-    return {"name": f"grid{n}", "workspace": {"center": [0.0, 0.0, 0.0], "radius": radius}, "obstacles": [],
-            "agents": agents, "timing": {"control_period": 0.1, "substeps": substeps},
-            "sensing": {"rays": rays}, "episode": {"duration": 1000.0}}
+    return {
+        "name": f"grid{n}",
+        "workspace": {"center": [0.0, 0.0, 0.0], "radius": radius},
+        "obstacles": [],
+        "agents": agents,
+        "timing": {"control_period": 0.1, "substeps": substeps},
+        "sensing": {"rays": rays},
+        "episode": {"duration": 1000.0},
+    }
 
 
 def timed(fn, min_time: float, windows: int = 3) -> tuple[float, int]:
@@ -80,7 +95,9 @@ def bench_parallel_api(make_env, steps: int, min_time: float) -> float:
     rng = np.random.default_rng(0)
     agents = env.possible_agents
     spaces = {a: env.action_space(a) for a in agents}
-    plan = [{a: rng.uniform(spaces[a].low, spaces[a].high).astype(spaces[a].dtype) for a in agents} for _ in range(steps)]
+    plan = [
+        {a: rng.uniform(spaces[a].low, spaces[a].high).astype(spaces[a].dtype) for a in agents} for _ in range(steps)
+    ]
 
     def run():
         n = 0
@@ -128,8 +145,16 @@ def bench_vmas(n_agents: int, num_envs: int, steps: int, min_time: float, thread
     # many-fold) and pin the thread count: both in the peer's favour.
     torch.set_flush_denormal(True)
     torch.set_num_threads(threads)
-    env = vmas.make_env("navigation", num_envs=num_envs, device="cpu", continuous_actions=True, seed=0,
-                        n_agents=n_agents, n_lidar_rays=12, max_steps=100)
+    env = vmas.make_env(
+        "navigation",
+        num_envs=num_envs,
+        device="cpu",
+        continuous_actions=True,
+        seed=0,
+        n_agents=n_agents,
+        n_lidar_rays=12,
+        max_steps=100,
+    )
     env.reset()
     g = torch.Generator().manual_seed(0)
     plan = [[torch.rand((num_envs, 2), generator=g) * 2 - 1 for _ in range(n_agents)] for _ in range(steps)]
@@ -205,14 +230,16 @@ def main() -> None:
     t_min = 0.5 if args.quick else 2.0
     steps = 100 if args.quick else 300
 
-    print(f"# swarmpc {swarmpc.__version__} throughput, {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} CPUs, Python {platform.python_version()}")
+    print(
+        f"# swarmpc {swarmpc.__version__} throughput, {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} CPUs, Python {platform.python_version()}"
+    )
     peers = {}
     for name in ("mpe2", "vmas", "torch"):
         try:
             mod = __import__(name)
             peers[name] = getattr(mod, "__version__", "?")
-        except Exception as e:  # noqa: BLE001 - report any import failure
+        except Exception as e:
             peers[name] = None
             print(f"# peer {name} not available ({type(e).__name__}: {e}); its rows print n/a")
     print("# peers: " + ", ".join(f"{k} {v}" for k, v in peers.items() if v))
@@ -221,10 +248,12 @@ def main() -> None:
     n10 = swarmpc.scenarios.random_scenario(10, 2, seed=0, model="unicycle")
     print("\n## 1. single-env parallel API, agent-steps/s (random actions sampled up front)")
     print(f"{'case':44s} {'swarmpc':>12s} {'MPE2':>12s} {'ratio':>8s}")
-    for label, n, cfgs in [("N=3 paper scenario (10 substeps, 64 rays)", 3, paper),
-                           ("N=3 paper scenario (2 substeps, 12 rays)", 3, light(paper)),
-                           ("N=10 random scenario (10 substeps, 64 rays)", 10, n10),
-                           ("N=10 random scenario (2 substeps, 12 rays)", 10, light(n10))]:
+    for label, n, cfgs in [
+        ("N=3 paper scenario (10 substeps, 64 rays)", 3, paper),
+        ("N=3 paper scenario (2 substeps, 12 rays)", 3, light(paper)),
+        ("N=10 random scenario (10 substeps, 64 rays)", 10, n10),
+        ("N=10 random scenario (2 substeps, 12 rays)", 10, light(n10)),
+    ]:
         ours = bench_parallel_api(swarmpc_parallel(cfgs, 100), steps, t_min)
         peer = bench_parallel_api(mpe2_parallel(n, 25), steps, t_min) if peers["mpe2"] else None
         print(f"{label:44s} {ours:12.0f} {peer if peer is None else round(peer):>12} {ratio(ours, peer):>8s}")
@@ -257,16 +286,22 @@ def main() -> None:
     for n in (3, 10, 100, 1000):
         r = scaling_row(n, 200 if n <= 10 else (50 if n <= 100 else 5))
         print(f"{r['n']:6d} {r['world_ms']:10.3f} {r['task_ms']:14.3f} {r['us_per_agent_step']:14.2f}")
-    print("(world ms: World.step through the binding, which also builds its report dict; "
-          "world+task ms: Task.step, world step plus observations and rewards, arrays out)")
+    print(
+        "(world ms: World.step through the binding, which also builds its report dict; "
+        "world+task ms: Task.step, world step plus observations and rewards, arrays out)"
+    )
 
-    print("\n## 4. where a step goes (by difference; grid of unicycles, 2 substeps, no obstacles "
-          "in reach so no rays are cast), ms")
+    print(
+        "\n## 4. where a step goes (by difference; grid of unicycles, 2 substeps, no obstacles "
+        "in reach so no rays are cast), ms"
+    )
     print(f"{'N':>6s} {'total':>8s} {'1 substep':>10s} {'observations':>13s} {'rest':>8s}")
     for n in (4, 100, 1000):
         b = breakdown(n, 300 if n <= 10 else (40 if n <= 100 else 4))
-        print(f"{n:6d} " + " ".join(f"{1e3 * b[k]:{w}.3f}" for k, w in
-                                     (("total", 8), ("substep", 10), ("observe", 13), ("rest", 8))))
+        print(
+            f"{n:6d} "
+            + " ".join(f"{1e3 * b[k]:{w}.3f}" for k, w in (("total", 8), ("substep", 10), ("observe", 13), ("rest", 8)))
+        )
 
 
 if __name__ == "__main__":

@@ -30,7 +30,12 @@ def rigid_agent(name, radius, sensing, detection, mass, gravity, input_bound, in
         "radius": radius,
         "sensing_range": sensing,
         "detection_range": detection,
-        "dynamics": {"model": "rigid_body", "mass": mass, "inertia": [round(0.4 * mass * radius**2, 9)] * 3, "gravity": gravity},
+        "dynamics": {
+            "model": "rigid_body",
+            "mass": mass,
+            "inertia": [round(0.4 * mass * radius**2, 9)] * 3,
+            "gravity": gravity,
+        },
         "input_bound": input_bound,
         "initial": rounded(initial),
         "goal": rounded(goal),
@@ -60,7 +65,15 @@ def swap4():
     mass_scales = [1.1, 0.9, 1.1, 0.9]
     agents = [
         rigid_agent(
-            f"agent_{i}", 0.4, 2.0, 3.0, 2.0, [0.0, 0.0, 0.0], 10.0, s, g,
+            f"agent_{i}",
+            0.4,
+            2.0,
+            3.0,
+            2.0,
+            [0.0, 0.0, 0.0],
+            10.0,
+            s,
+            g,
             {"mass_scale": ms, "inertia_scale": 1.0, "linear_damping": 0.0, "angular_damping": 0.0},
         )
         for i, (s, g, ms) in enumerate(zip(starts, goals, mass_scales))
@@ -89,7 +102,12 @@ def swap4():
         "epsilon": 0.01,
         "disturbance": {"model": "uniform", "bound": 0.05},
         "timing": {"control_period": 0.05, "substeps": 5},
-        "episode": {"duration": 8.0, "goal_position_tolerance": 0.1, "goal_angle_tolerance": 0.1, "goal_speed_tolerance": 0.1},
+        "episode": {
+            "duration": 8.0,
+            "goal_position_tolerance": 0.1,
+            "goal_angle_tolerance": 0.1,
+            "goal_speed_tolerance": 0.1,
+        },
         "sensing": {"rays": 128, "noise_std": 0.0, "max_points": 256},
     }
 
@@ -116,7 +134,15 @@ def gravity_ring8():
     g = [0.0, 0.0, -9.81]
     agents = [
         rigid_agent(
-            f"agent_{i}", 0.35, 3.5, 3.0, 1.0, g, 20.0, s, gg,
+            f"agent_{i}",
+            0.35,
+            3.5,
+            3.0,
+            1.0,
+            g,
+            20.0,
+            s,
+            gg,
             {"mass_scale": 1.0, "inertia_scale": 1.0, "linear_damping": 0.05, "angular_damping": 0.05},
         )
         for i, (s, gg) in enumerate(zip(starts, goals))
@@ -146,7 +172,12 @@ def gravity_ring8():
         "epsilon": 0.01,
         "disturbance": {"model": "uniform", "bound": 0.05},
         "timing": {"control_period": 0.05, "substeps": 5},
-        "episode": {"duration": 5.0, "goal_position_tolerance": 0.15, "goal_angle_tolerance": 0.15, "goal_speed_tolerance": 0.15},
+        "episode": {
+            "duration": 5.0,
+            "goal_position_tolerance": 0.15,
+            "goal_angle_tolerance": 0.15,
+            "goal_speed_tolerance": 0.15,
+        },
         "sensing": {"rays": 128, "noise_std": 0.0, "max_points": 256},
     }
 

@@ -23,8 +23,8 @@ from ._core import (
     SwarmpcError,
     World,
 )
-from .config import load_config
 from .certificate import certify
+from .config import load_config
 from .runs import RunResult, run_dnmpc, run_policy
 
 
@@ -44,12 +44,12 @@ __all__ = [
     "Config",
     "ConfigError",
     "InternalError",
+    "RunResult",
     "SolverError",
     "SwarmpcError",
     "VectorEnv",
     "World",
     "__version__",
-    "RunResult",
     "certify",
     "load_config",
     "navigation_v0",

@@ -299,7 +299,9 @@ class Task:
         "contacts" [(kind, a, b, started, time)]}; columns of 5 follow `Task.kinds()`."""
     def step_agents(
         self, world: World, actions: dict[str, Any], live: list[str]
-    ) -> tuple[_F32, dict[str, _F32], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]], list[str]]:
+    ) -> tuple[
+        _F32, dict[str, _F32], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]], list[str]
+    ]:
         """The parallel env's whole step in one call: `actions` maps names "agent_i" to
         actions (None: zero input), `live` lists the live agents. Returns (obs (n, d),
         {name: obs row (a view)}, rewards, terminations, truncations, infos {"cost",

@@ -40,8 +40,13 @@ def format_certificate(cert: Mapping[str, Any]) -> list[str]:
         lines.append(f"  agent {a['agent']} ({a['name']}, {a['model']}):")
         lines.append(f"    terminal ingredients: {term['method']}; {term['statement']}")
         lines.append(f"      lambda_max(P) = {num(term['lambda_max_p'])}, lambda_min(P) = {num(term['lambda_min_p'])}")
-        for key, label in (("lipschitz_g", "L_g"), ("lipschitz_v", "L_V"), ("eps_psi", "eps_Psi"),
-                           ("eps_omega", "eps_Omega"), ("disturbance_bound", "w_bar")):
+        for key, label in (
+            ("lipschitz_g", "L_g"),
+            ("lipschitz_v", "L_V"),
+            ("eps_psi", "eps_Psi"),
+            ("eps_omega", "eps_Omega"),
+            ("disturbance_bound", "w_bar"),
+        ):
             v = a[key]
             lines.append(f"    {label:<10} = {num(v['value']):>10}   ({v['source']})")
         tube = a.get("tube", [])
@@ -57,15 +62,21 @@ def format_certificate(cert: Mapping[str, Any]) -> list[str]:
             lines.append("    tightened sets non-empty at every stage")
         holds = a.get("condition3_holds")
         verdict = "n/a" if holds is None else ("holds" if holds else "FAILS")
-        lines.append(f"    Theorem condition 3: largest admissible w_bar = {num(a.get('largest_admissible_disturbance'))}, "
-                     f"configured {num(a['disturbance_bound']['value'])}: {verdict}")
-        lines.append(f"    ultimate error bound sqrt(eps_Omega / lambda_max(P)) = {num(a.get('ultimate_bound'))} "
-                     "(the paper's Remark; the radius of the largest ball inside Omega)")
+        lines.append(
+            f"    Theorem condition 3: largest admissible w_bar = {num(a.get('largest_admissible_disturbance'))}, "
+            f"configured {num(a['disturbance_bound']['value'])}: {verdict}"
+        )
+        lines.append(
+            f"    ultimate error bound sqrt(eps_Omega / lambda_max(P)) = {num(a.get('ultimate_bound'))} "
+            "(the paper's Remark; the radius of the largest ball inside Omega)"
+        )
         lam_min = term.get("lambda_min_p")
         eps_omega = a["eps_omega"]["value"]
         if lam_min and eps_omega is not None and lam_min > 0:
             # V = eᵀPe ≤ ε_Ω implies ‖e‖² ≤ ε_Ω / λ_min(P) (Rayleigh): the bound on ‖e‖ itself.
-            lines.append(f"    V <= eps_Omega implies |e| <= sqrt(eps_Omega / lambda_min(P)) = {math.sqrt(eps_omega / lam_min):.4g}")
+            lines.append(
+                f"    V <= eps_Omega implies |e| <= sqrt(eps_Omega / lambda_min(P)) = {math.sqrt(eps_omega / lam_min):.4g}"
+            )
     for note in cert.get("notes", []):
         lines.append(f"  note: {note}")
     return lines

@@ -42,8 +42,7 @@ def describe(cfg: Config) -> list[str]:
     centre, radius = cfg.workspace
     lines = [
         f"{cfg.name}: valid",
-        f"  agents: {cfg.n_agents} ({', '.join(names)}), model {cfg.model} "
-        f"(state {cfg.n_state}, input {cfg.n_input})",
+        f"  agents: {cfg.n_agents} ({', '.join(names)}), model {cfg.model} (state {cfg.n_state}, input {cfg.n_input})",
         f"  timing: h = {cfg.control_period:g} s, {cfg.substeps} substeps, {cfg.steps} steps, epsilon = {cfg.epsilon:g}",
         f"  workspace: centre {_vec(centre)}, radius {radius:g}",
         "  neighbour sets:",
@@ -113,21 +112,45 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     from .runs import run_policy
 
-    run = run_policy(cfg, make_policy(args.policy), steps=steps, seed=args.seed, controller=None, name=args.policy,
-                     sensed_points=False)
+    run = run_policy(
+        cfg,
+        make_policy(args.policy),
+        steps=steps,
+        seed=args.seed,
+        controller=None,
+        name=args.policy,
+        sensed_points=False,
+    )
     metrics = run.episode_metrics
 
-    meta = {"scenario": cfg.name, "config": str(args.config), "policy": args.policy, "seed": args.seed,
-            "control_period": cfg.control_period, "steps": steps}
-    trajectory = {"agents": list(cfg.agent_names), "times": run.times, "positions": run.positions,
-                  "states": run.states, "actions": run.inputs, "applied": run.applied, "saturated": run.saturated}
+    meta = {
+        "scenario": cfg.name,
+        "config": str(args.config),
+        "policy": args.policy,
+        "seed": args.seed,
+        "control_period": cfg.control_period,
+        "steps": steps,
+    }
+    trajectory = {
+        "agents": list(cfg.agent_names),
+        "times": run.times,
+        "positions": run.positions,
+        "states": run.states,
+        "actions": run.inputs,
+        "applied": run.applied,
+        "saturated": run.saturated,
+    }
     write_json(out / "trajectory.json", {**meta, **trajectory})
     write_json(out / "metrics.json", {**meta, **metrics})
 
     from .plotting import plot_top_view
 
-    plot_top_view(cfg, run.positions, out / "trajectories.png",
-                  title=f"{cfg.name}: {args.policy}, {steps} steps ({steps * cfg.control_period:g} s), top view")
+    plot_top_view(
+        cfg,
+        run.positions,
+        out / "trajectories.png",
+        title=f"{cfg.name}: {args.policy}, {steps} steps ({steps * cfg.control_period:g} s), top view",
+    )
 
     print(f"{cfg.name}: {args.policy}, {steps} steps, t = {run.times[-1]:g} s -> {out}/")
     print("\n".join(violation_summary(metrics)))
@@ -171,7 +194,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if not np.isfinite(args.duration) or args.duration < 0:
             print(f"--duration must be >= 0, got {args.duration}", file=sys.stderr)
             return EXIT_INVALID
-        steps = int(round(args.duration / cfg.control_period))
+        steps = round(args.duration / cfg.control_period)
     else:
         steps = cfg.steps if args.steps is None else args.steps
     if steps < 0:
@@ -193,8 +216,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             return _report_controller(args, e)
         run = run_dnmpc(cfg, args.controller, steps=steps, seed=args.seed, sensed_points=True)
     else:
-        run = run_policy(cfg, make_policy(args.policy), steps=steps, seed=args.seed,
-                         controller=args.controller, name=args.policy)
+        run = run_policy(
+            cfg, make_policy(args.policy), steps=steps, seed=args.seed, controller=args.controller, name=args.policy
+        )
     written = write_run(run, out, certificate=certificate)
     written += plot_all(run, out)
     print("\n".join(format_summary(run.summary())))
@@ -221,17 +245,28 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("certify", help="the DNMPC's theory certificate (terminal set, L_g, tube, Theorem condition 3)")
     p.add_argument("config", metavar="CONFIG", help="scenario JSON file")
-    p.add_argument("--controller", default="paper", metavar="C",
-                   help="controller name (configs/controllers/<C>_dnmpc.json), path or JSON file (default: paper)")
+    p.add_argument(
+        "--controller",
+        default="paper",
+        metavar="C",
+        help="controller name (configs/controllers/<C>_dnmpc.json), path or JSON file (default: paper)",
+    )
     p.add_argument("--json", action="store_true", help="print the certificate as JSON")
     p.set_defaults(func=cmd_certify)
 
-    p = sub.add_parser("run", help="closed-loop run (DNMPC in Rust, or a reference policy) with "
-                                   "trajectories, solver diagnostics, metrics (JSON, CSV) and the paper's figures")
+    p = sub.add_parser(
+        "run",
+        help="closed-loop run (DNMPC in Rust, or a reference policy) with "
+        "trajectories, solver diagnostics, metrics (JSON, CSV) and the paper's figures",
+    )
     p.add_argument("config", metavar="CONFIG", help="scenario JSON file")
     p.add_argument("--policy", choices=sorted(POLICIES), required=True)
-    p.add_argument("--controller", default="paper", metavar="C",
-                   help="DNMPC controller name or path (default: paper); for other policies its P defines V_i")
+    p.add_argument(
+        "--controller",
+        default="paper",
+        metavar="C",
+        help="DNMPC controller name or path (default: paper); for other policies its P defines V_i",
+    )
     length = p.add_mutually_exclusive_group()
     length.add_argument("--steps", type=int, default=None, help="control steps (default: the episode length)")
     length.add_argument("--duration", type=float, default=None, metavar="S", help="seconds (rounded to steps of h)")

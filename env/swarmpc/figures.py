@@ -80,14 +80,20 @@ def plot_trajectories(run: Any, path: str | Path, title: str | None = None, snap
         for k in idx:
             ax.add_patch(Circle(p[k, i, :2], cfg.radii[i], fill=False, color=c, lw=0.7, alpha=0.6))
     pad = 1.0 + float(np.max(cfg.radii))
-    xs = np.concatenate([p[:, :, 0].ravel(), run.obstacles[:, 0] - run.obstacles[:, 3], run.obstacles[:, 0] + run.obstacles[:, 3]])
-    ys = np.concatenate([p[:, :, 1].ravel(), run.obstacles[:, 1] - run.obstacles[:, 3], run.obstacles[:, 1] + run.obstacles[:, 3]])
+    xs = np.concatenate(
+        [p[:, :, 0].ravel(), run.obstacles[:, 0] - run.obstacles[:, 3], run.obstacles[:, 0] + run.obstacles[:, 3]]
+    )
+    ys = np.concatenate(
+        [p[:, :, 1].ravel(), run.obstacles[:, 1] - run.obstacles[:, 3], run.obstacles[:, 1] + run.obstacles[:, 3]]
+    )
     ax.set_xlim(xs.min() - pad, xs.max() + pad)
     ax.set_ylim(ys.min() - pad, ys.max() + pad)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(title or f"{cfg.name}: trajectories (bodies at t = " + ", ".join(f"{run.times[k]:.1f}" for k in idx) + " s)")
+    ax.set_title(
+        title or f"{cfg.name}: trajectories (bodies at t = " + ", ".join(f"{run.times[k]:.1f}" for k in idx) + " s)"
+    )
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
     ax.grid(alpha=0.2)
     return _save(fig, Path(path))

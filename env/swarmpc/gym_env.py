@@ -19,7 +19,8 @@ from .navigation import METADATA, NavigationParallelEnv
 
 
 class NavigationGymEnv(gym.Env):
-    metadata = {"render_modes": METADATA["render_modes"], "render_fps": METADATA["render_fps"]}
+    # A class attribute, as Gymnasium's wrappers and registry read it from the class.
+    metadata = {"render_modes": METADATA["render_modes"], "render_fps": METADATA["render_fps"]}  # noqa: RUF012
 
     def __init__(self, **kwargs: Any):
         self.par = NavigationParallelEnv(**kwargs)
@@ -28,7 +29,9 @@ class NavigationGymEnv(gym.Env):
         self.n = len(agents)
         obs_space = self.par.observation_space(agents[0])
         self.obs_dim = obs_space.shape[0]
-        self.observation_space = gym.spaces.Box(np.tile(obs_space.low, self.n), np.tile(obs_space.high, self.n), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(
+            np.tile(obs_space.low, self.n), np.tile(obs_space.high, self.n), dtype=np.float32
+        )
         lows = np.concatenate([self.par.action_space(a).low for a in agents])
         highs = np.concatenate([self.par.action_space(a).high for a in agents])
         self.action_space = gym.spaces.Box(lows, highs, dtype=np.float32)
@@ -46,13 +49,17 @@ class NavigationGymEnv(gym.Env):
     def step(self, action):
         a = np.asarray(action, dtype=np.float64).reshape(self.n, self.m)
         actions = {ag: a[self.par._index[ag]] for ag in self.par.agents}
-        _, rew, term, trunc, infos = self.par.step(actions)
+        _, rew, term, _trunc, _infos = self.par.step(actions)
         out = self.par.last_step
         done = not self.par.agents
         terminated = done and all(term.values())
         truncated = done and not terminated
-        info: dict[str, Any] = {"cost": float(np.sum(out["cost"])), "costs": out["costs"], "margins": out["margins"],
-                                "goal_reached": out["goal_reached"]}
+        info: dict[str, Any] = {
+            "cost": float(np.sum(out["cost"])),
+            "costs": out["costs"],
+            "margins": out["margins"],
+            "goal_reached": out["goal_reached"],
+        }
         if done:
             info["episode_metrics"] = self.par.episode_metrics()
         return out["obs"].reshape(-1).copy(), float(sum(rew.values())), terminated, truncated, info

@@ -29,6 +29,6 @@ def positions(config: Config, states: np.ndarray) -> np.ndarray:
     planar models."""
     z = np.asarray(states, dtype=np.float64)
     idx = list(config.position_indices)
-    p = np.zeros(z.shape[:-1] + (3,))
+    p = np.zeros((*z.shape[:-1], 3))
     p[..., : len(idx)] = z[..., idx]
     return p

@@ -112,7 +112,9 @@ class NavigationConfig:
                 hints.append(repr(k) + (f" (did you mean {close[0]!r}?)" if close else ""))
             raise TypeError(f"unknown navigation option(s) {', '.join(hints)}; accepted: {', '.join(sorted(names))}")
         if kw.get("render_mode") not in (None, *METADATA["render_modes"]):
-            raise ValueError(f"render_mode must be None or one of {METADATA['render_modes']}, got {kw['render_mode']!r}")
+            raise ValueError(
+                f"render_mode must be None or one of {METADATA['render_modes']}, got {kw['render_mode']!r}"
+            )
         return cls(**kw)
 
     def load(self) -> Config:
@@ -123,7 +125,11 @@ class NavigationConfig:
         reward = self.reward if isinstance(self.reward, RewardWeights) else RewardWeights(**self.reward)
         s: dict[str, Any] = {
             "max_cycles": self.max_cycles,
-            "observation": {"max_neighbours": self.max_neighbours, "k_agents": self.k_agents, "k_obstacles": self.k_obstacles},
+            "observation": {
+                "max_neighbours": self.max_neighbours,
+                "k_agents": self.k_agents,
+                "k_obstacles": self.k_obstacles,
+            },
             "reward": reward.to_settings(),
             "terminate_on_goal": bool(self.terminate_on_goal),
             "settle_time": float(self.settle_time),
@@ -131,8 +137,10 @@ class NavigationConfig:
             "cost_kinds": None if self.cost_kinds is None else list(self.cost_kinds),
         }
         if self.randomize:
-            s["randomize"] = {"n_obstacles": self.randomize_obstacles,
-                              "ranges": dict(self.randomize_ranges) if self.randomize_ranges else None}
+            s["randomize"] = {
+                "n_obstacles": self.randomize_obstacles,
+                "ranges": dict(self.randomize_ranges) if self.randomize_ranges else None,
+            }
         return s
 
     def settings_json(self) -> str:
@@ -176,8 +184,9 @@ class NavigationParallelEnv(ParallelEnv):
         self.layout = ObservationLayout(self._task.layout(self.world), 2 if cfg.planar else 3)
         obs_space = spaces.observation_space(self.layout)
         self._obs_spaces = {a: obs_space for a in self.possible_agents}
-        self._act_spaces = {a: spaces.action_space(float(cfg.input_bounds[i]), cfg.n_input)
-                            for a, i in self._index.items()}
+        self._act_spaces = {
+            a: spaces.action_space(float(cfg.input_bounds[i]), cfg.n_input) for a, i in self._index.items()
+        }
         self.state_space = spaces.state_space(len(self._state_vector()))
         self.agent_order = [self.possible_agents[i] for i in resolve_order(self.options.agent_order, cfg)]
         self._obs = np.zeros((cfg.n_agents, self.layout.dim), dtype=np.float32)
@@ -231,7 +240,8 @@ class NavigationParallelEnv(ParallelEnv):
         # One native call steps the world and builds every dict (rows of obs are views of
         # self._obs; infos as documented: cost, costs, margins, contacts, goal_reached).
         self._obs, obs, rewards, terminations, truncations, infos, self.agents = self._task.step_agents(
-            self.world, actions, live)
+            self.world, actions, live
+        )
         self._last_step = None
         self._stepped = True
         if not self.agents:
@@ -269,7 +279,9 @@ class NavigationParallelEnv(ParallelEnv):
     # -- rendering ----------------------------------------------------------------------
     def render(self):
         if self.render_mode is None:
-            warnings.warn("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'")
+            warnings.warn(
+                "render() called with render_mode=None; pass render_mode='rgb_array' or 'human'", stacklevel=2
+            )
             return None
         frame = self._get_renderer().draw(self.world, self.last_step)
         if self.render_mode == "rgb_array":

@@ -40,8 +40,13 @@ def plot_top_view(
     for i, js in enumerate(config.neighbours):
         for j in js:
             if j > i or i not in config.neighbours[j]:
-                ax.plot(*zip(start[i, :2], start[j, :2]), color="k", lw=0.7, alpha=0.4,
-                        label="neighbour link (t=0)" if (i, j) == _first_link(config) else None)
+                ax.plot(
+                    *zip(start[i, :2], start[j, :2]),
+                    color="k",
+                    lw=0.7,
+                    alpha=0.4,
+                    label="neighbour link (t=0)" if (i, j) == _first_link(config) else None,
+                )
 
     colours = plt.get_cmap("tab10")
     final = positions[-1]

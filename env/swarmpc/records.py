@@ -34,4 +34,3 @@ def write_json(path: str | Path, obj: Any) -> Path:
     path = Path(path)
     path.write_text(json.dumps(to_jsonable(obj), allow_nan=False, indent=1) + "\n", encoding="utf-8")
     return path
-

@@ -168,7 +168,7 @@ class Renderer:
             if self._window is None:
                 import warnings
 
-                warnings.warn("render_mode='human' but no display is available; frames are not shown")
+                warnings.warn("render_mode='human' but no display is available; frames are not shown", stacklevel=2)
                 self._window = False
             return
         import matplotlib.pyplot as plt

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Union
+from typing import Any
 
 from ._core import kind_names
 
@@ -25,7 +25,7 @@ from ._core import kind_names
 #: (last axis of 5) and every per-kind array.
 KINDS: tuple[str, ...] = tuple(kind_names())
 
-Weights = Union[float, Sequence[float]]
+Weights = float | Sequence[float]
 
 
 @dataclass(frozen=True)

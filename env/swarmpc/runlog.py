@@ -31,10 +31,26 @@ def _write_csv(path: Path, header: Sequence[str], rows: Any) -> Path:
     return path
 
 
-REPORT_FIELDS = ("status", "qp_status", "scp_iterations", "qp_iterations", "wall_time_s", "max_slack",
-                 "max_nominal_slack", "max_tightened_violation", "terminal_slack", "terminal_softened",
-                 "fallback", "cost", "merit", "lyapunov", "solver_rebuilds", "qp_solver_fallbacks",
-                 "qp_screening_resolves", "qp_screened_rows")
+REPORT_FIELDS = (
+    "status",
+    "qp_status",
+    "scp_iterations",
+    "qp_iterations",
+    "wall_time_s",
+    "max_slack",
+    "max_nominal_slack",
+    "max_tightened_violation",
+    "terminal_slack",
+    "terminal_softened",
+    "fallback",
+    "cost",
+    "merit",
+    "lyapunov",
+    "solver_rebuilds",
+    "qp_solver_fallbacks",
+    "qp_screening_resolves",
+    "qp_screened_rows",
+)
 MARGIN_FIELDS = ("inter_agent", "connectivity", "obstacle", "workspace", "pitch", "terminal")
 
 
@@ -57,39 +73,82 @@ def write_run(run: RunResult, out_dir: str | Path, certificate: Mapping[str, Any
     written = [write_json(out / "trajectory.json", run.to_dict())]
 
     en, unorm = run.error_norms, run.input_norms
+
     def traj_rows() -> Any:
         for k in range(len(run.times)):
             for i in range(run.n_agents):
                 u = run.inputs[k, i] if k < run.steps else [None] * len(un)
-                yield [k, run.times[k], names[i], *run.states[k, i], *u, en[k, i],
-                       unorm[k, i] if k < run.steps else None,
-                       run.lyapunov[k, i] if run.lyapunov is not None else None]
-    written.append(_write_csv(out / "trajectory.csv",
-                              ["step", "time", "agent", *sn, *un, "error_norm", "input_norm", "lyapunov"], traj_rows()))
+                yield [
+                    k,
+                    run.times[k],
+                    names[i],
+                    *run.states[k, i],
+                    *u,
+                    en[k, i],
+                    unorm[k, i] if k < run.steps else None,
+                    run.lyapunov[k, i] if run.lyapunov is not None else None,
+                ]
+
+    written.append(
+        _write_csv(
+            out / "trajectory.csv",
+            ["step", "time", "agent", *sn, *un, "error_norm", "input_norm", "lyapunov"],
+            traj_rows(),
+        )
+    )
 
     pd = run.pair_distances()
     od = run.obstacle_distances()
-    header = ["step", "time"] + [f"d_{names[i]}_{names[j]}" for i, j in pd] + [
-        f"d_{names[i]}_O{o}" for i in range(run.n_agents) for o in range(od.shape[2])]
+    header = (
+        ["step", "time"]
+        + [f"d_{names[i]}_{names[j]}" for i, j in pd]
+        + [f"d_{names[i]}_O{o}" for i in range(run.n_agents) for o in range(od.shape[2])]
+    )
     rows = ([k, run.times[k], *(d[k] for d in pd.values()), *od[k].ravel()] for k in range(len(run.times)))
     written.append(_write_csv(out / "distances.csv", header, rows))
 
     if run.diagnostics:
-        written.append(write_json(out / "diagnostics.json", {"scenario": cfg.name, "controller": run.controller,
-                                                           "steps": run.diagnostics}))
+        written.append(
+            write_json(
+                out / "diagnostics.json", {"scenario": cfg.name, "controller": run.controller, "steps": run.diagnostics}
+            )
+        )
+
         def diag_rows() -> Any:
             for k, d in enumerate(run.diagnostics):
                 for i, r in enumerate(d.get("reports", [])):
                     m = r.get("margins") or {}
-                    extra = [d.get(key, [None] * run.n_agents)[i] if i < len(d.get(key, [])) else None
-                             for key in ("bytes_received", "paper_bandwidth_bits_per_s", "measured_bandwidth_bits_per_s")]
-                    yield [k, d.get("time"), names[r.get("agent", i)], *(r.get(f) for f in REPORT_FIELDS),
-                           *(m.get(f) for f in MARGIN_FIELDS), *extra, d.get("dropped_messages")]
-        written.append(_write_csv(
-            out / "diagnostics.csv",
-            ["step", "time", "agent", *REPORT_FIELDS, *(f"margin_{f}" for f in MARGIN_FIELDS),
-             "bytes_received", "paper_bandwidth_bits_per_s", "measured_bandwidth_bits_per_s", "dropped_messages"],
-            diag_rows()))
+                    extra = [
+                        d.get(key, [None] * run.n_agents)[i] if i < len(d.get(key, [])) else None
+                        for key in ("bytes_received", "paper_bandwidth_bits_per_s", "measured_bandwidth_bits_per_s")
+                    ]
+                    yield [
+                        k,
+                        d.get("time"),
+                        names[r.get("agent", i)],
+                        *(r.get(f) for f in REPORT_FIELDS),
+                        *(m.get(f) for f in MARGIN_FIELDS),
+                        *extra,
+                        d.get("dropped_messages"),
+                    ]
+
+        written.append(
+            _write_csv(
+                out / "diagnostics.csv",
+                [
+                    "step",
+                    "time",
+                    "agent",
+                    *REPORT_FIELDS,
+                    *(f"margin_{f}" for f in MARGIN_FIELDS),
+                    "bytes_received",
+                    "paper_bandwidth_bits_per_s",
+                    "measured_bandwidth_bits_per_s",
+                    "dropped_messages",
+                ],
+                diag_rows(),
+            )
+        )
 
     summary = run.summary()
     written.append(write_json(out / "metrics.json", {"summary": summary, "episode_metrics": run.episode_metrics}))
@@ -120,10 +179,15 @@ def format_summary(s: Mapping[str, Any]) -> list[str]:
         return "n/a" if x is None else format(float(x), fmt)
 
     lines = [
-        f"{s['scenario']}: {s['policy']}" + (f" (controller {s['controller']})" if s.get("controller") else "")
+        f"{s['scenario']}: {s['policy']}"
+        + (f" (controller {s['controller']})" if s.get("controller") else "")
         + f", {s['steps']} steps ({s['duration']:g} s), seed {s['seed']}",
         f"  goals reached: {s['goals_reached']}/{s['n_agents']}"
-        + ("  (time to goal: " + ", ".join(f(t, ".2f") for t in s["time_to_goal"]) + " s)" if s.get("time_to_goal") else ""),
+        + (
+            "  (time to goal: " + ", ".join(f(t, ".2f") for t in s["time_to_goal"]) + " s)"
+            if s.get("time_to_goal")
+            else ""
+        ),
         f"  neighbour distance: min {f(s['min_neighbour_distance'])}  max {f(s['max_neighbour_distance'])}"
         f"  (bounds {f(s['collision_bound'], 'g')}, {f(s['connectivity_bound'], 'g')}); min over all pairs {f(s['min_pair_distance'])}",
         f"  obstacle centre distance: min {f(s['min_obstacle_centre_distance'])}  (bound {f(s['obstacle_bound'], 'g')})",
@@ -143,20 +207,35 @@ def format_summary(s: Mapping[str, Any]) -> list[str]:
             stay = "each stays after its first entry"
         else:
             stay = "some leave again after their first entry"
-        lines.append(f"  V_i <= eps_Omega ({f(s['terminal_set'][0]['eps_omega'], 'g')}) to the end: "
-                     + "; ".join(parts) + f"  ({stay})")
+        lines.append(
+            f"  V_i <= eps_Omega ({f(s['terminal_set'][0]['eps_omega'], 'g')}) to the end: "
+            + "; ".join(parts)
+            + f"  ({stay})"
+        )
     if "solve_time_s" in s:
         t = s["solve_time_s"]
-        lines.append(f"  solve time [ms]: median {t['median'] * 1e3:.3f}  p90 {t['p90'] * 1e3:.3f}  max {t['max'] * 1e3:.3f}")
+        lines.append(
+            f"  solve time [ms]: median {t['median'] * 1e3:.3f}  p90 {t['p90'] * 1e3:.3f}  max {t['max'] * 1e3:.3f}"
+        )
         fb = s.get("fallbacks") or {}
-        lines.append("  fallbacks: " + (", ".join(f"{k} {v}" for k, v in sorted(fb.items())) or "none")
-                     + "; solver status: " + ", ".join(f"{k} {v}" for k, v in sorted(s.get("solver_status", {}).items()))
-                     + f"; max slack {s.get('max_slack', 0.0):.3g}")
-    lines.append("  substep-resolution margins and violating substeps (hard: margin <= 0, tight: margin < eps = "
-                 f"{s['epsilon']:g}):")
-    mins = {"collision": s["min_collision_margin_substep"], "connectivity": s["min_connectivity_margin_substep"],
-            "obstacle": s["min_obstacle_margin_substep"], "boundary": s["min_boundary_margin_substep"],
-            "singularity": s.get("min_singularity_margin_substep")}
+        lines.append(
+            "  fallbacks: "
+            + (", ".join(f"{k} {v}" for k, v in sorted(fb.items())) or "none")
+            + "; solver status: "
+            + ", ".join(f"{k} {v}" for k, v in sorted(s.get("solver_status", {}).items()))
+            + f"; max slack {s.get('max_slack', 0.0):.3g}"
+        )
+    lines.append(
+        "  substep-resolution margins and violating substeps (hard: margin <= 0, tight: margin < eps = "
+        f"{s['epsilon']:g}):"
+    )
+    mins = {
+        "collision": s["min_collision_margin_substep"],
+        "connectivity": s["min_connectivity_margin_substep"],
+        "obstacle": s["min_obstacle_margin_substep"],
+        "boundary": s["min_boundary_margin_substep"],
+        "singularity": s.get("min_singularity_margin_substep"),
+    }
     for kind, v in s["violations_substep"].items():
         m = mins.get(kind)
         if m is None and v["hard"] == 0 and v["tight"] == 0:

@@ -77,8 +77,13 @@ class RunResult:
             eps_omega=np.asarray(log["eps_omega"], dtype=np.float64) if with_v else None,
             diagnostics=list(log["diagnostics"]),
             episode_metrics=dict(log["episode_metrics"] or {}),
-            solve_times={"median": float(log["solve_time_median_s"]), "p90": float(log["solve_time_p90_s"]),
-                         "max": float(log["solve_time_max_s"])} if log["diagnostics"] else None,
+            solve_times={
+                "median": float(log["solve_time_median_s"]),
+                "p90": float(log["solve_time_p90_s"]),
+                "max": float(log["solve_time_max_s"]),
+            }
+            if log["diagnostics"]
+            else None,
             sensed_points=None if scans is None else [_stacked(step) for step in scans],
             applied=np.asarray(log["applied"], dtype=np.float64).reshape(steps, n, ni),
             saturated=np.asarray(log["saturated"], dtype=bool).reshape(steps, n),
@@ -266,8 +271,9 @@ def run_policy(
             meter = _core.Dnmpc(cfg, text)
         except ConfigError:
             meter, label = None, None
-    recorder = _core.RunRecorder(world, meter, policy=name or type(policy).__name__, controller=label, seed=seed,
-                                 scans=sensed_points)
+    recorder = _core.RunRecorder(
+        world, meter, policy=name or type(policy).__name__, controller=label, seed=seed, scans=sensed_points
+    )
     for _ in range(steps):
         recorder.step(np.asarray(policy.act(world.states), dtype=np.float64))
     return RunResult.from_log(cfg, recorder.finish())

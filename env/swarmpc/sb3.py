@@ -53,8 +53,9 @@ class SB3VecEnv(VecEnv):
         flat_obs = self._flat(obs)
         cost = info["cost"].ravel()
         costs = info["costs"].reshape(self.num_envs, len(KINDS))
-        infos: list[dict[str, Any]] = [{"cost": float(cost[k]), "costs": dict(zip(KINDS, costs[k].tolist()))}
-                                       for k in range(self.num_envs)]
+        infos: list[dict[str, Any]] = [
+            {"cost": float(cost[k]), "costs": dict(zip(KINDS, costs[k].tolist()))} for k in range(self.num_envs)
+        ]
         if done_world.any():
             final = self._flat(info["final_observation"])
             t, tr = term.ravel(), trunc.ravel()

@@ -42,9 +42,6 @@ def random_scenario(n_agents: int, n_obstacles: int, seed: int, **ranges: Any) -
         for key in unknown:
             close = difflib.get_close_matches(key, RANGE_KEYS, n=1)
             hints.append(f"{key!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
-        raise TypeError(
-            f"random_scenario() got unknown range(s) {', '.join(hints)}; accepted: {', '.join(RANGE_KEYS)}"
-        )
+        raise TypeError(f"random_scenario() got unknown range(s) {', '.join(hints)}; accepted: {', '.join(RANGE_KEYS)}")
     # Ranges go to the core as JSON (tuples become lists).
     return _core.random_scenario(int(n_agents), int(n_obstacles), int(seed), json.dumps(ranges))
-

@@ -80,8 +80,9 @@ class VectorEnv:
         self.n_agents = self._batch.n_agents
         self.n_input = self._batch.n_input
         self.possible_agents = agent_names(self.n_agents)
-        self.layout = ObservationLayout(_core.observation_layout(cfg, self.options.settings_json()),
-                                        2 if cfg.planar else 3)
+        self.layout = ObservationLayout(
+            _core.observation_layout(cfg, self.options.settings_json()), 2 if cfg.planar else 3
+        )
         #: Per-agent spaces (identical across envs).
         self.single_observation_space = spaces.observation_space(self.layout)
         bounds = np.asarray(cfg.input_bounds, dtype=np.float32)
@@ -135,7 +136,9 @@ class VectorEnv:
         }
         if done.any():
             infos["final_observation"] = self._batch.final_observation
-            infos["final_metrics"] = FinalMetrics([self._batch.final_record(b) if d else None for b, d in enumerate(done)])
+            infos["final_metrics"] = FinalMetrics(
+                [self._batch.final_record(b) if d else None for b, d in enumerate(done)]
+            )
         self._obs = out["obs"]
         return out["obs"], out["reward"], out["terminated"], out["truncated"], infos
 

@@ -17,16 +17,18 @@ def rigid_config() -> dict:
     """3 rigid bodies in a row (N = [[1], [0, 2], [1]] by R_i(0)), goals 3 m to -y, one obstacle."""
     agents = []
     for i, x in enumerate([0.0, 1.5, 3.0]):
-        agents.append({
-            "name": f"a{i}",
-            "radius": 0.5,
-            "sensing_range": 2.0,
-            "detection_range": 3.0,
-            "dynamics": {"model": "rigid_body", "mass": 1.0},
-            "input_bound": 10.0,
-            "initial": [x, 0.0, 0.0, 0.0, 0.0, 0.0],
-            "goal": [x, -3.0, 0.0, 0.0, 0.0, 0.0],
-        })
+        agents.append(
+            {
+                "name": f"a{i}",
+                "radius": 0.5,
+                "sensing_range": 2.0,
+                "detection_range": 3.0,
+                "dynamics": {"model": "rigid_body", "mass": 1.0},
+                "input_bound": 10.0,
+                "initial": [x, 0.0, 0.0, 0.0, 0.0, 0.0],
+                "goal": [x, -3.0, 0.0, 0.0, 0.0, 0.0],
+            }
+        )
     return {
         "name": "row3",
         "workspace": {"center": [0.0, 0.0, 0.0], "radius": 10.0},
@@ -41,9 +43,16 @@ def rigid_config() -> dict:
 def unicycle_config() -> dict:
     """2 unicycles side by side driving 4 m along +x, nothing in the way."""
     agents = [
-        {"name": f"u{i}", "radius": 0.5, "sensing_range": 2.0, "detection_range": 4.0,
-         "dynamics": {"model": "unicycle"}, "input_bound": 8.0 * math.sqrt(2.0),
-         "initial": [-2.0, y, 0.0], "goal": [2.0, y, 0.0]}
+        {
+            "name": f"u{i}",
+            "radius": 0.5,
+            "sensing_range": 2.0,
+            "detection_range": 4.0,
+            "dynamics": {"model": "unicycle"},
+            "input_bound": 8.0 * math.sqrt(2.0),
+            "initial": [-2.0, y, 0.0],
+            "goal": [2.0, y, 0.0],
+        }
         for i, y in enumerate([0.0, 1.2])
     ]
     return {

@@ -9,16 +9,20 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from swarmpc.cli import main
 from conftest import SCENARIOS, SHIPPED, rigid_config
+from swarmpc.cli import main
 
 PAPER = SCENARIOS / "paper_unicycle.json"
 
 
 def run_cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "swarmpc.cli", *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [sys.executable, "-m", "swarmpc.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 def test_validate_a_valid_config_prints_a_summary_and_exits_0():
@@ -115,8 +119,10 @@ def test_goal_pd_on_the_paper_scenario_collides_with_obstacles(paper_goal_pd):
 
 def test_simulate_zero_policy_on_a_3d_scenario(tmp_path):
     out = tmp_path / "zero"
-    assert main(["simulate", str(SCENARIOS / "rigid3d_swap4.json"), "--policy", "zero",
-                 "--steps", "5", "--out", str(out)]) == 0
+    assert (
+        main(["simulate", str(SCENARIOS / "rigid3d_swap4.json"), "--policy", "zero", "--steps", "5", "--out", str(out)])
+        == 0
+    )
     traj = json.loads((out / "trajectory.json").read_text())
     assert len(traj["times"]) == 6 and len(traj["states"][0][0]) == 12
     assert all(u == 0.0 for step in traj["applied"] for agent in step for u in agent)

@@ -12,7 +12,6 @@ import json
 import math
 
 import pytest
-
 import swarmpc
 from conftest import REPO, SCENARIOS, has_issue, issues_of
 
@@ -153,8 +152,9 @@ def test_goal_inside_an_obstacle_violates_definition_2(rigid):
 def test_neighbours_goals_farther_than_d_violate_definition_2(rigid):
     rigid["agents"][2]["goal"][0] = 5.0  # 3.5 m from a1's goal, d = 2
     issues = issues_of(rigid)
-    assert any(p in ("agents[1].goal", "agents[2].goal") and "goal" in m and "definition 2" in m.lower()
-               for p, m in issues), issues
+    assert any(
+        p in ("agents[1].goal", "agents[2].goal") and "goal" in m and "definition 2" in m.lower() for p, m in issues
+    ), issues
 
 
 def test_explicit_neighbours_goals_farther_than_d_name_the_neighbour_set(rigid):
@@ -218,10 +218,17 @@ def test_all_violations_are_reported_at_once(rigid):
     rigid["agents"][2]["input_bound"] = -1.0
     rigid["epsilon"] = -0.5
     issues = issues_of(rigid)
-    for path in ["agents[0].detection_range", "agents[1].raduis", "agents[2].radius",
-                 "agents[2].input_bound", "epsilon"]:
+    for path in [
+        "agents[0].detection_range",
+        "agents[1].raduis",
+        "agents[2].radius",
+        "agents[2].input_bound",
+        "epsilon",
+    ]:
         assert any(p == path for p, _ in issues), (path, issues)
-    msg = str(pytest.raises(swarmpc.ConfigError, swarmpc.load_config, rigid).value)
+    with pytest.raises(swarmpc.ConfigError) as raised:
+        swarmpc.load_config(rigid)
+    msg = str(raised.value)
     assert "agents[2].radius" in msg and "agents[0].detection_range" in msg
 
 
@@ -330,7 +337,7 @@ def test_a_flow_order_that_is_not_a_permutation_of_the_agents_is_a_config_error(
     c = paper_controller()
     c["flow"]["order"] = [0, 1]
     assert has_issue(controller_issues(c), "flow.order", "permutation", "0..3")
-    with pytest.raises(swarmpc.ConfigError, match="flow.order"):
+    with pytest.raises(swarmpc.ConfigError, match=r"flow\.order"):
         DnmpcPolicy(swarmpc.World(swarmpc.load_config(PAPER)), controller=c)
 
 
@@ -354,7 +361,11 @@ def test_controller_settings_are_the_configs_resolved_values():
     text = (CONTROLLERS / "rigid3d_dnmpc.json").read_text()
     s = _core.controller_settings(text)
     assert s["sample_period"] is None and s["prediction_horizon"] == 0.5
-    assert (s["solver"]["qp_solver"], s["solver"]["qp_lifted_states"], s["solver"]["qp_screening"]) == ("riccati", True, 0.1)
+    assert (s["solver"]["qp_solver"], s["solver"]["qp_lifted_states"], s["solver"]["qp_screening"]) == (
+        "riccati",
+        True,
+        0.1,
+    )
     assert len(s["cost"]["Q"]) == 12 and s["intersample_points"] == 3
-    with pytest.raises(swarmpc.ConfigError, match="solver.qp_max_iterations"):
+    with pytest.raises(swarmpc.ConfigError, match=r"solver\.qp_max_iterations"):
         _core.controller_settings(json.dumps({**json.loads(text), "solver": {"qp_max_iterations": 0}}))

@@ -6,14 +6,19 @@ import csv
 import json
 
 import pytest
-
-from swarmpc.cli import main
 from conftest import SCENARIOS
+from swarmpc.cli import main
 
 PAPER = SCENARIOS / "paper_unicycle.json"
 
-FIGURES = ["trajectories.png", "error_norms.png", "neighbour_distances.png", "obstacle_distances.png",
-           "input_norms.png", "lyapunov.png"]
+FIGURES = [
+    "trajectories.png",
+    "error_norms.png",
+    "neighbour_distances.png",
+    "obstacle_distances.png",
+    "input_norms.png",
+    "lyapunov.png",
+]
 DATA = ["trajectory.json", "trajectory.csv", "distances.csv", "metrics.json", "metrics.csv"]
 
 
@@ -38,8 +43,23 @@ def test_certify_an_unknown_controller_exits_2(capsys):
 
 
 def test_a_controller_that_does_not_fit_the_scenario_exits_2_and_names_the_fields(tmp_path, capsys):
-    assert main(["run", str(PAPER), "--policy", "dnmpc", "--controller", "rigid_body", "--steps", "2",
-                 "--out", str(tmp_path)]) == 2
+    assert (
+        main(
+            [
+                "run",
+                str(PAPER),
+                "--policy",
+                "dnmpc",
+                "--controller",
+                "rigid_body",
+                "--steps",
+                "2",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "controller 'rigid_body' rejected" in err
     assert "cost.Q:" in err and "3 states" in err
@@ -47,23 +67,56 @@ def test_a_controller_that_does_not_fit_the_scenario_exits_2_and_names_the_field
 
 def test_run_dnmpc_writes_trajectories_diagnostics_metrics_and_figures(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", str(PAPER), "--policy", "dnmpc", "--controller", "paper", "--steps", "12",
-                 "--seed", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(PAPER),
+                "--policy",
+                "dnmpc",
+                "--controller",
+                "paper",
+                "--steps",
+                "12",
+                "--seed",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     for name in DATA + FIGURES + ["diagnostics.json", "diagnostics.csv", "certificate.json"]:
         path = out / name
         assert path.is_file() and path.stat().st_size > 0, name
     for name in FIGURES:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
-    for phrase in ("goals reached", "neighbour distance: min", "obstacle centre distance: min", "max |u|",
-                   "eps_Omega", "solve time [ms]: median", "fallbacks:", "hard", "tight"):
+    for phrase in (
+        "goals reached",
+        "neighbour distance: min",
+        "obstacle centre distance: min",
+        "max |u|",
+        "eps_Omega",
+        "solve time [ms]: median",
+        "fallbacks:",
+        "hard",
+        "tight",
+    ):
         assert phrase in text, phrase
     traj = json.loads((out / "trajectory.json").read_text())
     assert len(traj["times"]) == 13 and len(traj["inputs"]) == 12 and traj["seed"] == 1
     with (out / "diagnostics.csv").open() as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 12 * 3 and {"status", "wall_time_s", "fallback", "max_slack", "qp_solver_fallbacks",
-                                    "qp_screening_resolves", "qp_screened_rows"} <= set(rows[0])
+    assert len(rows) == 12 * 3 and {
+        "status",
+        "wall_time_s",
+        "fallback",
+        "max_slack",
+        "qp_solver_fallbacks",
+        "qp_screening_resolves",
+        "qp_screened_rows",
+    } <= set(rows[0])
     with (out / "trajectory.csv").open() as f:
         assert len(list(csv.DictReader(f))) == 13 * 3
     metrics = json.loads((out / "metrics.json").read_text())

@@ -14,7 +14,6 @@ import json
 
 import numpy as np
 import pytest
-
 import swarmpc
 from conftest import SCENARIOS
 
@@ -123,10 +122,13 @@ def assert_inputs_within_bound(run):
 
 def _assert_enters_and_stays(run):
     for e in run.terminal_entry():
-        assert e["first_entry_time"] is not None, f"agent {e['agent']} never enters Ω (final V {e['final_lyapunov']:.4g})"
+        assert e["first_entry_time"] is not None, (
+            f"agent {e['agent']} never enters Ω (final V {e['final_lyapunov']:.4g})"
+        )
         assert e["stays_after_first_entry"], (
             f"agent {e['agent']} enters Ω at {e['first_entry_time']:.2f} s but leaves it again "
-            f"({e['exits_after_first_entry']} exits; inside to the end from {e['inside_from_time']})")
+            f"({e['exits_after_first_entry']} exits; inside to the end from {e['inside_from_time']})"
+        )
 
 
 def test_lyapunov_falls_below_eps_omega_and_stays_there_in_10s(run10):
@@ -173,7 +175,11 @@ def _assert_every_10s_claim(run):
     _assert_enters_and_stays(run)
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_MET + "authors'-code variant: obstacle min margin 0.00992 < ε (1 tight substep, agent 3 passing its obstacle near 0.7 s; no hard violation): the paper's w̄ = 0.1 sizes the tube, but w = 0.1 sin(2t)[1,1,1] has 2-norm up to 0.1·√3, so the real deviation can exceed ρ(s); with w̄ = 0.1·√3 the variant meets every claim (next test)")
+@pytest.mark.xfail(
+    strict=True,
+    reason=NOT_MET
+    + "authors'-code variant: obstacle min margin 0.00992 < ε (1 tight substep, agent 3 passing its obstacle near 0.7 s; no hard violation): the paper's w̄ = 0.1 sizes the tube, but w = 0.1 sin(2t)[1,1,1] has 2-norm up to 0.1·√3, so the real deviation can exceed ρ(s); with w̄ = 0.1·√3 the variant meets every claim (next test)",
+)
 def test_the_authors_code_variant_meets_every_10s_claim(config):
     # The authors' MATLAB choice: inter-agent constraints on the first 2 of 6 stages only
     # (configs/controllers/paper_dnmpc_authors_code.json). Every other value is the paper's.

@@ -7,11 +7,10 @@ import json
 
 import numpy as np
 import pytest
-
 import swarmpc
+from conftest import REPO, SCENARIOS
 from swarmpc import controllers
 from swarmpc.policies import POLICIES, DnmpcPolicy, Policy, make_policy
-from conftest import REPO, SCENARIOS
 
 PAPER = SCENARIOS / "paper_unicycle.json"
 STEPS = 15
@@ -59,12 +58,30 @@ def test_diagnostics_carry_every_solve_report_field(config):
     policy = DnmpcPolicy(controller="paper")
     world_loop(config, policy, 2)
     d = policy.last_diagnostics
-    assert set(d) >= {"time", "reports", "bytes_received", "paper_bandwidth_bits_per_s",
-                      "measured_bandwidth_bits_per_s", "dropped_messages"}
+    assert set(d) >= {
+        "time",
+        "reports",
+        "bytes_received",
+        "paper_bandwidth_bits_per_s",
+        "measured_bandwidth_bits_per_s",
+        "dropped_messages",
+    }
     for r in d["reports"]:
-        assert set(r) >= {"status", "qp_status", "scp_iterations", "wall_time_s", "max_slack", "fallback",
-                          "margins", "lyapunov", "qp_solver_fallbacks", "solver_rebuilds",
-                          "qp_screening_resolves", "qp_screened_rows", "qp_rows"}
+        assert set(r) >= {
+            "status",
+            "qp_status",
+            "scp_iterations",
+            "wall_time_s",
+            "max_slack",
+            "fallback",
+            "margins",
+            "lyapunov",
+            "qp_solver_fallbacks",
+            "solver_rebuilds",
+            "qp_screening_resolves",
+            "qp_screened_rows",
+            "qp_rows",
+        }
         # the shipped controller's structured QP solver takes these QPs itself
         assert r["qp_solver_fallbacks"] == 0 and r["qp_status"] in {"Solved", "AlmostSolved"}
         # and screens rows: far-from-active ones are left out of its QPs
@@ -179,7 +196,7 @@ def test_controller_names_paths_and_dicts_resolve_to_the_same_config(config):
 
 
 def test_an_unknown_controller_name_is_a_config_error_listing_the_known_ones():
-    with pytest.raises(swarmpc.ConfigError, match="unknown controller 'nope'.*known names: .*paper") as info:
+    with pytest.raises(swarmpc.ConfigError, match=r"unknown controller 'nope'.*known names: .*paper") as info:
         controllers.resolve_controller("nope")
     assert info.value.issues[0][0] == "controller"
 
@@ -195,7 +212,7 @@ def test_controllers_resolve_from_an_environment_folder(tmp_path, monkeypatch):
 def test_without_any_controller_folder_a_name_fails_clearly(monkeypatch):
     # An installed package away from the repository (no shipped controllers/ folder).
     monkeypatch.setattr(controllers, "controller_dirs", lambda: [])
-    with pytest.raises(swarmpc.ConfigError, match="no folder found.*SWARMPC_CONTROLLERS"):
+    with pytest.raises(swarmpc.ConfigError, match=r"no folder found.*SWARMPC_CONTROLLERS"):
         controllers.resolve_controller("paper")
     path = REPO / "configs" / "controllers" / "paper_dnmpc.json"
     assert controllers.resolve_controller(path)[0] == path.read_text()  # paths and dicts still work

@@ -11,7 +11,9 @@ import pytest
 
 pytest.importorskip("pettingzoo")
 
-from pettingzoo.test import (  # noqa: E402
+import swarmpc
+from conftest import SCENARIOS, rigid_config
+from pettingzoo.test import (
     api_test,
     max_cycles_test,
     parallel_api_test,
@@ -19,12 +21,8 @@ from pettingzoo.test import (  # noqa: E402
     render_test,
     seed_test,
 )
-
-import swarmpc  # noqa: E402
-from swarmpc import navigation_v0  # noqa: E402
-from swarmpc.rewards import KINDS  # noqa: E402
-
-from conftest import SCENARIOS, rigid_config  # noqa: E402
+from swarmpc import navigation_v0
+from swarmpc.rewards import KINDS
 
 PAPER = SCENARIOS / "paper_unicycle.json"
 RIGID = SCENARIOS / "rigid3d_swap4.json"
@@ -40,7 +38,7 @@ def random_rollout(env, steps, seed):
         if not env.agents:
             break
         actions = {a: env.action_space(a).sample() for a in env.agents}
-        obs, rew, term, trunc, infos = env.step(actions)
+        obs, rew, term, trunc, _infos = env.step(actions)
         trace.append((copy.deepcopy(obs), dict(rew), dict(term), dict(trunc)))
     return trace
 
@@ -128,9 +126,18 @@ def test_an_unsensed_agent_does_not_change_the_observation():
     while agent 3's neighbour, agent 2, does see the difference."""
     agents = []
     for i, (x, y) in enumerate([(-4.0, 0.0), (-2.5, 0.0), (3.0, 0.0), (4.5, 0.0)]):
-        agents.append({"name": f"a{i}", "radius": 0.5, "sensing_range": 2.0, "detection_range": 3.0,
-                       "dynamics": {"model": "unicycle"}, "input_bound": 5.0,
-                       "initial": [x, y, 0.0], "goal": [x, y + 1.0, 0.0]})
+        agents.append(
+            {
+                "name": f"a{i}",
+                "radius": 0.5,
+                "sensing_range": 2.0,
+                "detection_range": 3.0,
+                "dynamics": {"model": "unicycle"},
+                "input_bound": 5.0,
+                "initial": [x, y, 0.0],
+                "goal": [x, y + 1.0, 0.0],
+            }
+        )
     base = {"workspace": {"center": [0.0, 0.0, 0.0], "radius": 8.0}, "obstacles": [], "agents": agents}
     moved = copy.deepcopy(base)
     moved["agents"][3]["initial"] = [4.0, 1.0, 1.0]
@@ -140,8 +147,12 @@ def test_an_unsensed_agent_does_not_change_the_observation():
         o, _ = env.reset(seed=0)
         seq = [(o["agent_0"], o["agent_2"])]
         for _ in range(5):
-            acts = {"agent_0": np.array([0.3, 0.1]), "agent_1": np.array([0.2, -0.1]),
-                    "agent_2": np.array([0.1, 0.0]), "agent_3": np.array([push, push])}
+            acts = {
+                "agent_0": np.array([0.3, 0.1]),
+                "agent_1": np.array([0.2, -0.1]),
+                "agent_2": np.array([0.1, 0.0]),
+                "agent_3": np.array([push, push]),
+            }
             o, *_ = env.step(acts)
             seq.append((o["agent_0"], o["agent_2"]))
         runs.append(seq)
@@ -151,9 +162,19 @@ def test_an_unsensed_agent_does_not_change_the_observation():
 
 
 def head_on_pair() -> dict:
-    agents = [{"name": f"u{i}", "radius": 0.5, "sensing_range": 3.0, "detection_range": 4.0,
-               "dynamics": {"model": "unicycle"}, "input_bound": 5.0,
-               "initial": [x, 0.0, th], "goal": [-x, 0.0, th]} for i, (x, th) in enumerate([(-1.2, 0.0), (1.2, np.pi)])]
+    agents = [
+        {
+            "name": f"u{i}",
+            "radius": 0.5,
+            "sensing_range": 3.0,
+            "detection_range": 4.0,
+            "dynamics": {"model": "unicycle"},
+            "input_bound": 5.0,
+            "initial": [x, 0.0, th],
+            "goal": [-x, 0.0, th],
+        }
+        for i, (x, th) in enumerate([(-1.2, 0.0), (1.2, np.pi)])
+    ]
     return {"workspace": {"center": [0.0, 0.0, 0.0], "radius": 6.0}, "obstacles": [], "agents": agents}
 
 
@@ -186,7 +207,7 @@ def test_termination_on_violation_removes_the_agent():
     env.reset(seed=0)
     steps = 0
     while env.agents:
-        _, _, term, trunc, _ = env.step({a: np.array([2.0, 0.0]) for a in env.agents})
+        _, _, term, _trunc, _ = env.step({a: np.array([2.0, 0.0]) for a in env.agents})
         steps += 1
     assert all(term.values()) and steps < 30
 

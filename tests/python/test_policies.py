@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 import swarmpc
-from swarmpc.policies import POLICIES, GoalPDPolicy, Policy, ZeroPolicy, make_policy
-from swarmpc.model import wrap_angle
 from conftest import SCENARIOS
+from swarmpc.model import wrap_angle
+from swarmpc.policies import POLICIES, GoalPDPolicy, Policy, ZeroPolicy, make_policy
 
 
 def test_reference_policies_satisfy_the_protocol():
@@ -22,8 +21,11 @@ def test_make_policy_rejects_unknown_names():
 
 
 def test_wrap_angle_maps_to_half_open_interval():
-    np.testing.assert_allclose(wrap_angle([0.3, 3 * np.pi, -np.pi, 2 * np.pi + 0.1, -2 * np.pi - 0.1]),
-                               [0.3, np.pi, np.pi, 0.1, -0.1], atol=1e-12)
+    np.testing.assert_allclose(
+        wrap_angle([0.3, 3 * np.pi, -np.pi, 2 * np.pi + 0.1, -2 * np.pi - 0.1]),
+        [0.3, np.pi, np.pi, 0.1, -0.1],
+        atol=1e-12,
+    )
 
 
 def _drive(cfg_dict, steps):

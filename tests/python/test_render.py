@@ -8,10 +8,9 @@ import pytest
 
 pytest.importorskip("pettingzoo")
 
-from swarmpc import navigation_v0  # noqa: E402
-from swarmpc.render import Projection  # noqa: E402
-
-from conftest import SCENARIOS  # noqa: E402
+from conftest import SCENARIOS
+from swarmpc import navigation_v0
+from swarmpc.render import Projection
 
 
 @pytest.mark.parametrize("name", ["paper_unicycle", "rigid3d_swap4"])
@@ -41,7 +40,6 @@ def test_human_mode_with_a_display_shows_each_new_frame_in_one_window(monkeypatc
     # A display is reported; matplotlib's Agg backend (set for the suite) stands in for
     # the GUI, so the window is a pyplot figure whose image must be the latest frame.
     import matplotlib.pyplot as plt
-
     import swarmpc.render as render
 
     monkeypatch.setattr(render, "has_display", lambda: True)

@@ -8,12 +8,11 @@ import math
 
 import numpy as np
 import pytest
+import swarmpc
+from conftest import SCENARIOS, SHIPPED
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import swarmpc
 from swarmpc.scenarios import random_scenario
-from conftest import SCENARIOS, SHIPPED
 
 
 def test_three_or_more_scenarios_are_shipped():
@@ -45,8 +44,13 @@ def test_paper_scenario_matches_section_5():
     np.testing.assert_array_equal(cfg.goals, [[6, 3.5, 0], [6, 2.3, 0], [6, 4.7, 0]])
     np.testing.assert_array_equal(cfg.obstacles, [[0, 2.0, 0, 1.0], [0, 5.5, 0, 1.0]])
     raw = json.loads((SCENARIOS / "paper_unicycle.json").read_text())
-    assert raw["disturbance"] == {"model": "sinusoidal", "amplitude": 0.1, "frequency": 2.0,
-                                  "phase": 0.0, "direction": [1.0, 1.0, 1.0]}
+    assert raw["disturbance"] == {
+        "model": "sinusoidal",
+        "amplitude": 0.1,
+        "frequency": 2.0,
+        "phase": 0.0,
+        "direction": [1.0, 1.0, 1.0],
+    }
     assert "workspace" in raw["description"].lower()
 
 
@@ -104,9 +108,17 @@ def test_random_scenario_is_deterministic_per_seed():
 
 
 def test_random_scenario_honours_ranges():
-    cfg = random_scenario(3, 2, seed=5, model="rigid_body", workspace_radius=9.0,
-                          agent_radius=(0.3, 0.4), obstacle_radius=[0.5, 0.6],
-                          sensing_factor=(1.5, 2.0), input_bound=12.0)
+    cfg = random_scenario(
+        3,
+        2,
+        seed=5,
+        model="rigid_body",
+        workspace_radius=9.0,
+        agent_radius=(0.3, 0.4),
+        obstacle_radius=[0.5, 0.6],
+        sensing_factor=(1.5, 2.0),
+        input_bound=12.0,
+    )
     _, r_w = cfg.workspace
     assert r_w == 9.0
     assert np.all((cfg.radii >= 0.3) & (cfg.radii <= 0.4))

@@ -130,7 +130,15 @@ def test_every_function_and_method_has_the_stub_parameters():
 
 
 def test_package_exports():
-    for name in ["load_config", "Config", "World", "ConfigError", "ActionError", "SwarmpcError",
-                 "scenarios", "__version__"]:
+    for name in [
+        "load_config",
+        "Config",
+        "World",
+        "ConfigError",
+        "ActionError",
+        "SwarmpcError",
+        "scenarios",
+        "__version__",
+    ]:
         assert hasattr(swarmpc, name), name
     assert isinstance(swarmpc.__version__, str) and swarmpc.__version__

@@ -8,11 +8,10 @@ import pytest
 
 pytest.importorskip("pettingzoo")
 
-import swarmpc  # noqa: E402
-from swarmpc import navigation_v0  # noqa: E402
-from swarmpc.vector import VectorEnv  # noqa: E402
-
-from conftest import SCENARIOS, rigid_config  # noqa: E402
+import swarmpc
+from conftest import SCENARIOS, rigid_config
+from swarmpc import navigation_v0
+from swarmpc.vector import VectorEnv
 
 
 def noisy_rigid() -> dict:
@@ -35,9 +34,9 @@ def test_vector_env_equals_single_envs_bit_for_bit(config):
     resets = 0
     for _ in range(T):
         actions = venv.sample_actions(rng)
-        obs_v, rew_v, term_v, trunc_v, info = venv.step(actions)
+        obs_v, rew_v, _term_v, trunc_v, info = venv.step(actions)
         for b, e in enumerate(singles):
-            o, r, te, tr, inf = e.step({a: actions[b, i] for i, a in enumerate(e.possible_agents)})
+            o, r, _te, tr, inf = e.step({a: actions[b, i] for i, a in enumerate(e.possible_agents)})
             names = e.possible_agents
             np.testing.assert_array_equal(rew_v[b], [r[a] for a in names])
             np.testing.assert_array_equal(trunc_v[b], [tr[a] for a in names])
@@ -89,7 +88,6 @@ def test_sb3_vec_env_with_parameter_sharing():
     pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env  # noqa: F401
     from stable_baselines3.common.vec_env import VecMonitor
-
     from swarmpc.sb3 import SB3VecEnv
 
     venv = SB3VecEnv(num_envs=4, seed=0, max_cycles=4)
@@ -98,8 +96,8 @@ def test_sb3_vec_env_with_parameter_sharing():
     assert obs.shape == (12, venv.observation_space.shape[0])
     mon = VecMonitor(venv)
     mon.reset()
-    for t in range(4):
-        obs, rew, dones, infos = mon.step(np.stack([venv.action_space.sample() for _ in range(12)]))
+    for _t in range(4):
+        obs, _rew, dones, infos = mon.step(np.stack([venv.action_space.sample() for _ in range(12)]))
     assert dones.all() and all("terminal_observation" in i and i["TimeLimit.truncated"] for i in infos)
     assert "episode" in infos[0] and infos[0]["episode"]["l"] == 4
 
@@ -112,7 +110,7 @@ def test_supersuit_tutorial_path():
     obs, _ = venv.reset(seed=0)
     assert obs.shape[0] == 6
     for _ in range(6):
-        obs, rew, term, trunc, infos = venv.step(np.stack([venv.action_space.sample() for _ in range(6)]))
+        obs, _rew, _term, _trunc, _infos = venv.step(np.stack([venv.action_space.sample() for _ in range(6)]))
     assert obs.shape == (6, env.observation_space("agent_0").shape[0])
 
 
@@ -127,7 +125,7 @@ def test_gymnasium_registration_and_checker():
     assert obs.shape == (n * env.unwrapped.obs_dim,)
     total = 0
     while True:
-        obs, r, te, tr, info = env.step(env.action_space.sample())
+        obs, _r, te, tr, info = env.step(env.action_space.sample())
         total += 1
         if te or tr:
             break
