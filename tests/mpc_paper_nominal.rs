@@ -32,10 +32,9 @@ fn paper_scenario_keeps_connectivity_clearance_and_input_bound_between_samples()
 #[test]
 fn paper_scenario_reaches_all_goals_in_10s() {
     let scenario = paper_scenario(10.0);
-    for cfg in [ControllerConfig::paper()] {
-        let log = run_nominal(&scenario, &cfg, 100, 20).expect("runs");
-        assert!(log.metrics.goal_reached.iter().all(|g| *g), "{}: {:?}", cfg.name, log.metrics.final_position_error);
-    }
+    let cfg = ControllerConfig::paper();
+    let log = run_nominal(&scenario, &cfg, 100, 20).expect("runs");
+    assert!(log.metrics.goal_reached.iter().all(|g| *g), "{}: {:?}", cfg.name, log.metrics.final_position_error);
 }
 
 #[test]
@@ -106,7 +105,7 @@ fn explore() {
                             "{:?} fb {:?} gd {} nom {:.3} margins {:?}",
                             d.reports.iter().find(|r| r.agent == i).map(|r| r.status),
                             d.reports.iter().find(|r| r.agent == i).map(|r| r.fallback),
-                            d.reports.iter().find(|r| r.agent == i).map_or(false, |r| r.goal_directed_start),
+                            d.reports.iter().find(|r| r.agent == i).is_some_and(|r| r.goal_directed_start),
                             d.reports.iter().find(|r| r.agent == i).map_or(0.0, |r| r.max_nominal_slack),
                             d.reports.iter().find(|r| r.agent == i).map(|r| r.margins.clone())
                         )

@@ -110,12 +110,14 @@ impl Problem {
             colptr.push(rowval.len());
         }
         let a = CscMatrix::new(self.rows.len(), n, colptr, rowval, nzval);
-        let mut settings = DefaultSettings::<f64>::default();
-        settings.verbose = false;
-        settings.max_iter = 200;
-        settings.tol_gap_abs = 1e-9;
-        settings.tol_gap_rel = 1e-9;
-        settings.tol_feas = 1e-9;
+        let settings = DefaultSettings::<f64> {
+            verbose: false,
+            max_iter: 200,
+            tol_gap_abs: 1e-9,
+            tol_gap_rel: 1e-9,
+            tol_feas: 1e-9,
+            ..DefaultSettings::default()
+        };
         let mut solver = DefaultSolver::new(&p, &self.q, &a, &self.b, &self.cones, settings).expect("a valid QP");
         solver.solve();
         let sol = &solver.solution;
@@ -205,12 +207,15 @@ fn pick(rng: &mut Rng, n: usize) -> usize {
     (rng.next_u64() % n as u64) as usize
 }
 
+/// One constraint row: its entries (column, value) and its right-hand side.
+type Row = (Vec<(usize, f64)>, f64);
+
 /// Rows of a random problem before they are put in cone order.
 struct Rows {
     /// Nonnegative rows (entries, h): entries·x ≤ h.
-    lin: Vec<(Vec<(usize, f64)>, f64)>,
+    lin: Vec<Row>,
     /// Second-order cones: rows (entries, b) with b − entries·x in the cone.
-    socs: Vec<Vec<(Vec<(usize, f64)>, f64)>>,
+    socs: Vec<Vec<Row>>,
 }
 
 /// A random staged QP built around a strictly feasible point.
@@ -536,7 +541,7 @@ impl Problem {
     }
 
     /// Append a cone with its rows (entries, b).
-    fn push_cone(&mut self, cone: SupportedConeT<f64>, rows: Vec<(Vec<(usize, f64)>, f64)>) {
+    fn push_cone(&mut self, cone: SupportedConeT<f64>, rows: Vec<Row>) {
         self.cones.push(cone);
         for (row, h) in rows {
             self.rows.push(row);
@@ -552,7 +557,8 @@ fn a_refused_qp_says_why_and_leaves_nothing_to_solve() {
     // chain(4): u0 = 0 | x1 = 1, u1 = 2 | x2 = 3, u2 = 4 | x3 = 5; rows 0–2 dynamics, 3–8 bounds
     let base = chain(4);
     let soc_row = |c: usize| (vec![(c, 1.0)], 0.0);
-    let cases: Vec<(&str, Box<dyn Fn(&mut Problem)>, QpRefusal)> = vec![
+    type Edit = Box<dyn Fn(&mut Problem)>;
+    let cases: Vec<(&str, Edit, QpRefusal)> = vec![
         ("no stages", Box::new(|p| p.nx.clear()), NoStages),
         ("a state at stage 0", Box::new(|p| p.nx[0] = 1), InitialState { nx: 1 }),
         ("inputs beyond the controls", Box::new(|p| p.nb[1] = 2), InputsExceedControls { stage: 1, nb: 2, nv: 1 }),

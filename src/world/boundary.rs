@@ -184,6 +184,7 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::FRAC_PI_6;
 
     #[test]
     fn icosphere_is_closed_and_tiles_are_built() {
@@ -223,7 +224,7 @@ mod tests {
             }
             for a in 0..12 {
                 for b in 0..6 {
-                    let (th1, ph) = (a as f64 * 0.5236, b as f64 * 0.5236 - 1.3);
+                    let (th1, ph) = (a as f64 * FRAC_PI_6, b as f64 * FRAC_PI_6 - 1.3);
                     let d = Vector::new(ph.cos() * th1.cos(), ph.cos() * th1.sin(), ph.sin());
                     let (p, q) = (tile.local_support_point(d), hull.local_support_point(d));
                     assert!((p - q).length() < 1e-9, "{p:?} {q:?} along {d:?}");
