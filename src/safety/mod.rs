@@ -313,10 +313,10 @@ impl SafetyMonitor {
             }
         }
         for kind in KINDS {
-            let row = &cur[kind as usize];
-            for i in 0..n {
-                if row[i].is_finite() {
-                    self.agents[kind as usize][i].record(row[i], eps, t, dt);
+            let row = &cur[kind as usize][..n];
+            for (stats, &m) in self.agents[kind as usize].iter_mut().zip(row) {
+                if m.is_finite() {
+                    stats.record(m, eps, t, dt);
                 }
             }
         }

@@ -61,7 +61,7 @@ impl DnmpcController {
                     continue;
                 }
             }
-            self.ws.centers.extend(std::iter::repeat(o.center).take(pts));
+            self.ws.centers.extend(std::iter::repeat_n(o.center, pts));
             self.ws.instances.push(Instance {
                 kind: Kind::Obstacle,
                 bound: view.radius + o.radius + eps,
@@ -73,7 +73,7 @@ impl DnmpcController {
         let ws_inactive =
             reach.is_some_and(|r| crate::geometry::dist(p0, view.workspace.center) + r < ws_bound - rho_max);
         if !ws_inactive {
-            self.ws.centers.extend(std::iter::repeat(view.workspace.center).take(pts));
+            self.ws.centers.extend(std::iter::repeat_n(view.workspace.center, pts));
             self.ws.instances.push(Instance {
                 kind: Kind::Workspace,
                 bound: ws_bound,
@@ -82,7 +82,7 @@ impl DnmpcController {
             });
         }
         if self.model.as_dyn().pitch_index().is_some() {
-            self.ws.centers.extend(std::iter::repeat([0.0; 3]).take(pts));
+            self.ws.centers.extend(std::iter::repeat_n([0.0; 3], pts));
             self.ws.instances.push(Instance {
                 kind: Kind::Pitch,
                 bound: std::f64::consts::FRAC_PI_2 - eps,

@@ -19,6 +19,7 @@
 //!   |θ| ≤ π/2 − ε − ρ for rigid bodies;
 //! - the terminal set e_Nᵀ P e_N ≤ ε_Ω as the cone ‖Lᵀe_N‖ ≤ √ε_Ω (hard / soft / off);
 //! - a box trust region on the inputs.
+//!
 //! State constraints carry two slacks per (constraint, sampling interval) under L1
 //! penalties, so the SOCP is always feasible: w, the violation of the untightened Z_i
 //! (`slack_penalty`, at every inter-sample point), and t, the rest of the tightened

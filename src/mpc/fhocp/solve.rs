@@ -158,16 +158,18 @@ impl DnmpcController {
         }
         let p = CscMatrix::new(nv, nv, ws.p_colptr.clone(), ws.p_rowval.clone(), ws.p_nzval.clone());
         let a = CscMatrix::new(rows, nv, ws.a_colptr.clone(), ws.a_rowval.clone(), ws.a_nzval.clone());
-        let mut settings = DefaultSettings::<f64>::default();
-        settings.verbose = false;
-        settings.max_iter = self.cfg.solver.qp_max_iterations;
         let tol = self.cfg.solver.qp_tolerance;
-        settings.tol_gap_abs = tol;
-        settings.tol_gap_rel = tol;
-        settings.tol_feas = tol;
-        settings.equilibrate_enable = self.cfg.solver.qp_equilibrate_iterations > 0;
-        settings.equilibrate_max_iter = self.cfg.solver.qp_equilibrate_iterations.max(1);
-        settings.iterative_refinement_enable = self.cfg.solver.qp_iterative_refinement;
+        let settings = DefaultSettings::<f64> {
+            verbose: false,
+            max_iter: self.cfg.solver.qp_max_iterations,
+            tol_gap_abs: tol,
+            tol_gap_rel: tol,
+            tol_feas: tol,
+            equilibrate_enable: self.cfg.solver.qp_equilibrate_iterations > 0,
+            equilibrate_max_iter: self.cfg.solver.qp_equilibrate_iterations.max(1),
+            iterative_refinement_enable: self.cfg.solver.qp_iterative_refinement,
+            ..DefaultSettings::default()
+        };
         match DefaultSolver::new(&p, &ws.q, &a, &ws.b, &ws.cones, settings) {
             Ok(mut solver) => {
                 solver.solve();
