@@ -63,7 +63,6 @@ fn controller(name: &str) -> ControllerConfig {
     ControllerConfig::from_path(&Path::new("configs/controllers").join(name)).unwrap()
 }
 
-#[allow(clippy::too_many_arguments)]
 fn hash_run(
     times: &[f64],
     states: &[Vec<f64>],

@@ -287,7 +287,7 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
 /// Largest c with {eᵀPe ≤ c} ⊂ Φ (input bound under κ, tightened constraints at the
 /// goal), shrunk until a sampled check of the discrete decrease condition
 /// V(e⁺) − V(e) + h F(e, κ(e)) ≤ 0 passes on its boundary.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, reason = "one caller, which has each of these at hand")]
 fn level_set_psi(
     cfg: &ControllerConfig,
     h: f64,

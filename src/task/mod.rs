@@ -19,7 +19,7 @@
 mod batch;
 pub mod observation;
 mod settings;
-#[allow(clippy::module_inception)]
+#[allow(clippy::module_inception, reason = "each file is named after what it holds; task.rs holds Task")]
 mod task;
 
 pub use batch::{Batch, BatchOut, Env};

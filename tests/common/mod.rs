@@ -1,5 +1,5 @@
 //! Shared builders for the integration tests.
-#![allow(dead_code)]
+#![allow(dead_code, reason = "each test binary uses its own subset of these builders")]
 
 use serde_json::{json, Value};
 use swarmpc::Scenario;

@@ -37,7 +37,7 @@ pub(crate) fn pitch_margin(ins: &Instance, theta: f64, rho: f64) -> f64 {
 
 /// Violation of the separation half-space at the linearisation point's normal by the
 /// linearised position `pl`, less `slack`.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, reason = "the row's linearisation data, read in the screening loop")]
 pub(crate) fn separation_violation(
     ins: &Instance,
     dim: usize,

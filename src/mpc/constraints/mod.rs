@@ -74,7 +74,7 @@ impl Instance {
     /// Violation of this constraint's row in the QP's own linearised form, at the
     /// linearised state `zl` (position `pl`) with the linearisation point's position
     /// `pbar`, less the row's slack (> 0: violated).
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments, reason = "the row's linearisation data, read in the screening loop")]
     pub(crate) fn linearised_violation(
         &self,
         model: &dyn Dynamics,

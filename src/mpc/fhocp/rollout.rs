@@ -32,7 +32,7 @@ impl DnmpcController {
 /// Roll the RK4 model out over the horizon (M sub-steps per interval), optionally with
 /// the sensitivities S_s = ∂z_s/∂u (n × N·m per point, row-major) and the local ones
 /// Φ_s = ∂z_s/∂z_k, Γ_s = ∂z_s/∂u_k from the stage point k starting s's interval.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, reason = "the horizon's shape and the output buffers are separate borrows")]
 fn rollout(
     model: &dyn Dynamics,
     z0: &[f64],

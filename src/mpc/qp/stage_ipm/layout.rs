@@ -260,7 +260,7 @@ impl StageIpm {
     /// and then second-order cones, each row and each cone within one stage. A problem
     /// without that structure is refused with the reason (and [`StageIpm::solve`] then
     /// returns `NotStaged` until a load succeeds).
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments, reason = "Clarabel's (P, q, A, b, cones) with the stage sizes and map")]
     pub fn load(
         &mut self,
         nx: &[usize],

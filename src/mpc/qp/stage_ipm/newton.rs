@@ -432,7 +432,7 @@ impl Layout {
 }
 
 /// out_x += P x + Eᵀy + Gᵀz, out_y += E x (E x = x_{k+1} − A x_k − B v_k), out_z += G x.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, reason = "three input and three output blocks, each borrowed separately")]
 pub(super) fn add_product(
     lay: &Layout,
     data: &Data,
