@@ -13,6 +13,8 @@ the paper's section 5 figures.
 
 from __future__ import annotations
 
+from typing import Any
+
 from . import scenarios
 from ._core import (
     ActionError,
@@ -59,7 +61,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     # The RL front (PettingZoo, Gymnasium) is imported on first use, not with the package.
     if name == "VectorEnv":
         from .vector import VectorEnv

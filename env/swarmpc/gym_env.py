@@ -14,7 +14,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import numpy.typing as npt
 
+from ._core import World
 from .navigation import METADATA, NavigationParallelEnv
 
 
@@ -38,19 +40,22 @@ class NavigationGymEnv(gym.Env):
         self.m = self.par.action_space(agents[0]).shape[0]
 
     @property
-    def world(self):
+    def world(self) -> World:
         return self.par.world
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
         self.par.reset(seed=seed, options=options)
         return self.par._obs.reshape(-1).copy(), {}
 
-    def step(self, action):
+    def step(self, action: npt.ArrayLike) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64).reshape(self.n, self.m)
         actions = {ag: a[self.par._index[ag]] for ag in self.par.agents}
         _, rew, term, _trunc, _infos = self.par.step(actions)
         out = self.par.last_step
+        assert out is not None, "the parallel env has stepped, so its last step is recorded"
         done = not self.par.agents
         terminated = done and all(term.values())
         truncated = done and not terminated
@@ -64,8 +69,8 @@ class NavigationGymEnv(gym.Env):
             info["episode_metrics"] = self.par.episode_metrics()
         return out["obs"].reshape(-1).copy(), float(sum(rew.values())), terminated, truncated, info
 
-    def render(self):
+    def render(self) -> npt.NDArray[np.uint8] | None:
         return self.par.render()
 
-    def close(self):
+    def close(self) -> None:
         self.par.close()

@@ -18,12 +18,14 @@ import dataclasses
 import difflib
 import json
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
+from gymnasium.spaces import Box
 from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import AgentSelector, wrappers
 
@@ -32,6 +34,9 @@ from ._core import Config, World
 from .config import ConfigSource, load_config
 from .observations import ObservationLayout
 from .rewards import RewardWeights
+
+if TYPE_CHECKING:
+    from .render import Renderer
 
 PAPER_SCENARIO = "paper_unicycle.json"
 #: The paper's scenario acts in the order of its agents 3, 1, 2.
@@ -192,19 +197,19 @@ class NavigationParallelEnv(ParallelEnv):
         self._obs = np.zeros((cfg.n_agents, self.layout.dim), dtype=np.float32)
         self._last_step: dict[str, Any] | None = None
         self._stepped = False
-        self._renderer = None
+        self._renderer: Renderer | None = None
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Callable[[dict[str, Any]], NavigationParallelEnv], tuple[dict[str, Any]]]:
         # Pickled as its options (the config as JSON): SuperSuit's concat_vec_envs copies
         # environments with cloudpickle. A copy starts unreset, like a new environment.
         options = dataclasses.replace(self.options, config=json.loads(self.options.load().to_json()))
         return (_rebuild_parallel, (dataclasses.asdict(options),))
 
     # -- spaces -------------------------------------------------------------------------
-    def observation_space(self, agent: str):
+    def observation_space(self, agent: str) -> Box:
         return self._obs_spaces[agent]
 
-    def action_space(self, agent: str):
+    def action_space(self, agent: str) -> Box:
         return self._act_spaces[agent]
 
     @property
@@ -219,21 +224,32 @@ class NavigationParallelEnv(ParallelEnv):
         self.agents = []
 
     # -- episode ------------------------------------------------------------------------
-    def reset(self, seed: int | None = None, options: dict | None = None):
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, npt.NDArray[np.float32]], dict[str, dict[str, Any]]]:
         self._obs = self._task.reset(self.world, seed)
         self.agents = self.possible_agents[:]
         self._last_step = None
         self._stepped = False
         if self.render_mode is not None:
-            self._get_renderer().reset()
-            self._renderer.record(self.world)
+            renderer = self._get_renderer()
+            renderer.reset()
+            renderer.record(self.world)
         obs = {a: self._obs[i] for a, i in self._index.items()}
-        infos: dict[str, dict] = {a: {} for a in self.agents}
+        infos: dict[str, dict[str, Any]] = {a: {} for a in self.agents}
         if self.render_mode == "human":
             self.render()
         return obs, infos
 
-    def step(self, actions: Mapping[str, Any]):
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, npt.NDArray[np.float32]],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
         if not self.agents:
             raise RuntimeError("step() called on an environment with no live agents; call reset()")
         live = self.agents
@@ -254,12 +270,12 @@ class NavigationParallelEnv(ParallelEnv):
                 self.render()
         return obs, rewards, terminations, truncations, infos
 
-    def _state_vector(self) -> np.ndarray:
+    def _state_vector(self) -> npt.NDArray[np.float32]:
         cfg = self.world.config
         obstacles = cfg.obstacles
         return np.concatenate([self.world.states.ravel(), cfg.goals.ravel(), obstacles.ravel()]).astype(np.float32)
 
-    def state(self) -> np.ndarray:
+    def state(self) -> npt.NDArray[np.float32]:
         """Global state for centralised critics: every z_i, every z_i,des and every true
         obstacle [c, r], float32 (size fixed per config)."""
         return self._state_vector()
@@ -277,19 +293,20 @@ class NavigationParallelEnv(ParallelEnv):
         return self._last_step
 
     # -- rendering ----------------------------------------------------------------------
-    def render(self):
+    def render(self) -> npt.NDArray[np.uint8] | None:
         if self.render_mode is None:
             warnings.warn(
                 "render() called with render_mode=None; pass render_mode='rgb_array' or 'human'", stacklevel=2
             )
             return None
-        frame = self._get_renderer().draw(self.world, self.last_step)
+        renderer = self._get_renderer()
+        frame = renderer.draw(self.world, self.last_step)
         if self.render_mode == "rgb_array":
             return frame
-        self._renderer.show(frame, 1.0 / self.metadata["render_fps"])
+        renderer.show(frame, 1.0 / self.metadata["render_fps"])
         return None
 
-    def _get_renderer(self):
+    def _get_renderer(self) -> Renderer:
         if self._renderer is None:
             from .render import Renderer
 
@@ -297,7 +314,7 @@ class NavigationParallelEnv(ParallelEnv):
             self._renderer = Renderer(size=o.render_size, trail=o.render_trail, view=o.render_view)
         return self._renderer
 
-    def close(self):
+    def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -334,17 +351,17 @@ class raw_env(AECEnv):
     def max_cycles(self) -> int:
         return self._par.max_cycles
 
-    def observation_space(self, agent: str):
+    def observation_space(self, agent: str) -> Box:
         return self._par.observation_space(agent)
 
-    def action_space(self, agent: str):
+    def action_space(self, agent: str) -> Box:
         return self._par.action_space(agent)
 
     def _order(self, live: Sequence[str]) -> list[str]:
         s = set(live)
         return [a for a in self.agent_order if a in s]
 
-    def reset(self, seed: int | None = None, options: dict | None = None):
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> None:
         self._observations, self.infos = self._par.reset(seed=seed, options=options)
         self.agents = self._order(self._par.agents)
         self._actions: dict[str, Any] = {}
@@ -356,16 +373,16 @@ class raw_env(AECEnv):
         self.truncations = dict.fromkeys(self.agents, False)
         self.infos = {a: {"round_actions": {}} for a in self.agents}
 
-    def observe(self, agent: str):
+    def observe(self, agent: str) -> npt.NDArray[np.float32]:
         return self._observations[agent]
 
-    def state(self) -> np.ndarray:
+    def state(self) -> npt.NDArray[np.float32]:
         return self._par.state()
 
     def episode_metrics(self) -> dict[str, Any]:
         return self._par.episode_metrics()
 
-    def step(self, action):
+    def step(self, action: Any) -> None:
         agent = self.agent_selection
         if self.terminations[agent] or self.truncations[agent]:
             self._actions.pop(agent, None)
@@ -394,10 +411,10 @@ class raw_env(AECEnv):
             self.infos[self.agent_selection]["round_actions"] = dict(self._actions)
             self._clear_rewards()
 
-    def render(self):
+    def render(self) -> npt.NDArray[np.uint8] | None:
         return self._par.render()
 
-    def close(self):
+    def close(self) -> None:
         self._par.close()
 
 

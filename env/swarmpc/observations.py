@@ -71,7 +71,7 @@ class ObservationLayout:
 
     def mask_indices(self) -> np.ndarray:
         """Indices of the mask entries (first entry of each padded slot)."""
-        idx = []
+        idx: list[int] = []
         for name in ("neighbours", "agents", "obstacles"):
             b = self.blocks[name]
             idx.extend(range(b.offset, b.offset + b.length, b.slot_size))

@@ -32,7 +32,7 @@ def plot_top_view(
     centre, r_w = config.workspace
     centre = np.asarray(centre, dtype=np.float64)
     fig, ax = plt.subplots(figsize=(7, 7), dpi=120)
-    ax.add_patch(Circle(centre[:2], r_w, fill=False, color="0.3", lw=1.2, label="workspace"))
+    ax.add_patch(Circle((float(centre[0]), float(centre[1])), r_w, fill=False, color="0.3", lw=1.2, label="workspace"))
     for k, (cx, cy, _cz, r) in enumerate(np.asarray(config.obstacles).reshape(-1, 4)):
         ax.add_patch(Circle((cx, cy), r, color="0.55", alpha=0.8, label="obstacle" if k == 0 else None))
 

@@ -20,11 +20,21 @@ import math
 import os
 import sys
 from collections import deque
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+    from matplotlib.image import AxesImage
 
 _COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
+
+
+def _xy(p: npt.NDArray[np.float64]) -> tuple[float, float]:
+    """The first two coordinates of `p` (screen x, y of a projected point) as a patch centre."""
+    return (float(p[0]), float(p[1]))
 
 
 def has_display() -> bool:
@@ -46,7 +56,7 @@ class Projection:
             up = np.cross(toward, right)
             self.r = np.stack([right, up, toward])
 
-    def __call__(self, p: np.ndarray) -> np.ndarray:
+    def __call__(self, p: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """(..., 3) -> (..., 3): screen x, screen y, depth (larger is nearer)."""
         return np.asarray(p, dtype=float) @ self.r.T
 
@@ -64,9 +74,10 @@ class Renderer:
         self.size = (w, h)
         self.trail_len = trail
         self.view = view
-        self.trails: list[deque] = []
+        self.trails: list[deque[npt.NDArray[np.float64]]] = []
         self._recorded_step = -1
-        self._window = None
+        # None: not shown yet; False: no display (warned once); else the pyplot window.
+        self._window: Literal[False] | tuple[Figure, AxesImage] | None = None
 
     def reset(self) -> None:
         self.trails = []
@@ -81,7 +92,7 @@ class Renderer:
             self.trails[i].append(p.copy())
         self._recorded_step = world.step_count
 
-    def draw(self, world: Any, last_step: dict[str, Any] | None = None) -> np.ndarray:
+    def draw(self, world: Any, last_step: dict[str, Any] | None = None) -> npt.NDArray[np.uint8]:
         from matplotlib.patches import Circle
 
         cfg = world.config
@@ -100,7 +111,7 @@ class Renderer:
         pad = 0.05 * r_w
         ax.set_xlim(c2[0] - r_w - pad, c2[0] + r_w + pad)
         ax.set_ylim(c2[1] - r_w - pad, c2[1] + r_w + pad)
-        ax.add_patch(Circle(c2[:2], r_w, fill=False, lw=1.5, ec="black"))
+        ax.add_patch(Circle(_xy(c2), r_w, fill=False, lw=1.5, ec="black"))
         violated = np.zeros(n, dtype=bool)
         conn = None
         if last_step is not None:
@@ -123,7 +134,7 @@ class Renderer:
         for i in range(n):
             col = _COLOURS[i % len(_COLOURS)]
             q = proj(pos[i])
-            ax.add_patch(Circle(q[:2], cfg.sensing_ranges[i], fill=False, ls=":", lw=0.8, ec=col, alpha=0.6))
+            ax.add_patch(Circle(_xy(q), cfg.sensing_ranges[i], fill=False, ls=":", lw=0.8, ec=col, alpha=0.6))
             g = proj(np.array([goals[i][0], goals[i][1], 0.0 if planar else goals[i][2]]))
             ax.plot([g[0]], [g[1]], marker="x", ms=8, mew=2, color=col)
             tr = proj(np.array(self.trails[i]))
@@ -140,12 +151,12 @@ class Renderer:
         for _, kind, payload in items:
             if kind == "obstacle":
                 q, r = payload
-                ax.add_patch(Circle(q[:2], r, fc="0.75", ec="0.3", lw=1.0))
+                ax.add_patch(Circle(_xy(q), r, fc="0.75", ec="0.3", lw=1.0))
             else:
                 i, q, r = payload
                 col = _COLOURS[i % len(_COLOURS)]
                 ec, lw = ("red", 3.0) if violated[i] else ("black", 1.0)
-                ax.add_patch(Circle(q[:2], r, fc=col, ec=ec, lw=lw, alpha=0.9))
+                ax.add_patch(Circle(_xy(q), r, fc=col, ec=ec, lw=lw, alpha=0.9))
 
         # What each agent sensed: points of its last scan and its reconstructions.
         for i in range(n):
@@ -156,14 +167,14 @@ class Renderer:
                 ax.plot(s[:, 0], s[:, 1], ".", ms=2, color=col)
             for o in world.local_view(i)["obstacles"]:
                 q = proj(o["center"])
-                ax.add_patch(Circle(q[:2], o["radius"], fill=False, ls="--", lw=1.0, ec=col))
+                ax.add_patch(Circle(_xy(q), o["radius"], fill=False, ls="--", lw=1.0, ec=col))
         ax.text(0.01, 0.99, f"t = {world.time:.1f} s", transform=ax.transAxes, va="top", fontsize=9)
 
         self.canvas.draw()
         buf = np.asarray(self.canvas.buffer_rgba())
         return np.ascontiguousarray(buf[..., :3])
 
-    def show(self, frame: np.ndarray, pause: float) -> None:
+    def show(self, frame: npt.NDArray[np.uint8], pause: float) -> None:
         if not has_display():
             if self._window is None:
                 import warnings

@@ -15,14 +15,20 @@ earlier gets zero reward and keeps observing until then. ``infos[k]`` carries "c
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
+from gymnasium import Wrapper
 from gymnasium import spaces as gym_spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from .rewards import KINDS
 from .vector import VectorEnv
+
+#: Which envs a VecEnv method addresses (SB3's VecEnvIndices): all (None), one, or several.
+_Indices = int | Iterable[int] | None
 
 
 class SB3VecEnv(VecEnv):
@@ -46,7 +52,10 @@ class SB3VecEnv(VecEnv):
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions, dtype=np.float64).reshape(self.n_worlds, self.n_agents, -1)
 
-    def step_wait(self):
+    def step_wait(
+        self,
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.bool_], list[dict[str, Any]]]:
+        assert self._actions is not None, "step_wait() called before step_async()"
         obs, rew, term, trunc, info = self.venv.step(self._actions)
         done_world = info["done"]
         dones = np.repeat(done_world, self.n_agents)
@@ -70,18 +79,18 @@ class SB3VecEnv(VecEnv):
     def close(self) -> None:
         self.venv.close()
 
-    def seed(self, seed: int | None = None):
+    def seed(self, seed: int | None = None) -> list[int | None]:
         self._seed = seed
         return [None if seed is None else seed + b for b in range(self.n_worlds) for _ in range(self.n_agents)]
 
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+    def get_attr(self, attr_name: str, indices: _Indices = None) -> list[Any]:
         return [getattr(self, attr_name)] * len(self._get_indices(indices))
 
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+    def set_attr(self, attr_name: str, value: Any, indices: _Indices = None) -> None:
         setattr(self, attr_name, value)
 
-    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+    def env_method(self, method_name: str, *args: Any, indices: _Indices = None, **kwargs: Any) -> list[Any]:
         raise NotImplementedError("SB3VecEnv has no per-env Python objects; use .venv")
 
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+    def env_is_wrapped(self, wrapper_class: type[Wrapper], indices: _Indices = None) -> list[bool]:
         return [False] * len(self._get_indices(indices))

@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import operator
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, SupportsIndex, overload
 
 import numpy as np
+import numpy.typing as npt
 from gymnasium import spaces as gym_spaces
 
 from . import _core, spaces
@@ -28,20 +29,24 @@ from .observations import ObservationLayout
 from .rewards import KINDS
 
 
-class FinalMetrics(Sequence):
+class FinalMetrics(Sequence[dict[str, Any] | None]):
     """``infos["final_metrics"]``: per env, the metrics dict of the episode that ended in
     this step, or None. A read-only sequence (index, iterate, compare with a list) whose
     dicts are built on first access: most steps' consumers read few or none of them, and
     building all of a large batch's dicts cost more than the step itself."""
 
-    def __init__(self, records: list[Any]):
+    def __init__(self, records: list[_core.EpisodeRecord | None]):
         self._records = records
         self._built: dict[int, dict[str, Any]] = {}
 
     def __len__(self) -> int:
         return len(self._records)
 
-    def __getitem__(self, b):  # type: ignore[override]
+    @overload
+    def __getitem__(self, b: SupportsIndex) -> dict[str, Any] | None: ...
+    @overload
+    def __getitem__(self, b: slice) -> list[dict[str, Any] | None]: ...
+    def __getitem__(self, b: SupportsIndex | slice) -> dict[str, Any] | list[dict[str, Any] | None] | None:
         if isinstance(b, slice):
             return [self[i] for i in range(*b.indices(len(self)))]
         b = operator.index(b)
@@ -104,7 +109,9 @@ class VectorEnv:
         """The core batch (positions(b), states(b), config(b), episode_metrics(b), ...)."""
         return self._batch
 
-    def reset(self, seed: int | None = None, indices: list[int] | np.ndarray | None = None):
+    def reset(
+        self, seed: int | None = None, indices: list[int] | np.ndarray | None = None
+    ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
         """Reset all envs or those in `indices`. With a seed, env b restarts its sequence at
         seed + b; without, each takes its next seed. The first call without a seed returns
         the observations of the reset done at construction (no episode is skipped)."""
@@ -117,7 +124,11 @@ class VectorEnv:
         self._obs = obs
         return obs, {}
 
-    def step(self, actions: np.ndarray):
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[
+        npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_], dict[str, Any]
+    ]:
         """Returns obs (B, N, d) float32, rewards (B, N), terminated (B, N), truncated (B, N),
         infos {"cost" (B, N), "costs" (B, N, 5), "margins" (B, N, 5), "goal_reached" (B, N),
         "done" (B,), "final_observation" (B, N, d), "final_metrics" (a sequence of B

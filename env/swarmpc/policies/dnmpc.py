@@ -92,10 +92,11 @@ class DnmpcPolicy:
         names = getattr(env_or_world, "possible_agents", None)
         self._agent_names = list(names) if names else list(self._world.config.agent_names)
 
-    def _bind(self, world: Any) -> None:
+    def _bind(self, world: Any) -> Dnmpc:
         cfg = world.config
         self.core = Dnmpc(cfg, self.controller_json)
         self._config_json = cfg.to_json()
+        return self.core
 
     @property
     def world(self) -> Any:
@@ -104,8 +105,7 @@ class DnmpcPolicy:
     @property
     def eps_omega(self) -> list[float]:
         """ε_Ω of each agent's terminal set."""
-        self._require()
-        return list(self.core.eps_omega)
+        return list(self._require().eps_omega)
 
     def reset(self, env_or_world: Any = None, seed: int | None = None) -> None:
         """Start an episode: bind to the world (of ``env_or_world``, else the one given
@@ -113,21 +113,27 @@ class DnmpcPolicy:
         (``seed=None``: the controller config's seed). Call after the world's reset."""
         if env_or_world is not None:
             self._attach(env_or_world)
-        self._require()
+        self._require_world()
         # A fresh core controller (~35 ms for the paper scenario) besides `Dnmpc.reset`:
         # an episode must not depend on the ones before it, whatever solver state the
         # core keeps (tests/python/test_dnmpc_policy.py checks that the core's reset alone
         # gives the same episodes too).
-        self._bind(self._world)
-        self.core.reset(seed)
+        self._bind(self._world).reset(seed)
         self.last_diagnostics = None
         self.history = []
         self._round = None
         self._round_actions = None
 
-    def _require(self) -> None:
+    def _require_world(self) -> None:
         if self._world is None:
             raise RuntimeError("DnmpcPolicy needs a world: pass it to the constructor or to reset(env_or_world)")
+
+    def _require(self) -> Dnmpc:
+        """The core controller (built with the world, so present once a world is bound)."""
+        self._require_world()
+        if self.core is None:
+            raise RuntimeError("DnmpcPolicy has no controller: call reset(env_or_world) to build it")
+        return self.core
 
     def _round_key(self) -> tuple[int, float]:
         return (int(self._world.step_count), float(self._world.time))
@@ -139,11 +145,11 @@ class DnmpcPolicy:
         same inputs (and does not advance the plans). ``observations`` are not read
         (see the module docstring).
         """
-        self._require()
+        core = self._require()
         key = self._round_key()
         if self._round == key and self._round_actions is not None:
             return self._round_actions.copy()
-        actions, diag = self.core.act(self._world)
+        actions, diag = core.act(self._world)
         self._round, self._round_actions = key, np.asarray(actions, dtype=np.float64)
         self.last_diagnostics = diag
         if self.keep_history:
@@ -168,13 +174,11 @@ class DnmpcPolicy:
         ``times`` (P,), ``positions`` (P, dim) of the predicted trajectory its neighbours
         received, and ``inputs`` (N, n_input), the optimal input sequence whose first row
         was applied; plus ``agent``, ``step``, ``start_time``, ``dt``."""
-        self._require()
-        return self.core.plans()
+        return self._require().plans()
 
     def lyapunov(self, world: Any = None) -> list[float]:
         """V_i = e_iᵀ P_i e_i of each agent in ``world`` (default: the bound world)."""
-        self._require()
-        return list(self.core.lyapunov(world_behind(world) if world is not None else self._world))
+        return list(self._require().lyapunov(world_behind(world) if world is not None else self._world))
 
     def __call__(self, observations: Any) -> Any:
         """Mapping observations (parallel API) give a dict, anything else an array."""
