@@ -131,6 +131,10 @@ def kind_names() -> list[str]:
     """The safety kinds ("collision", "connectivity", "obstacle", "boundary",
     "singularity"), in the order of every per-kind array of the core."""
 
+def reward_defaults() -> dict[str, Any]:
+    """The reward weights a task uses when its settings name none (keys q, r, the five
+    kinds, goal_bonus); the defaults of `swarmpc.rewards.RewardWeights`."""
+
 def random_scenario(n_agents: int, n_obstacles: int, seed: int, ranges_json: str = "{}") -> Config:
     """A random scenario that passes validation (rejection sampling).
 

@@ -8,7 +8,7 @@ Use it through the versioned entry module::
 
 All options live in :class:`NavigationConfig` (one dataclass, documented per field); the
 keyword arguments of `parallel_env`, `env` and `raw_env` are its fields. Observations,
-rewards, costs and terminations are computed in Rust (src/batch.rs, src/observation.rs),
+rewards, costs and terminations are computed in Rust (src/task/),
 the same code that `swarmpc.VectorEnv` runs in batches.
 """
 
@@ -126,7 +126,7 @@ class NavigationConfig:
         return load_config(self.config if self.config is not None else find_scenario(PAPER_SCENARIO))
 
     def settings(self) -> dict[str, Any]:
-        """The TaskSettings of the core (src/batch.rs) as a dict."""
+        """The TaskSettings of the core (src/task/settings.rs) as a dict."""
         reward = self.reward if isinstance(self.reward, RewardWeights) else RewardWeights(**self.reward)
         s: dict[str, Any] = {
             "max_cycles": self.max_cycles,

@@ -1,6 +1,6 @@
 """The observation vector of an agent: layout and helpers to read it.
 
-Observations are built in Rust (src/observation.rs) from the agent's local view only: its
+Observations are built in Rust (src/task/observation.rs) from the agent's local view only: its
 own state and goal, the agents it senses (its neighbour set N_i and those within d_i),
 the obstacles it has reconstructed from its own sensed points, and the workspace (known a
 priori). Nothing else: an agent that agent i does not sense does not change i's

@@ -1,6 +1,6 @@
 """Rewards and Safety-Gymnasium-style costs of the navigation task.
 
-The reward of agent i at each control step (computed in Rust, src/batch.rs) is
+The reward of agent i at each control step (computed in Rust, src/task/task.rs) is
 
     r_i = -(e' Q e + u' R u) * h  -  sum_kind penalty_kind * [hard limit of kind violated]
           + goal_bonus * [the agent reached its goal for the first time this step]
@@ -19,13 +19,24 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from ._core import kind_names
+from ._core import kind_names, reward_defaults
 
 #: The safety kinds, in the core's order: the margin/cost columns of `swarmpc.VectorEnv`
 #: (last axis of 5) and every per-kind array.
 KINDS: tuple[str, ...] = tuple(kind_names())
 
 Weights = float | Sequence[float]
+
+# The core's defaults (src/task/settings.rs), read once: the one place they are stated.
+_DEFAULTS: dict[str, Any] = reward_defaults()
+
+
+def _scalar_or_list(v: Sequence[float]) -> Weights:
+    return float(v[0]) if len(v) == 1 else tuple(float(x) for x in v)
+
+
+_DEFAULT_Q = _scalar_or_list(_DEFAULTS["q"])
+_DEFAULT_R = None if _DEFAULTS["r"] is None else _scalar_or_list(_DEFAULTS["r"])
 
 
 @dataclass(frozen=True)
@@ -39,14 +50,14 @@ class RewardWeights:
        paid once, on the step an agent first reaches its goal tolerances.
     """
 
-    q: Weights = 0.5
-    r: Weights | None = None
-    collision: float = 10.0
-    connectivity: float = 1.0
-    obstacle: float = 10.0
-    boundary: float = 10.0
-    singularity: float = 10.0
-    goal_bonus: float = 10.0
+    q: Weights = _DEFAULT_Q
+    r: Weights | None = _DEFAULT_R
+    collision: float = float(_DEFAULTS["collision"])
+    connectivity: float = float(_DEFAULTS["connectivity"])
+    obstacle: float = float(_DEFAULTS["obstacle"])
+    boundary: float = float(_DEFAULTS["boundary"])
+    singularity: float = float(_DEFAULTS["singularity"])
+    goal_bonus: float = float(_DEFAULTS["goal_bonus"])
 
     def to_settings(self) -> dict[str, Any]:
         d = asdict(self)

@@ -526,7 +526,17 @@ impl PyEpisodeRecord {
     }
 }
 
+/// The reward weights a task uses when its settings name none (`RewardSettings::default`),
+/// as a dict of the settings' keys: the one source of the Python defaults.
+#[pyfunction]
+fn reward_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    let v = serde_json::to_value(crate::task::RewardSettings::default())
+        .map_err(|e| internal_error(py, format!("reward defaults: {e}")))?;
+    json_to_py(py, &v)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(reward_defaults, m)?)?;
     m.add_class::<PyTask>()?;
     m.add_class::<PyEpisodeRecord>()?;
     m.add_class::<PyBatch>()?;

@@ -1,7 +1,7 @@
 //! The task's settings (JSON keys of the same names) and their resolution against a
 //! scenario.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use crate::config::random::RandomRanges;
@@ -9,7 +9,7 @@ use crate::config::{ConfigError, ConfigIssue, Scenario};
 use crate::safety::KINDS;
 
 /// Reward weights: r_i = −(e'Qe + u'Ru)·h − Σ_kind penalty_kind·[violated] + goal_bonus·[goal first reached].
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardSettings {
     /// Diagonal of Q: one value (all components) or n_state values. Default 0.5

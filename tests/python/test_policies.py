@@ -69,3 +69,15 @@ def test_goal_pd_accepts_local_views_as_observations():
     from_states = p.act(world.states)
     from_views = p.act([world.local_view(i) for i in range(world.n_agents)])
     np.testing.assert_array_equal(from_states, from_views)
+
+
+def test_reward_weight_defaults_are_the_cores():
+    from swarmpc import _core
+    from swarmpc.rewards import RewardWeights
+
+    d = _core.reward_defaults()
+    w = RewardWeights()
+    assert [w.q] == d["q"] and w.r == d["r"]
+    for kind in ("collision", "connectivity", "obstacle", "boundary", "singularity", "goal_bonus"):
+        assert getattr(w, kind) == d[kind], kind
+    assert w.to_settings() == d
