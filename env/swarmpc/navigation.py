@@ -30,7 +30,8 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import AgentSelector, wrappers
 
 from . import _core, spaces
-from ._core import Config, World
+from ._core import ActionError, Config, World
+from ._inputs import check_agent_action, numeric_array
 from .config import ConfigSource, load_config
 from .observations import ObservationLayout
 from .rewards import RewardWeights
@@ -173,7 +174,16 @@ def resolve_order(order: Sequence[int | str] | None, cfg: Config) -> list[int]:
 
 
 class NavigationParallelEnv(ParallelEnv):
-    """Concurrent flow: every agent acts at once, then the world advances one period h."""
+    """Concurrent flow: every agent acts at once, then the world advances one period h.
+
+    `step(actions)` takes a dict with exactly one entry per live agent (``env.agents``):
+    a missing live agent, ``{}``, or a key that is not an agent name raises
+    `swarmpc.ActionError` naming them. Each action is None (zero input) or real numbers
+    (numpy float or integer arrays, Python floats, ints, lists of them): n_input finite
+    values (extra axes of length 1 are fine) or one value for all inputs. Bool, complex,
+    string, bytes, object and datetime64 arrays, NaN or inf, or a wrong shape raise
+    `ActionError`; nothing is stepped then. Keys of agents already done are ignored.
+    """
 
     metadata = METADATA
 
@@ -253,6 +263,7 @@ class NavigationParallelEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("step() called on an environment with no live agents; call reset()")
         live = self.agents
+        self._check_actions(actions, live)
         # One native call steps the world and builds every dict (rows of obs are views of
         # self._obs; infos as documented: cost, costs, margins, contacts, goal_reached).
         self._obs, obs, rewards, terminations, truncations, infos, self.agents = self._task.step_agents(
@@ -269,6 +280,35 @@ class NavigationParallelEnv(ParallelEnv):
             if self.render_mode == "human":
                 self.render()
         return obs, rewards, terminations, truncations, infos
+
+    def _check_actions(self, actions: Any, live: Sequence[str]) -> None:
+        """ActionError unless `actions` maps every live agent (and only agent names) to
+        a real numeric action or None; shape and finiteness are the core's to check."""
+        if not isinstance(actions, Mapping):
+            raise ActionError(
+                f"actions must be a dict of agent name -> action for the live agents {list(live)}, "
+                f"got {type(actions).__name__}"
+            )
+        missing = [a for a in live if a not in actions]
+        unknown = [k for k in actions if k not in self._index]
+        if missing or unknown:
+            problems = []
+            if missing:
+                problems.append(f"no action for live agent(s) {missing}")
+            if unknown:
+                problems.append(f"unknown agent(s) {unknown}")
+            raise ActionError(
+                f"{'; '.join(problems)}: step() takes one action per live agent {list(live)} (None for zero input)"
+            )
+        for a in live:
+            act = actions[a]
+            if act is not None and not (isinstance(act, np.ndarray) and act.dtype.kind == "f"):
+                numeric_array(act, f"the action of {a!r}")
+
+    def check_action(self, agent: str, action: Any) -> None:
+        """ActionError naming `agent` unless `action` is one the step accepts (see the
+        class docstring); the AEC env checks each action when it is given."""
+        check_agent_action(action, agent, self.world.config.n_input)
 
     def _state_vector(self) -> npt.NDArray[np.float32]:
         cfg = self.world.config
@@ -327,7 +367,14 @@ def _rebuild_parallel(options: dict[str, Any]) -> NavigationParallelEnv:
 class raw_env(AECEnv):
     """Sequential flow (the paper's): agents act one at a time in `agent_order`; each sees
     in ``infos[agent]["round_actions"]`` the actions of those who already acted in this
-    round; the world advances once per full round."""
+    round; the world advances once per full round.
+
+    `step(action)` checks the action at once, by the parallel env's rules (None for zero
+    input, or n_input finite real numbers; bool, complex, string, bytes, object and
+    datetime64 arrays are rejected): a bad one raises `swarmpc.ActionError` naming the
+    agent and leaves the env as it was, the same agent still to act, so a corrected
+    action can follow.
+    """
 
     metadata = METADATA
 
@@ -388,10 +435,11 @@ class raw_env(AECEnv):
             self._actions.pop(agent, None)
             self._was_dead_step(action)
             return
-        self._actions[agent] = action
-        self._cumulative_rewards[agent] = 0.0
+        self._par.check_action(agent, action)
         if self._agent_selector.is_last():
-            obs, rew, term, trunc, infos = self._par.step(self._actions)
+            # A new dict: if the core still rejects the step, nothing here has changed.
+            obs, rew, term, trunc, infos = self._par.step({**self._actions, agent: action})
+            self._cumulative_rewards[agent] = 0.0
             self._observations = obs
             self.rewards = dict(rew)
             self.terminations = dict(term)
@@ -407,6 +455,8 @@ class raw_env(AECEnv):
                 self.agent_selection = self._agent_selector.reset()
             self._deads_step_first()
         else:
+            self._actions[agent] = action
+            self._cumulative_rewards[agent] = 0.0
             self.agent_selection = self._agent_selector.next()
             self.infos[self.agent_selection]["round_actions"] = dict(self._actions)
             self._clear_rewards()

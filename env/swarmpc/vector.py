@@ -24,6 +24,7 @@ import numpy.typing as npt
 from gymnasium import spaces as gym_spaces
 
 from . import _core, spaces
+from ._inputs import numeric_array
 from .navigation import NavigationConfig, agent_names
 from .observations import ObservationLayout
 from .rewards import KINDS
@@ -133,7 +134,15 @@ class VectorEnv:
         infos {"cost" (B, N), "costs" (B, N, 5), "margins" (B, N, 5), "goal_reached" (B, N),
         "done" (B,), "final_observation" (B, N, d), "final_metrics" (a sequence of B
         dict | None, see `FinalMetrics`)}, where the final entries are meaningful for
-        envs with done[b]."""
+        envs with done[b].
+
+        `actions`: real numbers of shape (num_envs, n_agents, n_input), finite: a numpy
+        float or integer array or nested lists of floats and ints. Bool, complex, string,
+        bytes, object and datetime64 arrays, anything else that is not such an array
+        (e.g. "abc"), NaN or inf, or a wrong shape raise `swarmpc.ActionError`, and no env
+        is stepped."""
+        if not (isinstance(actions, np.ndarray) and actions.dtype.kind == "f"):
+            actions = numeric_array(actions, "actions")
         self._fresh = False
         out = self._batch.step(np.asarray(actions, dtype=np.float64))
         done = out["done"]

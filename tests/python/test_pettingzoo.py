@@ -282,15 +282,15 @@ def test_bad_actions_raise_and_leave_the_world_unchanged():
         ({**ok, "agent_1": np.array([np.nan, 0.0])}, swarmpc.ActionError),
         ({**ok, "agent_1": np.zeros(3)}, swarmpc.ActionError),
         ({**ok, "agent_1": "fast"}, swarmpc.ActionError),
-        ({**ok, "agent_9": np.zeros(2)}, KeyError),
-        ({**ok, "agent_01": np.zeros(2)}, KeyError),
+        ({**ok, "agent_9": np.zeros(2)}, swarmpc.ActionError),
+        ({**ok, "agent_01": np.zeros(2)}, swarmpc.ActionError),
     ]
     for actions, error in bad_cases:
         with pytest.raises(error):
             env.step(actions)
         assert env.world.time == before[0] and env.agents == before[2]
         assert np.array_equal(env.world.states, before[1])
-    # None and missing agents get zero input; lists, float64 and scalars are accepted
+    # None gets zero input; lists, float64 and scalars are accepted
     env.step({"agent_0": None, "agent_1": [1.0, 0.0], "agent_2": np.float64(0.5)})
     applied = env.last_step["applied"]
     assert np.array_equal(applied[0], [0.0, 0.0])

@@ -1,0 +1,147 @@
+"""Bad input to the Python wrappers fails cleanly: the package's exception with a message
+that names the problem, raised at the call that received the input, and nothing changed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pettingzoo")
+
+import swarmpc
+from swarmpc import navigation_v0
+from swarmpc.vector import VectorEnv
+
+GOOD = np.array([1.0, 0.2], dtype=np.float32)
+
+BAD_ACTIONS = [
+    pytest.param(np.array([np.nan, 0.0]), "finite", id="nan"),
+    pytest.param(np.array([np.inf, 0.0]), "finite", id="inf"),
+    pytest.param(np.zeros(3), "shape", id="wrong-shape"),
+    pytest.param("abc", "real numbers", id="string"),
+    pytest.param(b"ab", "real numbers", id="bytes"),
+    pytest.param(np.array([1.0 + 2.0j, 0.0]), "complex", id="complex"),
+    pytest.param(np.array([True, False]), "bool", id="bool"),
+    pytest.param(np.array(["1", "2"]), "string", id="string-array"),
+    pytest.param(np.array([1.0, 0.0], dtype=object), "object", id="object-array"),
+    pytest.param(np.zeros(2, dtype="datetime64[s]"), "datetime64", id="datetime64"),
+    pytest.param([1.0, [2.0, 3.0]], "real numeric", id="ragged"),
+]
+
+
+def aec_snapshot(env):
+    raw = env.unwrapped
+    return (
+        env.agent_selection,
+        raw.world.time,
+        raw.world.states.copy(),
+        dict(raw._actions),
+        {a: dict(i.get("round_actions", {})) for a, i in raw.infos.items()},
+        dict(raw._cumulative_rewards),
+    )
+
+
+def assert_same(a, b):
+    assert a[0] == b[0] and a[1] == b[1]
+    np.testing.assert_array_equal(a[2], b[2])
+    assert a[3].keys() == b[3].keys() and a[4].keys() == b[4].keys() and a[5] == b[5]
+
+
+@pytest.mark.parametrize(("bad", "words"), BAD_ACTIONS)
+def test_aec_bad_action_mid_round_raises_at_once_and_can_be_corrected(bad, words):
+    env = navigation_v0.env(max_cycles=10)
+    env.reset(seed=0)
+    env.step(GOOD)  # the first agent of the round has acted
+    agent = env.agent_selection
+    before = aec_snapshot(env)
+    with pytest.raises(swarmpc.ActionError, match=words) as err:
+        env.step(bad)
+    assert repr(agent) in str(err.value)
+    assert_same(aec_snapshot(env), before)
+    env.step(GOOD)  # the same agent, now with a good action
+    env.step(GOOD)  # the last agent: the round completes
+    assert env.unwrapped.world.step_count == 1
+    clean = navigation_v0.env(max_cycles=10)
+    clean.reset(seed=0)
+    for _ in range(3):
+        clean.step(GOOD)
+    np.testing.assert_array_equal(env.unwrapped.world.states, clean.unwrapped.world.states)
+    np.testing.assert_array_equal(env.unwrapped.state(), clean.unwrapped.state())
+    for a in env.agents:
+        np.testing.assert_array_equal(env.observe(a), clean.observe(a))
+    assert env.rewards == clean.rewards and env.agent_selection == clean.agent_selection
+
+
+def test_aec_bad_action_of_the_last_agent_leaves_the_round_open():
+    env = navigation_v0.env(max_cycles=10)
+    env.reset(seed=0)
+    env.step(GOOD)
+    env.step(GOOD)
+    before = aec_snapshot(env)
+    with pytest.raises(swarmpc.ActionError):
+        env.step(np.array([np.nan, 0.0]))
+    assert_same(aec_snapshot(env), before)
+    env.step(GOOD)
+    assert env.unwrapped.world.step_count == 1
+
+
+def parallel_snapshot(env):
+    return env.world.time, env.world.states.copy(), list(env.agents)
+
+
+@pytest.mark.parametrize(
+    ("drop", "extra", "words"),
+    [
+        pytest.param(["agent_1"], {}, r"agent_1", id="missing-one"),
+        pytest.param(["agent_0", "agent_1", "agent_2"], {}, r"agent_0.*agent_1.*agent_2", id="empty"),
+        pytest.param([], {"bogus": GOOD}, r"unknown agent.*bogus", id="extra-key"),
+        pytest.param([], {"agent_9": GOOD}, r"agent_9", id="out-of-range-name"),
+    ],
+)
+def test_parallel_action_dict_must_cover_exactly_the_live_agents(drop, extra, words):
+    env = navigation_v0.parallel_env(max_cycles=10)
+    env.reset(seed=0)
+    actions = {a: GOOD for a in env.agents if a not in drop} | extra
+    before = parallel_snapshot(env)
+    with pytest.raises(swarmpc.ActionError, match=words):
+        env.step(actions)
+    after = parallel_snapshot(env)
+    assert after[0] == before[0] and after[2] == before[2]
+    np.testing.assert_array_equal(after[1], before[1])
+    env.step({a: GOOD for a in env.agents})  # still steppable
+
+
+@pytest.mark.parametrize(("bad", "words"), BAD_ACTIONS)
+def test_parallel_bad_action_dtype_raises_and_steps_nothing(bad, words):
+    env = navigation_v0.parallel_env(max_cycles=10)
+    env.reset(seed=0)
+    before = parallel_snapshot(env)
+    with pytest.raises(swarmpc.ActionError):
+        env.step({"agent_0": GOOD, "agent_1": bad, "agent_2": GOOD})
+    after = parallel_snapshot(env)
+    assert after[0] == before[0]
+    np.testing.assert_array_equal(after[1], before[1])
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        pytest.param("abc", id="string"),
+        pytest.param(b"abc", id="bytes"),
+        pytest.param(np.zeros((2, 3, 2), dtype=complex), id="complex"),
+        pytest.param(np.zeros((2, 3, 2), dtype=bool), id="bool"),
+        pytest.param(np.zeros((2, 3, 2), dtype=object), id="object"),
+        pytest.param(np.zeros((2, 3, 2), dtype="datetime64[s]"), id="datetime64"),
+        pytest.param(np.full((2, 3, 2), "1"), id="string-array"),
+        pytest.param(None, id="none"),
+    ],
+)
+def test_vector_env_rejects_non_real_actions(bad):
+    venv = VectorEnv(num_envs=2, max_cycles=10)
+    venv.reset()
+    counts = list(venv.batch.step_counts)
+    with pytest.raises(swarmpc.ActionError, match="actions must be"):
+        venv.step(bad)
+    assert list(venv.batch.step_counts) == counts
+    venv.step(np.zeros((2, 3, 2), dtype=np.int64))  # integers are real numbers
+    venv.step(np.zeros((2, 3, 2), dtype=np.float32))
