@@ -65,6 +65,12 @@ def _load_or_report(path: str) -> Config | None:
         return load_config(path)
     except ConfigError as e:
         lines = format_issues(e)
+        issues = list(getattr(e, "issues", None) or [])
+        if len(issues) == 1 and not issues[0][0]:
+            # A problem with the file as a whole (unreadable, not UTF-8, not JSON): one line.
+            message = issues[0][1]
+            print(message if path in message else f"{path}: invalid, {message}")
+            return None
         print(f"{path}: invalid, {len(lines)} problem(s)")
         for line in lines:
             print(f"  {line}")

@@ -8,8 +8,9 @@ Definition 2 for the goals, Assumptions 2-3, types and ranges, all reported at o
 from __future__ import annotations
 
 import json
+import math
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Union
 
@@ -24,16 +25,60 @@ def _config_error(message: str, issues: list[tuple[str, str]]) -> ConfigError:
     return err
 
 
+def _path(prefix: str, key: object) -> str:
+    return f"{prefix}[{key}]" if isinstance(key, int) else (f"{prefix}.{key}" if prefix else str(key))
+
+
+def _has_lone_surrogate(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return True
+    return False
+
+
+def not_utf8_message(path: Path, e: UnicodeDecodeError) -> str:
+    """One line saying that `path` is not UTF-8 text, and where it first fails."""
+    return f"{path} is not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset {e.start}); configs are UTF-8 JSON"
+
+
+def json_issues(value: Any, prefix: str = "") -> Iterator[tuple[str, str]]:
+    """(field path, message) for every value JSON cannot carry faithfully: a non-finite
+    float, or a string (or key) with a lone surrogate (not valid Unicode)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        yield (prefix, f"must be a finite number, got {value}")
+    elif isinstance(value, str):
+        if _has_lone_surrogate(value):
+            yield (prefix, f"is not valid Unicode (a lone surrogate): {value!r}")
+    elif isinstance(value, Mapping):
+        for k, v in value.items():
+            if isinstance(k, str) and _has_lone_surrogate(k):
+                yield (prefix, f"key {k!r} is not valid Unicode (a lone surrogate)")
+            yield from json_issues(v, _path(prefix, k))
+    elif isinstance(value, Sequence) and not isinstance(value, (bytes, bytearray)):
+        for i, v in enumerate(value):
+            yield from json_issues(v, _path(prefix, i))
+
+
 def load_config(source: ConfigSource) -> Config:
     """Return a validated :class:`Config` or raise :class:`ConfigError`.
 
     ``source`` is a path to a JSON scenario file (``str`` or ``os.PathLike``), a dict in
     the same schema, or a ``Config`` (returned as is). A string is always a path; use
     ``Config.from_json(text)`` for JSON text. Errors from a file name the file.
+
+    Files must be UTF-8 JSON (anything else is a ``ConfigError``, not a
+    ``UnicodeDecodeError``). A dict may hold only what JSON carries: finite numbers
+    (NaN and inf are a ``ConfigError`` whose issues name each field, e.g.
+    ``agents[0].radius``) and valid Unicode strings (a lone surrogate likewise).
     """
     if isinstance(source, Config):
         return source
     if isinstance(source, Mapping):
+        issues = list(json_issues(source))
+        if issues:
+            lines = "; ".join(f"{p}: {m}" if p else m for p, m in issues)
+            raise _config_error(f"config dict has values JSON cannot hold: {lines}", issues)
         try:
             text = json.dumps(source, allow_nan=False)
         except (TypeError, ValueError) as e:
@@ -45,6 +90,9 @@ def load_config(source: ConfigSource) -> Config:
             text = path.read_text(encoding="utf-8")
         except OSError as e:
             message = f"cannot read {path}: {e.strerror or e}"
+            raise _config_error(message, [("", message)]) from None
+        except UnicodeDecodeError as e:
+            message = not_utf8_message(path, e)
             raise _config_error(message, [("", message)]) from None
         try:
             return Config.from_json(text)

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, Union
 
 from ._core import ConfigError
+from .config import json_issues, not_utf8_message
 
 ControllerSource = Union[str, "os.PathLike[str]", Mapping[str, Any]]
 
@@ -49,10 +50,19 @@ def available_controllers() -> list[str]:
     return sorted(names)
 
 
-def _controller_error(message: str) -> ConfigError:
+def _controller_error(message: str, issues: list[tuple[str, str]] | None = None) -> ConfigError:
     err = ConfigError(message)
-    err.issues = [("controller", message)]
+    err.issues = issues or [("controller", message)]
     return err
+
+
+def _read(path: Path, label: str) -> tuple[str, str]:
+    try:
+        return path.read_text(encoding="utf-8"), label
+    except OSError as e:
+        raise _controller_error(f"cannot read controller config {path}: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise _controller_error(not_utf8_message(path, e)) from None
 
 
 def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER) -> tuple[str, str]:
@@ -61,10 +71,16 @@ def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER) -> tup
     A dict is serialised as is; a path (``os.PathLike``, or a string that ends in
     ``.json`` or names an existing file) is read; any other string is a name looked up
     as ``<name>_dnmpc.json`` and then ``<name>.json`` in :func:`controller_dirs`.
-    Raises :class:`ConfigError` (field ``controller``) when nothing matches; the config's
-    content is validated by the core when it is used.
+    Raises :class:`ConfigError` (field ``controller``) when nothing matches, when a file
+    is not UTF-8 text, or when a dict holds NaN, inf or a lone surrogate (issues named
+    ``controller.<field path>``); the config's content is validated by the core when it
+    is used.
     """
     if isinstance(controller, Mapping):
+        issues = [(f"controller.{p}" if p else "controller", m) for p, m in json_issues(controller)]
+        if issues:
+            lines = "; ".join(f"{p}: {m}" for p, m in issues)
+            raise _controller_error(f"controller dict has values JSON cannot hold: {lines}", issues)
         try:
             text = json.dumps(controller, allow_nan=False)
         except (TypeError, ValueError) as e:
@@ -74,10 +90,7 @@ def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER) -> tup
         isinstance(controller, str) and (controller.endswith(".json") or Path(controller).is_file())
     ):
         path = Path(controller)
-        try:
-            return path.read_text(encoding="utf-8"), str(path)
-        except OSError as e:
-            raise _controller_error(f"cannot read controller config {path}: {e.strerror or e}") from None
+        return _read(path, str(path))
     if not isinstance(controller, str):
         raise TypeError(f"controller must be a name, a path or a dict, got {type(controller).__name__}")
     dirs = controller_dirs()
@@ -85,7 +98,7 @@ def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER) -> tup
         for stem in (f"{controller}_dnmpc", controller):
             path = d / f"{stem}.json"
             if path.is_file():
-                return path.read_text(encoding="utf-8"), controller
+                return _read(path, controller)
     where = ", ".join(str(d) for d in dirs) or "no folder found"
     raise _controller_error(
         f"unknown controller {controller!r}: no {controller}_dnmpc.json or {controller}.json in {where}; "

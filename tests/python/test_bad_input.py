@@ -3,13 +3,18 @@ that names the problem, raised at the call that received the input, and nothing 
 
 from __future__ import annotations
 
+import json
+import math
+
 import numpy as np
 import pytest
 
 pytest.importorskip("pettingzoo")
 
 import swarmpc
+from conftest import rigid_config
 from swarmpc import navigation_v0
+from swarmpc.cli import main
 from swarmpc.vector import VectorEnv
 
 GOOD = np.array([1.0, 0.2], dtype=np.float32)
@@ -145,3 +150,57 @@ def test_vector_env_rejects_non_real_actions(bad):
     assert list(venv.batch.step_counts) == counts
     venv.step(np.zeros((2, 3, 2), dtype=np.int64))  # integers are real numbers
     venv.step(np.zeros((2, 3, 2), dtype=np.float32))
+
+
+# -- configs ---------------------------------------------------------------------------
+
+
+def test_a_config_file_that_is_not_utf8_is_a_config_error(tmp_path):
+    path = tmp_path / "latin1.json"
+    path.write_bytes(json.dumps(rigid_config()).replace('"a0"', '"caf\\u00e9"').encode().replace(b"\\u00e9", b"\xe9"))
+    with pytest.raises(swarmpc.ConfigError, match="not UTF-8") as err:
+        swarmpc.load_config(path)
+    assert "latin1.json" in str(err.value) and err.value.issues[0][0] == ""
+
+
+def test_validate_a_non_utf8_file_prints_one_line_and_exits_2(tmp_path, capsys):
+    path = tmp_path / "binary.json"
+    path.write_bytes(b"\xff\xfe{\x00}\x00")
+    assert main(["validate", str(path)]) == 2
+    captured = capsys.readouterr()
+    lines = captured.out.splitlines()
+    assert len(lines) == 1 and "binary.json" in lines[0] and "UTF-8" in lines[0]
+    assert "Traceback" not in captured.err
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_a_config_dict_with_non_finite_numbers_names_each_field(value):
+    cfg = rigid_config()
+    cfg["agents"][1]["radius"] = value
+    cfg["agents"][2]["initial"][3] = value
+    with pytest.raises(swarmpc.ConfigError) as err:
+        swarmpc.load_config(cfg)
+    paths = [p for p, _ in err.value.issues]
+    assert paths == ["agents[1].radius", "agents[2].initial[3]"]
+    assert all("finite" in m for _, m in err.value.issues)
+
+
+def test_a_config_dict_with_a_lone_surrogate_names_the_field():
+    cfg = rigid_config()
+    cfg["agents"][0]["name"] = "a\ud800"
+    with pytest.raises(swarmpc.ConfigError) as err:
+        swarmpc.load_config(cfg)
+    assert [p for p, _ in err.value.issues] == ["agents[0].name"]
+    assert "surrogate" in err.value.issues[0][1]
+
+
+def test_controller_dicts_and_files_fail_the_same_way(tmp_path):
+    from swarmpc.controllers import resolve_controller
+
+    with pytest.raises(swarmpc.ConfigError) as err:
+        resolve_controller({"name": "x", "horizon": math.nan})
+    assert [p for p, _ in err.value.issues] == ["controller.horizon"]
+    path = tmp_path / "c.json"
+    path.write_bytes(b'{"name": "\xe9"}')
+    with pytest.raises(swarmpc.ConfigError, match="not UTF-8"):
+        resolve_controller(path)
