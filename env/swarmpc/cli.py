@@ -77,6 +77,18 @@ def _load_or_report(path: str) -> Config | None:
         return None
 
 
+def _bad_out(out: Path) -> str | None:
+    """Why `out` cannot be the output directory (it, or a folder above it, is an existing
+    file that is not a directory), or None."""
+    for p in (out, *out.parents):
+        if p.exists() or p.is_symlink():
+            if not p.is_dir():
+                what = "is" if p == out else f"lies under {p}, which is"
+                return f"swarmpc: --out {out} {what} an existing file, not a directory; pass a directory path"
+            return None
+    return None
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     cfg = _load_or_report(args.config)
     if cfg is None:
@@ -114,6 +126,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"--steps must be >= 0, got {steps}", file=sys.stderr)
         return EXIT_INVALID
     out = Path(args.out)
+    problem = _bad_out(out)
+    if problem:
+        print(problem, file=sys.stderr)
+        return EXIT_INVALID
     out.mkdir(parents=True, exist_ok=True)
 
     from .runs import run_policy
@@ -212,6 +228,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .runs import run_dnmpc, run_policy
 
     out = Path(args.out)
+    problem = _bad_out(out)
+    if problem:
+        print(problem, file=sys.stderr)
+        return EXIT_INVALID
     certificate = None
     if args.policy == "dnmpc":
         # The fast path: the whole closed loop in Rust, logging the scans for the
@@ -245,7 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("config", metavar="CONFIG", help="scenario JSON file")
     p.add_argument("--policy", choices=sorted(POLICIES), required=True)
     p.add_argument("--steps", type=int, default=None, help="control steps (default: the episode length)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="output directory (created; an existing file there exits 2)"
+    )
     p.add_argument("--seed", type=int, default=None, help="world seed (default: the config's)")
     p.set_defaults(func=cmd_simulate)
 
@@ -277,7 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     length.add_argument("--steps", type=int, default=None, help="control steps (default: the episode length)")
     length.add_argument("--duration", type=float, default=None, metavar="S", help="seconds (rounded to steps of h)")
     p.add_argument("--seed", type=int, default=None, help="world seed (default: the config's)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="output directory (created; an existing file there exits 2)"
+    )
     p.set_defaults(func=cmd_run)
     return parser
 

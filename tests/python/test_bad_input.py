@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -12,11 +14,12 @@ import pytest
 pytest.importorskip("pettingzoo")
 
 import swarmpc
-from conftest import rigid_config
+from conftest import SCENARIOS, rigid_config
 from swarmpc import navigation_v0
 from swarmpc.cli import main
 from swarmpc.vector import VectorEnv
 
+PAPER = SCENARIOS / "paper_unicycle.json"
 GOOD = np.array([1.0, 0.2], dtype=np.float32)
 
 BAD_ACTIONS = [
@@ -204,3 +207,26 @@ def test_controller_dicts_and_files_fail_the_same_way(tmp_path):
     path.write_bytes(b'{"name": "\xe9"}')
     with pytest.raises(swarmpc.ConfigError, match="not UTF-8"):
         resolve_controller(path)
+
+
+# -- command line ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("command", [["simulate", "--policy", "zero"], ["run", "--policy", "zero"]])
+@pytest.mark.parametrize("under", [False, True], ids=["file", "under-a-file"])
+def test_cli_out_on_an_existing_file_is_one_line_and_exit_2(tmp_path, command, under):
+    taken = tmp_path / "taken.txt"
+    taken.write_text("keep me\n")
+    out = taken / "sub" if under else taken
+    r = subprocess.run(
+        [sys.executable, "-m", "swarmpc.cli", command[0], str(PAPER), *command[1:], "--steps", "2", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        stdin=subprocess.DEVNULL,
+    )
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--out" in lines[0] and "not a directory" in lines[0]
+    assert taken.read_text() == "keep me\n"
