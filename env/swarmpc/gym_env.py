@@ -17,6 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._core import World
+from ._inputs import check_seed
 from .navigation import METADATA, NavigationParallelEnv
 
 
@@ -46,6 +47,7 @@ class NavigationGymEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
+        seed = check_seed(seed)  # None or 0 .. 2**64 - 1, else ValueError / TypeError
         super().reset(seed=seed)
         self.par.reset(seed=seed, options=options)
         return self.par._obs.reshape(-1).copy(), {}

@@ -31,7 +31,7 @@ from pettingzoo.utils import AgentSelector, wrappers
 
 from . import _core, spaces
 from ._core import ActionError, Config, World
-from ._inputs import check_agent_action, numeric_array
+from ._inputs import check_agent_action, check_seed, numeric_array
 from .config import ConfigSource, load_config
 from .observations import ObservationLayout
 from .rewards import RewardWeights
@@ -183,6 +183,8 @@ class NavigationParallelEnv(ParallelEnv):
     values (extra axes of length 1 are fine) or one value for all inputs. Bool, complex,
     string, bytes, object and datetime64 arrays, NaN or inf, or a wrong shape raise
     `ActionError`; nothing is stepped then. Keys of agents already done are ignored.
+    `reset(seed=s)` takes None or a non-negative integer below 2**64: a negative or too
+    large one is a `ValueError`, a non-integer a `TypeError` (as for the AEC env).
     """
 
     metadata = METADATA
@@ -237,7 +239,7 @@ class NavigationParallelEnv(ParallelEnv):
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, npt.NDArray[np.float32]], dict[str, dict[str, Any]]]:
-        self._obs = self._task.reset(self.world, seed)
+        self._obs = self._task.reset(self.world, check_seed(seed))
         self.agents = self.possible_agents[:]
         self._last_step = None
         self._stepped = False

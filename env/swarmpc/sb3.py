@@ -80,7 +80,7 @@ class SB3VecEnv(VecEnv):
         self.venv.close()
 
     def seed(self, seed: int | None = None) -> list[int | None]:
-        self._seed = seed
+        self._seed = None if seed is None else VectorEnv._check_seed(seed)
         return [None if seed is None else seed + b for b in range(self.n_worlds) for _ in range(self.n_agents)]
 
     def get_attr(self, attr_name: str, indices: _Indices = None) -> list[Any]:

@@ -24,7 +24,8 @@ import numpy.typing as npt
 from gymnasium import spaces as gym_spaces
 
 from . import _core, spaces
-from ._inputs import numeric_array
+from ._inputs import check_seed, numeric_array
+from .config import _config_error
 from .navigation import NavigationConfig, agent_names
 from .observations import ObservationLayout
 from .rewards import KINDS
@@ -74,10 +75,14 @@ class FinalMetrics(Sequence[dict[str, Any] | None]):
 class VectorEnv:
     """`num_envs` copies of one scenario (or randomised ones) stepped together.
 
-    Keyword arguments are NavigationConfig's fields (render options are ignored).
+    Keyword arguments are NavigationConfig's fields (render options are ignored). Seeds
+    (here and in `reset`) are non-negative integers below 2**64 (env b uses seed + b,
+    modulo 2**64); a negative or too large one raises `ValueError`, a non-integer
+    `TypeError`.
     """
 
     def __init__(self, config: Any = None, num_envs: int = 1, seed: int = 0, **kwargs: Any):
+        seed = self._check_seed(int(seed))
         self.options = NavigationConfig.from_kwargs(config=config, **kwargs)
         cfg = self.options.load()
         self._batch = _core.Batch(cfg, int(num_envs), int(seed), self.options.settings_json())
@@ -101,6 +106,13 @@ class VectorEnv:
         self._fresh = True
         self._obs = self._batch.reset(None, list(range(0)))  # current observations, no reset
 
+    @staticmethod
+    def _check_seed(seed: Any) -> int:
+        s = check_seed(seed)
+        if s is None:
+            raise TypeError("seed must be a non-negative integer, got None")
+        return s
+
     @property
     def max_cycles(self) -> int:
         return self._batch.max_cycles
@@ -115,11 +127,20 @@ class VectorEnv:
     ) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
         """Reset all envs or those in `indices`. With a seed, env b restarts its sequence at
         seed + b; without, each takes its next seed. The first call without a seed returns
-        the observations of the reset done at construction (no episode is skipped)."""
+        the observations of the reset done at construction (no episode is skipped).
+
+        `seed` is None or as in the constructor; `indices` are integers in 0 .. num_envs - 1
+        (a negative or too large one is a `ConfigError`, field "indices")."""
+        if seed is not None:
+            seed = self._check_seed(seed)
         if seed is None and indices is None and self._fresh:
             obs = self._obs
         else:
             ix = None if indices is None else [int(i) for i in np.asarray(indices).ravel()]
+            bad = [i for i in ix or [] if i < 0]
+            if bad:
+                message = f"env index {bad[0]} out of range 0..{self.num_envs}: indices must be non-negative integers"
+                raise _config_error(message, [("indices", message)])
             obs = self._batch.reset(seed, ix)
         self._fresh = False
         self._obs = obs

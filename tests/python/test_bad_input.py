@@ -230,3 +230,42 @@ def test_cli_out_on_an_existing_file_is_one_line_and_exit_2(tmp_path, command, u
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "--out" in lines[0] and "not a directory" in lines[0]
     assert taken.read_text() == "keep me\n"
+
+
+# -- seeds and indices -----------------------------------------------------------------
+
+BAD_SEEDS = [pytest.param(-1, id="minus-one"), pytest.param(2**64, id="too-large"), pytest.param(np.int64(-5), id="np")]
+
+
+@pytest.mark.parametrize("seed", BAD_SEEDS)
+@pytest.mark.parametrize("make", [navigation_v0.parallel_env, navigation_v0.env], ids=["parallel", "aec"])
+def test_negative_seeds_are_a_value_error_on_the_envs(make, seed):
+    env = make(max_cycles=5)
+    with pytest.raises(ValueError, match="non-negative integer"):
+        env.reset(seed=seed)
+    env.reset(seed=0)  # still usable
+
+
+@pytest.mark.parametrize("seed", BAD_SEEDS)
+def test_negative_seeds_are_a_value_error_on_the_vector_env(seed):
+    with pytest.raises(ValueError, match="non-negative integer"):
+        VectorEnv(num_envs=2, seed=seed)
+    venv = VectorEnv(num_envs=2, max_cycles=5)
+    with pytest.raises(ValueError, match="non-negative integer"):
+        venv.reset(seed=seed)
+
+
+def test_negative_reset_indices_are_a_config_error():
+    venv = VectorEnv(num_envs=2, max_cycles=5)
+    venv.reset(seed=0)
+    with pytest.raises(swarmpc.ConfigError, match="non-negative") as err:
+        venv.reset(indices=[0, -1])
+    assert err.value.issues[0][0] == "indices"
+
+
+def test_gymnasium_view_rejects_negative_seeds():
+    import gymnasium
+
+    env = gymnasium.make("swarmpc/Navigation-v0", max_cycles=5)
+    with pytest.raises(ValueError, match="non-negative integer"):
+        env.reset(seed=-1)
