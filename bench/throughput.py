@@ -117,9 +117,13 @@ def swarmpc_parallel(cfg, max_cycles: int):
 
 
 def mpe2_parallel(n: int, max_cycles: int):
-    from mpe2 import simple_spread_v3
+    # mpe2 1.2 ships simple_spread as v4, earlier releases as v3 (same task and API).
+    try:
+        from mpe2 import simple_spread_v4 as simple_spread
+    except ImportError:
+        from mpe2 import simple_spread_v3 as simple_spread
 
-    return lambda: simple_spread_v3.parallel_env(N=n, max_cycles=max_cycles, continuous_actions=True)
+    return lambda: simple_spread.parallel_env(N=n, max_cycles=max_cycles, continuous_actions=True)
 
 
 def bench_vector(cfg, num_envs: int, steps: int, min_time: float) -> float:
