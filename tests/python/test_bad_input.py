@@ -10,9 +10,6 @@ import sys
 
 import numpy as np
 import pytest
-
-pytest.importorskip("pettingzoo")
-
 import swarmpc
 from conftest import SCENARIOS, rigid_config
 from swarmpc import navigation_v0

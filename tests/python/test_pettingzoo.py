@@ -8,9 +8,6 @@ import copy
 
 import numpy as np
 import pytest
-
-pytest.importorskip("pettingzoo")
-
 import swarmpc
 from conftest import SCENARIOS, rigid_config
 from pettingzoo.test import (

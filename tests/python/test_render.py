@@ -5,9 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-pytest.importorskip("pettingzoo")
-
 from conftest import SCENARIOS
 from swarmpc import navigation_v0
 from swarmpc.render import Projection

@@ -5,9 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-pytest.importorskip("pettingzoo")
-
 import swarmpc
 from conftest import SCENARIOS, rigid_config
 from swarmpc import navigation_v0
@@ -103,7 +100,8 @@ def test_sb3_vec_env_with_parameter_sharing():
 
 
 def test_supersuit_tutorial_path():
-    ss = pytest.importorskip("supersuit")
+    import supersuit as ss
+
     env = navigation_v0.parallel_env(max_cycles=5)
     venv = ss.pettingzoo_env_to_vec_env_v1(env)
     venv = ss.concat_vec_envs_v1(venv, 2, num_cpus=0, base_class="gymnasium")
@@ -115,7 +113,7 @@ def test_supersuit_tutorial_path():
 
 
 def test_gymnasium_registration_and_checker():
-    gym = pytest.importorskip("gymnasium")
+    import gymnasium as gym
     from gymnasium.utils.env_checker import check_env
 
     env = gym.make("swarmpc/Navigation-v0", max_cycles=10)

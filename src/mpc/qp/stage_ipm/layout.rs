@@ -1,14 +1,12 @@
 //! The optimal-control structure of a loaded QP and the problem data in stage order.
 //!
-//! `load` reads Clarabel's form of the QP (P upper-triangular CSC, A as row-ordered
-//! triplets, b, the cone list) and a map from each variable to its stage, checks that
-//! the structure holds, and builds once what every iteration reads: the stage
-//! dimensions, offsets and index maps ([`Layout`]) and the stage-ordered data ([`Data`]:
-//! dense stage Hessians of P, P in CSR, the dynamics blocks A_k, B_k, c_k, the
-//! inequality rows G in CSR with their transpose, each cone's dense G block). It then
-//! lets the Riccati side group the slacks into blocks (`find_separable_blocks`) and the
-//! Newton side place every Hessian term (`place_hessian_terms`). A QP without the
-//! structure is refused with its reason ([`QpRefusal`]).
+//! `load` reads Clarabel's form of the QP (P upper-triangular CSC, A as row-ordered triplets, b, the
+//! cone list) and a map from each variable to its stage, checks the structure, and builds once what every
+//! iteration reads: stage dimensions, offsets and index maps ([`Layout`]) and the stage-ordered data
+//! ([`Data`]: dense stage Hessians of P, P in CSR, the dynamics blocks A_k, B_k, c_k, the inequality rows
+//! G in CSR with their transpose, each cone's dense G block). The Riccati side then groups the slacks into
+//! blocks (`find_separable_blocks`), the Newton side places every Hessian term (`place_hessian_terms`).
+//! A QP without the structure is refused with its reason ([`QpRefusal`]).
 
 use clarabel::solver::SupportedConeT;
 
