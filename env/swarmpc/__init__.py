@@ -4,7 +4,8 @@ The compiled core (`swarmpc._core`, Rust: Rapier physics, exact margins, DNMPC) 
 work; this package adds config loading, the scenario generator, reference policies,
 plotting and the `swarmpc` command line; `swarmpc.certificate` and `swarmpc.runs` wrap the
 DNMPC (certify, closed-loop runs; `swarmpc.mpc` gathers them) and `swarmpc.figures` draws
-the paper's section 5 figures.
+the paper's section 5 figures; `swarmpc.evaluate` (`swarmpc.evaluation`) compares policies
+on suites of scenarios and seeds.
 
 >>> import swarmpc
 >>> cfg = swarmpc.load_config("configs/scenarios/paper_unicycle.json")  # doctest: +SKIP
@@ -53,6 +54,7 @@ __all__ = [
     "World",
     "__version__",
     "certify",
+    "evaluate",
     "load_config",
     "navigation_v0",
     "run_dnmpc",
@@ -63,6 +65,11 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     # The RL front (PettingZoo, Gymnasium) is imported on first use, not with the package.
+    if name == "evaluate":
+        # The evaluation harness (swarmpc.evaluation) is imported on first use too.
+        from .evaluation import evaluate
+
+        return evaluate
     if name == "VectorEnv":
         from .vector import VectorEnv
 

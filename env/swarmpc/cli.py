@@ -5,6 +5,8 @@
     swarmpc certify CONFIG [--controller C] [--json]
     swarmpc run CONFIG --policy dnmpc|goal_pd|zero [--controller C] [--steps N | --duration S]
                 [--seed S] --out DIR
+    swarmpc evaluate --suite SUITE --policies P1,P2,... [--seeds N] --out DIR
+                [--workers K] [--backend local|ray] [--overwrite]
 
 Exit codes: 0 success, 2 invalid config or usage, 1 any other swarmpc error.
 """
@@ -252,6 +254,39 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    problem = _bad_out(out)
+    if problem:
+        print(problem, file=sys.stderr)
+        return EXIT_INVALID
+    from .evaluation import evaluate
+
+    try:
+        result = evaluate(
+            args.suite,
+            args.policies,
+            seeds=args.seeds,
+            out=out,
+            workers=args.workers,
+            backend=args.backend,
+            address=args.address,
+            overwrite=args.overwrite,
+            imports=args.imports or (),
+            progress=not args.no_progress,
+            figures=not args.no_figures,
+        )
+    except ImportError as e:
+        print(f"swarmpc: {e}", file=sys.stderr)
+        return EXIT_ERROR
+    print(
+        f"{result.suite.name}: {len(result.records)} episodes ({result.ran} run, {result.skipped} found in {out}/), "
+        f"{len(result.suite.scenarios)} scenarios x {len(result.policies)} policies x {len(result.seeds)} seeds"
+    )
+    print(f"  wrote {', '.join(str(p) for p in result.files.values())}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="swarmpc", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -303,6 +338,35 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", required=True, metavar="DIR", help="output directory (created; an existing file there exits 2)"
     )
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "evaluate",
+        help="run policies on a suite of scenarios and seeds (resumable); write per-episode JSONL, "
+        "summary CSV, Markdown table with bootstrap intervals, figures",
+    )
+    p.add_argument("--suite", required=True, metavar="SUITE", help="suite name (configs/suites/<SUITE>.json) or path")
+    p.add_argument(
+        "--policies",
+        required=True,
+        metavar="P1,P2",
+        help="comma-separated policy specs of swarmpc.policies.make_policy (e.g. dnmpc,goal_pd,zero)",
+    )
+    p.add_argument("--seeds", type=int, default=20, metavar="N", help="seeds 0..N-1 per scenario (default 20)")
+    p.add_argument("--out", required=True, metavar="DIR", help="results folder (a re-run skips finished episodes)")
+    p.add_argument("--workers", type=int, default=None, metavar="K", help="parallel episodes (default: CPU count)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local", help="where episodes run (default local)")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: $RAY_ADDRESS, else a local one)")
+    p.add_argument("--overwrite", action="store_true", help="discard the results already in --out")
+    p.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        metavar="MODULE",
+        help="a module every worker imports first, e.g. one that registers a policy (repeatable)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-figures", action="store_true", help="tables only")
+    p.set_defaults(func=cmd_evaluate)
     return parser
 
 
