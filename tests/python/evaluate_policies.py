@@ -7,7 +7,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-
 from swarmpc.policies import POLICIES
 
 NAME = "eval_hold"

@@ -11,9 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO
-
 import swarmpc
+from conftest import REPO
 from swarmpc import ConfigError
 from swarmpc.cli import main
 from swarmpc.evaluation import aggregate, bootstrap_ci, build_instance, evaluate, load_suite
@@ -39,7 +38,12 @@ def tiny_suite(steps: int = 8) -> dict:
             },
             {
                 "id": "gen",
-                "generate": {"model": "unicycle", "agents": 3, "obstacles_on_paths": 1, "ranges": {"workspace_radius": 6.0}},
+                "generate": {
+                    "model": "unicycle",
+                    "agents": 3,
+                    "obstacles_on_paths": 1,
+                    "ranges": {"workspace_radius": 6.0},
+                },
             },
         ],
     }
@@ -305,7 +309,10 @@ def test_stall_indicators():
         (lambda d: d["scenarios"][0].update(file="no_such_scenario"), "scenarios[0].file"),
         (lambda d: d["scenarios"][0]["perturb"].update(start_shift=-1), "scenarios[0].perturb.start_shift"),
         (lambda d: d["scenarios"][0]["perturb"].update(wobble=1), "scenarios[0].perturb.wobble"),
-        (lambda d: d["scenarios"][0]["perturb"].update(obstacle_radius_scale=[2, 1]), "scenarios[0].perturb.obstacle_radius_scale"),
+        (
+            lambda d: d["scenarios"][0]["perturb"].update(obstacle_radius_scale=[2, 1]),
+            "scenarios[0].perturb.obstacle_radius_scale",
+        ),
         (lambda d: d["scenarios"][1]["generate"].update(agents=1), "scenarios[1].generate.agents"),
         (lambda d: d["scenarios"][1]["generate"]["ranges"].update(radius=2), "scenarios[1].generate.ranges.radius"),
         (lambda d: d["scenarios"][1]["generate"].update(model="boat"), "scenarios[1].generate.model"),
@@ -334,7 +341,10 @@ def test_an_invalid_scenario_file_reports_its_own_issues(tmp_path):
 
 def test_a_perturbation_no_draw_satisfies_is_a_config_error():
     # Starts shifted by up to 50 m leave the workspace in every draw.
-    doc = {"name": "x", "scenarios": [{"id": "far", "file": "paper_unicycle", "perturb": {"start_shift": 50.0, "max_tries": 5}}]}
+    doc = {
+        "name": "x",
+        "scenarios": [{"id": "far", "file": "paper_unicycle", "perturb": {"start_shift": 50.0, "max_tries": 5}}],
+    }
     entry = load_suite(doc).scenarios[0]
     with pytest.raises(ConfigError, match="no valid instance for seed 0 in 5 draws"):
         build_instance(entry, 0)
@@ -366,7 +376,21 @@ def test_the_shipped_suites_validate():
 
 def test_cli_evaluates_the_smoke_suite_end_to_end(tmp_path, capsys):
     out = tmp_path / "smoke"
-    rc = main(["evaluate", "--suite", str(SMOKE), "--policies", "zero,goal_pd,dnmpc", "--seeds", "1", "--out", str(out), "--workers", "2"])
+    rc = main(
+        [
+            "evaluate",
+            "--suite",
+            str(SMOKE),
+            "--policies",
+            "zero,goal_pd,dnmpc",
+            "--seeds",
+            "1",
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+        ]
+    )
     assert rc == 0, capsys.readouterr()
     records = read_jsonl(out / "episodes.jsonl")
     assert len(records) == 3 * 3
@@ -384,7 +408,23 @@ def test_cli_evaluates_the_smoke_suite_end_to_end(tmp_path, capsys):
     assert len(list((out / "trajectories").glob("paper_short__*__0.json"))) == 3
     # A second run finds everything done and runs nothing.
     capsys.readouterr()
-    assert main(["evaluate", "--suite", "smoke", "--policies", "zero,goal_pd,dnmpc", "--seeds", "1", "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--suite",
+                "smoke",
+                "--policies",
+                "zero,goal_pd,dnmpc",
+                "--seeds",
+                "1",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "(0 run, 9 found" in capsys.readouterr().out
 
 

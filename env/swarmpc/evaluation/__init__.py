@@ -48,6 +48,7 @@ __all__ = [
     "aggregate",
     "bootstrap_ci",
     "build_instance",
+    "default_workers",
     "derive_seed",
     "evaluate",
     "load_suite",
@@ -186,7 +187,9 @@ def evaluate(
     return result
 
 
-def write_outputs(result: EvaluationResult, store: ResultStore, example: Instance, figures: bool = True) -> dict[str, Path]:
+def write_outputs(
+    result: EvaluationResult, store: ResultStore, example: Instance, figures: bool = True
+) -> dict[str, Path]:
     """summary.csv, table.md and (with ``figures``) the PNGs of `evaluation.figures`."""
     from .report import write_csv, write_markdown
 
@@ -199,7 +202,9 @@ def write_outputs(result: EvaluationResult, store: ResultStore, example: Instanc
         "seeds": f"{len(result.seeds)} ({result.seeds[0]}..{result.seeds[-1]})",
         "episodes": len(result.records),
     }
-    files["table"] = write_markdown(result.rows, result.policies, out / "table.md", f"Evaluation: {result.suite.name}", meta)
+    files["table"] = write_markdown(
+        result.rows, result.policies, out / "table.md", f"Evaluation: {result.suite.name}", meta
+    )
     if figures and result.records:
         from .figures import plot_example_trajectories, plot_margins, plot_success_vs_violations
 

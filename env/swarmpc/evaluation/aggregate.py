@@ -57,8 +57,18 @@ def _table() -> list[Metric]:
         Metric("hard_violation_time", "hard violation time, all kinds", "s", _m("hard_violation_time")),
     ]
     for k in kind_names():
-        out.append(Metric(f"{k}.hard_violating_substeps", f"{k}: hard violations", "substeps", _m(f"{k}.hard_violating_substeps"), kind=k))
-        out.append(Metric(f"{k}.hard_violation_time", f"{k}: violation time", "s", _m(f"{k}.hard_violation_time"), kind=k))
+        out.append(
+            Metric(
+                f"{k}.hard_violating_substeps",
+                f"{k}: hard violations",
+                "substeps",
+                _m(f"{k}.hard_violating_substeps"),
+                kind=k,
+            )
+        )
+        out.append(
+            Metric(f"{k}.hard_violation_time", f"{k}: violation time", "s", _m(f"{k}.hard_violation_time"), kind=k)
+        )
         out.append(Metric(f"{k}.min_margin", f"{k}: min clearance", "m", _m(f"{k}.min_margin"), kind=k))
     out += [
         Metric("contacts", "contacts", "intervals", _m("contacts")),
@@ -120,7 +130,9 @@ def aggregate(
     for g in groups:
         members = [r for r in records if g == ALL or r["scenario"] == g]
         present = {
-            k for k in kind_names() if any(_value(r.get("metrics", {}).get(f"{k}.min_margin")) is not None for r in members)
+            k
+            for k in kind_names()
+            if any(_value(r.get("metrics", {}).get(f"{k}.min_margin")) is not None for r in members)
         }
         for p in policies:
             recs = [r for r in members if r["policy"] == p]

@@ -185,7 +185,12 @@ def _perturb(doc: dict[str, Any], cfg: Config, entry: ScenarioEntry, rng: np.ran
         if not isinstance(d, dict) or d.get("model") != "sinusoidal":
             raise _config_error(
                 "disturbance_phase needs a sinusoidal disturbance",
-                [(f"scenarios[{entry.index}].perturb.disturbance_phase", "the scenario's disturbance is not sinusoidal")],
+                [
+                    (
+                        f"scenarios[{entry.index}].perturb.disturbance_phase",
+                        "the scenario's disturbance is not sinusoidal",
+                    )
+                ],
             )
         ph = p["disturbance_phase"]
         d["phase"] = float(rng.uniform(0.0, 2.0 * math.pi)) if ph == "random" else float(ph)

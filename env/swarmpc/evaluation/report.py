@@ -23,7 +23,16 @@ def write_csv(rows: Sequence[Row], path: str | Path) -> Path:
     with path.open("w", encoding="utf-8", newline="") as f:
         f.write(",".join(CSV_HEADER) + "\n")
         for r in rows:
-            cells = [r.scenario, r.policy, r.metric.key, r.metric.unit, str(r.n), _num(r.mean), _num(r.low), _num(r.high)]
+            cells = [
+                r.scenario,
+                r.policy,
+                r.metric.key,
+                r.metric.unit,
+                str(r.n),
+                _num(r.mean),
+                _num(r.low),
+                _num(r.high),
+            ]
             f.write(",".join(_csv_cell(c) for c in cells) + "\n")
     return path
 

@@ -184,9 +184,7 @@ def episode_record(
         metrics[f"{kind}.first_violation_time"] = t.get("first_violation_time")
         if t.get("contact_substeps") is not None:
             metrics[f"{kind}.contact_time"] = float(t["contact_substeps"]) * dt
-    metrics["hard_violation_time"] = float(
-        sum(metrics[f"{k}.hard_violation_time"] for k in em.get("totals", {}))
-    )
+    metrics["hard_violation_time"] = float(sum(metrics[f"{k}.hard_violation_time"] for k in em.get("totals", {})))
     stalled, deadlock = stall_indicators(cfg, run.positions, reached)
     metrics["stalled_agents"] = stalled
     metrics["deadlock"] = deadlock
@@ -202,9 +200,7 @@ def episode_record(
     if summary.get("solver_status"):
         diagnostics["solver_status"] = dict(summary["solver_status"])
         diagnostics["fallbacks"] = dict(summary.get("fallbacks") or {})
-        diagnostics["unconverged_solves"] = int(
-            sum(v for k, v in summary["solver_status"].items() if k != "converged")
-        )
+        diagnostics["unconverged_solves"] = int(sum(v for k, v in summary["solver_status"].items() if k != "converged"))
         if "max_slack" in summary:
             diagnostics["max_slack"] = summary["max_slack"]
     if policy_diagnostics:

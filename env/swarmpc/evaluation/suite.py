@@ -238,7 +238,9 @@ def _perturb(issues: _Issues, obj: Any, path: str) -> dict[str, Any]:
             isinstance(v, list) and len(v) == 2 and all(_number(x) and float(x) > 0 for x in v) and v[0] <= v[1]
         )
         if not ok:
-            issues.add(f"{path}.obstacle_radius_scale", f"must be a number > 0 or [lo, hi] with 0 < lo <= hi, got {v!r}")
+            issues.add(
+                f"{path}.obstacle_radius_scale", f"must be a number > 0 or [lo, hi] with 0 < lo <= hi, got {v!r}"
+            )
     if "max_tries" in obj:
         m = obj["max_tries"]
         if isinstance(m, bool) or not isinstance(m, int) or m < 1:
@@ -285,11 +287,11 @@ def load_suite(source: SuiteSource) -> Suite:
         doc: Any = copy.deepcopy(dict(source))
         where = "suite"
     else:
-        name = os.fspath(source)
-        path = resolve_path(name, suite_dirs())
+        given = os.fspath(source)
+        path = resolve_path(given, suite_dirs())
         if path is None:
             known = sorted({p.stem for d in suite_dirs() for p in d.glob("*.json")})
-            msg = f"unknown suite {name!r}: no such file and no {name}.json in configs/suites (known: {', '.join(known) or 'none'})"
+            msg = f"unknown suite {given!r}: no such file and no {given}.json in configs/suites (known: {', '.join(known) or 'none'})"
             raise _config_error(msg, [("suite", msg)])
         doc = _read_json(path, "suite")
         where = str(path)
@@ -367,7 +369,7 @@ def _entry(
             return None, None
         try:
             base = _read_json(path, f"{p}.file")
-            model = load_config(base).model
+            model: str = load_config(base).model
         except ConfigError as e:
             for q, m in getattr(e, "issues", None) or [("", str(e))]:
                 issues.add(f"{p}.file" + (f" ({path}) {q}" if q else f" ({path})"), m)
