@@ -319,6 +319,7 @@ def test_stall_indicators():
         (lambda d: d.update(episode={"steps": 0}), "episode.steps"),
         (lambda d: d.update(episode={"steps": 3, "duration": 1.0}), "episode"),
         (lambda d: d.update(example="nope"), "example"),
+        (lambda d: d["scenarios"][0].update(controller="no_such_controller"), "scenarios[0].controller"),
     ],
 )
 def test_suite_validation_names_the_field(edit, path):

@@ -53,6 +53,7 @@ from typing import Any
 
 from .._core import ConfigError
 from ..config import _config_error, load_config, not_utf8_message
+from ..controllers import resolve_controller
 from ..scenarios import RANGE_KEYS
 
 SuiteSource = str | os.PathLike[str] | Mapping[str, Any]
@@ -383,6 +384,11 @@ def _entry(
     controller = s.get("controller", DEFAULT_CONTROLLERS.get(model, "paper"))
     if not isinstance(controller, str) or not controller:
         issues.add(f"{p}.controller", f"must be a controller name or path, got {controller!r}")
+        return None, None
+    try:
+        resolve_controller(controller)
+    except ConfigError as e:
+        issues.add(f"{p}.controller", str(e))
         return None, None
     certified = None
     wb = perturb.get("disturbance_bound")
