@@ -14,7 +14,6 @@ import json
 from pathlib import Path
 
 import ray
-
 from swarmpc.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
@@ -55,10 +54,8 @@ def test_the_ray_backend_gives_the_local_backends_results(tmp_path):
 
 def test_the_ray_backend_starts_and_stops_its_own_local_cluster(tmp_path):
     assert not ray.is_initialized()
-    rc = main(
-        ["evaluate", "--suite", str(SMOKE), "--policies", "zero", "--seeds", "1", "--no-progress", "--no-figures"]
-        + ["--out", str(tmp_path), "--backend", "ray", "--workers", "2"]
-    )
+    args = ["evaluate", "--suite", str(SMOKE), "--policies", "zero", "--seeds", "1", "--no-progress", "--no-figures"]
+    rc = main([*args, "--out", str(tmp_path), "--backend", "ray", "--workers", "2"])
     assert rc == 0
     assert not ray.is_initialized()
     assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 3

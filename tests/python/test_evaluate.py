@@ -320,6 +320,10 @@ def test_stall_indicators():
         (lambda d: d.update(episode={"steps": 3, "duration": 1.0}), "episode"),
         (lambda d: d.update(example="nope"), "example"),
         (lambda d: d["scenarios"][0].update(controller="no_such_controller"), "scenarios[0].controller"),
+        (
+            lambda d: d["scenarios"][0].update(controller={"base": "paper", "patch": {"flow": {"mode": "sideways"}}}),
+            "scenarios[0].controller",
+        ),
     ],
 )
 def test_suite_validation_names_the_field(edit, path):
@@ -327,7 +331,20 @@ def test_suite_validation_names_the_field(edit, path):
     edit(doc)
     with pytest.raises(ConfigError) as e:
         load_suite(doc)
-    assert path in [p for p, _ in e.value.issues], e.value.issues
+    assert any(p == path or p.startswith(path + ".") for p, _ in e.value.issues), e.value.issues
+
+
+def test_a_patched_controller_is_the_base_document_with_the_merge_patch_applied():
+    doc = tiny_suite()
+    doc["scenarios"][1]["controller"] = {"base": "paper", "patch": {"flow": {"order": None}, "name": "p2"}}
+    entry = load_suite(doc).scenario("gen")
+    base = json.loads((REPO / "configs" / "controllers" / "paper_dnmpc.json").read_text())
+    assert base["flow"]["order"] == [2, 0, 1]
+    assert entry.controller["flow"] == {"mode": "sequential"} and entry.controller["name"] == "p2"
+    assert {k: v for k, v in entry.controller.items() if k not in ("flow", "name")} == {
+        k: v for k, v in base.items() if k not in ("flow", "name")
+    }
+    assert entry.controller_label == "paper (patched)"
 
 
 def test_an_invalid_scenario_file_reports_its_own_issues(tmp_path):

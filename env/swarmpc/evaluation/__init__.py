@@ -164,6 +164,7 @@ def evaluate(
                         world_seed=inst.world_seed,
                         steps=inst.steps,
                         controller=inst.controller,
+                        controller_label=inst.controller_label,
                         suite_hash=s.hash,
                         keep_trajectory=keep,
                         imports=tuple(imports),

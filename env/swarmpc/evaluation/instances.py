@@ -52,7 +52,8 @@ class Instance:
     config_json: str
     world_seed: int
     steps: int
-    controller: str
+    controller: Any
+    controller_label: str
     attempts: int
 
     @property
@@ -87,6 +88,7 @@ def build_instance(entry: ScenarioEntry, seed: int) -> Instance:
             world_seed=derive_seed(entry.id, seed, "world"),
             steps=steps,
             controller=entry.controller,
+            controller_label=entry.controller_label,
             attempts=attempt + 1,
         )
     why = "; ".join(f"{p}: {m}" if p else m for p, m in (getattr(last, "issues", None) or [("", str(last))]))

@@ -56,13 +56,14 @@ class EpisodeTask:
     config_json: str
     world_seed: int
     steps: int
-    controller: str
+    controller: Any
     suite_hash: str
+    controller_label: str = ""
     keep_trajectory: bool = False
     imports: tuple[str, ...] = ()
 
 
-def make_episode_policy(spec: str, controller: str) -> Any:
+def make_episode_policy(spec: str, controller: Any) -> Any:
     """The policy of ``spec`` from the registry; a registered factory that takes a
     ``controller`` argument gets the scenario's controller."""
     from ..policies import POLICIES, make_policy
@@ -223,7 +224,7 @@ def episode_record(
             "steps": task.steps,
             "control_period": cfg.control_period,
             "world_seed": task.world_seed,
-            "controller": task.controller,
+            "controller": task.controller_label or str(task.controller),
             "config_sha256": hashlib.sha256(task.config_json.encode()).hexdigest()[:16],
             "initial_state_sha256": hashlib.sha256(states0.tobytes()).hexdigest()[:16],
         },

@@ -14,9 +14,10 @@ A suite is a JSON object::
         {"id": "paper_short",                # required, unique: [A-Za-z0-9_.-]+
          "file": "paper_unicycle",           # a shipped scenario name or a path, or
          "generate": {...},                  #   generator settings (exactly one of both)
-         "controller": "paper",              # DNMPC controller for this scenario (default
-                                             #   by model: unicycle "paper", rigid_body
-                                             #   "rigid_body")
+         "controller": "paper",              # DNMPC controller for this scenario: a name
+                                             #   or path, or {"base": name, "patch": {...}}
+                                             #   (a JSON merge patch); default by model:
+                                             #   unicycle "paper", rigid_body "rigid_body"
          "episode": {"steps": 20},           # optional override of the suite's episode
          "perturb": {...}}                   # optional perturbations, see below
       ]
@@ -72,7 +73,7 @@ PERTURB_KEYS = (
     "max_tries",
 )
 EPISODE_KEYS = ("duration", "steps")
-DEFAULT_CONTROLLERS = {"unicycle": "paper", "rigid_body": "rigid_body"}
+DEFAULT_CONTROLLERS: dict[str, Any] = {"unicycle": "paper", "rigid_body": "rigid_body"}
 _ID = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
@@ -84,7 +85,8 @@ class ScenarioEntry:
 
     id: str
     index: int
-    controller: str
+    controller: str | dict[str, Any]
+    controller_label: str
     model: str
     episode: dict[str, float]
     perturb: dict[str, Any]
@@ -381,14 +383,10 @@ def _entry(
         if generate is None:
             return None, None
         model = str(generate["model"])
-    controller = s.get("controller", DEFAULT_CONTROLLERS.get(model, "paper"))
-    if not isinstance(controller, str) or not controller:
-        issues.add(f"{p}.controller", f"must be a controller name or path, got {controller!r}")
-        return None, None
-    try:
-        resolve_controller(controller)
-    except ConfigError as e:
-        issues.add(f"{p}.controller", str(e))
+    controller, label, controller_json = _controller(
+        issues, s.get("controller", DEFAULT_CONTROLLERS.get(model, "paper")), p
+    )
+    if controller is None:
         return None, None
     certified = None
     wb = perturb.get("disturbance_bound")
@@ -400,6 +398,7 @@ def _entry(
         id=sid,
         index=i,
         controller=controller,
+        controller_label=label,
         model=model,
         episode=episode,
         perturb=perturb,
@@ -412,7 +411,7 @@ def _entry(
         "id": sid,
         "base": base,
         "generate": generate,
-        "controller": controller,
+        "controller": controller_json,
         "episode": episode,
         "perturb": perturb,
         "certified_bound": certified,
@@ -420,7 +419,52 @@ def _entry(
     return entry, resolved
 
 
-def _certified_bound(issues: _Issues, base: dict[str, Any], controller: str, path: str) -> float | None:
+def merge_patch(target: Any, patch: Any) -> Any:
+    """``patch`` applied to ``target`` as a JSON merge patch (RFC 7386): objects merge
+    key by key, ``null`` removes a key, anything else replaces."""
+    if not isinstance(patch, Mapping):
+        return copy.deepcopy(patch)
+    out = dict(target) if isinstance(target, Mapping) else {}
+    for k, v in patch.items():
+        if v is None:
+            out.pop(k, None)
+        else:
+            out[k] = merge_patch(out.get(k), v)
+    return out
+
+
+def _controller(issues: _Issues, value: Any, p: str) -> tuple[str | dict[str, Any] | None, str, str]:
+    """(what the policy gets, its label, its JSON text) of a scenario's ``controller``:
+    a name or path, or ``{"base": name or path, "patch": {...}}`` (a JSON merge patch on
+    the base's document); checked by the core's controller reader."""
+    from .. import _core
+
+    path = f"{p}.controller"
+    try:
+        if isinstance(value, str) and value:
+            text, label = resolve_controller(value)
+            out: str | dict[str, Any] = value
+        elif isinstance(value, Mapping):
+            issues.unknown(value, ("base", "patch"), path)
+            base, patch = value.get("base"), value.get("patch", {})
+            if not isinstance(base, str) or not isinstance(patch, Mapping):
+                issues.add(path, "must be {'base': a controller name or path, 'patch': {...}}")
+                return None, "", ""
+            base_text, base_label = resolve_controller(base)
+            out = merge_patch(json.loads(base_text), patch)
+            text, label = json.dumps(out, sort_keys=True), f"{base_label} (patched)"
+        else:
+            issues.add(path, f"must be a controller name or path, or {{'base': ..., 'patch': ...}}, got {value!r}")
+            return None, "", ""
+        _core.controller_settings(text)
+    except ConfigError as e:
+        for q, m in getattr(e, "issues", None) or [("", str(e))]:
+            issues.add(path if not q or q == "controller" else f"{path}.{q}", m)
+        return None, "", ""
+    return out, label, text
+
+
+def _certified_bound(issues: _Issues, base: dict[str, Any], controller: Any, path: str) -> float | None:
     """The smallest over agents of the largest w̄ admissible by Theorem condition 3."""
     from ..certificate import certify
 
