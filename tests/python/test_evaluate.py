@@ -446,6 +446,17 @@ def test_cli_evaluates_the_smoke_suite_end_to_end(tmp_path, capsys):
     assert "(0 run, 9 found" in capsys.readouterr().out
 
 
+def test_the_ray_backend_without_ray_says_how_to_install_it(tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    with pytest.raises(ImportError, match=r"pip install 'swarmpc\[ray\]'"):
+        evaluate(tiny_suite(), ["zero"], seeds=1, out=tmp_path / "a", backend="ray", progress=False)
+    assert not (tmp_path / "a").exists()
+    rc = main(["evaluate", "--suite", "smoke", "--policies", "zero", "--out", str(tmp_path / "b"), "--backend", "ray"])
+    assert rc == 1 and "swarmpc[ray]" in capsys.readouterr().err
+
+
 def test_cli_rejects_an_unknown_policy_with_exit_2(tmp_path, capsys):
     rc = main(["evaluate", "--suite", "smoke", "--policies", "zero,nope", "--seeds", "1", "--out", str(tmp_path)])
     assert rc == 2

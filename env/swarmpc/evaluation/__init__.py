@@ -31,7 +31,7 @@ from typing import Any
 from .._core import ConfigError
 from ..config import _config_error
 from .aggregate import Row, aggregate, bootstrap_ci
-from .backends import BACKENDS, Progress, default_workers, run_tasks
+from .backends import BACKENDS, Progress, default_workers, import_ray, run_tasks
 from .instances import Instance, build_instance, derive_seed
 from .run import EpisodeTask, make_episode_policy, run_episode
 from .store import ResultStore
@@ -128,6 +128,8 @@ def evaluate(
         raise _config_error(msg, [("backend", msg)])
     if workers is not None and workers < 1:
         raise _config_error(f"workers must be >= 1, got {workers}", [("workers", f"must be >= 1, got {workers}")])
+    if backend == "ray":
+        import_ray()  # a missing Ray fails here, before the results folder is touched
     for m in imports:
         importlib.import_module(m)
     s = suite if isinstance(suite, Suite) else load_suite(suite)

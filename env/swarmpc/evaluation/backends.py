@@ -23,8 +23,8 @@ from .run import EpisodeTask, run_episode
 
 BACKENDS = ("local", "ray")
 RAY_INSTALL_HINT = (
-    "the ray backend needs Ray: pip install 'ray[default]>=2.9' into this environment "
-    "(Ray pins its own gymnasium, so a separate virtual environment may be needed; see the README)"
+    "the ray backend needs Ray, which is not installed here: pip install 'swarmpc[ray]' "
+    "(or pip install 'ray>=2.60') into the environment that runs the sweep"
 )
 
 
@@ -112,7 +112,7 @@ def run_local(tasks: Sequence[EpisodeTask], workers: int) -> Iterator[dict[str, 
                 f.cancel()
 
 
-def _import_ray() -> Any:
+def import_ray() -> Any:
     try:
         import ray  # type: ignore[import-not-found,unused-ignore]
     except ImportError:
@@ -124,7 +124,7 @@ def run_ray(tasks: Sequence[EpisodeTask], workers: int | None, address: str | No
     """The tasks as Ray tasks (one CPU each). Connects to ``address`` (else
     ``$RAY_ADDRESS``, else starts a local cluster of ``workers`` CPUs) unless Ray is
     already initialised; a cluster started here is shut down at the end."""
-    ray = _import_ray()
+    ray = import_ray()
     started = False
     if not ray.is_initialized():
         kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
@@ -158,4 +158,4 @@ def run_tasks(
     raise ValueError(f"unknown backend {backend!r}; expected one of: {', '.join(BACKENDS)}")
 
 
-__all__ = ["BACKENDS", "Progress", "default_workers", "run_local", "run_ray", "run_tasks"]
+__all__ = ["BACKENDS", "Progress", "default_workers", "import_ray", "run_local", "run_ray", "run_tasks"]

@@ -62,6 +62,7 @@ def plot_success_vs_violations(rows: Sequence[Row], policies: Sequence[str], pat
     ax.set_ylabel("success rate (all goals reached)")
     ax.set_ylim(-0.05, 1.05)
     ax.set_xscale("symlog", linthresh=1e-2)
+    ax.set_xlim(left=0.0)
     ax.grid(alpha=0.3)
     ax.set_title("success against safety violations (95 % bootstrap intervals)")
     ax.legend(fontsize=8, loc="best")
