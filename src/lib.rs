@@ -12,6 +12,7 @@ pub mod rng;
 pub mod safety;
 
 pub use config::{ConfigError, ConfigIssue, Scenario};
+pub mod cbf;
 pub mod mpc;
 pub mod rollout;
 pub mod task;

@@ -15,7 +15,7 @@ const LAYERS: &[&[&str]] = &[
     &["config"],
     &["safety"],
     &["world"],
-    &["mpc"],
+    &["mpc", "cbf"],
     &["rollout", "task"],
     &["python"],
 ];

@@ -278,6 +278,27 @@ class Dnmpc:
     def eps_omega(self) -> list[float]:
         """ε_Ω of each agent's terminal set."""
 
+# --- The CBF-QP safety filter (src/cbf/) ---
+
+class CbfFilter:
+    """The decentralised CBF-QP safety filter of all agents of one scenario: per agent one
+    small Clarabel QP on its local view (collision, obstacle, boundary and connectivity
+    barriers, ‖u‖ ≤ ū), exact one-step rows, documented fallbacks. `options_json`: gains,
+    margins, slack weights ("" or "{}": the defaults); ConfigError with field paths."""
+
+    def __init__(self, config: Config, options_json: str = "") -> None: ...
+    @property
+    def options(self) -> dict[str, Any]:
+        """The options as read, every default filled in."""
+    def filter(self, world: World, u_nom: npt.ArrayLike) -> tuple[_F64, list[dict[str, Any]]]:
+        """Filter the nominal inputs (n_agents, n_input) on each agent's local view of
+        `world`: (inputs, one report per agent: status "qp" | "projected" | "relaxed" |
+        "brake" | "stop", fallback, safe, one_step_margin, qp_status, qp_iterations,
+        qp_solves, soft_rows, hard_rows, max_slack, correction, solve_time_s)."""
+    def one_step_margins(self, world: World, u: npt.ArrayLike) -> list[float]:
+        """Each agent's smallest slack of its one-step rows (no margin) for the inputs `u`:
+        >= 0 where its share of every hard limit holds over the coming control period."""
+
 # --- The learning task and batched worlds (src/task/) ---
 
 _F32 = npt.NDArray[np.float32]

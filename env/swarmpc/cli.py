@@ -1,9 +1,9 @@
 """The `swarmpc` command line.
 
     swarmpc validate CONFIG
-    swarmpc simulate CONFIG --policy zero|goal_pd [--steps N] --out DIR [--seed S]
+    swarmpc simulate CONFIG --policy SPEC [--steps N] --out DIR [--seed S]
     swarmpc certify CONFIG [--controller C] [--json]
-    swarmpc run CONFIG --policy dnmpc|goal_pd|zero [--controller C] [--steps N | --duration S]
+    swarmpc run CONFIG --policy SPEC [--controller C] [--steps N | --duration S]
                 [--seed S] --out DIR
 
 Exit codes: 0 success, 2 invalid config or usage, 1 any other swarmpc error.
@@ -21,7 +21,7 @@ import numpy as np
 
 from ._core import Config, ConfigError, SwarmpcError
 from .config import load_config
-from .policies import POLICIES, make_policy
+from .policies import PolicySpecError, make_policy, parse_spec, policy_names
 from .records import write_json
 from .rewards import KINDS
 
@@ -252,6 +252,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _policy_spec(text: str) -> str:
+    """A policy spec checked against the registry (argparse reports the error, exit 2)."""
+    try:
+        parse_spec(text)
+    except PolicySpecError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+_POLICY_HELP = (
+    "policy spec NAME[:ARG]: " + ", ".join(policy_names()) + " (e.g. goal_pd, dnmpc:paper, cbf_qp, shielded:random)"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="swarmpc", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -263,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="run a reference policy in closed loop and write trajectory, metrics, plot")
     p.add_argument("config", metavar="CONFIG", help="scenario JSON file")
-    p.add_argument("--policy", choices=sorted(POLICIES), required=True)
+    p.add_argument("--policy", type=_policy_spec, required=True, metavar="SPEC", help=_POLICY_HELP)
     p.add_argument("--steps", type=int, default=None, help="control steps (default: the episode length)")
     p.add_argument(
         "--out", required=True, metavar="DIR", help="output directory (created; an existing file there exits 2)"
@@ -288,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
         "trajectories, solver diagnostics, metrics (JSON, CSV) and the paper's figures",
     )
     p.add_argument("config", metavar="CONFIG", help="scenario JSON file")
-    p.add_argument("--policy", choices=sorted(POLICIES), required=True)
+    p.add_argument("--policy", type=_policy_spec, required=True, metavar="SPEC", help=_POLICY_HELP)
     p.add_argument(
         "--controller",
         default="paper",

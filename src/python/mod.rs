@@ -2,6 +2,7 @@
 //! the GIL released, converts results. No simulation logic lives here.
 
 mod batch;
+mod cbf;
 pub(crate) mod config;
 mod convert;
 mod errors;
@@ -20,6 +21,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(config::random_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(world::kind_names, m)?)?;
     mpc::register(m)?;
+    cbf::register(m)?;
     rollout::register(m)?;
     batch::register(m)?;
     observation::register(m)?;

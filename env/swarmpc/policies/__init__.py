@@ -1,29 +1,43 @@
-"""Policies: the protocol, the reference laws, the DNMPC, and a name registry for the CLI."""
+"""Policies: the protocol, the reference laws, the DNMPC, the CBF-QP filter and the
+shield, and a registry that builds any of them from a spec string (``make_policy``)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
-
-from .base import Policy
+from .base import Diagnostics, Policy
 from .dnmpc import DnmpcPolicy
+from .random import RandomPolicy
+from .registry import (
+    ARGUMENTS,
+    LAZY_POLICIES,
+    POLICIES,
+    LazyPolicy,
+    PolicyDependencyError,
+    PolicySpecError,
+    make_policy,
+    parse_spec,
+    policy_names,
+    register_lazy_policy,
+)
+from .shield import CbfQpPolicy, ShieldedPolicy
 from .simple import GoalPDPolicy, ZeroPolicy
 
-#: Policy names accepted by `swarmpc simulate --policy` and :func:`make_policy`.
-POLICIES: dict[str, Callable[..., Policy]] = {
-    "zero": ZeroPolicy,
-    "goal_pd": GoalPDPolicy,
-    "dnmpc": DnmpcPolicy,
-}
-
-
-def make_policy(name: str, **kwargs: Any) -> Policy:
-    """A new policy by registry name (see :data:`POLICIES`)."""
-    try:
-        factory = POLICIES[name]
-    except KeyError:
-        raise ValueError(f"unknown policy {name!r}; expected one of: {', '.join(POLICIES)}") from None
-    return factory(**kwargs)
-
-
-__all__ = ["POLICIES", "DnmpcPolicy", "GoalPDPolicy", "Policy", "ZeroPolicy", "make_policy"]
+__all__ = [
+    "ARGUMENTS",
+    "LAZY_POLICIES",
+    "POLICIES",
+    "CbfQpPolicy",
+    "Diagnostics",
+    "DnmpcPolicy",
+    "GoalPDPolicy",
+    "LazyPolicy",
+    "Policy",
+    "PolicyDependencyError",
+    "PolicySpecError",
+    "RandomPolicy",
+    "ShieldedPolicy",
+    "ZeroPolicy",
+    "make_policy",
+    "parse_spec",
+    "policy_names",
+    "register_lazy_policy",
+]

@@ -15,6 +15,13 @@ class Policy(Protocol):
     ``reset`` is called once per episode with the world (or the environment wrapping
     it) before the first ``act``; a policy reads static data there (goals, masses,
     bounds). ``act`` returns a float64 array of shape (n_agents, n_input).
+
+    ``observations`` is what the caller's loop has: ``world.states`` in
+    :func:`swarmpc.run_policy`, the env's observations in an env loop. Policies that
+    need more than that (the DNMPC, the CBF filter) read the agents' local views from
+    the world they were reset with, never global state beyond it.
+
+    Optional: ``diagnostics()`` returns :data:`Diagnostics` of the last ``act``.
     """
 
     def reset(self, env_or_world: Any, seed: int | None = None) -> None: ...
@@ -22,9 +29,24 @@ class Policy(Protocol):
     def act(self, observations: Any) -> np.ndarray: ...
 
 
+#: A policy's ``diagnostics()`` (optional): per-step numbers of the last ``act``, one flat
+#: level of string keys (no nesting), so that loggers and the evaluation store them as
+#: columns.
+Diagnostics = dict[str, float | int | bool]
+
+
 def world_of(env_or_world: Any) -> Any:
     """The `swarmpc.World` behind a World or an environment exposing `.world`."""
     return getattr(env_or_world, "world", env_or_world)
+
+
+def world_behind(env_or_world: Any) -> Any:
+    """The `swarmpc.World` behind a World, an env exposing ``.world``, or a wrapped env
+    (``env.unwrapped.world``)."""
+    unwrapped = getattr(env_or_world, "unwrapped", None)
+    if unwrapped is not None and hasattr(unwrapped, "world"):
+        return unwrapped.world
+    return world_of(env_or_world)
 
 
 def stack_states(observations: Any) -> np.ndarray:

@@ -41,16 +41,7 @@ from typing import Any
 import numpy as np
 
 from .._core import Dnmpc
-from .base import world_of
-
-
-def world_behind(env_or_world: Any) -> Any:
-    """The `swarmpc.World` behind a World, an env exposing ``.world``, or a wrapped env
-    (``env.unwrapped.world``)."""
-    unwrapped = getattr(env_or_world, "unwrapped", None)
-    if unwrapped is not None and hasattr(unwrapped, "world"):
-        return unwrapped.world
-    return world_of(env_or_world)
+from .base import world_behind
 
 
 class DnmpcPolicy:
@@ -155,6 +146,26 @@ class DnmpcPolicy:
         if self.keep_history:
             self.history.append(diag)
         return self._round_actions.copy()
+
+    def diagnostics(self) -> dict[str, float | int | bool]:
+        """The last step's solver summary as flat numbers (empty before the first ``act``):
+        summed and largest per-agent wall time, SCP and QP iterations, the largest slack,
+        how many agents used a fallback, plan bytes received, dropped messages."""
+        d = self.last_diagnostics
+        if not d:
+            return {}
+        reports = d.get("reports", [])
+        times = [float(r.get("wall_time_s", 0.0)) for r in reports]
+        return {
+            "dnmpc_solve_time_s": sum(times),
+            "dnmpc_max_agent_solve_time_s": max(times, default=0.0),
+            "dnmpc_scp_iterations": sum(int(r.get("scp_iterations", 0)) for r in reports),
+            "dnmpc_qp_iterations": sum(int(r.get("qp_iterations", 0)) for r in reports),
+            "dnmpc_max_slack": max((float(r.get("max_slack", 0.0)) for r in reports), default=0.0),
+            "dnmpc_fallbacks": sum(r.get("fallback", "none") not in ("none", None) for r in reports),
+            "dnmpc_bytes_received": sum(int(b) for b in d.get("bytes_received", [])),
+            "dnmpc_dropped_messages": int(d.get("dropped_messages", 0)),
+        }
 
     def act_dict(self, observations: Any = None) -> dict[str, np.ndarray]:
         """``act`` as ``{agent: input row}`` for the PettingZoo parallel API (keys: the

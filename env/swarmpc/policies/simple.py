@@ -30,6 +30,9 @@ class ZeroPolicy:
             raise RuntimeError("ZeroPolicy.act called before reset")
         return np.zeros(self._shape)
 
+    def diagnostics(self) -> dict[str, float]:
+        return {}
+
 
 class GoalPDPolicy:
     """Go-to-goal proportional-derivative law, no avoidance.
@@ -77,6 +80,9 @@ class GoalPDPolicy:
         if self._model == "unicycle":
             return self._unicycle(z)
         return self._rigid_body(z)
+
+    def diagnostics(self) -> dict[str, float]:
+        return {}
 
     def _unicycle(self, z: np.ndarray) -> np.ndarray:
         g = self._goals
