@@ -31,7 +31,8 @@ def run_episode(config: str, spec: str, seed: int | None, steps: int | None, **k
         u = policy.act(world.states)
         wall += time.perf_counter() - start
         world.step(np.asarray(u, dtype=np.float64))
-        diag = getattr(policy, "diagnostics", dict)()
+        diagnostics = getattr(policy, "diagnostics", None)
+        diag: dict[str, Any] = diagnostics() if callable(diagnostics) else {}
         for k, v in diag.items():
             if (
                 not k.endswith("_s")
