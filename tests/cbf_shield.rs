@@ -20,7 +20,7 @@ mod common;
 
 use serde_json::{json, Value};
 use swarmpc::cbf::{CbfFilter, CbfOptions, FilterStatus};
-use swarmpc::dynamics::{rk4_step, Dynamics};
+use swarmpc::dynamics::rk4_step;
 use swarmpc::rng::Rng;
 use swarmpc::world::{AgentStates, LocalView, ReconstructedObstacle};
 use swarmpc::Scenario;
