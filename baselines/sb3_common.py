@@ -38,7 +38,7 @@ from swarmpc.config import load_config
 from swarmpc.navigation import NavigationConfig, find_scenario
 from swarmpc.rewards import KINDS
 
-from .sb3_policy import SB3Policy, load_policy, map_actions, require_sb3
+from .sb3_policy import SB3Policy, checkpoint_dir, load_policy, map_actions, require_sb3
 
 # --------------------------------------------------------------------------- presets
 
@@ -118,7 +118,7 @@ PRESETS: dict[str, Preset] = {
             "n_steps": 80,
             "batch_size": 960,
             "n_epochs": 10,
-            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.0},
+            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5},
         },
     ),
 }
@@ -169,7 +169,10 @@ def make_train_env(cfg: _core.Config, env_options: Mapping[str, Any], seed: int,
 
     class TrainVecEnv(SB3VecEnv):
         """Actions in [-1, 1]^m, scaled to ±ū_i; reward + `goal_hold_bonus` per step an
-        agent is within its goal tolerances (the env's `goal_reached` flag)."""
+        agent is within its goal tolerances (the env's `goal_reached` flag), minus the
+        distance shaping."""
+
+        render_mode = None  # SB3 warns when a VecEnv has none
 
         def __init__(self) -> None:
             super().__init__(cfg, num_envs=num_worlds, seed=seed, **env_options)
@@ -499,7 +502,39 @@ def train(
     if eval_episodes > 0:
         card["evaluation"] = evaluate_checkpoint(out, path, eval_episodes, eval_seed, compare)
         (out / "card.json").write_text(json.dumps(card, indent=2))
+    (out / "card.md").write_text(card_markdown(card))
     return card
+
+
+def card_markdown(card: Mapping[str, Any]) -> str:
+    """The checkpoint card as Markdown: how to reproduce it and what it scored."""
+    v = card["versions"]
+    lines = [
+        f"# {card['algo'].upper()} on `{card['scenario']}`",
+        "",
+        f"- command: `{card['command']}`",
+        f"- seed {card['seed']}, {card['steps']} environment steps (agent transitions), "
+        f"{card['num_worlds']} worlds × {card['env_slots'] // card['num_worlds']} agents = {card['env_slots']} SB3 env slots",
+        f"- wall time {card['wall_time_s']} s on {card['cpu_count']} CPU cores (torch threads {card['torch_threads']})",
+        f"- stable-baselines3 {v['stable_baselines3']}, torch {v['torch']}, gymnasium {v['gymnasium']}, "
+        f"numpy {v['numpy']}, swarmpc {v['swarmpc']}, Python {v['python']}",
+        f"- training task options: `{json.dumps(card['train_env'])}`; shaping `{json.dumps(card['shaping'])}`; "
+        f"action map `{card['action_map']}`",
+        f"- hyperparameters: `{json.dumps(card['hyperparameters'])}`",
+    ]
+    for ev in [card.get("evaluation"), *card.get("extra_evaluations", [])]:
+        if not ev:
+            continue
+        lines += [
+            "",
+            f"## Evaluation on `{ev['scenario']}`, seeds {ev['seeds'][0]}–{ev['seeds'][1]}, start noise {ev.get('start_noise', [0, 0])} (m, rad)",
+            "",
+            "Success: every agent within its goal tolerances at the episode's last step. Return: per agent, "
+            "the env's default reward weights. Hard substeps: per episode, summed over agents.",
+            "",
+            evaluation_table(ev["policies"]),
+        ]
+    return "\n".join(lines) + "\n"
 
 
 def evaluate_checkpoint(
@@ -570,6 +605,9 @@ def main(algo: str, argv: Sequence[str] | None = None) -> int:
         help="std of seeded Gaussian shifts of every start [m, rad], the same for every policy (default 0,0: the scenario's starts)",
     )
     e.add_argument("--json", type=Path, default=None, help="also write the results here")
+    e.add_argument(
+        "--record", action="store_true", help="append the results to the checkpoint's card (card.json, card.md)"
+    )
     args = parser.parse_args(argv)
     try:
         require_sb3()
@@ -592,4 +630,10 @@ def main(algo: str, argv: Sequence[str] | None = None) -> int:
     print(evaluation_table(result["policies"]))
     if args.json is not None:
         args.json.write_text(json.dumps(result, indent=2))
+    if args.record:
+        folder = checkpoint_dir(args.checkpoint)
+        card = json.loads((folder / "card.json").read_text())
+        card.setdefault("extra_evaluations", []).append({"command": " ".join(sys.argv), **result})
+        (folder / "card.json").write_text(json.dumps(card, indent=2))
+        (folder / "card.md").write_text(card_markdown(card))
     return 0

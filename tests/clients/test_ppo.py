@@ -33,7 +33,7 @@ SCENARIOS = ["paper_unicycle", "rigid3d_swap4"]
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_observer_rebuilds_the_training_observation(scenario: str) -> None:
-    """WorldObserver (a world stepped by someone else) gives the Task's observation along a
+    """WorldObserver (a world stepped by someone else) gives the Task's observation, bit for bit, along a
     random episode, last inputs and the unicycles' finite-difference velocities included."""
     cfg = load_config(sb3_common.resolve_scenario(scenario))
     settings = json.dumps(sb3_common.observation_settings(cfg, {}))
@@ -44,7 +44,7 @@ def test_observer_rebuilds_the_training_observation(scenario: str) -> None:
     rng = np.random.default_rng(0)
     high = np.asarray(cfg.input_bounds)[:, None] * np.ones((cfg.n_agents, cfg.n_input))
     for _ in range(40):
-        np.testing.assert_allclose(observer.observe(), obs, rtol=0, atol=1e-5)
+        np.testing.assert_array_equal(observer.observe(), obs)
         a = rng.uniform(-1.5 * high, 1.5 * high)  # some beyond ‖u‖ ≤ ū: projected
         observer.record(a)
         obs = task.step(world, a)["obs"]
