@@ -91,7 +91,8 @@ _SAC_DEFAULT: dict[str, Any] = {
 #: Presets by scenario name (the config's `name`); other scenarios get `Preset()`.
 PRESETS: dict[str, Preset] = {
     # Unicycles pass through obstacles (kinematic), so low penalties let PPO learn to
-    # reach the goals first; the safety metrics (and a shield) show what that costs.
+    # reach the goals' neighbourhood first; the safety metrics (and a shield) show what that
+    # costs. With all penalties 0 it learned worse (agents collide and stall).
     "paper_unicycle": Preset(
         env={"reward": {"q": 0.1, "collision": 1.0, "obstacle": 1.0, "boundary": 1.0, "connectivity": 0.1}},
         goal_hold_bonus=0.5,

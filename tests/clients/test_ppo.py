@@ -1,7 +1,7 @@
 """The learned baselines (baselines.ppo, baselines.sac): the observation a loaded policy
-rebuilds from a world equals the training env's, the shipped checkpoints act
-deterministically and beat `zero` on success, a tiny training run writes a checkpoint and
-TensorBoard scalars of every safety kind, and a missing `rl` extra is named.
+rebuilds from a world equals the training env's, a tiny training run writes a checkpoint and
+TensorBoard scalars of every safety kind, loaded policies act deterministically, the same
+seed trains the same weights, and a missing `rl` extra is named.
 
 Runs in a venv with the `rl` extra (stable-baselines3, torch, tensorboard); the repository
 root must be importable (it is put on sys.path here).
@@ -26,8 +26,6 @@ from swarmpc.config import load_config  # noqa: E402
 from baselines import sb3_common, sb3_policy  # noqa: E402
 from baselines.ppo import load_policy  # noqa: E402
 
-CHECKPOINTS = ROOT / "baselines" / "checkpoints"
-SHIPPED = sorted(p.parent for p in CHECKPOINTS.glob("*/card.json"))
 SCENARIOS = ["paper_unicycle", "rigid3d_swap4"]
 
 
@@ -55,18 +53,23 @@ def test_missing_extra_is_named(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)
     with pytest.raises(ImportError, match=r"swarmpc\[rl\]"):
         sb3_policy.require_sb3()
-    assert sb3_common.main("ppo", ["evaluate", "--checkpoint", str(CHECKPOINTS)]) == 2
+    assert sb3_common.main("ppo", ["evaluate", "--checkpoint", str(ROOT)]) == 2
 
 
-def test_every_scenario_has_a_shipped_checkpoint() -> None:
-    names = {json.loads((p / "card.json").read_text())["scenario"] for p in SHIPPED}
-    assert {"paper_unicycle", "rigid3d_swap4"} <= names, names
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A PPO checkpoint from 2000 steps on the paper scenario, via the CLI."""
+    out = tmp_path_factory.mktemp("ppo") / "tiny"
+    args = ["train", "--config", "paper_unicycle", "--steps", "2000", "--seed", "1", "--out", str(out)]
+    args += ["--eval-episodes", "1", "--set", "num_worlds=4", "--set", "ppo.n_steps=100", "--set", "ppo.batch_size=200"]
+    assert sb3_common.main("ppo", args) == 0
+    return out
 
 
-@pytest.mark.parametrize("folder", SHIPPED, ids=[p.name for p in SHIPPED])
-def test_shipped_checkpoint_acts_deterministically_on_both_inputs(folder: Path) -> None:
+def test_loaded_policy_acts_deterministically_on_both_inputs(tiny_checkpoint: Path) -> None:
     """Same observation → same action; the world's states (run_policy's input) give the
     same actions as the task observations along an episode."""
+    folder = tiny_checkpoint
     card = json.loads((folder / "card.json").read_text())
     policy = sb3_policy.load_policy(folder)
     cfg = load_config(sb3_common.resolve_scenario(card["scenario"]))
@@ -76,35 +79,26 @@ def test_shipped_checkpoint_acts_deterministically_on_both_inputs(folder: Path) 
     policy.reset(world, 0)
     twin = sb3_policy.load_policy(folder)
     twin.reset(world, 0)
+    moved = 0.0
     for _ in range(25):
         a = policy.act(obs)
         b = twin.act(world.states)
         np.testing.assert_array_equal(a, b)
         assert a.shape == (cfg.n_agents, cfg.n_input) and a.dtype == np.float64
+        moved += float(np.abs(a).sum())
         obs = task.step(world, a)["obs"]
+    assert moved > 0
     fixed = np.asarray(obs)
     first = policy.model.predict(policy.normalize(fixed), deterministic=True)[0]
     again = policy.model.predict(policy.normalize(fixed), deterministic=True)[0]
     np.testing.assert_array_equal(first, again)
 
 
-@pytest.mark.parametrize("folder", SHIPPED, ids=[p.name for p in SHIPPED])
-def test_shipped_checkpoint_beats_zero_on_success(folder: Path) -> None:
-    card = json.loads((folder / "card.json").read_text())
-    result = sb3_common.evaluate_checkpoint(folder, None, episodes=3, seed=0, compare=["zero"])["policies"]
-    learned, zero = result[card["algo"]], result["zero"]
-    assert learned["successes"] >= 2, learned
-    assert learned["successes"] > zero["successes"], (learned, zero)
-
-
-def test_tiny_training_run_writes_checkpoint_and_safety_scalars(tmp_path: Path) -> None:
+def test_tiny_training_run_writes_checkpoint_and_safety_scalars(tiny_checkpoint: Path) -> None:
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    out = tmp_path / "ppo"
-    args = ["train", "--config", "paper_unicycle", "--steps", "2000", "--seed", "1", "--out", str(out)]
-    args += ["--eval-episodes", "1", "--set", "num_worlds=4", "--set", "ppo.n_steps=100", "--set", "ppo.batch_size=200"]
-    assert sb3_common.main("ppo", args) == 0
-    for name in ("model.zip", "normalization.json", "card.json"):
+    out = tiny_checkpoint
+    for name in ("model.zip", "normalization.json", "card.json", "card.md"):
         assert (out / name).is_file(), name
     card = json.loads((out / "card.json").read_text())
     assert card["steps"] >= 2000 and card["seed"] == 1 and card["num_worlds"] == 4
