@@ -69,10 +69,10 @@ ARGUMENTS: dict[str, tuple[str, str]] = {"dnmpc": ("optional", "CONTROLLER"), "s
 #: here (or call :func:`register_lazy_policy`) to make ``name:PATH`` loadable.
 LAZY_POLICIES: dict[str, LazyPolicy] = {
     "ppo": LazyPolicy(
-        "swarmpc.policies.learned", "load_ppo", "sb3", ("torch", "stable_baselines3"), help="a PPO checkpoint"
+        "swarmpc.policies.learned", "load_ppo", "rl", ("torch", "stable_baselines3"), help="a PPO checkpoint"
     ),
     "sac": LazyPolicy(
-        "swarmpc.policies.learned", "load_sac", "sb3", ("torch", "stable_baselines3"), help="a SAC checkpoint"
+        "swarmpc.policies.learned", "load_sac", "rl", ("torch", "stable_baselines3"), help="a SAC checkpoint"
     ),
 }
 
