@@ -7,6 +7,7 @@
 pub mod config;
 pub mod dynamics;
 pub mod geometry;
+pub mod interrupt;
 pub mod linalg;
 pub mod rng;
 pub mod safety;

@@ -18,10 +18,12 @@ from typing import Any
 from . import scenarios
 from ._core import (
     ActionError,
+    BusyError,
     Config,
     ConfigError,
     InternalError,
     SolverError,
+    StateError,
     SwarmpcError,
     World,
 )
@@ -43,11 +45,13 @@ __version__ = _version()
 
 __all__ = [
     "ActionError",
+    "BusyError",
     "Config",
     "ConfigError",
     "InternalError",
     "RunResult",
     "SolverError",
+    "StateError",
     "SwarmpcError",
     "VectorEnv",
     "World",

@@ -33,6 +33,20 @@ class SolverError(SwarmpcError, RuntimeError):
 class InternalError(SwarmpcError, RuntimeError):
     """A broken invariant inside the core (a bug: please report it)."""
 
+class BusyError(SwarmpcError, RuntimeError):
+    """The object is in use by another thread: swarmpc objects are not thread-safe, use
+    one per thread."""
+
+class StateError(SwarmpcError, RuntimeError):
+    """The object must be reset first: a call on it was interrupted (KeyboardInterrupt)
+    or failed inside the core (InternalError) partway. Every method but `reset()` and the
+    size getters raises this until a reset succeeds (a Batch needs `reset()` of all envs;
+    a RunRecorder cannot be reset)."""
+
+def _debug_panic_next(entry: str | None, inside_core: bool = False) -> None:
+    """For tests: the next call of entry point `entry` ("World.step", "certify", ...)
+    panics at its start or, with `inside_core`, in its core work; None disarms."""
+
 class Config:
     """A validated scenario (see configs/scenarios/ and the README's config reference)."""
 
@@ -334,12 +348,17 @@ class Batch:
 
     def __init__(self, config: Config, num_envs: int, seed: int = 0, settings_json: str = "{}") -> None: ...
     def reset(self, seed: int | None = None, indices: list[int] | None = None) -> _F32:
-        """Reset the envs in `indices` (all when None); returns (num_envs, n_agents, obs_dim)."""
+        """Reset the envs in `indices` (all when None); returns (num_envs, n_agents, obs_dim).
+        ConfigError (a bad index, or no scenario for a selected env's episode under
+        randomisation) leaves every env unchanged."""
     def step(self, actions: npt.ArrayLike) -> dict[str, Any]:
         """Step with float64 actions (num_envs, n_agents, n_input). Returns arrays of shape
         (num_envs, n_agents, ...): "obs", "reward", "cost", "costs", "margins",
         "terminated", "truncated", "goal_reached", and "done" (num_envs,); for a done env
-        "obs" is already the first observation of its next episode."""
+        "obs" is already the first observation of its next episode. Raises ActionError for
+        bad actions and, under randomisation, ConfigError while some env's next episode
+        has no scenario (generated when its current episode starts); either way no env
+        is stepped."""
     @property
     def final_observation(self) -> _F32:
         """Last observations of each env's previous episode, (num_envs, n_agents, obs_dim)."""

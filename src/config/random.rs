@@ -246,6 +246,7 @@ pub fn random_scenario(
     let mut rng = Rng::new(seed);
     let mut last = String::from("placement failed (agents or obstacles do not fit)");
     for _ in 0..ranges.max_tries {
+        crate::interrupt::checkpoint();
         let Some(v) = candidate(&mut rng, n_agents, n_obstacles, ranges, seed) else {
             continue;
         };

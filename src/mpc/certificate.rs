@@ -140,6 +140,7 @@ pub fn estimate_lipschitz_g(
     let pitch_max = (std::f64::consts::FRAC_PI_2 - epsilon).min(1.0);
     let mut worst: f64 = 0.0;
     for _ in 0..cfg.theory.samples {
+        crate::interrupt::checkpoint();
         for (i, zi) in z.iter_mut().enumerate() {
             *zi = if model.wrapped_angle_indices().contains(&i) {
                 rng.range(-std::f64::consts::PI, std::f64::consts::PI)
@@ -360,6 +361,7 @@ fn level_set_psi(
     for _ in 0..20 {
         let mut ok = true;
         for _ in 0..200 {
+            crate::interrupt::checkpoint();
             rng.in_ball(n, 1.0, &mut dir);
             let nrm = dir.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
             let y = DMatrix::from_column_slice(n, 1, &dir) * (c.sqrt() / nrm);

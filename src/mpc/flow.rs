@@ -168,13 +168,17 @@ impl DnmpcPolicy {
                     bytes[i] = self.deliver(i, &views[i], &mut dropped);
                 }
                 let inboxes = &self.inboxes;
-                let outs: Vec<_> = self
-                    .controllers
-                    .par_iter_mut()
-                    .zip(views.par_iter())
-                    .enumerate()
-                    .map(|(i, (c, v))| c.solve(v, &inboxes[i]))
-                    .collect();
+                let controllers = &mut self.controllers;
+                // `parallel` keeps a watched caller polling for Ctrl-C while the pool solves.
+                let outs: Vec<_> = crate::interrupt::parallel(|| {
+                    let tok = crate::interrupt::token();
+                    controllers
+                        .par_iter_mut()
+                        .zip(views.par_iter())
+                        .enumerate()
+                        .map(|(i, (c, v))| tok.enter(|| c.solve(v, &inboxes[i])))
+                        .collect()
+                });
                 for (i, out) in outs.into_iter().enumerate() {
                     let out = out?;
                     inputs[i * self.n_input..(i + 1) * self.n_input].copy_from_slice(&out.input);

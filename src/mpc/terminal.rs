@@ -173,6 +173,7 @@ pub fn discrete_lqr(lin: &GoalLinearisation, q: &DMatrix<f64>, r: &DMatrix<f64>)
     let at = a.transpose();
     let bt = b.transpose();
     for it in 1..=20_000 {
+        crate::interrupt::checkpoint();
         let s = r + &bt * &p * b;
         let Some(s_inv) = s.clone().try_inverse() else {
             return Lqr::NotStabilizable { reason: "R + BᵀPB became singular in the DARE iteration".into() };

@@ -8,10 +8,11 @@ use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 
 use super::config::PyConfig;
 use super::convert::json_to_py;
-use super::errors::{action_error, config_error, internal_error};
-use super::world::PyWorld;
+use super::errors::{action_error, config_error, field_error, internal_error};
+use super::guard::{call, core, core_py, count_arg, index_arg, seed_arg, Fault, Shared, Slot};
+use super::world::{PyWorld, WorldState};
 use crate::safety::{kind_names, KINDS};
-use crate::task::{Batch, StepOut, Task, TaskSettings};
+use crate::task::{Batch, BatchError, StepOut, Task, TaskSettings};
 use crate::world::{ContactKind, StepReport};
 
 fn f32_array<'py>(py: Python<'py>, data: Vec<f32>, shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
@@ -143,9 +144,20 @@ fn step_out_to_py<'py>(py: Python<'py>, o: StepOut, n: usize, m: usize, d: usize
 
 /// The learning task of one world: observations, rewards, costs, terminations, seeds
 /// and scenario randomisation (src/task/). The world is passed to each call.
-#[pyclass(name = "Task", module = "swarmpc._core")]
+#[pyclass(name = "Task", module = "swarmpc._core", frozen)]
 pub struct PyTask {
-    inner: Task,
+    state: Shared<Task>,
+}
+
+/// Mark the task and its world unusable when a call on them was cut short.
+fn mark_both(task: &mut Slot<Task>, world: &mut Slot<WorldState>, fault: Fault, entry: &str, py: Python<'_>) -> PyErr {
+    let why = match &fault {
+        Fault::Panic(_) => format!("{entry} failed inside the core (InternalError) partway"),
+        Fault::Interrupted => format!("{entry} was interrupted (KeyboardInterrupt) partway"),
+    };
+    task.mark(why.clone());
+    world.mark(why);
+    fault.into_py(py, entry)
 }
 
 #[pymethods]
@@ -153,56 +165,69 @@ impl PyTask {
     #[new]
     #[pyo3(signature = (world, settings_json = "{}"))]
     fn new(py: Python<'_>, world: PyRef<'_, PyWorld>, settings_json: &str) -> PyResult<PyTask> {
-        let s = settings(py, settings_json)?;
-        Task::new(s, &world.inner).map(|inner| PyTask { inner }).map_err(|e| config_error(py, &e))
+        call(py, "Task.__init__", || {
+            let s = settings(py, settings_json)?;
+            let w = world.state.usable(py)?;
+            let task = Task::new(s, &w.v.inner).map_err(|e| config_error(py, &e))?;
+            Ok(PyTask { state: Shared::new("Task", task) })
+        })
     }
 
     /// Start an episode (see src/task/mod.rs for the seed sequence). With randomisation,
     /// `world` is rebuilt in place on a fresh scenario. Returns obs (n_agents, obs_dim).
+    /// On ConfigError (no scenario found) the task and the world are unchanged.
     #[pyo3(signature = (world, seed = None))]
     fn reset<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         world: &Bound<'py, PyWorld>,
-        seed: Option<u64>,
+        seed: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let mut w = world.borrow_mut();
-        let task = &mut self.inner;
-        let inner = &mut w.inner;
-        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| task.reset(inner, seed))));
-        let obs = match r {
-            Ok(Ok(o)) => o,
-            Ok(Err(e)) => return Err(config_error(py, &e)),
-            Err(_) => return Err(internal_error(py, "internal error in Task.reset".into())),
-        };
-        if self.inner.randomized() {
-            let cfg = PyConfig { inner: w.inner.scenario().clone() };
-            w.config = Py::new(py, cfg)?;
-        }
-        let (n, d) = (w.inner.n_agents(), self.inner.obs_dim(&w.inner));
-        f32_array(py, obs, &[n, d])
+        call(py, "Task.reset", || {
+            let seed = seed_arg(py, seed, "seed")?;
+            let mut ts = self.state.lock(py)?;
+            let mut ws = world.get().state.lock(py)?;
+            let (task, w) = (&mut ts.v, &mut ws.v.inner);
+            let r = core(py, "Task.reset", || task.reset(w, seed));
+            let obs = match r {
+                Ok(r) => r.map_err(|e| config_error(py, &e))?,
+                Err(fault) => return Err(mark_both(&mut ts, &mut ws, fault, "Task.reset", py)),
+            };
+            if ts.v.randomized() {
+                let cfg = PyConfig { inner: ws.v.inner.scenario().clone() };
+                ws.v.config = Py::new(py, cfg)?;
+            }
+            ts.restored();
+            ws.restored();
+            let (n, d) = (ws.v.inner.n_agents(), ts.v.obs_dim(&ws.v.inner));
+            f32_array(py, obs, &[n, d])
+        })
     }
 
     /// One control step with float64 actions (n_agents, n_input). Agents already done
     /// get zero input. Returns a dict of arrays (see _core.pyi).
     fn step<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         world: &Bound<'py, PyWorld>,
         actions: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let mut w = world.borrow_mut();
-        let (n, m) = (w.inner.n_agents(), w.inner.n_input());
-        let flat = extract_actions(py, actions, &[n, m], "n_agents, n_input")?;
-        let d = self.inner.obs_dim(&w.inner);
-        let task = &mut self.inner;
-        let inner = &mut w.inner;
-        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| task.step(inner, &flat))));
-        match r {
-            Ok(Ok(o)) => step_out_to_py(py, o, n, m, d),
-            Ok(Err(e)) => Err(action_error(py, e.to_string())),
-            Err(_) => Err(internal_error(py, "internal error in Task.step".into())),
-        }
+        call(py, "Task.step", || {
+            let (n, m) = {
+                let w = world.get().state.usable(py)?;
+                (w.v.inner.n_agents(), w.v.inner.n_input())
+            };
+            let flat = extract_actions(py, actions, &[n, m], "n_agents, n_input")?;
+            let mut ts = self.state.usable(py)?;
+            let mut ws = world.get().state.usable(py)?;
+            let d = ts.v.obs_dim(&ws.v.inner);
+            let (task, w) = (&mut ts.v, &mut ws.v.inner);
+            match core(py, "Task.step", || task.step(w, &flat)) {
+                Ok(Ok(o)) => step_out_to_py(py, o, n, m, d),
+                Ok(Err(e)) => Err(action_error(py, e.to_string())),
+                Err(fault) => Err(mark_both(&mut ts, &mut ws, fault, "Task.step", py)),
+            }
+        })
     }
 
     /// The whole step of the parallel PettingZoo env in one call (navigation.py):
@@ -212,303 +237,359 @@ impl PyTask {
     /// `live` in its order. An unknown name raises KeyError; an action that is not
     /// n_input finite numbers raises ActionError (the world is then unchanged).
     fn step_agents<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         world: &Bound<'py, PyWorld>,
         actions: &Bound<'py, PyDict>,
         live: &Bound<'py, PyList>,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let mut w = world.borrow_mut();
-        let (n, m) = (w.inner.n_agents(), w.inner.n_input());
-        let d = self.inner.obs_dim(&w.inner);
-        let mut u = vec![0.0; n * m];
-        for (key, act) in actions.iter() {
-            let i = agent_index(py, &key, n)?;
-            if !act.is_none() {
-                read_action(py, &act, &mut u[i * m..(i + 1) * m], &key)?;
-            }
-        }
-        let task = &mut self.inner;
-        let inner = &mut w.inner;
-        let r = py.detach(|| {
-            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| task.step_in_place(inner, &u).map(|_| ())))
-        });
-        match r {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(action_error(py, e.to_string())),
-            Err(_) => return Err(internal_error(py, "internal error in Task.step".into())),
-        }
-        let o = self.inner.last_out();
-        let obs_all = f32_array(py, o.obs.clone(), &[n, d])?;
-        let obs = PyDict::new(py);
-        let rewards = PyDict::new(py);
-        let terms = PyDict::new(py);
-        let truncs = PyDict::new(py);
-        let infos = PyDict::new(py);
-        let still = PyList::empty(py);
-        let kinds = KINDS.map(|k| PyString::intern(py, k.name()));
-        let (k_cost, k_costs, k_margins, k_contacts, k_goal) = (
-            intern!(py, "cost"),
-            intern!(py, "costs"),
-            intern!(py, "margins"),
-            intern!(py, "contacts"),
-            intern!(py, "goal_reached"),
-        );
-        for a in live.iter() {
-            let i = agent_index(py, &a, n)?;
-            obs.set_item(&a, obs_all.get_item(i)?)?;
-            rewards.set_item(&a, o.reward[i])?;
-            terms.set_item(&a, o.terminated[i])?;
-            truncs.set_item(&a, o.truncated[i])?;
-            let info = PyDict::new(py);
-            info.set_item(k_cost, o.cost[i])?;
-            let costs = PyDict::new(py);
-            let margins = PyDict::new(py);
-            for k in 0..5 {
-                costs.set_item(&kinds[k], o.costs[i * 5 + k])?;
-                margins.set_item(&kinds[k], o.margins[i * 5 + k])?;
-            }
-            info.set_item(k_costs, costs)?;
-            info.set_item(k_margins, margins)?;
-            let contacts = PyList::empty(py);
-            for c in &o.report.contacts {
-                if c.a == i || (c.kind == ContactKind::Agent && c.b == i) {
-                    let e = PyDict::new(py);
-                    e.set_item(intern!(py, "kind"), c.kind.name())?;
-                    e.set_item(intern!(py, "a"), c.a)?;
-                    e.set_item(intern!(py, "b"), c.b)?;
-                    e.set_item(intern!(py, "started"), c.started)?;
-                    e.set_item(intern!(py, "time"), c.time)?;
-                    contacts.append(e)?;
+        call(py, "Task.step_agents", || {
+            let (n, m) = {
+                let w = world.get().state.usable(py)?;
+                (w.v.inner.n_agents(), w.v.inner.n_input())
+            };
+            let mut u = vec![0.0; n * m];
+            for (key, act) in actions.iter() {
+                let i = agent_index(py, &key, n)?;
+                if !act.is_none() {
+                    read_action(py, &act, &mut u[i * m..(i + 1) * m], &key)?;
                 }
             }
-            info.set_item(k_contacts, contacts)?;
-            info.set_item(k_goal, o.goal_reached[i])?;
-            infos.set_item(&a, info)?;
-            if !(o.terminated[i] || o.truncated[i]) {
-                still.append(&a)?;
+            let mut ts = self.state.usable(py)?;
+            let mut ws = world.get().state.usable(py)?;
+            let d = ts.v.obs_dim(&ws.v.inner);
+            let (task, w) = (&mut ts.v, &mut ws.v.inner);
+            match core(py, "Task.step_agents", || task.step_in_place(w, &u).map(|_| ())) {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => return Err(action_error(py, e.to_string())),
+                Err(fault) => return Err(mark_both(&mut ts, &mut ws, fault, "Task.step_agents", py)),
             }
-        }
-        PyTuple::new(
-            py,
-            [
-                obs_all,
-                obs.into_any(),
-                rewards.into_any(),
-                terms.into_any(),
-                truncs.into_any(),
-                infos.into_any(),
-                still.into_any(),
-            ],
-        )
+            drop(ws);
+            agents_out(py, ts.v.last_out(), n, d, live)
+        })
     }
 
     /// The full output of the last step, as `step` returns it (None before the first).
     fn last_output<'py>(&self, py: Python<'py>, world: PyRef<'py, PyWorld>) -> PyResult<Bound<'py, PyAny>> {
-        let o = self.inner.last_out();
-        if o.report.step == 0 {
-            return Ok(py.None().into_bound(py));
-        }
-        let (n, m, d) = (world.inner.n_agents(), world.inner.n_input(), self.inner.obs_dim(&world.inner));
-        Ok(step_out_to_py(py, o.clone(), n, m, d)?.into_any())
+        call(py, "Task.last_output", || {
+            let ts = self.state.usable(py)?;
+            let o = ts.v.last_out();
+            if o.report.step == 0 {
+                return Ok(py.None().into_bound(py));
+            }
+            let w = world.state.usable(py)?;
+            let (n, m, d) = (w.v.inner.n_agents(), w.v.inner.n_input(), ts.v.obs_dim(&w.v.inner));
+            Ok(step_out_to_py(py, o.clone(), n, m, d)?.into_any())
+        })
     }
 
     /// Current observations (n_agents, obs_dim) without stepping.
     fn observe<'py>(&self, py: Python<'py>, world: PyRef<'py, PyWorld>) -> PyResult<Bound<'py, PyAny>> {
-        let (n, d) = (world.inner.n_agents(), self.inner.obs_dim(&world.inner));
-        f32_array(py, self.inner.observe_all(&world.inner), &[n, d])
+        call(py, "Task.observe", || {
+            let ts = self.state.usable(py)?;
+            let w = world.state.usable(py)?;
+            let (n, d) = (w.v.inner.n_agents(), ts.v.obs_dim(&w.v.inner));
+            f32_array(py, ts.v.observe_all(&w.v.inner), &[n, d])
+        })
     }
 
-    fn obs_dim(&self, world: PyRef<'_, PyWorld>) -> usize {
-        self.inner.obs_dim(&world.inner)
+    fn obs_dim(&self, py: Python<'_>, world: PyRef<'_, PyWorld>) -> PyResult<usize> {
+        call(py, "Task.obs_dim", || Ok(self.state.lock(py)?.v.obs_dim(&world.state.lock(py)?.v.inner)))
     }
     /// (name, offset, length, slot_size) of each observation block.
-    fn layout(&self, world: PyRef<'_, PyWorld>) -> Vec<(String, usize, usize, usize)> {
-        self.inner
-            .observer
-            .spec
-            .layout(world.inner.model())
-            .into_iter()
-            .map(|(a, b, c, d)| (a.to_string(), b, c, d))
-            .collect()
+    fn layout(&self, py: Python<'_>, world: PyRef<'_, PyWorld>) -> PyResult<Vec<(String, usize, usize, usize)>> {
+        call(py, "Task.layout", || {
+            let ts = self.state.lock(py)?;
+            let w = world.state.lock(py)?;
+            Ok(ts
+                .v
+                .observer
+                .spec
+                .layout(w.v.inner.model())
+                .into_iter()
+                .map(|(a, b, c, d)| (a.to_string(), b, c, d))
+                .collect())
+        })
     }
     #[getter]
-    fn max_cycles(&self) -> usize {
-        self.inner.max_cycles()
+    fn max_cycles(&self, py: Python<'_>) -> PyResult<usize> {
+        call(py, "Task.max_cycles", || Ok(self.state.lock(py)?.v.max_cycles()))
     }
     #[getter]
-    fn randomized(&self) -> bool {
-        self.inner.randomized()
+    fn randomized(&self, py: Python<'_>) -> PyResult<bool> {
+        call(py, "Task.randomized", || Ok(self.state.lock(py)?.v.randomized()))
     }
     #[getter]
     fn done<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        bool_array(py, self.inner.done().to_vec(), &[self.inner.done().len()])
+        call(py, "Task.done", || {
+            let ts = self.state.usable(py)?;
+            bool_array(py, ts.v.done().to_vec(), &[ts.v.done().len()])
+        })
     }
     /// Order of the kinds in the rows of `costs` and `margins`.
     #[staticmethod]
-    fn kinds() -> Vec<&'static str> {
-        kind_names().to_vec()
+    fn kinds(py: Python<'_>) -> PyResult<Vec<&'static str>> {
+        call(py, "Task.kinds", || Ok(kind_names().to_vec()))
     }
 }
 
-/// Many worlds stepped in parallel (rayon) with automatic reset (src/task/batch.rs).
-#[pyclass(name = "Batch", module = "swarmpc._core")]
-pub struct PyBatch {
-    inner: Batch,
+/// The tuple `step_agents` returns, from the task's last step.
+fn agents_out<'py>(
+    py: Python<'py>,
+    o: &StepOut,
+    n: usize,
+    d: usize,
+    live: &Bound<'py, PyList>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let obs_all = f32_array(py, o.obs.clone(), &[n, d])?;
+    let obs = PyDict::new(py);
+    let rewards = PyDict::new(py);
+    let terms = PyDict::new(py);
+    let truncs = PyDict::new(py);
+    let infos = PyDict::new(py);
+    let still = PyList::empty(py);
+    let kinds = KINDS.map(|k| PyString::intern(py, k.name()));
+    let (k_cost, k_costs, k_margins, k_contacts, k_goal) = (
+        intern!(py, "cost"),
+        intern!(py, "costs"),
+        intern!(py, "margins"),
+        intern!(py, "contacts"),
+        intern!(py, "goal_reached"),
+    );
+    for a in live.iter() {
+        let i = agent_index(py, &a, n)?;
+        obs.set_item(&a, obs_all.get_item(i)?)?;
+        rewards.set_item(&a, o.reward[i])?;
+        terms.set_item(&a, o.terminated[i])?;
+        truncs.set_item(&a, o.truncated[i])?;
+        let info = PyDict::new(py);
+        info.set_item(k_cost, o.cost[i])?;
+        let costs = PyDict::new(py);
+        let margins = PyDict::new(py);
+        for k in 0..5 {
+            costs.set_item(&kinds[k], o.costs[i * 5 + k])?;
+            margins.set_item(&kinds[k], o.margins[i * 5 + k])?;
+        }
+        info.set_item(k_costs, costs)?;
+        info.set_item(k_margins, margins)?;
+        let contacts = PyList::empty(py);
+        for c in &o.report.contacts {
+            if c.a == i || (c.kind == ContactKind::Agent && c.b == i) {
+                let e = PyDict::new(py);
+                e.set_item(intern!(py, "kind"), c.kind.name())?;
+                e.set_item(intern!(py, "a"), c.a)?;
+                e.set_item(intern!(py, "b"), c.b)?;
+                e.set_item(intern!(py, "started"), c.started)?;
+                e.set_item(intern!(py, "time"), c.time)?;
+                contacts.append(e)?;
+            }
+        }
+        info.set_item(k_contacts, contacts)?;
+        info.set_item(k_goal, o.goal_reached[i])?;
+        infos.set_item(&a, info)?;
+        if !(o.terminated[i] || o.truncated[i]) {
+            still.append(&a)?;
+        }
+    }
+    PyTuple::new(
+        py,
+        [
+            obs_all,
+            obs.into_any(),
+            rewards.into_any(),
+            terms.into_any(),
+            truncs.into_any(),
+            infos.into_any(),
+            still.into_any(),
+        ],
+    )
 }
+
+/// Many worlds stepped in parallel (rayon) with automatic reset (src/task/batch.rs).
+#[pyclass(name = "Batch", module = "swarmpc._core", frozen)]
+pub struct PyBatch {
+    state: Shared<Batch>,
+    /// Fixed at construction (readable while the batch must be reset).
+    dims: (usize, usize, usize, usize, usize),
+}
+
+/// The most envs a batch is built with.
+const MAX_ENVS: usize = 1 << 24;
 
 #[pymethods]
 impl PyBatch {
     #[new]
-    #[pyo3(signature = (config, num_envs, seed = 0, settings_json = "{}"))]
+    #[pyo3(signature = (config, num_envs, seed = None, settings_json = "{}"))]
     fn new(
         py: Python<'_>,
         config: PyRef<'_, PyConfig>,
-        num_envs: usize,
-        seed: u64,
+        num_envs: &Bound<'_, PyAny>,
+        seed: Option<&Bound<'_, PyAny>>,
         settings_json: &str,
     ) -> PyResult<PyBatch> {
-        let s = settings(py, settings_json)?;
-        let scenario = config.inner.clone();
-        let r = py.detach(move || std::panic::catch_unwind(move || Batch::new(scenario, s, num_envs, seed)));
-        match r {
-            Ok(Ok(inner)) => Ok(PyBatch { inner }),
-            Ok(Err(e)) => Err(config_error(py, &e)),
-            Err(_) => Err(internal_error(py, "internal error while building the batch".into())),
-        }
+        call(py, "Batch.__init__", || {
+            let num_envs = count_arg(py, num_envs, "num_envs", MAX_ENVS)?;
+            let seed = seed_arg(py, seed, "seed")?.unwrap_or(0);
+            let s = settings(py, settings_json)?;
+            let scenario = config.inner.clone();
+            let inner = core_py(py, "Batch.__init__", move || Batch::new(scenario, s, num_envs, seed))?
+                .map_err(|e| config_error(py, &e))?;
+            let dims =
+                (inner.num_envs(), inner.n_agents(), inner.n_input(), inner.obs_dim(), inner.envs[0].task.max_cycles());
+            Ok(PyBatch { state: Shared::new("Batch", inner), dims })
+        })
     }
 
     /// Reset the envs in `indices` (all when None); returns obs (num_envs, n_agents, obs_dim).
+    /// On ConfigError no env is changed.
     #[pyo3(signature = (seed = None, indices = None))]
     fn reset<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
-        seed: Option<u64>,
-        indices: Option<Vec<usize>>,
+        seed: Option<&Bound<'py, PyAny>>,
+        indices: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let b = &mut self.inner;
-        let r =
-            py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| b.reset(seed, indices.as_deref()))));
-        let obs = match r {
-            Ok(Ok(o)) => o,
-            Ok(Err(e)) => return Err(config_error(py, &e)),
-            Err(_) => return Err(internal_error(py, "internal error in Batch.reset".into())),
-        };
-        f32_array(py, obs, &[self.inner.num_envs(), self.inner.n_agents(), self.inner.obs_dim()])
+        call(py, "Batch.reset", || {
+            let seed = seed_arg(py, seed, "seed")?;
+            let (nb, n, _, d, _) = self.dims;
+            let indices = match indices.filter(|i| !i.is_none()) {
+                None => None,
+                Some(ix) => {
+                    let mut v = Vec::new();
+                    for i in ix.try_iter()? {
+                        let i = i?;
+                        v.push(
+                            index_arg(&i, "env", nb)
+                                .map_err(|e| field_error(py, "indices", e.value(py).to_string()))?,
+                        );
+                    }
+                    Some(v)
+                }
+            };
+            // Only a full reset makes a batch whose step was cut short whole again.
+            let mut s = if indices.is_some() { self.state.usable(py)? } else { self.state.lock(py)? };
+            let obs =
+                s.run(py, "Batch.reset", |b| b.reset(seed, indices.as_deref()))?.map_err(|e| config_error(py, &e))?;
+            s.restored();
+            f32_array(py, obs, &[nb, n, d])
+        })
     }
 
     /// Step all envs with float64 actions (num_envs, n_agents, n_input).
-    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
-        let (nb, n, m, d) = (self.inner.num_envs(), self.inner.n_agents(), self.inner.n_input(), self.inner.obs_dim());
-        let flat = extract_actions(py, actions, &[nb, n, m], "num_envs, n_agents, n_input")?;
-        let b = &mut self.inner;
-        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| b.step(&flat))));
-        let o = match r {
-            Ok(Ok(o)) => o,
-            Ok(Err(e)) => return Err(action_error(py, e.to_string())),
-            Err(p) => {
-                let msg = p.downcast_ref::<String>().cloned().unwrap_or_else(|| "unknown panic".into());
-                return Err(internal_error(py, format!("internal error in Batch.step: {msg}")));
-            }
-        };
-        let out = PyDict::new(py);
-        out.set_item("obs", f32_array(py, o.obs, &[nb, n, d])?)?;
-        out.set_item("reward", f64_array(py, o.reward, &[nb, n])?)?;
-        out.set_item("cost", f64_array(py, o.cost, &[nb, n])?)?;
-        out.set_item("costs", f64_array(py, o.costs, &[nb, n, 5])?)?;
-        out.set_item("margins", f64_array(py, o.margins, &[nb, n, 5])?)?;
-        out.set_item("terminated", bool_array(py, o.terminated, &[nb, n])?)?;
-        out.set_item("truncated", bool_array(py, o.truncated, &[nb, n])?)?;
-        out.set_item("goal_reached", bool_array(py, o.goal_reached, &[nb, n])?)?;
-        out.set_item("done", bool_array(py, o.done, &[nb])?)?;
-        Ok(out)
+    fn step<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        call(py, "Batch.step", || {
+            let (nb, n, m, d, _) = self.dims;
+            let flat = extract_actions(py, actions, &[nb, n, m], "num_envs, n_agents, n_input")?;
+            let mut s = self.state.usable(py)?;
+            let o = match s.run(py, "Batch.step", |b| b.step(&flat))? {
+                Ok(o) => o,
+                Err(BatchError::Action(e)) => return Err(action_error(py, e.to_string())),
+                Err(BatchError::NextEpisode(e)) => return Err(config_error(py, &e)),
+            };
+            drop(s);
+            let out = PyDict::new(py);
+            out.set_item("obs", f32_array(py, o.obs, &[nb, n, d])?)?;
+            out.set_item("reward", f64_array(py, o.reward, &[nb, n])?)?;
+            out.set_item("cost", f64_array(py, o.cost, &[nb, n])?)?;
+            out.set_item("costs", f64_array(py, o.costs, &[nb, n, 5])?)?;
+            out.set_item("margins", f64_array(py, o.margins, &[nb, n, 5])?)?;
+            out.set_item("terminated", bool_array(py, o.terminated, &[nb, n])?)?;
+            out.set_item("truncated", bool_array(py, o.truncated, &[nb, n])?)?;
+            out.set_item("goal_reached", bool_array(py, o.goal_reached, &[nb, n])?)?;
+            out.set_item("done", bool_array(py, o.done, &[nb])?)?;
+            Ok(out)
+        })
     }
 
     /// Last observations of each env's previous episode, (num_envs, n_agents, obs_dim).
     #[getter]
     fn final_observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        f32_array(
-            py,
-            self.inner.final_obs.clone(),
-            &[self.inner.num_envs(), self.inner.n_agents(), self.inner.obs_dim()],
-        )
+        call(py, "Batch.final_observation", || {
+            let (nb, n, _, d, _) = self.dims;
+            f32_array(py, self.state.usable(py)?.v.final_obs.clone(), &[nb, n, d])
+        })
     }
     /// Episode metrics of env `b`'s previous episode (None before its first ends).
-    fn final_metrics<'py>(&self, py: Python<'py>, b: usize) -> PyResult<Bound<'py, PyAny>> {
-        match self.inner.final_metrics.get(b) {
-            None => Err(pyo3::exceptions::PyIndexError::new_err(format!(
-                "env index {b} out of range 0..{}",
-                self.inner.num_envs()
-            ))),
-            Some(None) => Ok(py.None().into_bound(py)),
-            Some(Some(v)) => json_to_py(py, &v.metrics().to_json()),
-        }
+    fn final_metrics<'py>(&self, py: Python<'py>, b: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        call(py, "Batch.final_metrics", || {
+            let b = index_arg(b, "env", self.dims.0)?;
+            let rec = self.state.usable(py)?.v.final_metrics[b].clone();
+            match rec {
+                None => Ok(py.None().into_bound(py)),
+                Some(v) => json_to_py(py, &v.metrics().to_json()),
+            }
+        })
     }
     /// The record of env `b`'s previous episode (None before its first ends): a handle
     /// that later episodes do not change; its `metrics()` builds the metrics dict.
-    fn final_record(&self, b: usize) -> PyResult<Option<PyEpisodeRecord>> {
-        match self.inner.final_metrics.get(b) {
-            None => Err(pyo3::exceptions::PyIndexError::new_err(format!(
-                "env index {b} out of range 0..{}",
-                self.inner.num_envs()
-            ))),
-            Some(r) => Ok(r.clone().map(|inner| PyEpisodeRecord { inner })),
-        }
+    fn final_record(&self, py: Python<'_>, b: &Bound<'_, PyAny>) -> PyResult<Option<PyEpisodeRecord>> {
+        call(py, "Batch.final_record", || {
+            let b = index_arg(b, "env", self.dims.0)?;
+            Ok(self.state.usable(py)?.v.final_metrics[b].clone().map(|inner| PyEpisodeRecord { inner }))
+        })
     }
     /// Episode metrics so far of env `b`'s running episode.
-    fn episode_metrics<'py>(&self, py: Python<'py>, b: usize) -> PyResult<Bound<'py, PyAny>> {
-        let e = self.env(b)?;
-        json_to_py(py, &e.world.episode_metrics().to_json())
+    fn episode_metrics<'py>(&self, py: Python<'py>, b: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        call(py, "Batch.episode_metrics", || {
+            let v = self.with_env(py, b, |e| e.world.episode_metrics().to_json())?;
+            json_to_py(py, &v)
+        })
     }
     /// The scenario env `b` runs now (differs per env and episode with randomisation).
-    fn config(&self, b: usize) -> PyResult<PyConfig> {
-        Ok(PyConfig { inner: self.env(b)?.world.scenario().clone() })
+    fn config(&self, py: Python<'_>, b: &Bound<'_, PyAny>) -> PyResult<PyConfig> {
+        call(py, "Batch.config", || Ok(PyConfig { inner: self.with_env(py, b, |e| e.world.scenario().clone())? }))
     }
     /// p_i(t) of env `b`, (n_agents, 3).
-    fn positions<'py>(&self, py: Python<'py>, b: usize) -> PyResult<Bound<'py, PyAny>> {
-        let e = self.env(b)?;
-        super::convert::points(py, e.world.positions())
+    fn positions<'py>(&self, py: Python<'py>, b: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        call(py, "Batch.positions", || {
+            let p = self.with_env(py, b, |e| e.world.positions().to_vec())?;
+            super::convert::points(py, &p)
+        })
     }
     /// z_i(t) of env `b`, (n_agents, n_state).
-    fn states<'py>(&self, py: Python<'py>, b: usize) -> PyResult<Bound<'py, PyAny>> {
-        let e = self.env(b)?;
-        super::convert::array2(py, e.world.states(), e.world.n_agents(), e.world.n_state())
+    fn states<'py>(&self, py: Python<'py>, b: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        call(py, "Batch.states", || {
+            let (z, n, ns) = self.with_env(py, b, |e| (e.world.states(), e.world.n_agents(), e.world.n_state()))?;
+            super::convert::array2(py, z, n, ns)
+        })
     }
     /// Control steps taken in each env's running episode, (num_envs,).
     #[getter]
-    fn step_counts(&self) -> Vec<usize> {
-        self.inner.envs.iter().map(|e| e.world.step_count()).collect()
+    fn step_counts(&self, py: Python<'_>) -> PyResult<Vec<usize>> {
+        call(py, "Batch.step_counts", || {
+            Ok(self.state.usable(py)?.v.envs.iter().map(|e| e.world.step_count()).collect())
+        })
     }
     #[getter]
-    fn num_envs(&self) -> usize {
-        self.inner.num_envs()
+    fn num_envs(&self, py: Python<'_>) -> PyResult<usize> {
+        call(py, "Batch.num_envs", || Ok(self.dims.0))
     }
     #[getter]
-    fn n_agents(&self) -> usize {
-        self.inner.n_agents()
+    fn n_agents(&self, py: Python<'_>) -> PyResult<usize> {
+        call(py, "Batch.n_agents", || Ok(self.dims.1))
     }
     #[getter]
-    fn n_input(&self) -> usize {
-        self.inner.n_input()
+    fn n_input(&self, py: Python<'_>) -> PyResult<usize> {
+        call(py, "Batch.n_input", || Ok(self.dims.2))
     }
     #[getter]
-    fn obs_dim(&self) -> usize {
-        self.inner.obs_dim()
+    fn obs_dim(&self, py: Python<'_>) -> PyResult<usize> {
+        call(py, "Batch.obs_dim", || Ok(self.dims.3))
     }
     #[getter]
-    fn max_cycles(&self) -> usize {
-        self.inner.envs[0].task.max_cycles()
+    fn max_cycles(&self, py: Python<'_>) -> PyResult<usize> {
+        call(py, "Batch.max_cycles", || Ok(self.dims.4))
     }
-    fn __len__(&self) -> usize {
-        self.inner.num_envs()
+    fn __len__(&self, py: Python<'_>) -> PyResult<usize> {
+        call(py, "Batch.__len__", || Ok(self.dims.0))
     }
 }
 
 impl PyBatch {
-    fn env(&self, b: usize) -> PyResult<&crate::task::Env> {
-        self.inner.envs.get(b).ok_or_else(|| {
-            pyo3::exceptions::PyIndexError::new_err(format!("env index {b} out of range 0..{}", self.inner.num_envs()))
-        })
+    /// `f` of env `b` (IndexError out of range).
+    fn with_env<R>(&self, py: Python<'_>, b: &Bound<'_, PyAny>, f: impl FnOnce(&crate::task::Env) -> R) -> PyResult<R> {
+        let b = index_arg(b, "env", self.dims.0)?;
+        Ok(f(&self.state.usable(py)?.v.envs[b]))
     }
 }
 
@@ -522,7 +603,7 @@ pub struct PyEpisodeRecord {
 impl PyEpisodeRecord {
     /// The episode metrics (the same dict as `World.episode_metrics()` at the episode's end).
     fn metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        json_to_py(py, &self.inner.metrics().to_json())
+        call(py, "EpisodeRecord.metrics", || json_to_py(py, &self.inner.metrics().to_json()))
     }
 }
 
@@ -530,9 +611,11 @@ impl PyEpisodeRecord {
 /// as a dict of the settings' keys: the one source of the Python defaults.
 #[pyfunction]
 fn reward_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
-    let v = serde_json::to_value(crate::task::RewardSettings::default())
-        .map_err(|e| internal_error(py, format!("reward defaults: {e}")))?;
-    json_to_py(py, &v)
+    call(py, "reward_defaults", || {
+        let v = serde_json::to_value(crate::task::RewardSettings::default())
+            .map_err(|e| internal_error(py, format!("reward defaults: {e}")))?;
+        json_to_py(py, &v)
+    })
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

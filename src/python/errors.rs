@@ -14,6 +14,8 @@ static CONFIG_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static ACTION_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static SOLVER_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static INTERNAL_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static BUSY_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static STATE_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
 fn make_type(py: Python<'_>, name: &str, doc: &str, bases: Vec<Bound<'_, PyAny>>) -> PyResult<Py<PyType>> {
     let ns = PyDict::new(py);
@@ -55,12 +57,24 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let solver = sub("SolverError", "An optimisation solver failed in a way the caller must handle.", "RuntimeError")?;
     let internal =
         sub("InternalError", "A broken invariant inside the core (a bug: please report it).", "RuntimeError")?;
+    let busy = sub(
+        "BusyError",
+        "The object is in use by another thread: swarmpc objects are not thread-safe, use one per thread.",
+        "RuntimeError",
+    )?;
+    let state = sub(
+        "StateError",
+        "The object must be reset first: a call on it was interrupted (KeyboardInterrupt) or failed inside the core partway.",
+        "RuntimeError",
+    )?;
     for (name, t) in [
         ("SwarmpcError", &base),
         ("ConfigError", &config),
         ("ActionError", &action),
         ("SolverError", &solver),
         ("InternalError", &internal),
+        ("BusyError", &busy),
+        ("StateError", &state),
     ] {
         m.add(name, t.bind(py))?;
     }
@@ -69,6 +83,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let _ = ACTION_ERROR.set(py, action);
     let _ = SOLVER_ERROR.set(py, solver);
     let _ = INTERNAL_ERROR.set(py, internal);
+    let _ = BUSY_ERROR.set(py, busy);
+    let _ = STATE_ERROR.set(py, state);
     Ok(())
 }
 
@@ -104,14 +120,15 @@ pub fn solver_error(py: Python<'_>, msg: String) -> PyErr {
     raise(py, &SOLVER_ERROR, msg)
 }
 
-/// Run core code so that a panic becomes an InternalError instead of crossing into Python.
-pub fn guard<T>(py: Python<'_>, f: impl FnOnce() -> T) -> PyResult<T> {
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|p| {
-        let msg = p
-            .downcast_ref::<String>()
-            .cloned()
-            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_else(|| "unknown panic".into());
-        internal_error(py, format!("internal error in the swarmpc core: {msg}"))
-    })
+pub fn busy_error(py: Python<'_>, msg: String) -> PyErr {
+    raise(py, &BUSY_ERROR, msg)
+}
+
+pub fn state_error(py: Python<'_>, msg: String) -> PyErr {
+    raise(py, &STATE_ERROR, msg)
+}
+
+/// A ConfigError on one field (`path`) with one message.
+pub fn field_error(py: Python<'_>, path: &str, message: String) -> PyErr {
+    config_error(py, &ConfigError::Invalid(vec![crate::config::ConfigIssue { path: path.into(), message }]))
 }

@@ -9,7 +9,8 @@ use pyo3::prelude::*;
 
 use super::config::PyConfig;
 use super::convert::json_to_py;
-use super::errors::{config_error, internal_error, solver_error};
+use super::errors::{config_error, solver_error};
+use super::guard::{call, core_py, count_arg, seed_arg, Shared};
 use super::rollout::log_to_py;
 use super::world::PyWorld;
 use crate::mpc::{ControllerConfig, DnmpcPolicy, MpcError, StepDiagnostics};
@@ -35,60 +36,63 @@ pub fn run_dnmpc<'py>(
     py: Python<'py>,
     config: &PyConfig,
     controller_json: &str,
-    steps: Option<usize>,
-    seed: Option<u64>,
+    steps: Option<&Bound<'py, PyAny>>,
+    seed: Option<&Bound<'py, PyAny>>,
     scans: bool,
     label: Option<String>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let cfg = controller_from(py, controller_json)?;
-    let scenario = config.inner.clone();
-    let r = py.detach(move || {
-        std::panic::catch_unwind(move || {
+    call(py, "run_dnmpc", || {
+        let steps = steps.filter(|s| !s.is_none()).map(|s| count_arg(py, s, "steps", MAX_STEPS)).transpose()?;
+        let seed = seed_arg(py, seed, "seed")?;
+        let cfg = controller_from(py, controller_json)?;
+        let scenario = config.inner.clone();
+        let r = core_py(py, "run_dnmpc", move || {
             let run = if scans { rollout::run_with_scans } else { rollout::run };
             run(&scenario, &cfg, Plant::World, steps, seed)
-        })
-    });
-    match r {
-        Ok(Ok(mut log)) => {
-            if label.is_some() {
-                log.controller = label;
-            }
-            log_to_py(py, &config.inner, &log)
+        })?;
+        let mut log = r.map_err(|e| mpc_error(py, e))?;
+        if label.is_some() {
+            log.controller = label;
         }
-        Ok(Err(e)) => Err(mpc_error(py, e)),
-        Err(_) => Err(internal_error(py, "internal error in the DNMPC closed loop".into())),
-    }
+        log_to_py(py, &config.inner, &log)
+    })
 }
+
+/// The most control steps `run_dnmpc` takes (its log holds every step).
+const MAX_STEPS: usize = 100_000_000;
 
 /// The theory certificate (terminal ingredients, L_g, L_V, ε_Ψ, ε_Ω, tube radii,
 /// Theorem condition 3) of a scenario under a controller config.
 #[pyfunction]
 pub fn certify<'py>(py: Python<'py>, config: &PyConfig, controller_json: &str) -> PyResult<Bound<'py, PyAny>> {
-    let cfg = controller_from(py, controller_json)?;
-    let scenario = config.inner.clone();
-    let r =
-        py.detach(move || std::panic::catch_unwind(move || crate::mpc::certify(&scenario, &cfg).map(|c| c.to_json())));
-    match r {
-        Ok(Ok(v)) => json_to_py(py, &v),
-        Ok(Err(e)) => Err(mpc_error(py, e)),
-        Err(_) => Err(internal_error(py, "internal error in certify".into())),
-    }
+    call(py, "certify", || {
+        let cfg = controller_from(py, controller_json)?;
+        let scenario = config.inner.clone();
+        let r = core_py(py, "certify", move || crate::mpc::certify(&scenario, &cfg).map(|c| c.to_json()))?;
+        json_to_py(py, &r.map_err(|e| mpc_error(py, e))?)
+    })
 }
 
 /// The controller config as the core reads it: every default filled in, matrices
 /// written out, h and T_p null where the scenario gives them.
 #[pyfunction]
 pub fn controller_settings<'py>(py: Python<'py>, controller_json: &str) -> PyResult<Bound<'py, PyAny>> {
-    let cfg = controller_from(py, controller_json)?;
-    json_to_py(py, &cfg.to_json())
+    call(py, "controller_settings", || {
+        let cfg = controller_from(py, controller_json)?;
+        json_to_py(py, &cfg.to_json())
+    })
 }
 
 /// The DNMPC of all agents of one scenario, stepped from Python.
-#[pyclass(name = "Dnmpc", module = "swarmpc._core")]
+#[pyclass(name = "Dnmpc", module = "swarmpc._core", frozen)]
 pub struct PyDnmpc {
-    pub(crate) inner: DnmpcPolicy,
+    pub(crate) state: Shared<DnmpcState>,
     pub(crate) n_agents: usize,
     pub(crate) n_input: usize,
+}
+
+pub(crate) struct DnmpcState {
+    pub(crate) inner: DnmpcPolicy,
     /// The diagnostics of the last `act` until a `RunRecorder` takes them.
     pub(crate) last: Option<StepDiagnostics>,
 }
@@ -97,51 +101,64 @@ pub struct PyDnmpc {
 impl PyDnmpc {
     #[new]
     fn new(py: Python<'_>, config: &PyConfig, controller_json: &str) -> PyResult<PyDnmpc> {
-        let cfg = controller_from(py, controller_json)?;
-        let s = &config.inner;
-        let inner = DnmpcPolicy::new(s, &cfg).map_err(|e| mpc_error(py, e))?;
-        Ok(PyDnmpc { inner, n_agents: s.n_agents(), n_input: s.model().n_input(), last: None })
+        call(py, "Dnmpc.__init__", || {
+            let cfg = controller_from(py, controller_json)?;
+            let s = config.inner.clone();
+            let inner = core_py(py, "Dnmpc.__init__", move || DnmpcPolicy::new(&s, &cfg))?;
+            let inner = inner.map_err(|e| mpc_error(py, e))?;
+            let (n_agents, n_input) = (config.inner.n_agents(), config.inner.model().n_input());
+            Ok(PyDnmpc { state: Shared::new("Dnmpc", DnmpcState { inner, last: None }), n_agents, n_input })
+        })
     }
 
     /// Forget plans and warm starts (call at every episode start).
     #[pyo3(signature = (seed = None))]
-    fn reset(&mut self, seed: Option<u64>) {
-        self.inner.reset(seed);
-        self.last = None;
+    fn reset(&self, py: Python<'_>, seed: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+        call(py, "Dnmpc.reset", || {
+            let seed = seed_arg(py, seed, "seed")?;
+            let mut s = self.state.lock(py)?;
+            s.run(py, "Dnmpc.reset", |d| {
+                d.inner.reset(seed);
+                d.last = None;
+            })?;
+            s.restored();
+            Ok(())
+        })
     }
 
     /// Solve every agent's FHOCP on its local view of `world` (in the configured flow)
     /// and return (actions of shape (n_agents, n_input), diagnostics dict).
     fn act<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         world: PyRef<'py, PyWorld>,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        if world.inner.n_agents() != self.n_agents || world.inner.n_input() != self.n_input {
-            return Err(solver_error(
-                py,
-                format!(
-                    "this controller was built for {} agents with {} inputs, the world has {} and {}",
-                    self.n_agents,
-                    self.n_input,
-                    world.inner.n_agents(),
-                    world.inner.n_input()
-                ),
-            ));
-        }
-        let views: Vec<_> = (0..self.n_agents).map(|i| world.inner.local_view(i)).collect();
-        drop(world);
-        let policy = &mut self.inner;
-        let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| policy.act(&views))));
-        let (u, diag) = match r {
-            Ok(Ok(x)) => x,
-            Ok(Err(e)) => return Err(mpc_error(py, e)),
-            Err(_) => return Err(internal_error(py, "internal error in the DNMPC".into())),
-        };
-        let actions = PyArray1::from_vec(py, u).reshape([self.n_agents, self.n_input])?.into_any();
-        let d = json_to_py(py, &serde_json::to_value(&diag).unwrap_or(serde_json::Value::Null))?;
-        self.last = Some(diag);
-        Ok((actions, d))
+        call(py, "Dnmpc.act", || {
+            let views: Vec<_> = {
+                let w = world.state.usable(py)?;
+                let w = &w.v.inner;
+                if w.n_agents() != self.n_agents || w.n_input() != self.n_input {
+                    return Err(solver_error(
+                        py,
+                        format!(
+                            "this controller was built for {} agents with {} inputs, the world has {} and {}",
+                            self.n_agents,
+                            self.n_input,
+                            w.n_agents(),
+                            w.n_input()
+                        ),
+                    ));
+                }
+                (0..self.n_agents).map(|i| w.local_view(i)).collect()
+            };
+            drop(world);
+            let mut s = self.state.usable(py)?;
+            let (u, diag) = s.run(py, "Dnmpc.act", |d| d.inner.act(&views))?.map_err(|e| mpc_error(py, e))?;
+            let actions = PyArray1::from_vec(py, u).reshape([self.n_agents, self.n_input])?.into_any();
+            let d = json_to_py(py, &serde_json::to_value(&diag).unwrap_or(serde_json::Value::Null))?;
+            s.v.last = Some(diag);
+            Ok((actions, d))
+        })
     }
 
     /// The plan each agent published at the last `act`: None before the first, else a
@@ -149,45 +166,56 @@ impl PyDnmpc {
     /// the predicted points), `times` (P,), `positions` (P, dim) and `inputs` (N, n_input),
     /// the input sequence whose rollout the positions are.
     fn plans<'py>(&self, py: Python<'py>) -> PyResult<Vec<Option<Bound<'py, PyAny>>>> {
-        let plans = self.inner.published_plans();
-        let mut out = Vec::with_capacity(plans.len());
-        for (i, plan) in plans.into_iter().enumerate() {
-            let Some(plan) = plan else {
-                out.push(None);
-                continue;
-            };
-            let d = pyo3::types::PyDict::new(py);
-            d.set_item("agent", plan.agent)?;
-            d.set_item("step", plan.step)?;
-            d.set_item("start_time", plan.start_time)?;
-            d.set_item("dt", plan.dt)?;
-            let n_pts = plan.positions.len();
-            let times: Vec<f64> = (0..n_pts).map(|s| plan.start_time + s as f64 * plan.dt).collect();
-            d.set_item("times", PyArray1::from_vec(py, times))?;
-            let pos: Vec<f64> = plan.positions.iter().flat_map(|p| p[..plan.dim].iter().copied()).collect();
-            d.set_item("positions", PyArray1::from_vec(py, pos).reshape([n_pts, plan.dim])?)?;
-            let inputs = self.inner.controller(i).and_then(|c| c.planned_inputs()).unwrap_or(&[]).to_vec();
-            let rows = inputs.len() / self.n_input.max(1);
-            d.set_item("inputs", PyArray1::from_vec(py, inputs).reshape([rows, self.n_input])?)?;
-            out.push(Some(d.into_any()));
-        }
-        Ok(out)
+        call(py, "Dnmpc.plans", || {
+            let s = self.state.usable(py)?;
+            let policy = &s.v.inner;
+            let plans = policy.published_plans();
+            let mut out = Vec::with_capacity(plans.len());
+            for (i, plan) in plans.into_iter().enumerate() {
+                let Some(plan) = plan else {
+                    out.push(None);
+                    continue;
+                };
+                let d = pyo3::types::PyDict::new(py);
+                d.set_item("agent", plan.agent)?;
+                d.set_item("step", plan.step)?;
+                d.set_item("start_time", plan.start_time)?;
+                d.set_item("dt", plan.dt)?;
+                let n_pts = plan.positions.len();
+                let times: Vec<f64> = (0..n_pts).map(|s| plan.start_time + s as f64 * plan.dt).collect();
+                d.set_item("times", PyArray1::from_vec(py, times))?;
+                let pos: Vec<f64> = plan.positions.iter().flat_map(|p| p[..plan.dim].iter().copied()).collect();
+                d.set_item("positions", PyArray1::from_vec(py, pos).reshape([n_pts, plan.dim])?)?;
+                let inputs = policy.controller(i).and_then(|c| c.planned_inputs()).unwrap_or(&[]).to_vec();
+                let rows = inputs.len() / self.n_input.max(1);
+                d.set_item("inputs", PyArray1::from_vec(py, inputs).reshape([rows, self.n_input])?)?;
+                out.push(Some(d.into_any()));
+            }
+            Ok(out)
+        })
     }
 
     /// V_i = e_iᵀ P_i e_i of each agent at the given states (n_agents, n_state).
-    fn lyapunov(&self, world: PyRef<'_, PyWorld>) -> Vec<f64> {
-        let s = world.inner.scenario();
-        (0..self.n_agents)
-            .map(|i| {
-                self.inner.controller(i).map_or(f64::NAN, |c| c.lyapunov(&world.inner.state(i), &s.agents[i].goal))
-            })
-            .collect()
+    fn lyapunov(&self, py: Python<'_>, world: PyRef<'_, PyWorld>) -> PyResult<Vec<f64>> {
+        call(py, "Dnmpc.lyapunov", || {
+            let s = self.state.usable(py)?;
+            let w = world.state.usable(py)?;
+            let w = &w.v.inner;
+            let sc = w.scenario();
+            let n = self.n_agents.min(w.n_agents());
+            Ok((0..n)
+                .map(|i| s.v.inner.controller(i).map_or(f64::NAN, |c| c.lyapunov(&w.state(i), &sc.agents[i].goal)))
+                .collect())
+        })
     }
 
     /// ε_Ω of each agent's terminal set.
     #[getter]
-    fn eps_omega(&self) -> Vec<f64> {
-        (0..self.n_agents).map(|i| self.inner.controller(i).map_or(f64::NAN, |c| c.design().eps_omega)).collect()
+    fn eps_omega(&self, py: Python<'_>) -> PyResult<Vec<f64>> {
+        call(py, "Dnmpc.eps_omega", || {
+            let s = self.state.lock(py)?;
+            Ok((0..self.n_agents).map(|i| s.v.inner.controller(i).map_or(f64::NAN, |c| c.design().eps_omega)).collect())
+        })
     }
 }
 

@@ -3,6 +3,7 @@ use pyo3::prelude::*;
 
 use super::config::PyConfig;
 use super::errors::config_error;
+use super::guard::{call, core_py};
 use crate::task::{Task, TaskSettings};
 use crate::world::World;
 
@@ -15,10 +16,13 @@ fn observation_layout(
     config: PyRef<'_, PyConfig>,
     settings_json: &str,
 ) -> PyResult<Vec<(String, usize, usize, usize)>> {
-    let s = TaskSettings::from_json_str(settings_json).map_err(|e| config_error(py, &e))?;
-    let world = World::new(config.inner.clone());
-    let task = Task::new(s, &world).map_err(|e| config_error(py, &e))?;
-    Ok(task.observer.spec.layout(world.model()).into_iter().map(|(a, b, c, d)| (a.to_string(), b, c, d)).collect())
+    call(py, "observation_layout", || {
+        let s = TaskSettings::from_json_str(settings_json).map_err(|e| config_error(py, &e))?;
+        let scenario = config.inner.clone();
+        let world = core_py(py, "observation_layout", move || World::new(scenario))?;
+        let task = Task::new(s, &world).map_err(|e| config_error(py, &e))?;
+        Ok(task.observer.spec.layout(world.model()).into_iter().map(|(a, b, c, d)| (a.to_string(), b, c, d)).collect())
+    })
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

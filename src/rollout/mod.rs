@@ -328,6 +328,7 @@ fn closed_loop(
     let scan = if scans { plant.scan() } else { None };
     let mut rec = Recorder::new(scenario, labels, Some(&policy), plant.time(), plant.states(), scan);
     for _ in 0..steps {
+        crate::interrupt::checkpoint();
         let views = plant.views();
         let (u, diag) = policy.act(&views)?;
         let (applied, saturated) = plant.step(&u)?;

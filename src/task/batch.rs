@@ -1,11 +1,17 @@
 //! Many worlds stepped together (rayon), each an [`Env`] (a world and its task), with
 //! automatic resets that keep each env's final observation and episode record.
+//!
+//! Resets are transactional. With randomisation, each env holds the scenario of its next
+//! episode, generated when its current episode starts; a step whose auto-resets would need
+//! one the generator could not find is refused before any env moves, and a reset that
+//! cannot generate a selected env's scenario changes no env.
 
 use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::config::{ConfigError, Scenario};
+use crate::config::{ConfigError, ConfigIssue, Scenario};
+use crate::interrupt;
 use crate::world::{ActionError, EpisodeRecord, World};
 
 use super::settings::{invalid, TaskSettings};
@@ -15,14 +21,76 @@ use super::task::Task;
 pub struct Env {
     pub world: World,
     pub task: Task,
+    /// With randomisation: (seed, scenario or the generator's error) of the episode that
+    /// the next `reset(None)` starts; None until the first reset, and without randomisation.
+    next: Option<(u64, Result<Scenario, ConfigError>)>,
 }
 
 impl Env {
     pub fn new(scenario: Scenario, settings: TaskSettings) -> Result<Env, ConfigError> {
         let world = World::new(scenario);
         let task = Task::new(settings, &world)?;
-        Ok(Env { world, task })
+        Ok(Env { world, task, next: None })
     }
+
+    /// The scenario of the episode `reset(seed)` starts: the one generated ahead for
+    /// `reset(None)`, else generated now. Changes nothing.
+    fn start(&self, seed: Option<u64>) -> Result<Start, ConfigError> {
+        let s = self.task.peek_seed(seed);
+        match &self.next {
+            Some((ns, Ok(_))) if seed.is_none() && *ns == s => Ok(Start::Ahead),
+            Some((ns, Err(e))) if seed.is_none() && *ns == s => Err(e.clone()),
+            _ => Ok(Start::Now(self.task.episode_scenario(self.world.n_agents(), s).transpose()?)),
+        }
+    }
+
+    /// Start the episode that `start(seed)` prepared, and generate the next one's scenario.
+    fn reset_with(&mut self, seed: Option<u64>, start: Start) -> Vec<f32> {
+        let scenario = match start {
+            Start::Ahead => self.next.take().and_then(|(_, r)| r.ok()),
+            Start::Now(sc) => sc,
+        };
+        let obs = self.task.reset_on(&mut self.world, seed, scenario);
+        let s = self.task.peek_seed(None);
+        self.next = self.task.episode_scenario(self.world.n_agents(), s).map(|r| (s, r));
+        obs
+    }
+
+    /// The generator's error for this env's next episode, if it found no scenario.
+    fn next_error(&self) -> Option<(u64, &ConfigError)> {
+        match &self.next {
+            Some((s, Err(e))) => Some((*s, e)),
+            _ => None,
+        }
+    }
+}
+
+/// Where the scenario of an episode about to start comes from.
+enum Start {
+    /// `Env::next`, generated when the previous episode started.
+    Ahead,
+    /// Generated for this reset (None without randomisation).
+    Now(Option<Scenario>),
+}
+
+/// `e` with every issue's message prefixed by `prefix`.
+fn prefixed(prefix: &str, e: &ConfigError) -> ConfigError {
+    ConfigError::Invalid(
+        e.issues()
+            .into_iter()
+            .map(|i| ConfigIssue { path: i.path, message: format!("{prefix}{}", i.message) })
+            .collect(),
+    )
+}
+
+/// Why a batched step was refused; every env is then as before the call.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum BatchError {
+    #[error(transparent)]
+    Action(#[from] ActionError),
+    /// An env's next episode has no scenario (randomisation): its auto-reset could not run.
+    #[error(transparent)]
+    NextEpisode(ConfigError),
 }
 
 /// Outputs of one batched step, arrays of shape (num_envs, n_agents, …) flattened.
@@ -96,7 +164,8 @@ impl Batch {
 
     /// Reset the envs in `indices` (all when `None`). With `seed = Some(s)`, env b's
     /// sequence restarts at s + b; otherwise each takes its next seed. Returns the
-    /// observations of all envs (num_envs × n_agents × obs_dim).
+    /// observations of all envs (num_envs × n_agents × obs_dim). On error (an index out of
+    /// range, or no scenario for a selected env's episode) no env is changed.
     pub fn reset(&mut self, seed: Option<u64>, indices: Option<&[usize]>) -> Result<Vec<f32>, ConfigError> {
         let nb = self.envs.len();
         let mut selected = vec![indices.is_none(); nb];
@@ -108,22 +177,36 @@ impl Batch {
                 selected[b] = true;
             }
         }
+        let seed_of = |b: usize| seed.map(|s| s.wrapping_add(b as u64));
+        // Every scenario first (changing nothing), then the resets, which cannot fail.
+        let starts: Vec<Option<Start>> = interrupt::parallel(|| {
+            let tok = interrupt::token();
+            self.envs
+                .par_iter()
+                .enumerate()
+                .map(|(b, e)| {
+                    if !selected[b] {
+                        return Ok(None);
+                    }
+                    tok.enter(|| e.start(seed_of(b))).map(Some).map_err(|x| {
+                        prefixed(&format!("env {b} (episode seed {}): ", e.task.peek_seed(seed_of(b))), &x)
+                    })
+                })
+                .collect::<Result<_, _>>()
+        })?;
         let per = self.n_agents * self.obs_dim;
-        let results: Vec<Result<Option<Vec<f32>>, ConfigError>> = self
-            .envs
-            .par_iter_mut()
-            .enumerate()
-            .map(|(b, e)| {
-                if selected[b] {
-                    e.task.reset(&mut e.world, seed.map(|s| s.wrapping_add(b as u64))).map(Some)
-                } else {
-                    Ok(None)
-                }
-            })
-            .collect();
+        let results: Vec<Option<Vec<f32>>> = interrupt::parallel(|| {
+            let tok = interrupt::token();
+            self.envs
+                .par_iter_mut()
+                .zip(starts)
+                .enumerate()
+                .map(|(b, (e, st))| st.map(|st| tok.enter(|| e.reset_with(seed_of(b), st))))
+                .collect()
+        });
         let mut obs = vec![0.0f32; nb * per];
         for (b, r) in results.into_iter().enumerate() {
-            let o = match r? {
+            let o = match r {
                 Some(o) => o,
                 None => self.envs[b].task.observe_all(&self.envs[b].world),
             };
@@ -133,13 +216,21 @@ impl Batch {
     }
 
     /// Step every env with `actions` (num_envs × n_agents × n_input, finite: checked).
-    pub fn step(&mut self, actions: &[f64]) -> Result<BatchOut, ActionError> {
+    /// Refused, with every env as before the call, on bad actions or while an env's next
+    /// episode has no scenario (randomisation; reset that env with another seed).
+    pub fn step(&mut self, actions: &[f64]) -> Result<BatchOut, BatchError> {
         let (nb, n, m) = (self.envs.len(), self.n_agents, self.n_input);
         if actions.len() != nb * n * m {
-            return Err(ActionError::Shape { expected: nb * n * m, got: actions.len(), n_agents: n, n_input: m });
+            return Err(ActionError::Shape { expected: nb * n * m, got: actions.len(), n_agents: n, n_input: m }.into());
         }
         if let Some(k) = actions.iter().position(|x| !x.is_finite()) {
-            return Err(ActionError::NonFinite { agent: (k / m) % n, component: k % m, value: actions[k] });
+            return Err(ActionError::NonFinite { agent: (k / m) % n, component: k % m, value: actions[k] }.into());
+        }
+        if let Some((b, (s, e))) = self.envs.iter().enumerate().find_map(|(b, e)| Some((b, e.next_error()?))) {
+            let prefix = format!(
+                "env {b}: no scenario for its next episode (seed {s}), which its automatic reset needs, so no env was stepped; reset env {b} with another seed (reset(seed, indices=[{b}])): "
+            );
+            return Err(BatchError::NextEpisode(prefixed(&prefix, e)));
         }
         let d = self.obs_dim;
         let mut o = BatchOut {
@@ -169,35 +260,37 @@ impl Batch {
             final_metrics: self.final_metrics.iter_mut(),
         };
         let jobs: Vec<_> = self.envs.iter_mut().zip(actions.chunks(n * m)).zip(rows).collect();
-        let results: Vec<Result<(), String>> = jobs
-            .into_par_iter()
-            .with_min_len(ENVS_PER_TASK)
-            .map(|((e, a), r)| {
-                let out = e.task.step_in_place(&mut e.world, a).map_err(|x| x.to_string())?;
-                r.obs.copy_from_slice(&out.obs);
-                r.reward.copy_from_slice(&out.reward);
-                r.cost.copy_from_slice(&out.cost);
-                r.costs.copy_from_slice(&out.costs);
-                r.margins.copy_from_slice(&out.margins);
-                r.terminated.copy_from_slice(&out.terminated);
-                r.truncated.copy_from_slice(&out.truncated);
-                r.goal_reached.copy_from_slice(&out.goal_reached);
-                if e.task.all_done() {
-                    *r.final_metrics = Some(Arc::new(e.world.take_episode()));
-                    r.final_obs.copy_from_slice(r.obs);
-                    let reset_obs = e.task.reset(&mut e.world, None).map_err(|x| x.to_string())?;
-                    r.obs.copy_from_slice(&reset_obs);
-                    *r.done = true;
-                }
-                Ok(())
-            })
-            .collect();
-        for (b, r) in results.into_iter().enumerate() {
-            // Errors here are resets of randomised scenarios that the generator could
-            // not satisfy; reported as a shape-free action error would hide them, so panic
-            // (the binding turns it into InternalError with the message).
-            r.unwrap_or_else(|msg| panic!("env {b}: {msg}"));
-        }
+        let results: Vec<Result<(), ActionError>> = interrupt::parallel(|| {
+            let tok = interrupt::token();
+            jobs.into_par_iter()
+                .with_min_len(ENVS_PER_TASK)
+                .map(|((e, a), r)| {
+                    tok.enter(|| {
+                        let out = e.task.step_in_place(&mut e.world, a)?;
+                        r.obs.copy_from_slice(&out.obs);
+                        r.reward.copy_from_slice(&out.reward);
+                        r.cost.copy_from_slice(&out.cost);
+                        r.costs.copy_from_slice(&out.costs);
+                        r.margins.copy_from_slice(&out.margins);
+                        r.terminated.copy_from_slice(&out.terminated);
+                        r.truncated.copy_from_slice(&out.truncated);
+                        r.goal_reached.copy_from_slice(&out.goal_reached);
+                        if e.task.all_done() {
+                            // Checked above: the next episode's scenario exists, so this
+                            // reset cannot fail (an error here is a broken invariant).
+                            let start = e.start(None).expect("next episode checked before the step");
+                            *r.final_metrics = Some(Arc::new(e.world.take_episode()));
+                            r.final_obs.copy_from_slice(r.obs);
+                            let reset_obs = e.reset_with(None, start);
+                            r.obs.copy_from_slice(&reset_obs);
+                            *r.done = true;
+                        }
+                        Ok(())
+                    })
+                })
+                .collect()
+        });
+        results.into_iter().collect::<Result<(), _>>()?;
         Ok(o)
     }
 }

@@ -22,7 +22,7 @@ mod settings;
 #[allow(clippy::module_inception, reason = "each file is named after what it holds; task.rs holds Task")]
 mod task;
 
-pub use batch::{Batch, BatchOut, Env};
+pub use batch::{Batch, BatchError, BatchOut, Env};
 pub use observation::{ObservationSpec, Observer};
 pub use settings::{ObservationSettings, RandomizeSettings, RewardSettings, TaskSettings};
 pub use task::{StepOut, Task};

@@ -2,7 +2,7 @@
 //! terminations, the episode seed sequence and scenario randomisation.
 
 use crate::config::random::random_scenario;
-use crate::config::ConfigError;
+use crate::config::{ConfigError, Scenario};
 use crate::dynamics::MAX_STATE;
 use crate::rng::Rng;
 use crate::safety::KINDS;
@@ -132,19 +132,42 @@ impl Task {
         }
     }
 
+    /// The seed of the episode that `reset(seed)` would start, without starting it.
+    pub fn peek_seed(&self, seed: Option<u64>) -> u64 {
+        match seed {
+            Some(s) => s,
+            None if !self.started => self.base_seed,
+            None => Rng::derive(self.base_seed, self.episode + 1).next_u64(),
+        }
+    }
+
+    /// The scenario of an episode of `n_agents` agents with seed `s` under randomisation
+    /// (None without it); pure, so it can be generated ahead of the reset.
+    pub fn episode_scenario(&self, n_agents: usize, s: u64) -> Option<Result<Scenario, ConfigError>> {
+        let (n_obstacles, ranges) = self.resolved.randomize.as_ref()?;
+        Some(random_scenario(n_agents, *n_obstacles, s, ranges))
+    }
+
     /// Start an episode; with randomisation on, `world` is rebuilt on a fresh scenario.
-    /// Returns the initial observations (n_agents × obs_dim).
+    /// Returns the initial observations (n_agents × obs_dim). On error (the generator
+    /// found no scenario) the task and the world are unchanged.
     pub fn reset(&mut self, world: &mut World, seed: Option<u64>) -> Result<Vec<f32>, ConfigError> {
+        let scenario = self.episode_scenario(world.n_agents(), self.peek_seed(seed)).transpose()?;
+        Ok(self.reset_on(world, seed, scenario))
+    }
+
+    /// [`Task::reset`] with the episode's scenario already generated: `scenario` is what
+    /// [`Task::episode_scenario`] gave for `peek_seed(seed)` (None without randomisation).
+    pub fn reset_on(&mut self, world: &mut World, seed: Option<u64>, scenario: Option<Scenario>) -> Vec<f32> {
         let s = self.next_seed(seed);
-        if let Some((n_obstacles, ranges)) = &self.resolved.randomize {
-            let sc = random_scenario(world.n_agents(), *n_obstacles, s, ranges)?;
+        if let Some(sc) = scenario {
             *world = World::new(sc);
         }
         world.reset(Some(s));
         self.observer.reset(world);
         self.done.iter_mut().for_each(|d| *d = false);
         self.goal_paid.iter_mut().for_each(|d| *d = false);
-        Ok(self.observe_all(world))
+        self.observe_all(world)
     }
 
     pub fn observe_all(&self, world: &World) -> Vec<f32> {

@@ -159,6 +159,7 @@ impl World {
         let mut w = [0.0; MAX_STATE];
         let dim = self.model.as_dyn().disturbance_dim();
         for s in 0..substeps {
+            crate::interrupt::checkpoint();
             let t_start = t0 + s as f64 * dt;
             let t_mid = t_start + 0.5 * dt;
             for i in 0..n {

@@ -353,6 +353,7 @@ impl DnmpcController {
         let mut accepted_any = false;
         let mut failed = false;
         for it in 0..self.cfg.solver.max_iterations {
+            crate::interrupt::checkpoint();
             if it > 0 && self.cfg.solver.time_budget.is_some_and(|b| t0.elapsed().as_secs_f64() > b) {
                 report.status = SolveStatus::TimeBudget;
                 break;

@@ -255,6 +255,7 @@ impl StageIpm {
         let mut best_it = 0;
         let mut failure = StageIpmStatus::MaxIterations;
         'iterations: for it in 0..settings.max_iterations {
+            crate::interrupt::checkpoint();
             self.iterations = it + 1;
             self.residuals();
             let gap: f64 = self.it.s.iter().zip(&self.it.z).map(|(a, b)| a * b).sum();
