@@ -485,6 +485,10 @@ impl PyBatch {
                 Ok(o) => o,
                 Err(BatchError::Action(e)) => return Err(action_error(py, e.to_string())),
                 Err(BatchError::NextEpisode(e)) => return Err(config_error(py, &e)),
+                Err(e @ BatchError::Env { .. }) => {
+                    s.mark(format!("Batch.step failed partway ({e})"));
+                    return Err(action_error(py, e.to_string()));
+                }
             };
             drop(s);
             let out = PyDict::new(py);

@@ -40,7 +40,7 @@ impl Env {
         match &self.next {
             Some((ns, Ok(_))) if seed.is_none() && *ns == s => Ok(Start::Ahead),
             Some((ns, Err(e))) if seed.is_none() && *ns == s => Err(e.clone()),
-            _ => Ok(Start::Now(self.task.episode_scenario(self.world.n_agents(), s).transpose()?)),
+            _ => Ok(Start::Now(self.task.episode_scenario(self.world.n_agents(), s).transpose()?.map(Box::new))),
         }
     }
 
@@ -48,7 +48,7 @@ impl Env {
     fn reset_with(&mut self, seed: Option<u64>, start: Start) -> Vec<f32> {
         let scenario = match start {
             Start::Ahead => self.next.take().and_then(|(_, r)| r.ok()),
-            Start::Now(sc) => sc,
+            Start::Now(sc) => sc.map(|b| *b),
         };
         let obs = self.task.reset_on(&mut self.world, seed, scenario);
         let s = self.task.peek_seed(None);
@@ -70,7 +70,7 @@ enum Start {
     /// `Env::next`, generated when the previous episode started.
     Ahead,
     /// Generated for this reset (None without randomisation).
-    Now(Option<Scenario>),
+    Now(Option<Box<Scenario>>),
 }
 
 /// `e` with every issue's message prefixed by `prefix`.
@@ -83,7 +83,8 @@ fn prefixed(prefix: &str, e: &ConfigError) -> ConfigError {
     )
 }
 
-/// Why a batched step was refused; every env is then as before the call.
+/// Why a batched step was refused; every env is then as before the call, except after
+/// [`BatchError::Env`].
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum BatchError {
     #[error(transparent)]
@@ -91,6 +92,10 @@ pub enum BatchError {
     /// An env's next episode has no scenario (randomisation): its auto-reset could not run.
     #[error(transparent)]
     NextEpisode(ConfigError),
+    /// An env's world refused its step after others had stepped (not an up-front check):
+    /// the batch is half-stepped and must be reset.
+    #[error("env {env}: {error}")]
+    Env { env: usize, error: ActionError },
 }
 
 /// Outputs of one batched step, arrays of shape (num_envs, n_agents, …) flattened.
@@ -290,7 +295,9 @@ impl Batch {
                 })
                 .collect()
         });
-        results.into_iter().collect::<Result<(), _>>()?;
+        for (env, r) in results.into_iter().enumerate() {
+            r.map_err(|error| BatchError::Env { env, error })?;
+        }
         Ok(o)
     }
 }

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -83,7 +84,7 @@ ENTRIES = [
 def test_a_panic_at_any_entry_point_is_an_internal_error_and_the_object_still_works(entry, call):
     objects = _objects()
     _core._debug_panic_next(entry)
-    with pytest.raises(swarmpc.InternalError, match=f"internal error in {entry}: forced panic"):
+    with pytest.raises(swarmpc.InternalError, match=f"internal error in {re.escape(entry)}: forced panic"):
         call(objects)
     # Disarmed after one panic; the panic struck before the call changed anything.
     call(objects)
@@ -109,7 +110,7 @@ def test_a_panic_inside_core_work_marks_the_object_until_it_is_reset(entry, call
     _core._debug_panic_next(entry, inside_core=True)
     with pytest.raises(swarmpc.InternalError, match="forced panic"):
         call(objects)
-    with pytest.raises(swarmpc.StateError, match=f"must be reset first: {entry} failed inside the core"):
+    with pytest.raises(swarmpc.StateError, match=f"must be reset first: {re.escape(entry)} failed inside the core"):
         call(objects)
     for obj in marked(objects):
         assert "must be reset" in repr(obj) or not isinstance(obj, _core.World)
@@ -206,7 +207,7 @@ def _hammer(fns, seconds: float = 1.5):
         while time.monotonic() < stop:
             try:
                 fn()
-            except BaseException as e:  # noqa: BLE001 - collected for the assertions
+            except BaseException as e:  # collected for the assertions
                 errors.append(e)
 
     threads = [threading.Thread(target=loop, args=(f,)) for f in fns]
@@ -269,7 +270,7 @@ def _interrupted(call, after: float = 0.3) -> float:
             call()
         except KeyboardInterrupt:
             return time.monotonic() - sent[0]
-        except Exception as e:  # noqa: BLE001 - reported below, once the interrupt is taken
+        except Exception as e:  # reported below, once the interrupt is taken
             ended: BaseException | None = e
         else:
             ended = None
@@ -289,7 +290,7 @@ def test_ctrl_c_stops_a_long_world_step_and_the_world_must_be_reset():
     dt = _interrupted(lambda: world.step(a))
     assert dt < 1.0
     # Interrupted inside the native call (not between calls): the world says so.
-    with pytest.raises(swarmpc.StateError, match="World.step was interrupted"):
+    with pytest.raises(swarmpc.StateError, match=r"World\.step was interrupted"):
         world.step(a)
     world.reset()
     assert world.step_count == 0
@@ -301,7 +302,7 @@ def test_ctrl_c_stops_a_long_batch_step():
     batch = _core.Batch(_core.Config.from_json(json.dumps(cfg)), 512, 0, "{}")
     a = np.zeros((512, batch.n_agents, batch.n_input))
     assert _interrupted(lambda: batch.step(a)) < 1.0
-    with pytest.raises(swarmpc.StateError, match="Batch.step was interrupted"):
+    with pytest.raises(swarmpc.StateError, match=r"Batch\.step was interrupted"):
         batch.step(a)
     batch.reset(0)
     batch.step(a)
@@ -318,7 +319,7 @@ def test_ctrl_c_stops_a_long_dnmpc_act():
     world = _core.World(paper())
     dnmpc = _core.Dnmpc(paper(), json.dumps(cfg))
     assert _interrupted(lambda: dnmpc.act(world)) < 1.0
-    with pytest.raises(swarmpc.StateError, match="Dnmpc.act was interrupted"):
+    with pytest.raises(swarmpc.StateError, match=r"Dnmpc\.act was interrupted"):
         dnmpc.act(world)
     dnmpc.reset()
     assert dnmpc.plans() == [None] * world.n_agents
@@ -371,7 +372,7 @@ def _snapshot(batch):
 
 
 def test_a_failed_automatic_reset_refuses_the_whole_step_and_changes_no_env():
-    batch, a, seed, err = _batch_whose_next_episode_fails()
+    batch, a, _, err = _batch_whose_next_episode_fails()
     msg = str(err)
     assert "no scenario for its next episode" in msg and "no env was stepped" in msg
     assert err.issues and err.issues[0][0] == "ranges"
@@ -464,7 +465,12 @@ def test_vector_env_reports_the_failed_automatic_reset_as_config_error():
 
 def _tight_kwargs():
     rz = TIGHT["randomize"]
-    return {"randomize": True, "randomize_obstacles": rz["n_obstacles"], "randomize_ranges": rz["ranges"], "max_cycles": 2}
+    return {
+        "randomize": True,
+        "randomize_obstacles": rz["n_obstacles"],
+        "randomize_ranges": rz["ranges"],
+        "max_cycles": 2,
+    }
 
 
 # --- integers and actions -----------------------------------------------------------
