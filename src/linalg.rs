@@ -8,6 +8,13 @@
 //!
 //! The factor's diagonal holds 1/L_ii rather than L_ii, so the solves multiply instead of
 //! divide.
+//!
+//! Also here: the overflow-safe Euclidean norm and ball projection that every norm of
+//! user-influenced data goes through (an action of 1e300 has a finite norm), and
+//! nalgebra's iterative decompositions with an iteration bound (SVD, symmetric
+//! eigenvalues), which without one never return on a matrix holding NaN.
+
+use nalgebra::{DMatrix, DVector, SymmetricEigen, SVD};
 
 /// Diagonal shifts tried, in order, when a matrix fails to factor, relative to its
 /// largest diagonal entry (dimensionless). Near a QP's optimum the Newton system's
@@ -24,6 +31,87 @@ const SHIFT_SCALE_FLOOR: f64 = 1e-300;
 /// this fraction of the diagonal product (dimensionless: 1 − ρ² for correlation ρ);
 /// below it the closed form cancels catastrophically and Cholesky with its shifts is used.
 const MIN_RELATIVE_DET_2X2: f64 = 1e-14;
+
+/// Iteration bound of the decompositions below (nalgebra counts the QR sweeps of all
+/// blocks together): a 12 × 12 matrix converges in a few dozen; 10 000 only stops a
+/// computation that will not converge (the same bound as the Schur form in
+/// `mpc::terminal`).
+pub const MAX_DECOMPOSITION_ITERATIONS: usize = 10_000;
+
+/// ‖x‖₂ without overflow or underflow. Where the plain sum of squares is a normal finite
+/// number this is sqrt(Σ x²) bit for bit; otherwise (a component beyond ~1e154, or all
+/// below ~1e-154) the vector is scaled by max |x_k| first. NaN in gives NaN, ±∞ gives ∞.
+pub fn norm(x: &[f64]) -> f64 {
+    let s = x.iter().map(|v| v * v).sum::<f64>();
+    if s.is_finite() && s >= f64::MIN_POSITIVE {
+        return s.sqrt();
+    }
+    scaled_norm(x)
+}
+
+fn scaled_norm(x: &[f64]) -> f64 {
+    let amax = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if amax == 0.0 || !amax.is_finite() {
+        return if x.iter().any(|v| v.is_nan()) { f64::NAN } else { amax };
+    }
+    amax * x.iter().map(|v| (v / amax) * (v / amax)).sum::<f64>().sqrt()
+}
+
+/// Project `x` onto the ball ‖x‖ ≤ `bound` along its own direction; true when it lay
+/// outside. Bit for bit `x *= bound / ‖x‖` where the plain sum of squares is a normal
+/// finite number; beyond that x is rescaled by max |x_k| first, so [1e300, 1e300] lands
+/// on the bound at 45°, not at 0 (non-finite x is left alone: callers reject it).
+pub fn project_onto_ball(x: &mut [f64], bound: f64) -> bool {
+    let s = x.iter().map(|v| v * v).sum::<f64>();
+    if s.is_finite() && s >= f64::MIN_POSITIVE {
+        let norm = s.sqrt();
+        if norm > bound {
+            let f = bound / norm;
+            x.iter_mut().for_each(|v| *v *= f);
+            return true;
+        }
+        return false;
+    }
+    // x = amax · y with max |y_k| = 1: ‖x‖ = amax ‖y‖ may exceed f64 (‖[MAX, MAX]‖),
+    // the direction y / ‖y‖ never does
+    let amax = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if amax == 0.0 || !amax.is_finite() || x.iter().any(|v| v.is_nan()) {
+        return false;
+    }
+    let ny = x.iter().map(|v| (v / amax) * (v / amax)).sum::<f64>().sqrt();
+    if !(amax * ny > bound) {
+        return false;
+    }
+    let f = bound / ny;
+    x.iter_mut().for_each(|v| *v = (*v / amax) * f);
+    true
+}
+
+/// The singular values of `m`, descending (nalgebra's `singular_values`, bit for bit),
+/// or `None` when `m` holds a non-finite entry or the iteration does not converge within
+/// [`MAX_DECOMPOSITION_ITERATIONS`].
+pub fn singular_values(m: &DMatrix<f64>) -> Option<DVector<f64>> {
+    svd(m.clone(), false, false).map(|d| d.singular_values)
+}
+
+/// nalgebra's `svd(compute_u, compute_v)` (same tolerance, so the same result) with the
+/// iteration bound; `None` on a non-finite entry or without convergence.
+pub fn svd(m: DMatrix<f64>, compute_u: bool, compute_v: bool) -> Option<SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
+    if !m.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    SVD::try_new(m, compute_u, compute_v, 5.0 * f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)
+}
+
+/// The eigenvalues of the symmetric matrix `m` (its lower triangle; nalgebra's
+/// `symmetric_eigenvalues`, bit for bit), or `None` when `m` holds a non-finite entry or
+/// the iteration does not converge within [`MAX_DECOMPOSITION_ITERATIONS`].
+pub fn symmetric_eigenvalues(m: &DMatrix<f64>) -> Option<DVector<f64>> {
+    if !m.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    SymmetricEigen::try_new(m.clone(), f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS).map(|e| e.eigenvalues)
+}
 
 /// In-place Cholesky of a row-major symmetric matrix (lower triangle; the diagonal holds
 /// 1/L_ii for the solves): false if not PD.
@@ -185,5 +273,50 @@ mod tests {
         // x solves the shifted system; along the range of A it is the exact solution
         let residual = (b[0] + b[1] - 1.0).abs();
         assert!(b.iter().all(|v| v.is_finite()) && residual < 1e-6, "{b:?}");
+    }
+
+    #[test]
+    fn norms_do_not_overflow_or_underflow_and_match_the_plain_formula_elsewhere() {
+        assert_eq!(norm(&[3.0, 4.0]), 5.0);
+        let plain = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        for x in [[0.1, -2.3, 7.7], [1e150, 1e-3, -4.0], [1e-150, 2e-150, 0.0]] {
+            assert_eq!(norm(&x).to_bits(), plain(&x).to_bits(), "{x:?}");
+        }
+        let big = norm(&[1e300, 1e300]);
+        assert!((big / (1e300 * std::f64::consts::SQRT_2) - 1.0).abs() < 1e-15, "{big}");
+        let tiny = norm(&[3e-300, 4e-300]);
+        assert!((tiny / 5e-300 - 1.0).abs() < 1e-15, "{tiny}");
+        assert_eq!(norm(&[0.0, -0.0]), 0.0);
+        assert!(norm(&[f64::NAN, 1e300]).is_nan());
+        assert_eq!(norm(&[f64::INFINITY, 1.0]), f64::INFINITY);
+        assert_eq!(norm(&[f64::MAX, f64::MAX]), f64::INFINITY);
+    }
+
+    #[test]
+    fn projection_saturates_huge_inputs_along_their_direction() {
+        let b = 8.0 * std::f64::consts::SQRT_2;
+        let mut u = [1e300, 1e300];
+        assert!(project_onto_ball(&mut u, b));
+        assert!((u[0] - 8.0).abs() < 1e-12 && (u[1] - 8.0).abs() < 1e-12, "{u:?}");
+        let mut u = [-f64::MAX, 0.0, f64::MAX];
+        assert!(project_onto_ball(&mut u, 2.0));
+        assert!((norm(&u) - 2.0).abs() < 1e-12 && u[0] < 0.0 && u[1] == 0.0 && u[2] > 0.0, "{u:?}");
+        // inside the ball: untouched; outside at ordinary sizes: x · (bound / ‖x‖)
+        let mut u = [1.0, 2.0];
+        assert!(!project_onto_ball(&mut u, 3.0) && u == [1.0, 2.0]);
+        let mut u = [30.0, 40.0];
+        let f = 5.0 / 50.0;
+        assert!(project_onto_ball(&mut u, 5.0) && u == [30.0 * f, 40.0 * f]);
+    }
+
+    #[test]
+    fn bounded_decompositions_refuse_non_finite_matrices() {
+        let m = DMatrix::from_row_slice(2, 2, &[2.0, 1.0, 1.0, 3.0]);
+        assert_eq!(singular_values(&m).unwrap(), m.singular_values());
+        assert_eq!(symmetric_eigenvalues(&m).unwrap(), m.symmetric_eigenvalues());
+        let bad = DMatrix::from_row_slice(2, 2, &[f64::NAN, 1.0, 1.0, 3.0]);
+        assert!(singular_values(&bad).is_none() && symmetric_eigenvalues(&bad).is_none());
+        let inf = DMatrix::from_row_slice(2, 2, &[f64::INFINITY, 1.0, 1.0, 3.0]);
+        assert!(svd(inf, true, true).is_none());
     }
 }

@@ -431,3 +431,189 @@ fn a_setting_every_shipped_controller_shares_is_the_code_default() {
     let d = SolverSettings::default();
     assert_eq!((d.qp_solver, d.qp_lifted_states, d.qp_screening), (QpSolver::Riccati, true, Some(0.1)));
 }
+
+// ---------------------------------------------------------------- totality of validation
+
+/// The JSON of `file` with the value at the JSON pointer `at` replaced by `x`, parsed.
+fn file_with(file: &str, at: &str, x: Value) -> Result<Scenario, ConfigError> {
+    let mut v = json_file(file);
+    *v.pointer_mut(at).unwrap_or_else(|| panic!("{at} not in {file}")) = x;
+    Scenario::from_value(&v)
+}
+
+#[test]
+fn every_numeric_scenario_field_outside_its_range_is_reported_with_the_limit() {
+    let uni = "configs/scenarios/paper_unicycle.json";
+    let rigid = "configs/scenarios/rigid3d_gravity_ring8.json";
+    let cases: &[(&str, &str, Value, &str, &str)] = &[
+        // (file, pointer, value, field path, words of the message)
+        (uni, "/timing/control_period", json!(1e308), "timing.control_period", "must be <= 10 s"),
+        (uni, "/timing/control_period", json!(1e-6), "timing.control_period", "[0.0001, 10] s"),
+        (uni, "/episode/duration", json!(1e12), "episode.duration", "at most 10000000 control steps"),
+        (uni, "/episode/goal_angle_tolerance", json!(10.0), "episode.goal_angle_tolerance", "must be <= 3.14"),
+        (uni, "/episode/goal_position_tolerance", json!(1e300), "episode.goal_position_tolerance", "<= 100000 m"),
+        (uni, "/epsilon", json!(1e300), "epsilon", "must be <= 100000 m"),
+        (uni, "/workspace/radius", json!(1e300), "workspace.radius", "must be <= 100000 m"),
+        (uni, "/workspace/center", json!([1e300, 0, 0]), "workspace.center[0]", "[-100000, 100000] m"),
+        (uni, "/obstacles/0/radius", json!(1e-9), "obstacles[0].radius", "[0.001, 100000] m"),
+        (uni, "/obstacles/0/center", json!([0, -1e300]), "obstacles[0].center[1]", "[-100000, 100000] m"),
+        (uni, "/agents/0/input_bound", json!(1e300), "agents[0].input_bound", "must be <= 1000000"),
+        (uni, "/agents/0/sensing_range", json!(1e300), "agents[0].sensing_range", "must be <= 200000 m"),
+        (uni, "/agents/0/detection_range", json!(1e300), "agents[0].detection_range", "must be <= 200000 m"),
+        (uni, "/agents/0/initial/2", json!(1e300), "agents[0].initial[2]", "[-1000, 1000] rad"),
+        (uni, "/agents/1/goal/2", json!(-1e6), "agents[1].goal[2]", "[-1000, 1000] rad"),
+        (uni, "/disturbance/amplitude", json!(1e300), "disturbance.amplitude", "must be <= 1000000"),
+        (uni, "/disturbance/frequency", json!(1e300), "disturbance.frequency", "<= 1000000 rad/s"),
+        (uni, "/disturbance/direction", json!([1e300, 0, 0]), "disturbance.direction[0]", "[-1000000, 1000000]"),
+        (
+            uni,
+            "/disturbance",
+            json!({"model": "sinusoidal", "amplitude": 1e6, "direction": [1, 1, 1]}),
+            "disturbance",
+            "sup_t ‖w(t)‖",
+        ),
+        (uni, "/sensing/noise_std", json!(1e300), "sensing.noise_std", "must be <= 100000 m"),
+        (
+            rigid,
+            "/agents/0/dynamics/gravity",
+            json!([0, 0, -1e308]),
+            "agents[0].dynamics.gravity[2]",
+            "[-1000, 1000] m/s²",
+        ),
+        (rigid, "/agents/0/dynamics/mass", json!(1e300), "agents[0].dynamics.mass", "must be <= 1000000 kg"),
+        (rigid, "/agents/0/dynamics/mass", json!(1e-9), "agents[0].dynamics.mass", "[0.001, 1000000] kg"),
+        (rigid, "/agents/0/mismatch/linear_damping", json!(1e300), "agents[0].mismatch.linear_damping", "<= 1000 1/s"),
+        (rigid, "/agents/0/mismatch/mass_scale", json!(1e9), "agents[0].mismatch.mass_scale", "must be <= 1000"),
+        (rigid, "/agents/0/initial/3", json!(1e300), "agents[0].initial[3]", "[-1000, 1000] rad"),
+        (rigid, "/disturbance/bound", json!(1e300), "disturbance.bound", "must be <= 1000000"),
+        (rigid, "/episode/goal_speed_tolerance", json!(1e300), "episode.goal_speed_tolerance", "<= 100000 m/s"),
+    ];
+    for (file, at, x, path, words) in cases {
+        let err = file_with(file, at, x.clone()).unwrap_err();
+        assert_issue(&err, path, &[words]);
+    }
+    // the gravity message states the interval
+    let err = file_with(rigid, "/agents/0/dynamics/gravity", json!([0, 0, -1e308])).unwrap_err();
+    assert_issue(&err, "agents[0].dynamics.gravity[2]", &["[-1000, 1000] m/s²", "got -1e308"]);
+}
+
+#[test]
+fn every_numeric_controller_field_outside_its_range_is_reported_with_the_limit() {
+    let cases: &[(&str, Value, &str, &str)] = &[
+        ("theory.rate_max", json!(1e308), "theory.rate_max", "must be <= 10000 rad/s"),
+        ("theory.speed_max", json!(1e308), "theory.speed_max", "must be <= 100000 m/s"),
+        ("theory.lipschitz_g", json!(1e308), "theory.lipschitz_g", "(0, 10000] 1/s"),
+        ("theory.lipschitz_v", json!(1e308), "theory.lipschitz_v", "(0, 1000000000]"),
+        ("theory.disturbance_bound", json!(1e308), "theory.disturbance_bound", "must be <= 1000000"),
+        ("terminal.eps_omega", json!(1e308), "terminal.eps_omega", "must be <= 1000000"),
+        ("solver.trust_region", json!(1e308), "solver.trust_region", "must be <= 1000000"),
+        ("solver.min_trust_region", json!(1e308), "solver.min_trust_region", "must be <= 1000000"),
+        ("solver.tolerance", json!(1e308), "solver.tolerance", "must be <= 1000000"),
+        ("solver.slack_penalty", json!(1e308), "solver.slack_penalty", "must be <= 1000000000"),
+        ("solver.terminal_penalty", json!(1e308), "solver.terminal_penalty", "must be <= 1000000000"),
+        ("solver.qp_tolerance", json!(2.0), "solver.qp_tolerance", "must be <= 1"),
+        ("solver.predicted_tolerance", json!(2.0), "solver.predicted_tolerance", "must be <= 1"),
+        ("solver.time_budget", json!(1e308), "solver.time_budget", "must be <= 86400 s"),
+        ("solver.qp_screening", json!(1e308), "solver.qp_screening", "[0, 100000] m"),
+        ("solver.hard_tube_intervals", json!(1_000_000), "solver.hard_tube_intervals", "must be in 0..=100"),
+        ("inter_agent_stages", json!(1_000_000), "inter_agent_stages", "1..=100"),
+        ("tightening", json!({"schedule": [1e308]}), "tightening.schedule[0]", "must be <= 100000 m"),
+        ("sample_period", json!(1e308), "sample_period", "must be <= 10 s"),
+        ("prediction_horizon", json!(1e6), "prediction_horizon", "must be <= 1000 s"),
+        ("cost.R", json!({"diag": [1e300, 1.0]}), "cost.R", "within ±1e9"),
+        ("cost.R", json!({"diag": [1e-9, 1e9]}), "cost.R", "condition number"),
+        ("cost.Q", json!({"diag": [1, 1, 1], "scale": 1e300}), "cost.Q.scale", "must be <= 1000000000"),
+    ];
+    for (path, x, at, words) in cases {
+        let err = paper_controller_with(path, x.clone()).unwrap_err();
+        assert_issue(&err, at, &[words]);
+    }
+}
+
+#[test]
+fn a_user_lipschitz_constant_whose_tube_overflows_over_the_horizon_is_reported_when_bound() {
+    // e^(L_g T_p) with L_g = 2000 1/s over T_p = 0.6 s is e^1200: beyond f64
+    let err = bound_paper_controller_with("theory.lipschitz_g", json!(2000.0)).unwrap_err();
+    assert_issue(&err, "theory.lipschitz_g", &["L_g · T_p", "must be <= 700"]);
+    assert!(bound_paper_controller_with("theory.lipschitz_g", json!(1000.0)).is_ok());
+}
+
+#[test]
+fn repeated_json_keys_are_config_errors_naming_the_field() {
+    let text = std::fs::read_to_string(repo("configs/scenarios/paper_unicycle.json")).unwrap();
+    let twice = text.replacen("\"epsilon\"", "\"epsilon\": 0.5, \"epsilon\"", 1);
+    assert_ne!(twice, text);
+    let err = Scenario::from_json_str(&twice).unwrap_err();
+    assert_issue(&err, "epsilon", &["duplicate key"]);
+    let nested = text.replacen("\"radius\"", "\"radius\": 9, \"radius\"", 1);
+    let err = Scenario::from_json_str(&nested).unwrap_err();
+    assert!(err.issues().iter().any(|i| i.message.contains("duplicate key") && i.path.ends_with(".radius")), "{err}");
+    let c = std::fs::read_to_string(repo("configs/controllers/paper_dnmpc.json")).unwrap();
+    let twice = c.replacen("\"solver\": {", "\"solver\": {\"max_iterations\": 1, ", 1);
+    assert_ne!(twice, c);
+    let err = ControllerConfig::from_json_str(&twice).unwrap_err();
+    assert_issue(&err, "solver.max_iterations", &["duplicate key"]);
+    // the files themselves have none
+    assert!(Scenario::from_json_str(&text).is_ok() && ControllerConfig::from_json_str(&c).is_ok());
+}
+
+/// A scenario of `n` unicycles in a row (1 m apart) with `n_obstacles` obstacles far away.
+fn row_scenario(n: usize, n_obstacles: usize, rays: usize, max_points: usize) -> Value {
+    let agents: Vec<Value> = (0..n)
+        .map(|i| {
+            let x = i as f64 - n as f64 / 2.0;
+            json!({"radius": 0.2, "sensing_range": 1.5, "dynamics": {"model": "unicycle"},
+                   "initial": [x, 0, 0], "goal": [x, 1, 0]})
+        })
+        .collect();
+    let obstacles: Vec<Value> = (0..n_obstacles).map(|l| json!({"center": [l as f64, 50, 0], "radius": 0.1})).collect();
+    json!({"workspace": {"radius": 50000}, "agents": agents, "obstacles": obstacles,
+           "sensing": {"rays": rays, "max_points": max_points}})
+}
+
+#[test]
+fn a_world_estimated_above_the_memory_limit_is_refused_at_load() {
+    use swarmpc::config::limits::{world_memory, MEMORY_LIMIT_BYTES};
+    let limit = MEMORY_LIMIT_BYTES as f64;
+    // kept points dominate: find the obstacle count just above the limit
+    let (n, pts) = (4, 10_000);
+    let l = (1..).find(|&l| world_memory(n, l, 64, pts).0 > limit).unwrap();
+    assert!(world_memory(n, l - 1, 64, pts).0 <= limit);
+    let err = Scenario::from_value(&row_scenario(n, l, 64, pts)).unwrap_err();
+    assert_issue(&err, "sensing.max_points", &["above the limit of 4.00 GiB", "would hold about 4.00 GiB"]);
+    assert!(Scenario::from_value(&row_scenario(n, l - 1, 64, pts)).is_ok());
+    // the pair minima of many agents dominate
+    let n = (2..).find(|&n| world_memory(n, 0, 64, 256).0 > limit).unwrap();
+    assert!(n < 20_000, "{n}");
+    let text = row_scenario(n, 0, 64, 256);
+    let err = Scenario::from_value(&text).unwrap_err();
+    assert_issue(&err, "agents", &["above the limit of 4.00 GiB"]);
+}
+
+#[test]
+fn a_controller_whose_workspaces_exceed_the_memory_limit_is_refused_when_bound() {
+    use swarmpc::config::limits::MEMORY_LIMIT_BYTES;
+    // 60 unicycles: the workspaces grow with N·M (points) × agents × N·m (dense rows)
+    let s = Scenario::from_value(&row_scenario(60, 0, 64, 256)).unwrap();
+    let mut cfg = paper_controller_with("prediction_horizon", json!(10.0)).unwrap();
+    cfg.flow = swarmpc::mpc::config::FlowMode::Sequential { order: None };
+    cfg.intersample_points = 16;
+    let bytes = cfg.memory_estimate(&s, 100);
+    assert!(bytes > MEMORY_LIMIT_BYTES as f64, "{bytes}");
+    let err = cfg.check_against(&s).unwrap_err();
+    assert_issue(&err, "prediction_horizon", &["workspaces would hold about", "above the limit of 4.00 GiB"]);
+    // the shipped pairing is far below
+    let paper = ControllerConfig::paper();
+    let scenario = load("paper_unicycle.json");
+    assert!(paper.memory_estimate(&scenario, 6) < 1e8);
+}
+
+#[test]
+fn a_batch_of_worlds_above_the_memory_limit_is_refused() {
+    use swarmpc::task::{Batch, TaskSettings};
+    let s = load("paper_unicycle.json");
+    let per_world = s.memory_estimate().0;
+    let too_many = (swarmpc::config::limits::MEMORY_LIMIT_BYTES as f64 / per_world) as usize + 1;
+    let err = Batch::new(s, TaskSettings::default(), too_many, 0).err().expect("refused");
+    assert_issue(&err, "num_envs", &["above the limit of 4.00 GiB"]);
+}

@@ -30,6 +30,9 @@ class ActionError(SwarmpcError, ValueError):
 class SolverError(SwarmpcError, RuntimeError):
     """An optimisation solver failed in a way the caller must handle."""
 
+class NumericalError(SwarmpcError, ArithmeticError):
+    """The world produced a non-finite state (named agent); it stopped there and needs reset()."""
+
 class InternalError(SwarmpcError, RuntimeError):
     """A broken invariant inside the core (a bug: please report it)."""
 

@@ -4,6 +4,7 @@
 //! types and ranges, the paper's Definition 1 at t = 0, Definition 2 for the goals,
 //! Assumptions 2–3, and reports all violations at once with their field paths.
 
+pub mod limits;
 pub mod random;
 pub(crate) mod reader;
 mod scenario;
@@ -63,11 +64,8 @@ impl ConfigError {
 impl Scenario {
     /// Parse and validate a scenario from JSON text.
     pub fn from_json_str(text: &str) -> Result<Scenario, ConfigError> {
-        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| ConfigError::Syntax {
-            line: e.line(),
-            column: e.column(),
-            message: e.to_string(),
-        })?;
+        // a repeated key is an issue at its path (serde_json alone keeps the last)
+        let value = reader::parse_json(text, "")?;
         Scenario::from_value(&value)
     }
 

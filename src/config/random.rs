@@ -8,34 +8,55 @@
 
 use serde_json::{json, Value};
 
+use super::limits::{self, Limit};
 use super::reader::{join, Reader};
 use super::{ConfigError, ConfigIssue, Scenario};
 use crate::rng::Rng;
 
+/// Upper bound of `max_tries`: each try places every agent and obstacle (up to 200 draws
+/// each) and validates the result, so 100 000 tries of the default sizes take tens of
+/// seconds; ranges that fail that often leave too little room to succeed.
+pub const MAX_TRIES: u64 = 100_000;
+
+/// Upper bound of `n_agents` and of `n_obstacles` of [`random_scenario`]: a try costs
+/// O(n²) placements checks (1000 agents: about 10⁸ distances per try).
+pub const MAX_RANDOM_COUNT: usize = 1000;
+
+/// Draws of a random direction before a candidate is given up (a draw fails with
+/// probability 1e-9: only a broken generator reaches this).
+const MAX_DIRECTION_DRAWS: usize = 64;
+
 /// Ranges accepted by [`random_scenario`] (JSON keys of the same names).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RandomRanges {
-    /// "unicycle" (planar) or "rigid_body".
+    /// "unicycle" (planar) or "rigid_body" (default).
     pub model: String,
+    /// r_W [m]; default 10; in [`limits::RADIUS`] ([1e-3, 1e5] m).
     pub workspace_radius: f64,
+    /// [lo, hi] of r_i [m], 0 < lo <= hi; default [0.3, 0.5]; both in [`limits::RADIUS`].
     pub agent_radius: [f64; 2],
+    /// [lo, hi] of r_O [m]; default [0.5, 1.5]; both in [`limits::RADIUS`].
     pub obstacle_radius: [f64; 2],
-    /// d_i = factor · 2 · max_j r_j.
+    /// d_i = factor · 2 · max_j r_j; [lo, hi] with 1 < lo <= hi <= 1000; default [2, 3].
     pub sensing_factor: [f64; 2],
+    /// ū_i; default 5 (unicycle) or 10 (rigid body); in [`limits::INPUT_BOUND`].
     pub input_bound: f64,
+    /// Candidates drawn before giving up; in 1..=[`MAX_TRIES`], default 1000.
     pub max_tries: u64,
+    /// ε [m]; default 0.01; in [`limits::EPSILON`].
     pub epsilon: f64,
-    /// Episode duration [s].
+    /// Episode duration [s] (at h = 0.1 s); default 20; in (0, 10⁶] s.
     pub duration: f64,
 }
 
+/// `sensing_factor`'s bounds.
+const SENSING_FACTOR: Limit = Limit { lo: 1.0, lo_open: true, hi: 1e3, unit: "" };
+/// `duration`'s bounds: [`limits::MAX_EPISODE_STEPS`] steps of the generated h = 0.1 s.
+const DURATION: Limit = Limit { lo: 0.0, lo_open: true, hi: limits::MAX_EPISODE_STEPS * 0.1, unit: "s" };
+
 impl RandomRanges {
     pub fn from_json_str(text: &str) -> Result<RandomRanges, ConfigError> {
-        let v: Value = serde_json::from_str(text).map_err(|e| ConfigError::Syntax {
-            line: e.line(),
-            column: e.column(),
-            message: e.to_string(),
-        })?;
+        let v = super::reader::parse_json(text, "ranges")?;
         let mut r = Reader::default();
         let keys = [
             "model",
@@ -56,7 +77,7 @@ impl RandomRanges {
         if model != "rigid_body" && model != "unicycle" {
             r.err(join(p, "model"), format!("must be `unicycle` or `rigid_body`, got `{model}`"));
         }
-        let pair = |r: &mut Reader, key: &str, default: [f64; 2]| -> [f64; 2] {
+        let pair = |r: &mut Reader, key: &str, default: [f64; 2], limit: &Limit| -> [f64; 2] {
             match m.get(key) {
                 None => default,
                 Some(v) => match r.vector(v, &join(p, key), &[2]) {
@@ -67,15 +88,20 @@ impl RandomRanges {
                                 format!("must be [lo, hi] with 0 < lo <= hi, got [{}, {}]", x[0], x[1]),
                             );
                         }
+                        for (k, x) in x.iter().enumerate() {
+                            if x.is_finite() && *x > 0.0 && !limit.contains(*x) {
+                                r.err(format!("{}[{k}]", join(p, key)), format!("must be in {limit}, got {x}"));
+                            }
+                        }
                         [x[0], x[1]]
                     }
                     None => default,
                 },
             }
         };
-        let agent_radius = pair(&mut r, "agent_radius", [0.3, 0.5]);
-        let obstacle_radius = pair(&mut r, "obstacle_radius", [0.5, 1.5]);
-        let sensing_factor = pair(&mut r, "sensing_factor", [2.0, 3.0]);
+        let agent_radius = pair(&mut r, "agent_radius", [0.3, 0.5], &limits::RADIUS);
+        let obstacle_radius = pair(&mut r, "obstacle_radius", [0.5, 1.5], &limits::RADIUS);
+        let sensing_factor = pair(&mut r, "sensing_factor", [2.0, 3.0], &SENSING_FACTOR);
         if sensing_factor[0] <= 1.0 {
             r.err(
                 join(p, "sensing_factor"),
@@ -86,7 +112,7 @@ impl RandomRanges {
         let out = RandomRanges {
             workspace_radius: r.f64_or(m, p, "workspace_radius", 10.0),
             input_bound: r.f64_or(m, p, "input_bound", default_bound),
-            max_tries: r.uint_or(m, p, "max_tries", 1000),
+            max_tries: r.count_or(m, p, "max_tries", 1000, 1..=MAX_TRIES),
             epsilon: r.f64_or(m, p, "epsilon", 0.01),
             duration: r.f64_or(m, p, "duration", 20.0),
             model,
@@ -94,18 +120,15 @@ impl RandomRanges {
             obstacle_radius,
             sensing_factor,
         };
-        for (key, x) in [
-            ("workspace_radius", out.workspace_radius),
-            ("input_bound", out.input_bound),
-            ("epsilon", out.epsilon),
-            ("duration", out.duration),
+        for (key, x, limit) in [
+            ("workspace_radius", out.workspace_radius, limits::RADIUS),
+            ("input_bound", out.input_bound, limits::INPUT_BOUND),
+            ("epsilon", out.epsilon, limits::EPSILON),
+            ("duration", out.duration, DURATION),
         ] {
-            if !(x > 0.0) {
-                r.err(join(p, key), format!("must be > 0, got {x}"));
+            if let Some(message) = limit.violation(x) {
+                r.err(join(p, key), message);
             }
-        }
-        if out.max_tries == 0 {
-            r.err(join(p, "max_tries"), "must be >= 1, got 0");
         }
         if r.issues.is_empty() {
             Ok(out)
@@ -115,20 +138,22 @@ impl RandomRanges {
     }
 }
 
-fn random_direction(rng: &mut Rng, planar: bool) -> [f64; 3] {
+/// A unit direction (in the plane for planar models); `None` after
+/// `MAX_DIRECTION_DRAWS` draws too close to 0 to normalise.
+fn random_direction(rng: &mut Rng, planar: bool) -> Option<[f64; 3]> {
     if planar {
         let a = rng.range(0.0, 2.0 * std::f64::consts::PI);
-        [a.cos(), a.sin(), 0.0]
-    } else {
-        let mut v = [0.0; 3];
-        loop {
-            rng.in_ball(3, 1.0, &mut v);
-            let n = crate::geometry::norm(v);
-            if n > 1e-3 {
-                return crate::geometry::scale(v, 1.0 / n);
-            }
+        return Some([a.cos(), a.sin(), 0.0]);
+    }
+    let mut v = [0.0; 3];
+    for _ in 0..MAX_DIRECTION_DRAWS {
+        rng.in_ball(3, 1.0, &mut v);
+        let n = crate::geometry::norm(v);
+        if n > 1e-3 {
+            return Some(crate::geometry::scale(v, 1.0 / n));
         }
     }
+    None
 }
 
 fn random_in_ball(rng: &mut Rng, planar: bool, radius: f64) -> [f64; 3] {
@@ -158,7 +183,7 @@ fn candidate(rng: &mut Rng, n_agents: usize, n_obstacles: usize, g: &RandomRange
             if lo >= hi {
                 return None;
             }
-            let p = add(rel[k], crate::geometry::scale(random_direction(rng, planar), rng.range(lo, hi)));
+            let p = add(rel[k], crate::geometry::scale(random_direction(rng, planar)?, rng.range(lo, hi)));
             if (0..i).all(|j| dist(p, rel[j]) >= radii[i] + radii[j] + eps + 0.05) {
                 placed = Some(p);
                 break;
@@ -173,7 +198,7 @@ fn candidate(rng: &mut Rng, n_agents: usize, n_obstacles: usize, g: &RandomRange
         return None;
     }
     let c0 = add(random_in_ball(rng, planar, 0.5 * rw - extent), [0.0; 3]);
-    let offset = crate::geometry::scale(random_direction(rng, planar), 0.5 * rw - extent - 1e-3);
+    let offset = crate::geometry::scale(random_direction(rng, planar)?, 0.5 * rw - extent - 1e-3);
     let c_start = if crate::geometry::norm(c0) > 0.0 { c0 } else { offset };
     let c_start = if crate::geometry::norm(c_start) < 0.25 * rw { offset } else { c_start };
     let c_goal = crate::geometry::scale(c_start, -1.0);
@@ -237,10 +262,16 @@ pub fn random_scenario(
     seed: u64,
     ranges: &RandomRanges,
 ) -> Result<Scenario, ConfigError> {
-    if n_agents < 2 {
+    if !(2..=MAX_RANDOM_COUNT).contains(&n_agents) {
         return Err(ConfigError::Invalid(vec![ConfigIssue {
             path: "n_agents".into(),
-            message: format!("must be >= 2 (the paper's N >= 2), got {n_agents}"),
+            message: format!("must be in 2..={MAX_RANDOM_COUNT} (the paper's N >= 2), got {n_agents}"),
+        }]));
+    }
+    if n_obstacles > MAX_RANDOM_COUNT {
+        return Err(ConfigError::Invalid(vec![ConfigIssue {
+            path: "n_obstacles".into(),
+            message: format!("must be in 0..={MAX_RANDOM_COUNT}, got {n_obstacles}"),
         }]));
     }
     let mut rng = Rng::new(seed);
@@ -291,5 +322,43 @@ mod tests {
         assert!(e.contains("no valid scenario") && e.contains("20 tries"), "{e}");
         let bad = RandomRanges::from_json_str(r#"{"agent_radius": [0.5, 0.1], "colour": 1}"#).unwrap_err().to_string();
         assert!(bad.contains("ranges.agent_radius") && bad.contains("ranges.colour"), "{bad}");
+    }
+
+    #[test]
+    fn max_tries_and_every_range_are_bounded_with_the_limit_in_the_message() {
+        let e = RandomRanges::from_json_str(r#"{"max_tries": 100001}"#).unwrap_err().to_string();
+        assert!(e.contains("ranges.max_tries: must be in 1..=100000, got 100001"), "{e}");
+        let e = RandomRanges::from_json_str(r#"{"max_tries": 18446744073709551615}"#).unwrap_err().to_string();
+        assert!(e.contains("ranges.max_tries"), "{e}");
+        assert_eq!(RandomRanges::from_json_str(r#"{"max_tries": 100000}"#).unwrap().max_tries, MAX_TRIES);
+        for (text, want) in [
+            (r#"{"workspace_radius": 1e308}"#, "ranges.workspace_radius: must be <= 100000 m"),
+            (r#"{"input_bound": 1e300}"#, "ranges.input_bound: must be <= 1000000"),
+            (r#"{"duration": 1e12}"#, "ranges.duration: must be <= 1000000 s"),
+            (r#"{"epsilon": 0}"#, "ranges.epsilon: must be > 0"),
+            (r#"{"agent_radius": [0.1, 1e300]}"#, "ranges.agent_radius[1]: must be in [0.001, 100000] m"),
+            (r#"{"sensing_factor": [2, 1e9]}"#, "ranges.sensing_factor[1]: must be in (1, 1000]"),
+            (r#"{"model": "unicycle", "model": "rigid_body"}"#, "ranges.model: duplicate key"),
+        ] {
+            let e = RandomRanges::from_json_str(text).unwrap_err().to_string();
+            assert!(e.contains(want), "{text}: {e}");
+        }
+        let g = RandomRanges::from_json_str("{}").unwrap();
+        let e = random_scenario(1001, 0, 0, &g).unwrap_err().to_string();
+        assert!(e.contains("n_agents: must be in 2..=1000"), "{e}");
+        let e = random_scenario(3, 1001, 0, &g).unwrap_err().to_string();
+        assert!(e.contains("n_obstacles: must be in 0..=1000"), "{e}");
+    }
+
+    #[test]
+    fn impossible_ranges_with_the_most_tries_return_an_error() {
+        // the agents cannot fit in the workspace: every try fails at once, and the
+        // generator stops after max_tries (here the upper bound) with a ConfigError
+        let g = RandomRanges::from_json_str(
+            r#"{"workspace_radius": 1.0, "agent_radius": [0.4, 0.45], "max_tries": 100000}"#,
+        )
+        .unwrap();
+        let e = random_scenario(6, 0, 3, &g).unwrap_err().to_string();
+        assert!(e.contains("no valid scenario") && e.contains("100000 tries"), "{e}");
     }
 }

@@ -1,11 +1,107 @@
 //! A JSON walker that records every problem with its field path, so that a config
-//! reports all of its violations at once (`agents[2].radius: must be > 0, got -1`).
+//! reports all of its violations at once (`agents[2].radius: must be > 0, got -1`), and
+//! the JSON text reader every config goes through ([`parse_json`]), which refuses a
+//! repeated key instead of keeping the last one as serde_json does.
 
+use std::cell::RefCell;
+use std::fmt;
 use std::ops::RangeInclusive;
 
+use serde::de::{DeserializeSeed, Deserializer, MapAccess, SeqAccess, Visitor};
 use serde_json::{Map, Value};
 
-use super::ConfigIssue;
+use super::{ConfigError, ConfigIssue};
+
+/// Parse JSON text into a value as `serde_json::from_str` does (the same numbers, the
+/// same maps), except that a key repeated in one object is an issue at that field's path
+/// (`agents[1].radius: duplicate key ...`; `root` prefixes the paths, as the config's
+/// reader does). A syntax error is `ConfigError::Syntax`.
+pub(crate) fn parse_json(text: &str, root: &str) -> Result<Value, ConfigError> {
+    let duplicates = RefCell::new(Vec::new());
+    let mut de = serde_json::Deserializer::from_str(text);
+    let value = ValueSeed { path: root.to_string(), duplicates: &duplicates }
+        .deserialize(&mut de)
+        .and_then(|v| de.end().map(|()| v))
+        .map_err(|e| ConfigError::Syntax { line: e.line(), column: e.column(), message: e.to_string() })?;
+    let duplicates = duplicates.into_inner();
+    if duplicates.is_empty() {
+        Ok(value)
+    } else {
+        Err(ConfigError::Invalid(duplicates))
+    }
+}
+
+/// Builds a `Value` while tracking the path of what it reads.
+struct ValueSeed<'a> {
+    path: String,
+    duplicates: &'a RefCell<Vec<ConfigIssue>>,
+}
+
+impl<'de> DeserializeSeed<'de> for ValueSeed<'_> {
+    type Value = Value;
+    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<Value, D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+impl<'de> Visitor<'de> for ValueSeed<'_> {
+    type Value = Value;
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("any JSON value")
+    }
+    fn visit_bool<E>(self, b: bool) -> Result<Value, E> {
+        Ok(Value::Bool(b))
+    }
+    fn visit_i64<E>(self, x: i64) -> Result<Value, E> {
+        Ok(Value::from(x))
+    }
+    fn visit_u64<E>(self, x: u64) -> Result<Value, E> {
+        Ok(Value::from(x))
+    }
+    fn visit_f64<E>(self, x: f64) -> Result<Value, E> {
+        Ok(serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number))
+    }
+    fn visit_str<E>(self, s: &str) -> Result<Value, E> {
+        Ok(Value::String(s.to_owned()))
+    }
+    fn visit_string<E>(self, s: String) -> Result<Value, E> {
+        Ok(Value::String(s))
+    }
+    fn visit_unit<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_none<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<Value, D::Error> {
+        self.deserialize(d)
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+        let mut out = Vec::new();
+        loop {
+            let seed = ValueSeed { path: index(&self.path, out.len()), duplicates: self.duplicates };
+            match seq.next_element_seed(seed)? {
+                Some(v) => out.push(v),
+                None => return Ok(Value::Array(out)),
+            }
+        }
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Value, A::Error> {
+        let mut out = Map::new();
+        while let Some(key) = map.next_key::<String>()? {
+            let path = join(&self.path, &key);
+            let v = map.next_value_seed(ValueSeed { path: path.clone(), duplicates: self.duplicates })?;
+            if out.insert(key, v).is_some() {
+                self.duplicates.borrow_mut().push(ConfigIssue {
+                    path,
+                    message: "duplicate key: a key may appear once per object (which value was meant is ambiguous)"
+                        .into(),
+                });
+            }
+        }
+        Ok(Value::Object(out))
+    }
+}
 
 pub(crate) type Obj = Map<String, Value>;
 
@@ -121,11 +217,12 @@ impl Reader {
         }
     }
 
-    /// Optional number that must be > 0 (reported, and the default used, otherwise).
-    pub fn positive_or(&mut self, m: &Obj, path: &str, key: &str, default: f64) -> f64 {
+    /// Optional number with a default that must lie in `limit`: a value outside it is
+    /// reported with the limit and the default is returned (never clamped).
+    pub fn limited_or(&mut self, m: &Obj, path: &str, key: &str, default: f64, limit: &super::limits::Limit) -> f64 {
         let x = self.f64_or(m, path, key, default);
-        if x <= 0.0 {
-            self.err(join(path, key), format!("must be > 0, got {x}"));
+        if let Some(message) = limit.violation(x) {
+            self.err(join(path, key), message);
             return default;
         }
         x
@@ -233,6 +330,19 @@ impl Reader {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn repeated_keys_are_issues_at_their_paths_and_values_match_serde_json() {
+        let text = r#"{"a": 1, "b": {"c": [1, {"d": 2, "d": 3}], "c": 0}, "a": 2.5}"#;
+        let ConfigError::Invalid(issues) = parse_json(text, "").unwrap_err() else { panic!("not Invalid") };
+        let paths: Vec<&str> = issues.iter().map(|i| i.path.as_str()).collect();
+        assert_eq!(paths, ["b.c[1].d", "b.c", "a"]);
+        assert!(issues[0].message.contains("duplicate key"));
+        let ok = r#"{"x": [1, -2, 3.5, 1e300, null, true, "s", {"y": {}}], "z": 18446744073709551615}"#;
+        assert_eq!(parse_json(ok, "").unwrap(), serde_json::from_str::<Value>(ok).unwrap());
+        assert!(matches!(parse_json("{\"a\": 1} x", ""), Err(ConfigError::Syntax { .. })));
+        assert!(matches!(parse_json("{\"a\": }", ""), Err(ConfigError::Syntax { line: 1, .. })));
+    }
 
     #[test]
     fn suggests_close_names_only() {

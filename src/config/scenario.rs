@@ -1,4 +1,6 @@
-//! The scenario data model and its parser. Units are SI, angles radians.
+//! The scenario data model and its parser. Units are SI, angles radians. Each field's
+//! doc gives its unit, default and range (`limits.rs` holds the ranges; `validate.rs`
+//! checks them).
 
 use serde_json::{json, Value};
 
@@ -8,14 +10,18 @@ use crate::dynamics::{Dynamics, DynamicsModel, RigidBody, Unicycle};
 /// The spherical workspace B(p_W, r_W).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Workspace {
+    /// p_W [m]; default [0, 0, 0]; each coordinate in [`limits::COORDINATE`](super::limits::COORDINATE) (±1e5 m).
     pub center: [f64; 3],
+    /// r_W [m]; required; in [`limits::RADIUS`](super::limits::RADIUS) ([1e-3, 1e5] m).
     pub radius: f64,
 }
 
 /// A static spherical obstacle B(p_O, r_O), unknown a priori to the agents.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Obstacle {
+    /// p_O [m] (2 or 3 entries); required; each coordinate in [`limits::COORDINATE`](super::limits::COORDINATE).
     pub center: [f64; 3],
+    /// r_O [m]; required; in [`limits::RADIUS`](super::limits::RADIUS) ([1e-3, 1e5] m).
     pub radius: f64,
 }
 
@@ -25,18 +31,26 @@ pub struct Obstacle {
 pub enum Disturbance {
     None,
     /// w(t) = amplitude · sin(frequency · t + phase) · direction (the paper's model).
+    /// In the units of the model's w ([`Dynamics::disturbance_dim`]); sup ‖w‖ =
+    /// |amplitude| · ‖direction‖ must lie in [`limits::DISTURBANCE`](super::limits::DISTURBANCE) ([0, 1e6]).
     Sinusoidal {
+        /// Required; in [0, 1e6].
         amplitude: f64,
+        /// [rad/s]; default 1; in [`limits::FREQUENCY`](super::limits::FREQUENCY) ([0, 1e6] rad/s).
         frequency: f64,
+        /// [rad]; default 0; in [`limits::ANGLE`](super::limits::ANGLE) (±1e3 rad).
         phase: f64,
+        /// Required; one entry per disturbance component, each in ±1e6.
         direction: Vec<f64>,
     },
     /// w drawn uniformly in the ball ‖w‖ ≤ bound, redrawn every physics substep, seeded.
     Uniform {
+        /// Required; in [`limits::DISTURBANCE`](super::limits::DISTURBANCE) ([0, 1e6]).
         bound: f64,
     },
     /// w(t) = value.
     Constant {
+        /// Required; one entry per component, each in ±1e6, ‖value‖ <= 1e6.
         value: Vec<f64>,
     },
 }
@@ -69,13 +83,16 @@ impl Disturbance {
 /// Differences between the plant (Rapier) and the nominal model (rigid bodies only).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Mismatch {
-    /// True mass = mass_scale × nominal mass.
+    /// True mass = mass_scale × nominal mass; default 1; in [`limits::MISMATCH_SCALE`](super::limits::MISMATCH_SCALE)
+    /// ([1e-3, 1e3]).
     pub mass_scale: f64,
-    /// True principal inertia = inertia_scale × nominal inertia.
+    /// True principal inertia = inertia_scale × nominal inertia; default 1; in
+    /// [1e-3, 1e3].
     pub inertia_scale: f64,
-    /// Unmodelled linear damping [1/s] (Rapier's linear damping).
+    /// Unmodelled linear damping [1/s] (Rapier's linear damping); default 0; in
+    /// [`limits::DAMPING`](super::limits::DAMPING) ([0, 1e3] 1/s).
     pub linear_damping: f64,
-    /// Unmodelled angular damping [1/s].
+    /// Unmodelled angular damping [1/s]; default 0; in [0, 1e3] 1/s.
     pub angular_damping: f64,
 }
 
@@ -88,19 +105,26 @@ impl Default for Mismatch {
 /// One agent: a sphere B(p_i, r_i) with its sensing, dynamics and task.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AgentConfig {
+    /// Default `agent_<i>`; unique.
     pub name: String,
-    /// r_i [m].
+    /// r_i [m]; default 0.5; in [`limits::RADIUS`](super::limits::RADIUS) ([1e-3, 1e5] m) and < r_W.
     pub radius: f64,
-    /// d_i [m]: agents closer than this are sensed (R_i(t)).
+    /// d_i [m]: agents closer than this are sensed (R_i(t)); default 4 r_i; in
+    /// [`limits::RANGE`](super::limits::RANGE) ((0, 2e5] m) and > max_ij (r_i + r_j) (Assumption 2).
     pub sensing_range: f64,
-    /// b_i [m]: obstacle surface points closer than this are sensed.
+    /// b_i [m]: obstacle surface points closer than this are sensed; default 8 r_i; in
+    /// (0, 2e5] m and > r_i.
     pub detection_range: f64,
+    /// Default a rigid body of 1 kg (mass in [`limits::MASS`](super::limits::MASS) [1e-3, 1e6] kg, inertia
+    /// default 2/5 m r² in [`limits::INERTIA`](super::limits::INERTIA) [1e-12, 1e18] kg·m², gravity default 0
+    /// with each component in [`limits::GRAVITY`](super::limits::GRAVITY) ±1e3 m/s²).
     pub dynamics: DynamicsModel,
-    /// ū_i: ‖u‖ ≤ ū_i.
+    /// ū_i: ‖u‖ ≤ ū_i; default 10; in [`limits::INPUT_BOUND`](super::limits::INPUT_BOUND) ((0, 1e6]).
     pub input_bound: f64,
-    /// Full initial state z_i(0) in the paper's coordinates.
+    /// Full initial state z_i(0) in the paper's coordinates; required. Positions inside
+    /// the workspace (Definition 1), headings/roll/yaw in [`limits::ANGLE`](super::limits::ANGLE) (±1e3 rad).
     pub initial: Vec<f64>,
-    /// Full desired state z_i,des (velocities zero).
+    /// Full desired state z_i,des (velocities zero); required; the same ranges.
     pub goal: Vec<f64>,
     /// Per-agent disturbance; `None` uses the scenario's.
     pub disturbance: Option<Disturbance>,
@@ -110,8 +134,9 @@ pub struct AgentConfig {
 /// Control sampling and physics resolution.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Timing {
-    /// h [s]: inputs are held constant over one control period (zero-order hold); > 0,
-    /// default 0.1. A controller bound to the scenario runs at this period.
+    /// h [s]: inputs are held constant over one control period (zero-order hold); in
+    /// [`limits::CONTROL_PERIOD`](super::limits::CONTROL_PERIOD) ([1e-4, 10] s), default 0.1. A controller bound to the
+    /// scenario runs at this period.
     pub control_period: f64,
     /// Physics substeps per control period (safety metrics are evaluated at each); in
     /// 1..=[`MAX_SUBSTEPS`], default 10.
@@ -127,13 +152,17 @@ pub const MAX_SUBSTEPS: u64 = 1000;
 #[derive(Clone, Debug, PartialEq)]
 pub struct Episode {
     /// Episode duration [s]; the number of control steps is duration / h rounded, so it
-    /// must be at least h / 2 (one step); default 10.
+    /// must be at least h / 2 (one step) and at most [`limits::MAX_EPISODE_STEPS`](super::limits::MAX_EPISODE_STEPS) (10⁷)
+    /// steps; default 10.
     pub duration: f64,
-    /// ‖p − p_des‖ tolerance [m] for "goal reached".
+    /// ‖p − p_des‖ tolerance [m] for "goal reached"; default 0.1; in
+    /// [`limits::POSITION_TOLERANCE`](super::limits::POSITION_TOLERANCE) ((0, 1e5] m).
     pub goal_position_tolerance: f64,
-    /// Max wrapped angle error [rad] for "goal reached".
+    /// Max wrapped angle error [rad] for "goal reached"; default 0.1; in
+    /// [`limits::ANGLE_TOLERANCE`](super::limits::ANGLE_TOLERANCE) ((0, π] rad).
     pub goal_angle_tolerance: f64,
-    /// Max speed ‖ṗ‖ [m/s] for "goal reached" (rigid bodies).
+    /// Max speed ‖ṗ‖ [m/s] for "goal reached" (rigid bodies); default 0.1; in
+    /// [`limits::SPEED_TOLERANCE`](super::limits::SPEED_TOLERANCE) ((0, 1e5] m/s).
     pub goal_speed_tolerance: f64,
 }
 
@@ -144,7 +173,7 @@ pub struct Sensing {
     /// a Fibonacci sphere otherwise); in 1..=[`MAX_RAYS`], default 64.
     pub rays: u32,
     /// Standard deviation [m] of isotropic Gaussian noise added to each sensed point;
-    /// >= 0, default 0.
+    /// in [`limits::NOISE`](super::limits::NOISE) ([0, 1e5] m), default 0.
     pub noise_std: f64,
     /// Sensed points kept per agent and obstacle for rendering (the fit uses all); in
     /// 1..=[`MAX_KEPT_POINTS`], default 256.
@@ -164,12 +193,13 @@ pub const MAX_KEPT_POINTS: u64 = 10_000;
 pub struct Scenario {
     pub name: String,
     pub description: String,
-    /// Default seed for `reset()` without a seed.
+    /// Default seed for `reset()` without a seed; any u64, default 0.
     pub seed: u64,
     pub workspace: Workspace,
     pub obstacles: Vec<Obstacle>,
     pub agents: Vec<AgentConfig>,
-    /// ε > 0, the margin of the constraint set Z_i.
+    /// ε [m], the margin of the constraint set Z_i; default 0.01; in
+    /// [`limits::EPSILON`](super::limits::EPSILON) ((0, 1e5] m).
     pub epsilon: f64,
     pub disturbance: Disturbance,
     pub timing: Timing,

@@ -3,28 +3,31 @@
 
 use std::f64::consts::FRAC_PI_2;
 
+use super::limits::{self, Limit};
 use super::reader::{index, join, Reader};
 use super::scenario::{Disturbance, Scenario};
 use crate::geometry::dist;
 
-fn positive(r: &mut Reader, path: String, x: f64) {
-    if !(x > 0.0) {
-        r.err(path, format!("must be > 0, got {x}"));
+fn check(r: &mut Reader, path: impl Into<String>, x: f64, limit: &Limit) {
+    if let Some(message) = limit.violation(x) {
+        r.err(path, message);
     }
 }
 
-fn non_negative(r: &mut Reader, path: String, x: f64) {
-    if !(x >= 0.0) {
-        r.err(path, format!("must be >= 0, got {x}"));
+fn check_each(r: &mut Reader, path: &str, xs: &[f64], limit: &Limit) {
+    for (k, x) in xs.iter().enumerate() {
+        check(r, index(path, k), *x, limit);
     }
 }
 
 fn check_disturbance(r: &mut Reader, path: &str, d: &Disturbance, dim: usize, model: &str) {
     match d {
         Disturbance::None => {}
-        Disturbance::Sinusoidal { amplitude, frequency, direction, .. } => {
-            non_negative(r, join(path, "amplitude"), *amplitude);
-            non_negative(r, join(path, "frequency"), *frequency);
+        Disturbance::Sinusoidal { amplitude, frequency, phase, direction } => {
+            check(r, join(path, "amplitude"), *amplitude, &limits::DISTURBANCE);
+            check(r, join(path, "frequency"), *frequency, &limits::FREQUENCY);
+            check(r, join(path, "phase"), *phase, &limits::ANGLE);
+            check_each(r, &join(path, "direction"), direction, &limits::DISTURBANCE_COMPONENT);
             if direction.len() != dim {
                 r.err(
                     join(path, "direction"),
@@ -32,8 +35,9 @@ fn check_disturbance(r: &mut Reader, path: &str, d: &Disturbance, dim: usize, mo
                 );
             }
         }
-        Disturbance::Uniform { bound } => non_negative(r, join(path, "bound"), *bound),
+        Disturbance::Uniform { bound } => check(r, join(path, "bound"), *bound, &limits::DISTURBANCE),
         Disturbance::Constant { value } => {
+            check_each(r, &join(path, "value"), value, &limits::DISTURBANCE_COMPONENT);
             if value.len() != dim {
                 r.err(
                     join(path, "value"),
@@ -42,15 +46,53 @@ fn check_disturbance(r: &mut Reader, path: &str, d: &Disturbance, dim: usize, mo
             }
         }
     }
+    // sup_t ‖w(t)‖ itself (amplitude · ‖direction‖ may exceed the limit of either factor)
+    let bound = d.bound();
+    if !matches!(d, Disturbance::Uniform { .. }) && !limits::DISTURBANCE.contains(bound) {
+        r.err(path, format!("sup_t ‖w(t)‖ = {bound} must be <= {}", limits::DISTURBANCE.hi));
+    }
+}
+
+/// The memory a world of this scenario would hold, refused above the limit.
+fn check_memory(r: &mut Reader, s: &Scenario) {
+    let (bytes, field) = s.memory_estimate();
+    if bytes > limits::MEMORY_LIMIT_BYTES as f64 {
+        r.err(
+            field,
+            format!(
+                "the world would hold about {} ({} agents, {} obstacles, {} rays, {} kept points), above the limit of {} \
+                 (config::limits::MEMORY_LIMIT_BYTES)",
+                limits::gib(bytes),
+                s.n_agents(),
+                s.obstacles.len(),
+                s.sensing.rays,
+                s.sensing.max_points,
+                limits::gib(limits::MEMORY_LIMIT_BYTES as f64)
+            ),
+        );
+    }
 }
 
 pub(super) fn validate(r: &mut Reader, s: &Scenario) {
     let eps = s.epsilon;
-    positive(r, "epsilon".into(), eps);
-    positive(r, "workspace.radius".into(), s.workspace.radius);
-    positive(r, "timing.control_period".into(), s.timing.control_period);
-    positive(r, "episode.duration".into(), s.episode.duration);
+    check(r, "epsilon", eps, &limits::EPSILON);
+    check(r, "workspace.radius", s.workspace.radius, &limits::RADIUS);
+    check_each(r, "workspace.center", &s.workspace.center, &limits::COORDINATE);
+    check(r, "timing.control_period", s.timing.control_period, &limits::CONTROL_PERIOD);
+    if !(s.episode.duration > 0.0) {
+        r.err("episode.duration", format!("must be > 0, got {}", s.episode.duration));
+    }
     let (duration, h) = (s.episode.duration, s.timing.control_period);
+    if limits::CONTROL_PERIOD.contains(h) && duration / h > limits::MAX_EPISODE_STEPS {
+        r.err(
+            "episode.duration",
+            format!(
+                "must be at most {} control steps of timing.control_period = {h} s ({} s), got {duration}",
+                limits::MAX_EPISODE_STEPS,
+                limits::MAX_EPISODE_STEPS * h
+            ),
+        );
+    }
     if duration > 0.0 && h > 0.0 && (duration / h).round() < 1.0 {
         r.err(
             "episode.duration",
@@ -60,13 +102,15 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
             ),
         );
     }
-    positive(r, "episode.goal_position_tolerance".into(), s.episode.goal_position_tolerance);
-    positive(r, "episode.goal_angle_tolerance".into(), s.episode.goal_angle_tolerance);
-    positive(r, "episode.goal_speed_tolerance".into(), s.episode.goal_speed_tolerance);
-    non_negative(r, "sensing.noise_std".into(), s.sensing.noise_std);
+    check(r, "episode.goal_position_tolerance", s.episode.goal_position_tolerance, &limits::POSITION_TOLERANCE);
+    check(r, "episode.goal_angle_tolerance", s.episode.goal_angle_tolerance, &limits::ANGLE_TOLERANCE);
+    check(r, "episode.goal_speed_tolerance", s.episode.goal_speed_tolerance, &limits::SPEED_TOLERANCE);
+    check(r, "sensing.noise_std", s.sensing.noise_std, &limits::NOISE);
     for (l, o) in s.obstacles.iter().enumerate() {
-        positive(r, join(&index("obstacles", l), "radius"), o.radius);
+        check(r, join(&index("obstacles", l), "radius"), o.radius, &limits::RADIUS);
+        check_each(r, &join(&index("obstacles", l), "center"), &o.center, &limits::COORDINATE);
     }
+    check_memory(r, s);
     if s.agents.is_empty() {
         r.err("agents", "must contain at least 2 agents (the paper's N >= 2), got 0");
         return;
@@ -106,8 +150,16 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
                 ),
             );
         }
-        positive(r, join(&p, "radius"), a.radius);
-        positive(r, join(&p, "input_bound"), a.input_bound);
+        check(r, join(&p, "radius"), a.radius, &limits::RADIUS);
+        check(r, join(&p, "input_bound"), a.input_bound, &limits::INPUT_BOUND);
+        check(r, join(&p, "sensing_range"), a.sensing_range, &limits::RANGE);
+        check(r, join(&p, "detection_range"), a.detection_range, &limits::RANGE);
+        for key in ["initial", "goal"] {
+            let z = if key == "initial" { &a.initial } else { &a.goal };
+            for &k in m.wrapped_angle_indices() {
+                check(r, index(&join(&p, key), k), z[k], &limits::ANGLE);
+            }
+        }
         if a.radius >= s.workspace.radius {
             r.err(join(&p, "radius"), format!("r_i = {} must be < r_W = {}", a.radius, s.workspace.radius));
         }
@@ -122,14 +174,14 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
         }
         if let crate::dynamics::DynamicsModel::RigidBody(rb) = &a.dynamics {
             let dp = join(&p, "dynamics");
-            positive(r, join(&dp, "mass"), rb.mass);
-            for k in 0..3 {
-                positive(r, index(&join(&dp, "inertia"), k), rb.inertia[k]);
-            }
-            positive(r, join(&join(&p, "mismatch"), "mass_scale"), a.mismatch.mass_scale);
-            positive(r, join(&join(&p, "mismatch"), "inertia_scale"), a.mismatch.inertia_scale);
-            non_negative(r, join(&join(&p, "mismatch"), "linear_damping"), a.mismatch.linear_damping);
-            non_negative(r, join(&join(&p, "mismatch"), "angular_damping"), a.mismatch.angular_damping);
+            check(r, join(&dp, "mass"), rb.mass, &limits::MASS);
+            check_each(r, &join(&dp, "inertia"), &rb.inertia, &limits::INERTIA);
+            check_each(r, &join(&dp, "gravity"), &rb.gravity, &limits::GRAVITY);
+            let mp = join(&p, "mismatch");
+            check(r, join(&mp, "mass_scale"), a.mismatch.mass_scale, &limits::MISMATCH_SCALE);
+            check(r, join(&mp, "inertia_scale"), a.mismatch.inertia_scale, &limits::MISMATCH_SCALE);
+            check(r, join(&mp, "linear_damping"), a.mismatch.linear_damping, &limits::DAMPING);
+            check(r, join(&mp, "angular_damping"), a.mismatch.angular_damping, &limits::DAMPING);
             // Assumption 3: v(0) = 0; desired velocities are zero by the paper's choice.
             if a.initial[6..].iter().any(|&v| v != 0.0) {
                 r.err(join(&p, "initial"), "initial velocities must be 0 (Assumption 3: v_i(0) = 0)");

@@ -69,6 +69,13 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
         false
     }
 
+    /// The last resort of a controller without a finite plan: an input that brings the
+    /// agent to rest, with ‖u‖ ≤ `input_bound`, from `state` and the hold input `hold`
+    /// (u_eq). The default, for kinematic models, is u = 0: zero speed, no turning.
+    fn safe_stop_input(&self, _state: &[f64], _hold: &[f64], _input_bound: f64, u: &mut [f64]) {
+        u.iter_mut().for_each(|x| *x = 0.0);
+    }
+
     /// Position p as a 3-vector (z = 0 for planar models).
     fn position(&self, z: &[f64]) -> [f64; 3] {
         let idx = self.position_indices();

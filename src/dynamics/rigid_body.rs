@@ -37,6 +37,24 @@ impl Dynamics for RigidBody {
     fn name(&self) -> &'static str {
         "rigid_body"
     }
+
+    /// Brake: the hold input (gravity compensation) minus the full bound along the
+    /// velocities [ṗ, ω], projected onto ‖u‖ ≤ ū; the hold input alone at rest or when
+    /// the velocities are not finite.
+    fn safe_stop_input(&self, state: &[f64], hold: &[f64], input_bound: f64, u: &mut [f64]) {
+        u.copy_from_slice(hold);
+        let vel = &state[6..12];
+        let speed = crate::linalg::norm(vel);
+        if speed.is_finite() && speed > 0.0 {
+            for (x, v) in u.iter_mut().zip(vel) {
+                *x -= input_bound * (v / speed);
+            }
+        }
+        if !u.iter().all(|x| x.is_finite()) {
+            u.iter_mut().for_each(|x| *x = 0.0);
+        }
+        crate::linalg::project_onto_ball(u, input_bound);
+    }
     fn n_state(&self) -> usize {
         12
     }

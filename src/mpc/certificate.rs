@@ -6,7 +6,7 @@
 use nalgebra::DMatrix;
 use serde::Serialize;
 
-use super::config::{Constant, ControllerConfig, Horizon, TerminalWeight};
+use super::config::{Constant, ControllerConfig, Horizon, TerminalWeight, MAX_GROWTH_EXPONENT};
 use super::terminal::{discrete_lqr, equilibrium_input, linearise_at_goal, Lqr};
 use super::tube::{largest_admissible_disturbance, TighteningProfile};
 use super::MpcError;
@@ -122,14 +122,16 @@ fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
     (0..m.nrows()).map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect()).collect()
 }
 
-/// Sampled max of ‖∂f/∂z‖₂ over the constraint set × input set (an estimate, not a bound).
+/// Sampled max of ‖∂f/∂z‖₂ over the constraint set × input set (an estimate, not a bound),
+/// or why there is none (a sampled Jacobian that is not finite, or an SVD that does not
+/// converge within `linalg::MAX_DECOMPOSITION_ITERATIONS`).
 pub fn estimate_lipschitz_g(
     model: &dyn Dynamics,
     input_bound: f64,
     cfg: &ControllerConfig,
     epsilon: f64,
     seed: u64,
-) -> f64 {
+) -> Result<f64, String> {
     let n = model.n_state();
     let m = model.n_input();
     let mut rng = Rng::derive(seed, 0x4C47);
@@ -155,10 +157,27 @@ pub fn estimate_lipschitz_g(
         }
         rng.in_ball(m, input_bound, &mut u);
         model.jacobians(&z, &u, &mut a, &mut b);
-        let norm = DMatrix::from_row_slice(n, n, &a).singular_values().max();
-        worst = worst.max(norm);
+        let Some(sv) = crate::linalg::singular_values(&DMatrix::from_row_slice(n, n, &a)) else {
+            return Err(format!(
+                "the sampled ∂f/∂z at z = {z:?} is not finite or its SVD does not converge (theory.speed_max = {}, \
+                 theory.rate_max = {})",
+                cfg.theory.speed_max, cfg.theory.rate_max
+            ));
+        };
+        worst = worst.max(sv.max());
     }
-    worst
+    Ok(worst)
+}
+
+/// λ_max and λ_min of a symmetric P, or the design error saying why there are none.
+fn eigen_range(p: &DMatrix<f64>, agent: usize) -> Result<(f64, f64), MpcError> {
+    match crate::linalg::symmetric_eigenvalues(p) {
+        Some(ev) => Ok((ev.max(), ev.min())),
+        None => Err(MpcError::Design {
+            agent,
+            message: "the terminal weight P is not finite or its eigenvalues do not converge".into(),
+        }),
+    }
 }
 
 /// The controller's design constants for agent `agent` of `scenario`.
@@ -174,6 +193,12 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
 
     let u_eq = equilibrium_input(model, &a.goal).unwrap_or_else(|| vec![0.0; model.n_input()]);
     let lin = linearise_at_goal(model, &a.goal, &u_eq, h, cfg.intersample_points);
+    if !lin.a.iter().chain(lin.b.iter()).all(|x| x.is_finite()) {
+        return Err(MpcError::Design {
+            agent,
+            message: "the sampled model's linearisation at the goal is not finite".into(),
+        });
+    }
     let lqr = discrete_lqr(&lin, &(&q * h), &(&r * h));
     let (lqr_summary, lqr_p, lqr_k) = match &lqr {
         Lqr::Stabilizing { p, k, spectral_radius, iterations } => (
@@ -213,13 +238,24 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
     let (lipschitz_g, lipschitz_g_source) = match cfg.theory.lipschitz_g {
         Constant::User(x) => (x, "user".to_string()),
         Constant::Estimate => (
-            estimate_lipschitz_g(model, a.input_bound, cfg, scenario.epsilon, scenario.seed),
+            estimate_lipschitz_g(model, a.input_bound, cfg, scenario.epsilon, scenario.seed)
+                .map_err(|message| MpcError::Design { agent, message })?,
             format!(
                 "estimate: max of ‖∂f/∂z‖₂ over {} sampled states/inputs (|θ| ≤ 1 rad, speeds ≤ {}, rates ≤ {})",
                 cfg.theory.samples, cfg.theory.speed_max, cfg.theory.rate_max
             ),
         ),
     };
+    // ρ(s) = (w̄/L_g)(e^{L_g s} − 1) must stay finite over the horizon
+    if lipschitz_g * tp > MAX_GROWTH_EXPONENT {
+        return Err(MpcError::Design {
+            agent,
+            message: format!(
+                "L_g · T_p = {lipschitz_g:.4e} · {tp} exceeds {MAX_GROWTH_EXPONENT}: the tube radius e^(L_g T_p) overflows \
+                 (L_g {lipschitz_g_source}); give theory.lipschitz_g or lower theory.speed_max / theory.rate_max"
+            ),
+        });
+    }
     let (disturbance_bound, disturbance_bound_source) = match cfg.theory.disturbance_bound {
         Some(w) => (w, "user (theory.disturbance_bound)".to_string()),
         None => (scenario.disturbance_of(agent).bound(), "scenario: sup_t ‖w(t)‖".to_string()),
@@ -236,8 +272,7 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
         }
         _ => (None, "not available (no terminal feedback κ and no user value)".to_string()),
     };
-    let lambda_max = p.symmetric_eigenvalues().max();
-    let lambda_min = p.symmetric_eigenvalues().min();
+    let (lambda_max, lambda_min) = eigen_range(&p, agent)?;
     let (lipschitz_v, lipschitz_v_source) = match (cfg.theory.lipschitz_v, eps_psi) {
         (Constant::User(x), _) => (Some(x), "user".to_string()),
         (Constant::Estimate, Some(e)) => (
@@ -304,7 +339,8 @@ fn level_set_psi(
     let Some(p_inv) = p.clone().try_inverse() else { return 0.0 };
     let ueq_norm = u_eq.iter().map(|x| x * x).sum::<f64>().sqrt();
     let kpk = k * &p_inv * k.transpose();
-    let sigma2 = kpk.symmetric_eigenvalues().max().max(1e-300);
+    let Some(ev) = crate::linalg::symmetric_eigenvalues(&kpk) else { return 0.0 };
+    let sigma2 = ev.max().max(1e-300);
     let mut c = ((a.input_bound - ueq_norm).max(0.0)).powi(2) / sigma2;
     // Position deviation on the ellipsoid: sqrt(c λ_max(E_p P⁻¹ E_pᵀ)).
     let pidx = model.position_indices();
@@ -314,7 +350,8 @@ fn level_set_psi(
             pp[(r, s)] = p_inv[(i, j)];
         }
     }
-    let lpp = pp.symmetric_eigenvalues().max().max(1e-300);
+    let Some(ev) = crate::linalg::symmetric_eigenvalues(&pp) else { return 0.0 };
+    let lpp = ev.max().max(1e-300);
     let eps = scenario.epsilon;
     let g = model.position(&a.goal);
     let mut margins = Vec::new();
@@ -435,8 +472,7 @@ pub fn certify(scenario: &Scenario, cfg: &ControllerConfig) -> Result<Certificat
             }
             _ => (None, None),
         };
-        let ev = d.p.symmetric_eigenvalues();
-        let (lmax, lmin) = (ev.max(), ev.min());
+        let (lmax, lmin) = eigen_range(&d.p, i)?;
         agents.push(AgentCertificate {
             agent: i,
             name: a.name.clone(),

@@ -49,7 +49,7 @@ pub fn equilibrium_input(model: &dyn Dynamics, z_goal: &[f64]) -> Option<Vec<f64
     model.jacobians(z_goal, &u0, &mut a, &mut b);
     let bm = DMatrix::from_row_slice(n, m, &b);
     let rhs = -DMatrix::from_column_slice(n, 1, &f0);
-    let svd = bm.clone().svd(true, true);
+    let svd = crate::linalg::svd(bm, true, true)?;
     let u = svd.solve(&rhs, 1e-12).ok()?;
     let mut f = vec![0.0; n];
     let uv: Vec<f64> = u.iter().copied().collect();
@@ -89,9 +89,14 @@ pub fn linearise_at_goal(
         ctrb.view_mut((0, i * m), (n, m)).copy_from(&blk);
         blk = &a * &blk;
     }
-    let sv = ctrb.singular_values();
-    let smax = sv.max();
-    let controllability_rank = sv.iter().filter(|s| **s > 1e-9 * smax.max(1e-300)).count();
+    // rank 0 when the SVD has no answer (a non-finite linearisation: the design refuses it)
+    let controllability_rank = match crate::linalg::singular_values(&ctrb) {
+        Some(sv) => {
+            let smax = sv.max();
+            sv.iter().filter(|s| **s > 1e-9 * smax.max(1e-300)).count()
+        }
+        None => 0,
+    };
     GoalLinearisation { a, b, u_eq: u_eq.to_vec(), controllability_rank }
 }
 
@@ -143,7 +148,15 @@ pub fn unstabilizable_mode(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Option<(nalgeb
                 m[(i, n + j)] = Complex::new(b[(i, j)], 0.0);
             }
         }
-        let rank = m.svd(false, false).singular_values.iter().filter(|&&s| s > 1e-9 * scale).count();
+        // bounded like the Schur form above (the same tolerance as nalgebra's `svd`)
+        let svd = nalgebra::linalg::SVD::try_new(
+            m,
+            false,
+            false,
+            5.0 * f64::EPSILON,
+            crate::linalg::MAX_DECOMPOSITION_ITERATIONS,
+        )?;
+        let rank = svd.singular_values.iter().filter(|&&s| s > 1e-9 * scale).count();
         if rank < n {
             return Some((*lambda, rank));
         }

@@ -8,7 +8,7 @@ use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 
 use super::config::PyConfig;
 use super::convert::json_to_py;
-use super::errors::{action_error, config_error, internal_error};
+use super::errors::{action_error, config_error, internal_error, step_error};
 use super::world::PyWorld;
 use crate::safety::{kind_names, KINDS};
 use crate::task::{Batch, StepOut, Task, TaskSettings};
@@ -200,7 +200,7 @@ impl PyTask {
         let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| task.step(inner, &flat))));
         match r {
             Ok(Ok(o)) => step_out_to_py(py, o, n, m, d),
-            Ok(Err(e)) => Err(action_error(py, e.to_string())),
+            Ok(Err(e)) => Err(step_error(py, &e)),
             Err(_) => Err(internal_error(py, "internal error in Task.step".into())),
         }
     }
@@ -235,7 +235,7 @@ impl PyTask {
         });
         match r {
             Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(action_error(py, e.to_string())),
+            Ok(Err(e)) => return Err(step_error(py, &e)),
             Err(_) => return Err(internal_error(py, "internal error in Task.step".into())),
         }
         let o = self.inner.last_out();
@@ -405,7 +405,7 @@ impl PyBatch {
         let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| b.step(&flat))));
         let o = match r {
             Ok(Ok(o)) => o,
-            Ok(Err(e)) => return Err(action_error(py, e.to_string())),
+            Ok(Err(e)) => return Err(step_error(py, &e)),
             Err(p) => {
                 let msg = p.downcast_ref::<String>().cloned().unwrap_or_else(|| "unknown panic".into());
                 return Err(internal_error(py, format!("internal error in Batch.step: {msg}")));

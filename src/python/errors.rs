@@ -8,11 +8,13 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyList, PyTuple, PyType};
 
 use crate::config::ConfigError;
+use crate::world::ActionError;
 
 static SWARMPC_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static CONFIG_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static ACTION_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static SOLVER_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static NUMERICAL_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static INTERNAL_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
 fn make_type(py: Python<'_>, name: &str, doc: &str, bases: Vec<Bound<'_, PyAny>>) -> PyResult<Py<PyType>> {
@@ -53,6 +55,11 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "ValueError",
     )?;
     let solver = sub("SolverError", "An optimisation solver failed in a way the caller must handle.", "RuntimeError")?;
+    let numerical = sub(
+        "NumericalError",
+        "The world produced a non-finite state (named agent); it stopped there and needs reset().",
+        "ArithmeticError",
+    )?;
     let internal =
         sub("InternalError", "A broken invariant inside the core (a bug: please report it).", "RuntimeError")?;
     for (name, t) in [
@@ -60,6 +67,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         ("ConfigError", &config),
         ("ActionError", &action),
         ("SolverError", &solver),
+        ("NumericalError", &numerical),
         ("InternalError", &internal),
     ] {
         m.add(name, t.bind(py))?;
@@ -68,6 +76,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let _ = CONFIG_ERROR.set(py, config);
     let _ = ACTION_ERROR.set(py, action);
     let _ = SOLVER_ERROR.set(py, solver);
+    let _ = NUMERICAL_ERROR.set(py, numerical);
     let _ = INTERNAL_ERROR.set(py, internal);
     Ok(())
 }
@@ -94,6 +103,14 @@ pub fn config_error(py: Python<'_>, e: &ConfigError) -> PyErr {
 
 pub fn action_error(py: Python<'_>, msg: String) -> PyErr {
     raise(py, &ACTION_ERROR, msg)
+}
+
+/// A refused step is an ActionError; a step stopped by a non-finite state a NumericalError.
+pub fn step_error(py: Python<'_>, e: &ActionError) -> PyErr {
+    match e {
+        ActionError::NonFiniteState { .. } => raise(py, &NUMERICAL_ERROR, e.to_string()),
+        _ => raise(py, &ACTION_ERROR, e.to_string()),
+    }
 }
 
 pub fn internal_error(py: Python<'_>, msg: String) -> PyErr {

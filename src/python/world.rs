@@ -6,7 +6,7 @@ use pyo3::types::{PyDict, PyList};
 
 use super::config::PyConfig;
 use super::convert::{array1, array2, bool_array, json_to_py, points};
-use super::errors::{action_error, guard, internal_error};
+use super::errors::{action_error, guard, internal_error, step_error};
 use crate::safety::KINDS;
 use crate::world::{StepReport, World};
 
@@ -85,7 +85,7 @@ impl PyWorld {
         let r = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| w.step(flat))));
         match r {
             Ok(Ok(rep)) => Ok(rep),
-            Ok(Err(e)) => Err(action_error(py, e.to_string())),
+            Ok(Err(e)) => Err(step_error(py, &e)),
             Err(_) => Err(internal_error(py, "internal error in step".into())),
         }
     }

@@ -59,6 +59,20 @@ impl Batch {
         if num_envs == 0 {
             return Err(invalid("num_envs", "must be >= 1".into()));
         }
+        let bytes = num_envs as f64 * scenario.memory_estimate().0;
+        let limit = crate::config::limits::MEMORY_LIMIT_BYTES;
+        if bytes > limit as f64 {
+            let (per_world, gib) = (scenario.memory_estimate().0, crate::config::limits::gib);
+            return Err(invalid(
+                "num_envs",
+                format!(
+                    "{num_envs} worlds of about {} each would hold {}, above the limit of {} (config::limits::MEMORY_LIMIT_BYTES)",
+                    gib(per_world),
+                    gib(bytes),
+                    gib(limit as f64)
+                ),
+            ));
+        }
         let first = Env::new(scenario.clone(), settings.clone())?;
         let (n_agents, n_input, obs_dim) =
             (first.world.n_agents(), first.world.n_input(), first.task.obs_dim(&first.world));

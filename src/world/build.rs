@@ -60,6 +60,7 @@ impl World {
             ray_candidates: Vec::new(),
             grid: Vec::new(),
             grid_cell: 0.0,
+            failed: None,
             saturation_count: vec![0; n],
             settled_since: vec![None; n],
             positions: vec![[0.0; 3]; n],
@@ -75,6 +76,7 @@ impl World {
         let s = &self.scenario;
         let seed = seed.unwrap_or(s.seed);
         self.seed = seed;
+        self.failed = None;
         let n = s.n_agents();
         let substep = s.timing.control_period / s.timing.substeps as f64;
         let mut physics = PhysicsWorld::new();

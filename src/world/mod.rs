@@ -14,7 +14,10 @@
 //!    and record the exact margins in the [`SafetyMonitor`]; kinematic worlds record the
 //!    margins first (the monitor also lists the agent pairs near contact) and decide
 //!    contacts on the exact geometry alone. The substep's contacts, margins and
-//!    violations are folded into the [`StepReport`];
+//!    violations are folded into the [`StepReport`]. Before any of that reads them, the
+//!    agents' states are checked finite: a non-finite one stops the step with
+//!    [`ActionError::NonFiniteState`] naming the agent, and the world refuses every
+//!    further step until `reset()`;
 //! 3. after the last substep every agent casts its rays and refits its obstacle spheres
 //!    (`sensing.rs`), the goal status is updated (`goal.rs`) and the agent grid of large
 //!    worlds is rebuilt (`view.rs`).
@@ -117,6 +120,8 @@ pub struct World {
     /// large worlds (more than `view::GRID_MIN_AGENTS`); cells are wider than every d_i.
     grid: Vec<([i64; 3], usize)>,
     grid_cell: f64,
+    /// Set when a step produced a non-finite state: every step returns it until `reset()`.
+    failed: Option<ActionError>,
 }
 
 impl World {

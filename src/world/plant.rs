@@ -10,13 +10,25 @@ use crate::dynamics::rigid_body::euler_from_quaternion;
 use crate::dynamics::{DynamicsModel, MAX_STATE};
 use crate::safety::{Margins, KINDS};
 
-/// Why a step was refused. The world is unchanged when a step returns an error.
+/// Why a step was refused (`Shape`, `NonFinite`: the world is unchanged) or stopped
+/// (`NonFiniteState`: the world needs `reset()`).
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum ActionError {
     #[error("actions must have {expected} values (n_agents × n_input = {n_agents} × {n_input}), got {got}")]
     Shape { expected: usize, got: usize, n_agents: usize, n_input: usize },
     #[error("actions[{agent}][{component}] is {value}: inputs must be finite")]
     NonFinite { agent: usize, component: usize, value: f64 },
+    /// The integration produced a non-finite state (checked after every substep, before
+    /// anything reads it). Inputs are finite and projected onto ‖u‖ ≤ ū and a validated
+    /// scenario's disturbance is bounded, so this is the last line of defence against an
+    /// overflow. The step stops at that substep and reports nothing: the world keeps the
+    /// state of the failing substep, and every later step returns this same error until
+    /// `reset()`.
+    #[error(
+        "agent {agent}: the plant's {quantity} became non-finite at t = {time} s (step {step}, substep {substep}); \
+         the world stopped there and must be reset"
+    )]
+    NonFiniteState { agent: usize, quantity: &'static str, time: f64, step: usize, substep: usize },
 }
 
 /// What one control step did.
@@ -89,7 +101,14 @@ fn integrate_kinematic(p: &mut [f64; 3], linvel: Vector, params: &IntegrationPar
         if max_lin != f64::MAX {
             let n = v.length();
             if n > max_lin {
-                v *= max_lin / n;
+                if n.is_finite() {
+                    v *= max_lin / n;
+                } else {
+                    // ‖v‖² overflowed (a huge disturbance): Rapier's formula would give
+                    // v = 0; cap along v's direction with the overflow-safe norm.
+                    let n = crate::geometry::norm([v.x, v.y, v.z]);
+                    v = (v / n) * max_lin;
+                }
             }
         }
         t += v * hs;
@@ -123,8 +142,12 @@ impl World {
     }
 
     /// [`World::step`] writing into `report` (its buffers are reused: no allocation once
-    /// they have their size). On error, the world and `report` are unchanged.
+    /// they have their size). On a refused action the world and `report` are unchanged;
+    /// on [`ActionError::NonFiniteState`] the world stopped inside the step (see there).
     pub fn step_into(&mut self, actions: &[f64], report: &mut StepReport) -> Result<(), ActionError> {
+        if let Some(e) = &self.failed {
+            return Err(e.clone());
+        }
         let n = self.n_agents();
         let m = self.n_input();
         if actions.len() != n * m {
@@ -134,16 +157,13 @@ impl World {
             return Err(ActionError::NonFinite { agent: k / m, component: k % m, value: actions[k] });
         }
         report.reset(n);
-        // Project onto ‖u‖ ≤ ū (the input set U_i).
+        // Project onto ‖u‖ ≤ ū (the input set U_i), overflow-safe: a request of 1e300
+        // saturates along its direction.
         let applied = &mut report.applied;
         applied.extend_from_slice(actions);
         for i in 0..n {
             let u = &mut applied[i * m..(i + 1) * m];
-            let norm = u.iter().map(|x| x * x).sum::<f64>().sqrt();
-            let bound = self.scenario.agents[i].input_bound;
-            if norm > bound {
-                let s = bound / norm;
-                u.iter_mut().for_each(|x| *x *= s);
+            if crate::linalg::project_onto_ball(u, self.scenario.agents[i].input_bound) {
                 report.saturated[i] = true;
                 self.saturation_count[i] += 1;
             }
@@ -168,6 +188,14 @@ impl World {
                 self.apply_input(i, u, &w[..dim], dt);
             }
             let t_end = t0 + (s + 1) as f64 * dt;
+            if !self.kinematic {
+                self.physics.step();
+                self.refresh_geometry();
+            }
+            if let Some(e) = self.non_finite_state(t_end, s) {
+                self.failed = Some(e.clone());
+                return Err(e);
+            }
             if self.kinematic {
                 // margins first: the monitor also finds the agent pairs near contact
                 self.monitor.record_with_close_pairs(
@@ -180,8 +208,6 @@ impl World {
                 );
                 self.update_contacts_exact(t_end, &mut report.contacts);
             } else {
-                self.physics.step();
-                self.refresh_geometry();
                 self.update_contacts(t_end, &mut report.contacts);
                 let pitches = Some(self.pitches.as_slice());
                 self.monitor.record(&self.positions, pitches, t_end, dt);
@@ -211,6 +237,36 @@ impl World {
         self.update_goal_status();
         self.update_grid();
         Ok(())
+    }
+
+    /// The first agent whose plant state is not finite after a substep ending at `t_end`.
+    fn non_finite_state(&self, t_end: f64, substep: usize) -> Option<ActionError> {
+        let fail = |agent, quantity| {
+            Some(ActionError::NonFiniteState { agent, quantity, time: t_end, step: self.step_count + 1, substep })
+        };
+        for (i, p) in self.positions.iter().enumerate() {
+            if !p.iter().all(|x| x.is_finite()) {
+                return fail(i, "position");
+            }
+            if self.kinematic {
+                if !self.plants[i].heading.is_finite() {
+                    return fail(i, "heading");
+                }
+                continue;
+            }
+            let b = &self.physics.bodies[self.plants[i].body];
+            let (r, v, w) = (b.rotation(), b.linvel(), b.angvel());
+            if ![r.x, r.y, r.z, r.w].iter().all(|x| x.is_finite()) {
+                return fail(i, "attitude");
+            }
+            if !v.is_finite() {
+                return fail(i, "velocity");
+            }
+            if !w.is_finite() {
+                return fail(i, "angular velocity");
+            }
+        }
+        None
     }
 
     /// Apply one agent's input and disturbance for one substep of length `dt`.
@@ -255,6 +311,21 @@ impl World {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    /// A velocity whose ‖v‖² overflows (a huge disturbance) is capped along its
+    /// direction, not to zero as Rapier's formula would.
+    #[test]
+    fn the_kinematic_speed_cap_survives_a_velocity_whose_square_overflows() {
+        let mut params = IntegrationParameters::default();
+        params.dt = 0.01;
+        let cap = params.max_linear_velocity();
+        assert!(cap.is_finite() && cap < 1e6, "{cap}");
+        let mut p = [1.0, 2.0, 0.0];
+        integrate_kinematic(&mut p, Vector::new(1e300, 1e300, 0.0), &params);
+        let moved = [p[0] - 1.0, p[1] - 2.0];
+        let expect = cap * params.dt / std::f64::consts::SQRT_2;
+        assert!((moved[0] - expect).abs() < 1e-9 * expect && (moved[1] - expect).abs() < 1e-9 * expect, "{p:?}");
+    }
 
     /// `integrate_kinematic` must give exactly the translation Rapier's pipeline gives a
     /// velocity-based kinematic body (kinematic worlds rely on it to replay as before).

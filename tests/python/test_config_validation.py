@@ -369,3 +369,62 @@ def test_controller_settings_are_the_configs_resolved_values():
     assert len(s["cost"]["Q"]) == 12 and s["intersample_points"] == 3
     with pytest.raises(swarmpc.ConfigError, match=r"solver\.qp_max_iterations"):
         _core.controller_settings(json.dumps({**json.loads(text), "solver": {"qp_max_iterations": 0}}))
+
+
+# ------------------------------------------------------------------ totality of validation
+
+
+@pytest.mark.parametrize(
+    ("where", "value", "words"),
+    [
+        (("timing", "control_period"), 1e308, ["must be <= 10 s", "got 1e308"]),
+        (("agents", 0, "dynamics", "gravity"), [0.0, 0.0, -1e308], ["[-1000, 1000] m/s²"]),
+        (("agents", 0, "dynamics", "mass"), 1e300, ["must be <= 1000000 kg"]),
+        (("agents", 0, "input_bound"), 1e300, ["must be <= 1000000"]),
+        (("workspace", "radius"), 1e300, ["must be <= 100000 m"]),
+        (("episode", "duration"), 1e12, ["at most 10000000 control steps"]),
+    ],
+)
+def test_a_scenario_value_outside_its_physical_range_names_the_field_and_limit(rigid, where, value, words):
+    _set(rigid, where, value)
+    path = ".".join(str(k) for k in where)
+    path = path.replace("agents.0", "agents[0]")
+    if where[-1] == "gravity":
+        path += "[2]"
+    assert has_issue(issues_of(rigid), path, *words)
+
+
+def test_a_huge_disturbance_is_refused_at_load(unicycle):
+    unicycle["disturbance"] = {"model": "constant", "value": [1e300, 0.0, 0.0]}
+    assert has_issue(issues_of(unicycle), "disturbance.value[0]", "[-1000000, 1000000]")
+
+
+def test_a_repeated_key_in_a_config_file_names_the_field(tmp_path):
+    text = PAPER.read_text().replace('"epsilon"', '"epsilon": 0.5, "epsilon"', 1)
+    path = tmp_path / "twice.json"
+    path.write_text(text)
+    with pytest.raises(swarmpc.ConfigError) as info:
+        swarmpc.load_config(str(path))
+    assert any(p == "epsilon" and "duplicate key" in m for p, m in info.value.issues), info.value.issues
+
+
+@pytest.mark.parametrize(
+    ("where", "value", "words"),
+    [
+        (("theory", "rate_max"), 1e308, ["must be <= 10000 rad/s"]),
+        (("theory", "lipschitz_g"), 1e308, ["(0, 10000] 1/s"]),
+        (("solver", "slack_penalty"), 1e308, ["must be <= 1000000000"]),
+    ],
+)
+def test_a_controller_value_outside_its_physical_range_names_the_field_and_limit(where, value, words):
+    c = paper_controller()
+    _set(c, where, value)
+    assert has_issue(controller_issues(c), ".".join(where), *words)
+
+
+def test_a_rigid_body_controller_with_the_largest_rate_box_fails_fast_not_forever(rigid):
+    c = json.loads((CONTROLLERS / "rigid_body_dnmpc.json").read_text())
+    c["theory"]["rate_max"] = 1e4
+    c["theory"]["samples"] = 100
+    with pytest.raises(swarmpc.SolverError, match="overflows"):
+        swarmpc.certify(rigid, controller=c)

@@ -98,6 +98,22 @@ def test_requested_inputs_are_projected_onto_the_input_ball(paper_world):
     assert not info["saturated"].any()
 
 
+def test_a_huge_input_request_saturates_along_its_direction_not_to_zero(paper_world):
+    # ‖[1e300, 1e300]‖² overflows; the projection still lands on the bound at 45°
+    actions = np.zeros((3, 2))
+    actions[0] = [1e300, 1e300]
+    actions[1] = [-np.finfo(float).max, 0.0]
+    info = paper_world.step(actions)
+    np.testing.assert_allclose(info["applied"][0], [8.0, 8.0], rtol=1e-12)
+    np.testing.assert_allclose(info["applied"][1], [-8.0 * np.sqrt(2.0), 0.0], rtol=1e-12)
+    assert info["saturated"][:2].all() and not info["saturated"][2]
+
+
+def test_numerical_error_is_a_swarmpc_error_and_an_arithmetic_error():
+    assert issubclass(swarmpc.NumericalError, swarmpc.SwarmpcError)
+    assert issubclass(swarmpc.NumericalError, ArithmeticError)
+
+
 def test_replay_with_the_same_seed_is_bit_identical(swap_world):
     rng = np.random.default_rng(1)
     actions = [rng.normal(scale=3.0, size=(4, 6)) for _ in range(20)]

@@ -41,12 +41,13 @@ pub use communication::{Communication, MAX_DELAY_STEPS};
 pub use flow::FlowMode;
 pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
 pub use terminal::TerminalConstraint;
-pub use theory::{Constant, Theory, MAX_THEORY_SAMPLES};
+pub use theory::{Constant, Theory, MAX_GROWTH_EXPONENT, MAX_THEORY_SAMPLES};
 pub use tightening::Tightening;
 pub use weights::{SquareMatrix, TerminalWeight};
 
 use serde_json::{Map, Value};
 
+use crate::config::limits::{self, CONTROL_PERIOD};
 use crate::config::reader::Reader;
 use crate::config::{ConfigError, ConfigIssue, Scenario};
 
@@ -80,12 +81,14 @@ pub struct ControllerConfig {
     pub name: String,
     /// `description`: free text (default empty).
     pub description: String,
-    /// `sample_period`: h [s], > 0. `None` (absent or null, the default): the
+    /// `sample_period`: h [s], in [1e-4, 10] s (`config::limits::CONTROL_PERIOD`). `None`
+    /// (absent or null, the default): the
     /// `timing.control_period` of the scenario the controller is bound to; a value must
     /// equal that period (the scenario's h is the one number that is used).
     pub sample_period: Option<f64>,
     /// `prediction_horizon`: T_p [s], an integer multiple N·h of h with N in
-    /// 1..=[`MAX_HORIZON_STEPS`]; `None` (absent or null, the default): 6 h.
+    /// 1..=[`MAX_HORIZON_STEPS`] (so at most 1000 s); `None` (absent or null, the
+    /// default): 6 h.
     pub prediction_horizon: Option<f64>,
     /// `cost.Q`: Q of F(e, u) = eᵀQe + uᵀRu (eq. F_i_def), n×n symmetric positive
     /// definite; required.
@@ -111,7 +114,7 @@ pub struct ControllerConfig {
     /// 1..=[`MAX_INTERSAMPLE_POINTS`], default 4.
     pub intersample_points: usize,
     /// `inter_agent_stages`: collision and connectivity constraints on the first k stages
-    /// only, k in 1..=N; `None` (null, the default): on every stage.
+    /// only, k in 1..=N (1..=100 at load); `None` (null, the default): on every stage.
     pub inter_agent_stages: Option<usize>,
     /// `flow` (default sequential in index order).
     pub flow: FlowMode,
@@ -143,11 +146,8 @@ fn issue(path: &str, message: String) -> ConfigIssue {
 
 impl ControllerConfig {
     pub fn from_json_str(text: &str) -> Result<ControllerConfig, ConfigError> {
-        let value: Value = serde_json::from_str(text).map_err(|e| ConfigError::Syntax {
-            line: e.line(),
-            column: e.column(),
-            message: e.to_string(),
-        })?;
+        // a repeated key is an issue at its path (serde_json alone keeps the last)
+        let value = crate::config::reader::parse_json(text, "")?;
         ControllerConfig::from_value(&value)
     }
 
@@ -282,10 +282,57 @@ impl ControllerConfig {
         }
         issues.extend(flow::order_issues(&self.flow, scenario.n_agents()));
         let horizon = self.horizon_into(scenario.timing.control_period, &mut issues);
+        if let Some(h) = &horizon {
+            if let Constant::User(lg) = self.theory.lipschitz_g {
+                if lg * h.prediction_horizon > theory::MAX_GROWTH_EXPONENT {
+                    issues.push(issue(
+                        "theory.lipschitz_g",
+                        format!(
+                            "L_g · T_p = {lg} · {} = {} must be <= {} (the tube radius grows as e^(L_g T_p) and overflows beyond)",
+                            h.prediction_horizon,
+                            lg * h.prediction_horizon,
+                            theory::MAX_GROWTH_EXPONENT
+                        ),
+                    ));
+                }
+            }
+            let bytes = self.memory_estimate(scenario, h.steps);
+            if bytes > limits::MEMORY_LIMIT_BYTES as f64 {
+                issues.push(issue(
+                    "prediction_horizon",
+                    format!(
+                        "the controller's workspaces would hold about {} ({} agents × N = {} stages × M = {} points, {} obstacles), above the limit of {} (config::limits::MEMORY_LIMIT_BYTES); shorten the horizon or lower intersample_points",
+                        limits::gib(bytes),
+                        scenario.n_agents(),
+                        h.steps,
+                        self.intersample_points,
+                        scenario.obstacles.len(),
+                        limits::gib(limits::MEMORY_LIMIT_BYTES as f64)
+                    ),
+                ));
+            }
+        }
         match horizon {
             Some(h) if issues.is_empty() => Ok(h),
             _ => Err(ConfigError::Invalid(issues)),
         }
+    }
+
+    /// Bytes the controllers of every agent of `scenario` would hold at a horizon of
+    /// `steps` stages: each agent's FHOCP workspace (`fhocp::workspace_bytes`, the
+    /// buffers `reserve` sizes) plus the QP solver's copy of its data and factor (×3).
+    pub fn memory_estimate(&self, scenario: &Scenario, steps: usize) -> f64 {
+        let model = scenario.model();
+        let per_agent = crate::mpc::fhocp::workspace_bytes(
+            model.n_state(),
+            model.n_input(),
+            steps,
+            steps * self.intersample_points + 1,
+            model.position_indices().len(),
+            scenario.n_agents(),
+            scenario.obstacles.len(),
+        );
+        3.0 * per_agent * scenario.n_agents() as f64
     }
 
     /// The config as JSON (resolved values; matrices written out; h and T_p as given,
@@ -331,14 +378,14 @@ fn horizon_steps(h: f64, tp: f64) -> Result<usize, ConfigIssue> {
     Ok(steps as usize)
 }
 
-/// An optional number > 0 at the top level; absent or null: `None`.
-fn optional_positive(w: &mut Reader, top: &Map<String, Value>, key: &str) -> Option<f64> {
+/// An optional number at the top level within `limit`; absent or null: `None`.
+fn optional_limited(w: &mut Reader, top: &Map<String, Value>, key: &str, limit: &limits::Limit) -> Option<f64> {
     match top.get(key) {
         None | Some(Value::Null) => None,
         Some(v) => match w.number(v, key) {
-            Some(x) if x > 0.0 => Some(x),
+            Some(x) if limit.contains(x) => Some(x),
             Some(x) => {
-                w.err(key, format!("must be > 0, got {x}"));
+                w.err(key, limit.violation(x).unwrap_or_default());
                 None
             }
             None => None,
@@ -346,12 +393,16 @@ fn optional_positive(w: &mut Reader, top: &Map<String, Value>, key: &str) -> Opt
     }
 }
 
+/// `prediction_horizon` at load: at most [`MAX_HORIZON_STEPS`] of the longest h.
+const PREDICTION_HORIZON: limits::Limit =
+    limits::Limit { lo: 0.0, lo_open: true, hi: MAX_HORIZON_STEPS as f64 * CONTROL_PERIOD.hi, unit: "s" };
+
 fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
     let top = w.object(v, "", TOP_KEYS)?;
     let name = w.string_or(top, "", "name", "dnmpc");
     let description = w.string_or(top, "", "description", "");
-    let sample_period = optional_positive(w, top, "sample_period");
-    let prediction_horizon = optional_positive(w, top, "prediction_horizon");
+    let sample_period = optional_limited(w, top, "sample_period", &CONTROL_PERIOD);
+    let prediction_horizon = optional_limited(w, top, "prediction_horizon", &PREDICTION_HORIZON);
     // with h in the file the time grid is checked at once, else when bound to a scenario
     let steps = sample_period.and_then(|h| {
         horizon_steps(h, prediction_horizon_or_default(prediction_horizon, h)).map_err(|i| w.issues.push(i)).ok()
@@ -364,9 +415,12 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
     let inter_agent_stages = match top.get("inter_agent_stages") {
         None | Some(Value::Null) => None,
         Some(v) => match v.as_u64() {
-            Some(k) if k >= 1 => Some(k as usize),
+            Some(k) if (1..=MAX_HORIZON_STEPS as u64).contains(&k) => Some(k as usize),
             _ => {
-                w.err("inter_agent_stages", format!("must be null (whole horizon) or an integer >= 1, got {v}"));
+                w.err(
+                    "inter_agent_stages",
+                    format!("must be null (whole horizon) or an integer in 1..={MAX_HORIZON_STEPS}, got {v}"),
+                );
                 None
             }
         },

@@ -10,7 +10,20 @@
 
 use serde_json::{json, Map, Value};
 
+use crate::config::limits::{Limit, MAX_LENGTH};
 use crate::config::reader::Reader;
+
+/// `solver.time_budget` [s]: a day per solve is no budget in practice.
+pub const TIME_BUDGET: Limit = Limit { lo: 0.0, lo_open: true, hi: 86_400.0, unit: "s" };
+/// Trust regions and the step tolerance [input units] (the input bound's range).
+pub const INPUT_STEP: Limit = Limit { lo: 0.0, lo_open: true, hi: 1e6, unit: "" };
+/// Penalty weights: beyond 1e9 the QP's linear term dwarfs its Hessian and the
+/// interior point loses its dual residual.
+pub const PENALTY: Limit = Limit { lo: 0.0, lo_open: true, hi: 1e9, unit: "" };
+/// Relative tolerances (dimensionless).
+pub const RELATIVE_TOLERANCE: Limit = Limit { lo: 0.0, lo_open: true, hi: 1.0, unit: "" };
+/// `solver.qp_screening` [m, rad for pitch].
+pub const SCREENING: Limit = Limit { lo: 0.0, lo_open: false, hi: MAX_LENGTH, unit: "m" };
 
 /// Upper bound of `solver.max_iterations`: each SCP iteration is a QP solve; the shipped
 /// controllers use 3–6 and the benchmark's converged reference solve 200.
@@ -42,40 +55,40 @@ pub struct SolverSettings {
     /// `max_iterations`: SCP iterations per solve (each one QP/SOCP); in
     /// 1..=[`MAX_SCP_ITERATIONS`], default 8.
     pub max_iterations: usize,
-    /// `time_budget`: wall-clock budget per solve [s], > 0; the SCP stops after the
+    /// `time_budget`: wall-clock budget per solve [s], in (0, 86400]; the SCP stops after the
     /// iteration in progress (status `time_budget`). `None` (JSON `null`, the default):
     /// no budget, so a run's result never depends on the machine's speed or load. A
     /// budget suits real-time use; when it triggers, results are no longer reproducible
     /// across machines.
     pub time_budget: Option<f64>,
     /// `trust_region`: initial trust-region half-width on each input component (∞-norm)
-    /// [input units], > 0, default 4.
+    /// [input units], in (0, 1e6], default 4.
     pub trust_region: f64,
     /// `min_trust_region`: the SCP stops when the trust region shrinks below this
-    /// [input units], > 0, default 1e-3.
+    /// [input units], in (0, 1e6], default 1e-3.
     pub min_trust_region: f64,
     /// `tolerance`: stop when the accepted step's ∞-norm is below this [input units],
-    /// > 0, default 1e-4.
+    /// in (0, 1e6], default 1e-4.
     pub tolerance: f64,
     /// `slack_penalty`: exact (L1) penalty weight on state-constraint slacks [cost per
-    /// metre (radian for pitch)], > 0, default 1000.
+    /// metre (radian for pitch)], in (0, 1e9], default 1000.
     pub slack_penalty: f64,
     /// `tube_penalty`: penalty weight on the part of a violation inside the tube
-    /// (between the tightened and the untightened constraint) [cost per metre], > 0 and
-    /// <= slack_penalty, default 10. With the paper's constants the tightened
+    /// (between the tightened and the untightened constraint) [cost per metre], in
+    /// (0, 1e9] and <= slack_penalty, default 10. With the paper's constants the tightened
     /// sets are empty late in the horizon, so this part is often unavoidable; a lower
     /// weight keeps it from dominating the cost while Z_i itself keeps the full exact
     /// penalty.
     pub tube_penalty: f64,
     /// `hard_tube_intervals`: sampling intervals, from the first, whose tube part keeps
-    /// the full `slack_penalty`; in 0..=N (checked when the controller is bound to a
-    /// scenario), default 1. Only the first interval's input is applied before the next
+    /// the full `slack_penalty`; in 0..=N (0..=100 at load, 0..=N when the controller is
+    /// bound to a scenario), default 1. Only the first interval's input is applied before the next
     /// solve, and its tube (ρ(h), 0.016 m with the paper's constants) is what keeps the
     /// real state inside Z_i against w until then; later intervals are re-planned and
     /// their (often empty) tightened sets get `tube_penalty`.
     pub hard_tube_intervals: usize,
-    /// `terminal_penalty`: exact penalty weight on the soft terminal-set slack, > 0,
-    /// default 100.
+    /// `terminal_penalty`: exact penalty weight on the soft terminal-set slack, in
+    /// (0, 1e9], default 100.
     pub terminal_penalty: f64,
     /// `qp_max_iterations`: interior-point iteration limit of each QP solve (Clarabel;
     /// the structured solver uses at most `qp::STALL_ITERATIONS` = 50 of them
@@ -88,14 +101,14 @@ pub struct SolverSettings {
     pub qp_iterative_refinement: bool,
     /// `qp_tolerance`: gap and feasibility tolerances of the QP solve (Clarabel's
     /// tol_gap_abs, tol_gap_rel, tol_feas; the structured solver's relative residual and
-    /// gap tolerance), > 0, default 1e-7. The QP is one linearisation of an SCP: its
+    /// gap tolerance), in (0, 1], default 1e-7. The QP is one linearisation of an SCP: its
     /// optimum is only as good as the model, and the merit test decides acceptance.
     pub qp_tolerance: f64,
     /// `qp_equilibrate_iterations`: Clarabel's Ruiz equilibration passes (0: off); in
     /// 0..=[`MAX_EQUILIBRATE_ITERATIONS`], default 10.
     pub qp_equilibrate_iterations: u32,
     /// `predicted_tolerance`: the SCP stops after an accepted step whose predicted merit
-    /// decrease is below this fraction of 1 + |merit|, > 0 (default 1e-9: only when
+    /// decrease is below this fraction of 1 + |merit|, in (0, 1] (default 1e-9: only when
     /// nothing is left; the shipped controllers stop earlier, at 1e-4 and 1e-3).
     pub predicted_tolerance: f64,
     /// `qp_lifted_states`: stage states as QP variables tied by the linearised dynamics
@@ -106,8 +119,8 @@ pub struct SolverSettings {
     pub qp_lifted_states: bool,
     /// `qp_solver`: the subproblem solver, `"riccati"` (the default) or `"clarabel"`.
     pub qp_solver: QpSolver,
-    /// `qp_screening`: constraint screening of the QP, a margin >= 0 in the constraint's
-    /// units (metres; radians for pitch), default 0.1. A state-constraint row whose
+    /// `qp_screening`: constraint screening of the QP, a margin in [0, 1e5] in the
+    /// constraint's units (metres; radians for pitch), default 0.1. A state-constraint row whose
     /// margin at the SCP's linearisation point exceeds it is left out of the QP; the
     /// QP's solution is then checked against every row left out (its linearised form,
     /// with the solution's slacks), and the ones it violates are added and the QP solved
@@ -180,19 +193,25 @@ pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSe
     solver.time_budget = match m.get("time_budget") {
         None => d.time_budget,
         Some(Value::Null) => None,
-        Some(_) => Some(w.positive_or(m, "solver", "time_budget", 1.0)),
+        Some(_) => Some(w.limited_or(m, "solver", "time_budget", 1.0, &TIME_BUDGET)),
     };
-    solver.trust_region = w.positive_or(m, "solver", "trust_region", d.trust_region);
-    solver.min_trust_region = w.positive_or(m, "solver", "min_trust_region", d.min_trust_region);
-    solver.tolerance = w.positive_or(m, "solver", "tolerance", d.tolerance);
-    solver.slack_penalty = w.positive_or(m, "solver", "slack_penalty", d.slack_penalty);
-    solver.terminal_penalty = w.positive_or(m, "solver", "terminal_penalty", d.terminal_penalty);
-    solver.tube_penalty = w.positive_or(m, "solver", "tube_penalty", d.tube_penalty);
-    solver.hard_tube_intervals = w.uint_or(m, "solver", "hard_tube_intervals", d.hard_tube_intervals as u64) as usize;
+    solver.trust_region = w.limited_or(m, "solver", "trust_region", d.trust_region, &INPUT_STEP);
+    solver.min_trust_region = w.limited_or(m, "solver", "min_trust_region", d.min_trust_region, &INPUT_STEP);
+    solver.tolerance = w.limited_or(m, "solver", "tolerance", d.tolerance, &INPUT_STEP);
+    solver.slack_penalty = w.limited_or(m, "solver", "slack_penalty", d.slack_penalty, &PENALTY);
+    solver.terminal_penalty = w.limited_or(m, "solver", "terminal_penalty", d.terminal_penalty, &PENALTY);
+    solver.tube_penalty = w.limited_or(m, "solver", "tube_penalty", d.tube_penalty, &PENALTY);
+    solver.hard_tube_intervals = w.count_or(
+        m,
+        "solver",
+        "hard_tube_intervals",
+        d.hard_tube_intervals as u64,
+        0..=super::MAX_HORIZON_STEPS as u64,
+    ) as usize;
     solver.qp_iterative_refinement = w.bool_or(m, "solver", "qp_iterative_refinement", d.qp_iterative_refinement);
     solver.qp_max_iterations =
         w.count_or(m, "solver", "qp_max_iterations", d.qp_max_iterations as u64, 1..=MAX_QP_ITERATIONS) as u32;
-    solver.qp_tolerance = w.positive_or(m, "solver", "qp_tolerance", d.qp_tolerance);
+    solver.qp_tolerance = w.limited_or(m, "solver", "qp_tolerance", d.qp_tolerance, &RELATIVE_TOLERANCE);
     solver.qp_equilibrate_iterations = w.count_or(
         m,
         "solver",
@@ -200,7 +219,8 @@ pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSe
         d.qp_equilibrate_iterations as u64,
         0..=MAX_EQUILIBRATE_ITERATIONS,
     ) as u32;
-    solver.predicted_tolerance = w.positive_or(m, "solver", "predicted_tolerance", d.predicted_tolerance);
+    solver.predicted_tolerance =
+        w.limited_or(m, "solver", "predicted_tolerance", d.predicted_tolerance, &RELATIVE_TOLERANCE);
     solver.qp_lifted_states = w.bool_or(m, "solver", "qp_lifted_states", d.qp_lifted_states);
     solver.qp_solver = match w.string_or(m, "solver", "qp_solver", qp_solver_name(d.qp_solver)).as_str() {
         "clarabel" => QpSolver::Clarabel,
@@ -214,9 +234,9 @@ pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSe
         None => d.qp_screening,
         Some(Value::Null) => None,
         Some(v) => match w.number(v, "solver.qp_screening") {
-            Some(x) if x.is_finite() && x >= 0.0 => Some(x),
+            Some(x) if SCREENING.contains(x) => Some(x),
             Some(x) => {
-                w.err("solver.qp_screening", format!("must be a finite number >= 0 or null, got {x}"));
+                w.err("solver.qp_screening", format!("must be a number in {SCREENING} or null, got {x}"));
                 None
             }
             None => None,

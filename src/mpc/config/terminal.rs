@@ -7,7 +7,11 @@
 
 use serde_json::{json, Map, Value};
 
+use crate::config::limits::Limit;
 use crate::config::reader::{join, Reader};
+
+/// `terminal.eps_omega` and `terminal.eps_psi` (levels of V(e) = eᵀPe).
+pub const LEVEL: Limit = Limit { lo: 0.0, lo_open: true, hi: 1e6, unit: "" };
 
 /// How the terminal set Ω = {eᵀPe ≤ ε_Ω} (eq. mpc_terminal_set) enters the FHOCP
 /// (`terminal.constraint`, default `soft`).
@@ -27,11 +31,11 @@ pub enum TerminalConstraint {
 pub(super) struct Terminal {
     /// `terminal.constraint`: `hard`, `soft` or `off`; default `soft`.
     pub constraint: TerminalConstraint,
-    /// `terminal.eps_omega`: ε_Ω > 0, < ε_Ψ (Ω ⊂ Ψ). Required with a user-given P unless
+    /// `terminal.eps_omega`: ε_Ω in (0, 1e6], < ε_Ψ (Ω ⊂ Ψ). Required with a user-given P unless
     /// the constraint is `off`; `None` (null, the default) with P = "lqr": the
     /// certificate chooses the largest value meeting Theorem condition 3.
     pub eps_omega: Option<f64>,
-    /// `terminal.eps_psi`: ε_Ψ > 0; `None` (null, the default): computed by the
+    /// `terminal.eps_psi`: ε_Ψ in (0, 1e6]; `None` (null, the default): computed by the
     /// certificate from the terminal feedback (P = "lqr" only).
     pub eps_psi: Option<f64>,
 }
@@ -55,9 +59,9 @@ pub(super) fn parse_terminal(w: &mut Reader, top: &Map<String, Value>, user_p: b
                 let x = match m.get(key) {
                     None | Some(Value::Null) => None,
                     Some(v) => match w.number(v, &join("terminal", key)) {
-                        Some(x) if x > 0.0 => Some(x),
+                        Some(x) if LEVEL.contains(x) => Some(x),
                         Some(x) => {
-                            w.err(join("terminal", key), format!("must be > 0, got {x}"));
+                            w.err(join("terminal", key), LEVEL.violation(x).unwrap_or_default());
                             None
                         }
                         None => None,

@@ -18,7 +18,7 @@ pub enum Tightening {
     Paper,
     /// No tightening (nominal MPC).
     None,
-    /// ρ [m] at the stage times h, 2h, …, T_p (one radius per stage, each >= 0; the
+    /// ρ [m] at the stage times h, 2h, …, T_p (one radius per stage, each in [0, 1e5]; the
     /// length is checked against N when the controller is bound to a scenario); linear
     /// in between, ρ(0) = 0.
     Schedule(Vec<f64>),
@@ -45,8 +45,10 @@ pub(super) fn parse_tightening(w: &mut Reader, top: &Map<String, Value>) -> Tigh
                 }
                 Some(s) => match w.vector(s, "tightening.schedule", &[]) {
                     Some(s) => {
-                        if let Some((k, x)) = s.iter().enumerate().find(|(_, x)| **x < 0.0) {
-                            w.err(format!("tightening.schedule[{k}]"), format!("must be >= 0, got {x}"));
+                        let limit = crate::config::limits::NOISE; // [0, MAX_LENGTH] m
+                        if let Some((k, x)) = s.iter().enumerate().find(|(_, x)| !limit.contains(**x)) {
+                            let message = limit.violation(*x).unwrap_or_default();
+                            w.err(format!("tightening.schedule[{k}]"), message);
                         }
                         Tightening::Schedule(s)
                     }

@@ -11,12 +11,24 @@
 //! Every field is required. A matrix is `[[..], ..]` (rows), `{"matrix": [[..]]}` or
 //! `{"diag": [..]}`, optionally with `"scale"` (> 0, default 1: the matrix is multiplied
 //! by it) and `"symmetrize"` (default false: the matrix must be symmetric to 1e-12; true:
-//! (A + Aᵀ)/2 is used). Each must be symmetric positive definite; Q and P are n×n and R
-//! is m×m for the scenario's model (checked when the controller is bound to a scenario).
+//! (A + Aᵀ)/2 is used). Each must be symmetric positive definite with every entry (after
+//! scaling) in ±[`MAX_WEIGHT`] and a condition number λ_max/λ_min of at most
+//! [`MAX_CONDITION`]; `scale` lies in (0, 1e9]. Q and P are n×n and R is m×m for the
+//! scenario's model (checked when the controller is bound to a scenario).
 
 use serde_json::{json, Map, Value};
 
+use crate::config::limits::Limit;
 use crate::config::reader::{join, type_name, Reader};
+
+/// Largest |entry| of Q, R or P after scaling: the cost of an error of 1e5 m (the
+/// largest workspace) stays below 1e19.
+pub const MAX_WEIGHT: f64 = 1e9;
+/// Largest λ_max/λ_min of Q, R or P: beyond it the QP's Hessian, and the DARE's
+/// R + BᵀPB, are singular in f64 for practical purposes.
+pub const MAX_CONDITION: f64 = 1e12;
+/// `scale` of a matrix.
+const SCALE: Limit = Limit { lo: 0.0, lo_open: true, hi: MAX_WEIGHT, unit: "" };
 
 /// A dense square matrix, row-major.
 #[derive(Clone, Debug, PartialEq)]
@@ -64,7 +76,7 @@ fn matrix(w: &mut Reader, v: &Value, path: &str) -> Option<SquareMatrix> {
         Value::Array(_) => (Some(v), None, 1.0, false, path.to_string()),
         Value::Object(_) => {
             let m = w.object(v, path, &["matrix", "diag", "scale", "symmetrize"])?;
-            let scale = w.positive_or(m, path, "scale", 1.0);
+            let scale = w.limited_or(m, path, "scale", 1.0, &SCALE);
             let symmetrize = match m.get("symmetrize") {
                 None => false,
                 Some(Value::Bool(b)) => *b,
@@ -148,9 +160,28 @@ fn matrix(w: &mut Reader, v: &Value, path: &str) -> Option<SquareMatrix> {
             return None;
         }
     }
-    let lmin = mat.to_nalgebra().symmetric_eigenvalues().min();
+    if let Some((k, x)) = mat.data.iter().enumerate().find(|(_, x)| !(x.abs() <= MAX_WEIGHT)) {
+        let (i, j) = (k / dim, k % dim);
+        w.err(path, format!("entry ({i}, {j}) is {x:e}: every entry (after scaling) must be within ±{MAX_WEIGHT:e}"));
+        return None;
+    }
+    let Some(eigenvalues) = crate::linalg::symmetric_eigenvalues(&mat.to_nalgebra()) else {
+        w.err(path, "its eigenvalues did not converge (the matrix is numerically broken)");
+        return None;
+    };
+    let (lmin, lmax) = (eigenvalues.min(), eigenvalues.max());
     if !(lmin > 0.0) {
         w.err(path, format!("must be positive definite (smallest eigenvalue {lmin:.3e})"));
+        return None;
+    }
+    if !(lmax / lmin <= MAX_CONDITION) {
+        w.err(
+            path,
+            format!(
+                "condition number λ_max/λ_min = {:.3e} ({lmax:.3e} / {lmin:.3e}) must be <= {MAX_CONDITION:e}",
+                lmax / lmin
+            ),
+        );
         return None;
     }
     Some(mat)

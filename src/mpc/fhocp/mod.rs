@@ -84,6 +84,7 @@ use std::time::Instant;
 use clarabel::solver::SolverStatus;
 
 pub use self::report::{Fallback, Margins, SolveOutput, SolveReport, SolveStatus};
+pub use self::workspace::workspace_bytes;
 pub use crate::mpc::constraints::intersample_margin;
 
 use self::merit::quad;
@@ -419,11 +420,7 @@ impl DnmpcController {
             // Candidate inputs, projected onto the input ball against round-off.
             self.ws.ucand.copy_from_slice(&sol_x[..nu]);
             for k in 0..self.horizon {
-                let uk = &mut self.ws.ucand[k * m..(k + 1) * m];
-                let norm = uk.iter().map(|x| x * x).sum::<f64>().sqrt();
-                if norm > ubound {
-                    uk.iter_mut().for_each(|x| *x *= ubound / norm);
-                }
+                crate::linalg::project_onto_ball(&mut self.ws.ucand[k * m..(k + 1) * m], ubound);
             }
             let n_slack = self.ws.instances.len() * self.horizon;
             let col = |c: usize| if c == NO_COL { 0.0 } else { sol_x[c].max(0.0) };
@@ -500,6 +497,15 @@ impl DnmpcController {
             report.max_slack = report.max_tightened_violation;
             report.max_nominal_slack = report.max_nominal_violation;
         }
+        if !self.ws.ubar.iter().chain(&self.ws.zbar).all(|x| x.is_finite()) {
+            self.safe_stop(view);
+            let (c, mg, _) = self.merit(&self.ws.zbar, &self.ws.ubar, view, own_step);
+            let report = &mut out.report;
+            report.fallback = Fallback::SafeStop;
+            (report.cost, report.merit) = (c, mg);
+            self.fill_margins(view, own_step, report);
+        }
+        let report = &mut out.report;
         out.input.clear();
         out.input.extend_from_slice(&self.ws.ubar[..m]);
         let dynm = self.model.as_dyn();
@@ -512,8 +518,28 @@ impl DnmpcController {
         plan.positions.clear();
         plan.positions.extend((0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])));
         self.ws.uprev.copy_from_slice(&self.ws.ubar);
-        self.previous = Some(view.time);
-        out.report.wall_time_s = t0.elapsed().as_secs_f64();
+        // after a safe stop the next solve starts from the hold input, not from this plan
+        self.previous = if report.fallback == Fallback::SafeStop { None } else { Some(view.time) };
+        report.wall_time_s = t0.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// The last resort when the plan to apply is not finite: the model's brake from the
+    /// measured state over the whole horizon, and its rollout as the published plan (the
+    /// measured position held where even that rollout is not finite).
+    fn safe_stop(&mut self, view: &LocalView) {
+        let (n, m) = (self.n, self.m);
+        let mut u = [0.0; crate::dynamics::MAX_INPUT];
+        let u = &mut u[..m];
+        self.model.as_dyn().safe_stop_input(&view.state, &self.design.u_eq, view.input_bound, u);
+        for k in 0..self.horizon {
+            self.ws.ubar[k * m..(k + 1) * m].copy_from_slice(u);
+        }
+        self.rollout_plan(&view.state);
+        if !self.ws.zbar.iter().all(|x| x.is_finite()) {
+            for s in 0..self.points() {
+                self.ws.zbar[s * n..(s + 1) * n].copy_from_slice(&view.state);
+            }
+        }
     }
 }

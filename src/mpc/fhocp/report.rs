@@ -30,6 +30,11 @@ pub enum Fallback {
     ShiftedCandidate,
     /// No previous optimum: the hold input (u_eq: zero for the unicycle) over the horizon.
     HoldInput,
+    /// The plan or the input to apply was not finite (e.g. a shifted candidate under a
+    /// huge disturbance): the model's brake ([`crate::dynamics::Dynamics::safe_stop_input`];
+    /// rigid body: the hold input minus the bound along the velocities; unicycle: zero
+    /// speed) over the whole horizon. The next solve starts from the hold input.
+    SafeStop,
 }
 
 /// Minimum margins of the applied plan to the untightened constraints Z_i over all
@@ -65,6 +70,11 @@ pub struct SolveReport {
     pub max_tightened_violation: f64,
     /// Largest violation of the untightened Z_i by the applied nominal plan.
     pub max_nominal_violation: f64,
+    /// Largest violation of the untightened Z_i by the nominal prediction over the
+    /// applied (first) sampling interval alone [m; rad for pitch], 0 when it meets them.
+    /// The status says how the SCP ended, this what it applies: a solve can be
+    /// `converged` (its slacks absorbing the violation) with this above 0.
+    pub applied_interval_violation: f64,
     pub terminal_slack: f64,
     /// A hard terminal cone made the QP infeasible and was softened.
     pub terminal_softened: bool,
@@ -115,6 +125,7 @@ impl SolveReport {
             max_nominal_slack: 0.0,
             max_tightened_violation: 0.0,
             max_nominal_violation: 0.0,
+            applied_interval_violation: 0.0,
             terminal_slack: 0.0,
             terminal_softened: false,
             fallback: Fallback::None,

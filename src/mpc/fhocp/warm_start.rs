@@ -52,11 +52,8 @@ impl DnmpcController {
         self.ws.ubar[(big_n - 1) * m..].copy_from_slice(tail);
         let ub = view.input_bound;
         for k in 0..big_n {
-            let uk = &mut self.ws.ubar[k * m..(k + 1) * m];
-            let norm = uk.iter().map(|x| x * x).sum::<f64>().sqrt();
-            if norm > ub && norm > 0.0 {
-                uk.iter_mut().for_each(|x| *x *= ub / norm);
-            }
+            // overflow-safe: a huge κ tail saturates along its direction instead of to 0
+            crate::linalg::project_onto_ball(&mut self.ws.ubar[k * m..(k + 1) * m], ub);
         }
     }
 

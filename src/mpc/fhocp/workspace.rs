@@ -76,21 +76,11 @@ impl DnmpcController {
     /// `n_obstacles` obstacles, so that the buffers never grow during a run (the
     /// policy calls it with the scenario's counts). Without it they grow on first use.
     pub fn reserve(&mut self, n_agents: usize, n_obstacles: usize) {
-        let (n, m, big_n) = (self.n, self.m, self.horizon);
-        let nu = big_n * m;
         let pts = self.points();
         let dim = self.model.as_dyn().position_indices().len();
-        // Inter-agent + connectivity per other agent, obstacles, workspace, pitch.
-        let inst = 2 * n_agents.saturating_sub(1) + n_obstacles + 2;
-        // (+ the lifted states and their dynamics rows, whether used or not.)
-        let nv = nu + 2 * inst * big_n + 1 + big_n * n;
-        // At most a tightened and an untightened row group of dim + 1 rows per point.
-        let point_rows = inst * pts * 2 * (dim + 1);
-        let rows = 2 * nu + (nv - nu) + point_rows + big_n * (m + 1) + n + 1 + big_n * n;
-        let per_row = nu.max(n + m) + 2;
-        let entries =
-            2 * nu + (nv - nu) + point_rows * per_row + big_n * m + n * nu.max(n) + 1 + big_n * n * (1 + n + m);
-        let cones = 3 + big_n + inst * pts * 2;
+        let Sizes { inst, nv, rows, entries, cones, p_nnz, .. } =
+            Sizes::new(self.n, self.m, self.horizon, pts, dim, n_agents, n_obstacles);
+        let big_n = self.horizon;
         let ws = &mut self.ws;
         let grow = |v: &mut Vec<usize>, k: usize| v.reserve(k.saturating_sub(v.len()));
         ws.instances.reserve(inst.saturating_sub(ws.instances.len()));
@@ -113,8 +103,67 @@ impl DnmpcController {
         grow(&mut ws.a_colptr, nv + 1);
         grow(&mut ws.count, nv + 1);
         grow(&mut ws.p_colptr, nv + 1);
-        let p_nnz = nu * (nu + 1) / 2 + big_n * n * (n + 1) / 2;
         grow(&mut ws.p_rowval, p_nnz);
         ws.p_nzval.reserve(p_nnz.saturating_sub(ws.p_nzval.len()));
     }
+}
+
+/// The buffer sizes of one agent's workspace (counts of entries), as `reserve` sizes
+/// them and [`workspace_bytes`] estimates them.
+struct Sizes {
+    inst: usize,
+    nv: usize,
+    rows: usize,
+    entries: usize,
+    cones: usize,
+    p_nnz: usize,
+    /// The fixed buffers of `DnmpcController::new`: sensitivities, Hessian, trajectories.
+    fixed: usize,
+}
+
+impl Sizes {
+    fn new(n: usize, m: usize, big_n: usize, pts: usize, dim: usize, n_agents: usize, n_obstacles: usize) -> Sizes {
+        let nu = big_n * m;
+        // Inter-agent + connectivity per other agent, obstacles, workspace, pitch.
+        let inst = 2 * n_agents.saturating_sub(1) + n_obstacles + 2;
+        // (+ the lifted states and their dynamics rows, whether used or not.)
+        let nv = nu + 2 * inst * big_n + 1 + big_n * n;
+        // At most a tightened and an untightened row group of dim + 1 rows per point.
+        let point_rows = inst * pts * 2 * (dim + 1);
+        let rows = 2 * nu + (nv - nu) + point_rows + big_n * (m + 1) + n + 1 + big_n * n;
+        let per_row = nu.max(n + m) + 2;
+        let entries =
+            2 * nu + (nv - nu) + point_rows * per_row + big_n * m + n * nu.max(n) + 1 + big_n * n * (1 + n + m);
+        let cones = 3 + big_n + inst * pts * 2;
+        let p_nnz = nu * (nu + 1) / 2 + big_n * n * (n + 1) / 2;
+        let fixed = pts * n * (nu + n + m + 2) + nu * nu + n * nu + 4 * nu;
+        Sizes { inst, nv, rows, entries, cones, p_nnz, fixed }
+    }
+}
+
+/// Bytes one agent's FHOCP workspace holds once reserved (every count × 8 bytes): for
+/// the model's n states and m inputs, a horizon of `big_n` stages with `pts` constrained
+/// points, and a scenario of `n_agents` agents and `n_obstacles` obstacles. Computed in
+/// f64 so that a config far beyond memory gives a large number, not an overflow.
+pub fn workspace_bytes(
+    n: usize,
+    m: usize,
+    big_n: usize,
+    pts: usize,
+    dim: usize,
+    n_agents: usize,
+    n_obstacles: usize,
+) -> f64 {
+    // saturating counts: beyond usize the estimate is already far above any limit
+    let nu = (big_n as f64) * m as f64;
+    let inst = 2.0 * (n_agents.max(1) - 1) as f64 + n_obstacles as f64 + 2.0;
+    let (nf, mf, bn, pf, df) = (n as f64, m as f64, big_n as f64, pts as f64, dim as f64);
+    if inst * pf * nu < 1e15 {
+        let s = Sizes::new(n, m, big_n, pts, dim, n_agents, n_obstacles);
+        // rows/cols/values of A twice (triplets and CSC), b, q, cones, P, the row lists
+        let words = 5 * s.entries + s.rows + 4 * (s.nv + 1) + 2 * s.cones + 2 * s.p_nnz + 5 * s.inst * pts + s.fixed;
+        return 8.0 * words as f64;
+    }
+    let point_rows = inst * pf * 2.0 * (df + 1.0);
+    8.0 * (5.0 * point_rows * (nu.max(nf + mf) + 2.0) + pf * nf * nu + bn * nf * nf)
 }

@@ -1,0 +1,149 @@
+//! Promises about numerics and failure modes: a huge input saturates along its direction,
+//! a non-finite plant state is a typed error naming the agent (and the world then refuses
+//! to step until reset), the DNMPC never emits a non-finite input (its last resort is a
+//! brake, reported as `safe_stop`), every solve reports the applied interval's violation,
+//! and the certificate's iterative parts end with a typed error instead of spinning.
+
+mod common;
+
+use std::f64::consts::SQRT_2;
+
+use swarmpc::mpc::{certify, design_agent, ControllerConfig, DnmpcController, Fallback, MpcError, PlanInbox};
+use swarmpc::rollout::ideal_local_view;
+use swarmpc::world::{ActionError, World};
+use swarmpc::Scenario;
+
+fn paper() -> Scenario {
+    common::paper_scenario(10.0)
+}
+
+#[test]
+fn an_input_request_beyond_1e154_saturates_along_its_direction_not_to_zero() {
+    let mut w = World::new(paper());
+    assert!((w.scenario().agents[0].input_bound - 8.0 * SQRT_2).abs() < 1e-12);
+    let mut u = vec![0.0; 6];
+    u[0] = 1e300;
+    u[1] = 1e300;
+    u[2] = -f64::MAX;
+    let r = w.step(&u).unwrap();
+    assert!(r.saturated[0] && r.saturated[1] && !r.saturated[2], "{:?}", r.saturated);
+    assert!((r.applied[0] - 8.0).abs() < 1e-12 && (r.applied[1] - 8.0).abs() < 1e-12, "{:?}", r.applied);
+    assert!((r.applied[2] + 8.0 * SQRT_2).abs() < 1e-12 && r.applied[3] == 0.0, "{:?}", r.applied);
+    // and the first agent moved: v = ω = 8 for 0.1 s is a chord of 2 sin(0.4) = 0.78 m
+    let p = w.positions()[0];
+    let moved = ((p[0] + 6.0).powi(2) + (p[1] - 3.5).powi(2)).sqrt();
+    assert!((moved - 0.779).abs() < 0.05, "{p:?}");
+}
+
+#[test]
+fn a_non_finite_state_stops_the_step_with_a_typed_error_naming_the_agent() {
+    // A scenario that no validation passes (h = 1e308 s), built directly: the plant
+    // overflows in the second substep of the first step.
+    let mut s = paper();
+    s.timing.control_period = 1e308;
+    s.disturbance = swarmpc::config::Disturbance::None; // headings stay 0
+    assert!(Scenario::from_value(&s.to_json()).is_err(), "validation refuses it");
+    let mut w = World::new(s);
+    let mut u = vec![0.0; 6];
+    u[2] = 8.0; // agent 1 drives at 8 m/s (capped at ū = 11.3)
+    let err = w.step(&u).unwrap_err();
+    match &err {
+        ActionError::NonFiniteState { agent, quantity, step, substep, .. } => {
+            // 8 m/s for 1e307 s per substep: x passes f64::MAX in the third substep
+            assert_eq!((*agent, *quantity, *step, *substep), (1, "position", 1, 2), "{err}");
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(err.to_string().contains("agent 1") && err.to_string().contains("must be reset"), "{err}");
+    // the world stopped there: no step counted, and every later step is the same error
+    assert_eq!(w.step_count(), 0);
+    assert_eq!(w.step(&[0.0; 6]).unwrap_err(), err);
+    assert_eq!(w.step(&u).unwrap_err(), err);
+    // reset clears it, and the world steps again
+    w.reset(Some(0));
+    assert!(w.states().iter().all(|x| x.is_finite()));
+    assert!(w.step(&[0.0; 6]).is_ok());
+}
+
+fn rigid_scenario() -> Scenario {
+    common::scenario(&common::two_rigid_bodies())
+}
+
+fn controller(cfg: &ControllerConfig, scenario: &Scenario, i: usize) -> DnmpcController {
+    let design = design_agent(cfg, scenario, i).unwrap();
+    DnmpcController::new(cfg, scenario.agents[i].dynamics.clone(), design).unwrap()
+}
+
+fn first_view(scenario: &Scenario, i: usize) -> swarmpc::world::LocalView {
+    let states: Vec<Vec<f64>> = scenario.agents.iter().map(|a| a.initial.clone()).collect();
+    let mut seen = vec![false; scenario.obstacles.len()];
+    ideal_local_view(scenario, &states, i, 0.0, &mut seen)
+}
+
+#[test]
+fn a_plan_that_is_not_finite_is_replaced_by_the_models_brake() {
+    let scenario = rigid_scenario();
+    let cfg = ControllerConfig::rigid_body();
+    let mut c = controller(&cfg, &scenario, 0);
+    let mut view = first_view(&scenario, 0);
+    // a finite but absurd body rate: ω × Iω overflows in the prediction
+    view.state[9] = 1e200;
+    view.state[10] = 1e200;
+    view.state[6] = 2.0;
+    let out = c.solve(&view, &PlanInbox::new(2)).unwrap();
+    assert_eq!(out.report.fallback, Fallback::SafeStop, "{:?}", out.report);
+    let u = &out.input;
+    assert!(u.iter().all(|x| x.is_finite()), "{u:?}");
+    let norm = u.iter().map(|x| x * x).sum::<f64>().sqrt();
+    assert!(norm <= view.input_bound * (1.0 + 1e-12), "{norm}");
+    // it brakes: the torque opposes ω, the force does not push along ṗ
+    assert!(u[3] < 0.0, "{u:?}");
+    assert!(u[0] <= 0.0, "{u:?}");
+    assert!(out.plan.positions.iter().flatten().all(|x| x.is_finite()));
+    // serialised under the snake-case name the reports use
+    assert_eq!(serde_json::to_value(Fallback::SafeStop).unwrap(), "safe_stop");
+    // the next solve from an ordinary state does not start from the broken plan
+    let mut next = first_view(&scenario, 0);
+    next.time = 0.1;
+    let out = c.solve(&next, &PlanInbox::new(2)).unwrap();
+    assert_ne!(out.report.fallback, Fallback::SafeStop);
+    assert!(out.input.iter().all(|x| x.is_finite()));
+}
+
+#[test]
+fn every_solve_reports_the_applied_intervals_violation() {
+    let scenario = paper();
+    let cfg = ControllerConfig::paper();
+    let mut c = controller(&cfg, &scenario, 0);
+    let view = first_view(&scenario, 0);
+    let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
+    assert_eq!(out.report.applied_interval_violation, 0.0, "{:?}", out.report);
+    // an obstacle on the agent: the first interval cannot meet Z_i
+    let mut c = controller(&cfg, &scenario, 0);
+    let mut view = first_view(&scenario, 0);
+    view.obstacles.push(swarmpc::world::ReconstructedObstacle {
+        id: 9,
+        center: [-6.0, 3.5, 0.0],
+        radius: 1.0,
+        n_points: 10,
+        rms_residual: 0.0,
+    });
+    let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
+    let v = out.report.applied_interval_violation;
+    assert!(v > 1.0 && v <= out.report.max_nominal_violation, "{v} {:?}", out.report);
+}
+
+#[test]
+fn an_estimated_lipschitz_constant_whose_tube_overflows_is_a_design_error_not_a_hang() {
+    // rates up to the largest allowed value: the sampled ‖∂f/∂z‖ reaches ~1e4, and
+    // e^(L_g T_p) with T_p = 1 s overflows; certify says so at once
+    let scenario = rigid_scenario();
+    let mut cfg = ControllerConfig::rigid_body();
+    cfg.theory.rate_max = 1e4; // the upper end of theory.rate_max
+    cfg.theory.samples = 200;
+    let t = std::time::Instant::now();
+    let err = certify(&scenario, &cfg).unwrap_err();
+    assert!(matches!(err, MpcError::Design { agent: 0, .. }), "{err}");
+    assert!(err.to_string().contains("overflows"), "{err}");
+    assert!(t.elapsed().as_secs_f64() < 30.0);
+}
