@@ -21,7 +21,7 @@ RANGE_KEYS: dict[str, str] = {
     "obstacle_radius": "[lo, hi]: r_O drawn uniformly [m]",
     "sensing_factor": "[lo, hi]: d_i = factor * 2 * max_j r_j (Assumption 2 needs factor > 1)",
     "input_bound": "u_bar_i, a float",
-    "max_tries": "rejection-sampling attempts before ConfigError, an int",
+    "max_tries": "rejection-sampling attempts before ConfigError, an int in 1..=100000",
 }
 
 

@@ -316,8 +316,7 @@ mod tests {
     /// direction, not to zero as Rapier's formula would.
     #[test]
     fn the_kinematic_speed_cap_survives_a_velocity_whose_square_overflows() {
-        let mut params = IntegrationParameters::default();
-        params.dt = 0.01;
+        let params = IntegrationParameters { dt: 0.01, ..IntegrationParameters::default() };
         let cap = params.max_linear_velocity();
         assert!(cap.is_finite() && cap < 1e6, "{cap}");
         let mut p = [1.0, 2.0, 0.0];

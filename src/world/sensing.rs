@@ -1,12 +1,13 @@
 //! Obstacle sensing: rays within the detection range b_i, surface points, and a
 //! least-squares sphere (or, for planar agents, circle) fit per obstacle.
 
-use nalgebra::{Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector4};
+use nalgebra::{Matrix3, Matrix4, SMatrix, SVector, SymmetricEigen, Vector3, Vector4};
 use rapier3d_f64::parry::query::{Ray, RayCast};
 
 use super::view::ReconstructedObstacle;
 use super::{v3, World};
 use crate::geometry::dist;
+use crate::linalg::MAX_DECOMPOSITION_ITERATIONS;
 
 /// Running least-squares fit of a sphere ‖q − c‖² = r² to points q, through the
 /// linear (Kåsa) form 2 c·q + k = ‖q‖² with k = r² − ‖c‖². The normal equations are
@@ -66,13 +67,16 @@ impl SphereFit {
             let idx = [0usize, 1, 3];
             let m = Matrix3::from_fn(|i, j| self.ata[(idx[i], idx[j])]);
             let v = Vector3::new(self.atb[0], self.atb[1], self.atb[3]);
-            let sol = well_conditioned_solve(&m, &v, m.symmetric_eigen().eigenvalues.as_slice())?;
+            let eig = SymmetricEigen::try_new(m, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)?;
+            let sol = well_conditioned_solve(&m, &v, eig.eigenvalues.as_slice())?;
             ([sol[0], sol[1], 0.0], sol[2])
         } else {
             if self.n_points < 4 {
                 return None;
             }
-            let sol = well_conditioned_solve(&self.ata, &self.atb, self.ata.symmetric_eigen().eigenvalues.as_slice())?;
+            // bounded (nalgebra's own iteration is not): a fit that does not converge is none
+            let eig = SymmetricEigen::try_new(self.ata, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)?;
+            let sol = well_conditioned_solve(&self.ata, &self.atb, eig.eigenvalues.as_slice())?;
             ([sol[0], sol[1], sol[2]], sol[3])
         };
         let r2 = k + c[0] * c[0] + c[1] * c[1] + c[2] * c[2];

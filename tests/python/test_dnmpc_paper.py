@@ -160,7 +160,7 @@ def test_every_solve_is_reported(run10):
     assert len(reports) == 100 * 3
     for r in reports:
         assert r["status"] in {"converged", "iteration_limit", "time_budget", "trust_region_collapsed", "qp_failed"}
-        assert r["fallback"] in {"none", "shifted_candidate", "hold_input"}
+        assert r["fallback"] in {"none", "shifted_candidate", "hold_input", "safe_stop"}
         assert r["wall_time_s"] >= 0.0 and r["scp_iterations"] >= 0
     s = run10.summary()
     assert 0.0 < s["solve_time_s"]["median"] <= s["solve_time_s"]["p90"] <= s["solve_time_s"]["max"]

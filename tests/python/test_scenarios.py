@@ -132,6 +132,14 @@ def test_random_scenario_raises_a_clear_config_error_when_impossible():
     assert len(str(info.value)) > 20
 
 
+def test_random_scenario_bounds_max_tries_and_the_counts():
+    # a huge max_tries with impossible ranges would never return: the limit is stated
+    with pytest.raises(swarmpc.ConfigError, match=r"max_tries: must be in 1..=100000"):
+        random_scenario(12, 4, seed=0, workspace_radius=1.5, max_tries=10**12)
+    with pytest.raises(swarmpc.ConfigError, match=r"n_agents: must be in 2..=1000"):
+        random_scenario(5000, 0, seed=0)
+
+
 def test_random_scenario_rejects_unknown_ranges_with_a_suggestion():
     with pytest.raises(TypeError, match="agent_radius"):
         random_scenario(3, 1, seed=0, agent_radiuses=(0.3, 0.4))
