@@ -8,7 +8,7 @@ use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 
 use super::config::PyConfig;
 use super::convert::json_to_py;
-use super::errors::{action_error, config_error, field_error, internal_error};
+use super::errors::{action_error, config_error, field_error, internal_error, step_error, step_error_in};
 use super::guard::{call, core, core_py, count_arg, index_arg, seed_arg, Fault, Shared, Slot};
 use super::world::{PyWorld, WorldState};
 use crate::safety::{kind_names, KINDS};
@@ -224,7 +224,7 @@ impl PyTask {
             let (task, w) = (&mut ts.v, &mut ws.v.inner);
             match core(py, "Task.step", || task.step(w, &flat)) {
                 Ok(Ok(o)) => step_out_to_py(py, o, n, m, d),
-                Ok(Err(e)) => Err(action_error(py, e.to_string())),
+                Ok(Err(e)) => Err(step_error(py, &e)),
                 Err(fault) => Err(mark_both(&mut ts, &mut ws, fault, "Task.step", py)),
             }
         })
@@ -261,7 +261,7 @@ impl PyTask {
             let (task, w) = (&mut ts.v, &mut ws.v.inner);
             match core(py, "Task.step_agents", || task.step_in_place(w, &u).map(|_| ())) {
                 Ok(Ok(())) => {}
-                Ok(Err(e)) => return Err(action_error(py, e.to_string())),
+                Ok(Err(e)) => return Err(step_error(py, &e)),
                 Err(fault) => return Err(mark_both(&mut ts, &mut ws, fault, "Task.step_agents", py)),
             }
             drop(ws);
@@ -483,11 +483,11 @@ impl PyBatch {
             let mut s = self.state.usable(py)?;
             let o = match s.run(py, "Batch.step", |b| b.step(&flat))? {
                 Ok(o) => o,
-                Err(BatchError::Action(e)) => return Err(action_error(py, e.to_string())),
+                Err(BatchError::Action(e)) => return Err(step_error(py, &e)),
                 Err(BatchError::NextEpisode(e)) => return Err(config_error(py, &e)),
-                Err(e @ BatchError::Env { .. }) => {
-                    s.mark(format!("Batch.step failed partway ({e})"));
-                    return Err(action_error(py, e.to_string()));
+                Err(BatchError::Env { env, error }) => {
+                    s.mark(format!("Batch.step failed partway (env {env}: {error})"));
+                    return Err(step_error_in(py, &error, &format!("env {env}: ")));
                 }
             };
             drop(s);

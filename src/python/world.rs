@@ -7,7 +7,7 @@ use pyo3::types::{PyDict, PyList};
 
 use super::config::PyConfig;
 use super::convert::{array1, array2, bool_array, json_to_py, points};
-use super::errors::action_error;
+use super::errors::{action_error, step_error};
 use super::guard::{call, core_py, index_arg, seed_arg, Shared, Slot};
 use crate::safety::KINDS;
 use crate::world::{StepReport, World};
@@ -88,7 +88,7 @@ pub(crate) fn actions_from<'py>(py: Python<'py>, w: &World, actions: &Bound<'py,
 pub(crate) fn step_flat(py: Python<'_>, s: &mut Slot<WorldState>, entry: &str, flat: &[f64]) -> PyResult<StepReport> {
     match s.run(py, entry, |w| w.inner.step(flat))? {
         Ok(rep) => Ok(rep),
-        Err(e) => Err(action_error(py, e.to_string())),
+        Err(e) => Err(step_error(py, &e)),
     }
 }
 
