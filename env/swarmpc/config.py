@@ -60,12 +60,29 @@ def json_issues(value: Any, prefix: str = "") -> Iterator[tuple[str, str]]:
             yield from json_issues(v, _path(prefix, i))
 
 
+def _shipped_or_path(source: str | os.PathLike[str]) -> Path:
+    """`source` as a path, or the shipped scenario it names when it is a bare name and no
+    such file exists (an unreadable path is reported by the caller, naming the path)."""
+    path = Path(source)
+    if isinstance(source, str) and not path.exists() and path.name == source and source not in ("", ".", ".."):
+        from .scenarios import find_scenario
+
+        try:
+            return find_scenario(source)
+        except FileNotFoundError:
+            return path
+    return path
+
+
 def load_config(source: ConfigSource) -> Config:
     """Return a validated :class:`Config` or raise :class:`ConfigError`.
 
     ``source`` is a path to a JSON scenario file (``str`` or ``os.PathLike``), a dict in
-    the same schema, or a ``Config`` (returned as is). A string is always a path; use
-    ``Config.from_json(text)`` for JSON text. Errors from a file name the file.
+    the same schema, or a ``Config`` (returned as is). A string is a path; when no such
+    file exists and it is a bare name (no folder part, e.g. ``"paper_unicycle"`` or
+    ``"rigid3d_swap4.json"``), the shipped scenario of that name
+    (:func:`swarmpc.scenarios.find_scenario`). Use ``Config.from_json(text)`` for JSON
+    text. Errors from a file name the file.
 
     Files must be UTF-8 JSON (anything else is a ``ConfigError``, not a
     ``UnicodeDecodeError``). A dict may hold only what JSON carries: finite numbers
@@ -85,11 +102,15 @@ def load_config(source: ConfigSource) -> Config:
             raise _config_error(f"config dict is not JSON-serialisable: {e}", [("", str(e))]) from None
         return Config.from_json(text)
     if isinstance(source, (str, os.PathLike)):
-        path = Path(source)
+        path = _shipped_or_path(source)
         try:
             text = path.read_text(encoding="utf-8")
         except OSError as e:
             message = f"cannot read {path}: {e.strerror or e}"
+            if isinstance(source, str) and Path(source).name == source and not path.exists():
+                from .scenarios import available_scenarios
+
+                message += f" (nor is it a shipped scenario: {', '.join(available_scenarios()) or 'none found'})"
             raise _config_error(message, [("", message)]) from None
         except UnicodeDecodeError as e:
             message = not_utf8_message(path, e)

@@ -1,9 +1,10 @@
 """Controller configs of the DNMPC by name, path or dict.
 
 Controller names resolve, in order, against ``$SWARMPC_CONTROLLERS``, the package's
-``controllers/`` data folder (when a wheel ships one) and the repository's
-``configs/controllers/`` (next to an editable install, or under the working directory):
-``"paper"`` is ``paper_dnmpc.json``, ``"paper_dnmpc_authors_code"`` is that file.
+``data/controllers/`` (shipped in the wheel and present in a checkout: copies of
+``configs/controllers/``) and the repository's ``configs/controllers/`` (next to an
+editable install, or under the working directory): ``"paper"`` is ``paper_dnmpc.json``,
+``"paper_dnmpc_authors_code"`` is that file.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any, Union
 
 from ._core import ConfigError
 from .config import json_issues, not_utf8_message
+from .scenarios import search_dirs
 
 ControllerSource = Union[str, "os.PathLike[str]", Mapping[str, Any]]
 
@@ -27,18 +29,7 @@ DEFAULT_CONTROLLER = "paper"
 
 def controller_dirs() -> list[Path]:
     """Folders searched for controller configs by name, in order (existing ones only)."""
-    candidates = []
-    if os.environ.get(CONTROLLERS_ENV):
-        candidates.append(Path(os.environ[CONTROLLERS_ENV]))
-    here = Path(__file__).resolve().parent
-    candidates.append(here / "controllers")  # package data, when a wheel ships it
-    candidates.append(here.parents[1] / "configs" / "controllers")  # editable install: <repo>/env/swarmpc
-    candidates.append(Path.cwd() / "configs" / "controllers")
-    seen: list[Path] = []
-    for c in candidates:
-        if c.is_dir() and c.resolve() not in seen:
-            seen.append(c.resolve())
-    return seen
+    return search_dirs(CONTROLLERS_ENV, "controllers")
 
 
 def available_controllers() -> list[str]:

@@ -5,7 +5,10 @@ Observation: every agent's observation concatenated (n_agents * obs_dim, float32
 action: every agent's input concatenated (n_agents * n_input); reward: the sum of the
 agents' rewards; ``info["cost"]`` the sum of their costs (``info["costs"]`` per agent and
 kind, (n_agents, 5)). The episode terminates when every agent has terminated and is
-truncated when the rest were truncated. Final infos carry the episode metrics.
+truncated when the rest were truncated. Infos have the same keys and shapes from reset on
+(``cost``, ``costs``, ``margins`` (+inf at reset), ``goal_reached``); final infos add
+``"episode_metrics"`` (the world's episode metrics). `reward_scale` scales the summed
+reward as it scales each agent's.
 """
 
 from __future__ import annotations
@@ -19,11 +22,16 @@ import numpy.typing as npt
 from ._core import World
 from ._inputs import check_seed
 from .navigation import METADATA, NavigationParallelEnv
+from .rewards import KINDS
 
 
 class NavigationGymEnv(gym.Env):
     # A class attribute, as Gymnasium's wrappers and registry read it from the class.
-    metadata = {"render_modes": METADATA["render_modes"], "render_fps": METADATA["render_fps"]}  # noqa: RUF012
+    metadata = {  # noqa: RUF012
+        "name": METADATA["name"],
+        "render_modes": METADATA["render_modes"],
+        "render_fps": METADATA["render_fps"],
+    }
 
     def __init__(self, **kwargs: Any):
         self.par = NavigationParallelEnv(**kwargs)
@@ -50,7 +58,13 @@ class NavigationGymEnv(gym.Env):
         seed = check_seed(seed)  # None or 0 .. 2**64 - 1, else ValueError / TypeError
         super().reset(seed=seed)
         self.par.reset(seed=seed, options=options)
-        return self.par._obs.reshape(-1).copy(), {}
+        info: dict[str, Any] = {
+            "cost": 0.0,
+            "costs": np.zeros((self.n, len(KINDS))),
+            "margins": np.full((self.n, len(KINDS)), np.inf),
+            "goal_reached": np.zeros(self.n, dtype=bool),
+        }
+        return self.par._obs.reshape(-1).copy(), info
 
     def step(self, action: npt.ArrayLike) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64).reshape(self.n, self.m)

@@ -10,6 +10,24 @@ All options live in :class:`NavigationConfig` (one dataclass, documented per fie
 keyword arguments of `parallel_env`, `env` and `raw_env` are its fields. Observations,
 rewards, costs and terminations are computed in Rust (src/task/),
 the same code that `swarmpc.VectorEnv` runs in batches.
+
+Infos are flat and keep one spec from `reset` on (libraries such as TorchRL build their
+info spec from the reset infos and fail on a key or a nested dict they have not seen):
+every agent's info, at reset and at every step, has exactly the keys of `INFO_KEYS`
+(the AEC env adds `round_actions` and `round_acted`), with the same types and shapes:
+
+- ``cost`` (float): how many of `cost_kinds` were hard-violated in the step;
+- ``costs``, ``margins`` (float64 arrays of 5, in the order of `swarmpc.rewards.KINDS`):
+  1.0 per hard-violated kind; the step's minimum margin per kind (+inf without a partner);
+- ``contacts`` (int): contacts of this agent that started in the step (the events
+  themselves are ``env.last_step["contacts"]``, tuples (kind, a, b, started, time);
+  per-kind contact flags ``env.last_step["in_contact"]``);
+- ``goal_reached`` (bool).
+
+Reset infos carry the neutral values: 0.0, zeros, +inf margins, 0, False. The episode
+metrics (a nested dict) are ``env.episode_metrics()``; with ``metrics_in_infos=True`` the
+final infos also carry them as ``"episode_metrics"`` (for loops that reset on their own,
+such as SuperSuit's vector envs; spec-inferring clients need it off).
 """
 
 from __future__ import annotations
@@ -20,7 +38,6 @@ import json
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -32,9 +49,10 @@ from pettingzoo.utils import AgentSelector, wrappers
 from . import _core, spaces
 from ._core import ActionError, Config, World
 from ._inputs import check_agent_action, check_seed, numeric_array
-from .config import ConfigSource, load_config
+from .config import ConfigSource, _config_error, load_config
 from .observations import ObservationLayout
-from .rewards import RewardWeights
+from .rewards import KINDS, RewardWeights
+from .scenarios import find_scenario
 
 if TYPE_CHECKING:
     from .render import Renderer
@@ -43,23 +61,16 @@ PAPER_SCENARIO = "paper_unicycle.json"
 #: The paper's scenario acts in the order of its agents 3, 1, 2.
 PAPER_ORDER = (2, 0, 1)
 
+#: The keys of every agent's info (parallel and AEC), at reset and at every step.
+INFO_KEYS = ("cost", "costs", "margins", "contacts", "goal_reached")
+_N_KINDS = len(KINDS)
+
 METADATA: dict[str, Any] = {
     "name": "swarmpc_navigation_v0",
     "render_modes": ["human", "rgb_array"],
     "render_fps": 10,
     "is_parallelizable": True,
 }
-
-
-def find_scenario(name: str) -> Path:
-    """A shipped scenario file by name (configs/scenarios/ next to an editable install or
-    under the working directory)."""
-    here = Path(__file__).resolve()
-    for root in (here.parents[2] / "configs" / "scenarios", Path.cwd() / "configs" / "scenarios"):
-        p = root / name
-        if p.is_file():
-            return p
-    raise FileNotFoundError(f"scenario {name!r} not found under configs/scenarios/; pass config=PATH")
 
 
 @dataclass(frozen=True)
@@ -82,7 +93,16 @@ class NavigationConfig:
     cost_kinds: kinds that count in `cost` (default all five).
     randomize: draw a fresh feasible scenario at each reset, seeded by the reset seed,
         with `randomize_obstacles` obstacles (default the config's count) and the
-        generator's `randomize_ranges` (swarmpc.scenarios.RANGE_KEYS).
+        generator's `randomize_ranges` (swarmpc.scenarios.RANGE_KEYS). The spaces fit
+        every episode: action bounds are the generator's, and `state()` has room for
+        max(config's, randomised) obstacles (empty slots are zeros, radius 0).
+    reward_scale: every reward is multiplied by this positive finite factor (costs,
+        margins and metrics are not): the default 1 leaves rewards as computed; ~1e-2
+        brings the paper task's returns of order -10^3 per episode to order -10, which
+        suits value losses that clip (RLlib's PPO).
+    metrics_in_infos: the final infos of every agent also carry the episode metrics (a
+        nested dict) under "episode_metrics". Off by default: the key appears only at an
+        episode's end, which breaks clients that infer an info spec from reset (TorchRL).
     render_size: (width, height) of rgb_array frames in pixels.
     render_trail: trail length in control steps.
     render_view: (azimuth, elevation) in degrees of the projected view of 3D scenarios.
@@ -103,6 +123,8 @@ class NavigationConfig:
     randomize: bool = False
     randomize_obstacles: int | None = None
     randomize_ranges: Mapping[str, Any] | None = None
+    reward_scale: float = 1.0
+    metrics_in_infos: bool = False
     render_size: tuple[int, int] = (480, 480)
     render_trail: int = 50
     render_view: tuple[float, float] = (-60.0, 30.0)
@@ -121,6 +143,13 @@ class NavigationConfig:
             raise ValueError(
                 f"render_mode must be None or one of {METADATA['render_modes']}, got {kw['render_mode']!r}"
             )
+        if "reward_scale" in kw:
+            scale = kw["reward_scale"]
+            ok = isinstance(scale, (int, float, np.integer, np.floating)) and not isinstance(scale, bool)
+            if not ok or not np.isfinite(scale) or scale <= 0:
+                message = f"reward_scale must be a positive finite number, got {scale!r}"
+                raise _config_error(message, [("reward_scale", message)])
+            kw["reward_scale"] = float(scale)
         return cls(**kw)
 
     def load(self) -> Config:
@@ -151,6 +180,37 @@ class NavigationConfig:
 
     def settings_json(self) -> str:
         return json.dumps(self.settings())
+
+    def episode_template(self, cfg: Config) -> Config:
+        """A config with the facts every episode shares (agent and obstacle counts,
+        input bounds): `cfg` itself, or under randomisation the generator's scenario for
+        seed 0 with the same settings."""
+        if not self.randomize:
+            return cfg
+        n_obstacles = len(cfg.obstacles) if self.randomize_obstacles is None else int(self.randomize_obstacles)
+        ranges = {**dict(self.randomize_ranges or {}), "model": cfg.model}
+        return _core.random_scenario(cfg.n_agents, n_obstacles, 0, json.dumps(ranges))
+
+
+def reset_info() -> dict[str, Any]:
+    """An info of `INFO_KEYS` with neutral values (no step measured yet)."""
+    return {
+        "cost": 0.0,
+        "costs": np.zeros(_N_KINDS),
+        "margins": np.full(_N_KINDS, np.inf),
+        "contacts": 0,
+        "goal_reached": False,
+    }
+
+
+def flatten_info(info: dict[str, Any]) -> dict[str, Any]:
+    """The core's step info made flat in place: per-kind dicts as arrays in KINDS order,
+    the contact events as the number that started."""
+    info["costs"] = np.fromiter(info["costs"].values(), np.float64, _N_KINDS)
+    info["margins"] = np.fromiter(info["margins"].values(), np.float64, _N_KINDS)
+    contacts = info["contacts"]
+    info["contacts"] = sum(1 for c in contacts if c["started"]) if contacts else 0
+    return info
 
 
 def agent_names(n: int) -> list[str]:
@@ -201,10 +261,14 @@ class NavigationParallelEnv(ParallelEnv):
         self.layout = ObservationLayout(self._task.layout(self.world), 2 if cfg.planar else 3)
         obs_space = spaces.observation_space(self.layout)
         self._obs_spaces = {a: obs_space for a in self.possible_agents}
+        template = self.options.episode_template(cfg)
         self._act_spaces = {
-            a: spaces.action_space(float(cfg.input_bounds[i]), cfg.n_input) for a, i in self._index.items()
+            a: spaces.action_space(float(template.input_bounds[i]), cfg.n_input) for a, i in self._index.items()
         }
+        #: Obstacle rows of `state()`: room for the config's and every randomised episode's.
+        self.state_obstacle_slots = max(len(cfg.obstacles), len(template.obstacles))
         self.state_space = spaces.state_space(len(self._state_vector()))
+        self._reward_scale = self.options.reward_scale
         self.agent_order = [self.possible_agents[i] for i in resolve_order(self.options.agent_order, cfg)]
         self._obs = np.zeros((cfg.n_agents, self.layout.dim), dtype=np.float32)
         self._last_step: dict[str, Any] | None = None
@@ -248,7 +312,7 @@ class NavigationParallelEnv(ParallelEnv):
             renderer.reset()
             renderer.record(self.world)
         obs = {a: self._obs[i] for a, i in self._index.items()}
-        infos: dict[str, dict[str, Any]] = {a: {} for a in self.agents}
+        infos: dict[str, dict[str, Any]] = {a: reset_info() for a in self.agents}
         if self.render_mode == "human":
             self.render()
         return obs, infos
@@ -267,16 +331,21 @@ class NavigationParallelEnv(ParallelEnv):
         live = self.agents
         self._check_actions(actions, live)
         # One native call steps the world and builds every dict (rows of obs are views of
-        # self._obs; infos as documented: cost, costs, margins, contacts, goal_reached).
+        # self._obs); the infos are then made flat (INFO_KEYS, as documented above).
         self._obs, obs, rewards, terminations, truncations, infos, self.agents = self._task.step_agents(
             self.world, actions, live
         )
+        for info in infos.values():
+            flatten_info(info)
+        if self._reward_scale != 1.0:
+            scale = self._reward_scale
+            rewards = {a: r * scale for a, r in rewards.items()}
         self._last_step = None
         self._stepped = True
-        if not self.agents:
+        if not self.agents and self.options.metrics_in_infos:
             metrics = self.world.episode_metrics()
             for a in live:
-                infos[a]["episode"] = metrics
+                infos[a]["episode_metrics"] = metrics
         if self.render_mode is not None:
             self._get_renderer().record(self.world)
             if self.render_mode == "human":
@@ -315,15 +384,21 @@ class NavigationParallelEnv(ParallelEnv):
     def _state_vector(self) -> npt.NDArray[np.float32]:
         cfg = self.world.config
         obstacles = cfg.obstacles
-        return np.concatenate([self.world.states.ravel(), cfg.goals.ravel(), obstacles.ravel()]).astype(np.float32)
+        parts = [self.world.states.ravel(), cfg.goals.ravel(), obstacles.ravel()]
+        empty = self.state_obstacle_slots - len(obstacles)
+        if empty > 0:
+            parts.append(np.zeros(empty * 4))
+        return np.concatenate(parts).astype(np.float32)
 
     def state(self) -> npt.NDArray[np.float32]:
-        """Global state for centralised critics: every z_i, every z_i,des and every true
-        obstacle [c, r], float32 (size fixed per config)."""
+        """Global state for centralised critics, float32: every z_i, every z_i,des and
+        `state_obstacle_slots` obstacle rows [c, r] (the true obstacles, then empty slots
+        of zeros, radius 0, when an episode has fewer); one size for every episode."""
         return self._state_vector()
 
     def episode_metrics(self) -> dict[str, Any]:
-        """The world's episode metrics so far (the final infos carry them as "episode")."""
+        """The world's episode metrics so far (with ``metrics_in_infos=True`` the final
+        infos also carry them as "episode_metrics")."""
         return self.world.episode_metrics()
 
     @property
@@ -367,15 +442,19 @@ def _rebuild_parallel(options: dict[str, Any]) -> NavigationParallelEnv:
 
 
 class raw_env(AECEnv):
-    """Sequential flow (the paper's): agents act one at a time in `agent_order`; each sees
-    in ``infos[agent]["round_actions"]`` the actions of those who already acted in this
-    round; the world advances once per full round.
+    """Sequential flow (the paper's): agents act one at a time in `agent_order`; the world
+    advances once per full round. Each agent sees the actions of those who already acted
+    in this round, flat in its info (same shapes at every step, from reset on):
+    ``infos[agent]["round_actions"]`` (float64, (n_agents, n_input): row j is agent j's
+    input this round, zeros for those still to act; None counts as zeros) and
+    ``["round_acted"]`` (bool, (n_agents,)); `round_actions()` gives the same as a dict
+    {agent: action as given}.
 
     `step(action)` checks the action at once, by the parallel env's rules (None for zero
     input, or n_input finite real numbers; bool, complex, string, bytes, object and
     datetime64 arrays are rejected): a bad one raises `swarmpc.ActionError` naming the
     agent and leaves the env as it was, the same agent still to act, so a corrected
-    action can follow.
+    action can follow. A done agent's step ignores its action (PettingZoo passes None).
     """
 
     metadata = METADATA
@@ -387,6 +466,10 @@ class raw_env(AECEnv):
         self.possible_agents = self._par.possible_agents
         self.agent_order = self._par.agent_order
         self.state_space = self._par.state_space
+        cfg = self._par.world.config
+        self._shape = (cfg.n_agents, cfg.n_input)
+        self._round_u = np.zeros(self._shape)
+        self._round_acted = np.zeros(cfg.n_agents, dtype=bool)
 
     @property
     def world(self) -> World:
@@ -411,7 +494,7 @@ class raw_env(AECEnv):
         return [a for a in self.agent_order if a in s]
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> None:
-        self._observations, self.infos = self._par.reset(seed=seed, options=options)
+        _, self.infos = self._par.reset(seed=seed, options=options)
         self.agents = self._order(self._par.agents)
         self._actions: dict[str, Any] = {}
         self._agent_selector = AgentSelector(self.agents)
@@ -420,10 +503,22 @@ class raw_env(AECEnv):
         self._cumulative_rewards = dict.fromkeys(self.agents, 0.0)
         self.terminations = dict.fromkeys(self.agents, False)
         self.truncations = dict.fromkeys(self.agents, False)
-        self.infos = {a: {"round_actions": {}} for a in self.agents}
+        self._round_u[:] = 0.0
+        self._round_acted[:] = False
+        for info in self.infos.values():
+            self._set_round(info)
+
+    def _set_round(self, info: dict[str, Any]) -> None:
+        info["round_actions"] = self._round_u.copy()
+        info["round_acted"] = self._round_acted.copy()
+
+    def round_actions(self) -> dict[str, Any]:
+        """The actions given so far in this round, by agent, as they were given."""
+        return dict(self._actions)
 
     def observe(self, agent: str) -> npt.NDArray[np.float32]:
-        return self._observations[agent]
+        # Every agent's row, a done agent's too (clients such as TorchRL observe them all).
+        return self._par._obs[self._par._index[agent]]
 
     def state(self) -> npt.NDArray[np.float32]:
         return self._par.state()
@@ -434,22 +529,25 @@ class raw_env(AECEnv):
     def step(self, action: Any) -> None:
         agent = self.agent_selection
         if self.terminations[agent] or self.truncations[agent]:
+            # A done agent's action is ignored, whatever it is (PettingZoo expects None;
+            # TorchRL passes its batch's array for every agent it steps).
             self._actions.pop(agent, None)
-            self._was_dead_step(action)
+            self._was_dead_step(None)
             return
         self._par.check_action(agent, action)
         if self._agent_selector.is_last():
             # A new dict: if the core still rejects the step, nothing here has changed.
-            obs, rew, term, trunc, infos = self._par.step({**self._actions, agent: action})
+            _, rew, term, trunc, infos = self._par.step({**self._actions, agent: action})
             self._cumulative_rewards[agent] = 0.0
-            self._observations = obs
             self.rewards = dict(rew)
             self.terminations = dict(term)
             self.truncations = dict(trunc)
             self.infos = infos
-            for a in self.agents:
-                self.infos[a]["round_actions"] = {}
             self._actions = {}
+            self._round_u[:] = 0.0
+            self._round_acted[:] = False
+            for a in self.agents:
+                self._set_round(self.infos[a])
             self._accumulate_rewards()
             live = self._order(self._par.agents)
             if live:
@@ -458,9 +556,12 @@ class raw_env(AECEnv):
             self._deads_step_first()
         else:
             self._actions[agent] = action
+            i = self._par._index[agent]
+            self._round_u[i] = 0.0 if action is None else np.asarray(action, dtype=np.float64).reshape(-1)
+            self._round_acted[i] = True
             self._cumulative_rewards[agent] = 0.0
             self.agent_selection = self._agent_selector.next()
-            self.infos[self.agent_selection]["round_actions"] = dict(self._actions)
+            self._set_round(self.infos[self.agent_selection])
             self._clear_rewards()
 
     def render(self) -> npt.NDArray[np.uint8] | None:

@@ -8,9 +8,10 @@ The reward of agent i at each control step (computed in Rust, src/task/task.rs) 
 with e = z_i - z_i,des (angles wrapped), u the applied input (after projection onto
 ||u|| <= u_bar), h the control period, Q = diag(q), R = diag(r): the paper's running cost
 plus penalties. Costs are kept apart from the reward (Safety-Gymnasium convention):
-``infos[agent]["costs"][kind]`` is 1.0 when the hard limit of that kind (Problem 1) was
-violated at any physics substep of the step, and ``infos[agent]["cost"]`` their sum over
-``cost_kinds``.
+``infos[agent]["costs"][k]`` is 1.0 when the hard limit of kind ``KINDS[k]`` (Problem 1)
+was violated at any physics substep of the step, and ``infos[agent]["cost"]`` their sum
+over ``cost_kinds``. The env option ``reward_scale`` multiplies the reward after it is
+computed (costs are not scaled).
 """
 
 from __future__ import annotations

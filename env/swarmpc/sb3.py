@@ -11,6 +11,8 @@ are done), so ``dones`` is the world's flag repeated per agent; an agent that te
 earlier gets zero reward and keeps observing until then. ``infos[k]`` carries "cost",
 "costs" (per kind), "terminal_observation" and "TimeLimit.truncated" on episode ends, and
 "episode_metrics" (the world's metrics) on the first agent of a world that ended.
+`render_mode` is None (a batch does not render); `reward_scale` scales the rewards as in
+`VectorEnv`.
 """
 
 from __future__ import annotations
@@ -32,10 +34,13 @@ _Indices = int | Iterable[int] | None
 
 
 class SB3VecEnv(VecEnv):
+    # Read by SB3's VecEnv.__init__ through get_attr (it warns when there is none).
+    render_mode = None
+
     def __init__(self, config: Any = None, num_envs: int = 1, seed: int = 0, **kwargs: Any):
         self.venv = VectorEnv(config, num_envs=num_envs, seed=seed, **kwargs)
         self.n_worlds, self.n_agents = self.venv.num_envs, self.venv.n_agents
-        bound = float(np.max(self.venv.config.input_bounds))
+        bound = float(np.max(self.venv.action_space.high))
         action_space = gym_spaces.Box(-bound, bound, shape=(self.venv.n_input,), dtype=np.float32)
         super().__init__(self.n_worlds * self.n_agents, self.venv.single_observation_space, action_space)
         self._actions: np.ndarray | None = None

@@ -1,17 +1,76 @@
-"""Random scenarios that pass validation, and the scenarios shipped in configs/.
+"""Random scenarios that pass validation, and the shipped scenarios by name.
 
 The sampler runs in the core (rejection sampling: draw, validate, retry), so a returned
 config satisfies exactly the checks `load_config` applies.
+
+Shipped scenarios and controllers live in the package (``swarmpc/data/``, byte-identical
+copies of the repository's ``configs/``, checked by tests/python/test_package_data.py), so
+names resolve from a wheel install as from a checkout: :func:`find_scenario` searches
+``$SWARMPC_SCENARIOS``, the package data, ``<repo>/configs/scenarios`` next to an editable
+install and ``./configs/scenarios``, in that order.
 """
 
 from __future__ import annotations
 
 import difflib
 import json
+import os
+from pathlib import Path
 from typing import Any
 
 from . import _core
 from ._core import Config
+
+#: The package's data folder: ``scenarios/`` and ``controllers/`` as shipped in configs/.
+DATA_DIR = Path(__file__).resolve().parent / "data"
+#: Environment variable naming an extra folder of scenario files (searched first).
+SCENARIOS_ENV = "SWARMPC_SCENARIOS"
+
+
+def search_dirs(env_var: str, sub: str) -> list[Path]:
+    """Existing folders that hold shipped configs of kind `sub` ("scenarios" or
+    "controllers"), in search order: ``$env_var``, the package data, the repository's
+    ``configs/<sub>`` next to an editable install (``<repo>/env/swarmpc``), then
+    ``./configs/<sub>``; duplicates removed."""
+    candidates = []
+    if os.environ.get(env_var):
+        candidates.append(Path(os.environ[env_var]))
+    candidates.append(DATA_DIR / sub)
+    candidates.append(DATA_DIR.parents[2] / "configs" / sub)
+    candidates.append(Path.cwd() / "configs" / sub)
+    seen: list[Path] = []
+    for c in candidates:
+        if c.is_dir() and c.resolve() not in seen:
+            seen.append(c.resolve())
+    return seen
+
+
+def scenario_dirs() -> list[Path]:
+    """Folders searched for scenarios by name, in order (existing ones only)."""
+    return search_dirs(SCENARIOS_ENV, "scenarios")
+
+
+def available_scenarios() -> list[str]:
+    """Names accepted by :func:`find_scenario` (file stems)."""
+    return sorted({p.stem for d in scenario_dirs() for p in d.glob("*.json")})
+
+
+def find_scenario(name: str) -> Path:
+    """The file of a shipped scenario given by name, with or without ``.json``
+    (``"paper_unicycle"``, ``"rigid3d_swap4.json"``); FileNotFoundError listing the known
+    names when no folder of :func:`scenario_dirs` has it."""
+    file = name if name.endswith(".json") else f"{name}.json"
+    dirs = scenario_dirs()
+    for d in dirs:
+        p = d / file
+        if p.is_file():
+            return p
+    where = ", ".join(str(d) for d in dirs) or "no folder found"
+    raise FileNotFoundError(
+        f"no shipped scenario {name!r} in {where}; known names: {', '.join(available_scenarios()) or 'none'} "
+        f"(set ${SCENARIOS_ENV} to a folder of scenario files, or pass a path)"
+    )
+
 
 #: Accepted keyword ranges of :func:`random_scenario`, with what each means.
 RANGE_KEYS: dict[str, str] = {

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import operator
 from collections.abc import Sequence
-from typing import Any, SupportsIndex, overload
+from typing import Any, ClassVar, SupportsIndex, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -26,7 +26,7 @@ from gymnasium import spaces as gym_spaces
 from . import _core, spaces
 from ._inputs import check_seed, numeric_array
 from .config import _config_error
-from .navigation import NavigationConfig, agent_names
+from .navigation import METADATA, NavigationConfig, agent_names
 from .observations import ObservationLayout
 from .rewards import KINDS
 
@@ -75,17 +75,30 @@ class FinalMetrics(Sequence[dict[str, Any] | None]):
 class VectorEnv:
     """`num_envs` copies of one scenario (or randomised ones) stepped together.
 
-    Keyword arguments are NavigationConfig's fields (render options are ignored). Seeds
-    (here and in `reset`) are non-negative integers below 2**64 (env b uses seed + b,
-    modulo 2**64); a negative or too large one raises `ValueError`, a non-integer
-    `TypeError`.
+    Keyword arguments are NavigationConfig's fields. A batch does not render:
+    `render_mode` must be None (the attribute is None; render one world with
+    `navigation_v0.parallel_env(render_mode=...)`), the other render options are ignored.
+    `reward_scale` multiplies the rewards as in the parallel env. Seeds (here and in
+    `reset`) are non-negative integers below 2**64 (env b uses seed + b, modulo 2**64); a
+    negative or too large one raises `ValueError`, a non-integer `TypeError`.
     """
+
+    #: Rendering: none. Episodes reset inside the step that ends them (Gymnasium's
+    #: same-step autoreset).
+    metadata: ClassVar[dict[str, Any]] = {"name": METADATA["name"], "render_modes": [], "autoreset_mode": "SameStep"}
+    render_mode = None
 
     def __init__(self, config: Any = None, num_envs: int = 1, seed: int = 0, **kwargs: Any):
         seed = self._check_seed(int(seed))
+        if kwargs.get("render_mode") is not None:
+            raise ValueError(
+                f"VectorEnv does not render (render_mode must be None, got {kwargs['render_mode']!r}); "
+                "render one world with navigation_v0.parallel_env(render_mode=...)"
+            )
         self.options = NavigationConfig.from_kwargs(config=config, **kwargs)
         cfg = self.options.load()
         self._batch = _core.Batch(cfg, int(num_envs), int(seed), self.options.settings_json())
+        self._reward_scale = self.options.reward_scale
         self.config = cfg
         self.num_envs = self._batch.num_envs
         self.n_agents = self._batch.n_agents
@@ -94,9 +107,9 @@ class VectorEnv:
         self.layout = ObservationLayout(
             _core.observation_layout(cfg, self.options.settings_json()), 2 if cfg.planar else 3
         )
-        #: Per-agent spaces (identical across envs).
+        #: Per-agent spaces (identical across envs; under randomisation the generator's bounds).
         self.single_observation_space = spaces.observation_space(self.layout)
-        bounds = np.asarray(cfg.input_bounds, dtype=np.float32)
+        bounds = np.asarray(self.options.episode_template(cfg).input_bounds, dtype=np.float32)
         self.single_action_spaces = [spaces.action_space(float(b), self.n_input) for b in bounds]
         high = np.broadcast_to(bounds[None, :, None], (self.num_envs, self.n_agents, self.n_input)).copy()
         self.action_space = gym_spaces.Box(-high, high, dtype=np.float32)
@@ -181,7 +194,8 @@ class VectorEnv:
                 [self._batch.final_record(b) if d else None for b, d in enumerate(done)]
             )
         self._obs = out["obs"]
-        return out["obs"], out["reward"], out["terminated"], out["truncated"], infos
+        reward = out["reward"] if self._reward_scale == 1.0 else out["reward"] * self._reward_scale
+        return out["obs"], reward, out["terminated"], out["truncated"], infos
 
     def sample_actions(self, rng: np.random.Generator | None = None) -> np.ndarray:
         """Uniform random actions in the box, (B, N, n_input) float64."""

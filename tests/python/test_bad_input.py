@@ -41,7 +41,7 @@ def aec_snapshot(env):
         raw.world.time,
         raw.world.states.copy(),
         dict(raw._actions),
-        {a: dict(i.get("round_actions", {})) for a, i in raw.infos.items()},
+        {a: (i["round_actions"].copy(), i["round_acted"].copy()) for a, i in raw.infos.items()},
         dict(raw._cumulative_rewards),
     )
 
@@ -50,6 +50,9 @@ def assert_same(a, b):
     assert a[0] == b[0] and a[1] == b[1]
     np.testing.assert_array_equal(a[2], b[2])
     assert a[3].keys() == b[3].keys() and a[4].keys() == b[4].keys() and a[5] == b[5]
+    for agent, (u, acted) in a[4].items():
+        np.testing.assert_array_equal(u, b[4][agent][0])
+        np.testing.assert_array_equal(acted, b[4][agent][1])
 
 
 @pytest.mark.parametrize(("bad", "words"), BAD_ACTIONS)

@@ -178,21 +178,28 @@ def head_on_pair() -> dict:
 def test_costs_margins_contacts_and_episode_summary_in_infos():
     # Two unicycles driven head-on into each other.
     cfg = head_on_pair()
-    env = navigation_v0.parallel_env(config=cfg, max_cycles=15)
+    env = navigation_v0.parallel_env(config=cfg, max_cycles=15, metrics_in_infos=True)
     env.reset(seed=0)
-    hit = False
+    hit = contacts = 0
+    collision = KINDS.index("collision")
     while env.agents:
         _, rew, term, trunc, infos = env.step({a: np.array([2.0, 0.0]) for a in env.agents})
+        events = env.last_step["contacts"]  # (kind, a, b, started, time)
         for a, info in infos.items():
-            assert set(info["costs"]) == set(KINDS) and set(info["margins"]) == set(KINDS)
-            assert info["cost"] == sum(info["costs"].values())
-            if info["costs"]["collision"]:
+            i = int(a[-1])
+            mine = [e for e in events if e[1] == i or (e[0] == "agent" and e[2] == i)]
+            assert info["contacts"] == sum(e[3] for e in mine)
+            contacts += info["contacts"]
+            assert info["costs"].shape == info["margins"].shape == (len(KINDS),)
+            assert info["cost"] == info["costs"].sum()
+            np.testing.assert_array_equal(info["margins"], env.last_step["margins"][int(a[-1])])
+            if info["costs"][collision]:
                 hit = True
-                assert info["margins"]["collision"] <= 0.0
+                assert info["margins"][collision] <= 0.0
                 assert rew[a] < -9.0  # the collision penalty
-    assert hit
+    assert hit and contacts >= 1
     assert all(trunc.values()) and not any(term.values())
-    summary = infos["agent_0"]["episode"]
+    summary = infos["agent_0"]["episode_metrics"]
     assert summary == env.unwrapped.episode_metrics()
     assert summary["totals"]["collision"]["hard_violating_substeps"] > 0
     assert any(c["kind"] == "agent" for c in summary["contacts"])
@@ -216,13 +223,18 @@ def test_aec_order_and_round_actions_follow_the_paper():
     world = env.unwrapped.world
     assert isinstance(world, swarmpc.World)
     seen = []
-    for _ in range(3):
+    for k in range(3):
         a = env.agent_selection
-        seen.append((a, sorted(env.infos[a]["round_actions"])))
+        info = env.infos[a]
+        seen.append((a, sorted(env.unwrapped.round_actions()), np.flatnonzero(info["round_acted"]).tolist()))
+        round_u = info["round_actions"].copy()
         t0 = world.step_count
-        env.step(np.array([1.0, 0.0], dtype=np.float32))
+        env.step(np.array([1.0, k], dtype=np.float32))
     assert [s[0] for s in seen] == ["agent_2", "agent_0", "agent_1"]
     assert seen[1][1] == ["agent_2"] and seen[2][1] == ["agent_0", "agent_2"]
+    assert seen[1][2] == [2] and seen[2][2] == [0, 2]
+    np.testing.assert_array_equal(round_u, [[1.0, 1.0], [0.0, 0.0], [1.0, 0.0]])  # agent_1's view, rows by index
+    assert not any(i["round_acted"].any() for i in env.infos.values())  # a new round
     # physics advanced once, after the last agent of the round
     assert world.step_count == 1 and t0 == 0
     custom = navigation_v0.env(agent_order=["agent_1", 0, 2])

@@ -1,5 +1,5 @@
 """VectorEnv (Rust batch) equals N single environments with the same seeds, bit for bit,
-including automatic resets; subset resets; the SB3 and SuperSuit paths."""
+including automatic resets; subset resets; the SuperSuit path (SB3 itself: tests/clients/)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def noisy_rigid() -> dict:
 def test_vector_env_equals_single_envs_bit_for_bit(config):
     B, T, seed = 3, 14, 7
     venv = VectorEnv(config, num_envs=B, seed=seed, max_cycles=5)
-    singles = [navigation_v0.parallel_env(config=config, max_cycles=5) for _ in range(B)]
+    singles = [navigation_v0.parallel_env(config=config, max_cycles=5, metrics_in_infos=True) for _ in range(B)]
     obs_v, _ = venv.reset()
     for b, e in enumerate(singles):
         o, _ = e.reset(seed=seed + b)
@@ -42,7 +42,7 @@ def test_vector_env_equals_single_envs_bit_for_bit(config):
             if info["done"][b]:
                 resets += 1
                 np.testing.assert_array_equal(info["final_observation"][b], last)
-                assert info["final_metrics"][b] == inf[names[0]]["episode"]
+                assert info["final_metrics"][b] == inf[names[0]]["episode_metrics"]
                 o, _ = e.reset()  # next seed of the sequence, as the batch did
                 last = np.stack([o[a] for a in names])
             np.testing.assert_array_equal(obs_v[b], last)
@@ -79,24 +79,6 @@ def test_randomised_batch_matches_randomised_singles():
         o, _ = e.reset(seed=5 + b)
         assert e.unwrapped.world.config.to_json() == venv.batch.config(b).to_json()
         np.testing.assert_array_equal(obs[b], np.stack([o[a] for a in e.possible_agents]))
-
-
-def test_sb3_vec_env_with_parameter_sharing():
-    pytest.importorskip("stable_baselines3")
-    from stable_baselines3.common.env_checker import check_env  # noqa: F401
-    from stable_baselines3.common.vec_env import VecMonitor
-    from swarmpc.sb3 import SB3VecEnv
-
-    venv = SB3VecEnv(num_envs=4, seed=0, max_cycles=4)
-    assert venv.num_envs == 12
-    obs = venv.reset()
-    assert obs.shape == (12, venv.observation_space.shape[0])
-    mon = VecMonitor(venv)
-    mon.reset()
-    for _t in range(4):
-        obs, _rew, dones, infos = mon.step(np.stack([venv.action_space.sample() for _ in range(12)]))
-    assert dones.all() and all("terminal_observation" in i and i["TimeLimit.truncated"] for i in infos)
-    assert "episode" in infos[0] and infos[0]["episode"]["l"] == 4
 
 
 def test_supersuit_tutorial_path():
