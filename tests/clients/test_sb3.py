@@ -32,7 +32,8 @@ def test_ppo_through_supersuit_with_metrics_in_final_infos(tmp_path):
     venv = ss.pettingzoo_env_to_vec_env_v1(env)
     venv = ss.concat_vec_envs_v1(venv, 2, num_cpus=0, base_class="stable_baselines3")
     venv = VecMonitor(venv)
-    model = PPO("MlpPolicy", venv, **PPO_KW)
+    # No seed: SuperSuit's SB3VecEnvWrapper.seed calls a method its ConcatVecEnv lacks.
+    model = PPO("MlpPolicy", venv, **{**PPO_KW, "seed": None})
     model.set_logger(configure(str(tmp_path), ["stdout", "csv"]))
     model.learn(total_timesteps=2_000)
     assert model.num_timesteps >= 2_000

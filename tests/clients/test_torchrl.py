@@ -11,17 +11,18 @@ import torch
 from conftest import SCENARIOS
 from swarmpc import navigation_v0
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper
-from torchrl.envs.utils import check_env_specs
+from torchrl.envs.utils import MarlGroupMapType, check_env_specs
 
 RIGID = SCENARIOS / "rigid3d_swap4.json"
 
 
 def wrap(env, **kw) -> PettingZooWrapper:
-    return PettingZooWrapper(env=env, use_mask=True, seed=0, **kw)
+    # All agents in one group: one model shared by every agent, as the other clients do.
+    return PettingZooWrapper(env=env, use_mask=True, seed=0, group_map=MarlGroupMapType.ALL_IN_ONE_GROUP, **kw)
 
 
 def group_of(env: PettingZooWrapper) -> str:
-    (group,) = env.group_map  # every agent in one group (one model, one policy)
+    (group,) = env.group_map
     return group
 
 

@@ -98,8 +98,9 @@ def test_cli_runs_the_paper_scenario_under_the_dnmpc(tmp_path):
 
 
 def test_type_checkers_see_the_installed_stubs(tmp_path):
-    # mypy resolves `swarmpc` from the installed package (PEP 561: py.typed), and with it
-    # the compiled module's types from _core.pyi: a wrong call is an error, not Any.
+    # mypy (run from .venv, checking against this venv's packages) resolves `swarmpc` from
+    # the installed package (PEP 561: py.typed), and with it the compiled module's types
+    # from _core.pyi: a wrong call is an error, not Any.
     snippet = tmp_path / "use_swarmpc.py"
     snippet.write_text(
         "import swarmpc\n"
@@ -109,13 +110,14 @@ def test_type_checkers_see_the_installed_stubs(tmp_path):
         "world.reset(seed='zero')\n"
     )
     r = subprocess.run(
-        [sys.executable, "-m", "mypy", "--no-incremental", "--strict", str(snippet)],
+        [os.environ["SWARMPC_MYPY_PYTHON"], "-m", "mypy", "--python-executable", sys.executable]
+        + ["--no-incremental", "--strict", str(snippet)],
         capture_output=True,
         text=True,
         cwd=tmp_path,
     )
     out = r.stdout + r.stderr
-    assert 'Revealed type is "builtins.int"' in out, out
+    assert 'Revealed type is "int"' in out or 'Revealed type is "builtins.int"' in out, out
     assert 'incompatible type "str"' in out and "seed" in out, out
     assert "missing library stubs" not in out and "py.typed" not in out, out
 
