@@ -13,8 +13,8 @@ run() {
 }
 run cargo fmt --all --check
 run cargo clippy --release --all-targets --all-features -- -D warnings
-run .venv/bin/ruff check env tests/python bench scripts
-run .venv/bin/ruff format --check env tests/python bench scripts
+run .venv/bin/ruff check env tests/python tests/clients tests/package bench scripts
+run .venv/bin/ruff format --check env tests/python tests/clients tests/package bench scripts
 run .venv/bin/mypy
 if [ "$status" -ne 0 ]; then
   echo "lint.sh: FAILED (see above)" >&2

@@ -203,14 +203,16 @@ def reset_info() -> dict[str, Any]:
     }
 
 
-def flatten_info(info: dict[str, Any]) -> dict[str, Any]:
-    """The core's step info made flat in place: per-kind dicts as arrays in KINDS order,
-    the contact events as the number that started."""
-    info["costs"] = np.fromiter(info["costs"].values(), np.float64, _N_KINDS)
-    info["margins"] = np.fromiter(info["margins"].values(), np.float64, _N_KINDS)
-    contacts = info["contacts"]
-    info["contacts"] = sum(1 for c in contacts if c["started"]) if contacts else 0
-    return info
+def flatten_infos(infos: dict[str, dict[str, Any]]) -> None:
+    """The core's step infos made flat in place: the per-kind dicts become rows of one
+    (n, 2, 5) array per step (costs, margins; KINDS order; one numpy call for all
+    agents), the contact events the number that started."""
+    rows = np.array([[list(i["costs"].values()), list(i["margins"].values())] for i in infos.values()])
+    for k, info in enumerate(infos.values()):
+        info["costs"] = rows[k, 0]
+        info["margins"] = rows[k, 1]
+        contacts = info["contacts"]
+        info["contacts"] = sum(1 for c in contacts if c["started"]) if contacts else 0
 
 
 def agent_names(n: int) -> list[str]:
@@ -335,8 +337,8 @@ class NavigationParallelEnv(ParallelEnv):
         self._obs, obs, rewards, terminations, truncations, infos, self.agents = self._task.step_agents(
             self.world, actions, live
         )
-        for info in infos.values():
-            flatten_info(info)
+        if infos:
+            flatten_infos(infos)
         if self._reward_scale != 1.0:
             scale = self._reward_scale
             rewards = {a: r * scale for a, r in rewards.items()}

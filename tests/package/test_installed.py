@@ -110,8 +110,16 @@ def test_type_checkers_see_the_installed_stubs(tmp_path):
         "world.reset(seed='zero')\n"
     )
     r = subprocess.run(
-        [os.environ["SWARMPC_MYPY_PYTHON"], "-m", "mypy", "--python-executable", sys.executable]
-        + ["--no-incremental", "--strict", str(snippet)],
+        [
+            os.environ["SWARMPC_MYPY_PYTHON"],
+            "-m",
+            "mypy",
+            "--python-executable",
+            sys.executable,
+            "--strict",
+            "--no-incremental",
+            str(snippet),
+        ],
         capture_output=True,
         text=True,
         cwd=tmp_path,
