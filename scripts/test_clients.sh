@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The real RL libraries against the swarmpc wheel, each client in its own venv
 # (.venv-clients/NAME, ignored by git) because their pins conflict:
-#   torch  Stable-Baselines3 (SuperSuit's tutorial path and swarmpc.sb3) and TorchRL
-#   rllib  RLlib (Ray 2.60 pins gymnasium 1.2.x)
+#   torch  Stable-Baselines3 (SuperSuit's tutorial path, swarmpc.sb3, the PPO/SAC baselines) and TorchRL
+#   rllib  RLlib and the evaluation harness's Ray backend (Ray 2.60 pins gymnasium 1.2.x)
 # Each venv installs tests/clients/requirements-NAME.txt from PyPI (pip's cache makes
 # reruns fast; a venv whose requirements are unchanged is not reinstalled), then the wheel
 # (scripts/build_wheel.sh, or $SWARMPC_WHEEL), and runs its tests in tests/clients/ from
@@ -17,8 +17,8 @@ export PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_INPUT=1 MPLBACKEND=Agg
 python="${PYTHON:-python3}"
 
 declare -A TESTS=(
-  [torch]="tests/clients/test_sb3.py tests/clients/test_torchrl.py"
-  [rllib]="tests/clients/test_rllib.py"
+  [torch]="tests/clients/test_sb3.py tests/clients/test_torchrl.py tests/clients/test_ppo.py"
+  [rllib]="tests/clients/test_rllib.py tests/clients/test_evaluate_ray.py"
 )
 clients=("$@")
 [ "${#clients[@]}" -gt 0 ] || clients=(torch rllib)
