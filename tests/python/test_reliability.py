@@ -333,8 +333,9 @@ def test_ctrl_c_stops_a_long_certificate():
 
 
 def test_ctrl_c_stops_a_hopeless_scenario_search():
-    ranges = json.dumps({"workspace_radius": 3.0, "obstacle_radius": [2.5, 2.9], "max_tries": 10**12})
-    assert _interrupted(lambda: _core.random_scenario(4, 3, 0, ranges)) < 1.0
+    # The most tries allowed, on a draw costly enough to outlast the interrupt (≈ 4 s).
+    ranges = json.dumps({"workspace_radius": 3.0, "obstacle_radius": [2.5, 2.9], "max_tries": 100_000})
+    assert _interrupted(lambda: _core.random_scenario(50, 50, 0, ranges)) < 1.0
 
 
 # --- transactional auto-reset -------------------------------------------------------
