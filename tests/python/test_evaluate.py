@@ -414,6 +414,10 @@ def test_cli_evaluates_the_smoke_suite_end_to_end(tmp_path, capsys):
     assert len(records) == 3 * 3
     dnmpc = [r for r in records if r["policy"] == "dnmpc"]
     assert all("solver_status" in r["diagnostics"] and "fallbacks" in r["diagnostics"] for r in dnmpc)
+    # The policy's wall-clock diagnostics go with the timing, the rest stays in diagnostics.
+    assert all("dnmpc_scp_iterations" in r["diagnostics"]["policy"] for r in dnmpc)
+    assert all(not any(k.endswith("_time_s") for k in r["diagnostics"]["policy"]) for r in dnmpc)
+    assert all(r["timing"]["policy"]["dnmpc_solve_time_s"] > 0 for r in dnmpc)
     assert all(r["timing"]["act_max_s"] >= r["timing"]["act_p90_s"] >= r["timing"]["act_p50_s"] > 0 for r in records)
     with (out / "summary.csv").open() as f:
         rows = list(csv.DictReader(f))

@@ -204,8 +204,11 @@ def episode_record(
         diagnostics["unconverged_solves"] = int(sum(v for k, v in summary["solver_status"].items() if k != "converged"))
         if "max_slack" in summary:
             diagnostics["max_slack"] = summary["max_slack"]
+    # Wall-clock numbers a policy reports (keys ending in "_time_s") go with the timing,
+    # so the rest of a record is a pure function of its task on every backend.
+    policy_timing = {k: v for k, v in (policy_diagnostics or {}).items() if k.endswith("_time_s")}
     if policy_diagnostics:
-        diagnostics["policy"] = dict(policy_diagnostics)
+        diagnostics["policy"] = {k: v for k, v in policy_diagnostics.items() if k not in policy_timing}
 
     at = np.asarray(act_times, dtype=np.float64)
     states0 = np.ascontiguousarray(run.states[0], dtype=np.float64)
@@ -237,6 +240,7 @@ def episode_record(
             "act_p90_s": _quantile(at, 0.9),
             "act_max_s": float(at.max()) if len(at) else None,
             "episode_wall_s": wall,
+            **({"policy": policy_timing} if policy_timing else {}),
         },
     }
 
