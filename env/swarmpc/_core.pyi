@@ -154,8 +154,9 @@ class World:
         """Apply float64 actions of shape (n_agents, n_input) for one control period.
 
         Inputs outside ‖u‖ ≤ ū are projected onto the ball (counted as saturation).
-        Raises ActionError on a wrong shape or non-finite values, leaving the world
-        unchanged. Returns {"time", "step", "applied", "saturated", "margins",
+        Raises ActionError on a wrong shape, non-finite values, or values that are not
+        real numbers (bool, complex, string, bytes, object, datetime64), leaving the
+        world unchanged. Returns {"time", "step", "applied", "saturated", "margins",
         "violations", "violations_tight", "in_contact", "contacts"}; margins are minima
         over the step's substeps, per kind ("collision", "connectivity", "obstacle",
         "boundary", "singularity") and agent; "contacts" lists contact events

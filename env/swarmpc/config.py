@@ -10,7 +10,8 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Iterator, Mapping, Sequence
+import sys
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any, Union
 
@@ -44,9 +45,17 @@ def not_utf8_message(path: Path, e: UnicodeDecodeError) -> str:
 
 def json_issues(value: Any, prefix: str = "") -> Iterator[tuple[str, str]]:
     """(field path, message) for every value JSON cannot carry faithfully: a non-finite
-    float, or a string (or key) with a lone surrogate (not valid Unicode)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        yield (prefix, f"must be a finite number, got {value}")
+    float, an integer beyond the float range (no JSON reader holds it as a number), a
+    string (or key) with a lone surrogate (not valid Unicode), or a value of a type that
+    is not JSON (a numpy scalar, bytes, a set, ...)."""
+    if value is None or isinstance(value, bool):
+        return
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            yield (prefix, f"must be a finite number, got {value}")
+    elif isinstance(value, int):
+        if abs(value) > sys.float_info.max:
+            yield (prefix, f"is an integer beyond the float range (about ±1.8e308), {len(str(abs(value)))} digits")
     elif isinstance(value, str):
         if _has_lone_surrogate(value):
             yield (prefix, f"is not valid Unicode (a lone surrogate): {value!r}")
@@ -55,9 +64,11 @@ def json_issues(value: Any, prefix: str = "") -> Iterator[tuple[str, str]]:
             if isinstance(k, str) and _has_lone_surrogate(k):
                 yield (prefix, f"key {k!r} is not valid Unicode (a lone surrogate)")
             yield from json_issues(v, _path(prefix, k))
-    elif isinstance(value, Sequence) and not isinstance(value, (bytes, bytearray)):
+    elif isinstance(value, (list, tuple)):
         for i, v in enumerate(value):
             yield from json_issues(v, _path(prefix, i))
+    else:
+        yield (prefix, f"is not a JSON value (a {type(value).__name__}); use numbers, strings, lists and dicts")
 
 
 def load_config(source: ConfigSource) -> Config:

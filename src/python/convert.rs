@@ -54,3 +54,20 @@ pub fn points<'py>(py: Python<'py>, pts: &[[f64; 3]]) -> PyResult<Bound<'py, PyA
     let flat: Vec<f64> = pts.iter().flatten().copied().collect();
     array2(py, flat, pts.len(), 3)
 }
+
+/// `ActionError` unless `actions` holds real numbers: the dtype numpy gives it is float
+/// or (un)signed integer. Bool, complex, string, bytes, object and datetime64 values are
+/// refused, as the Python wrappers refuse them (`swarmpc._inputs`), instead of being
+/// cast to float64.
+pub(crate) fn require_real_numbers(py: Python<'_>, actions: &Bound<'_, PyAny>) -> PyResult<()> {
+    let refused =
+        |detail: String| super::errors::action_error(py, format!("actions must be real numbers, got {detail}"));
+    let arr = py.import("numpy")?.getattr("asarray")?.call1((actions,)).map_err(|e| refused(e.to_string()))?;
+    let dtype = arr.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if matches!(kind.as_str(), "f" | "i" | "u") {
+        Ok(())
+    } else {
+        Err(refused(format!("values of dtype {}", dtype.str()?)))
+    }
+}

@@ -60,6 +60,7 @@ impl PyWorld {
     pub(crate) fn actions_from<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Vec<f64>> {
         let n = self.inner.n_agents();
         let m = self.inner.n_input();
+        super::convert::require_real_numbers(py, actions)?;
         let arr: PyArrayLikeDyn<'py, f64, AllowTypeChange> = actions.extract().map_err(|_| {
             action_error(
                 py,
