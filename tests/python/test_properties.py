@@ -217,10 +217,7 @@ def action_likes(draw: st.DrawFn, shape: tuple[int, ...]) -> Any:
         return draw(st.sampled_from([None, "abc", b"ab", {}, [1.0, [2.0, 3.0]], 1.5, 7, [], ()]))
     if kind == 8:
         return draw(st.lists(st.one_of(ELEMENT, st.integers(-(2**70), 2**70)), max_size=6))
-    if kind >= 5:
-        s = draw(hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=4))
-    else:
-        s = shape
+    s = draw(hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=4)) if kind >= 5 else shape
     values = draw(hnp.arrays(np.float64, s, elements=ELEMENT))
     dtype = draw(st.sampled_from(REAL_DTYPES + REAL_DTYPES + BAD_DTYPES))
     arr = _cast(values, dtype)
@@ -470,7 +467,9 @@ def test_vector_env_accepts_valid_batches_and_refuses_the_rest_unchanged(seed, s
 # -- call sequences ------------------------------------------------------------------
 
 OPS = st.lists(
-    st.sampled_from(["reset", "reset_seed", "step", "step", "step", "step_bad", "observe", "state", "metrics", "close"]),
+    st.sampled_from(
+        ["reset", "reset_seed", "step", "step", "step", "step_bad", "observe", "state", "metrics", "close"]
+    ),
     max_size=25,
 )
 GOOD = np.array([1.0, 0.2])
@@ -603,7 +602,7 @@ def test_vector_env_call_sequences_behave_as_documented(ops, seed, randomize):
             assert vector_snapshot(venv) == before
         elif op == "step":
             counts = list(venv.batch.step_counts)
-            obs, rew, term, trunc, infos = venv.step(np.full(shape, 0.5))
+            obs, rew, _term, _trunc, infos = venv.step(np.full(shape, 0.5))
             assert_finite_outputs(obs, rew, infos["cost"])
             for b, done in enumerate(infos["done"]):
                 # a finished env resets itself inside the step
