@@ -61,6 +61,37 @@ const MAX_FUZZ_TRIES: u64 = 8;
 /// time per input; longer horizons are still parsed and checked by [`config`].
 const MAX_FUZZ_STAGES: usize = 64;
 
+/// Promises left unchecked while fuzzing, comma-separated in `SWARMPC_FUZZ_IGNORE`
+/// (e.g. `world.projection`): a known finding would otherwise stop every run at its first
+/// reproducer. The replay test sets nothing and lists known findings itself.
+fn ignored(promise: &str) -> bool {
+    static IGNORE: OnceLock<Vec<String>> = OnceLock::new();
+    IGNORE
+        .get_or_init(|| {
+            std::env::var("SWARMPC_FUZZ_IGNORE")
+                .map(|v| v.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect())
+                .unwrap_or_default()
+        })
+        .iter()
+        .any(|p| p == promise)
+}
+
+/// A broken promise: a panic whose message starts with its name, unless ignored.
+fn broken(promise: &str, detail: String) {
+    if !ignored(promise) {
+        panic!("{promise}: {detail}");
+    }
+}
+
+/// `check!(cond, "promise", "format", args…)`: [`broken`] unless `cond` holds.
+macro_rules! check {
+    ($cond:expr, $promise:literal, $($fmt:tt)+) => {
+        if !$cond {
+            broken($promise, format!($($fmt)+));
+        }
+    };
+}
+
 fn shipped_scenarios() -> &'static [Scenario] {
     static S: OnceLock<Vec<Scenario>> = OnceLock::new();
     S.get_or_init(|| {
@@ -82,23 +113,24 @@ fn shipped_controllers() -> &'static [ControllerConfig] {
 /// the input was a JSON object, so every problem lies at some key) a field path.
 fn check_config_error(e: &ConfigError, what: &str, object: bool) {
     let text = e.to_string();
-    assert!(!text.is_empty(), "config.error-shape: {what}: empty error text");
+    check!(!text.is_empty(), "config.error-shape", "{what}: empty error text");
     match e {
         ConfigError::Invalid(issues) => {
-            assert!(!issues.is_empty(), "config.error-shape: {what}: Invalid with no issues");
+            check!(!issues.is_empty(), "config.error-shape", "{what}: Invalid with no issues");
             for i in issues {
-                assert!(!i.message.is_empty(), "config.error-shape: {what}: issue at `{}` has no message", i.path);
+                check!(!i.message.is_empty(), "config.error-shape", "{what}: issue at `{}` has no message", i.path);
                 if object {
-                    assert!(
+                    check!(
                         !i.path.is_empty(),
-                        "config.error-path: {what}: an issue without a field path: {}",
+                        "config.error-path",
+                        "{what}: an issue without a field path: {}",
                         i.message
                     );
                 }
             }
         }
         ConfigError::Syntax { .. } => {}
-        ConfigError::Io { .. } => panic!("config.error-shape: {what}: an I/O error from text: {text}"),
+        ConfigError::Io { .. } => broken("config.error-shape", format!("{what}: an I/O error from text: {text}")),
     }
 }
 
@@ -106,10 +138,13 @@ fn check_scenario_text(text: &str, object: bool) {
     match Scenario::from_json_str(text) {
         Ok(s) => {
             // documented: `to_json` writes the schema the parser reads (round-trips)
-            let again = Scenario::from_value(&s.to_json())
-                .unwrap_or_else(|e| panic!("config.roundtrip: a validated scenario's to_json is rejected: {e}"));
-            assert_eq!(again.n_agents(), s.n_agents(), "config.roundtrip: agents differ");
-            assert_eq!(again.neighbours, s.neighbours, "config.roundtrip: neighbours differ");
+            match Scenario::from_value(&s.to_json()) {
+                Ok(again) => {
+                    check!(again.n_agents() == s.n_agents(), "config.roundtrip", "agents differ");
+                    check!(again.neighbours == s.neighbours, "config.roundtrip", "neighbours differ");
+                }
+                Err(e) => broken("config.roundtrip", format!("a validated scenario's to_json is rejected: {e}")),
+            }
             for c in shipped_controllers() {
                 if let Err(e) = c.check_against(&s) {
                     check_config_error(&e, "shipped controller against a fuzzed scenario", false);
@@ -123,9 +158,10 @@ fn check_scenario_text(text: &str, object: bool) {
 fn check_controller_text(text: &str, object: bool) {
     match ControllerConfig::from_json_str(text) {
         Ok(c) => {
-            let again = ControllerConfig::from_value(&c.to_json())
-                .unwrap_or_else(|e| panic!("config.roundtrip: a validated controller's to_json is rejected: {e}"));
-            assert_eq!(again.to_json(), c.to_json(), "config.roundtrip: controller JSON differs");
+            match ControllerConfig::from_value(&c.to_json()) {
+                Ok(again) => check!(again.to_json() == c.to_json(), "config.roundtrip", "controller JSON differs"),
+                Err(e) => broken("config.roundtrip", format!("a validated controller's to_json is rejected: {e}")),
+            }
             for s in shipped_scenarios() {
                 if let Err(e) = c.check_against(s) {
                     check_config_error(&e, "fuzzed controller against a shipped scenario", false);
@@ -143,9 +179,10 @@ fn check_ranges_text(text: &str, object: bool, b: &mut Bytes) {
             let (n, m) = (b.below(5), b.below(4));
             match random_scenario(n, m, b.u64(), &r) {
                 Ok(s) => {
-                    assert_eq!(s.n_agents(), n, "config.random: wrong agent count");
-                    Scenario::from_value(&s.to_json())
-                        .unwrap_or_else(|e| panic!("config.random: a generated scenario does not validate: {e}"));
+                    check!(s.n_agents() == n, "config.random", "wrong agent count");
+                    if let Err(e) = Scenario::from_value(&s.to_json()) {
+                        broken("config.random", format!("a generated scenario does not validate: {e}"));
+                    }
                 }
                 Err(e) => check_config_error(&e, "random_scenario", false),
             }
@@ -249,15 +286,17 @@ pub fn world_step(data: &[u8]) {
         let before = snapshot(&world);
         match world.step(&actions) {
             Ok(report) => {
-                assert_eq!(len, n * m, "world.accepted-shape: {len} values accepted for {n}×{m}");
-                assert!(
+                check!(len == n * m, "world.accepted-shape", "{len} values accepted for {n}×{m}");
+                check!(
                     actions.iter().all(|x| x.is_finite()),
-                    "world.accepted-non-finite: a non-finite action was applied: {actions:?}"
+                    "world.accepted-non-finite",
+                    "a non-finite action was applied: {actions:?}"
                 );
                 let states = world.states();
-                assert!(
+                check!(
                     states.iter().all(|x| x.is_finite()),
-                    "world.non-finite-state: finite actions {actions:?} gave states {states:?}"
+                    "world.non-finite-state",
+                    "finite actions {actions:?} gave states {states:?}"
                 );
                 for i in 0..n {
                     let (u, a) = (&actions[i * m..(i + 1) * m], &report.applied[i * m..(i + 1) * m]);
@@ -267,26 +306,28 @@ pub fn world_step(data: &[u8]) {
                     if norm > bound * (1.0 + 1e-12) {
                         let got = scaled_norm(a);
                         let same_direction = u.iter().zip(a).all(|(x, y)| x.signum() == y.signum() || *y == 0.0);
-                        assert!(
+                        check!(
                             report.saturated[i] && (got - bound).abs() <= 1e-9 * bound && same_direction,
-                            "world.projection: agent {i}: {u:?} (‖u‖ = {norm:e} > ū = {bound}) applied as {a:?}"
+                            "world.projection",
+                            "agent {i}: {u:?} (‖u‖ = {norm:e} > ū = {bound}) applied as {a:?}"
                         );
                     } else if norm < bound * (1.0 - 1e-12) {
-                        assert!(
+                        check!(
                             !report.saturated[i] && u.iter().zip(a).all(|(x, y)| x.to_bits() == y.to_bits()),
-                            "world.projection: agent {i}: {u:?} within ū = {bound} applied as {a:?}"
+                            "world.projection",
+                            "agent {i}: {u:?} within ū = {bound} applied as {a:?}"
                         );
                     }
                 }
             }
             Err(e) => {
                 let after = snapshot(&world);
-                assert!(before == after, "world.changed-on-error: `{e}` changed the world");
+                check!(before == after, "world.changed-on-error", "`{e}` changed the world");
                 let shape_ok = len == n * m;
                 let finite = actions.iter().all(|x| x.is_finite());
-                assert!(!(shape_ok && finite), "world.refused-valid: {actions:?} refused: {e}");
+                check!(!(shape_ok && finite), "world.refused-valid", "{actions:?} refused: {e}");
                 let text = e.to_string();
-                assert!(!text.is_empty(), "world.error-text: empty");
+                check!(!text.is_empty(), "world.error-text", "empty");
             }
         }
     }
@@ -319,15 +360,15 @@ pub fn dnmpc_step(data: &[u8]) {
     for _ in 0..1 + b.below(2) {
         let views: Vec<_> = (0..n).map(|i| world.local_view(i)).collect();
         let Ok((u, _diag)) = policy.act(&views) else { return };
-        assert_eq!(u.len(), n * m, "dnmpc.input-shape: {} inputs for {n}×{m}", u.len());
-        assert!(u.iter().all(|x| x.is_finite()), "dnmpc.non-finite-input: {u:?}");
+        check!(u.len() == n * m, "dnmpc.input-shape", "{} inputs for {n}×{m}", u.len());
+        check!(u.iter().all(|x| x.is_finite()), "dnmpc.non-finite-input", "{u:?}");
         for i in 0..n {
             let bound = scenario.agents[i].input_bound;
             let norm = scaled_norm(&u[i * m..(i + 1) * m]);
-            assert!(norm <= bound * (1.0 + 1e-9), "dnmpc.input-bound: agent {i}: ‖u‖ = {norm} > ū = {bound}");
+            check!(norm <= bound * (1.0 + 1e-9), "dnmpc.input-bound", "agent {i}: ‖u‖ = {norm} > ū = {bound}");
         }
         if let Err(e) = world.step(&u) {
-            panic!("dnmpc.world-refused: the world refused the DNMPC's input {u:?}: {e}");
+            broken("dnmpc.world-refused", format!("the world refused the DNMPC's input {u:?}: {e}"));
         }
     }
 }
