@@ -65,6 +65,7 @@ pub(crate) fn report_to_py<'py>(py: Python<'py>, r: StepReport, n: usize, m: usi
 pub(crate) fn actions_from<'py>(py: Python<'py>, w: &World, actions: &Bound<'py, PyAny>) -> PyResult<Vec<f64>> {
     let n = w.n_agents();
     let m = w.n_input();
+    super::convert::require_real_numbers(py, actions)?;
     let arr: PyArrayLikeDyn<'py, f64, AllowTypeChange> = actions.extract().map_err(|_| {
         action_error(
             py,
