@@ -20,20 +20,7 @@ use std::sync::Once;
 use swarmpc::rng::Rng;
 
 /// (target, promise, why it is known): findings whose fixes are under way elsewhere.
-const KNOWN: &[(&str, &str, &str)] = &[
-    (
-        "config",
-        "config.error-path",
-        "field paths (validation): an unknown top-level key \"\" is reported at the empty path, \
-         which names the whole document (seed raw_empty_key)",
-    ),
-    (
-        "world_step",
-        "world.projection",
-        "overflow-safe norms: an input above ~1.3e154 overflows ‖u‖² and is applied as zero while \
-         reported saturated (seed paper_huge_1e300)",
-    ),
-];
+const KNOWN: &[(&str, &str, &str)] = &[];
 
 thread_local! {
     static QUIET: Cell<bool> = const { Cell::new(false) };

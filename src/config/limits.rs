@@ -97,8 +97,9 @@ pub const RANGE: Limit = Limit::open(0.0, MAX_RANGE, "m");
 pub const ANGLE: Limit = Limit::closed(-MAX_ANGLE, MAX_ANGLE, "rad");
 /// ε, the margin of Z_i [m] (also an angle margin for the pitch, π/2 − ε).
 pub const EPSILON: Limit = Limit::open(0.0, MAX_LENGTH, "m");
-/// ū_i: the input bound [N and N·m for a rigid body, m/s and rad/s for a unicycle].
-pub const INPUT_BOUND: Limit = Limit::open(0.0, 1e6, "");
+/// ū_i: the input bound [N and N·m for a rigid body, m/s and rad/s for a unicycle]; below
+/// 1e-6 the projection onto ‖u‖ ≤ ū_i of a large request would underflow to zero.
+pub const INPUT_BOUND: Limit = Limit::closed(1e-6, 1e6, "");
 /// Mass of a rigid body [kg].
 pub const MASS: Limit = Limit::closed(1e-3, 1e6, "kg");
 /// Each principal inertia [kg·m²]; covers the default 2/5 m r² of every mass and radius

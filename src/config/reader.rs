@@ -106,7 +106,10 @@ impl<'de> Visitor<'de> for ValueSeed<'_> {
 pub(crate) type Obj = Map<String, Value>;
 
 pub(crate) fn join(path: &str, key: &str) -> String {
-    if path.is_empty() {
+    // An empty key still names a field: `[""]`, not the empty path of the whole document.
+    if key.is_empty() {
+        format!("{path}[\"\"]")
+    } else if path.is_empty() {
         key.to_string()
     } else {
         format!("{path}.{key}")

@@ -172,11 +172,6 @@ def test_config_dict_values_json_cannot_hold_name_their_field(value, words):
     assert [p for p, _ in err.value.issues] == ["agents[1].radius"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="rel-core (field paths): an unknown top-level key '' is reported at the empty path, "
-    "which names the whole document",
-)
 def test_an_unknown_empty_key_has_a_field_path():
     cfg = rigid_config()
     cfg[""] = 1
@@ -325,10 +320,6 @@ def test_world_step_accepts_valid_actions_and_refuses_the_rest_unchanged(case):
             check_projection(arr, np.asarray(out["applied"]), np.asarray(out["saturated"]), bounds)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="rel-core (overflow-safe norms): an input above ~1.3e154 overflows ‖u‖² and is applied as zero",
-)
 @budget(ci=20, long=2_000)
 @given(world_cases(huge=True))
 def test_world_step_projects_huge_inputs_onto_the_input_ball(case):
@@ -485,6 +476,7 @@ def test_parallel_env_call_sequences_behave_as_documented(ops, seed):
         live = list(env.agents)
         if op in ("reset", "reset_seed"):
             obs, infos = env.reset(seed=seed if op == "reset_seed" else None)
+            reset_keys = set(next(iter(infos.values())))
             assert sorted(obs) == sorted(env.possible_agents) and env.agents == env.possible_agents
             assert_finite_outputs(*obs.values())
         elif op in ("step", "step_bad"):
@@ -503,8 +495,11 @@ def test_parallel_env_call_sequences_behave_as_documented(ops, seed):
                 obs, rew, term, trunc, infos = env.step(actions)
                 assert_finite_outputs(*obs.values(), list(rew.values()))
                 assert set(env.agents) == {a for a in live if not (term[a] or trunc[a])}
+                # Final infos keep the per-step keys only (metrics: env.episode_metrics(),
+                # or metrics_in_infos=True), so no key an RL library reserves appears.
+                assert all(set(infos[a]) == set(reset_keys) for a in live)
                 if not env.agents:
-                    assert all("episode" in infos[a] for a in live)
+                    assert env.episode_metrics()["steps"] == 3
         elif op == "observe":
             assert env.last_step is None or isinstance(env.last_step, dict)
         elif op == "state":
