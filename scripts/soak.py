@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dnmpc-steps", type=int, default=10_000)
     p.add_argument("--episode", type=int, default=100, help="DNMPC episode length in steps")
     p.add_argument("--warmup", type=float, default=0.1, help="fraction of each phase before the baseline")
-    p.add_argument("--threshold-mb", type=float, default=32.0, help="largest growth after warm-up [MiB]")
+    p.add_argument("--threshold-mb", type=float, default=8.0, help="largest growth after warm-up [MiB]")
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args(argv)
     print(f"swarmpc {swarmpc.__version__}, start RSS {rss_mb():.1f} MiB", flush=True)

@@ -81,7 +81,9 @@ def load_config(source: ConfigSource) -> Config:
     Files must be UTF-8 JSON (anything else is a ``ConfigError``, not a
     ``UnicodeDecodeError``). A dict may hold only what JSON carries: finite numbers
     (NaN and inf are a ``ConfigError`` whose issues name each field, e.g.
-    ``agents[0].radius``) and valid Unicode strings (a lone surrogate likewise).
+    ``agents[0].radius``; so is an integer beyond the float range), valid Unicode strings
+    (a lone surrogate likewise), lists, dicts, bools and None (a numpy scalar other than
+    float64, bytes or a set likewise).
     """
     if isinstance(source, Config):
         return source

@@ -72,8 +72,8 @@ def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER) -> tup
     ``.json`` or names an existing file) is read; any other string is a name looked up
     as ``<name>_dnmpc.json`` and then ``<name>.json`` in :func:`controller_dirs`.
     Raises :class:`ConfigError` (field ``controller``) when nothing matches, when a file
-    is not UTF-8 text, or when a dict holds NaN, inf or a lone surrogate (issues named
-    ``controller.<field path>``); the config's content is validated by the core when it
+    is not UTF-8 text, or when a dict holds a value JSON cannot hold (NaN, inf, a lone
+    surrogate, a numpy scalar, ...; issues named ``controller.<field path>``); the config's content is validated by the core when it
     is used.
     """
     if isinstance(controller, Mapping):

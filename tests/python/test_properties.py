@@ -19,6 +19,7 @@ of examples each property ran is printed at the end of the module (``pytest -s``
 from __future__ import annotations
 
 import collections
+import contextlib
 import copy
 import json
 import math
@@ -133,11 +134,14 @@ def mutated_configs(draw: st.DrawFn) -> dict:
         if op == "delete":
             del parent[key]
         elif op == "scale" and isinstance(parent[key], (int, float)) and not isinstance(parent[key], bool):
-            parent[key] = parent[key] * draw(st.sampled_from([-1, 0, 1e-9, 1e6, 1e300, 2**40]))
+            factor = draw(st.sampled_from([-1, 0, 1e-9, 1e6, 1e300, 2**40]))
+            with contextlib.suppress(OverflowError):  # a huge int times a float
+                parent[key] = parent[key] * factor
         elif op == "extra" and isinstance(parent, dict):
-            parent[draw(st.sampled_from(["colour", "radius ", "Radius"]))] = draw(WEIRD)
+            parent[draw(st.sampled_from(["colour", "radius ", "Radius"]))] = copy.deepcopy(draw(WEIRD))
         else:
-            parent[key] = draw(WEIRD)
+            # a copy: sampled containers are shared between examples
+            parent[key] = copy.deepcopy(draw(WEIRD))
     return cfg
 
 
