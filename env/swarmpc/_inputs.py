@@ -60,13 +60,13 @@ def numeric_array(x: Any, what: str) -> npt.NDArray[Any]:
 
 def check_agent_action(action: Any, agent: str, n_input: int) -> None:
     """The rules of the core for one agent's action, checked up front: None (zero input),
-    or real numbers, finite, `n_input` of them (extra axes of length 1 are fine) or one
-    number for all inputs. Raises `ActionError` naming `agent`."""
+    or real numbers, finite, `n_input` of them (extra axes of length 1 are fine; a single
+    number is not spread over several inputs). Raises `ActionError` naming `agent`."""
     if action is None:
         return
     what = f"the action of {agent!r}"
     arr = numeric_array(action, what)
-    if not ((arr.size == n_input and sum(k != 1 for k in arr.shape) <= 1) or arr.size == 1):
+    if not (arr.size == n_input and sum(k != 1 for k in arr.shape) <= 1):
         raise ActionError(f"{what} must have shape ({n_input},), got {arr.shape}")
     if arr.dtype.kind == "f" and not np.isfinite(arr).all():
         raise ActionError(f"{what} must be finite, got {_describe(action)}")

@@ -91,9 +91,6 @@ fn read_action(py: Python<'_>, act: &Bound<'_, PyAny>, u: &mut [f64], agent: &Bo
     let view = arr.as_array();
     if view.len() == u.len() && view.shape().iter().filter(|&&k| k != 1).count() <= 1 {
         u.iter_mut().zip(view.iter()).for_each(|(x, y)| *x = *y);
-    } else if view.len() == 1 {
-        let v = *view.iter().next().expect("one element");
-        u.iter_mut().for_each(|x| *x = v);
     } else {
         return Err(action_error(
             py,

@@ -299,8 +299,13 @@ def test_bad_actions_raise_and_leave_the_world_unchanged():
             env.step(actions)
         assert env.world.time == before[0] and env.agents == before[2]
         assert np.array_equal(env.world.states, before[1])
-    # None gets zero input; lists, float64 and scalars are accepted
-    env.step({"agent_0": None, "agent_1": [1.0, 0.0], "agent_2": np.float64(0.5)})
+    # A single number is not spread over the agent's two inputs
+    for one in (np.float64(0.5), 0.5, [0.5]):
+        with pytest.raises(swarmpc.ActionError, match=r"shape \(2,\)"):
+            env.step({**ok, "agent_2": one})
+        assert env.world.time == before[0] and np.array_equal(env.world.states, before[1])
+    # None gets zero input; lists, float64 arrays and (1, 2) arrays are accepted
+    env.step({"agent_0": None, "agent_1": [1.0, 0.0], "agent_2": np.array([[0.5, 0.25]])})
     applied = env.last_step["applied"]
     assert np.array_equal(applied[0], [0.0, 0.0])
-    assert np.array_equal(applied[1], [1.0, 0.0]) and np.array_equal(applied[2], [0.5, 0.5])
+    assert np.array_equal(applied[1], [1.0, 0.0]) and np.array_equal(applied[2], [0.5, 0.25])

@@ -248,7 +248,7 @@ def env_action_accepted(x: Any, n_input: int) -> bool:
     arr = _as_real(x)
     if arr is None:
         return False
-    shape_ok = (arr.size == n_input and sum(k != 1 for k in arr.shape) <= 1) or arr.size == 1
+    shape_ok = arr.size == n_input and sum(k != 1 for k in arr.shape) <= 1
     return shape_ok and bool(np.isfinite(arr).all())
 
 
