@@ -69,25 +69,13 @@ fn rigid_body_terminal_ingredients_come_from_lqr() {
     }
 }
 
-/// Agent i's controller for `cfg`, designed for `scenario`.
-fn controller(cfg: &ControllerConfig, scenario: &Scenario, i: usize) -> DnmpcController {
-    let design = design_agent(cfg, scenario, i).unwrap();
-    DnmpcController::new(cfg, scenario.agents[i].dynamics.clone(), design).unwrap()
-}
-
-fn first_view(scenario: &Scenario, i: usize) -> swarmpc::world::LocalView {
-    let states: Vec<Vec<f64>> = scenario.agents.iter().map(|a| a.initial.clone()).collect();
-    let mut seen = vec![false; scenario.obstacles.len()];
-    ideal_local_view(scenario, &states, i, 0.0, &mut seen)
-}
-
 #[test]
 fn hard_terminal_set_out_of_reach_is_softened_and_reported() {
     let scenario = paper_scenario();
     let mut cfg = ControllerConfig::paper();
     cfg.terminal_constraint = TerminalConstraint::Hard;
-    let mut c = controller(&cfg, &scenario, 0);
-    let out = c.solve(&first_view(&scenario, 0), &PlanInbox::new(3)).unwrap();
+    let mut c = common::controller(&cfg, &scenario, 0);
+    let out = c.solve(&common::first_view(&scenario, 0), &PlanInbox::new(3)).unwrap();
     assert!(out.report.terminal_softened, "{:?}", out.report);
     assert!(out.report.margins.terminal.unwrap() < 0.0);
 }
@@ -96,8 +84,8 @@ fn hard_terminal_set_out_of_reach_is_softened_and_reported() {
 fn impossible_constraint_is_softened_never_a_panic() {
     let scenario = paper_scenario();
     let cfg = ControllerConfig::paper();
-    let mut c = controller(&cfg, &scenario, 0);
-    let mut view = first_view(&scenario, 0);
+    let mut c = common::controller(&cfg, &scenario, 0);
+    let mut view = common::first_view(&scenario, 0);
     // An obstacle centred on the agent: clearance 1.51 is impossible within 0.1 s.
     view.obstacles.push(swarmpc::world::ReconstructedObstacle {
         id: 9,
@@ -120,8 +108,8 @@ fn qp_failure_falls_back_to_hold_then_to_the_shifted_candidate() {
     let scenario = paper_scenario();
     let mut cfg = ControllerConfig::paper();
     cfg.solver.qp_max_iterations = 1; // Clarabel cannot converge in one iteration
-    let mut c = controller(&cfg, &scenario, 0);
-    let view = first_view(&scenario, 0);
+    let mut c = common::controller(&cfg, &scenario, 0);
+    let view = common::first_view(&scenario, 0);
     let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
     assert_eq!(out.report.status, SolveStatus::QpFailed);
     assert_eq!(out.report.fallback, Fallback::HoldInput);
@@ -188,7 +176,7 @@ fn lifted_and_condensed_qps_give_the_same_step() {
         [(paper_scenario(), ControllerConfig::paper()), (rigid_scenario(), ControllerConfig::rigid_body())]
     {
         for i in 0..scenario.n_agents() {
-            let view = first_view(&scenario, i);
+            let view = common::first_view(&scenario, i);
             let mut inputs = Vec::new();
             for lifted in [false, true] {
                 let mut cfg = base.clone();
@@ -328,16 +316,16 @@ fn structured_qp_failure_goes_to_clarabel_and_is_reported() {
     let scenario = paper_scenario();
     let mut cfg = ControllerConfig::paper();
     assert_eq!(cfg.solver.qp_solver, swarmpc::mpc::config::QpSolver::Riccati);
-    let view = first_view(&scenario, 0);
+    let view = common::first_view(&scenario, 0);
     // Healthy: the structured solver takes the QP.
-    let mut c = controller(&cfg, &scenario, 0);
+    let mut c = common::controller(&cfg, &scenario, 0);
     let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
     assert_eq!(out.report.qp_solver_fallbacks, 0);
     assert_eq!(out.report.fallback, Fallback::None);
     // One iteration: neither solver converges; the hold input is applied and both
     // failures are in the report.
     cfg.solver.qp_max_iterations = 1;
-    let mut c = controller(&cfg, &scenario, 0);
+    let mut c = common::controller(&cfg, &scenario, 0);
     let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
     assert_eq!(out.report.qp_solver_fallbacks, 1);
     assert_eq!(out.report.status, SolveStatus::QpFailed);
@@ -350,9 +338,9 @@ fn structured_qp_failure_goes_to_clarabel_and_is_reported() {
 fn planned_inputs_are_the_applied_plans_input_sequence() {
     let scenario = paper_scenario();
     let cfg = ControllerConfig::paper();
-    let mut c = controller(&cfg, &scenario, 0);
+    let mut c = common::controller(&cfg, &scenario, 0);
     assert!(c.planned_inputs().is_none());
-    let out = c.solve(&first_view(&scenario, 0), &PlanInbox::new(3)).unwrap();
+    let out = c.solve(&common::first_view(&scenario, 0), &PlanInbox::new(3)).unwrap();
     let seq = c.planned_inputs().unwrap();
     assert_eq!(seq.len(), c.design().horizon.steps * 2);
     assert_eq!(&seq[..2], &out.input[..]);

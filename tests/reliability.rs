@@ -8,8 +8,7 @@ mod common;
 
 use std::f64::consts::SQRT_2;
 
-use swarmpc::mpc::{certify, design_agent, ControllerConfig, DnmpcController, Fallback, MpcError, PlanInbox};
-use swarmpc::rollout::ideal_local_view;
+use swarmpc::mpc::{certify, ControllerConfig, Fallback, MpcError, PlanInbox};
 use swarmpc::world::{ActionError, World};
 use swarmpc::Scenario;
 
@@ -69,23 +68,12 @@ fn rigid_scenario() -> Scenario {
     common::scenario(&common::two_rigid_bodies())
 }
 
-fn controller(cfg: &ControllerConfig, scenario: &Scenario, i: usize) -> DnmpcController {
-    let design = design_agent(cfg, scenario, i).unwrap();
-    DnmpcController::new(cfg, scenario.agents[i].dynamics.clone(), design).unwrap()
-}
-
-fn first_view(scenario: &Scenario, i: usize) -> swarmpc::world::LocalView {
-    let states: Vec<Vec<f64>> = scenario.agents.iter().map(|a| a.initial.clone()).collect();
-    let mut seen = vec![false; scenario.obstacles.len()];
-    ideal_local_view(scenario, &states, i, 0.0, &mut seen)
-}
-
 #[test]
 fn a_plan_that_is_not_finite_is_replaced_by_the_models_brake() {
     let scenario = rigid_scenario();
     let cfg = ControllerConfig::rigid_body();
-    let mut c = controller(&cfg, &scenario, 0);
-    let mut view = first_view(&scenario, 0);
+    let mut c = common::controller(&cfg, &scenario, 0);
+    let mut view = common::first_view(&scenario, 0);
     // a finite but absurd body rate: ω × Iω overflows in the prediction
     view.state[9] = 1e200;
     view.state[10] = 1e200;
@@ -103,7 +91,7 @@ fn a_plan_that_is_not_finite_is_replaced_by_the_models_brake() {
     // serialised under the snake-case name the reports use
     assert_eq!(serde_json::to_value(Fallback::SafeStop).unwrap(), "safe_stop");
     // the next solve from an ordinary state does not start from the broken plan
-    let mut next = first_view(&scenario, 0);
+    let mut next = common::first_view(&scenario, 0);
     next.time = 0.1;
     let out = c.solve(&next, &PlanInbox::new(2)).unwrap();
     assert_ne!(out.report.fallback, Fallback::SafeStop);
@@ -114,13 +102,13 @@ fn a_plan_that_is_not_finite_is_replaced_by_the_models_brake() {
 fn every_solve_reports_the_applied_intervals_violation() {
     let scenario = paper();
     let cfg = ControllerConfig::paper();
-    let mut c = controller(&cfg, &scenario, 0);
-    let view = first_view(&scenario, 0);
+    let mut c = common::controller(&cfg, &scenario, 0);
+    let view = common::first_view(&scenario, 0);
     let out = c.solve(&view, &PlanInbox::new(3)).unwrap();
     assert_eq!(out.report.applied_interval_violation, 0.0, "{:?}", out.report);
     // an obstacle on the agent: the first interval cannot meet Z_i
-    let mut c = controller(&cfg, &scenario, 0);
-    let mut view = first_view(&scenario, 0);
+    let mut c = common::controller(&cfg, &scenario, 0);
+    let mut view = common::first_view(&scenario, 0);
     view.obstacles.push(swarmpc::world::ReconstructedObstacle {
         id: 9,
         center: [-6.0, 3.5, 0.0],

@@ -2,6 +2,9 @@
 #![allow(dead_code, reason = "each test binary uses its own subset of these builders")]
 
 use serde_json::{json, Value};
+use swarmpc::mpc::{design_agent, ControllerConfig, DnmpcController};
+use swarmpc::rollout::ideal_local_view;
+use swarmpc::world::LocalView;
 use swarmpc::Scenario;
 
 /// Two rigid-body agents far apart in a big workspace, no obstacles, no disturbance.
@@ -48,4 +51,17 @@ pub fn paper_scenario(duration: f64) -> Scenario {
     let mut s = Scenario::from_path(&p).unwrap_or_else(|e| panic!("{e}"));
     s.episode.duration = duration;
     s
+}
+
+/// Agent i's controller for `cfg`, designed for `scenario`.
+pub fn controller(cfg: &ControllerConfig, scenario: &Scenario, i: usize) -> DnmpcController {
+    let design = design_agent(cfg, scenario, i).unwrap();
+    DnmpcController::new(cfg, scenario.agents[i].dynamics.clone(), design).unwrap()
+}
+
+/// Agent i's ideal local view of the scenario's initial states at t = 0.
+pub fn first_view(scenario: &Scenario, i: usize) -> LocalView {
+    let states: Vec<Vec<f64>> = scenario.agents.iter().map(|a| a.initial.clone()).collect();
+    let mut seen = vec![false; scenario.obstacles.len()];
+    ideal_local_view(scenario, &states, i, 0.0, &mut seen)
 }
