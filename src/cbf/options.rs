@@ -6,6 +6,7 @@ use serde_json::{json, Value};
 
 use crate::config::reader::{join, Obj, Reader};
 use crate::config::ConfigError;
+use crate::safety::Kind;
 
 /// Slack weight of each barrier kind in the QP: the larger, the later a barrier gives way
 /// when the soft rows conflict. Connectivity has the lowest priority by default.
@@ -15,6 +16,19 @@ pub struct SlackWeights {
     pub obstacle: f64,
     pub boundary: f64,
     pub connectivity: f64,
+}
+
+impl SlackWeights {
+    /// The weight of a barrier of `kind`'s slack (the pitch singularity has no barrier and
+    /// shares the connectivity weight).
+    pub fn of(&self, kind: Kind) -> f64 {
+        match kind {
+            Kind::Collision => self.collision,
+            Kind::Obstacle => self.obstacle,
+            Kind::Boundary => self.boundary,
+            _ => self.connectivity,
+        }
+    }
 }
 
 /// Settings of [`super::CbfFilter`]; `CbfOptions::default()` is what `{}` gives.

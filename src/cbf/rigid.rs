@@ -72,16 +72,6 @@ fn soft_rows(f: &CbfFilter, view: &LocalView) -> Vec<(Kind, [f64; 3], f64)> {
     rows
 }
 
-fn weight(f: &CbfFilter, kind: Kind) -> f64 {
-    let w = &f.options.slack_weights;
-    match kind {
-        Kind::Collision => w.collision,
-        Kind::Obstacle => w.obstacle,
-        Kind::Boundary => w.boundary,
-        _ => w.connectivity,
-    }
-}
-
 /// Assemble and solve the QP with the given hard rows; returns (u, max slack, report fields).
 fn solve(
     f: &CbfFilter,
@@ -94,7 +84,7 @@ fn solve(
     qp.p_diag = vec![1.0; M];
     qp.q = u_nom.iter().map(|x| -x).collect();
     for (kind, a, b) in soft {
-        let w = weight(f, *kind);
+        let w = f.options.slack_weights.of(*kind);
         let slack = qp.add_variable(w, w);
         let mut row = force_row(*a);
         row.resize(slack + 1, 0.0);

@@ -14,16 +14,6 @@ const M: usize = 2;
 /// Bisection steps on v: 2⁻⁶⁰ of the interval, below f64 resolution.
 const BISECTIONS: usize = 60;
 
-fn weight(f: &CbfFilter, kind: Kind) -> f64 {
-    let w = &f.options.slack_weights;
-    match kind {
-        Kind::Collision => w.collision,
-        Kind::Obstacle => w.obstacle,
-        Kind::Boundary => w.boundary,
-        _ => w.connectivity,
-    }
-}
-
 /// The look-ahead point of a planar state [x, y, θ].
 fn lookahead(z: &[f64], l: f64) -> [f64; 3] {
     [z[0] + l * z[2].cos(), z[1] + l * z[2].sin(), 0.0]
@@ -82,7 +72,7 @@ fn solve(
     qp.p_diag = vec![1.0; M];
     qp.q = u_nom.iter().map(|x| -x).collect();
     for (kind, a, b) in soft {
-        let w = weight(f, *kind);
+        let w = f.options.slack_weights.of(*kind);
         let slack = qp.add_variable(w, w);
         let mut row = vec![0.0; slack + 1];
         row[0] = a[0];
