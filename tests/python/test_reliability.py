@@ -299,8 +299,9 @@ def test_ctrl_c_stops_a_long_world_step_and_the_world_must_be_reset():
 def test_ctrl_c_stops_a_long_batch_step():
     cfg = json.loads(PAPER)
     cfg["timing"]["substeps"] = 1000
-    batch = _core.Batch(_core.Config.from_json(json.dumps(cfg)), 512, 0, "{}")
-    a = np.zeros((512, batch.n_agents, batch.n_input))
+    # ≈ 1.5 s a step on a quiet 2-core machine: well past the interrupt at 0.3 s.
+    batch = _core.Batch(_core.Config.from_json(json.dumps(cfg)), 4096, 0, "{}")
+    a = np.zeros((4096, batch.n_agents, batch.n_input))
     assert _interrupted(lambda: batch.step(a)) < 1.0
     with pytest.raises(swarmpc.StateError, match=r"Batch\.step was interrupted"):
         batch.step(a)
