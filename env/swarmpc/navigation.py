@@ -96,6 +96,14 @@ class NavigationConfig:
         generator's `randomize_ranges` (swarmpc.scenarios.RANGE_KEYS). The spaces fit
         every episode: action bounds are the generator's, and `state()` has room for
         max(config's, randomised) obstacles (empty slots are zeros, radius 0).
+    start_perturbation: perturb every episode's starts, seeded by the episode's seed (the
+        config's scenario, or the randomised one): a dict with `position_std` [m] and
+        `angle_std` [rad] (Gaussian shifts of each position and wrapped-angle component),
+        `toward_goal` ([lo, hi] in [0, 1]: every start first moves the same fraction,
+        drawn uniformly in [lo, hi], of the way to its goal) and `max_tries` (draws until the
+        scenario passes validation, default 100). A training curriculum
+        (`{"toward_goal": [0, 0.9]}` starts many episodes near the goals) or robustness
+        draws. Default None: the scenario's starts.
     reward_scale: every reward is multiplied by this positive finite factor (costs,
         margins and metrics are not): the default 1 leaves rewards as computed; ~1e-2
         brings the paper task's returns of order -10^3 per episode to order -10, which
@@ -123,6 +131,7 @@ class NavigationConfig:
     randomize: bool = False
     randomize_obstacles: int | None = None
     randomize_ranges: Mapping[str, Any] | None = None
+    start_perturbation: Mapping[str, Any] | None = None
     reward_scale: float = 1.0
     metrics_in_infos: bool = False
     render_size: tuple[int, int] = (480, 480)
@@ -176,6 +185,8 @@ class NavigationConfig:
                 "n_obstacles": self.randomize_obstacles,
                 "ranges": dict(self.randomize_ranges) if self.randomize_ranges else None,
             }
+        if self.start_perturbation is not None:
+            s["start_perturbation"] = dict(self.start_perturbation)
         return s
 
     def settings_json(self) -> str:

@@ -5,6 +5,7 @@
 //! Assumptions 2–3, and reports all violations at once with their field paths.
 
 pub mod limits;
+pub mod perturb;
 pub mod random;
 pub(crate) mod reader;
 mod scenario;

@@ -190,7 +190,7 @@ impl PyTask {
                 Ok(r) => r.map_err(|e| config_error(py, &e))?,
                 Err(fault) => return Err(mark_both(&mut ts, &mut ws, fault, "Task.reset", py)),
             };
-            if ts.v.randomized() {
+            if ts.v.varies_scenario() {
                 let cfg = PyConfig { inner: ws.v.inner.scenario().clone() };
                 ws.v.config = Py::new(py, cfg)?;
             }

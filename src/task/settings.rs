@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use crate::config::perturb::StartPerturbation;
 use crate::config::random::RandomRanges;
 use crate::config::{ConfigError, ConfigIssue, Scenario};
 use crate::safety::KINDS;
@@ -61,6 +62,29 @@ pub struct RandomizeSettings {
     pub ranges: Option<Value>,
 }
 
+/// Perturb each episode's starts (seeded by the episode seed; see
+/// [`crate::config::perturb`]): a curriculum for training, robustness draws for evaluation.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartPerturbationSettings {
+    pub position_std: f64,
+    pub angle_std: f64,
+    pub toward_goal: [f64; 2],
+    pub max_tries: u64,
+}
+
+impl Default for StartPerturbationSettings {
+    fn default() -> Self {
+        let d = StartPerturbation::default();
+        StartPerturbationSettings {
+            position_std: d.position_std,
+            angle_std: d.angle_std,
+            toward_goal: d.toward_goal,
+            max_tries: d.max_tries,
+        }
+    }
+}
+
 /// Everything of the task that is not the scenario. JSON keys of the same names.
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -77,6 +101,8 @@ pub struct TaskSettings {
     /// Kinds that count in `cost`; default all five.
     pub cost_kinds: Option<Vec<String>>,
     pub randomize: Option<RandomizeSettings>,
+    /// Applied to every episode's scenario (the config's, or the randomised one).
+    pub start_perturbation: Option<StartPerturbationSettings>,
 }
 
 fn kind_index(name: &str, path: &str) -> Result<usize, ConfigError> {
@@ -111,6 +137,7 @@ pub(super) struct Resolved {
     pub(super) terminate_kinds: [bool; 5],
     pub(super) cost_kinds: [bool; 5],
     pub(super) randomize: Option<(usize, RandomRanges)>,
+    pub(super) start_perturbation: Option<StartPerturbation>,
 }
 
 impl Resolved {
@@ -164,6 +191,22 @@ impl Resolved {
                 Some((rz.n_obstacles.unwrap_or(sc.obstacles.len()), g))
             }
         };
+        let start_perturbation = match &s.start_perturbation {
+            None => None,
+            Some(sp) => {
+                let p = StartPerturbation {
+                    position_std: sp.position_std,
+                    angle_std: sp.angle_std,
+                    toward_goal: sp.toward_goal,
+                    max_tries: sp.max_tries,
+                };
+                let issues = p.issues("start_perturbation");
+                if !issues.is_empty() {
+                    return Err(ConfigError::Invalid(issues));
+                }
+                Some(p)
+            }
+        };
         let max_cycles = s.max_cycles.unwrap_or_else(|| sc.steps());
         if max_cycles == 0 {
             return Err(invalid("max_cycles", "must be >= 1".into()));
@@ -180,6 +223,7 @@ impl Resolved {
             terminate_kinds,
             cost_kinds,
             randomize,
+            start_perturbation,
         })
     }
 }

@@ -1,6 +1,7 @@
 //! The non-physics state of an episode ([`Task`]): observations, rewards, costs,
 //! terminations, the episode seed sequence and scenario randomisation.
 
+use crate::config::perturb::perturb_starts;
 use crate::config::random::random_scenario;
 use crate::config::{ConfigError, Scenario};
 use crate::dynamics::MAX_STATE;
@@ -46,12 +47,18 @@ impl StepOut {
     }
 }
 
+/// The stream of [`Rng::derive`] that seeds an episode's start perturbation.
+const START_PERTURBATION_STREAM: u64 = 0x57A7;
+
 /// The non-physics state of an episode.
 #[derive(Clone, Debug)]
 pub struct Task {
     settings: TaskSettings,
     resolved: Resolved,
     pub observer: Observer,
+    /// The scenario whose starts are perturbed (set with a start perturbation and no
+    /// randomisation).
+    base: Option<Box<Scenario>>,
     base_seed: u64,
     episode: u64,
     started: bool,
@@ -82,6 +89,7 @@ impl Task {
         let n = world.n_agents();
         Ok(Task {
             observer: Observer::new(spec, world),
+            base: (resolved.start_perturbation.is_some() && resolved.randomize.is_none()).then(|| Box::new(sc.clone())),
             base_seed: sc.seed,
             episode: 0,
             started: false,
@@ -113,6 +121,11 @@ impl Task {
     pub fn randomized(&self) -> bool {
         self.resolved.randomize.is_some()
     }
+    /// True when each episode may run on another scenario than the last (randomisation
+    /// or start perturbation): the world is rebuilt at reset.
+    pub fn varies_scenario(&self) -> bool {
+        self.resolved.randomize.is_some() || self.resolved.start_perturbation.is_some()
+    }
 
     /// The seed of the episode that the next `reset(seed)` starts.
     fn next_seed(&mut self, seed: Option<u64>) -> u64 {
@@ -142,10 +155,23 @@ impl Task {
     }
 
     /// The scenario of an episode of `n_agents` agents with seed `s` under randomisation
-    /// (None without it); pure, so it can be generated ahead of the reset.
+    /// and/or start perturbation (None without either); pure, so it can be generated
+    /// ahead of the reset.
     pub fn episode_scenario(&self, n_agents: usize, s: u64) -> Option<Result<Scenario, ConfigError>> {
-        let (n_obstacles, ranges) = self.resolved.randomize.as_ref()?;
-        Some(random_scenario(n_agents, *n_obstacles, s, ranges))
+        let random = self
+            .resolved
+            .randomize
+            .as_ref()
+            .map(|(n_obstacles, ranges)| random_scenario(n_agents, *n_obstacles, s, ranges));
+        let Some(p) = &self.resolved.start_perturbation else {
+            return random;
+        };
+        // its own stream, so the generator's draws do not depend on the perturbation
+        let seed = Rng::derive(s, START_PERTURBATION_STREAM).next_u64();
+        Some(match random {
+            Some(r) => r.and_then(|sc| perturb_starts(&sc, seed, p)),
+            None => perturb_starts(self.base.as_deref().expect("kept when perturbing without randomisation"), seed, p),
+        })
     }
 
     /// Start an episode; with randomisation on, `world` is rebuilt on a fresh scenario.

@@ -81,6 +81,37 @@ def test_randomised_batch_matches_randomised_singles():
         np.testing.assert_array_equal(obs[b], np.stack([o[a] for a in e.possible_agents]))
 
 
+def test_start_perturbation_is_seeded_valid_and_the_same_in_batch_and_singles():
+    sp = {"toward_goal": [0.5, 0.9], "position_std": 0.1, "angle_std": 0.1}
+    kw = dict(start_perturbation=sp, max_cycles=3)
+    venv = VectorEnv(None, num_envs=2, seed=5, **kw)
+    obs, _ = venv.reset()
+    base = swarmpc.load_config(SCENARIOS / "paper_unicycle.json")
+    starts = [np.asarray(venv.batch.config(b).initial_states) for b in range(2)]
+    assert not np.array_equal(starts[0], starts[1])
+    goals = np.asarray(base.goals)
+    for z in starts:
+        # α ∈ [0.5, 0.9] of the 12 m to the goals, σ = 0.1 m of noise: 0.6 .. 6.0 m ± noise
+        left = goals[:, 0] - z[:, 0]
+        assert np.all((0.2 < left) & (left < 6.5)), left
+        swarmpc.Config.from_json(venv.batch.config(0).to_json())  # each draw passes validation
+    for b in range(2):
+        e = navigation_v0.parallel_env(**kw)
+        o, _ = e.reset(seed=5 + b)
+        assert e.unwrapped.world.config.to_json() == venv.batch.config(b).to_json()
+        np.testing.assert_array_equal(obs[b], np.stack([o[a] for a in e.possible_agents]))
+    # the next episode draws again, from the scenario's starts (not from the last draw)
+    for _ in range(3):
+        venv.step(np.zeros((2, 3, 2)))
+    again = np.asarray(venv.batch.config(0).initial_states)
+    assert not np.array_equal(again, starts[0])
+    assert np.all(goals[:, 0] - again[:, 0] < 6.5)
+    with pytest.raises(swarmpc.ConfigError, match=r"start_perturbation\.toward_goal"):
+        VectorEnv(None, num_envs=1, start_perturbation={"toward_goal": [0.9, 0.1]})
+    with pytest.raises(swarmpc.ConfigError, match="no valid perturbation"):
+        VectorEnv(None, num_envs=1, start_perturbation={"position_std": 1000.0, "max_tries": 3})
+
+
 def test_supersuit_tutorial_path():
     import supersuit as ss
 
