@@ -110,7 +110,10 @@ PRESETS: dict[str, Preset] = {
         },
     ),
     "rigid3d_swap4": Preset(
-        env={"reward": {"q": 0.1, "collision": 1.0, "obstacle": 1.0, "boundary": 1.0, "connectivity": 0.1}},
+        env={
+            "reward": {"q": 0.1, "collision": 1.0, "obstacle": 1.0, "boundary": 1.0, "connectivity": 0.1},
+            "start_perturbation": {"toward_goal": [0.0, 0.9], "position_std": 0.1, "angle_std": 0.05},
+        },
         goal_hold_bonus=0.5,
         distance_weight=2.0,
         angle_weight=0.5,

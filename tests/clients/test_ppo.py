@@ -154,3 +154,40 @@ def test_sac_tiny_run_and_loader(tmp_path: Path) -> None:
     policy.reset(world, 0)
     a = policy.act(world.states)
     assert a.shape == (3, 2) and np.all(np.abs(a) <= np.asarray(cfg.input_bounds)[:, None] + 1e-12)
+
+
+def test_checkpoint_set_picks_the_checkpoint_of_the_world(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    """`ppo:DIR` over a folder of checkpoints: the scenario's own checkpoint, else one of the
+    world's model; a world no checkpoint fits is refused with what the folder holds."""
+    import shutil
+
+    from swarmpc.policies import make_policy
+
+    root = tmp_path / "set"
+    shutil.copytree(tiny_checkpoint, root / "a_paper")
+    sb3_common.train(
+        "ppo",
+        "rigid3d_swap4",
+        400,
+        3,
+        root / "b_swap4",
+        eval_episodes=0,
+        overrides=["num_worlds=1", "ppo.n_steps=100", "ppo.batch_size=100"],
+    )
+    policy = make_policy(f"ppo:{root}")
+    assert isinstance(policy, sb3_policy.CheckpointSet)
+    for scenario, chosen in (("paper_unicycle", "a_paper"), ("rigid3d_swap4", "b_swap4"), ("rigid3d_gravity_ring8", "b_swap4")):
+        world = _core.World(load_config(sb3_common.resolve_scenario(scenario)))
+        world.reset(0)
+        policy.reset(world, 0)
+        assert Path(policy.diagnostics()["checkpoint"]).name == chosen
+        direct = sb3_policy.load_policy(root / chosen)
+        direct.reset(world, 0)
+        np.testing.assert_array_equal(policy.act(world.states), direct.act(world.states))
+    shutil.rmtree(root / "b_swap4")
+    world = _core.World(load_config(sb3_common.resolve_scenario("rigid3d_swap4")))
+    world.reset(0)
+    with pytest.raises(ValueError, match=r"no ppo checkpoint .* fits rigid3d_swap4 \(rigid_body\); it holds a_paper"):
+        make_policy(f"ppo:{root}").reset(world, 0)
+    with pytest.raises(FileNotFoundError, match="no sac checkpoint"):
+        make_policy(f"sac:{root}")

@@ -246,15 +246,79 @@ def load_policy(path: str | Path, algo: str | None = None) -> SB3Policy:
     return SB3Policy(model, normalization, card, str(folder))
 
 
-def load_ppo(path: str | Path, **kwargs: Any) -> SB3Policy:
-    """The PPO checkpoint folder `path` (or its model.zip) as a policy (spec ``ppo:PATH``)."""
+class CheckpointSet:
+    """A folder of checkpoint folders (one per scenario or model) acting as one policy: at
+    each ``reset`` it picks the checkpoint trained on the world's scenario (the card's
+    ``scenario`` equals the config's name), else the first, in name order, trained on the
+    world's model whose observation size fits, so one spec (``ppo:DIR``) covers a suite
+    of mixed models. Checkpoints load on first use."""
+
+    def __init__(self, folder: str | Path, algo: str):
+        self.folder = Path(folder)
+        self.algo = algo
+        self.cards: dict[Path, dict[str, Any]] = {}
+        for child in sorted(p for p in self.folder.iterdir() if (p / "model.zip").is_file()):
+            card = json.loads((child / "card.json").read_text())
+            if card.get("algo") == algo:
+                self.cards[child] = card
+        if not self.cards:
+            raise FileNotFoundError(f"no {algo} checkpoint in {self.folder} or its subfolders")
+        self._loaded: dict[Path, SB3Policy] = {}
+        self.current: SB3Policy | None = None
+
+    def _candidates(self, cfg: Any) -> list[Path]:
+        same = [p for p, c in self.cards.items() if c.get("scenario") == cfg.name]
+        return same + [p for p, c in self.cards.items() if c.get("model") == cfg.model and p not in same]
+
+    def reset(self, env_or_world: Any, seed: int | None = None) -> None:
+        cfg = world_behind(env_or_world).config
+        problems = []
+        for folder in self._candidates(cfg):
+            if folder not in self._loaded:
+                self._loaded[folder] = load_policy(folder, algo=self.algo)
+            policy = self._loaded[folder]
+            try:
+                policy.reset(env_or_world, seed)
+            except ValueError as e:
+                problems.append(str(e))
+                continue
+            self.current = policy
+            return
+        known = ", ".join(f"{p.name} ({c.get('model')}, {c.get('scenario')})" for p, c in self.cards.items())
+        raise ValueError(
+            f"no {self.algo} checkpoint in {self.folder} fits {cfg.name} ({cfg.model}); it holds {known}"
+            + (f"; {'; '.join(problems)}" if problems else "")
+        )
+
+    def act(self, observations: Any) -> np.ndarray:
+        if self.current is None:
+            raise RuntimeError(f"{type(self).__name__}.act called before reset")
+        return self.current.act(observations)
+
+    def diagnostics(self) -> dict[str, Any]:
+        return {} if self.current is None else self.current.diagnostics()
+
+
+def load_learned(path: str | Path, algo: str) -> SB3Policy | CheckpointSet:
+    """A checkpoint folder (or its model.zip) as an `SB3Policy`, or a folder of checkpoint
+    folders as a `CheckpointSet`."""
+    p = Path(path)
+    if p.is_dir() and not (p / "model.zip").is_file() and any((c / "model.zip").is_file() for c in p.iterdir()):
+        return CheckpointSet(p, algo)
+    return load_policy(path, algo=algo)
+
+
+def load_ppo(path: str | Path, **kwargs: Any) -> SB3Policy | CheckpointSet:
+    """The PPO checkpoint folder `path` (or its model.zip, or a folder of checkpoint
+    folders) as a policy (spec ``ppo:PATH``)."""
     if kwargs:
         raise TypeError(f"ppo:PATH takes no options, got {sorted(kwargs)}")
-    return load_policy(path, algo="ppo")
+    return load_learned(path, "ppo")
 
 
-def load_sac(path: str | Path, **kwargs: Any) -> SB3Policy:
-    """The SAC checkpoint folder `path` (or its model.zip) as a policy (spec ``sac:PATH``)."""
+def load_sac(path: str | Path, **kwargs: Any) -> SB3Policy | CheckpointSet:
+    """The SAC checkpoint folder `path` (or its model.zip, or a folder of checkpoint
+    folders) as a policy (spec ``sac:PATH``)."""
     if kwargs:
         raise TypeError(f"sac:PATH takes no options, got {sorted(kwargs)}")
-    return load_policy(path, algo="sac")
+    return load_learned(path, "sac")
