@@ -176,7 +176,11 @@ def test_checkpoint_set_picks_the_checkpoint_of_the_world(tiny_checkpoint: Path,
     )
     policy = make_policy(f"ppo:{root}")
     assert isinstance(policy, sb3_policy.CheckpointSet)
-    for scenario, chosen in (("paper_unicycle", "a_paper"), ("rigid3d_swap4", "b_swap4"), ("rigid3d_gravity_ring8", "b_swap4")):
+    for scenario, chosen in (
+        ("paper_unicycle", "a_paper"),
+        ("rigid3d_swap4", "b_swap4"),
+        ("rigid3d_gravity_ring8", "b_swap4"),
+    ):
         world = _core.World(load_config(sb3_common.resolve_scenario(scenario)))
         world.reset(0)
         policy.reset(world, 0)
