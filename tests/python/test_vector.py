@@ -90,11 +90,11 @@ def test_start_perturbation_is_seeded_valid_and_the_same_in_batch_and_singles():
     starts = [np.asarray(venv.batch.config(b).initial_states) for b in range(2)]
     assert not np.array_equal(starts[0], starts[1])
     goals = np.asarray(base.goals)
-    for z in starts:
+    for b, z in enumerate(starts):
         # α ∈ [0.5, 0.9] of the 12 m to the goals, σ = 0.1 m of noise: 0.6 .. 6.0 m ± noise
         left = goals[:, 0] - z[:, 0]
         assert np.all((left > 0.2) & (left < 6.5)), left
-        swarmpc.Config.from_json(venv.batch.config(0).to_json())  # the draw passes validation
+        swarmpc.Config.from_json(venv.batch.config(b).to_json())  # the draw passes validation
     for b in range(2):
         e = navigation_v0.parallel_env(**kw)
         o, _ = e.reset(seed=5 + b)
