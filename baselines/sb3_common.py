@@ -97,9 +97,9 @@ PRESETS: dict[str, Preset] = {
             "reward": {"q": 0.1, "collision": 1.0, "obstacle": 1.0, "boundary": 1.0, "connectivity": 0.1},
             "start_perturbation": {"toward_goal": [0.0, 0.9], "position_std": 0.2, "angle_std": 0.2},
         },
-        goal_hold_bonus=0.5,
+        goal_hold_bonus=2.0,
         distance_weight=2.0,
-        angle_weight=0.5,
+        angle_weight=2.0,
         action_map="signed_square",
         num_worlds=32,
         ppo={
@@ -554,7 +554,12 @@ def evaluate_checkpoint(
     """Evaluate a checkpoint (on its training scenario unless `config` is given) against
     the `compare` policies over the same seeds."""
     policy = load_policy(checkpoint)
-    path = resolve_scenario(str(config)) if config is not None else Path(policy.card["scenario_file"])
+    if config is not None:
+        path = resolve_scenario(str(config))
+    else:
+        # the training file, else (a checkpoint from another machine) the shipped scenario of its name
+        trained_on = Path(policy.card["scenario_file"])
+        path = trained_on if trained_on.is_file() else resolve_scenario(policy.card["scenario"])
     cfg = load_config(path)
     factories: dict[str, Callable[[], Any]] = {policy.algo: lambda: policy}
     for name in compare:
