@@ -195,3 +195,14 @@ def test_checkpoint_set_picks_the_checkpoint_of_the_world(tiny_checkpoint: Path,
         make_policy(f"ppo:{root}").reset(world, 0)
     with pytest.raises(FileNotFoundError, match="no sac checkpoint"):
         make_policy(f"sac:{root}")
+
+
+def test_shipped_paper_checkpoint_beats_zero_and_random() -> None:
+    """The shipped PPO checkpoint solves the paper scenario as given and most of 10 seeded
+    start perturbations (0.1 m, 0.05 rad), where `zero` and `random` solve none."""
+    folder = ROOT / "baselines" / "checkpoints" / "ppo_paper_unicycle"
+    nominal = sb3_common.evaluate_checkpoint(folder, None, 1, 0, ["zero", "random"])["policies"]
+    assert nominal["ppo"]["successes"] == 1
+    noisy = sb3_common.evaluate_checkpoint(folder, None, 10, 0, ["zero", "random"], (0.1, 0.05))["policies"]
+    assert noisy["ppo"]["successes"] >= 4, noisy["ppo"]
+    assert noisy["zero"]["successes"] == 0 and noisy["random"]["successes"] == 0
