@@ -88,12 +88,28 @@ fn hash_run(
     h.hex()
 }
 
-/// A metrics value without its wall-clock entries.
+/// A metrics value without its wall-clock entries and without the stall fields.
 fn without_timings(mut v: Value) -> String {
     if let Some(o) = v.as_object_mut() {
         o.retain(|k, _| !k.starts_with("solve_time"));
     }
+    without_stall(&mut v);
     v.to_string()
+}
+
+/// Episode metrics without the stall fields (`world::stall`): they are a function of the
+/// hashed states, and leaving them out keeps the recorded hashes of the metrics text.
+fn without_stall(v: &mut Value) {
+    let Some(o) = v.as_object_mut() else { return };
+    o.remove("stalled_agents");
+    o.remove("deadlock");
+    if let Some(Value::Array(agents)) = o.get_mut("agents") {
+        for a in agents.iter_mut().filter_map(Value::as_object_mut) {
+            for k in ["stalled", "stall_time", "first_stall_time"] {
+                a.remove(k);
+            }
+        }
+    }
 }
 
 fn hash_world_log(log: &RunLog) -> String {
@@ -133,7 +149,9 @@ fn hash_batch(scenario: &Scenario, settings: &str, steps: usize) -> String {
     }
     h.f32s(&batch.final_obs);
     for m in batch.final_metrics.iter().flatten() {
-        h.text(&m.metrics().to_json().to_string());
+        let mut v = m.metrics().to_json();
+        without_stall(&mut v);
+        h.text(&v.to_string());
     }
     h.hex()
 }

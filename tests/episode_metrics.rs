@@ -59,14 +59,36 @@ fn assert_structure(m: &EpisodeMetrics, n_obstacles: usize, dt: f64) {
     assert_eq!(m.to_string(), v.to_string());
     assert_eq!(
         keys(&v),
-        set(&["time", "steps", "substeps", "epsilon", "agents", "totals", "pairs", "contacts", "all_goals_reached"])
+        set(&[
+            "time",
+            "steps",
+            "substeps",
+            "epsilon",
+            "agents",
+            "totals",
+            "pairs",
+            "contacts",
+            "all_goals_reached",
+            "stalled_agents",
+            "deadlock"
+        ])
     );
     assert!(v["steps"].is_u64() && v["substeps"].is_u64() && v["time"].is_f64());
     let n = m.agents.len();
     for a in v["agents"].as_array().unwrap() {
         assert_eq!(
             keys(a),
-            set(&["name", "goal_reached", "time_to_goal", "control_effort", "saturation_count", "margins"])
+            set(&[
+                "name",
+                "goal_reached",
+                "time_to_goal",
+                "control_effort",
+                "saturation_count",
+                "stalled",
+                "stall_time",
+                "first_stall_time",
+                "margins"
+            ])
         );
         assert!(a["saturation_count"].is_u64() && a["control_effort"].is_f64());
         let margins = &a["margins"];

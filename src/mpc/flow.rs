@@ -17,6 +17,7 @@ use serde::Serialize;
 
 use super::certificate::design_agent;
 use super::config::{Communication, ControllerConfig, FlowMode};
+use super::deadlock::DeadlockResolver;
 use super::fhocp::{DnmpcController, SolveReport};
 use super::plans::{Plan, PlanInbox};
 use super::MpcError;
@@ -37,6 +38,9 @@ pub struct StepDiagnostics {
     pub measured_bandwidth_bits_per_s: Vec<f64>,
     /// Plans dropped by the fault model this step (sender → receiver messages).
     pub dropped_messages: usize,
+    /// Per agent: it solved for a deadlock-resolution detour goal this step (all false
+    /// with `deadlock.resolution` off).
+    pub detour: Vec<bool>,
 }
 
 /// The DNMPC of all agents of a scenario: one controller per agent plus the plan
@@ -49,6 +53,7 @@ pub struct DnmpcPolicy {
     mode: FlowMode,
     comm: Communication,
     rng: Rng,
+    deadlock: Option<DeadlockResolver>,
     step: u64,
     n_input: usize,
     horizon_ratio: f64,
@@ -79,6 +84,7 @@ impl DnmpcPolicy {
             mode: cfg.flow.clone(),
             comm: cfg.communication.clone(),
             rng: Rng::derive(cfg.communication.seed, 0xD809),
+            deadlock: DeadlockResolver::new(&cfg.deadlock, scenario),
             step: 0,
             n_input: scenario.agents[0].dynamics.as_dyn().n_input(),
             horizon_ratio: horizon.steps as f64,
@@ -103,6 +109,9 @@ impl DnmpcPolicy {
         self.inboxes.iter_mut().for_each(|b| b.clear());
         self.history.iter_mut().for_each(|h| h.clear());
         self.rng = Rng::derive(seed.unwrap_or(self.comm.seed), 0xD809);
+        if let Some(d) = &mut self.deadlock {
+            d.reset();
+        }
         self.step = 0;
     }
 
@@ -152,12 +161,19 @@ impl DnmpcPolicy {
         let mut dropped = 0usize;
         let mut reports: Vec<Option<SolveReport>> = vec![None; n_agents];
         let mut inputs = vec![0.0; n_agents * self.n_input];
+        // Detour goals of the deadlock resolution (none when it is off).
+        let edited: Vec<Option<LocalView>> = match &mut self.deadlock {
+            Some(d) => views.iter().map(|v| d.view_for(v)).collect(),
+            None => Vec::new(),
+        };
+        let detour: Vec<bool> = (0..n_agents).map(|i| edited.get(i).is_some_and(Option::is_some)).collect();
+        let view_of = |i: usize| edited.get(i).and_then(Option::as_ref).unwrap_or(&views[i]);
         match self.mode {
             FlowMode::Sequential { .. } => {
                 for idx in 0..n_agents {
                     let i = self.order[idx];
                     bytes[i] = self.deliver(i, &views[i], &mut dropped);
-                    let out = self.controllers[i].solve(&views[i], &self.inboxes[i])?;
+                    let out = self.controllers[i].solve(view_of(i), &self.inboxes[i])?;
                     inputs[i * self.n_input..(i + 1) * self.n_input].copy_from_slice(&out.input);
                     reports[i] = Some(out.report);
                     self.publish(out.plan);
@@ -174,9 +190,8 @@ impl DnmpcPolicy {
                     let tok = crate::interrupt::token();
                     controllers
                         .par_iter_mut()
-                        .zip(views.par_iter())
                         .enumerate()
-                        .map(|(i, (c, v))| tok.enter(|| c.solve(v, &inboxes[i])))
+                        .map(|(i, c)| tok.enter(|| c.solve(view_of(i), &inboxes[i])))
                         .collect()
                 });
                 for (i, out) in outs.into_iter().enumerate() {
@@ -204,6 +219,7 @@ impl DnmpcPolicy {
             paper_bandwidth_bits_per_s: paper,
             measured_bandwidth_bits_per_s: measured,
             dropped_messages: dropped,
+            detour,
         };
         Ok((inputs, diag))
     }

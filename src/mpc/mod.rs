@@ -14,6 +14,7 @@
 pub mod certificate;
 pub mod config;
 mod constraints;
+pub mod deadlock;
 pub mod discretize;
 pub mod fhocp;
 pub mod flow;

@@ -63,6 +63,8 @@ impl World {
             failed: None,
             saturation_count: vec![0; n],
             settled_since: vec![None; n],
+            stall: Default::default(),
+            stall_scratch: Vec::with_capacity(n),
             positions: vec![[0.0; 3]; n],
             pitches: vec![0.0; n],
             scenario,
@@ -192,9 +194,11 @@ impl World {
         self.contact_substeps = std::array::from_fn(|_| vec![0; n]);
         self.saturation_count = vec![0; n];
         self.settled_since = vec![None; n];
+        self.stall = super::stall::StallTracker::new(n, s.timing.control_period);
         self.refresh_geometry();
         self.scan();
         self.update_goal_status();
+        self.update_stall_status();
         self.update_grid();
     }
 }

@@ -15,6 +15,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 use super::contacts::CONTACT_KINDS;
+use super::stall::StallTracker;
 use super::{ContactInterval, World};
 use crate::safety::{finite_or_null, KindTotal, PairMetrics, PerKind, SafetyMonitor, ViolationStats};
 
@@ -39,6 +40,12 @@ pub struct EpisodeMetrics {
     pub contacts: Vec<ContactInterval>,
     /// Every agent is within its goal tolerances at the last control step.
     pub all_goals_reached: bool,
+    /// Agents stalled at the last control step (`stall.rs`: off the goal position and
+    /// moved less than 0.1 r_i over the last 2 s).
+    pub stalled_agents: usize,
+    /// Some agent is off its goal position at the last control step and every such
+    /// agent is stalled.
+    pub deadlock: bool,
 }
 
 /// One agent's metrics.
@@ -55,6 +62,12 @@ pub struct AgentMetrics {
     pub control_effort: f64,
     /// Control steps whose input was projected onto ‖u_i‖ ≤ ū_i.
     pub saturation_count: u64,
+    /// Stalled at the last control step (`stall.rs`).
+    pub stalled: bool,
+    /// Time spent stalled: stalled control steps × h [s].
+    pub stall_time: f64,
+    /// The first control step at which it was stalled [s]; `None` if never.
+    pub first_stall_time: Option<f64>,
     /// The agent's margin statistics per kind (min over its partners at each substep).
     pub margins: AgentMargins,
 }
@@ -116,6 +129,7 @@ impl World {
             effort: self.effort.clone(),
             saturation_count: self.saturation_count.clone(),
             settled_since: self.settled_since.clone(),
+            stall: StallSummary::of(&self.stall, self.scenario.timing.control_period),
             names: self.scenario.agents.iter().map(|a| a.name.clone()).collect(),
             time: self.time,
             steps: self.step_count,
@@ -132,6 +146,7 @@ impl World {
             effort: &self.effort,
             saturation_count: &self.saturation_count,
             settled_since: &self.settled_since,
+            stall: StallSummary::of(&self.stall, self.scenario.timing.control_period),
             names: self.scenario.agents.iter().map(|a| a.name.as_str()).collect(),
             time: self.time,
             steps: self.step_count,
@@ -152,6 +167,7 @@ pub struct EpisodeRecord {
     effort: Vec<f64>,
     saturation_count: Vec<u64>,
     settled_since: Vec<Option<f64>>,
+    stall: StallSummary,
     names: Vec<String>,
     time: f64,
     steps: usize,
@@ -169,6 +185,7 @@ impl EpisodeRecord {
             effort: &self.effort,
             saturation_count: &self.saturation_count,
             settled_since: &self.settled_since,
+            stall: self.stall.clone(),
             names: self.names.iter().map(String::as_str).collect(),
             time: self.time,
             steps: self.steps,
@@ -186,12 +203,33 @@ struct MetricsParts<'a> {
     effort: &'a [f64],
     saturation_count: &'a [u64],
     settled_since: &'a [Option<f64>],
+    stall: StallSummary,
     names: Vec<&'a str>,
     time: f64,
     steps: usize,
     /// The substep length [s].
     dt: f64,
     epsilon: f64,
+}
+
+/// The stall status of an episode's agents (the tracker without its position window).
+#[derive(Clone, Debug)]
+struct StallSummary {
+    stalled: Vec<bool>,
+    off_goal: Vec<bool>,
+    stall_time: Vec<f64>,
+    first_stall: Vec<Option<f64>>,
+}
+
+impl StallSummary {
+    fn of(t: &StallTracker, control_period: f64) -> StallSummary {
+        StallSummary {
+            stalled: t.stalled.clone(),
+            off_goal: t.off_goal.clone(),
+            stall_time: t.stalled_steps.iter().map(|&k| k as f64 * control_period).collect(),
+            first_stall: t.first_stall.clone(),
+        }
+    }
 }
 
 impl MetricsParts<'_> {
@@ -204,6 +242,9 @@ impl MetricsParts<'_> {
                 time_to_goal: self.settled_since[i],
                 control_effort: self.effort[i],
                 saturation_count: self.saturation_count[i],
+                stalled: self.stall.stalled[i],
+                stall_time: self.stall.stall_time[i],
+                first_stall_time: self.stall.first_stall[i],
                 margins: PerKind::from_fn(|kind| {
                     let s = &self.monitor.agents[kind as usize][i];
                     let contact = CONTACT_KINDS.contains(&kind).then(|| self.contact_substeps[kind as usize][i]);
@@ -233,6 +274,9 @@ impl MetricsParts<'_> {
             pairs: self.monitor.pairs(),
             contacts: self.contact_log.to_vec(),
             all_goals_reached: self.settled_since.iter().all(|s| s.is_some()),
+            stalled_agents: self.stall.stalled.iter().filter(|&&s| s).count(),
+            deadlock: self.stall.off_goal.iter().any(|&o| o)
+                && self.stall.off_goal.iter().zip(&self.stall.stalled).all(|(&o, &s)| !o || s),
         }
     }
 }

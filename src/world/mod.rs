@@ -19,7 +19,7 @@
 //!    [`ActionError::NonFiniteState`] naming the agent, and the world refuses every
 //!    further step until `reset()`;
 //! 3. after the last substep every agent casts its rays and refits its obstacle spheres
-//!    (`sensing.rs`), the goal status is updated (`goal.rs`) and the agent grid of large
+//!    (`sensing.rs`), the goal and stall status are updated (`goal.rs`, `stall.rs`) and the agent grid of large
 //!    worlds is rebuilt (`view.rs`).
 //!
 //! A controller then reads [`World::local_view`] (`view.rs`); the episode's metrics are
@@ -44,6 +44,7 @@ mod episode;
 mod goal;
 mod plant;
 pub mod sensing;
+pub mod stall;
 pub mod view;
 
 use std::collections::BTreeMap;
@@ -114,6 +115,10 @@ pub struct World {
     ray_candidates: Vec<(usize, usize)>,
     saturation_count: Vec<u64>,
     settled_since: Vec<Option<f64>>,
+    /// Stall detection (`stall.rs`).
+    stall: stall::StallTracker,
+    /// Scratch for the agents off their goal positions at one control step.
+    stall_scratch: Vec<bool>,
     positions: Vec<[f64; 3]>,
     pitches: Vec<f64>,
     /// Uniform grid of the agents (cell, agent), sorted, for the sensed-agent search of

@@ -236,6 +236,7 @@ impl World {
         report.step = self.step_count;
         self.scan();
         self.update_goal_status();
+        self.update_stall_status();
         self.update_grid();
         Ok(())
     }

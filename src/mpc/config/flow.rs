@@ -91,7 +91,8 @@ pub(super) fn order_issues(flow: &FlowMode, n_agents: usize) -> Vec<ConfigIssue>
         issues.push(ConfigIssue {
             path: "flow.order".into(),
             message: format!(
-                "must be a permutation of the scenario's agents 0..{n_agents} ({n_agents} indices), got {} indices",
+                "must be a permutation of the scenario's agents 0..{n_agents} ({n_agents} indices), got {} indices \
+                 (null or absent: index order, for any agent count)",
                 order.len()
             ),
         });

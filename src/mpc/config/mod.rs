@@ -6,7 +6,7 @@
 //!
 //! One file per section of the JSON, each with the section's types (a doc line per
 //! field: meaning, unit, default, valid range) and its parser: `weights` (`cost`),
-//! `terminal`, `tightening`, `theory`, `flow`, `communication` and `solver`. This file
+//! `terminal`, `tightening`, `theory`, `flow`, `communication`, `deadlock` and `solver`. This file
 //! holds the top level and the checks against the scenario a controller is bound to
 //! ([`ControllerConfig::check_against`], which also resolves the time grid
 //! [`Horizon`]).
@@ -25,11 +25,13 @@
 //!   "inter_agent_stages": null,      // null: whole horizon; k: only the first k stages
 //!   "flow": {"mode": "sequential", "order": [2, 0, 1]},                   // flow.rs
 //!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},  // communication.rs
+//!   "deadlock": {"resolution": "off"},                                    // deadlock.rs
 //!   "solver": {"max_iterations": 3, "tube_penalty": 0.02, ..}             // solver.rs
 //! }
 //! ```
 
 mod communication;
+mod deadlock;
 mod flow;
 mod solver;
 mod terminal;
@@ -38,6 +40,7 @@ mod tightening;
 mod weights;
 
 pub use communication::{Communication, MAX_DELAY_STEPS};
+pub use deadlock::DeadlockResolution;
 pub use flow::FlowMode;
 pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
 pub use terminal::TerminalConstraint;
@@ -120,6 +123,8 @@ pub struct ControllerConfig {
     pub flow: FlowMode,
     /// `communication` (default: no faults).
     pub communication: Communication,
+    /// `deadlock` (default off).
+    pub deadlock: DeadlockResolution,
     /// `solver`.
     pub solver: SolverSettings,
 }
@@ -137,6 +142,7 @@ const TOP_KEYS: &[&str] = &[
     "inter_agent_stages",
     "flow",
     "communication",
+    "deadlock",
     "solver",
 ];
 
@@ -349,6 +355,7 @@ impl ControllerConfig {
             "inter_agent_stages": self.inter_agent_stages,
             "flow": flow::flow_to_json(&self.flow),
             "communication": communication::communication_to_json(&self.communication),
+            "deadlock": deadlock::deadlock_to_json(&self.deadlock),
             "solver": solver::solver_to_json(&self.solver),
         })
     }
@@ -427,6 +434,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
     };
     let flow = flow::parse_flow(w, top);
     let communication = communication::parse_communication(w, top);
+    let deadlock = deadlock::parse_deadlock(w, top);
     let solver = solver::parse_solver(w, top);
 
     let (q, r, p) = (q?, r?, p?);
@@ -447,6 +455,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
         inter_agent_stages,
         flow,
         communication,
+        deadlock,
         solver,
     };
     if let Some(steps) = steps {
