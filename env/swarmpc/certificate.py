@@ -21,7 +21,7 @@ def certify(config: ConfigSource, controller: ControllerSource = DEFAULT_CONTROL
     w̄ and whether the configured w̄ satisfies it) and the ultimate error bound.
     """
     cfg = load_config(config)
-    text, _ = resolve_controller(controller)
+    text, _ = resolve_controller(controller, cfg)
     return _core.certify(cfg, text)
 
 

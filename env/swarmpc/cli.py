@@ -324,9 +324,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("config", metavar="CONFIG", help="scenario JSON file")
     p.add_argument(
         "--controller",
-        default="paper",
+        default="auto",
         metavar="C",
-        help="controller name (configs/controllers/<C>_dnmpc.json), path or JSON file (default: paper)",
+        help="controller name (configs/controllers/<C>_dnmpc.json), path or JSON file "
+        "(default: auto, the shipped controller suited to the scenario's model and agents)",
     )
     p.add_argument("--json", action="store_true", help="print the certificate as JSON")
     p.set_defaults(func=cmd_certify)
@@ -340,9 +341,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", type=_policy_spec, required=True, metavar="SPEC", help=_POLICY_HELP)
     p.add_argument(
         "--controller",
-        default="paper",
+        default="auto",
         metavar="C",
-        help="DNMPC controller name or path (default: paper); for other policies its P defines V_i",
+        help="DNMPC controller name or path (default: auto, the shipped controller suited to the "
+        "scenario's model and agents); for other policies its P defines V_i",
     )
     length = p.add_mutually_exclusive_group()
     length.add_argument("--steps", type=int, default=None, help="control steps (default: the episode length)")

@@ -5,6 +5,10 @@ Controller names resolve, in order, against ``$SWARMPC_CONTROLLERS``, the packag
 ``configs/controllers/``) and the repository's ``configs/controllers/`` (next to an
 editable install, or under the working directory): ``"paper"`` is ``paper_dnmpc.json``,
 ``"paper_dnmpc_authors_code"`` is that file.
+
+``"auto"`` (the default everywhere a controller is taken) picks the shipped controller
+that suits the scenario, by :func:`default_controller`: the paper's for the paper's
+scenario, one per model for every other scenario of any agent count.
 """
 
 from __future__ import annotations
@@ -24,7 +28,33 @@ ControllerSource = Union[str, "os.PathLike[str]", Mapping[str, Any]]
 #: Environment variable naming an extra folder of controller configs (searched first).
 CONTROLLERS_ENV = "SWARMPC_CONTROLLERS"
 
-DEFAULT_CONTROLLER = "paper"
+#: The controller name that stands for "the shipped controller suited to the scenario"
+#: (:func:`default_controller`).
+DEFAULT_CONTROLLER = "auto"
+
+#: The name and agent count of the paper's section 5 scenario (configs/scenarios/
+#: paper_unicycle.json), whose controller is ``paper`` (its ``flow.order`` names 3 agents).
+PAPER_SCENARIO = ("paper_unicycle", 3)
+
+
+def default_controller(config: Any) -> str:
+    """The shipped controller for a scenario when none is named (``"auto"``):
+
+    - ``paper`` for the paper's scenario: a unicycle scenario named ``paper_unicycle`` with
+      3 agents (the shipped file and the evaluation suites' perturbations of it);
+    - ``unicycle`` for every other unicycle scenario (any agent count, index order,
+      Ω inside the default goal tolerance);
+    - ``rigid3d`` for rigid bodies at h <= 0.05 s and ``rigid_body`` otherwise: both
+      have a horizon of 10 steps (0.5 s at h = 0.05 s, 1 s at h = 0.1 s).
+
+    ``config`` is a `Config` or anything `swarmpc.load_config` takes.
+    """
+    from .config import load_config
+
+    cfg = load_config(config)
+    if cfg.model == "unicycle":
+        return "paper" if (cfg.name, cfg.n_agents) == PAPER_SCENARIO else "unicycle"
+    return "rigid3d" if cfg.control_period <= 0.05 + 1e-12 else "rigid_body"
 
 
 def controller_dirs() -> list[Path]:
@@ -56,8 +86,11 @@ def _read(path: Path, label: str) -> tuple[str, str]:
         raise _controller_error(not_utf8_message(path, e)) from None
 
 
-def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER) -> tuple[str, str]:
+def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER, config: Any = None) -> tuple[str, str]:
     """``(json_text, label)`` of a controller config given by name, path or dict.
+
+    ``"auto"`` is :func:`default_controller` of ``config`` (required then; the label is
+    the chosen name).
 
     A dict is serialised as is; a path (``os.PathLike``, or a string that ends in
     ``.json`` or names an existing file) is read; any other string is a name looked up
@@ -84,6 +117,13 @@ def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER) -> tup
         return _read(path, str(path))
     if not isinstance(controller, str):
         raise TypeError(f"controller must be a name, a path or a dict, got {type(controller).__name__}")
+    if controller == DEFAULT_CONTROLLER:
+        if config is None:
+            raise _controller_error(
+                f"controller {DEFAULT_CONTROLLER!r} is chosen by the scenario: pass the scenario (config=...) "
+                "or name a controller"
+            )
+        controller = default_controller(config)
     dirs = controller_dirs()
     for d in dirs:
         for stem in (f"{controller}_dnmpc", controller):
@@ -101,8 +141,10 @@ def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER) -> tup
 __all__ = [
     "CONTROLLERS_ENV",
     "DEFAULT_CONTROLLER",
+    "PAPER_SCENARIO",
     "ControllerSource",
     "available_controllers",
     "controller_dirs",
+    "default_controller",
     "resolve_controller",
 ]

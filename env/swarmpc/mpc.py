@@ -16,7 +16,14 @@ summary too (src/rollout/).
 from __future__ import annotations
 
 from .certificate import certify, format_certificate
-from .controllers import CONTROLLERS_ENV, DEFAULT_CONTROLLER, available_controllers, controller_dirs, resolve_controller
+from .controllers import (
+    CONTROLLERS_ENV,
+    DEFAULT_CONTROLLER,
+    available_controllers,
+    controller_dirs,
+    default_controller,
+    resolve_controller,
+)
 from .runlog import format_summary, write_run
 from .runs import RunResult, run_dnmpc, run_policy
 
@@ -27,6 +34,7 @@ __all__ = [
     "available_controllers",
     "certify",
     "controller_dirs",
+    "default_controller",
     "format_certificate",
     "format_summary",
     "resolve_controller",

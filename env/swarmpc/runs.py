@@ -230,10 +230,11 @@ def run_dnmpc(
 
     ``steps`` defaults to the scenario's episode length, ``seed`` to the config's.
     With ``sensed_points=True`` each step's scans are logged too (for the trajectory
-    figure).
+    figure). ``controller="auto"``: the shipped controller suited to the scenario
+    (`swarmpc.controllers.default_controller`).
     """
     cfg = load_config(config)
-    text, label = resolve_controller(controller)
+    text, label = resolve_controller(controller, cfg)
     if steps is not None and steps < 0:
         raise ValueError(f"steps must be >= 0, got {steps}")
     log = _core.run_dnmpc(cfg, text, steps, seed, scans=sensed_points, label=label)
@@ -267,7 +268,7 @@ def run_policy(
     label = getattr(policy, "controller_label", None)
     if meter is None and controller is not None:
         try:
-            text, label = resolve_controller(controller)
+            text, label = resolve_controller(controller, cfg)
             meter = _core.Dnmpc(cfg, text)
         except ConfigError:
             meter, label = None, None

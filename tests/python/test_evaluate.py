@@ -18,7 +18,6 @@ from swarmpc.cli import main
 from swarmpc.evaluation import aggregate, bootstrap_ci, build_instance, evaluate, load_suite
 from swarmpc.evaluation.aggregate import ALL
 from swarmpc.evaluation.report import cell
-from swarmpc.evaluation.run import stall_indicators
 from swarmpc.policies import POLICIES
 
 SMOKE = REPO / "configs" / "suites" / "smoke.json"
@@ -284,14 +283,19 @@ def test_episode_metrics_per_kind_in_the_record_sum_the_world_metrics(tmp_path):
     assert m["success"] is False and m["time_to_goal"] is None
 
 
-def test_stall_indicators():
-    cfg = swarmpc.load_config(REPO / "configs" / "scenarios" / "paper_unicycle.json")
-    t = 41
-    pos = np.zeros((t, 3, 3))
-    pos[:, 1, 0] = np.linspace(0, 4, t)  # agent 1 keeps moving
-    assert stall_indicators(cfg, pos, [False, False, True]) == (1, False)
-    assert stall_indicators(cfg, pos, [False, True, True]) == (1, True)
-    assert stall_indicators(cfg, pos, [True, True, True]) == (0, False)
+def test_stall_metrics_of_the_world_reach_the_record(tmp_path):
+    # The zero policy leaves every paper agent at its start (no disturbance), 12 m from
+    # its goal: after the 2 s window all three are stalled and the episode ends in deadlock.
+    still = {"id": "paper", "file": "paper_unicycle", "perturb": {"disturbance_bound": 0.0}}
+    doc = {"name": "still", "episode": {"steps": 30}, "scenarios": [still]}
+    res = evaluate(doc, ["zero"], seeds=1, out=tmp_path, workers=1, progress=False, figures=False)
+    (r,) = res.records
+    m, agents = r["metrics"], r["episode_metrics"]["agents"]
+    assert (m["stalled_agents"], m["deadlock"]) == (3, True)
+    assert all(a["stalled"] for a in agents)
+    # stalled from t = 2.0 s (step 20) to 3.0 s: 11 control steps each
+    assert m["stall_time"] == pytest.approx(3 * 1.1)
+    assert [a["first_stall_time"] for a in agents] == [pytest.approx(2.0)] * 3
 
 
 # -- suite validation ------------------------------------------------------------------

@@ -20,7 +20,10 @@ Record fields (one JSON object per episode; all times in seconds):
   ``.first_violation_time``, ``.contact_time`` (kinds with contacts), and
   ``hard_violation_time`` (the kinds' sum); ``contacts``
   (contact intervals), ``control_effort`` (Σ_i ∫‖u_i‖² dt), ``saturation_count``,
-  ``stalled_agents`` and ``deadlock`` (see :func:`stall_indicators`);
+  ``stalled_agents`` and ``deadlock`` (the world's stall detection: an agent off its
+  goal position that moved less than 0.1 r_i over the last 2 s is stalled; a deadlock
+  is an episode whose every off-goal agent is stalled at the end), ``stall_time`` (the
+  agents' summed time stalled);
 - ``episode_metrics``: the world's record (`World.episode_metrics()`) without the
   per-pair lists, the contact list summarised to counts per kind;
 - ``diagnostics``: the DNMPC's solver status and fallback counts (from the core's run
@@ -39,12 +42,6 @@ from typing import Any
 import numpy as np
 
 from .._core import Config
-
-#: Stall detection: an agent off its goal that moved less than STALL_FRACTION of its
-#: radius over the last STALL_WINDOW seconds of the episode is stalled.
-STALL_WINDOW = 2.0
-STALL_FRACTION = 0.1
-
 
 @dataclass(frozen=True)
 class EpisodeTask:
@@ -133,23 +130,6 @@ def run_episode(task: EpisodeTask) -> dict[str, Any]:
     return record
 
 
-def stall_indicators(cfg: Config, positions: np.ndarray, reached: list[bool]) -> tuple[int, bool]:
-    """(stalled agents, deadlock): an agent off its goal that moved less than
-    ``STALL_FRACTION`` × r_i over the last ``STALL_WINDOW`` s (at most half the
-    episode) is stalled; a deadlock is an unsuccessful episode whose every agent off
-    its goal is stalled."""
-    steps = positions.shape[0] - 1
-    window = min(round(STALL_WINDOW / cfg.control_period), steps // 2)
-    if window < 1:
-        return 0, False
-    moved = np.linalg.norm(positions[-1] - positions[-1 - window], axis=1)
-    radii = np.asarray(cfg.radii)
-    off = [not r for r in reached]
-    stalled = [off[i] and bool(moved[i] < STALL_FRACTION * radii[i]) for i in range(len(off))]
-    n_off = sum(off)
-    return int(sum(stalled)), bool(n_off > 0 and sum(stalled) == n_off)
-
-
 def _quantile(x: np.ndarray, q: float) -> float | None:
     return float(np.quantile(x, q)) if len(x) else None
 
@@ -186,9 +166,9 @@ def episode_record(
         if t.get("contact_substeps") is not None:
             metrics[f"{kind}.contact_time"] = float(t["contact_substeps"]) * dt
     metrics["hard_violation_time"] = float(sum(metrics[f"{k}.hard_violation_time"] for k in em.get("totals", {})))
-    stalled, deadlock = stall_indicators(cfg, run.positions, reached)
-    metrics["stalled_agents"] = stalled
-    metrics["deadlock"] = deadlock
+    metrics["stalled_agents"] = int(em.get("stalled_agents", 0))
+    metrics["deadlock"] = bool(em.get("deadlock", False))
+    metrics["stall_time"] = float(sum(float(a.get("stall_time", 0.0)) for a in agents))
 
     contact_counts: dict[str, int] = {}
     for c in em.get("contacts", []):
@@ -250,4 +230,4 @@ def task_dict(task: EpisodeTask) -> dict[str, Any]:
     return asdict(task)
 
 
-__all__ = ["EpisodeTask", "TimedPolicy", "episode_record", "make_episode_policy", "run_episode", "stall_indicators"]
+__all__ = ["EpisodeTask", "TimedPolicy", "episode_record", "make_episode_policy", "run_episode"]

@@ -16,8 +16,10 @@ A suite is a JSON object::
          "generate": {...},                  #   generator settings (exactly one of both)
          "controller": "paper",              # DNMPC controller for this scenario: a name
                                              #   or path, or {"base": name, "patch": {...}}
-                                             #   (a JSON merge patch); default by model:
-                                             #   unicycle "paper", rigid_body "rigid_body"
+                                             #   (a JSON merge patch); default: the shipped
+                                             #   controller suited to the scenario
+                                             #   (`swarmpc.controllers.default_controller`;
+                                             #   generated: "unicycle" or "rigid_body")
          "episode": {"steps": 20},           # optional override of the suite's episode
          "perturb": {...}}                   # optional perturbations, see below
       ]
@@ -54,7 +56,7 @@ from typing import Any
 
 from .._core import ConfigError
 from ..config import _config_error, load_config, not_utf8_message
-from ..controllers import resolve_controller
+from ..controllers import default_controller, resolve_controller
 from ..scenarios import RANGE_KEYS
 
 SuiteSource = str | os.PathLike[str] | Mapping[str, Any]
@@ -73,7 +75,9 @@ PERTURB_KEYS = (
     "max_tries",
 )
 EPISODE_KEYS = ("duration", "steps")
-DEFAULT_CONTROLLERS: dict[str, Any] = {"unicycle": "paper", "rigid_body": "rigid_body"}
+#: The controller of a generated scenario without one, by model (10 steps of h = 0.1 s,
+#: any agent count; `swarmpc.controllers.default_controller`).
+DEFAULT_CONTROLLERS: dict[str, Any] = {"unicycle": "unicycle", "rigid_body": "rigid_body"}
 _ID = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
@@ -372,7 +376,9 @@ def _entry(
             return None, None
         try:
             base = _read_json(path, f"{p}.file")
-            model: str = load_config(base).model
+            base_cfg = load_config(base)
+            model: str = base_cfg.model
+            default = default_controller(base_cfg)
         except ConfigError as e:
             for q, m in getattr(e, "issues", None) or [("", str(e))]:
                 issues.add(f"{p}.file" + (f" ({path}) {q}" if q else f" ({path})"), m)
@@ -383,9 +389,8 @@ def _entry(
         if generate is None:
             return None, None
         model = str(generate["model"])
-    controller, label, controller_json = _controller(
-        issues, s.get("controller", DEFAULT_CONTROLLERS.get(model, "paper")), p
-    )
+        default = DEFAULT_CONTROLLERS.get(model, "unicycle")
+    controller, label, controller_json = _controller(issues, s.get("controller", default), p)
     if controller is None:
         return None, None
     certified = None

@@ -11,7 +11,7 @@ each agent may use is enforced by the core's types, not by what a caller hands i
 Use with a bare World::
 
     world = swarmpc.World(cfg); world.reset(seed)
-    policy = DnmpcPolicy(world, controller="paper"); policy.reset(world, seed)
+    policy = DnmpcPolicy(world); policy.reset(world, seed)   # controller="auto"
     while ...:
         world.step(policy.act(world.states))
         policy.last_diagnostics["reports"][i]["status"]
@@ -48,7 +48,10 @@ class DnmpcPolicy:
     """The DNMPC of all agents of one scenario (see the module docstring for usage).
 
     ``controller`` is a controller name (``"paper"`` → configs/controllers/paper_dnmpc.json),
-    a path to a controller JSON file, or a dict in that schema. The Rust controller is
+    a path to a controller JSON file, or a dict in that schema; ``"auto"`` (the default)
+    is the shipped controller suited to each world's scenario
+    (`swarmpc.controllers.default_controller`: ``paper`` for the paper's scenario, one
+    per model for every other scenario of any agent count). The Rust controller is
     built here when ``env_or_world`` is given and afresh at every ``reset`` (episodes
     are reproducible: the same seed gives the same inputs as :func:`swarmpc.run_dnmpc`).
 
@@ -60,10 +63,13 @@ class DnmpcPolicy:
     positions and the input sequence) of the last step.
     """
 
-    def __init__(self, env_or_world: Any = None, controller: Any = "paper", keep_history: bool = True) -> None:
-        from ..controllers import resolve_controller
+    def __init__(self, env_or_world: Any = None, controller: Any = "auto", keep_history: bool = True) -> None:
+        from ..controllers import DEFAULT_CONTROLLER, resolve_controller
 
-        self.controller_json, self.controller_label = resolve_controller(controller)
+        self.controller = controller
+        # "auto" is resolved against each scenario the policy is bound to.
+        self._auto = isinstance(controller, str) and controller == DEFAULT_CONTROLLER
+        self.controller_json, self.controller_label = ("", DEFAULT_CONTROLLER) if self._auto else resolve_controller(controller)
         self.keep_history = keep_history
         self.core: Dnmpc | None = None
         self._config_json: str | None = None
@@ -85,6 +91,10 @@ class DnmpcPolicy:
 
     def _bind(self, world: Any) -> Dnmpc:
         cfg = world.config
+        if self._auto:
+            from ..controllers import resolve_controller
+
+            self.controller_json, self.controller_label = resolve_controller(self.controller, cfg)
         self.core = Dnmpc(cfg, self.controller_json)
         self._config_json = cfg.to_json()
         return self.core

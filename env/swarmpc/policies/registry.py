@@ -2,7 +2,8 @@
 scripts name a policy.
 
 - ``zero``, ``goal_pd``, ``random``, ``cbf_qp``: no argument;
-- ``dnmpc`` or ``dnmpc:CONTROLLER`` (a controller name or JSON path; default ``paper``);
+- ``dnmpc`` or ``dnmpc:CONTROLLER`` (a controller name or JSON path; default ``auto``,
+  the shipped controller suited to the scenario);
 - ``shielded:<spec>``: any other spec's actions through the CBF-QP filter
   (``shielded:goal_pd``, ``shielded:random``, ``shielded:ppo:PATH``);
 - plug-ins (:data:`LAZY_POLICIES`): ``ppo:PATH``, ``sac:PATH``, imported only when named,

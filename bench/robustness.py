@@ -1,0 +1,190 @@
+#!/usr/bin/env python3
+"""Robustness of the DNMPC over the acceptance suites of configs/suites/: the paper
+scenario under perturbations (``paper_perturbations``) and generated unicycle and
+rigid-body scenarios with obstacles on the agents' paths (``generated``).
+
+Each case (suite entry × seed) is the evaluation harness's instance (the same scenario,
+perturbation draws and world seed as `swarmpc evaluate`), run with the entry's controller
+by the Rust closed loop (`swarmpc.run_dnmpc`, the world as plant). Printed per suite:
+success rate (every agent within its goal tolerances at the end), hard violating
+substeps per kind (summed, and the cases with any), deadlocks (episodes whose every
+off-goal agent is stalled at the end) and stalled agents, fallbacks and unconverged
+solves (per-agent solver reports whose fallback is not ``none`` / whose status is not
+``converged``), deadlock-resolution detours, and the per-agent solve time median / p90 /
+max over every solve of the suite; then each failed case with what the run reports about
+it. ``--json OUT`` writes every number and every case.
+
+    nice -n 10 python bench/robustness.py [--suite NAME ...] [--seeds K] [--json OUT]
+
+Defaults: both suites; seeds: 1 for ``paper_perturbations`` (one case per entry), 3 for
+``generated``. Solve times are wall-clock (machine and load dependent); every other
+number is deterministic.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse
+import json
+import platform
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import swarmpc
+from swarmpc import _core
+from swarmpc.evaluation.instances import build_instance
+from swarmpc.evaluation.suite import load_suite
+
+SUITES = {"paper_perturbations": 1, "generated": 3}
+
+
+def run_case(entry: Any, seed: int) -> dict[str, Any]:
+    """One case: its instance, the closed loop, and the numbers the report needs."""
+    inst = build_instance(entry, seed)
+    cfg = inst.config
+    t0 = time.perf_counter()
+    run = swarmpc.run_dnmpc(cfg, inst.controller, steps=inst.steps, seed=inst.world_seed)
+    wall = time.perf_counter() - t0
+    em = run.episode_metrics
+    reports = [r for d in run.diagnostics for r in d.get("reports", [])]
+    statuses: dict[str, int] = {}
+    fallbacks: dict[str, int] = {}
+    for r in reports:
+        statuses[str(r.get("status"))] = statuses.get(str(r.get("status")), 0) + 1
+        fb = str(r.get("fallback", "none"))
+        if fb != "none":
+            fallbacks[fb] = fallbacks.get(fb, 0) + 1
+    hard = {k: int(em["totals"][k]["hard_violating_substeps"]) for k in _core.kind_names()}
+    mins = {k: em["totals"][k]["min"] for k in _core.kind_names()}
+    agents = em["agents"]
+    return {
+        "suite_entry": entry.id,
+        "seed": seed,
+        "model": cfg.model,
+        "agents": cfg.n_agents,
+        "steps": inst.steps,
+        "controller": inst.controller_label,
+        "success": bool(em["all_goals_reached"]),
+        "goals_reached": sum(bool(a["goal_reached"]) for a in agents),
+        "hard_violating_substeps": hard,
+        "min_margin": mins,
+        "deadlock": bool(em["deadlock"]),
+        "stalled_agents": int(em["stalled_agents"]),
+        "stall_time": float(sum(a["stall_time"] for a in agents)),
+        "fallbacks": fallbacks,
+        "unconverged_solves": sum(v for k, v in statuses.items() if k != "converged"),
+        "solver_status": statuses,
+        "detour_steps": sum(int(x) for d in run.diagnostics for x in d.get("detour", [])),
+        "final_error_norms": [float(x) for x in run.core_summary.get("final_error_norms", [])],
+        "solve_times_s": [float(r.get("wall_time_s", 0.0)) for r in reports],
+        "wall_s": wall,
+    }
+
+
+def summarise(cases: list[dict[str, Any]]) -> dict[str, Any]:
+    kinds = list(_core.kind_names())
+    times = np.asarray([t for c in cases for t in c["solve_times_s"]])
+    fallbacks: dict[str, int] = {}
+    for c in cases:
+        for k, v in c["fallbacks"].items():
+            fallbacks[k] = fallbacks.get(k, 0) + v
+    return {
+        "cases": len(cases),
+        "success_rate": float(np.mean([c["success"] for c in cases])) if cases else 0.0,
+        "successes": sum(c["success"] for c in cases),
+        "hard_violating_substeps": {k: sum(c["hard_violating_substeps"][k] for c in cases) for k in kinds},
+        "cases_with_hard_violations": {k: sum(c["hard_violating_substeps"][k] > 0 for c in cases) for k in kinds},
+        "deadlocks": sum(c["deadlock"] for c in cases),
+        "stalled_agents": sum(c["stalled_agents"] for c in cases),
+        "fallbacks": fallbacks,
+        "fallback_solves": sum(fallbacks.values()),
+        "unconverged_solves": sum(c["unconverged_solves"] for c in cases),
+        "solves": int(times.size),
+        "detour_steps": sum(c["detour_steps"] for c in cases),
+        "solve_time_s": {
+            "median": float(np.median(times)) if times.size else None,
+            "p90": float(np.quantile(times, 0.9)) if times.size else None,
+            "max": float(times.max()) if times.size else None,
+        },
+    }
+
+
+def explain(c: dict[str, Any]) -> str:
+    """What the run reports about a failed case."""
+    parts = [f"goals {c['goals_reached']}/{c['agents']}"]
+    bad = {k: v for k, v in c["hard_violating_substeps"].items() if v}
+    if bad:
+        parts.append("hard " + ", ".join(f"{k} {v} (min {c['min_margin'][k]:+.3f} m)" for k, v in bad.items()))
+    if c["stalled_agents"]:
+        parts.append(f"{'deadlock' if c['deadlock'] else 'stalled'}: {c['stalled_agents']} agents")
+    if c["fallbacks"]:
+        parts.append("fallbacks " + ", ".join(f"{k} {v}" for k, v in c["fallbacks"].items()))
+    if c["unconverged_solves"]:
+        parts.append(f"unconverged {c['unconverged_solves']}")
+    errs = c["final_error_norms"]
+    if errs and not bad and not c["stalled_agents"]:
+        parts.append(f"max final error {max(errs):.3f}")
+    return "; ".join(parts)
+
+
+def report(name: str, s: dict[str, Any], cases: list[dict[str, Any]]) -> list[str]:
+    t = s["solve_time_s"]
+    kinds = ", ".join(
+        f"{k} {s['hard_violating_substeps'][k]} ({s['cases_with_hard_violations'][k]} cases)"
+        for k in s["hard_violating_substeps"]
+    )
+    fb = ", ".join(f"{k} {v}" for k, v in s["fallbacks"].items()) or "none"
+    lines = [
+        f"== {name}: {s['cases']} cases",
+        f"  success rate           {s['success_rate']:.3f} ({s['successes']}/{s['cases']})",
+        f"  hard violating substeps {kinds}",
+        f"  deadlocks              {s['deadlocks']} episodes, {s['stalled_agents']} stalled agents at the end",
+        f"  fallbacks              {s['fallback_solves']} of {s['solves']} solves ({fb})",
+        f"  unconverged solves     {s['unconverged_solves']} of {s['solves']}",
+        f"  detour steps           {s['detour_steps']}",
+    ]
+    if t["median"] is not None:
+        lines.append(
+            f"  solve time             median {t['median'] * 1e3:.3f} ms, p90 {t['p90'] * 1e3:.3f} ms, "
+            f"max {t['max'] * 1e3:.2f} ms"
+        )
+    failed = [c for c in cases if not c["success"] or any(c["hard_violating_substeps"].values())]
+    for c in failed:
+        lines.append(f"  - {c['suite_entry']} seed {c['seed']}: {explain(c)}")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--suite", action="append", choices=sorted(SUITES), help="a suite (repeatable; default both)")
+    ap.add_argument("--seeds", type=int, default=None, help="seeds 0..K-1 per entry (default per suite)")
+    ap.add_argument("--json", metavar="OUT", default=None, help="write every number and case as JSON")
+    args = ap.parse_args(argv)
+    out: dict[str, Any] = {"machine": platform.platform(), "python": platform.python_version(), "suites": {}}
+    for name in args.suite or list(SUITES):
+        suite = load_suite(name)
+        seeds = range(args.seeds if args.seeds is not None else SUITES[name])
+        cases = []
+        for entry in suite.scenarios:
+            for seed in seeds:
+                cases.append(run_case(entry, seed))
+        s = summarise(cases)
+        print("\n".join(report(name, s, cases)), flush=True)
+        for c in cases:
+            c.pop("solve_times_s")
+        out["suites"][name] = {"hash": suite.hash, "summary": s, "cases": cases}
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(out, f, indent=1, allow_nan=False)
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,97 @@
+"""A controller for a scenario of any agent count and model: the `auto` default
+(`swarmpc.controllers.default_controller`) everywhere a controller is taken, the flow
+order checked at load, and the acceptance suites' shape."""
+
+from __future__ import annotations
+
+import pytest
+import swarmpc
+from conftest import SCENARIOS
+from swarmpc import ConfigError
+from swarmpc.controllers import default_controller, resolve_controller
+from swarmpc.evaluation.instances import build_instance
+from swarmpc.evaluation.suite import load_suite
+from swarmpc.policies import DnmpcPolicy, make_policy
+from swarmpc.scenarios import random_scenario
+
+
+def test_the_default_controller_follows_the_scenario():
+    assert default_controller(SCENARIOS / "paper_unicycle.json") == "paper"
+    assert default_controller(SCENARIOS / "rigid3d_swap4.json") == "rigid3d"
+    for n in (3, 5, 8):
+        assert default_controller(random_scenario(n, 1, seed=n, model="unicycle")) == "unicycle"
+    assert default_controller(random_scenario(4, 1, seed=1, model="rigid_body")) == "rigid_body"
+    with pytest.raises(ConfigError, match="chosen by the scenario"):
+        resolve_controller("auto")
+    text, label = resolve_controller("auto", random_scenario(5, 1, seed=2, model="unicycle"))
+    assert label == "unicycle" and '"unicycle_dnmpc"' in text
+
+
+def test_the_dnmpc_policy_runs_on_any_agent_count_by_default():
+    policy = make_policy("dnmpc")
+    for n in (3, 5):
+        cfg = random_scenario(n, 1, seed=10 + n, model="unicycle")
+        world = swarmpc.World(cfg)
+        world.reset(0)
+        policy.reset(world, 0)
+        assert policy.controller_label == "unicycle"
+        for _ in range(3):
+            u = policy.act()
+            assert u.shape == (n, 2)
+            world.step(u)
+    # the same policy object, bound to the paper's world, takes the paper's controller
+    world = swarmpc.World(swarmpc.load_config(SCENARIOS / "paper_unicycle.json"))
+    world.reset(0)
+    policy.reset(world, 0)
+    assert policy.controller_label == "paper"
+
+
+def test_the_paper_order_on_another_agent_count_fails_at_load_naming_flow_order():
+    cfg = random_scenario(5, 1, seed=3, model="unicycle")
+    world = swarmpc.World(cfg)
+    world.reset(0)
+    with pytest.raises(ConfigError) as e:
+        DnmpcPolicy(world, controller="paper")
+    issues = dict(e.value.issues)
+    assert "flow.order" in issues, e.value.issues
+    assert "permutation" in issues["flow.order"] and "0..5" in issues["flow.order"]
+    assert "index order" in issues["flow.order"]
+    with pytest.raises(ConfigError, match="flow.order"):
+        swarmpc.run_dnmpc(cfg, "paper", steps=1)
+
+
+def test_run_dnmpc_and_certify_default_to_the_scenario_controller():
+    cfg = random_scenario(4, 1, seed=4, model="unicycle")
+    run = swarmpc.run_dnmpc(cfg, steps=5, seed=0)
+    assert run.controller == "unicycle" and run.states.shape == (6, 4, 3)
+    cert = swarmpc.certify(cfg)
+    assert len(cert["agents"]) == 4
+
+
+def test_the_acceptance_suites_cover_what_they_promise():
+    paper = load_suite("paper_perturbations")
+    assert len(paper.scenarios) >= 40
+    assert {e.model for e in paper.scenarios} == {"unicycle"}
+    phases = {e.perturb.get("disturbance_phase") for e in paper.scenarios}
+    assert len([p for p in phases if p != "random"]) == 8
+    scales = {e.perturb["disturbance_bound"]["certified"] for e in paper.scenarios}
+    assert max(scales) == 1.0, "within the certified w_bar"
+    labels = " ".join(str(e.controller) for e in paper.scenarios)
+    for what in ("concurrent", "delay_steps", "drop_probability"):
+        assert what in labels
+    gen = load_suite("generated")
+    assert {e.model for e in gen.scenarios} == {"unicycle", "rigid_body"}
+    counts = {e.generate["agents"] for e in gen.scenarios if e.generate}
+    assert min(counts) == 3 and max(counts) == 16
+    assert all(e.generate and e.generate["obstacles_on_paths"] >= 1 for e in gen.scenarios)
+    assert all(e.controller["deadlock"]["resolution"] == "rotate_goal" for e in gen.scenarios)
+    # every generated case of seed 0 builds a valid instance
+    for e in gen.scenarios:
+        inst = build_instance(e, 0)
+        assert inst.config.n_agents == e.generate["agents"]
+
+
+def test_suites_need_no_flow_order_patch():
+    for name in ("smoke", "standard"):
+        for e in load_suite(name).scenarios:
+            assert "order" not in str(e.controller), (name, e.id)
