@@ -100,7 +100,7 @@ fn a_stalled_agent_steers_to_the_rotated_goal_for_the_hold_time() {
     assert_eq!(r.detours[0], 1);
     // an agent on its goal never detours
     let mut at_goal = first_view(&s, 1);
-    at_goal.state[..2].copy_from_slice(&at_goal.goal[..2].to_vec());
+    at_goal.state[..2].copy_from_slice(&at_goal.goal[..2]);
     for k in 0..60 {
         at_goal.time = k as f64 * 0.1;
         assert!(r.view_for(&at_goal).is_none());

@@ -56,7 +56,7 @@ def test_the_paper_order_on_another_agent_count_fails_at_load_naming_flow_order(
     assert "flow.order" in issues, e.value.issues
     assert "permutation" in issues["flow.order"] and "0..5" in issues["flow.order"]
     assert "index order" in issues["flow.order"]
-    with pytest.raises(ConfigError, match="flow.order"):
+    with pytest.raises(ConfigError, match=r"flow\.order"):
         swarmpc.run_dnmpc(cfg, "paper", steps=1)
 
 

@@ -43,6 +43,7 @@ import numpy as np
 
 from .._core import Config
 
+
 @dataclass(frozen=True)
 class EpisodeTask:
     """What a worker needs for one episode (plain data, picklable)."""

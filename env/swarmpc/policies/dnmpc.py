@@ -69,7 +69,9 @@ class DnmpcPolicy:
         self.controller = controller
         # "auto" is resolved against each scenario the policy is bound to.
         self._auto = isinstance(controller, str) and controller == DEFAULT_CONTROLLER
-        self.controller_json, self.controller_label = ("", DEFAULT_CONTROLLER) if self._auto else resolve_controller(controller)
+        self.controller_json, self.controller_label = (
+            ("", DEFAULT_CONTROLLER) if self._auto else resolve_controller(controller)
+        )
         self.keep_history = keep_history
         self.core: Dnmpc | None = None
         self._config_json: str | None = None
