@@ -4,6 +4,8 @@ order checked at load, and the acceptance suites' shape."""
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import swarmpc
 from conftest import SCENARIOS
@@ -95,3 +97,16 @@ def test_suites_need_no_flow_order_patch():
     for name in ("smoke", "standard"):
         for e in load_suite(name).scenarios:
             assert "order" not in str(e.controller), (name, e.id)
+
+
+def test_swarmpc_run_takes_the_scenario_controller_and_rejects_the_paper_order_at_load(tmp_path, capsys):
+    from swarmpc.cli import main
+
+    path = tmp_path / "five.json"
+    path.write_text(random_scenario(5, 1, seed=5, model="unicycle").to_json(), encoding="utf-8")
+    assert main(["run", str(path), "--policy", "dnmpc", "--steps", "3", "--out", str(tmp_path / "out")]) == 0
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert "unicycle" in json.dumps(metrics)
+    capsys.readouterr()
+    assert main(["run", str(path), "--policy", "dnmpc", "--controller", "paper", "--out", str(tmp_path / "o2")]) == 2
+    assert "flow.order" in capsys.readouterr().err
