@@ -81,6 +81,8 @@ RANGE_KEYS: dict[str, str] = {
     "sensing_factor": "[lo, hi]: d_i = factor * 2 * max_j r_j (Assumption 2 needs factor > 1)",
     "input_bound": "u_bar_i, a float",
     "max_tries": "rejection-sampling attempts before ConfigError, an int in 1..=100000",
+    "obstacles_on_paths": "obstacles centred on the agents' straight start-goal segments, besides n_obstacles",
+    "path_obstacle_radius": "[lo, hi]: radius of an obstacle on a path [m] (default [0.4, 0.8])",
 }
 
 

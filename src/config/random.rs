@@ -26,6 +26,9 @@ pub const MAX_RANDOM_COUNT: usize = 1000;
 /// probability 1e-9: only a broken generator reaches this).
 const MAX_DIRECTION_DRAWS: usize = 64;
 
+/// Where along its start→goal segment an obstacle on an agent's path is centred.
+const PATH_FRACTION: [f64; 2] = [0.3, 0.7];
+
 /// Ranges accepted by [`random_scenario`] (JSON keys of the same names).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RandomRanges {
@@ -47,6 +50,14 @@ pub struct RandomRanges {
     pub epsilon: f64,
     /// Episode duration [s] (at h = 0.1 s); default 20; in (0, 10⁶] s.
     pub duration: f64,
+    /// Obstacles centred on the agents' straight start→goal segments, besides the
+    /// `n_obstacles` placed anywhere; in 0..=[`MAX_RANDOM_COUNT`], default 0. Each lies
+    /// on a randomly chosen agent's segment at a fraction in [0.3, 0.7] of it, clear of
+    /// every start and goal by r_i + r_O + ε + 0.1 m and of the other obstacles.
+    pub obstacles_on_paths: usize,
+    /// [lo, hi] of the radius of an obstacle on a path [m], 0 < lo <= hi; default
+    /// [0.4, 0.8]; both in [`limits::RADIUS`].
+    pub path_obstacle_radius: [f64; 2],
 }
 
 /// `sensing_factor`'s bounds.
@@ -68,6 +79,8 @@ impl RandomRanges {
             "max_tries",
             "epsilon",
             "duration",
+            "obstacles_on_paths",
+            "path_obstacle_radius",
         ];
         let p = "ranges";
         let Some(m) = r.object(&v, p, &keys) else {
@@ -102,6 +115,7 @@ impl RandomRanges {
         let agent_radius = pair(&mut r, "agent_radius", [0.3, 0.5], &limits::RADIUS);
         let obstacle_radius = pair(&mut r, "obstacle_radius", [0.5, 1.5], &limits::RADIUS);
         let sensing_factor = pair(&mut r, "sensing_factor", [2.0, 3.0], &SENSING_FACTOR);
+        let path_obstacle_radius = pair(&mut r, "path_obstacle_radius", [0.4, 0.8], &limits::RADIUS);
         if sensing_factor[0] <= 1.0 {
             r.err(
                 join(p, "sensing_factor"),
@@ -115,6 +129,8 @@ impl RandomRanges {
             max_tries: r.count_or(m, p, "max_tries", 1000, 1..=MAX_TRIES),
             epsilon: r.f64_or(m, p, "epsilon", 0.01),
             duration: r.f64_or(m, p, "duration", 20.0),
+            obstacles_on_paths: r.count_or(m, p, "obstacles_on_paths", 0, 0..=MAX_RANDOM_COUNT as u64) as usize,
+            path_obstacle_radius,
             model,
             agent_radius,
             obstacle_radius,
@@ -225,6 +241,25 @@ fn candidate(rng: &mut Rng, n_agents: usize, n_obstacles: usize, g: &RandomRange
         }
         obstacles.push(placed?);
     }
+    // obstacles on the straight start→goal segments (no draws when there are none)
+    for _ in 0..g.obstacles_on_paths {
+        let mut placed = None;
+        for _ in 0..200 {
+            let i = ((rng.uniform() * n_agents as f64) as usize).min(n_agents - 1);
+            let t = rng.range(PATH_FRACTION[0], PATH_FRACTION[1]);
+            let c = add(starts[i], crate::geometry::scale(sub(goals[i], starts[i]), t));
+            let ro = rng.range(g.path_obstacle_radius[0], g.path_obstacle_radius[1]);
+            let clear = |p: &[f64; 3], r: f64| dist(*p, c) >= r + ro + eps + 0.1;
+            let ok = starts.iter().zip(&radii).all(|(p, r)| clear(p, *r))
+                && goals.iter().zip(&radii).all(|(p, r)| clear(p, *r))
+                && obstacles.iter().all(|(oc, orad)| dist(*oc, c) >= ro + orad);
+            if ok {
+                placed = Some((c, ro));
+                break;
+            }
+        }
+        obstacles.push(placed?);
+    }
     let agents: Vec<Value> = (0..n_agents)
         .map(|i| {
             let (s, gl) = (starts[i], goals[i]);
@@ -312,6 +347,42 @@ mod tests {
                 assert!(a.neighbours.iter().all(|s| !s.is_empty()));
             }
         }
+    }
+
+    fn position(s: &Scenario, z: &[f64]) -> [f64; 3] {
+        let mut p = [0.0; 3];
+        for (k, &j) in s.model().position_indices().iter().enumerate() {
+            p[k] = z[j];
+        }
+        p
+    }
+
+    #[test]
+    fn obstacles_on_paths_lie_on_a_start_goal_segment() {
+        for model in ["rigid_body", "unicycle"] {
+            let plain = RandomRanges::from_json_str(&format!("{{\"model\": \"{model}\"}}")).unwrap();
+            let g =
+                RandomRanges::from_json_str(&format!("{{\"model\": \"{model}\", \"obstacles_on_paths\": 2}}")).unwrap();
+            for seed in 0..5 {
+                let s = random_scenario(4, 1, seed, &g).expect("feasible ranges");
+                assert_eq!(s.obstacles.len(), 3);
+                for o in &s.obstacles[1..] {
+                    assert!((0.4..=0.8).contains(&o.radius), "{}", o.radius);
+                    let on_a_path = s.agents.iter().any(|a| {
+                        let (p, q) = (position(&s, &a.initial), position(&s, &a.goal));
+                        let d = crate::geometry::sub(q, p);
+                        let t = crate::geometry::dot(crate::geometry::sub(o.center, p), d) / crate::geometry::dot(d, d);
+                        let foot = crate::geometry::add(p, crate::geometry::scale(d, t));
+                        (0.3 - 1e-9..=0.7 + 1e-9).contains(&t) && crate::geometry::dist(foot, o.center) < 1e-9
+                    });
+                    assert!(on_a_path, "seed {seed}: obstacle {:?} on no segment", o.center);
+                }
+                // without the option, the draws are those of the plain generator
+                assert_eq!(random_scenario(4, 1, seed, &plain).unwrap(), random_scenario(4, 1, seed, &plain).unwrap());
+            }
+        }
+        let e = RandomRanges::from_json_str(r#"{"path_obstacle_radius": [0.8, 0.4]}"#).unwrap_err().to_string();
+        assert!(e.contains("ranges.path_obstacle_radius"), "{e}");
     }
 
     #[test]

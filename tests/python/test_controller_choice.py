@@ -93,6 +93,12 @@ def test_the_acceptance_suites_cover_what_they_promise():
         assert inst.config.n_agents == e.generate["agents"]
 
 
+def test_the_generator_places_obstacles_on_the_agents_paths():
+    cfg = random_scenario(3, 1, seed=1, model="unicycle", obstacles_on_paths=2, path_obstacle_radius=[0.5, 0.6])
+    obstacles = json.loads(cfg.to_json())["obstacles"]
+    assert len(obstacles) == 3 and all(0.5 <= o["radius"] <= 0.6 for o in obstacles[1:])
+
+
 def test_suites_need_no_flow_order_patch():
     for name in ("smoke", "standard"):
         for e in load_suite(name).scenarios:
