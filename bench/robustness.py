@@ -12,7 +12,8 @@ off-goal agent is stalled at the end) and stalled agents, fallbacks and unconver
 solves (per-agent solver reports whose fallback is not ``none`` / whose status is not
 ``converged``), deadlock-resolution detours, and the per-agent solve time median / p90 /
 max over every solve of the suite; then each failed case with what the run reports about
-it. ``--json OUT`` writes every number and every case.
+it. Each case's line goes to stderr as it finishes. ``--json OUT`` writes every number
+and every case.
 
     nice -n 10 python bench/robustness.py [--suite NAME ...] [--seeds K] [--json OUT]
 
@@ -91,20 +92,25 @@ def summarise(cases: list[dict[str, Any]]) -> dict[str, Any]:
     kinds = list(_core.kind_names())
     times = np.asarray([t for c in cases for t in c["solve_times_s"]])
     fallbacks: dict[str, int] = {}
+    statuses: dict[str, int] = {}
     for c in cases:
         for k, v in c["fallbacks"].items():
             fallbacks[k] = fallbacks.get(k, 0) + v
+        for k, v in c["solver_status"].items():
+            statuses[k] = statuses.get(k, 0) + v
     return {
         "cases": len(cases),
         "success_rate": float(np.mean([c["success"] for c in cases])) if cases else 0.0,
         "successes": sum(c["success"] for c in cases),
         "hard_violating_substeps": {k: sum(c["hard_violating_substeps"][k] for c in cases) for k in kinds},
         "cases_with_hard_violations": {k: sum(c["hard_violating_substeps"][k] > 0 for c in cases) for k in kinds},
+        "cases_without_hard_violations": sum(not any(c["hard_violating_substeps"].values()) for c in cases),
         "deadlocks": sum(c["deadlock"] for c in cases),
         "stalled_agents": sum(c["stalled_agents"] for c in cases),
         "fallbacks": fallbacks,
         "fallback_solves": sum(fallbacks.values()),
         "unconverged_solves": sum(c["unconverged_solves"] for c in cases),
+        "solver_status": statuses,
         "solves": int(times.size),
         "detour_steps": sum(c["detour_steps"] for c in cases),
         "solve_time_s": {
@@ -144,9 +150,11 @@ def report(name: str, s: dict[str, Any], cases: list[dict[str, Any]]) -> list[st
         f"== {name}: {s['cases']} cases",
         f"  success rate           {s['success_rate']:.3f} ({s['successes']}/{s['cases']})",
         f"  hard violating substeps {kinds}",
+        f"  cases without any      {s['cases_without_hard_violations']}/{s['cases']}",
         f"  deadlocks              {s['deadlocks']} episodes, {s['stalled_agents']} stalled agents at the end",
         f"  fallbacks              {s['fallback_solves']} of {s['solves']} solves ({fb})",
-        f"  unconverged solves     {s['unconverged_solves']} of {s['solves']}",
+        f"  unconverged solves     {s['unconverged_solves']} of {s['solves']} "
+        f"({', '.join(f'{k} {v}' for k, v in sorted(s['solver_status'].items()))})",
         f"  detour steps           {s['detour_steps']}",
     ]
     if t["median"] is not None:
@@ -173,7 +181,10 @@ def main(argv: list[str] | None = None) -> int:
         cases = []
         for entry in suite.scenarios:
             for seed in seeds:
-                cases.append(run_case(entry, seed))
+                c = run_case(entry, seed)
+                cases.append(c)
+                ok = "ok" if c["success"] and not any(c["hard_violating_substeps"].values()) else explain(c)
+                print(f"  [{name}] {entry.id} seed {seed} ({c['wall_s']:.1f} s): {ok}", file=sys.stderr, flush=True)
         s = summarise(cases)
         print("\n".join(report(name, s, cases)), flush=True)
         for c in cases:
