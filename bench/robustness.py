@@ -16,6 +16,11 @@ it. Each case's line goes to stderr as it finishes. ``--json OUT`` writes every 
 and every case.
 
     nice -n 10 python bench/robustness.py [--suite NAME ...] [--seeds K] [--json OUT]
+        [--only TEXT] [--patch JSON]
+
+``--only TEXT`` keeps the entries whose id contains TEXT; ``--patch JSON`` applies a JSON
+merge patch to every case's controller (``'{"deadlock": {"resolution": "off"}}'``
+measures the generated suite without the deadlock resolution).
 
 Defaults: both suites; seeds: 1 for ``paper_perturbations`` (one case per entry), 3 for
 ``generated``. Solve times are wall-clock (machine and load dependent); every other
@@ -39,18 +44,22 @@ from typing import Any
 import numpy as np
 import swarmpc
 from swarmpc import _core
+from swarmpc.controllers import resolve_controller
 from swarmpc.evaluation.instances import build_instance
-from swarmpc.evaluation.suite import load_suite
+from swarmpc.evaluation.suite import load_suite, merge_patch
 
 SUITES = {"paper_perturbations": 1, "generated": 3}
 
 
-def run_case(entry: Any, seed: int) -> dict[str, Any]:
+def run_case(entry: Any, seed: int, patch: dict[str, Any] | None = None) -> dict[str, Any]:
     """One case: its instance, the closed loop, and the numbers the report needs."""
     inst = build_instance(entry, seed)
     cfg = inst.config
+    controller = inst.controller
+    if patch:
+        controller = merge_patch(json.loads(resolve_controller(controller, cfg)[0]), patch)
     t0 = time.perf_counter()
-    run = swarmpc.run_dnmpc(cfg, inst.controller, steps=inst.steps, seed=inst.world_seed)
+    run = swarmpc.run_dnmpc(cfg, controller, steps=inst.steps, seed=inst.world_seed)
     wall = time.perf_counter() - t0
     em = run.episode_metrics
     reports = [r for d in run.diagnostics for r in d.get("reports", [])]
@@ -173,15 +182,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--suite", action="append", choices=sorted(SUITES), help="a suite (repeatable; default both)")
     ap.add_argument("--seeds", type=int, default=None, help="seeds 0..K-1 per entry (default per suite)")
     ap.add_argument("--json", metavar="OUT", default=None, help="write every number and case as JSON")
+    ap.add_argument("--only", metavar="TEXT", default=None, help="only the entries whose id contains TEXT")
+    ap.add_argument("--patch", metavar="JSON", default=None, help="a JSON merge patch for every controller")
     args = ap.parse_args(argv)
+    patch = json.loads(args.patch) if args.patch else None
+    out_patch = {"patch": patch} if patch else {}
     out: dict[str, Any] = {"machine": platform.platform(), "python": platform.python_version(), "suites": {}}
+    out.update(out_patch)
     for name in args.suite or list(SUITES):
         suite = load_suite(name)
         seeds = range(args.seeds if args.seeds is not None else SUITES[name])
         cases = []
         for entry in suite.scenarios:
+            if args.only and args.only not in entry.id:
+                continue
             for seed in seeds:
-                c = run_case(entry, seed)
+                c = run_case(entry, seed, patch)
                 cases.append(c)
                 ok = "ok" if c["success"] and not any(c["hard_violating_substeps"].values()) else explain(c)
                 print(f"  [{name}] {entry.id} seed {seed} ({c['wall_s']:.1f} s): {ok}", file=sys.stderr, flush=True)
