@@ -24,7 +24,7 @@ pub mod tube;
 
 pub use certificate::{certify, design_agent, AgentDesign, Certificate};
 pub use config::ControllerConfig;
-pub use fhocp::{DnmpcController, Fallback, SolveOutput, SolveReport, SolveStatus};
+pub use fhocp::{DnmpcController, Fallback, FallbackReason, SolveOutput, SolveReport, SolveStatus};
 pub use flow::{DnmpcPolicy, StepDiagnostics};
 pub use plans::{Plan, PlanInbox};
 pub use tube::{largest_admissible_disturbance, tube_radius};

@@ -11,7 +11,7 @@ use serde_json::Value;
 use super::RunLog;
 use crate::config::Scenario;
 use crate::geometry::dist;
-use crate::mpc::SolveReport;
+use crate::mpc::{Fallback, SolveReport, SolveStatus};
 use crate::safety::KINDS;
 use crate::world::KindTotals;
 
@@ -105,6 +105,26 @@ pub struct RunSummary {
     pub max_slack: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_nominal_slack: Option<f64>,
+    /// Solves whose status is not `converged`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unconverged_solves: Option<usize>,
+    /// Solves that applied a fallback instead of the SCP's iterate, and why
+    /// (`qp_failed`, `unsafe_iterate`, `not_finite`; `none` left out).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fallback_solves: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fallback_reasons: Option<BTreeMap<String, usize>>,
+    /// Solves where no input of the fallback chain met Z_i over the applied interval (the
+    /// least violating one was applied).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unsafe_applied_solves: Option<usize>,
+    /// The largest feasibility residual of an applied input: the applied interval's
+    /// violation of Z_i by the nominal rollout [m; rad for pitch].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_applied_violation: Option<f64>,
+    /// SCP iterations spent beyond `solver.max_iterations` on unsafe iterates.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub safety_iterations: Option<usize>,
 }
 
 fn finite(x: f64) -> Option<f64> {
@@ -232,19 +252,31 @@ struct SolverStats {
     fallbacks: BTreeMap<String, usize>,
     max_slack: f64,
     max_nominal_slack: f64,
+    unconverged: usize,
+    fallback_solves: usize,
+    reasons: BTreeMap<String, usize>,
+    unsafe_applied: usize,
+    max_applied_violation: f64,
+    safety_iterations: usize,
 }
 
 fn solver_stats(log: &RunLog) -> SolverStats {
     let reports: Vec<&SolveReport> = log.diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
     let mut status = BTreeMap::new();
     let mut fallbacks = BTreeMap::new();
+    let mut reasons = BTreeMap::new();
     for r in &reports {
         *status.entry(name_of(&r.status)).or_insert(0) += 1;
         let fallback = name_of(&r.fallback);
         if fallback != "none" {
             *fallbacks.entry(fallback).or_insert(0) += 1;
         }
+        let reason = name_of(&r.fallback_reason);
+        if reason != "none" {
+            *reasons.entry(reason).or_insert(0) += 1;
+        }
     }
+    let count = |f: fn(&SolveReport) -> bool| reports.iter().filter(|r| f(r)).count();
     let max_of = |f: fn(&SolveReport) -> f64| reports.iter().map(|r| f(r)).reduce(f64::max).unwrap_or(0.0);
     SolverStats {
         times: SolveTimes { median: log.solve_time_median_s, p90: log.solve_time_p90_s, max: log.solve_time_max_s },
@@ -252,6 +284,12 @@ fn solver_stats(log: &RunLog) -> SolverStats {
         fallbacks,
         max_slack: max_of(|r| r.max_slack),
         max_nominal_slack: max_of(|r| r.max_nominal_slack),
+        unconverged: count(|r| r.status != SolveStatus::Converged),
+        fallback_solves: count(|r| r.fallback != Fallback::None),
+        reasons,
+        unsafe_applied: count(|r| !r.applied_safe),
+        max_applied_violation: max_of(|r| r.applied_interval_violation),
+        safety_iterations: reports.iter().map(|r| r.safety_iterations).sum(),
     }
 }
 
@@ -313,6 +351,12 @@ impl RunSummary {
             fallbacks: solver.as_ref().map(|s| s.fallbacks.clone()),
             max_slack: solver.as_ref().map(|s| s.max_slack),
             max_nominal_slack: solver.as_ref().map(|s| s.max_nominal_slack),
+            unconverged_solves: solver.as_ref().map(|s| s.unconverged),
+            fallback_solves: solver.as_ref().map(|s| s.fallback_solves),
+            fallback_reasons: solver.as_ref().map(|s| s.reasons.clone()),
+            unsafe_applied_solves: solver.as_ref().map(|s| s.unsafe_applied),
+            max_applied_violation: solver.as_ref().map(|s| s.max_applied_violation),
+            safety_iterations: solver.as_ref().map(|s| s.safety_iterations),
         }
     }
 

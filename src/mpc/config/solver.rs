@@ -25,6 +25,9 @@ pub const RELATIVE_TOLERANCE: Limit = Limit { lo: 0.0, lo_open: true, hi: 1.0, u
 /// `solver.qp_screening` [m, rad for pitch].
 pub const SCREENING: Limit = Limit { lo: 0.0, lo_open: false, hi: MAX_LENGTH, unit: "m" };
 
+/// `solver.feasibility_tolerance` [m, rad for pitch].
+pub const FEASIBILITY: Limit = Limit { lo: 0.0, lo_open: true, hi: MAX_LENGTH, unit: "m" };
+
 /// Upper bound of `solver.max_iterations`: each SCP iteration is a QP solve; the shipped
 /// controllers use 3–6 and the benchmark's converged reference solve 200.
 pub const MAX_SCP_ITERATIONS: u64 = 1000;
@@ -128,6 +131,15 @@ pub struct SolverSettings {
     /// meets every row left out is the full QP's optimum: the step is unchanged, only its
     /// cost. `None` (JSON `null`): every row is in the QP.
     pub qp_screening: Option<f64>,
+    /// `feasibility_tolerance`: the largest violation of the untightened Z_i by the
+    /// nonlinear rollout over the applied interval that still counts as safe [m; rad for
+    /// pitch], in (0, 1e5], default 1e-6. An iterate beyond it is not applied (the fallback
+    /// chain of `SolveReport::fallback`) and its solve is not `converged`.
+    pub feasibility_tolerance: f64,
+    /// `safety_iterations`: SCP iterations allowed beyond `max_iterations` while the
+    /// iterate's applied interval violates Z_i, in 0..=[`MAX_SCP_ITERATIONS`], default 10.
+    /// They run only in that case, so a solve whose iterate is safe is unchanged by them.
+    pub safety_iterations: usize,
 }
 
 impl Default for SolverSettings {
@@ -150,6 +162,8 @@ impl Default for SolverSettings {
             qp_lifted_states: true,
             qp_solver: QpSolver::Riccati,
             qp_screening: Some(0.1),
+            feasibility_tolerance: 1e-6,
+            safety_iterations: 10,
         }
     }
 }
@@ -172,6 +186,8 @@ const KEYS: &[&str] = &[
     "qp_lifted_states",
     "qp_solver",
     "qp_screening",
+    "feasibility_tolerance",
+    "safety_iterations",
 ];
 
 fn qp_solver_name(s: QpSolver) -> &'static str {
@@ -242,6 +258,10 @@ pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSe
             None => None,
         },
     };
+    solver.feasibility_tolerance =
+        w.limited_or(m, "solver", "feasibility_tolerance", d.feasibility_tolerance, &FEASIBILITY);
+    solver.safety_iterations =
+        w.count_or(m, "solver", "safety_iterations", d.safety_iterations as u64, 0..=MAX_SCP_ITERATIONS) as usize;
     if solver.tube_penalty > solver.slack_penalty {
         w.err(
             "solver.tube_penalty",
@@ -271,5 +291,6 @@ pub(super) fn solver_to_json(s: &SolverSettings) -> Value {
         "hard_tube_intervals": s.hard_tube_intervals, "terminal_penalty": s.terminal_penalty, "qp_max_iterations": s.qp_max_iterations,
         "qp_iterative_refinement": s.qp_iterative_refinement, "qp_tolerance": s.qp_tolerance,
         "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance,
-        "qp_lifted_states": s.qp_lifted_states, "qp_solver": s.qp_solver, "qp_screening": s.qp_screening})
+        "qp_lifted_states": s.qp_lifted_states, "qp_solver": s.qp_solver, "qp_screening": s.qp_screening,
+        "feasibility_tolerance": s.feasibility_tolerance, "safety_iterations": s.safety_iterations})
 }

@@ -119,7 +119,6 @@ impl DnmpcController {
         let mut mg = Margins::default();
         let mut worst_tight: f64 = 0.0;
         let mut worst_nominal: f64 = 0.0;
-        let mut worst_applied: f64 = 0.0;
         let upd = |slot: &mut Option<f64>, v: f64| *slot = Some(slot.map_or(v, |x: f64| x.min(v)));
         for (inst, ins) in self.ws.instances.iter().enumerate() {
             for s in 1..=ins.active_points.min(pts - 1) {
@@ -127,9 +126,6 @@ impl DnmpcController {
                 worst_tight = worst_tight.max(-self.tightened_margin(inst, s, z, own_step));
                 let nominal = -self.margin_with(inst, s, z, own_step, 0.0);
                 worst_nominal = worst_nominal.max(nominal);
-                if s <= self.sub {
-                    worst_applied = worst_applied.max(nominal);
-                }
                 let c = self.ws.centers[inst * pts + s];
                 let d = crate::geometry::dist(dynm.position(z), c);
                 match ins.kind {
@@ -148,7 +144,8 @@ impl DnmpcController {
         report.margins = mg;
         report.max_tightened_violation = worst_tight;
         report.max_nominal_violation = worst_nominal;
-        report.applied_interval_violation = worst_applied;
+        // the applied interval's residual by the safe-application rule's own check
+        report.applied_interval_violation = self.nominal_violation(&self.ws.zbar, 1);
     }
 }
 

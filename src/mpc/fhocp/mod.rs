@@ -74,6 +74,7 @@ mod merit;
 mod qp_build;
 mod report;
 mod rollout;
+mod safety;
 mod screening;
 mod solve;
 mod warm_start;
@@ -83,7 +84,7 @@ use std::time::Instant;
 
 use clarabel::solver::SolverStatus;
 
-pub use self::report::{Fallback, Margins, SolveOutput, SolveReport, SolveStatus};
+pub use self::report::{Fallback, FallbackReason, Margins, SolveOutput, SolveReport, SolveStatus};
 pub use self::workspace::workspace_bytes;
 pub use crate::mpc::constraints::intersample_margin;
 
@@ -189,6 +190,7 @@ impl DnmpcController {
         let ws = Workspace {
             ubar: vec![0.0; nu],
             ucand: vec![0.0; nu],
+            ushift: vec![0.0; nu],
             uprev: vec![0.0; nu],
             zbar: vec![0.0; points * n],
             zcand: vec![0.0; points * n],
@@ -317,6 +319,7 @@ impl DnmpcController {
         let nu = self.horizon * m;
         let ubound = view.input_bound;
         self.set_warm_start(view);
+        self.ws.ushift.copy_from_slice(&self.ws.ubar);
         let fallback_kind = if self.previous.is_some() { Fallback::ShiftedCandidate } else { Fallback::HoldInput };
         self.collect_instances(view, inbox);
         self.select_rows(view);
@@ -353,7 +356,17 @@ impl DnmpcController {
         let mut delta = self.cfg.solver.trust_region;
         let mut accepted_any = false;
         let mut failed = false;
-        for it in 0..self.cfg.solver.max_iterations {
+        let max_iterations = self.cfg.solver.max_iterations;
+        let feasibility_tol = self.cfg.solver.feasibility_tolerance;
+        for it in 0..max_iterations + self.cfg.solver.safety_iterations {
+            // Beyond max_iterations the SCP goes on only while the iterate's applied
+            // interval violates Z_i (safety iterations).
+            if it >= max_iterations {
+                if self.nominal_violation(&self.ws.zbar, 1) <= feasibility_tol {
+                    break;
+                }
+                report.safety_iterations += 1;
+            }
             crate::interrupt::checkpoint();
             if it > 0 && self.cfg.solver.time_budget.is_some_and(|b| t0.elapsed().as_secs_f64() > b) {
                 report.status = SolveStatus::TimeBudget;
@@ -443,6 +456,8 @@ impl DnmpcController {
             let predicted = merit - model_merit;
             let actual = merit - merit_new;
             let small = self.cfg.solver.predicted_tolerance * (1.0 + merit.abs());
+            report.stationarity = predicted.max(0.0) / (1.0 + merit.abs());
+            report.step_norm = step;
             // A step must not make the applied interval less safe: the violation of
             // its (hard) constraints by the nonlinear rollout may not grow. The merit
             // alone can trade a linearisation error there against cost; this filter
@@ -483,18 +498,23 @@ impl DnmpcController {
         }
         if failed {
             report.status = SolveStatus::QpFailed;
-            if !accepted_any {
-                // ũ (or the hold input) is what ubar holds: the warm start.
-                report.fallback = fallback_kind;
-            }
+        }
+        // Converged means both tolerances: stationary and safe over the applied interval.
+        let applied_violation = self.nominal_violation(&self.ws.zbar, 1);
+        if report.status == SolveStatus::Converged && applied_violation > feasibility_tol {
+            report.status = SolveStatus::Infeasible;
+        }
+        self.apply_safely(view, failed && !accepted_any, fallback_kind, report);
+        if report.fallback_reason != FallbackReason::None {
+            (cost, merit, _) = self.merit(&self.ws.zbar, &self.ws.ubar, view, own_step);
         }
         // Final nominal plan of the applied inputs (zbar is the rollout of ubar).
         report.cost = cost;
         report.merit = merit;
         self.fill_margins(view, own_step, report);
-        if !accepted_any {
-            // No accepted QP: report the slack the applied plan needs (its violations
-            // of the tightened and the untightened constraints).
+        if !accepted_any || report.fallback != Fallback::None {
+            // No accepted QP, or a fallback applied: report the slack the applied plan
+            // needs (its violations of the tightened and the untightened constraints).
             report.max_slack = report.max_tightened_violation;
             report.max_nominal_slack = report.max_nominal_violation;
         }
@@ -503,10 +523,12 @@ impl DnmpcController {
             let (c, mg, _) = self.merit(&self.ws.zbar, &self.ws.ubar, view, own_step);
             let report = &mut out.report;
             report.fallback = Fallback::SafeStop;
+            report.fallback_reason = FallbackReason::NotFinite;
             (report.cost, report.merit) = (c, mg);
             self.fill_margins(view, own_step, report);
         }
         let report = &mut out.report;
+        report.applied_safe = report.applied_interval_violation <= feasibility_tol;
         out.input.clear();
         out.input.extend_from_slice(&self.ws.ubar[..m]);
         let dynm = self.model.as_dyn();
@@ -520,7 +542,7 @@ impl DnmpcController {
         plan.positions.extend((0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])));
         self.ws.uprev.copy_from_slice(&self.ws.ubar);
         // after a safe stop the next solve starts from the hold input, not from this plan
-        self.previous = if report.fallback == Fallback::SafeStop { None } else { Some(view.time) };
+        self.previous = if report.fallback_reason == FallbackReason::NotFinite { None } else { Some(view.time) };
         report.wall_time_s = t0.elapsed().as_secs_f64();
         Ok(())
     }

@@ -1,6 +1,6 @@
 //! What one FHOCP solve hands back: the input to apply, the plan to publish and the
-//! report of how the SCP went (status, fallback, margins of the applied plan, QP sizes
-//! and solver counters).
+//! report of how the SCP went (status, residuals, fallback and why, margins of the
+//! applied plan, QP sizes and solver counters).
 
 use clarabel::solver::SolverStatus;
 use serde::Serialize;
@@ -11,8 +11,13 @@ use crate::mpc::plans::Plan;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SolveStatus {
-    /// Step below tolerance or no predicted improvement left.
+    /// Both tolerances met: the step or the predicted merit decrease is below its
+    /// tolerance (stationary for the penalised FHOCP) and the nonlinear rollout meets the
+    /// untightened Z_i over the applied interval (`solver.feasibility_tolerance`).
     Converged,
+    /// Stationary (no step decreases the merit) but the applied interval still violates
+    /// Z_i: a local infeasibility of the SCP; the fallback chain decides what is applied.
+    Infeasible,
     IterationLimit,
     TimeBudget,
     /// The trust region shrank below its minimum (no acceptable step).
@@ -21,20 +26,36 @@ pub enum SolveStatus {
     QpFailed,
 }
 
-/// What was applied when the optimisation did not produce an iterate.
+/// What was applied instead of the SCP's iterate (the fallback chain: ũ, then the
+/// model's brake, then the least violating of the three; see [`FallbackReason`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Fallback {
     None,
-    /// ũ: previous optimum shifted one step, κ tail (or the hold input without κ).
+    /// ũ: the previous applied plan shifted one step, κ tail (or the hold input without κ).
     ShiftedCandidate,
     /// No previous optimum: the hold input (u_eq: zero for the unicycle) over the horizon.
     HoldInput,
-    /// The plan or the input to apply was not finite (e.g. a shifted candidate under a
-    /// huge disturbance): the model's brake ([`crate::dynamics::Dynamics::safe_stop_input`];
-    /// rigid body: the hold input minus the bound along the velocities; unicycle: zero
-    /// speed) over the whole horizon. The next solve starts from the hold input.
+    /// The model's brake ([`crate::dynamics::Dynamics::safe_stop_input`]; rigid body:
+    /// the hold input minus the bound along the velocities; unicycle: zero speed) over
+    /// the whole horizon: applied when neither the iterate nor ũ meets Z_i over the
+    /// applied interval and the brake does, or when the plan to apply is not finite (then
+    /// the next solve starts from the hold input).
     SafeStop,
+}
+
+/// Why the SCP's iterate was not applied.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FallbackReason {
+    None,
+    /// No QP step was accepted (a QP failed first).
+    QpFailed,
+    /// The iterate's applied interval violates the untightened Z_i (nonlinear rollout,
+    /// beyond `solver.feasibility_tolerance`).
+    UnsafeIterate,
+    /// The plan to apply was not finite.
+    NotFinite,
 }
 
 /// Minimum margins of the applied plan to the untightened constraints Z_i over all
@@ -71,14 +92,31 @@ pub struct SolveReport {
     /// Largest violation of the untightened Z_i by the applied nominal plan.
     pub max_nominal_violation: f64,
     /// Largest violation of the untightened Z_i by the nominal prediction over the
-    /// applied (first) sampling interval alone [m; rad for pitch], 0 when it meets them.
-    /// The status says how the SCP ended, this what it applies: a solve can be
-    /// `converged` (its slacks absorbing the violation) with this above 0.
+    /// applied (first) sampling interval alone [m; rad for pitch], 0 when it meets them:
+    /// the feasibility residual of the applied input. Above
+    /// `solver.feasibility_tolerance` only when `applied_safe` is false.
     pub applied_interval_violation: f64,
+    /// Stationarity residual of the last QP: its predicted merit decrease over
+    /// 1 + |merit| (compared with `solver.predicted_tolerance`); 0 before any QP.
+    pub stationarity: f64,
+    /// ∞-norm of the last QP's step [input units] (compared with `solver.tolerance`).
+    pub step_norm: f64,
+    /// SCP iterations beyond `solver.max_iterations` spent because the iterate's applied
+    /// interval violated Z_i (`solver.safety_iterations`).
+    pub safety_iterations: usize,
+    /// Violation of Z_i by ũ (the shifted candidate, nonlinear rollout) over the applied
+    /// interval and over the whole horizon [m; rad for pitch].
+    pub candidate_violation: f64,
+    pub candidate_horizon_violation: f64,
     pub terminal_slack: f64,
     /// A hard terminal cone made the QP infeasible and was softened.
     pub terminal_softened: bool,
     pub fallback: Fallback,
+    pub fallback_reason: FallbackReason,
+    /// The applied interval meets Z_i (`applied_interval_violation` within
+    /// `solver.feasibility_tolerance`); false: no input of the chain did, and the least
+    /// violating one is applied.
+    pub applied_safe: bool,
     pub margins: Margins,
     /// J_i of the applied plan and the penalised merit.
     pub cost: f64,
@@ -126,9 +164,16 @@ impl SolveReport {
             max_tightened_violation: 0.0,
             max_nominal_violation: 0.0,
             applied_interval_violation: 0.0,
+            stationarity: 0.0,
+            step_norm: 0.0,
+            safety_iterations: 0,
+            candidate_violation: 0.0,
+            candidate_horizon_violation: 0.0,
             terminal_slack: 0.0,
             terminal_softened: false,
             fallback: Fallback::None,
+            fallback_reason: FallbackReason::None,
+            applied_safe: true,
             margins: Margins::default(),
             cost: 0.0,
             merit: 0.0,

@@ -16,6 +16,8 @@ pub(super) const NO_COL: usize = usize::MAX;
 pub(super) struct Workspace {
     pub(super) ubar: Vec<f64>,
     pub(super) ucand: Vec<f64>,
+    /// ũ of this solve (the warm start before the SCP), kept for the fallback chain.
+    pub(super) ushift: Vec<f64>,
     /// The previous optimum (valid when `DnmpcController::previous` is set).
     pub(super) uprev: Vec<f64>,
     pub(super) zbar: Vec<f64>,
@@ -136,7 +138,7 @@ impl Sizes {
             2 * nu + (nv - nu) + point_rows * per_row + big_n * m + n * nu.max(n) + 1 + big_n * n * (1 + n + m);
         let cones = 3 + big_n + inst * pts * 2;
         let p_nnz = nu * (nu + 1) / 2 + big_n * n * (n + 1) / 2;
-        let fixed = pts * n * (nu + n + m + 2) + nu * nu + n * nu + 4 * nu;
+        let fixed = pts * n * (nu + n + m + 2) + nu * nu + n * nu + 5 * nu;
         Sizes { inst, nv, rows, entries, cones, p_nnz, fixed }
     }
 }

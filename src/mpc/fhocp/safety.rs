@@ -1,0 +1,138 @@
+//! The safe-application rule: the input applied over [t_k, t_k + h) must meet the
+//! untightened constraints Z_i (collision, obstacle, workspace, connectivity, pitch) at
+//! every inter-sample point of the nonlinear rollout over that interval, against the
+//! other agents' plans, within `solver.feasibility_tolerance`. Safety is not traded
+//! against cost: an iterate that violates them is not applied, and the fallback chain
+//! takes its place:
+//! 1. ũ, the previous applied plan shifted by one interval with κ (or the hold input) as
+//!    its tail — the paper's admissible candidate (feasibility appendix), safe on the
+//!    nominal model whenever the previous plan was;
+//! 2. the model's brake ([`crate::dynamics::Dynamics::safe_stop_input`]) over the horizon;
+//! 3. when none of them is safe, the least violating of the iterate, ũ and the brake
+//!    (`SolveReport::applied_safe` false).
+//!
+//! Each fallback is reported (`fallback`, `fallback_reason`), and the rule also reports
+//! ũ's violations, so that recursive feasibility can be checked run by run.
+
+use super::report::{Fallback, FallbackReason, SolveReport};
+use super::DnmpcController;
+use crate::world::LocalView;
+
+/// Which input of the chain is applied.
+#[derive(Clone, Copy, PartialEq)]
+enum Choice {
+    Iterate,
+    Candidate,
+    Stop,
+}
+
+impl DnmpcController {
+    /// Largest violation of the untightened Z_i by the states `zs` (a rollout from the
+    /// measured state) at the inter-sample points of the first `intervals` sampling
+    /// intervals; +∞ when a state there is not finite (0: every constraint met).
+    ///
+    /// The inter-sample margin of the separation constraints uses this plan's own
+    /// largest step between consecutive points (exact for the plan being checked), not
+    /// the a-priori bound the QP rows use for every plan: the check is then the same for
+    /// both agents of a pair (own step + the other plan's largest step), which is what
+    /// makes ũ of a feasible plan feasible against plans made against it.
+    pub(super) fn nominal_violation(&self, zs: &[f64], intervals: usize) -> f64 {
+        let n = self.n;
+        let last = (intervals * self.sub).min(self.points() - 1);
+        if !zs[..(last + 1) * n].iter().all(|x| x.is_finite()) {
+            return f64::INFINITY;
+        }
+        let dynm = self.model.as_dyn();
+        let own_step = (0..last)
+            .map(|s| crate::geometry::dist(dynm.position(&zs[s * n..(s + 1) * n]), dynm.position(&zs[(s + 1) * n..(s + 2) * n])))
+            .fold(0.0, f64::max);
+        let mut worst: f64 = 0.0;
+        for (inst, ins) in self.ws.instances.iter().enumerate() {
+            for s in 1..=ins.active_points.min(last) {
+                worst = worst.max(-self.margin_with(inst, s, &zs[s * n..(s + 1) * n], own_step, 0.0));
+            }
+        }
+        worst
+    }
+
+    /// The model's brake from the measured state over the whole horizon, into `ucand`,
+    /// and its rollout into `zcand`.
+    pub(super) fn brake_candidate(&mut self, view: &LocalView) {
+        let m = self.m;
+        let mut u = [0.0; crate::dynamics::MAX_INPUT];
+        let u = &mut u[..m];
+        self.model.as_dyn().safe_stop_input(&view.state, &self.design.u_eq, view.input_bound, u);
+        for k in 0..self.horizon {
+            self.ws.ucand[k * m..(k + 1) * m].copy_from_slice(u);
+        }
+        self.rollout_candidate(&view.state);
+    }
+
+    /// ũ (kept in `ushift`) into `ucand`, and its rollout into `zcand`.
+    fn shifted_candidate(&mut self, view: &LocalView) {
+        self.ws.ucand.copy_from_slice(&self.ws.ushift);
+        self.rollout_candidate(&view.state);
+    }
+
+    /// Apply the rule to the SCP's result in `ubar`/`zbar` (`start_only`: a QP failed
+    /// before any step was accepted, so `ubar` is the SCP's start point, reported as the
+    /// fallback `shifted_kind` when it is applied). On return `ubar`/`zbar` hold what is
+    /// applied, and the report says which and why.
+    pub(super) fn apply_safely(
+        &mut self,
+        view: &LocalView,
+        start_only: bool,
+        shifted_kind: Fallback,
+        report: &mut SolveReport,
+    ) {
+        let tol = self.cfg.solver.feasibility_tolerance;
+        self.shifted_candidate(view);
+        let v_cand = self.nominal_violation(&self.ws.zcand, 1);
+        report.candidate_violation = v_cand;
+        report.candidate_horizon_violation = self.nominal_violation(&self.ws.zcand, self.horizon);
+        let v_iter = self.nominal_violation(&self.ws.zbar, 1);
+        if start_only {
+            report.fallback_reason = FallbackReason::QpFailed;
+            report.fallback = shifted_kind;
+        }
+        if v_iter <= tol {
+            return;
+        }
+        if !start_only {
+            report.fallback_reason = FallbackReason::UnsafeIterate;
+        }
+        let choice = if v_cand <= tol {
+            Choice::Candidate
+        } else {
+            self.brake_candidate(view);
+            let v_stop = self.nominal_violation(&self.ws.zcand, 1);
+            if v_stop <= tol {
+                Choice::Stop
+            } else {
+                // the least violating, in the chain's order on ties
+                let least = v_iter.min(v_cand).min(v_stop);
+                if v_iter == least {
+                    Choice::Iterate
+                } else if v_cand == least {
+                    Choice::Candidate
+                } else {
+                    Choice::Stop
+                }
+            }
+        };
+        match choice {
+            Choice::Iterate => return,
+            Choice::Candidate => {
+                self.shifted_candidate(view);
+                report.fallback = shifted_kind;
+            }
+            Choice::Stop => {
+                // zcand holds the brake's rollout unless ũ was evaluated after it
+                self.brake_candidate(view);
+                report.fallback = Fallback::SafeStop;
+            }
+        }
+        std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
+        std::mem::swap(&mut self.ws.zbar, &mut self.ws.zcand);
+    }
+}
