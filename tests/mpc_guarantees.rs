@@ -352,3 +352,38 @@ fn planned_inputs_are_the_applied_plans_input_sequence() {
     c.reset();
     assert!(c.planned_inputs().is_none());
 }
+
+/// The paper's ρ(s) empties the tightened sets from stage 5 of the paper scenario; the
+/// `incremental` tightening (the unicycle's own deviation bound) keeps every one of them
+/// non-empty, `certify` states which guarantee each gives, and a model without such a
+/// bound is refused with the field named.
+#[test]
+fn incremental_tightening_keeps_the_tightened_sets_non_empty_and_certify_says_why() {
+    use swarmpc::mpc::config::Tightening;
+    let scenario = paper_scenario();
+    let paper = certify(&scenario, &ControllerConfig::paper()).unwrap();
+    let a = &paper.agents[0];
+    assert_eq!((a.first_empty_stage, a.tightening.as_str()), (Some(5), "paper"));
+    assert!(a.tightening_guarantee.contains("Lipschitz"), "{}", a.tightening_guarantee);
+    let mut cfg = ControllerConfig::paper();
+    cfg.tightening = Tightening::Incremental;
+    let cert = certify(&scenario, &cfg).unwrap();
+    for a in &cert.agents {
+        assert_eq!(a.first_empty_stage, None, "agent {}: {:?}", a.agent, a.tube);
+        assert!(!a.tightened_sets_empty_at_any_stage);
+        assert_eq!(a.tightening, "incremental");
+        // ρ(T_p) = w̄T_p + ūw̄T_p²/2 with the configured w̄ = 0.1 and ū = 8√2
+        let ub = 8.0 * std::f64::consts::SQRT_2;
+        let want = 0.1 * 0.6 + 0.5 * ub * 0.1 * 0.36;
+        assert!((a.tube.last().unwrap().radius - want).abs() < 1e-12, "{:?}", a.tube);
+    }
+    assert!(cert.notes.iter().any(|n| n.starts_with("tightening `incremental`")), "{:?}", cert.notes);
+    // the controller runs with it (and its first interval's tube is the bound at h)
+    let out = common::controller(&cfg, &scenario, 0).solve(&common::first_view(&scenario, 0), &PlanInbox::new(3));
+    assert!(out.unwrap().input.iter().all(|x| x.is_finite()));
+    // rigid bodies have no such bound: a config error naming the field
+    let mut rigid = ControllerConfig::rigid_body();
+    rigid.tightening = Tightening::Incremental;
+    let err = certify(&rigid_scenario(), &rigid).unwrap_err().to_string();
+    assert!(err.contains("tightening") && err.contains("rigid_body"), "{err}");
+}

@@ -268,6 +268,7 @@ def certify(config: Config, controller_json: str) -> dict[str, Any]:
     """The theory certificate: {"controller", "scenario", "sample_period",
     "prediction_horizon", "agents" (per agent: terminal ingredients, lipschitz_g,
     lipschitz_v, eps_psi, eps_omega, disturbance_bound (each {"value", "source"}),
+    "tightening" (the option's name), "tightening_guarantee" (what its radius guarantees),
     "tube" (per stage {"time", "radius", "tightened_set_empty", "empty_because"}),
     "tightened_sets_empty_at_any_stage", "first_empty_stage",
     "largest_admissible_disturbance", "condition3_holds", "ultimate_bound"), "notes"}."""

@@ -51,6 +51,8 @@ def format_certificate(cert: Mapping[str, Any]) -> list[str]:
             lines.append(f"    {label:<10} = {num(v['value']):>10}   ({v['source']})")
         tube = a.get("tube", [])
         radii = ", ".join(f"{s['radius']:.4g}" for s in tube)
+        if a.get("tightening"):
+            lines.append(f"    tightening: {a['tightening_guarantee']}")
         lines.append(f"    tube radius rho(s) at s = h..T_p: {radii}")
         if tube:
             lines.append(f"    tube radius at T_p: {tube[-1]['radius']:.4g}")

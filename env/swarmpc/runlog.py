@@ -42,7 +42,14 @@ REPORT_FIELDS = (
     "max_tightened_violation",
     "terminal_slack",
     "terminal_softened",
+    "applied_interval_violation",
+    "applied_safe",
+    "stationarity",
+    "step_norm",
+    "safety_iterations",
+    "candidate_violation",
     "fallback",
+    "fallback_reason",
     "cost",
     "merit",
     "lyapunov",
@@ -224,6 +231,13 @@ def format_summary(s: Mapping[str, Any]) -> list[str]:
             + "; solver status: "
             + ", ".join(f"{k} {v}" for k, v in sorted(s.get("solver_status", {}).items()))
             + f"; max slack {s.get('max_slack', 0.0):.3g}"
+        )
+        reasons = s.get("fallback_reasons") or {}
+        lines.append(
+            f"  unconverged solves {s.get('unconverged_solves', 0)}; fallback solves {s.get('fallback_solves', 0)}"
+            + (" (" + ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())) + ")" if reasons else "")
+            + f"; applied inputs violating Z_i {s.get('unsafe_applied_solves', 0)}"
+            + f"; max applied residual {s.get('max_applied_violation', 0.0):.3g}"
         )
     lines.append(
         "  substep-resolution margins and violating substeps (hard: margin <= 0, tight: margin < eps = "

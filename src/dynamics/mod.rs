@@ -51,6 +51,15 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
         None
     }
 
+    /// Coefficients [a, b] of a bound ρ(s) = a·s + b·s² on how far the constrained
+    /// outputs (the position; the pitch where the model has one) of a trajectory with a
+    /// disturbance ‖w‖ ≤ `disturbance_bound` can be from the nominal one under the same
+    /// inputs (‖u‖ ≤ `input_bound`) after time s, from the model's structure, if it has
+    /// one (the `incremental` tightening). It must hold for every state and input.
+    fn deviation_bound(&self, _disturbance_bound: f64, _input_bound: f64) -> Option<[f64; 2]> {
+        None
+    }
+
     /// A second starting point for an MPC's sequential convex programming, for models
     /// whose linearisation at rest cannot see the manoeuvre to the goal: an input
     /// sequence (`inputs`, N × n_input row-major, N = inputs.len() / n_input) that steers

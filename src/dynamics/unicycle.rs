@@ -61,6 +61,13 @@ impl Dynamics for Unicycle {
     fn speed_bound(&self, input_bound: f64) -> Option<f64> {
         Some(input_bound)
     }
+    /// Same inputs, so both trajectories have the same v (|v| ≤ ū): the heading error
+    /// obeys |Δθ̇| = |w_θ| ≤ w̄, so |Δθ(s)| ≤ w̄s; the position error obeys
+    /// ‖Δṗ‖ ≤ |v|·‖(cos θ', sin θ') − (cos θ, sin θ)‖ + ‖w_p‖ ≤ ū|Δθ| + w̄ (the chord
+    /// 2|sin(Δθ/2)| ≤ |Δθ|), so ‖Δp(s)‖ ≤ w̄s + ūw̄s²/2.
+    fn deviation_bound(&self, disturbance_bound: f64, input_bound: f64) -> Option<[f64; 2]> {
+        Some([disturbance_bound, 0.5 * input_bound * disturbance_bound])
+    }
     /// Turn towards the goal and go: linearised at v ≈ 0 the position is insensitive to
     /// the heading, so an SCP started from a standing candidate cannot see a turn. Per
     /// interval, ω turns the heading to the goal bearing within the interval and

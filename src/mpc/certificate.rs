@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use super::config::{Constant, ControllerConfig, Horizon, TerminalWeight, MAX_GROWTH_EXPONENT};
 use super::terminal::{discrete_lqr, equilibrium_input, linearise_at_goal, Lqr};
-use super::tube::{largest_admissible_disturbance, TighteningProfile};
+use super::tube::{guarantee, largest_admissible_disturbance, TighteningProfile};
 use super::MpcError;
 use crate::config::Scenario;
 use crate::dynamics::{rk4_step, Dynamics};
@@ -37,6 +37,8 @@ pub struct AgentDesign {
     pub lipschitz_v_source: String,
     pub disturbance_bound: f64,
     pub disturbance_bound_source: String,
+    /// ū, the agent's input bound (read by the `incremental` tightening).
+    pub input_bound: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -58,7 +60,7 @@ pub struct Labelled {
 pub struct TubeStage {
     /// s − t_k [s].
     pub time: f64,
-    /// ρ(s) = (w̄/L_g)(e^{L_g s} − 1).
+    /// ρ(s) of the configured tightening (`paper`: (w̄/L_g)(e^{L_g s} − 1)).
     pub radius: f64,
     /// True when E_i ⊖ X_s is empty (reasons listed).
     pub tightened_set_empty: bool,
@@ -91,6 +93,9 @@ pub struct AgentCertificate {
     pub eps_psi: Labelled,
     pub eps_omega: Labelled,
     pub disturbance_bound: Labelled,
+    /// The `tightening` option and what its ρ(s) guarantees.
+    pub tightening: String,
+    pub tightening_guarantee: String,
     pub tube: Vec<TubeStage>,
     pub tightened_sets_empty_at_any_stage: bool,
     /// 1-based stage of the first empty tightened set.
@@ -267,7 +272,9 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
     let (eps_psi, eps_psi_source) = match (cfg.eps_psi, &terminal_gain, &cfg.p) {
         (Some(x), _, _) => (Some(x), "user".to_string()),
         (None, Some(k), TerminalWeight::Lqr) => {
-            let rho = TighteningProfile::new(cfg.tightening.clone(), disturbance_bound, lipschitz_g, h).radius(tp - h);
+            let rho = TighteningProfile::new(cfg.tightening.clone(), disturbance_bound, lipschitz_g, h)
+                .with_model(model, a.input_bound)
+                .radius(tp - h);
             let value = level_set_psi(cfg, h, scenario, agent, &p, k, &u_eq, rho);
             (Some(value), format!("computed: largest eᵀPe level set where κ meets ‖u‖ ≤ ū and the constraints tightened by ρ(T_p − h) = {rho:.4}, then checked (sampled) for the decrease condition (phi_psi)"))
         }
@@ -317,6 +324,7 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
         lipschitz_v_source,
         disturbance_bound,
         disturbance_bound_source,
+        input_bound: a.input_bound,
     })
 }
 
@@ -443,7 +451,8 @@ pub fn certify(scenario: &Scenario, cfg: &ControllerConfig) -> Result<Certificat
         let d = design_agent(cfg, scenario, i)?;
         let a = &scenario.agents[i];
         let model = a.dynamics.as_dyn();
-        let profile = TighteningProfile::new(cfg.tightening.clone(), d.disturbance_bound, d.lipschitz_g, h);
+        let profile = TighteningProfile::new(cfg.tightening.clone(), d.disturbance_bound, d.lipschitz_g, h)
+            .with_model(model, a.input_bound);
         let mut tube = Vec::new();
         for k in 1..=horizon.steps {
             let s = h * k as f64;
@@ -502,6 +511,8 @@ pub fn certify(scenario: &Scenario, cfg: &ControllerConfig) -> Result<Certificat
                 value: Some(d.disturbance_bound),
                 source: d.disturbance_bound_source.clone(),
             },
+            tightening: super::config::tightening_name(&cfg.tightening).to_string(),
+            tightening_guarantee: guarantee(&cfg.tightening).to_string(),
             tightened_sets_empty_at_any_stage: first_empty_stage.is_some(),
             first_empty_stage,
             tube,
@@ -511,7 +522,8 @@ pub fn certify(scenario: &Scenario, cfg: &ControllerConfig) -> Result<Certificat
         });
     }
     let mut notes = vec![
-        "ρ(s) uses L_g as configured or estimated; an estimate is a sampled maximum, not a bound.".to_string(),
+        format!("tightening `{}`: {}", super::config::tightening_name(&cfg.tightening), guarantee(&cfg.tightening)),
+        "ρ(s) of `paper` uses L_g as configured or estimated; an estimate is a sampled maximum, not a bound.".to_string(),
         "Emptiness is checked for the neighbour annulus, the workspace and the pitch bound; obstacle and collision constraints alone never empty the set.".to_string(),
     ];
     if let crate::config::Disturbance::Sinusoidal { amplitude, direction, .. } = &scenario.disturbance {

@@ -2,9 +2,12 @@
 //! disturbed and the nominal state after time s is at most
 //! ρ(s) = (w̄ / L_g)(e^{L_g s} − 1), and the FHOCP constrains the nominal prediction to
 //! E ⊖ X_s (eq. b_restricted_constraint_set), i.e. every state constraint is tightened
-//! by ρ(s).
+//! by ρ(s). The `incremental` option takes ρ(s) from the model's own deviation bound
+//! instead ([`crate::dynamics::Dynamics::deviation_bound`]), which grows polynomially
+//! where the Lipschitz bound grows as e^{L_g s}.
 
 use super::config::Tightening;
+use crate::dynamics::Dynamics;
 
 /// ρ(s) = (w̄ / L_g)(e^{L_g s} − 1); the limit w̄·s as L_g → 0.
 pub fn tube_radius(disturbance_bound: f64, lipschitz_g: f64, s: f64) -> f64 {
@@ -30,6 +33,16 @@ pub fn largest_admissible_disturbance(
     (eps_psi - eps_omega) / growth
 }
 
+/// What a tightening option's radius guarantees, as `certify` states it.
+pub fn guarantee(kind: &Tightening) -> &'static str {
+    match kind {
+        Tightening::Paper => "paper: ρ(s) = (w̄/L_g)(e^{L_g s} − 1) bounds the whole state's deviation from the nominal prediction (Lemma diff_state_from_same_conditions) when L_g is a Lipschitz constant of f; with an estimated L_g it is an estimate. Theorem 2 needs the tightened sets non-empty over the horizon.",
+        Tightening::Incremental => "incremental: ρ(s) bounds the deviation of the constrained outputs (position; pitch) of every trajectory with ‖w‖ ≤ w̄ from the nominal prediction under the same inputs, from the model's structure (unicycle: ‖Δp(s)‖ ≤ w̄s + ūw̄s²/2), for every state and input: a real state that starts at the measured one stays within ρ(s) of the prediction, so a nominal plan in the tightened sets keeps the real one in Z_i. It does not bound the full state, so Theorem 2's condition 3 is still evaluated with L_g.",
+        Tightening::None => "none: no tightening; the nominal plan meets Z_i, the disturbed state need not (nominal MPC, no robustness guarantee).",
+        Tightening::Schedule(_) => "schedule: user radii; a guarantee only where they bound the deviation (not checked).",
+    }
+}
+
 /// The tightening radius at each time of a prediction, as the FHOCP applies it.
 #[derive(Clone, Debug)]
 pub struct TighteningProfile {
@@ -37,11 +50,20 @@ pub struct TighteningProfile {
     disturbance_bound: f64,
     lipschitz_g: f64,
     sample_period: f64,
+    /// [a, b] of the model's deviation bound a·s + b·s² (`incremental`).
+    deviation: Option<[f64; 2]>,
 }
 
 impl TighteningProfile {
     pub fn new(kind: Tightening, disturbance_bound: f64, lipschitz_g: f64, sample_period: f64) -> Self {
-        TighteningProfile { kind, disturbance_bound, lipschitz_g, sample_period }
+        TighteningProfile { kind, disturbance_bound, lipschitz_g, sample_period, deviation: None }
+    }
+
+    /// With the model's deviation bound for inputs ‖u‖ ≤ `input_bound` (read by the
+    /// `incremental` tightening; without one its radius is infinite: every set empty).
+    pub fn with_model(mut self, model: &dyn Dynamics, input_bound: f64) -> Self {
+        self.deviation = model.deviation_bound(self.disturbance_bound, input_bound);
+        self
     }
 
     /// The radius by which state constraints are tightened at prediction time s ≥ 0.
@@ -49,6 +71,7 @@ impl TighteningProfile {
         match &self.kind {
             Tightening::None => 0.0,
             Tightening::Paper => tube_radius(self.disturbance_bound, self.lipschitz_g, s),
+            Tightening::Incremental => self.deviation.map_or(f64::INFINITY, |[a, b]| a * s + b * s * s),
             Tightening::Schedule(stages) => {
                 // Stage values at h, 2h, …; linear in between, 0 at s = 0, held after T_p.
                 let x = (s / self.sample_period).max(0.0);
@@ -80,6 +103,21 @@ mod tests {
             assert!((rho - w).abs() < 1e-3, "stage {}: {rho}", k + 1);
         }
         assert_eq!(format!("{:.3}", tube_radius(0.1, 8.5883, 0.6)), "2.002");
+    }
+
+    #[test]
+    fn incremental_radius_is_the_unicycles_deviation_bound() {
+        let w = 0.1;
+        let ub = 8.0 * 2f64.sqrt();
+        let t =
+            TighteningProfile::new(Tightening::Incremental, w, 8.5883, 0.1).with_model(&crate::dynamics::Unicycle, ub);
+        for s in [0.0, 0.1, 0.35, 0.6] {
+            assert!((t.radius(s) - (w * s + 0.5 * ub * w * s * s)).abs() < 1e-15, "{s}");
+        }
+        // 0.264 m at T_p = 0.6 s where the paper's ρ is 2.0 m
+        assert!(t.radius(0.6) < 0.27 && tube_radius(w, 8.5883, 0.6) > 2.0);
+        // without a model bound every tightened set is empty
+        assert_eq!(TighteningProfile::new(Tightening::Incremental, w, 1.0, 0.1).radius(0.1), f64::INFINITY);
     }
 
     #[test]

@@ -23,8 +23,9 @@ Record fields (one JSON object per episode; all times in seconds):
   ``stalled_agents`` and ``deadlock`` (see :func:`stall_indicators`);
 - ``episode_metrics``: the world's record (`World.episode_metrics()`) without the
   per-pair lists, the contact list summarised to counts per kind;
-- ``diagnostics``: the DNMPC's solver status and fallback counts (from the core's run
-  summary) and whatever the policy's ``diagnostics()`` returns;
+- ``diagnostics``: the DNMPC's solver status, unconverged solves, fallbacks (by kind and
+  by reason), applied inputs violating Z_i and the largest applied residual (from the
+  core's run summary) and whatever the policy's ``diagnostics()`` returns;
 - ``timing`` (machine-dependent, left out when results are compared): per-step ``act``
   time mean, p50, p90, max, and the episode's wall time.
 """
@@ -202,6 +203,10 @@ def episode_record(
         diagnostics["solver_status"] = dict(summary["solver_status"])
         diagnostics["fallbacks"] = dict(summary.get("fallbacks") or {})
         diagnostics["unconverged_solves"] = int(sum(v for k, v in summary["solver_status"].items() if k != "converged"))
+        diagnostics["fallback_solves"] = int(summary.get("fallback_solves", 0))
+        diagnostics["fallback_reasons"] = dict(summary.get("fallback_reasons") or {})
+        diagnostics["unsafe_applied_solves"] = int(summary.get("unsafe_applied_solves", 0))
+        diagnostics["max_applied_violation"] = float(summary.get("max_applied_violation", 0.0))
         if "max_slack" in summary:
             diagnostics["max_slack"] = summary["max_slack"]
     # Wall-clock numbers a policy reports (keys ending in "_time_s") go with the timing,

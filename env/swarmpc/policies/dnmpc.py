@@ -150,7 +150,9 @@ class DnmpcPolicy:
     def diagnostics(self) -> dict[str, float | int | bool]:
         """The last step's solver summary as flat numbers (empty before the first ``act``):
         summed and largest per-agent wall time, SCP and QP iterations, the largest slack,
-        how many agents used a fallback, plan bytes received, dropped messages."""
+        how many agents used a fallback, did not converge or applied an input violating Z_i
+        over the applied interval, the largest such violation, plan bytes received, dropped
+        messages."""
         d = self.last_diagnostics
         if not d:
             return {}
@@ -163,6 +165,11 @@ class DnmpcPolicy:
             "dnmpc_qp_iterations": sum(int(r.get("qp_iterations", 0)) for r in reports),
             "dnmpc_max_slack": max((float(r.get("max_slack", 0.0)) for r in reports), default=0.0),
             "dnmpc_fallbacks": sum(r.get("fallback", "none") not in ("none", None) for r in reports),
+            "dnmpc_unconverged": sum(r.get("status") != "converged" for r in reports),
+            "dnmpc_unsafe_applied": sum(not r.get("applied_safe", True) for r in reports),
+            "dnmpc_max_applied_violation": max(
+                (float(r.get("applied_interval_violation", 0.0)) for r in reports), default=0.0
+            ),
             "dnmpc_bytes_received": sum(int(b) for b in d.get("bytes_received", [])),
             "dnmpc_dropped_messages": int(d.get("dropped_messages", 0)),
         }

@@ -42,7 +42,7 @@ pub use flow::FlowMode;
 pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
 pub use terminal::TerminalConstraint;
 pub use theory::{Constant, Theory, MAX_GROWTH_EXPONENT, MAX_THEORY_SAMPLES};
-pub use tightening::Tightening;
+pub use tightening::{tightening_name, Tightening};
 pub use weights::{SquareMatrix, TerminalWeight};
 
 use serde_json::{Map, Value};
@@ -281,6 +281,7 @@ impl ControllerConfig {
             }
         }
         issues.extend(flow::order_issues(&self.flow, scenario.n_agents()));
+        issues.extend(tightening::model_issue(&self.tightening, model));
         let horizon = self.horizon_into(scenario.timing.control_period, &mut issues);
         if let Some(h) = &horizon {
             if let Constant::User(lg) = self.theory.lipschitz_g {

@@ -2,7 +2,7 @@
 //! (b_restricted_constraint_set), by the tube radius ρ(s) at time s into the horizon.
 //!
 //! ```json
-//! "tightening": "paper"            // or "none", or {"schedule": [rho_1, .., rho_N]}
+//! "tightening": "paper"   // or "incremental", "none", or {"schedule": [rho_1, .., rho_N]}
 //! ```
 
 use serde_json::{json, Map, Value};
@@ -16,6 +16,11 @@ use crate::config::ConfigIssue;
 pub enum Tightening {
     /// ρ(s) = (w̄ / L_g)(e^{L_g s} − 1) (Lemma diff_state_from_same_conditions).
     Paper,
+    /// ρ(s) from the model's own bound on the deviation of the constrained outputs
+    /// ([`crate::dynamics::Dynamics::deviation_bound`]; unicycle: w̄s + ūw̄s²/2) instead
+    /// of the global Lipschitz bound: a model without one is refused when the controller
+    /// is bound to a scenario.
+    Incremental,
     /// No tightening (nominal MPC).
     None,
     /// ρ [m] at the stage times h, 2h, …, T_p (one radius per stage, each in [0, 1e5]; the
@@ -30,10 +35,13 @@ pub(super) fn parse_tightening(w: &mut Reader, top: &Map<String, Value>) -> Tigh
         None => Tightening::Paper,
         Some(Value::String(s)) if s == "paper" => Tightening::Paper,
         Some(Value::String(s)) if s == "none" => Tightening::None,
+        Some(Value::String(s)) if s == "incremental" => Tightening::Incremental,
         Some(Value::String(s)) => {
             w.err(
                 "tightening",
-                format!("unknown value `{s}`; expected \"paper\", \"none\" or {{\"schedule\": [...]}}"),
+                format!(
+                    "unknown value `{s}`; expected \"paper\", \"incremental\", \"none\" or {{\"schedule\": [...]}}"
+                ),
             );
             Tightening::Paper
         }
@@ -60,6 +68,20 @@ pub(super) fn parse_tightening(w: &mut Reader, top: &Map<String, Value>) -> Tigh
     }
 }
 
+/// `incremental` needs the scenario's model to bound its own deviation.
+pub(super) fn model_issue(t: &Tightening, model: &dyn crate::dynamics::Dynamics) -> Option<ConfigIssue> {
+    match t {
+        Tightening::Incremental if model.deviation_bound(1.0, 1.0).is_none() => Some(ConfigIssue {
+            path: "tightening".into(),
+            message: format!(
+                "`incremental` needs a model with a deviation bound (the unicycle has one); the scenario's `{}` model has none: use \"paper\" or a schedule",
+                model.name()
+            ),
+        }),
+        _ => None,
+    }
+}
+
 /// A schedule must give one radius per stage of a horizon of `horizon_steps` stages.
 pub(super) fn schedule_issue(t: &Tightening, horizon_steps: usize) -> Option<ConfigIssue> {
     match t {
@@ -71,11 +93,22 @@ pub(super) fn schedule_issue(t: &Tightening, horizon_steps: usize) -> Option<Con
     }
 }
 
+/// The option's name (`paper`, `incremental`, `none`, `schedule`).
+pub fn tightening_name(t: &Tightening) -> &'static str {
+    match t {
+        Tightening::Paper => "paper",
+        Tightening::Incremental => "incremental",
+        Tightening::None => "none",
+        Tightening::Schedule(_) => "schedule",
+    }
+}
+
 /// The `tightening` section as JSON.
 pub(super) fn tightening_to_json(t: &Tightening) -> Value {
     match t {
         Tightening::Paper => json!("paper"),
         Tightening::None => json!("none"),
+        Tightening::Incremental => json!("incremental"),
         Tightening::Schedule(s) => json!({"schedule": s}),
     }
 }

@@ -181,7 +181,8 @@ impl DnmpcController {
             design.disturbance_bound,
             design.lipschitz_g,
             design.horizon.sample_period,
-        );
+        )
+        .with_model(model.as_dyn(), design.input_bound);
         // ρ is capped at a scale of the problem (1e3 m): beyond it every tightened set is
         // empty anyway, and the cap keeps the QP data well scaled (no huge finite b).
         let rho = (0..=horizon * sub).map(|s| profile.radius(s as f64 * dt_sub).min(RHO_CAP)).collect();

@@ -44,7 +44,12 @@ impl DnmpcController {
         }
         let dynm = self.model.as_dyn();
         let own_step = (0..last)
-            .map(|s| crate::geometry::dist(dynm.position(&zs[s * n..(s + 1) * n]), dynm.position(&zs[(s + 1) * n..(s + 2) * n])))
+            .map(|s| {
+                crate::geometry::dist(
+                    dynm.position(&zs[s * n..(s + 1) * n]),
+                    dynm.position(&zs[(s + 1) * n..(s + 2) * n]),
+                )
+            })
             .fold(0.0, f64::max);
         let mut worst: f64 = 0.0;
         for (inst, ins) in self.ws.instances.iter().enumerate() {
