@@ -121,6 +121,79 @@ fn every_solve_reports_the_applied_intervals_violation() {
     assert!(v > 1.0 && v <= out.report.max_nominal_violation, "{v} {:?}", out.report);
 }
 
+/// Safety is not traded against cost: an obstacle appears right ahead of the previous
+/// plan, and with penalties so low that the optimum keeps driving into it, the iterate's
+/// applied interval violates Z_i, so it is not applied; ũ (the old plan, shifted)
+/// violates too, so the brake is applied; at the next sample ũ (the brake plan, shifted)
+/// is safe and applied. Each is reported, and the run summary counts them.
+#[test]
+fn an_unsafe_iterate_is_not_applied_and_the_chain_is_reported() {
+    use swarmpc::mpc::{FallbackReason, SolveStatus};
+    let scenario = paper();
+    let mut cheap = ControllerConfig::paper();
+    cheap.solver.slack_penalty = 1e-3;
+    cheap.solver.tube_penalty = 1e-3;
+    let view = common::first_view(&scenario, 0);
+    let mut c = common::controller(&cheap, &scenario, 0);
+    let first = c.solve(&view, &PlanInbox::new(3)).unwrap();
+    assert_eq!(first.report.fallback, Fallback::None, "{:?}", first.report);
+    // the state at t = h, exactly as predicted (M RK4 sub-steps)
+    let model = scenario.agents[0].dynamics.as_dyn();
+    let sub = cheap.intersample_points;
+    let mut z = view.state.clone();
+    let mut next = vec![0.0; 3];
+    for _ in 0..sub {
+        swarmpc::dynamics::rk4_step(model, &z, &first.input, None, 0.1 / sub as f64, &mut next);
+        z.copy_from_slice(&next);
+    }
+    // an obstacle that ũ's first interval (the old plan's second) enters by 0.1 m
+    let (p1, p2) = (first.plan.positions[sub], first.plan.positions[2 * sub]);
+    let d = ((p2[0] - p1[0]).powi(2) + (p2[1] - p1[1]).powi(2)).sqrt();
+    assert!(d > 0.3, "the first plan moves: {d}");
+    let dir = [(p2[0] - p1[0]) / d, (p2[1] - p1[1]) / d];
+    let bound = 0.5 + 0.3 + scenario.epsilon;
+    let centre = [p2[0] + dir[0] * (bound - 0.1), p2[1] + dir[1] * (bound - 0.1), 0.0];
+    let mut second = view.clone();
+    second.time = 0.1;
+    second.state = z;
+    second.obstacles.push(swarmpc::world::ReconstructedObstacle {
+        id: 9,
+        center: centre,
+        radius: 0.3,
+        n_points: 10,
+        rms_residual: 0.0,
+    });
+    let out = c.solve(&second, &PlanInbox::new(3)).unwrap();
+    let r = &out.report;
+    assert_eq!((r.fallback, r.fallback_reason), (Fallback::SafeStop, FallbackReason::UnsafeIterate), "{r:?}");
+    assert!(r.candidate_violation > 0.05, "ũ enters the obstacle: {r:?}");
+    assert!(r.applied_safe && r.applied_interval_violation == 0.0, "{r:?}");
+    assert_eq!(out.input, vec![0.0, 0.0]);
+    assert!(r.safety_iterations > 0 && r.status != SolveStatus::Converged, "{r:?}");
+    // the brake's plan is published, and ũ of it is safe at the next sample
+    let mut third = second.clone();
+    third.time = 0.2;
+    let out = c.solve(&third, &PlanInbox::new(3)).unwrap();
+    assert!(out.report.candidate_violation == 0.0, "{:?}", out.report);
+    assert!(out.report.applied_safe);
+    // a closed loop with those penalties through the paper's obstacle gap: the summary
+    // counts every fallback, reason, unconverged solve and the largest applied residual
+    let log =
+        swarmpc::rollout::run(&scenario, &cheap, swarmpc::rollout::Plant::Nominal { fine_substeps: 4 }, Some(25), None)
+            .unwrap();
+    let reports: Vec<_> = log.diagnostics.iter().flat_map(|d| d.reports.iter()).collect();
+    let s = swarmpc::rollout::RunSummary::new(&scenario, &log);
+    let fallbacks = reports.iter().filter(|r| r.fallback != Fallback::None).count();
+    let unsafe_iterates = reports.iter().filter(|r| r.fallback_reason == FallbackReason::UnsafeIterate).count();
+    assert!(fallbacks > 0 && unsafe_iterates > 0);
+    assert_eq!(s.fallback_solves, Some(fallbacks));
+    assert_eq!(s.fallback_reasons.as_ref().and_then(|m| m.get("unsafe_iterate")).copied(), Some(unsafe_iterates));
+    assert_eq!(s.unconverged_solves, Some(reports.iter().filter(|r| r.status != SolveStatus::Converged).count()));
+    assert_eq!(s.unsafe_applied_solves, Some(reports.iter().filter(|r| !r.applied_safe).count()));
+    let worst = reports.iter().map(|r| r.applied_interval_violation).fold(0.0, f64::max);
+    assert_eq!(s.max_applied_violation, Some(worst));
+}
+
 #[test]
 fn an_estimated_lipschitz_constant_whose_tube_overflows_is_a_design_error_not_a_hang() {
     // rates up to the largest allowed value: the sampled ‖∂f/∂z‖ reaches ~1e4, and
