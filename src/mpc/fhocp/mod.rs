@@ -32,7 +32,10 @@
 //! by the nonlinear rollout (a safety filter against linearisation error).
 //! The warm start is the paper's admissible candidate ũ (feasibility appendix, eq.
 //! optimal_input_t_plus_one_with_disturbances): the previous optimum shifted by one
-//! step with κ as its tail.
+//! step with κ as its tail. After the SCP, the safe-application rule (`safety`) holds the
+//! applied interval to the untightened Z_i on the nonlinear rollout: an iterate that
+//! violates it gets up to `solver.safety_iterations` more iterations and is otherwise
+//! replaced by ũ, the model's brake, or the least violating of the three (reported).
 //!
 //! Speed and memory:
 //! - `solver.qp_lifted_states` (on in the paper controllers) writes the same SOCP with
@@ -66,7 +69,8 @@
 //! its sensitivities), `instances` (the state constraints of a solve and their rows),
 //! `screening` (rows left out of the QP and restored), `merit` (J_i, the penalised
 //! merit, the margins), `qp_build` (the SOCP, its rows written by the families of
-//! `mpc::constraints`) and `solve` (the QP solvers). This file holds the
+//! `mpc::constraints`), `solve` (the QP solvers) and `safety` (the safe-application rule
+//! and its fallback chain). This file holds the
 //! controller, its construction and the SCP loop.
 
 mod instances;
