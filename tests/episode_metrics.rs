@@ -160,7 +160,7 @@ fn rigid_body_metrics_serialise_to_the_documented_json() {
     assert_structure(&m, 0, dt);
     let c = m.agents[0].margins.collision.contact_substeps.unwrap();
     assert!(c > 0);
-    let collision = world.monitor().collision_pair(0, 1).min;
+    let collision = world.monitor().collision_pair(0, 1).unwrap().min;
     assert!(collision < 1e-3);
     // the monitor's own statistics of the agents' collision margins
     let s0 = world.monitor().agents[Kind::Collision as usize][0].clone();

@@ -4,7 +4,15 @@
 //! A margin is positive when the specification holds. Each kind is judged against two
 //! limits: the hard limit of Problem 1 (violation: margin ≤ 0, since Problem 1's
 //! inequalities are strict) and the ε-tightened set Z_i (violation: margin < ε).
+//!
+//! Every agent's margin of each kind is its exact minimum over all its partners, at every
+//! substep. The per-pair statistics are kept for every pair in worlds of up to
+//! [`ALL_PAIRS_MAX_AGENTS`] agents ([`PairTable::All`], an all-pairs loop, O(N²) per
+//! substep) and for the pairs that come within reach in larger ones ([`PairTable::Near`],
+//! spatial grids, O(N); `near.rs`).
 
+pub mod grid;
+mod near;
 mod stats;
 
 use std::collections::BTreeMap;
@@ -12,7 +20,7 @@ use std::f64::consts::FRAC_PI_2;
 
 use serde::Serialize;
 
-pub use stats::{AgentPair, KindTotal, MarginStats, ObstaclePair, PairMetrics, ViolationStats};
+pub use stats::{AgentPair, KindTotal, MarginStats, ObstaclePair, PairMetrics, PairReach, ViolationStats};
 
 use crate::config::Scenario;
 use crate::geometry::dist;
@@ -108,11 +116,41 @@ impl Margins {
     }
 }
 
+/// Worlds of up to this many agents keep every pair's statistics ([`PairTable::All`]).
+pub const ALL_PAIRS_MAX_AGENTS: usize = 64;
+
+/// Room above 2 r_max + ε in the reach of [`PairTable::Near`] for the close-pair lists of
+/// [`SafetyMonitor::record_with_close_pairs`] [m]: a larger threshold is answered by the
+/// (exact, O(N²)) all-pairs search.
+pub const CLOSE_REACH: f64 = 0.01;
+
+/// Which pairs a monitor keeps statistics for (the agents' minima are exact either way).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PairTable {
+    /// Every agent pair and agent–obstacle pair: an all-pairs loop per substep.
+    All,
+    /// The pairs that come within reach (`PairMetrics::reach`): spatial grids, O(N).
+    Near,
+}
+
+impl PairTable {
+    /// The table a world of `n_agents` uses.
+    pub fn for_agents(n_agents: usize) -> PairTable {
+        if n_agents <= ALL_PAIRS_MAX_AGENTS {
+            PairTable::All
+        } else {
+            PairTable::Near
+        }
+    }
+}
+
 /// Static geometry the margins need, extracted once from the scenario.
 #[derive(Clone, Debug)]
 pub struct SafetySpec {
     pub radii: Vec<f64>,
     pub sensing_ranges: Vec<f64>,
+    /// b_i (the reach of [`PairTable::Near`]'s agent–obstacle pairs).
+    pub detection_ranges: Vec<f64>,
     pub neighbours: Vec<Vec<usize>>,
     pub obstacles: Vec<([f64; 3], f64)>,
     pub workspace_center: [f64; 3],
@@ -125,6 +163,7 @@ impl SafetySpec {
         SafetySpec {
             radii: s.agents.iter().map(|a| a.radius).collect(),
             sensing_ranges: s.agents.iter().map(|a| a.sensing_range).collect(),
+            detection_ranges: s.agents.iter().map(|a| a.detection_range).collect(),
             neighbours: s.neighbours.clone(),
             obstacles: s.obstacles.iter().map(|o| (o.center, o.radius)).collect(),
             workspace_center: s.workspace.center,
@@ -160,11 +199,20 @@ pub struct SafetyMonitor {
     pub substeps: u64,
     /// Scratch for the current substep.
     current: Margins,
+    /// The grids and sparse pair statistics of [`PairTable::Near`].
+    near: Option<Box<near::Near>>,
 }
 
 impl SafetyMonitor {
+    /// A monitor with the pair table of its size ([`PairTable::for_agents`]).
     pub fn new(spec: SafetySpec) -> Self {
+        let table = PairTable::for_agents(spec.radii.len());
+        SafetyMonitor::with_pair_table(spec, table)
+    }
+
+    pub fn with_pair_table(spec: SafetySpec, table: PairTable) -> Self {
         let n = spec.radii.len();
+        let all = table == PairTable::All;
         let connectivity_pairs = spec
             .neighbours
             .iter()
@@ -175,25 +223,48 @@ impl SafetyMonitor {
         SafetyMonitor {
             n,
             agents: std::array::from_fn(|_| vec![MarginStats::default(); n]),
-            pair_min: vec![f64::INFINITY; n * n.saturating_sub(1) / 2],
+            pair_min: if all { vec![f64::INFINITY; n * n.saturating_sub(1) / 2] } else { Vec::new() },
             pair_violations: BTreeMap::new(),
             connectivity_pairs,
-            obstacle_pairs: vec![MarginStats::default(); n * l],
+            obstacle_pairs: if all { vec![MarginStats::default(); n * l] } else { Vec::new() },
             substeps: 0,
             current: Margins::new(n),
+            near: (!all).then(|| Box::new(near::Near::new(&spec))),
             spec,
         }
+    }
+
+    pub fn pair_table(&self) -> PairTable {
+        if self.near.is_some() {
+            PairTable::Near
+        } else {
+            PairTable::All
+        }
+    }
+
+    /// The reach within which [`PairTable::Near`] lists pairs; `None` for
+    /// [`PairTable::All`].
+    pub fn pair_reach(&self) -> Option<PairReach> {
+        self.near.as_ref().map(|n| PairReach { collision: n.reach, obstacle: n.obstacle_reach })
     }
 
     pub fn spec(&self) -> &SafetySpec {
         &self.spec
     }
 
-    /// Episode statistics of the agent pair (i, j), i < j.
-    pub fn collision_pair(&self, i: usize, j: usize) -> MarginStats {
+    /// Episode statistics of the agent pair (i, j), i < j; `None` for a pair that
+    /// [`PairTable::Near`] does not list (it never came within reach).
+    pub fn collision_pair(&self, i: usize, j: usize) -> Option<MarginStats> {
         let k = pair_index(self.n, i, j);
+        let min = match &self.near {
+            None => self.pair_min[k],
+            Some(near) => {
+                let list = &near.pair_mins[i];
+                list[list.binary_search_by_key(&(j as u32), |e| e.0).ok()?].1
+            }
+        };
         let (hard, tight) = self.pair_violations.get(&k).cloned().unwrap_or_default();
-        MarginStats { min: self.pair_min[k], hard, tight }
+        Some(MarginStats { min, hard, tight })
     }
 
     /// Evaluate all margins at one substep ending at time `t` (duration `dt`) and fold
@@ -230,11 +301,65 @@ impl SafetyMonitor {
         pitches: Option<&[f64]>,
         t: f64,
         dt: f64,
-        mut close: Option<(f64, &mut Vec<(usize, usize)>)>,
+        close: Option<(f64, &mut Vec<(usize, usize)>)>,
     ) {
         let n = self.n;
         let eps = self.spec.epsilon;
         self.current.fill(f64::INFINITY);
+        if let Some(near) = self.near.as_mut() {
+            let [c, _, o, ..] = &mut self.current.per_agent;
+            let radii = &self.spec.radii;
+            near.collisions(positions, radii, eps, t, dt, c, &mut self.pair_violations, close);
+            near.obstacles(positions, radii, &self.spec.obstacles, eps, t, dt, o);
+        } else {
+            self.collisions_all(positions, t, dt, close);
+        }
+        let cur = &mut self.current.per_agent;
+        // Spec. 3: connectivity with N_i (judged against agent i's own d_i).
+        for (i, j, stats) in self.connectivity_pairs.iter_mut() {
+            let m = self.spec.sensing_ranges[*i] - dist(positions[*i], positions[*j]);
+            stats.record(m, eps, t, dt);
+            let c = &mut cur[Kind::Connectivity as usize];
+            c[*i] = c[*i].min(m);
+        }
+        // Spec. 4: obstacles (all pairs; `Near` has evaluated them above).
+        let l = if self.near.is_some() { 0 } else { self.spec.obstacles.len() };
+        for i in 0..n {
+            for (k, (c, r)) in self.spec.obstacles[..l].iter().enumerate() {
+                let m = dist(positions[i], *c) - (self.spec.radii[i] + r);
+                self.obstacle_pairs[i * l + k].record(m, eps, t, dt);
+                let o = &mut cur[Kind::Obstacle as usize];
+                o[i] = o[i].min(m);
+            }
+            // Spec. 5: workspace boundary.
+            cur[Kind::Boundary as usize][i] =
+                self.spec.workspace_radius - self.spec.radii[i] - dist(positions[i], self.spec.workspace_center);
+            // Spec. 6: singularity.
+            if let Some(th) = pitches {
+                cur[Kind::Singularity as usize][i] = FRAC_PI_2 - th[i].abs();
+            }
+        }
+        for kind in KINDS {
+            let row = &cur[kind as usize][..n];
+            for (stats, &m) in self.agents[kind as usize].iter_mut().zip(row) {
+                if m.is_finite() {
+                    stats.record(m, eps, t, dt);
+                }
+            }
+        }
+        self.substeps += 1;
+    }
+
+    /// Spec. 2 for every pair ([`PairTable::All`]).
+    fn collisions_all(
+        &mut self,
+        positions: &[[f64; 3]],
+        t: f64,
+        dt: f64,
+        mut close: Option<(f64, &mut Vec<(usize, usize)>)>,
+    ) {
+        let n = self.n;
+        let eps = self.spec.epsilon;
         let cur = &mut self.current.per_agent;
         // Spec. 2: inter-agent clearance, all pairs.
         let radii = &self.spec.radii;
@@ -288,39 +413,6 @@ impl SafetyMonitor {
             }
             c[i] = c_i;
         }
-        // Spec. 3: connectivity with N_i (judged against agent i's own d_i).
-        for (i, j, stats) in self.connectivity_pairs.iter_mut() {
-            let m = self.spec.sensing_ranges[*i] - dist(positions[*i], positions[*j]);
-            stats.record(m, eps, t, dt);
-            let c = &mut cur[Kind::Connectivity as usize];
-            c[*i] = c[*i].min(m);
-        }
-        // Spec. 4: obstacles.
-        let l = self.spec.obstacles.len();
-        for i in 0..n {
-            for (k, (c, r)) in self.spec.obstacles.iter().enumerate() {
-                let m = dist(positions[i], *c) - (self.spec.radii[i] + r);
-                self.obstacle_pairs[i * l + k].record(m, eps, t, dt);
-                let o = &mut cur[Kind::Obstacle as usize];
-                o[i] = o[i].min(m);
-            }
-            // Spec. 5: workspace boundary.
-            cur[Kind::Boundary as usize][i] =
-                self.spec.workspace_radius - self.spec.radii[i] - dist(positions[i], self.spec.workspace_center);
-            // Spec. 6: singularity.
-            if let Some(th) = pitches {
-                cur[Kind::Singularity as usize][i] = FRAC_PI_2 - th[i].abs();
-            }
-        }
-        for kind in KINDS {
-            let row = &cur[kind as usize][..n];
-            for (stats, &m) in self.agents[kind as usize].iter_mut().zip(row) {
-                if m.is_finite() {
-                    stats.record(m, eps, t, dt);
-                }
-            }
-        }
-        self.substeps += 1;
     }
 
     /// One kind's totals over all agents (`contact_substeps` is the world's to fill).
@@ -339,30 +431,52 @@ impl SafetyMonitor {
         }
     }
 
-    /// The statistics of every pair: all agent pairs, N_i and agent–obstacle.
+    /// The statistics of every pair: agent pairs, N_i and agent–obstacle (with
+    /// [`PairTable::Near`], the agent and obstacle pairs that came within reach).
     pub fn pairs(&self) -> PairMetrics {
         let n = self.n;
         let mut collision = Vec::new();
-        for i in 0..n {
-            for j in (i + 1)..n {
-                collision.push(AgentPair::new(i, j, self.collision_pair(i, j)));
+        let connectivity = self.connectivity_pairs.iter().map(|(i, j, s)| AgentPair::new(*i, *j, s.clone())).collect();
+        let mut obstacle = Vec::new();
+        let pair = |i: usize, j: usize, min: f64| {
+            let (hard, tight) = self.pair_violations.get(&pair_index(n, i, j)).cloned().unwrap_or_default();
+            AgentPair::new(i, j, MarginStats { min, hard, tight })
+        };
+        match &self.near {
+            None => {
+                for i in 0..n {
+                    for j in (i + 1)..n {
+                        collision.push(pair(i, j, self.pair_min[pair_index(n, i, j)]));
+                    }
+                }
+                let l = self.spec.obstacles.len();
+                obstacle.extend((0..n * l).map(|k| {
+                    let s = &self.obstacle_pairs[k];
+                    ObstaclePair {
+                        agent: k / l.max(1),
+                        obstacle: k % l.max(1),
+                        min: s.min,
+                        hard: s.hard.clone(),
+                        tight: s.tight.clone(),
+                    }
+                }));
+            }
+            Some(near) => {
+                for (i, list) in near.pair_mins.iter().enumerate() {
+                    collision.extend(list.iter().map(|&(j, min)| pair(i, j as usize, min)));
+                }
+                for (i, list) in near.obstacle_stats.iter().enumerate() {
+                    obstacle.extend(list.iter().map(|(l, s)| ObstaclePair {
+                        agent: i,
+                        obstacle: *l as usize,
+                        min: s.min,
+                        hard: s.hard.clone(),
+                        tight: s.tight.clone(),
+                    }));
+                }
             }
         }
-        let connectivity = self.connectivity_pairs.iter().map(|(i, j, s)| AgentPair::new(*i, *j, s.clone())).collect();
-        let l = self.spec.obstacles.len();
-        let obstacle = (0..n * l)
-            .map(|k| {
-                let s = &self.obstacle_pairs[k];
-                ObstaclePair {
-                    agent: k / l.max(1),
-                    obstacle: k % l.max(1),
-                    min: s.min,
-                    hard: s.hard.clone(),
-                    tight: s.tight.clone(),
-                }
-            })
-            .collect();
-        PairMetrics { collision, connectivity, obstacle }
+        PairMetrics { collision, connectivity, obstacle, reach: self.pair_reach() }
     }
 }
 
@@ -374,6 +488,7 @@ mod tests {
         SafetySpec {
             radii: vec![0.5, 0.5, 0.25],
             sensing_ranges: vec![2.0, 2.0, 2.0],
+            detection_ranges: vec![3.0; 3],
             neighbours: vec![vec![1], vec![0], vec![0]],
             obstacles: vec![([5.0, 0.0, 0.0], 1.0)],
             workspace_center: [0.0; 3],
@@ -391,6 +506,7 @@ mod tests {
         let s = SafetySpec {
             radii: radii.clone(),
             sensing_ranges: vec![2.0; n],
+            detection_ranges: vec![3.0; n],
             neighbours: vec![vec![]; n],
             obstacles: vec![],
             workspace_center: [0.0; 3],
@@ -435,7 +551,7 @@ mod tests {
         }
         for i in 0..n {
             for j in (i + 1)..n {
-                let (got, k) = (m.collision_pair(i, j), pair_index(n, i, j));
+                let (got, k) = (m.collision_pair(i, j).unwrap(), pair_index(n, i, j));
                 assert_eq!(got.min, mins[k]);
                 assert_eq!(got.tight.first_violation_time, first_tight[k]);
                 assert_eq!(got.hard.violating_substeps, hard_count[k]);

@@ -110,12 +110,28 @@ pub struct ObstaclePair {
 /// Every pair's statistics (`pairs` of the episode metrics).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PairMetrics {
-    /// Every agent pair (a < b), in (a, b) order.
+    /// Every agent pair (a < b), in (a, b) order; with `reach`, the pairs that came
+    /// within it.
     pub collision: Vec<AgentPair>,
     /// Every (i, j), j ∈ N_i, in the order of i and N_i.
     pub connectivity: Vec<AgentPair>,
-    /// Every (agent, obstacle), agent-major.
+    /// Every (agent, obstacle), agent-major; with `reach`, the pairs that came within it.
     pub obstacle: Vec<ObstaclePair>,
+    /// Worlds of more than `ALL_PAIRS_MAX_AGENTS` agents list only the pairs that came
+    /// within reach (their statistics are exact; a pair not listed stayed beyond reach at
+    /// every substep). `None`, and absent from the JSON, when every pair is listed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reach: Option<PairReach>,
+}
+
+/// The reach of the listed pairs ([`PairMetrics::reach`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct PairReach {
+    /// Agent pairs whose centres came within this distance [m] (the largest d_i, at least
+    /// 2 max r_i + ε + 1 cm).
+    pub collision: f64,
+    /// Agent–obstacle pairs whose margin came within this [m] (the largest b_i, at least ε).
+    pub obstacle: f64,
 }
 
 /// A margin's minimum as JSON: the number, or `null` when it is not finite (+∞: never

@@ -108,7 +108,7 @@ impl World {
     /// reset right after, as a batch does at an episode's end. Until that reset, the
     /// world's own metrics start from empty.
     pub fn take_episode(&mut self) -> EpisodeRecord {
-        let fresh = SafetyMonitor::new(self.monitor.spec().clone());
+        let fresh = SafetyMonitor::with_pair_table(self.monitor.spec().clone(), self.monitor.pair_table());
         EpisodeRecord {
             monitor: std::mem::replace(&mut self.monitor, fresh),
             contact_substeps: std::mem::take(&mut self.contact_substeps),

@@ -1,0 +1,324 @@
+//! A uniform spatial hash grid over points (agents' or obstacles' centres): the
+//! neighbourhood queries that make the exact margins of large worlds, their sensing and
+//! their local views cost O(N) per substep instead of O(N²).
+//!
+//! Cells are cubes of width `cell`, keyed by `floor(x / cell)` per axis; a hash map from
+//! the occupied cells to their ranges in one array of item indices. Each cell's items are
+//! in increasing index order, so every query visits items in an order that depends on the
+//! data only (the map is looked up, never iterated: no hash order reaches a result).
+//!
+//! Rounding: for points with |x / cell| ≤ [`MAX_CELLS`], two points at most
+//! `cell · (1 − 2·SLACK)` apart on an axis fall into the same or adjacent cells, and two
+//! points whose cells differ by k ≥ 1 on an axis are more than `(k − 1 − SLACK) · cell`
+//! apart. Beyond `MAX_CELLS` (agents flown kilometres away of a millimetre cell), the
+//! grid reports itself unusable ([`Grid::usable`]) and callers fall back to the all-pairs
+//! evaluation, which is exact for any input.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hash, Hasher};
+
+/// Largest |coordinate / cell| the grid accepts: the quotients' rounding then stays
+/// below `2⁻²³` cells, far inside [`SLACK`].
+pub const MAX_CELLS: f64 = (1u64 << 30) as f64;
+
+/// Relative slack that covers the rounding of `x / cell` (see the module doc).
+pub const SLACK: f64 = 1e-6;
+
+/// The cell width that guarantees every two points within `reach` of each other to lie
+/// in the same or adjacent cells.
+pub fn cell_for_reach(reach: f64) -> f64 {
+    reach * (1.0 + 4.0 * SLACK)
+}
+
+/// A cell key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Key(pub [i64; 3]);
+
+impl Hash for Key {
+    fn hash<H: Hasher>(&self, state: &mut H) {
+        // one multiply-xor mix of the three coordinates: cheap and well spread for the
+        // small, dense keys a swarm occupies
+        let [x, y, z] = self.0.map(|v| v as u64);
+        let h = (x.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F))
+            .wrapping_add(z.wrapping_mul(0x1656_67B1_9E37_79F9));
+        state.write_u64(h ^ (h >> 29));
+    }
+}
+
+/// The identity hasher for the pre-mixed [`Key`] hash.
+#[derive(Default)]
+pub struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 << 8 | self.0 >> 56) ^ u64::from(b);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = v;
+    }
+}
+
+/// The grid: occupied cells and their items, rebuilt in O(N) by [`Grid::build`].
+#[derive(Clone, Debug, Default)]
+pub struct Grid {
+    cell: f64,
+    usable: bool,
+    /// Occupied cell → its index in `starts`.
+    cells: HashMap<Key, u32, BuildHasherDefault<KeyHasher>>,
+    /// `items[starts[c]..starts[c + 1]]`: cell c's items, increasing.
+    starts: Vec<u32>,
+    items: Vec<u32>,
+    /// Each point's cell index (scratch of the build).
+    cell_of: Vec<u32>,
+    /// Occupied key bounds (inclusive).
+    lo: [i64; 3],
+    hi: [i64; 3],
+}
+
+impl Grid {
+    /// Rebuild over `points` with cells of width `cell` (> 0), reusing the buffers.
+    pub fn build(&mut self, points: impl ExactSizeIterator<Item = [f64; 3]> + Clone, cell: f64) {
+        self.cell = cell;
+        self.cells.clear();
+        self.starts.clear();
+        self.items.clear();
+        self.cell_of.clear();
+        self.lo = [i64::MAX; 3];
+        self.hi = [i64::MIN; 3];
+        self.usable = cell > 0.0 && cell.is_finite();
+        if !self.usable {
+            return;
+        }
+        let n = points.len();
+        // pass 1: cell of each point, cells numbered in order of first occurrence
+        let mut counts: Vec<u32> = std::mem::take(&mut self.starts);
+        for p in points {
+            let Some(key) = self.key(p) else {
+                self.usable = false;
+                self.starts = counts;
+                return;
+            };
+            for a in 0..3 {
+                self.lo[a] = self.lo[a].min(key.0[a]);
+                self.hi[a] = self.hi[a].max(key.0[a]);
+            }
+            let next = self.cells.len() as u32;
+            let c = *self.cells.entry(key).or_insert(next);
+            if c == next {
+                counts.push(0);
+            }
+            counts[c as usize] += 1;
+            self.cell_of.push(c);
+        }
+        // pass 2: prefix sums, then the items in index order
+        let mut acc = 0u32;
+        for c in counts.iter_mut() {
+            let k = *c;
+            *c = acc;
+            acc += k;
+        }
+        counts.push(acc);
+        self.items.resize(n, 0);
+        let mut fill = counts.clone();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            let slot = &mut fill[c as usize];
+            self.items[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+        self.starts = counts;
+    }
+
+    /// False when some point was too far out for the cell width (see the module doc) or
+    /// the width is not a positive finite number: then no query may be used.
+    pub fn usable(&self) -> bool {
+        self.usable
+    }
+
+    pub fn cell(&self) -> f64 {
+        self.cell
+    }
+
+    /// The key of a point, `None` beyond [`MAX_CELLS`].
+    pub fn key(&self, p: [f64; 3]) -> Option<Key> {
+        let q = p.map(|x| x / self.cell);
+        if q.iter().all(|v| v.abs() <= MAX_CELLS) {
+            Some(Key(q.map(|v| v.floor() as i64)))
+        } else {
+            None
+        }
+    }
+
+    /// The items of one cell (empty when it is not occupied).
+    #[inline]
+    pub fn items(&self, key: Key) -> &[u32] {
+        match self.cells.get(&key) {
+            Some(&c) => &self.items[self.starts[c as usize] as usize..self.starts[c as usize + 1] as usize],
+            None => &[],
+        }
+    }
+
+    /// Calls `f` with the items of every occupied cell whose key differs from `c` by at
+    /// most 1 on each axis (the 27 cells around c), cell by cell.
+    #[inline]
+    pub fn for_each_adjacent(&self, c: Key, mut f: impl FnMut(&[u32])) {
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let items = self.items(Key([c.0[0] + dx, c.0[1] + dy, c.0[2] + dz]));
+                    if !items.is_empty() {
+                        f(items);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Calls `f` with the items of every occupied cell at Chebyshev key distance exactly
+    /// `k` from `c`, cell by cell; returns the number of cell positions looked up.
+    pub fn for_each_in_shell(&self, c: Key, k: i64, mut f: impl FnMut(&[u32])) -> usize {
+        let range = |a: usize| ((self.lo[a] - c.0[a]).max(-k), (self.hi[a] - c.0[a]).min(k));
+        let (rx, ry, rz) = (range(0), range(1), range(2));
+        let mut looked = 0;
+        for dx in rx.0..=rx.1 {
+            for dy in ry.0..=ry.1 {
+                let edge = dx.abs() == k || dy.abs() == k;
+                let mut dz = rz.0;
+                while dz <= rz.1 {
+                    if edge || dz.abs() == k {
+                        looked += 1;
+                        let items = self.items(Key([c.0[0] + dx, c.0[1] + dy, c.0[2] + dz]));
+                        if !items.is_empty() {
+                            f(items);
+                        }
+                        dz += 1;
+                    } else {
+                        // inside the shell: jump to its far face
+                        dz = k;
+                    }
+                }
+            }
+        }
+        looked
+    }
+
+    /// Whether the shells 0..=k around c cover every occupied cell.
+    pub fn covers(&self, c: Key, k: i64) -> bool {
+        (0..3).all(|a| c.0[a] - k <= self.lo[a] && c.0[a] + k >= self.hi[a])
+    }
+
+    /// The first shell around c that can hold an occupied cell.
+    pub fn first_shell(&self, c: Key) -> i64 {
+        (0..3).map(|a| (self.lo[a] - c.0[a]).max(c.0[a] - self.hi[a]).max(0)).max().unwrap_or(0)
+    }
+
+    /// The exact minimum of `best` and `margin(j)` over every item j, for margins with
+    /// `margin(j) ≥ ‖p_j − p‖ − pad` (p the query point, in cell c; `pad` ≥ 0). Shells are
+    /// searched outwards until no farther item can go below the minimum; when that
+    /// would look up more cells than the grid holds, every item is evaluated instead
+    /// (items `0..n_items`). `margin` may be called for an item more than once.
+    pub fn min_over_all(&self, c: Key, pad: f64, n_items: usize, mut best: f64, mut margin: impl FnMut(u32) -> f64) -> f64 {
+        let budget = 2 * self.occupied() + 64;
+        let mut looked = 0;
+        let mut k = self.first_shell(c);
+        loop {
+            looked += self.for_each_in_shell(c, k, |items| {
+                for &j in items {
+                    let m = margin(j);
+                    if m < best {
+                        best = m;
+                    }
+                }
+            });
+            if self.covers(c, k) || best <= self.beyond_shell(k) - pad {
+                return best;
+            }
+            if looked > budget {
+                for j in 0..n_items as u32 {
+                    let m = margin(j);
+                    if m < best {
+                        best = m;
+                    }
+                }
+                return best;
+            }
+            k += 1;
+        }
+    }
+
+    /// Number of occupied cells.
+    pub fn occupied(&self) -> usize {
+        self.cells.len()
+    }
+
+    /// A lower bound on the distance between a point in cell c and any point in a cell at
+    /// Chebyshev key distance k + 1 or more from c.
+    pub fn beyond_shell(&self, k: i64) -> f64 {
+        (k as f64 - SLACK) * self.cell
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// Every occupied cell within the shells is visited once, in the item order promised.
+    #[test]
+    fn shells_partition_the_occupied_cells() {
+        let mut rng = Rng::new(4);
+        let pts: Vec<[f64; 3]> =
+            (0..400).map(|_| [rng.range(-9.0, 9.0), rng.range(-9.0, 9.0), rng.range(-2.0, 2.0)]).collect();
+        let mut g = Grid::default();
+        g.build(pts.iter().copied(), 1.3);
+        assert!(g.usable());
+        let c = g.key([0.2, -0.7, 0.1]).unwrap();
+        let mut seen = vec![0u32; pts.len()];
+        let mut k = 0;
+        loop {
+            g.for_each_in_shell(c, k, |items| {
+            assert!(items.windows(2).all(|w| w[0] < w[1]));
+            for &i in items {
+                seen[i as usize] += 1;
+                let key = g.key(pts[i as usize]).unwrap();
+                let cheb = (0..3).map(|a| (key.0[a] - c.0[a]).abs()).max().unwrap();
+                assert_eq!(cheb, k, "item {i} in shell {k}");
+            }
+            });
+            if g.covers(c, k) {
+                break;
+            }
+            k += 1;
+        }
+        assert!(seen.iter().all(|&s| s == 1), "every item exactly once");
+    }
+
+    /// Points exactly `reach` apart, at cell edges, are in adjacent cells.
+    #[test]
+    fn points_within_reach_are_in_adjacent_cells() {
+        let reach = 0.7;
+        let cell = cell_for_reach(reach);
+        let mut g = Grid::default();
+        let mut rng = Rng::new(8);
+        for _ in 0..2000 {
+            let scale = [1.0, 1e3, 1e5][((rng.uniform() * 3.0) as usize).min(2)];
+            let a = [rng.range(-scale, scale), rng.range(-scale, scale), 0.0];
+            let t = rng.range(0.0, 1.0);
+            let b = [a[0] + reach * t, a[1] + reach * (1.0 - t * t).sqrt(), 0.0];
+            // the cell edge: a point on a multiple of the cell width and one reach away
+            let e = [(a[0] / cell).round() * cell, a[1], 0.0];
+            let f = [e[0] - reach, e[1], 0.0];
+            for (p, q) in [(a, b), (e, f)] {
+                g.build([p, q].into_iter(), cell);
+                let (kp, kq) = (g.key(p).unwrap(), g.key(q).unwrap());
+                assert!((0..3).all(|x| (kp.0[x] - kq.0[x]).abs() <= 1), "{p:?} {q:?}");
+            }
+        }
+        g.build([[1e300, 0.0, 0.0], [0.0; 3]].into_iter(), cell);
+        assert!(!g.usable(), "a point beyond MAX_CELLS makes the grid unusable");
+    }
+}
