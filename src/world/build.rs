@@ -4,17 +4,16 @@
 
 use std::collections::BTreeMap;
 
-use rapier3d_f64::parry::shape::Ball;
 use rapier3d_f64::prelude::*;
 
 use super::contacts::ColliderKind;
-use super::sensing::SphereFit;
-use super::{boundary, v3, Plant, World};
+use super::{boundary, sensing, v3, Plant, World};
 use crate::config::Scenario;
 use crate::dynamics::rigid_body::quaternion_from_euler;
 use crate::dynamics::DynamicsModel;
 use crate::geometry::{fibonacci_directions, ring_directions};
 use crate::rng::Rng;
+use crate::safety::grid::Grid;
 use crate::safety::{SafetyMonitor, SafetySpec};
 
 /// Natural frequency [Hz] of contacts with fixed bodies (Rapier's default is 60).
@@ -44,8 +43,9 @@ impl World {
             step_count: 0,
             disturbance_rngs: Vec::new(),
             sensing_rngs: Vec::new(),
+            direction_norms: directions.iter().map(|d| (d[0] * d[0]) + (d[1] * d[1]) + (d[2] * d[2])).collect(),
             directions,
-            fits: Vec::new(),
+            known: Vec::new(),
             last_scan: vec![Vec::new(); n],
             open_contacts: BTreeMap::new(),
             contact_log: Vec::new(),
@@ -55,11 +55,10 @@ impl World {
             active_scratch: Vec::new(),
             close_pairs: Vec::new(),
             kinematic: matches!(scenario.agents[0].dynamics, DynamicsModel::Unicycle(_)),
-            obstacle_shapes: Vec::new(),
-            reconstructed: Vec::new(),
-            ray_candidates: Vec::new(),
-            grid: Vec::new(),
-            grid_cell: 0.0,
+            obstacle_index: None,
+            near_obstacles: Vec::new(),
+            ray_targets: Vec::new(),
+            grid: Grid::default(),
             failed: None,
             saturation_count: vec![0; n],
             settled_since: vec![None; n],
@@ -84,12 +83,11 @@ impl World {
         physics.integration_parameters.dt = substep;
         // Stiff static contacts: the boundary and obstacles are walls, not cushions.
         physics.integration_parameters.static_contact_softness = SpringCoefficients::new(STATIC_CONTACT_FREQUENCY, 1.0);
-        // The obstacles as Rapier places their colliders (a fixed body at the centre, identity
-        // rotation): the ray casts of `scan` use these poses.
-        self.obstacle_shapes.clear();
-        self.obstacle_shapes.extend(
-            s.obstacles.iter().map(|o| (Pose::from_parts(v3(o.center), Rotation::IDENTITY), Ball::new(o.radius))),
-        );
+        // The obstacles in reach of the rays (b_i with its rounding room, as `scan` uses).
+        self.obstacle_index = (s.obstacles.len() > sensing::GRID_MIN_OBSTACLES).then(|| {
+            let b = s.agents.iter().map(|a| a.detection_range).fold(0.0, f64::max);
+            sensing::ObstacleIndex::new(&s.obstacles, b * (1.0 + 1e-9) + 1e-9)
+        });
 
         // Kinematic worlds hold no Rapier bodies at all: poses are integrated in
         // `integrate_kinematic`, contacts decided on the exact geometry, rays cast on the
@@ -181,10 +179,8 @@ impl World {
         self.step_count = 0;
         self.disturbance_rngs = (0..n).map(|i| Rng::derive(seed, 1_000 + i as u64)).collect();
         self.sensing_rngs = (0..n).map(|i| Rng::derive(seed, 2_000 + i as u64)).collect();
-        let planar = self.model.as_dyn().planar();
-        let cap = s.sensing.max_points as usize;
-        self.fits = (0..n).map(|_| (0..s.obstacles.len()).map(|_| SphereFit::new(planar, cap)).collect()).collect();
-        self.reconstructed = vec![vec![None; s.obstacles.len()]; n];
+        self.known.clear();
+        self.known.resize(n, Vec::new());
         self.monitor = SafetyMonitor::new(SafetySpec::from_scenario(s));
         self.open_contacts.clear();
         self.contact_log.clear();

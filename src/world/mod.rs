@@ -48,7 +48,6 @@ pub mod view;
 
 use std::collections::BTreeMap;
 
-use rapier3d_f64::parry::shape::Ball;
 use rapier3d_f64::prelude::*;
 
 pub use contacts::{ContactEvent, ContactInterval, ContactKind, CONTACT_DISTANCE};
@@ -61,7 +60,6 @@ use crate::dynamics::rigid_body::euler_from_quaternion;
 use crate::dynamics::{Dynamics, DynamicsModel};
 use crate::rng::Rng;
 use crate::safety::SafetyMonitor;
-use sensing::SphereFit;
 
 /// Per-agent plant data that Rapier does not hold.
 #[derive(Clone, Debug)]
@@ -87,8 +85,10 @@ pub struct World {
     disturbance_rngs: Vec<Rng>,
     sensing_rngs: Vec<Rng>,
     directions: Vec<[f64; 3]>,
-    /// `fits[i][l]`: agent i's reconstruction of obstacle l.
-    fits: Vec<Vec<SphereFit>>,
+    /// ‖d‖² of each ray direction (parry's `a`).
+    direction_norms: Vec<f64>,
+    /// Agent i's fits of the obstacles it has hit, sorted by obstacle.
+    known: Vec<Vec<sensing::Known>>,
     last_scan: Vec<Vec<[f64; 3]>>,
     monitor: SafetyMonitor,
     open_contacts: BTreeMap<(ContactKind, usize, usize), f64>,
@@ -105,21 +105,20 @@ pub struct World {
     /// All agents are kinematic unicycles: their poses are integrated here, exactly as
     /// Rapier's solver would, and Rapier holds no agent (see DEVELOPERS.md).
     kinematic: bool,
-    /// Obstacle colliders as (pose, ball), for the ray casts.
-    obstacle_shapes: Vec<(Pose, Ball)>,
-    /// `reconstructed[i][l]`: agent i's fit of obstacle l, refreshed when it gets points.
-    reconstructed: Vec<Vec<Option<ReconstructedObstacle>>>,
-    /// Scratch for the obstacles within an agent's detection range, with their fits'
-    /// point counts before the scan.
-    ray_candidates: Vec<(usize, usize)>,
+    /// The obstacles in a grid, for the rays of worlds with many obstacles
+    /// (more than `sensing::GRID_MIN_OBSTACLES`).
+    obstacle_index: Option<sensing::ObstacleIndex>,
+    /// Scratch for the obstacles near an agent (a superset of those within reach of b_i)
+    /// and those within reach, prepared for the rays.
+    near_obstacles: Vec<u32>,
+    ray_targets: Vec<sensing::RayTarget>,
     saturation_count: Vec<u64>,
     settled_since: Vec<Option<f64>>,
     positions: Vec<[f64; 3]>,
     pitches: Vec<f64>,
-    /// Uniform grid of the agents (cell, agent), sorted, for the sensed-agent search of
-    /// large worlds (more than `view::GRID_MIN_AGENTS`); cells are wider than every d_i.
-    grid: Vec<([i64; 3], usize)>,
-    grid_cell: f64,
+    /// Uniform grid of the agents for the sensed-agent search of large worlds (more than
+    /// `view::GRID_MIN_AGENTS`; empty otherwise); cells are wider than every d_i.
+    grid: crate::safety::grid::Grid,
     /// Set when a step produced a non-finite state: every step returns it until `reset()`.
     failed: Option<ActionError>,
 }

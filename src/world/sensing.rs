@@ -1,13 +1,93 @@
 //! Obstacle sensing: rays within the detection range b_i, surface points, and a
 //! least-squares sphere (or, for planar agents, circle) fit per obstacle.
+//!
+//! Each agent casts against the obstacles within reach of b_i only (found through a
+//! uniform grid of the obstacles in worlds with more than [`GRID_MIN_OBSTACLES`]), with
+//! parry's ray–ball arithmetic inlined ([`ray_ball_toi`]): the same operations on the
+//! same values, so the sensed points are those of `Ball::cast_ray` bit for bit.
 
 use nalgebra::{Matrix3, Matrix4, SMatrix, SVector, SymmetricEigen, Vector3, Vector4};
-use rapier3d_f64::parry::query::{Ray, RayCast};
 
 use super::view::ReconstructedObstacle;
-use super::{v3, World};
+use super::World;
+use crate::config::Obstacle;
 use crate::geometry::dist;
 use crate::linalg::MAX_DECOMPOSITION_ITERATIONS;
+use crate::safety::grid::{cell_for_reach, Grid};
+
+/// Worlds with more obstacles than this find each agent's obstacles in reach through a
+/// grid; below, a scan of the list is cheaper.
+pub const GRID_MIN_OBSTACLES: usize = 16;
+
+/// The obstacles of a world in a uniform grid, for the "within reach of b_i" query:
+/// obstacles of radius at most the largest reach by centre, the larger ones listed apart.
+#[derive(Clone, Debug, Default)]
+pub struct ObstacleIndex {
+    grid: Grid,
+    small: Vec<u32>,
+    big: Vec<u32>,
+}
+
+impl ObstacleIndex {
+    /// The index for rays up to `reach` long (every agent's b_i with its rounding room).
+    pub fn new(obstacles: &[Obstacle], reach: f64) -> ObstacleIndex {
+        let (mut small, mut big) = (Vec::new(), Vec::new());
+        for (l, o) in obstacles.iter().enumerate() {
+            if o.radius <= reach { small.push(l as u32) } else { big.push(l as u32) }
+        }
+        let mut grid = Grid::default();
+        grid.build(small.iter().map(|&l| obstacles[l as usize].center), cell_for_reach(2.0 * reach));
+        if !grid.usable() {
+            big = (0..obstacles.len() as u32).collect();
+            small.clear();
+        }
+        ObstacleIndex { grid, small, big }
+    }
+
+    /// Every obstacle whose surface may lie within `reach` (the index's) of p, in
+    /// increasing order, into `out`: a superset of those with ‖p − c‖ − r < reach.
+    pub fn candidates(&self, p: [f64; 3], n_obstacles: usize, out: &mut Vec<u32>) {
+        out.clear();
+        match self.grid.key(p).filter(|_| !self.small.is_empty()) {
+            Some(key) => self.grid.for_each_adjacent(key, |items| out.extend(items.iter().map(|&s| self.small[s as usize]))),
+            None if self.small.is_empty() => {}
+            None => out.extend((0..n_obstacles as u32).filter(|l| self.big.binary_search(l).is_err())),
+        }
+        out.extend_from_slice(&self.big);
+        out.sort_unstable();
+    }
+}
+
+/// The distance along a ray to a ball's surface, as parry's `Ball::cast_ray` (not solid)
+/// computes it at the ball's pose (centre, identity rotation), whose local ray is the
+/// origin minus the centre and the same direction: `oc` = origin − centre, `c` =
+/// ‖oc‖² − r², `a` = ‖dir‖². Zeros' signs, where the rotation may flip them, do not reach
+/// the result: b enters through b > 0, b² and −b ± √δ only.
+#[inline]
+pub fn ray_ball_toi(oc: [f64; 3], c: f64, dir: [f64; 3], a: f64, max: f64) -> Option<f64> {
+    let b = oc[0] * dir[0] + oc[1] * dir[1] + oc[2] * dir[2];
+    let toi = if a == 0.0 {
+        if c > 0.0 {
+            return None;
+        }
+        0.0
+    } else {
+        if c > 0.0 && b > 0.0 {
+            return None;
+        }
+        let delta = b * b - a * c;
+        if delta < 0.0 {
+            return None;
+        }
+        let t = (-b - delta.sqrt()) / a;
+        if t <= 0.0 {
+            (-b + delta.sqrt()) / a
+        } else {
+            t
+        }
+    };
+    (toi <= max).then_some(toi)
+}
 
 /// Running least-squares fit of a sphere ‖q − c‖² = r² to points q, through the
 /// linear (Kåsa) form 2 c·q + k = ‖q‖² with k = r² − ‖c‖². The normal equations are
@@ -120,52 +200,89 @@ fn well_conditioned_solve<const D: usize>(
     m.cholesky().map(|c| c.solve(v))
 }
 
+/// One obstacle within an agent's reach, prepared for its rays.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct RayTarget {
+    obstacle: usize,
+    /// Some ray hit it in this scan.
+    hit: bool,
+    /// Ray origin minus the centre, and ‖·‖² − r² (parry's `c`).
+    oc: [f64; 3],
+    c: f64,
+}
+
+/// What an agent knows of one obstacle its rays have hit: the running fit and its last
+/// reconstruction (`None` until the points define a sphere).
+#[derive(Clone, Debug)]
+pub(super) struct Known {
+    pub obstacle: usize,
+    pub fit: SphereFit,
+    pub reconstructed: Option<ReconstructedObstacle>,
+}
+
+/// Agent i's entry for obstacle l in its list sorted by obstacle, created empty on the
+/// first hit (an obstacle never hit holds nothing: memory grows with what an agent has
+/// sensed, not with N × L).
+fn known_entry<'a>(known: &'a mut Vec<Known>, l: usize, planar: bool, capacity: usize) -> &'a mut Known {
+    let at = match known.binary_search_by_key(&l, |k| k.obstacle) {
+        Ok(at) => at,
+        Err(at) => {
+            known.insert(at, Known { obstacle: l, fit: SphereFit::new(planar, capacity), reconstructed: None });
+            at
+        }
+    };
+    &mut known[at]
+}
+
 impl World {
     /// Ray-cast obstacle sensing of every agent (once per control step). Each ray is cast
-    /// on every obstacle ball within reach (the same `Ball::cast_ray` at the same collider
-    /// pose that Rapier's query pipeline calls) and keeps the nearest hit before b_i.
+    /// on every obstacle ball within reach (`ray_ball_toi`: the arithmetic of the
+    /// `Ball::cast_ray` that Rapier's query pipeline calls) and keeps the nearest hit
+    /// before b_i.
     pub(super) fn scan(&mut self) {
         let n = self.n_agents();
         let noise = self.scenario.sensing.noise_std;
         let planar = self.model.as_dyn().planar();
+        let obstacles = &self.scenario.obstacles;
         for i in 0..n {
             self.last_scan[i].clear();
             let b = self.scenario.agents[i].detection_range;
+            let p = self.positions[i];
+            // obstacles a ray of length b could reach (with room for rounding)
+            let reach = b * (1.0 + 1e-9) + 1e-9;
+            self.near_obstacles.clear();
+            match &self.obstacle_index {
+                Some(index) => index.candidates(p, obstacles.len(), &mut self.near_obstacles),
+                None => self.near_obstacles.extend(0..obstacles.len() as u32),
+            }
             // No obstacle surface within b_i: no ray can hit, skip casting (same result,
             // and the noise stream is only drawn on hits, so replay is unchanged).
-            let p = self.positions[i];
-            if !self.scenario.obstacles.iter().any(|o| dist(p, o.center) - o.radius < b) {
+            let near = &self.near_obstacles;
+            if !near.iter().any(|&l| dist(p, obstacles[l as usize].center) - obstacles[l as usize].radius < b) {
                 continue;
             }
-            // obstacles a ray of length b could reach (with room for rounding)
-            self.ray_candidates.clear();
-            let reach = b * (1.0 + 1e-9) + 1e-9;
-            let fits = &self.fits[i];
-            self.ray_candidates.extend(
-                self.scenario
-                    .obstacles
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, o)| dist(p, o.center) - o.radius < reach)
-                    .map(|(l, _)| (l, fits[l].n_points)),
-            );
-            let mut added = false;
-            let origin = v3(p);
-            for d in &self.directions {
-                let ray = Ray::new(origin, v3(*d));
+            self.ray_targets.clear();
+            self.ray_targets.extend(near.iter().map(|&l| (l as usize, &obstacles[l as usize])).filter_map(|(l, o)| {
+                (dist(p, o.center) - o.radius < reach).then(|| {
+                    let oc = [p[0] - o.center[0], p[1] - o.center[1], p[2] - o.center[2]];
+                    let c = (oc[0] * oc[0] + oc[1] * oc[1] + oc[2] * oc[2]) - o.radius * o.radius;
+                    RayTarget { obstacle: l, hit: false, oc, c }
+                })
+            }));
+            let (cap, known) = (self.scenario.sensing.max_points as usize, &mut self.known[i]);
+            for (d, &a) in self.directions.iter().zip(&self.direction_norms) {
                 // solid = false: an agent inside an obstacle still sees its surface.
                 let mut best: Option<(usize, f64)> = None;
-                for &(l, _) in &self.ray_candidates {
-                    let (pose, ball) = &self.obstacle_shapes[l];
+                for (k, target) in self.ray_targets.iter().enumerate() {
                     let max = best.map_or(b, |x| x.1);
-                    if let Some(toi) = ball.cast_ray(pose, &ray, max, false) {
+                    if let Some(toi) = ray_ball_toi(target.oc, target.c, *d, a, max) {
                         if best.is_none_or(|x| toi < x.1) {
-                            best = Some((l, toi));
+                            best = Some((k, toi));
                         }
                     }
                 }
-                let Some((l, toi)) = best.filter(|x| x.1 < b) else { continue };
-                let mut q = [origin.x + d[0] * toi, origin.y + d[1] * toi, origin.z + d[2] * toi];
+                let Some((k, toi)) = best.filter(|x| x.1 < b) else { continue };
+                let mut q = [p[0] + d[0] * toi, p[1] + d[1] * toi, p[2] + d[2] * toi];
                 if noise > 0.0 {
                     let rng = &mut self.sensing_rngs[i];
                     q[0] += noise * rng.normal();
@@ -174,17 +291,15 @@ impl World {
                         q[2] += noise * rng.normal();
                     }
                 }
-                self.fits[i][l].add(q);
+                let target = &mut self.ray_targets[k];
+                target.hit = true;
+                known_entry(known, target.obstacle, planar, cap).fit.add(q);
                 self.last_scan[i].push(q);
-                added = true;
             }
-            if added {
-                // refresh the fits that got points (fits are cumulative: the others keep theirs)
-                for &(l, before) in &self.ray_candidates {
-                    if self.fits[i][l].n_points != before {
-                        self.reconstructed[i][l] = self.fits[i][l].reconstruct(l);
-                    }
-                }
+            // refresh the fits that got points (fits are cumulative: the others keep theirs)
+            for t in self.ray_targets.iter().filter(|t| t.hit) {
+                let entry = known_entry(known, t.obstacle, planar, cap);
+                entry.reconstructed = entry.fit.reconstruct(t.obstacle);
             }
         }
     }
@@ -193,6 +308,57 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::Rng;
+    use rapier3d_f64::parry::query::{Ray, RayCast};
+    use rapier3d_f64::parry::shape::Ball;
+    use rapier3d_f64::prelude::{Pose, Rotation, Vector};
+
+    /// The inlined ray–ball arithmetic gives parry's `Ball::cast_ray` at the collider's
+    /// pose bit for bit: random rays, origins on the surface, inside, tangent rays,
+    /// planar rays and a zero direction.
+    #[test]
+    fn ray_ball_toi_is_parrys_cast_ray_bit_for_bit() {
+        let mut rng = Rng::new(21);
+        let mut hits = 0;
+        for k in 0..200_000 {
+            let c = [rng.range(-5.0, 5.0), rng.range(-5.0, 5.0), if k % 3 == 0 { 0.0 } else { rng.range(-5.0, 5.0) }];
+            let r = rng.range(0.01, 3.0);
+            let mut d = [rng.normal(), rng.normal(), if k % 3 == 0 { 0.0 } else { rng.normal() }];
+            let n = crate::geometry::norm(d);
+            d = d.map(|x| x / n);
+            let o = match k % 6 {
+                // on the surface
+                0 | 1 => {
+                    let u = [rng.normal(), rng.normal(), if k % 3 == 0 { 0.0 } else { rng.normal() }];
+                    let m = crate::geometry::norm(u);
+                    [c[0] + r * u[0] / m, c[1] + r * u[1] / m, c[2] + r * u[2] / m]
+                }
+                // tangent: the ray passes the ball at distance r from its centre
+                2 => {
+                    let side = [-d[1], d[0], 0.0];
+                    let s = crate::geometry::norm(side).max(1e-300);
+                    let back = rng.range(0.0, 4.0);
+                    [c[0] + r * side[0] / s - back * d[0], c[1] + r * side[1] / s - back * d[1], c[2] - back * d[2]]
+                }
+                3 => [c[0] + rng.range(-0.5, 0.5) * r, c[1], c[2]],
+                _ => [rng.range(-8.0, 8.0), rng.range(-8.0, 8.0), if k % 3 == 0 { 0.0 } else { rng.range(-8.0, 8.0) }],
+            };
+            if k % 1000 == 999 {
+                d = [0.0; 3];
+            }
+            let max = rng.range(0.5, 6.0);
+            let pose = Pose::from_parts(Vector::new(c[0], c[1], c[2]), Rotation::IDENTITY);
+            let ray = Ray::new(Vector::new(o[0], o[1], o[2]), Vector::new(d[0], d[1], d[2]));
+            let want = Ball::new(r).cast_ray(&pose, &ray, max, false);
+            let oc = [o[0] - c[0], o[1] - c[1], o[2] - c[2]];
+            let cc = (oc[0] * oc[0] + oc[1] * oc[1] + oc[2] * oc[2]) - r * r;
+            let a = (d[0] * d[0]) + (d[1] * d[1]) + (d[2] * d[2]);
+            let got = ray_ball_toi(oc, cc, d, a, max);
+            assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "case {k}: {o:?} {d:?} {c:?} {r}");
+            hits += got.is_some() as usize;
+        }
+        assert!(hits > 50_000, "{hits}");
+    }
 
     #[test]
     fn exact_points_give_exact_sphere() {

@@ -8,6 +8,7 @@
 use super::World;
 use crate::config::{Scenario, Workspace};
 use crate::geometry::dist;
+use crate::safety::grid::cell_for_reach;
 
 /// Worlds with more agents than this find the agents within d_i through a uniform grid.
 const GRID_MIN_AGENTS: usize = 64;
@@ -198,47 +199,32 @@ impl World {
         let p_i = self.positions[i];
         // candidates j in index order: every agent, or (large worlds) those in the 27
         // cells around i and N_i
+        let key = if self.grid.usable() { self.grid.key(p_i) } else { None };
         let mut near = Vec::new();
-        if !self.grid.is_empty() {
-            let c = grid_key(p_i, self.grid_cell);
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        let key = [c[0] + dx, c[1] + dy, c[2] + dz];
-                        let lo = self.grid.partition_point(|e| e.0 < key);
-                        near.extend(self.grid[lo..].iter().take_while(|e| e.0 == key).map(|e| e.1));
-                    }
-                }
-            }
+        if let Some(key) = key {
+            self.grid.for_each_adjacent(key, |items| near.extend(items.iter().map(|&j| j as usize)));
             near.extend_from_slice(neighbours);
             near.sort_unstable();
             near.dedup();
         }
-        let all = self.grid.is_empty();
+        let all = key.is_none();
         let candidates = (0..if all { self.n_agents() } else { near.len() }).map(|k| if all { k } else { near[k] });
-        view.fill(&self.scenario, i, self, candidates, self.reconstructed[i].iter().flatten().cloned());
+        view.fill(&self.scenario, i, self, candidates, self.known[i].iter().filter_map(|k| k.reconstructed.clone()));
     }
 
     /// Rebuild the agent grid (large worlds only) after the positions changed.
     pub(super) fn update_grid(&mut self) {
         let n = self.n_agents();
-        self.grid.clear();
         if n <= GRID_MIN_AGENTS {
+            if self.grid.usable() {
+                self.grid = Default::default();
+            }
             return;
         }
         let d = self.scenario.agents.iter().map(|a| a.sensing_range).fold(0.0, f64::max);
-        // wider than d by a margin, so that rounding cannot put two agents closer than d
-        // two cells apart
-        self.grid_cell = d * (1.0 + 1e-9) + 1e-9;
-        let cell = self.grid_cell;
-        self.grid.extend(self.positions.iter().enumerate().map(|(i, p)| (grid_key(*p, cell), i)));
-        self.grid.sort_unstable();
+        // agents within d of each other are in adjacent cells (see `safety::grid`)
+        self.grid.build(self.positions.iter().copied(), cell_for_reach(d));
     }
-}
-
-/// The grid cell of a point for cells of width `cell`.
-fn grid_key(p: [f64; 3], cell: f64) -> [i64; 3] {
-    p.map(|x| (x / cell).floor() as i64)
 }
 
 #[cfg(test)]
@@ -246,6 +232,7 @@ mod tests {
     use super::*;
     use crate::config::Scenario;
     use crate::rng::Rng;
+    use crate::safety::grid::Grid;
 
     /// Large worlds search the sensed agents through a grid: the views must equal the
     /// all-agents search.
@@ -263,12 +250,13 @@ mod tests {
         let v = serde_json::json!({"workspace": {"center": [0, 0, 0], "radius": 40.0}, "obstacles": [],
             "agents": agents, "timing": {"control_period": 0.1, "substeps": 2}});
         let mut world = World::new(Scenario::from_value(&v).unwrap());
-        assert!(!world.grid.is_empty());
+        assert!(world.grid.usable());
         let mut rng = Rng::new(1);
         for _ in 0..30 {
             let u: Vec<f64> = (0..2 * cols * cols).map(|_| rng.range(-4.0, 4.0)).collect();
             world.step(&u).unwrap();
-            let mut brute = std::mem::take(&mut world.grid);
+            let mut brute = Grid::default();
+            std::mem::swap(&mut world.grid, &mut brute);
             let all: Vec<_> = (0..world.n_agents()).map(|i| world.local_view(i)).collect();
             std::mem::swap(&mut world.grid, &mut brute);
             for (i, view) in all.iter().enumerate() {
