@@ -566,7 +566,10 @@ fn row_scenario(n: usize, n_obstacles: usize, rays: usize, max_points: usize) ->
                    "initial": [x, 0, 0], "goal": [x, 1, 0]})
         })
         .collect();
-    let obstacles: Vec<Value> = (0..n_obstacles).map(|l| json!({"center": [l as f64, 50, 0], "radius": 0.1})).collect();
+    // obstacles in the middle of a short row: within every agent's default detection range
+    // (8 r = 1.6 m) of its route
+    let obstacles: Vec<Value> =
+        (0..n_obstacles).map(|l| json!({"center": [-0.5 + (l % 7) as f64 * 0.01, 0.5, 0], "radius": 0.1})).collect();
     json!({"workspace": {"radius": 50000}, "agents": agents, "obstacles": obstacles,
            "sensing": {"rays": rays, "max_points": max_points}})
 }
@@ -577,17 +580,18 @@ fn a_world_estimated_above_the_memory_limit_is_refused_at_load() {
     let limit = MEMORY_LIMIT_BYTES as f64;
     // kept points dominate: find the obstacle count just above the limit
     let (n, pts) = (4, 10_000);
-    let l = (1..).find(|&l| world_memory(n, l, 64, pts).0 > limit).unwrap();
-    assert!(world_memory(n, l - 1, 64, pts).0 <= limit);
+    let sensed = |l| Scenario::from_value(&row_scenario(n, l, 64, 1)).unwrap().sensed_obstacles_estimate();
+    assert_eq!(sensed(10), n * 10, "every obstacle is within reach of every route");
+    let l = (1..).find(|&l| world_memory(n, l, n * l, 64, pts).0 > limit).unwrap();
+    assert!(world_memory(n, l - 1, n * (l - 1), 64, pts).0 <= limit);
     let err = Scenario::from_value(&row_scenario(n, l, 64, pts)).unwrap_err();
     assert_issue(&err, "sensing.max_points", &["above the limit of 4.00 GiB", "would hold about 4.00 GiB"]);
     assert!(Scenario::from_value(&row_scenario(n, l - 1, 64, pts)).is_ok());
-    // the pair minima of many agents dominate
-    let n = (2..).find(|&n| world_memory(n, 0, 64, 256).0 > limit).unwrap();
-    assert!(n < 20_000, "{n}");
-    let text = row_scenario(n, 0, 64, 256);
-    let err = Scenario::from_value(&text).unwrap_err();
-    assert_issue(&err, "agents", &["above the limit of 4.00 GiB"]);
+    // the agents' count is bounded by MAX_AGENTS, below the memory limit of their own data
+    let max = swarmpc::config::limits::MAX_AGENTS;
+    assert!(world_memory(max, 0, 0, 64, 256).0 < limit / 8.0);
+    let err = Scenario::from_value(&row_scenario(max + 1, 0, 64, 256)).unwrap_err();
+    assert_issue(&err, "agents", &[&format!("must contain at most {max} agents, got {}", max + 1)]);
 }
 
 #[test]

@@ -142,6 +142,19 @@ pub fn gib(bytes: f64) -> String {
     format!("{:.2} GiB", bytes / (1u64 << 30) as f64)
 }
 
+/// Most agents in a scenario. The world's step costs O(N) (spatial grids), loading a
+/// scenario O(N²) (the pairwise checks of Definitions 1–2 and the default N_i): about a
+/// second at this size.
+pub const MAX_AGENTS: usize = 10_000;
+
+/// Worlds of up to this many agents keep every agent pair's and agent–obstacle pair's
+/// statistics (N(N−1)/2 and N·L entries); larger ones those of the pairs that come within
+/// reach (`safety::PairTable`).
+pub const ALL_PAIRS_MAX_AGENTS: usize = 64;
+
+/// Listed pairs per agent assumed by the estimate of a large world's sparse pair table.
+pub const NEAR_PAIRS_PER_AGENT: f64 = 64.0;
+
 /// A world's fixed part [bytes]: Rapier's pipeline, sets and parameters, the step
 /// report's and the views' buffers, before any per-agent data.
 pub const WORLD_BASE_BYTES: f64 = 65_536.0;
@@ -153,21 +166,60 @@ impl super::Scenario {
         world_memory(
             self.n_agents(),
             self.obstacles.len(),
+            self.sensed_obstacles_estimate(),
             self.sensing.rays as usize,
             self.sensing.max_points as usize,
         )
     }
+
+    /// Σ over agents of the obstacles whose surface lies within b_i of the agent's route
+    /// (the segment from its start to its goal): the fits a world is expected to hold. An
+    /// estimate: an agent driven off its route senses others.
+    pub fn sensed_obstacles_estimate(&self) -> usize {
+        let mut count = 0;
+        for a in &self.agents {
+            let m = a.dynamics.as_dyn();
+            if a.initial.len() != m.n_state() || a.goal.len() != m.n_state() {
+                count += self.obstacles.len(); // malformed (reported elsewhere): every obstacle
+                continue;
+            }
+            let (p, q) = (m.position(&a.initial), m.position(&a.goal));
+            let d = crate::geometry::sub(q, p);
+            let dd = crate::geometry::dot(d, d);
+            for o in &self.obstacles {
+                let t = if dd > 0.0 { (crate::geometry::dot(crate::geometry::sub(o.center, p), d) / dd).clamp(0.0, 1.0) } else { 0.0 };
+                let x = crate::geometry::add(p, crate::geometry::scale(d, t));
+                count += (crate::geometry::dist(x, o.center) - o.radius < a.detection_range) as usize;
+            }
+        }
+        count
+    }
 }
 
 /// What a world of this shape holds, in bytes (an estimate of the buffers that grow
-/// with the config; Rapier's per-body data at a flat rate): the dense pair minima of the
-/// safety monitor (N(N−1)/2 numbers), per agent and obstacle its margin statistics and
-/// sphere fit with up to `max_points` kept points, per agent the last scan of up to
+/// with the config; Rapier's per-body data at a flat rate): the safety monitor's pair
+/// statistics (up to [`ALL_PAIRS_MAX_AGENTS`] agents every pair's, N(N−1)/2 minima and
+/// N·L statistics; beyond, [`NEAR_PAIRS_PER_AGENT`] listed pairs per agent and each
+/// sensed obstacle's), per sensed (agent, obstacle) pair (`sensed`, see
+/// [`Scenario::sensed_obstacles_estimate`](super::Scenario::sensed_obstacles_estimate))
+/// its sphere fit with up to `max_points` kept points, per agent the last scan of up to
 /// `rays` points, and the rays' directions. The largest term names the field to lower.
-pub fn world_memory(n_agents: usize, n_obstacles: usize, rays: usize, max_points: usize) -> (f64, &'static str) {
-    let (n, l, rays, pts) = (n_agents as f64, n_obstacles as f64, rays as f64, max_points as f64);
-    let pairs = 8.0 * n * (n - 1.0) / 2.0 * 3.0; // the minima and the per-pair contact bookkeeping
-    let fits = n * l * (64.0 + 256.0 + 24.0 * pts);
+pub fn world_memory(
+    n_agents: usize,
+    n_obstacles: usize,
+    sensed: usize,
+    rays: usize,
+    max_points: usize,
+) -> (f64, &'static str) {
+    let (n, l, sensed, rays, pts) = (n_agents as f64, n_obstacles as f64, sensed as f64, rays as f64, max_points as f64);
+    let pairs = if n_agents <= ALL_PAIRS_MAX_AGENTS {
+        // the minima and the per-pair contact bookkeeping, and every obstacle pair's statistics
+        8.0 * n * (n - 1.0) / 2.0 * 3.0 + 72.0 * n * l
+    } else {
+        // the grids, the listed agent pairs (index and minimum) and obstacle pairs
+        n * (96.0 + 16.0 * NEAR_PAIRS_PER_AGENT) + 80.0 * sensed
+    };
+    let fits = sensed * (64.0 + 256.0 + 24.0 * pts);
     let scans = 24.0 * rays * (n + 1.0);
     let bodies = WORLD_BASE_BYTES + 4096.0 * n + 1024.0 * l;
     let terms = [(pairs, "agents"), (fits, "sensing.max_points"), (scans, "sensing.rays"), (bodies, "agents")];

@@ -110,6 +110,11 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
         check(r, join(&index("obstacles", l), "radius"), o.radius, &limits::RADIUS);
         check_each(r, &join(&index("obstacles", l), "center"), &o.center, &limits::COORDINATE);
     }
+    if s.agents.len() > limits::MAX_AGENTS {
+        // before the estimates and the pairwise checks, which grow with N·L and N²
+        r.err("agents", format!("must contain at most {} agents, got {}", limits::MAX_AGENTS, s.agents.len()));
+        return;
+    }
     check_memory(r, s);
     if s.agents.is_empty() {
         r.err("agents", "must contain at least 2 agents (the paper's N >= 2), got 0");

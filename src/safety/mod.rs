@@ -116,8 +116,7 @@ impl Margins {
     }
 }
 
-/// Worlds of up to this many agents keep every pair's statistics ([`PairTable::All`]).
-pub const ALL_PAIRS_MAX_AGENTS: usize = 64;
+pub use crate::config::limits::ALL_PAIRS_MAX_AGENTS;
 
 /// Room above 2 r_max + ε in the reach of [`PairTable::Near`] for the close-pair lists of
 /// [`SafetyMonitor::record_with_close_pairs`] [m]: a larger threshold is answered by the
