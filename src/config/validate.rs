@@ -126,9 +126,10 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
     let model0 = s.agents[0].dynamics.as_dyn().name();
     check_disturbance(r, "disturbance", &s.disturbance, s.agents[0].dynamics.as_dyn().disturbance_dim(), model0);
 
-    // Names unique.
+    // Names unique (a set: N can be 10⁴).
+    let mut seen = std::collections::BTreeSet::new();
     for (i, a) in s.agents.iter().enumerate() {
-        if s.agents[..i].iter().any(|b| b.name == a.name) {
+        if !seen.insert(a.name.as_str()) {
             r.err(join(&index("agents", i), "name"), format!("`{}` is used by another agent", a.name));
         }
     }

@@ -185,10 +185,9 @@ impl Task {
         out.clear();
         out.resize(world.n_agents() * d, 0.0);
         for (i, o) in out.chunks_mut(d).enumerate() {
-            match view {
-                Some(v) => world.local_view_into(i, v),
-                None => *view = Some(world.local_view(i)),
-            }
+            // the observation reads the reconstructions' centres and radii, not their residuals
+            let v = view.get_or_insert_with(|| LocalView::empty(i, world.scenario().workspace.clone()));
+            world.local_view_without_residuals_into(i, v);
             observer.observe_view(world, view.as_ref().expect("view set above"), o);
         }
     }

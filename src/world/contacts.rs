@@ -163,8 +163,12 @@ impl World {
             }
         }
         let boundary = &self.monitor.current().per_agent[Kind::Boundary as usize];
+        let obstacle = &self.monitor.current().per_agent[Kind::Obstacle as usize];
         for i in 0..self.n_agents() {
-            for (l, o) in self.scenario.obstacles.iter().enumerate() {
+            // the agent's exact minimum over its obstacles rules out a contact unless it is
+            // within reach (the slack covers the other order of the subtraction)
+            let near = obstacle[i] <= CONTACT_DISTANCE + CLOSE_SLACK;
+            for (l, o) in self.scenario.obstacles.iter().enumerate().filter(|_| near) {
                 if dist(self.positions[i], o.center) - radius(i) - o.radius <= CONTACT_DISTANCE {
                     active.push((ContactKind::Obstacle, i, l));
                 }

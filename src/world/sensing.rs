@@ -147,16 +147,20 @@ impl SphereFit {
             let idx = [0usize, 1, 3];
             let m = Matrix3::from_fn(|i, j| self.ata[(idx[i], idx[j])]);
             let v = Vector3::new(self.atb[0], self.atb[1], self.atb[3]);
-            let eig = SymmetricEigen::try_new(m, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)?;
-            let sol = well_conditioned_solve(&m, &v, eig.eigenvalues.as_slice())?;
+            let sol = conditioned_solve(&m, &v, || {
+                let eig = SymmetricEigen::try_new(m, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)?;
+                well_conditioned_solve(&m, &v, eig.eigenvalues.as_slice())
+            })?;
             ([sol[0], sol[1], 0.0], sol[2])
         } else {
             if self.n_points < 4 {
                 return None;
             }
             // bounded (nalgebra's own iteration is not): a fit that does not converge is none
-            let eig = SymmetricEigen::try_new(self.ata, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)?;
-            let sol = well_conditioned_solve(&self.ata, &self.atb, eig.eigenvalues.as_slice())?;
+            let sol = conditioned_solve(&self.ata, &self.atb, || {
+                let eig = SymmetricEigen::try_new(self.ata, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)?;
+                well_conditioned_solve(&self.ata, &self.atb, eig.eigenvalues.as_slice())
+            })?;
             ([sol[0], sol[1], sol[2]], sol[3])
         };
         let r2 = k + c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
@@ -169,6 +173,17 @@ impl SphereFit {
 
     pub fn reconstruct(&self, id: usize) -> Option<ReconstructedObstacle> {
         let (center, radius) = self.solve()?;
+        Some(self.reconstruction(id, center, radius))
+    }
+
+    /// The reconstruction for a solved (centre, radius) of this fit: the RMS residual
+    /// over the kept points.
+    pub fn reconstruction(&self, id: usize, center: [f64; 3], radius: f64) -> ReconstructedObstacle {
+        ReconstructedObstacle { id, center, radius, n_points: self.n_points, rms_residual: self.rms_residual(center, radius) }
+    }
+
+    /// RMS distance of the kept points to the sphere (circle) (centre, radius).
+    pub fn rms_residual(&self, center: [f64; 3], radius: f64) -> f64 {
         let mut sum = 0.0;
         for p in &self.recent {
             let d = if self.planar {
@@ -178,8 +193,7 @@ impl SphereFit {
             };
             sum += (d - radius).powi(2);
         }
-        let rms = (sum / self.recent.len().max(1) as f64).sqrt();
-        Some(ReconstructedObstacle { id, center, radius, n_points: self.n_points, rms_residual: rms })
+        (sum / self.recent.len().max(1) as f64).sqrt()
     }
 }
 
@@ -200,6 +214,29 @@ fn well_conditioned_solve<const D: usize>(
     m.cholesky().map(|c| c.solve(v))
 }
 
+/// [`well_conditioned_solve`] without the eigen-decomposition where a cheap bound decides
+/// the test: with the Cholesky factor L of m, λ_min ≥ 1 / ‖L⁻¹‖_F² and λ_max ≤ tr m, so
+/// a bound on λ_min / λ_max above 1e-8 (four orders above the test's 1e-12, far beyond
+/// the eigenvalues' rounding of about 1e-15 λ_max) means the test passes; the solve is
+/// then the same Cholesky solve. Anything else takes the eigenvalues (`eigen`), as
+/// [`SphereFit::solve`] always did.
+fn conditioned_solve<const D: usize>(
+    m: &SMatrix<f64, D, D>,
+    v: &SVector<f64, D>,
+    eigen: impl FnOnce() -> Option<SVector<f64, D>>,
+) -> Option<SVector<f64, D>> {
+    let trace = m.trace();
+    if let Some(c) = m.clone().cholesky() {
+        if let Some(inv) = c.l().try_inverse() {
+            let bound = 1.0 / (inv.norm_squared() * trace);
+            if bound.is_finite() && bound > 1e-8 {
+                return Some(c.solve(v));
+            }
+        }
+    }
+    eigen()
+}
+
 /// One obstacle within an agent's reach, prepared for its rays.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct RayTarget {
@@ -212,12 +249,28 @@ pub(super) struct RayTarget {
 }
 
 /// What an agent knows of one obstacle its rays have hit: the running fit and its last
-/// reconstruction (`None` until the points define a sphere).
+/// solution (centre, radius; `None` until the points define a sphere). The residual of
+/// the reconstruction is computed when a view asks for it (`World::local_view_into`): it
+/// reads every kept point, and the fit changes only in a scan, so it is the value a
+/// computation at the scan would give.
 #[derive(Clone, Debug)]
 pub(super) struct Known {
     pub obstacle: usize,
     pub fit: SphereFit,
-    pub reconstructed: Option<ReconstructedObstacle>,
+    pub solved: Option<([f64; 3], f64)>,
+}
+
+impl Known {
+    /// The reconstruction as views report it; with `residual` false its RMS residual is
+    /// left out (NaN).
+    pub fn reconstruction(&self, residual: bool) -> Option<ReconstructedObstacle> {
+        let (center, radius) = self.solved?;
+        Some(if residual {
+            self.fit.reconstruction(self.obstacle, center, radius)
+        } else {
+            ReconstructedObstacle { id: self.obstacle, center, radius, n_points: self.fit.n_points, rms_residual: f64::NAN }
+        })
+    }
 }
 
 /// Agent i's entry for obstacle l in its list sorted by obstacle, created empty on the
@@ -227,7 +280,7 @@ fn known_entry<'a>(known: &'a mut Vec<Known>, l: usize, planar: bool, capacity: 
     let at = match known.binary_search_by_key(&l, |k| k.obstacle) {
         Ok(at) => at,
         Err(at) => {
-            known.insert(at, Known { obstacle: l, fit: SphereFit::new(planar, capacity), reconstructed: None });
+            known.insert(at, Known { obstacle: l, fit: SphereFit::new(planar, capacity), solved: None });
             at
         }
     };
@@ -299,7 +352,7 @@ impl World {
             // refresh the fits that got points (fits are cumulative: the others keep theirs)
             for t in self.ray_targets.iter().filter(|t| t.hit) {
                 let entry = known_entry(known, t.obstacle, planar, cap);
-                entry.reconstructed = entry.fit.reconstruct(t.obstacle);
+                entry.solved = entry.fit.solve();
             }
         }
     }
@@ -358,6 +411,70 @@ mod tests {
             hits += got.is_some() as usize;
         }
         assert!(hits > 50_000, "{hits}");
+    }
+
+    /// The cheap conditioning bound never changes a fit's outcome: on well-spread,
+    /// nearly collinear, nearly coplanar and repeated points, `solve` gives the bits the
+    /// eigenvalue test gives.
+    #[test]
+    fn the_conditioning_bound_gives_the_eigenvalue_tests_results() {
+        let mut rng = Rng::new(5);
+        let (mut some, mut none) = (0, 0);
+        for k in 0..20_000 {
+            let planar = k % 2 == 0;
+            let mut fit = SphereFit::new(planar, 16);
+            let flat = [1.0, 1e-3, 1e-6, 1e-9, 0.0][k % 5];
+            let c = [rng.range(-5.0, 5.0), rng.range(-5.0, 5.0), rng.range(-5.0, 5.0)];
+            let r = rng.range(0.05, 3.0);
+            for _ in 0..(2 + k % 9) {
+                let a = rng.range(0.0, 0.3 + 6.0 * flat);
+                let b = rng.range(-1.0, 1.0) * flat;
+                fit.add([c[0] + r * a.cos() * b.cos(), c[1] + r * a.sin() * b.cos(), c[2] + r * b.sin()]);
+            }
+            let reference = if planar {
+                if fit.n_points < 3 {
+                    None
+                } else {
+                    let idx = [0usize, 1, 3];
+                    let m = Matrix3::from_fn(|i, j| fit.ata[(idx[i], idx[j])]);
+                    let v = Vector3::new(fit.atb[0], fit.atb[1], fit.atb[3]);
+                    SymmetricEigen::try_new(m, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)
+                        .and_then(|e| well_conditioned_solve(&m, &v, e.eigenvalues.as_slice()))
+                        .map(|s| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+                }
+            } else if fit.n_points < 4 {
+                None
+            } else {
+                SymmetricEigen::try_new(fit.ata, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)
+                    .and_then(|e| well_conditioned_solve(&fit.ata, &fit.atb, e.eigenvalues.as_slice()))
+                    .map(|s| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            };
+            let got = if planar {
+                if fit.n_points < 3 {
+                    None
+                } else {
+                    let idx = [0usize, 1, 3];
+                    let m = Matrix3::from_fn(|i, j| fit.ata[(idx[i], idx[j])]);
+                    let v = Vector3::new(fit.atb[0], fit.atb[1], fit.atb[3]);
+                    conditioned_solve(&m, &v, || {
+                        let e = SymmetricEigen::try_new(m, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)?;
+                        well_conditioned_solve(&m, &v, e.eigenvalues.as_slice())
+                    })
+                    .map(|s| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+                }
+            } else if fit.n_points < 4 {
+                None
+            } else {
+                conditioned_solve(&fit.ata, &fit.atb, || {
+                    let e = SymmetricEigen::try_new(fit.ata, f64::EPSILON, MAX_DECOMPOSITION_ITERATIONS)?;
+                    well_conditioned_solve(&fit.ata, &fit.atb, e.eigenvalues.as_slice())
+                })
+                .map(|s| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            };
+            assert_eq!(got, reference, "case {k}");
+            if got.is_some() { some += 1 } else { none += 1 }
+        }
+        assert!(some > 2000 && none > 2000, "{some} {none}");
     }
 
     #[test]

@@ -195,6 +195,17 @@ impl World {
 
     /// [`World::local_view`] written into `view`, reusing its buffers.
     pub fn local_view_into(&self, i: usize, view: &mut LocalView) {
+        self.view_into(i, view, true);
+    }
+
+    /// [`World::local_view_into`] with each obstacle's `rms_residual` left out (NaN): for
+    /// readers that use the reconstructions' centres and radii only (the RL observation),
+    /// since the residual reads every kept point of every fit.
+    pub fn local_view_without_residuals_into(&self, i: usize, view: &mut LocalView) {
+        self.view_into(i, view, false);
+    }
+
+    fn view_into(&self, i: usize, view: &mut LocalView, residuals: bool) {
         let neighbours = &self.scenario.neighbours[i];
         let p_i = self.positions[i];
         // candidates j in index order: every agent, or (large worlds) those in the 27
@@ -209,7 +220,7 @@ impl World {
         }
         let all = key.is_none();
         let candidates = (0..if all { self.n_agents() } else { near.len() }).map(|k| if all { k } else { near[k] });
-        view.fill(&self.scenario, i, self, candidates, self.known[i].iter().filter_map(|k| k.reconstructed.clone()));
+        view.fill(&self.scenario, i, self, candidates, self.known[i].iter().filter_map(|k| k.reconstruction(residuals)));
     }
 
     /// Rebuild the agent grid (large worlds only) after the positions changed.
