@@ -2,8 +2,9 @@
 //! neighbourhood queries that make the exact margins of large worlds, their sensing and
 //! their local views cost O(N) per substep instead of O(N²).
 //!
-//! Cells are cubes of width `cell`, keyed by `floor(x / cell)` per axis; a hash map from
-//! the occupied cells to their ranges in one array of item indices. Each cell's items are
+//! Cells are cubes of width `cell`, keyed by `floor(x / cell)` per axis; an array over the
+//! occupied keys' bounding box (or, when that box is sparse, a hash map) gives each cell's
+//! range in one array of item indices. Each cell's items are
 //! in increasing index order, so every query visits items in an order that depends on the
 //! data only (the map is looked up, never iterated: no hash order reaches a result).
 //!
@@ -64,21 +65,34 @@ impl Hasher for KeyHasher {
 }
 
 /// The grid: occupied cells and their items, rebuilt in O(N) by [`Grid::build`].
+///
+/// Cells are indexed densely (an array over the occupied keys' bounding box) when that
+/// box holds at most [`DENSE_CELLS_PER_POINT`] cells per point, as a swarm's does, and
+/// through a hash map otherwise (a few points far out).
 #[derive(Clone, Debug, Default)]
 pub struct Grid {
     cell: f64,
     usable: bool,
-    /// Occupied cell → its index in `starts`.
+    dense: bool,
+    /// Hash mode: occupied cell → its index in `starts`.
     cells: HashMap<Key, u32, BuildHasherDefault<KeyHasher>>,
-    /// `items[starts[c]..starts[c + 1]]`: cell c's items, increasing.
+    /// Dense mode: the bounding box's extent per axis.
+    dims: [i64; 3],
+    /// `items[starts[c]..starts[c + 1]]`: cell c's items, increasing (c: the hash map's
+    /// cell index, or the box's linear index).
     starts: Vec<u32>,
     items: Vec<u32>,
-    /// Each point's cell index (scratch of the build).
+    occupied: usize,
+    /// Each point's key and cell index (scratch of the build).
+    keys: Vec<Key>,
     cell_of: Vec<u32>,
     /// Occupied key bounds (inclusive).
     lo: [i64; 3],
     hi: [i64; 3],
 }
+
+/// Largest bounding box of the dense mode, in cells per point (plus a fixed 4096).
+pub const DENSE_CELLS_PER_POINT: usize = 8;
 
 impl Grid {
     /// Rebuild over `points` with cells of width `cell` (> 0), reusing the buffers.
@@ -87,7 +101,9 @@ impl Grid {
         self.cells.clear();
         self.starts.clear();
         self.items.clear();
+        self.keys.clear();
         self.cell_of.clear();
+        self.occupied = 0;
         self.lo = [i64::MAX; 3];
         self.hi = [i64::MIN; 3];
         self.usable = cell > 0.0 && cell.is_finite();
@@ -95,22 +111,41 @@ impl Grid {
             return;
         }
         let n = points.len();
-        // pass 1: cell of each point, cells numbered in order of first occurrence
-        let mut counts: Vec<u32> = std::mem::take(&mut self.starts);
         for p in points {
             let Some(key) = self.key(p) else {
                 self.usable = false;
-                self.starts = counts;
                 return;
             };
             for a in 0..3 {
                 self.lo[a] = self.lo[a].min(key.0[a]);
                 self.hi[a] = self.hi[a].max(key.0[a]);
             }
-            let next = self.cells.len() as u32;
-            let c = *self.cells.entry(key).or_insert(next);
-            if c == next {
-                counts.push(0);
+            self.keys.push(key);
+        }
+        let dims = [0, 1, 2].map(|a| if n == 0 { 0 } else { self.hi[a] - self.lo[a] + 1 });
+        let volume = dims.iter().try_fold(1u64, |v, &d| v.checked_mul(d.max(0) as u64));
+        self.dense = volume.is_some_and(|v| v <= (DENSE_CELLS_PER_POINT * n + 4096) as u64);
+        self.dims = dims;
+        // pass 1: cell of each point (dense: the linear index; hash: numbered in order of
+        // first occurrence) and the counts
+        let mut counts: Vec<u32> = std::mem::take(&mut self.starts);
+        if self.dense {
+            counts.resize(volume.unwrap_or(0) as usize, 0);
+        }
+        for k in 0..self.keys.len() {
+            let key = self.keys[k];
+            let c = if self.dense {
+                self.linear(key) as u32
+            } else {
+                let next = self.cells.len() as u32;
+                let c = *self.cells.entry(key).or_insert(next);
+                if c == next {
+                    counts.push(0);
+                }
+                c
+            };
+            if counts[c as usize] == 0 {
+                self.occupied += 1;
             }
             counts[c as usize] += 1;
             self.cell_of.push(c);
@@ -124,13 +159,24 @@ impl Grid {
         }
         counts.push(acc);
         self.items.resize(n, 0);
-        let mut fill = counts.clone();
         for (i, &c) in self.cell_of.iter().enumerate() {
-            let slot = &mut fill[c as usize];
+            let slot = &mut counts[c as usize];
             self.items[*slot as usize] = i as u32;
             *slot += 1;
         }
+        // the fill advanced each start to the next cell's: shift back by one cell
+        for c in (1..counts.len()).rev() {
+            counts[c] = counts[c - 1];
+        }
+        counts[0] = 0;
         self.starts = counts;
+    }
+
+    /// A key's linear index in the dense box (the key inside the bounds).
+    #[inline]
+    fn linear(&self, key: Key) -> usize {
+        let [x, y, z] = [0, 1, 2].map(|a| key.0[a] - self.lo[a]);
+        ((x * self.dims[1] + y) * self.dims[2] + z) as usize
     }
 
     /// False when some point was too far out for the cell width (see the module doc) or
@@ -156,10 +202,18 @@ impl Grid {
     /// The items of one cell (empty when it is not occupied).
     #[inline]
     pub fn items(&self, key: Key) -> &[u32] {
-        match self.cells.get(&key) {
-            Some(&c) => &self.items[self.starts[c as usize] as usize..self.starts[c as usize + 1] as usize],
-            None => &[],
-        }
+        let c = if self.dense {
+            if (0..3).any(|a| key.0[a] < self.lo[a] || key.0[a] > self.hi[a]) {
+                return &[];
+            }
+            self.linear(key)
+        } else {
+            match self.cells.get(&key) {
+                Some(&c) => c as usize,
+                None => return &[],
+            }
+        };
+        &self.items[self.starts[c] as usize..self.starts[c + 1] as usize]
     }
 
     /// Calls `f` with the items of every occupied cell whose key differs from `c` by at
@@ -179,7 +233,8 @@ impl Grid {
     }
 
     /// Calls `f` with the items of every occupied cell at Chebyshev key distance exactly
-    /// `k` from `c`, cell by cell; returns the number of cell positions looked up.
+    /// `k` from `c`, cell by cell; returns the work done (cell positions looked up and
+    /// columns passed).
     pub fn for_each_in_shell(&self, c: Key, k: i64, mut f: impl FnMut(&[u32])) -> usize {
         let range = |a: usize| ((self.lo[a] - c.0[a]).max(-k), (self.hi[a] - c.0[a]).min(k));
         let (rx, ry, rz) = (range(0), range(1), range(2));
@@ -187,6 +242,7 @@ impl Grid {
         for dx in rx.0..=rx.1 {
             for dy in ry.0..=ry.1 {
                 let edge = dx.abs() == k || dy.abs() == k;
+                looked += 1;
                 let mut dz = rz.0;
                 while dz <= rz.1 {
                     if edge || dz.abs() == k {
@@ -252,7 +308,7 @@ impl Grid {
 
     /// Number of occupied cells.
     pub fn occupied(&self) -> usize {
-        self.cells.len()
+        self.occupied
     }
 
     /// A lower bound on the distance between a point in cell c and any point in a cell at
@@ -275,7 +331,13 @@ mod tests {
             (0..400).map(|_| [rng.range(-9.0, 9.0), rng.range(-9.0, 9.0), rng.range(-2.0, 2.0)]).collect();
         let mut g = Grid::default();
         g.build(pts.iter().copied(), 1.3);
-        assert!(g.usable());
+        assert!(g.usable() && g.dense);
+        let mut far = pts.clone();
+        far.push([300.0, 0.0, 0.0]); // a sparse box: the hash map
+        let mut h = Grid::default();
+        h.build(far.iter().copied(), 1.3);
+        assert!(h.usable() && !h.dense);
+        for (g, pts) in [(&g, &pts), (&h, &far)] {
         let c = g.key([0.2, -0.7, 0.1]).unwrap();
         let mut seen = vec![0u32; pts.len()];
         let mut k = 0;
@@ -295,6 +357,7 @@ mod tests {
             k += 1;
         }
         assert!(seen.iter().all(|&s| s == 1), "every item exactly once");
+        }
     }
 
     /// Points exactly `reach` apart, at cell edges, are in adjacent cells.
