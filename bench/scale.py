@@ -180,7 +180,9 @@ def main() -> None:
     results: dict[str, list[dict]] = {}
     for model in args.models.split(","):
         print(f"\n## {model}: lattice swarm, h 0.1 s, 2 substeps, 12 rays")
-        print(f"{'N':>6s} {'obst':>5s} {'build s':>8s} {'world ms':>10s} {'task ms':>10s} {'world us/ag':>12s} {'task us/ag':>11s}")
+        print(
+            f"{'N':>6s} {'obst':>5s} {'build s':>8s} {'world ms':>10s} {'task ms':>10s} {'world us/ag':>12s} {'task us/ag':>11s}"
+        )
         rows = []
         for n in (s for s in SIZES if s <= args.max_n):
             r = measure(n, model, steps_for(n, args.quick))

@@ -9,9 +9,10 @@ Prints agent-steps per second of
   2. swarmpc.VectorEnv with 1024 envs against VMAS's `navigation` scenario on CPU with 1024
      envs: same N (4, VMAS's default), control period 0.1 s, 2 physics substeps, 12 lidar
      rays, no obstacles (VMAS's navigation has none);
-and the ratio swarmpc / peer, then a scaling table of the cost of one world step for
-N = 3, 10, 100, 1000 agents, split into the world (plant integration, exact margins,
-contacts, sensing) and the task (observations + rewards).
+and the ratio swarmpc / peer (with the memory per world of the VectorEnv), then a scaling
+table of the cost of one world step for N = 3, 10, 100, 1000 agents, split into the world
+(plant integration, exact margins, contacts, sensing) and the task (observations +
+rewards); bench/scale.py measures N up to 10,000.
 
 A peer that is not installed is reported as such (install the `bench` extra: mpe2, vmas);
 no number is ever made up. This is a benchmark, not a test.
@@ -126,7 +127,19 @@ def mpe2_parallel(n: int, max_cycles: int):
     return lambda: simple_spread.parallel_env(N=n, max_cycles=max_cycles, continuous_actions=True)
 
 
-def bench_vector(cfg, num_envs: int, steps: int, min_time: float) -> float:
+def rss_bytes() -> int | None:
+    """Resident set size of this process (Linux /proc), None elsewhere."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError):
+        return None
+
+
+def bench_vector(cfg, num_envs: int, steps: int, min_time: float) -> tuple[float, float | None]:
+    """(agent-steps/s, bytes per world): the memory is the growth of the resident set from
+    before the VectorEnv's construction to after the timed steps, divided by num_envs."""
+    before = rss_bytes()
     venv = swarmpc.VectorEnv(cfg, num_envs=num_envs, seed=0, max_cycles=100)
     venv.reset()
     rng = np.random.default_rng(0)
@@ -138,7 +151,15 @@ def bench_vector(cfg, num_envs: int, steps: int, min_time: float) -> float:
             venv.step(a)
         return len(plan) * n
 
-    return timed(run, min_time)[0]
+    rate = timed(run, min_time)[0]
+    after = rss_bytes()
+    plan_bytes = sum(a.nbytes for a in plan)
+    per_world = (after - before - plan_bytes) / num_envs if before is not None and after is not None else None
+    return rate, per_world
+
+
+def kib(x: float | None) -> str:
+    return "n/a" if x is None else f"{x / 1024:.1f} KiB"
 
 
 def bench_vmas(n_agents: int, num_envs: int, steps: int, min_time: float, threads: int) -> float:
@@ -213,8 +234,8 @@ def step_time(cfg: dict, steps: int, observe_only: bool = False) -> float:
 
 def breakdown(n: int, steps: int) -> dict:
     """Where a step's time goes, by difference: one physics substep (plant integration +
-    the exact all-pairs margins, O(N^2)), the observations (local views, O(N) per agent), and the
-    rest (fixed per control step: rewards, report, conversion)."""
+    the exact margins), the observations (local views), and the rest (fixed per control
+    step: rewards, report, conversion)."""
     total = step_time(grid_scenario(n, 2, 12), steps)
     one_sub = step_time(grid_scenario(n, 1, 12), steps)
     obs = step_time(grid_scenario(n, 2, 12), steps, observe_only=True)
@@ -265,13 +286,13 @@ def main() -> None:
     print(f"\n## 2. batched, {args.num_envs} envs, N=4, h 0.1 s, 2 substeps, 12 rays, no obstacles, agent-steps/s")
     nav4 = light(swarmpc.scenarios.random_scenario(4, 0, seed=0, model="unicycle"))
     b_steps = 10 if args.quick else 30
-    ours = bench_vector(nav4, args.num_envs, b_steps, t_min)
-    print(f"{'swarmpc.VectorEnv (rayon, all cores)':44s} {ours:12.0f}")
+    ours, mem = bench_vector(nav4, args.num_envs, b_steps, t_min)
+    print(f"{'swarmpc.VectorEnv (rayon, all cores)':44s} {ours:12.0f}   memory per world {kib(mem)}")
     # swarmpc's rays sense obstacles only and are skipped when none is within reach, while
     # VMAS's lidar senses agents: the same with 2 obstacles, so that rays do work.
     nav4o = light(swarmpc.scenarios.random_scenario(4, 2, seed=0, model="unicycle"))
-    ours_o = bench_vector(nav4o, args.num_envs, b_steps, t_min)
-    print(f"{'swarmpc.VectorEnv, 2 obstacles (rays cast)':44s} {ours_o:12.0f}")
+    ours_o, mem_o = bench_vector(nav4o, args.num_envs, b_steps, t_min)
+    print(f"{'swarmpc.VectorEnv, 2 obstacles (rays cast)':44s} {ours_o:12.0f}   memory per world {kib(mem_o)}")
     peer = None
     if peers["vmas"]:
         # torch's OpenMP threads spin at barriers: on a loaded machine one thread can beat
@@ -282,8 +303,8 @@ def main() -> None:
             peer = max(peer or 0.0, rate)
     else:
         print(f"{'VMAS navigation':44s} {'n/a':>12s}")
-    print(f"{'ratio swarmpc / best VMAS':44s} {ratio(ours, peer):>12s}")
-    print(f"{'ratio swarmpc (2 obstacles) / best VMAS':44s} {ratio(ours_o, peer):>12s}")
+    print(f"{'ratio swarmpc / best VMAS':44s} {ratio(ours, peer):>12s}   (target >= 8x)")
+    print(f"{'ratio swarmpc (2 obstacles) / best VMAS':44s} {ratio(ours_o, peer):>12s}   (target >= 5x)")
 
     print("\n## 3. scaling: one world step (grid of unicycles, 2 substeps, 12 rays)")
     print(f"{'N':>6s} {'world ms':>10s} {'world+task ms':>14s} {'us/agent-step':>14s}")

@@ -59,7 +59,13 @@ impl Twin {
         for kind in KINDS {
             for i in 0..pos.len() {
                 let (x, y) = (a.get(kind, i), b.get(kind, i));
-                assert_eq!(x.to_bits(), y.to_bits(), "{} of agent {i} at substep {}: {x} vs {y}", kind.name(), self.substeps);
+                assert_eq!(
+                    x.to_bits(),
+                    y.to_bits(),
+                    "{} of agent {i} at substep {}: {x} vs {y}",
+                    kind.name(),
+                    self.substeps
+                );
             }
         }
         assert_eq!(ca, cn, "close pairs");
@@ -71,7 +77,8 @@ impl Twin {
                 self.within[i * n + j] |= dist(pos[i], pos[j]) <= reach.collision;
             }
             for (l, (c, r)) in s.obstacles.iter().enumerate() {
-                self.obstacle_within[i * s.obstacles.len() + l] |= dist(pos[i], *c) - (s.radii[i] + r) <= reach.obstacle;
+                self.obstacle_within[i * s.obstacles.len() + l] |=
+                    dist(pos[i], *c) - (s.radii[i] + r) <= reach.obstacle;
             }
         }
     }
@@ -100,8 +107,9 @@ impl Twin {
 fn random_swarm(n: usize, seed: u64, spread: f64) -> (SafetySpec, Vec<[f64; 3]>, Rng) {
     let mut rng = Rng::new(seed);
     let radii: Vec<f64> = (0..n).map(|_| rng.range(0.1, 0.5)).collect();
-    let mut obstacles: Vec<_> =
-        (0..n / 10 + 2).map(|_| ([rng.range(-spread, spread), rng.range(-spread, spread), 0.0], rng.range(0.2, 1.5))).collect();
+    let mut obstacles: Vec<_> = (0..n / 10 + 2)
+        .map(|_| ([rng.range(-spread, spread), rng.range(-spread, spread), 0.0], rng.range(0.2, 1.5)))
+        .collect();
     obstacles.push(([0.0, 0.0, 0.0], 12.0)); // larger than every detection range
     let pos = (0..n)
         .map(|k| {

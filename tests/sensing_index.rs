@@ -41,7 +41,9 @@ fn scenario(model: &str, seed: u64) -> Scenario {
         let r = if obstacles.len() % 11 == 0 { 3.1 } else { rng.range(0.1, 0.6) };
         let clear = (0..10).all(|k| {
             let (x, y) = ((k % 5) as f64 * 3.0 - 6.0, (k / 5) as f64 * 3.0 - 1.5);
-            [x, x + 1.0].iter().all(|&x| ((c[0] - x).powi(2) + (c[1] - y).powi(2) + c[2] * c[2]).sqrt() > r + 0.3 + 0.05)
+            [x, x + 1.0]
+                .iter()
+                .all(|&x| ((c[0] - x).powi(2) + (c[1] - y).powi(2) + c[2] * c[2]).sqrt() > r + 0.3 + 0.05)
         });
         if clear {
             obstacles.push(serde_json::json!({"center": c, "radius": r}));
@@ -85,7 +87,8 @@ fn sensed_points_equal_the_all_obstacles_parry_scan() {
         let directions = if planar { ring_directions(rays) } else { fibonacci_directions(rays) };
         let mut world = World::new(s.clone());
         let (n, l, m) = (world.n_agents(), s.obstacles.len(), world.n_input());
-        let mut fits: Vec<Vec<SphereFit>> = (0..n).map(|_| (0..l).map(|_| SphereFit::new(planar, 64)).collect()).collect();
+        let mut fits: Vec<Vec<SphereFit>> =
+            (0..n).map(|_| (0..l).map(|_| SphereFit::new(planar, 64)).collect()).collect();
         let mut rng = Rng::new(seed + 10);
         let mut hits = 0;
         for step in 0..40 {
@@ -97,8 +100,11 @@ fn sensed_points_equal_the_all_obstacles_parry_scan() {
                 let want = reference_scan(&s, &directions, i, world.positions()[i]);
                 let got = world.sensed_points(i);
                 let bits = |q: &[f64; 3]| q.map(f64::to_bits);
-                assert_eq!(got.iter().map(bits).collect::<Vec<_>>(), want.iter().map(|x| bits(&x.1)).collect::<Vec<_>>(),
-                    "{model}: agent {i} at step {step}");
+                assert_eq!(
+                    got.iter().map(bits).collect::<Vec<_>>(),
+                    want.iter().map(|x| bits(&x.1)).collect::<Vec<_>>(),
+                    "{model}: agent {i} at step {step}"
+                );
                 hits += want.len();
                 for (o, q) in &want {
                     fits[i][*o].add(*q);

@@ -187,7 +187,11 @@ impl super::Scenario {
             let d = crate::geometry::sub(q, p);
             let dd = crate::geometry::dot(d, d);
             for o in &self.obstacles {
-                let t = if dd > 0.0 { (crate::geometry::dot(crate::geometry::sub(o.center, p), d) / dd).clamp(0.0, 1.0) } else { 0.0 };
+                let t = if dd > 0.0 {
+                    (crate::geometry::dot(crate::geometry::sub(o.center, p), d) / dd).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
                 let x = crate::geometry::add(p, crate::geometry::scale(d, t));
                 count += (crate::geometry::dist(x, o.center) - o.radius < a.detection_range) as usize;
             }
@@ -211,7 +215,8 @@ pub fn world_memory(
     rays: usize,
     max_points: usize,
 ) -> (f64, &'static str) {
-    let (n, l, sensed, rays, pts) = (n_agents as f64, n_obstacles as f64, sensed as f64, rays as f64, max_points as f64);
+    let (n, l, sensed, rays, pts) =
+        (n_agents as f64, n_obstacles as f64, sensed as f64, rays as f64, max_points as f64);
     let pairs = if n_agents <= ALL_PAIRS_MAX_AGENTS {
         // the minima and the per-pair contact bookkeeping, and every obstacle pair's statistics
         8.0 * n * (n - 1.0) / 2.0 * 3.0 + 72.0 * n * l

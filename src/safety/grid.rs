@@ -277,7 +277,14 @@ impl Grid {
     /// searched outwards until no farther item can go below the minimum; when that
     /// would look up more cells than the grid holds, every item is evaluated instead
     /// (items `0..n_items`). `margin` may be called for an item more than once.
-    pub fn min_over_all(&self, c: Key, pad: f64, n_items: usize, mut best: f64, mut margin: impl FnMut(u32) -> f64) -> f64 {
+    pub fn min_over_all(
+        &self,
+        c: Key,
+        pad: f64,
+        n_items: usize,
+        mut best: f64,
+        mut margin: impl FnMut(u32) -> f64,
+    ) -> f64 {
         let budget = 2 * self.occupied() + 64;
         let mut looked = 0;
         let mut k = self.first_shell(c);
@@ -338,25 +345,25 @@ mod tests {
         h.build(far.iter().copied(), 1.3);
         assert!(h.usable() && !h.dense);
         for (g, pts) in [(&g, &pts), (&h, &far)] {
-        let c = g.key([0.2, -0.7, 0.1]).unwrap();
-        let mut seen = vec![0u32; pts.len()];
-        let mut k = 0;
-        loop {
-            g.for_each_in_shell(c, k, |items| {
-            assert!(items.windows(2).all(|w| w[0] < w[1]));
-            for &i in items {
-                seen[i as usize] += 1;
-                let key = g.key(pts[i as usize]).unwrap();
-                let cheb = (0..3).map(|a| (key.0[a] - c.0[a]).abs()).max().unwrap();
-                assert_eq!(cheb, k, "item {i} in shell {k}");
+            let c = g.key([0.2, -0.7, 0.1]).unwrap();
+            let mut seen = vec![0u32; pts.len()];
+            let mut k = 0;
+            loop {
+                g.for_each_in_shell(c, k, |items| {
+                    assert!(items.windows(2).all(|w| w[0] < w[1]));
+                    for &i in items {
+                        seen[i as usize] += 1;
+                        let key = g.key(pts[i as usize]).unwrap();
+                        let cheb = (0..3).map(|a| (key.0[a] - c.0[a]).abs()).max().unwrap();
+                        assert_eq!(cheb, k, "item {i} in shell {k}");
+                    }
+                });
+                if g.covers(c, k) {
+                    break;
+                }
+                k += 1;
             }
-            });
-            if g.covers(c, k) {
-                break;
-            }
-            k += 1;
-        }
-        assert!(seen.iter().all(|&s| s == 1), "every item exactly once");
+            assert!(seen.iter().all(|&s| s == 1), "every item exactly once");
         }
     }
 

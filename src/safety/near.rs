@@ -74,10 +74,15 @@ impl Near {
         let r_cut = obstacle_reach;
         let (mut small, mut big) = (Vec::new(), Vec::new());
         for (l, (_, r)) in spec.obstacles.iter().enumerate() {
-            if *r <= r_cut { small.push(l as u32) } else { big.push(l as u32) }
+            if *r <= r_cut {
+                small.push(l as u32)
+            } else {
+                big.push(l as u32)
+            }
         }
         let mut obstacles = Grid::default();
-        obstacles.build(small.iter().map(|&l| spec.obstacles[l as usize].0), cell_for_reach(obstacle_reach + r_max + r_cut));
+        obstacles
+            .build(small.iter().map(|&l| spec.obstacles[l as usize].0), cell_for_reach(obstacle_reach + r_max + r_cut));
         if !obstacles.usable() {
             // cannot happen for validated scenarios; every obstacle is then checked directly
             big = (0..spec.obstacles.len() as u32).collect();
@@ -178,7 +183,8 @@ impl Near {
             if c[i] <= bound {
                 continue;
             }
-            let margin = |j: u32| if j as usize == i { f64::INFINITY } else { pair_margin(positions, radii, i, j as usize) };
+            let margin =
+                |j: u32| if j as usize == i { f64::INFINITY } else { pair_margin(positions, radii, i, j as usize) };
             c[i] = match self.keys[i] {
                 Some(key) => self.agents.min_over_all(key, radii[i] + self.r_max, n, c[i], margin),
                 None => (0..n as u32).map(margin).fold(c[i], f64::min),
@@ -218,14 +224,17 @@ impl Near {
             };
             let key = if small.is_empty() { None } else { grid.key(p) };
             match key {
-                Some(key) => grid.for_each_adjacent(key, |items| items.iter().for_each(|&s| visit(small[s as usize] as usize))),
+                Some(key) => {
+                    grid.for_each_adjacent(key, |items| items.iter().for_each(|&s| visit(small[s as usize] as usize)))
+                }
                 None => small.iter().for_each(|&l| visit(l as usize)),
             }
             big.iter().for_each(|&l| visit(l as usize));
             if best > reach {
                 if let Some(key) = key {
                     // no obstacle within reach: the nearest one through the shells
-                    best = grid.min_over_all(key, r_i + *r_cut, small.len(), best, |s| margin(small[s as usize] as usize));
+                    best =
+                        grid.min_over_all(key, r_i + *r_cut, small.len(), best, |s| margin(small[s as usize] as usize));
                 }
             }
             o[i] = best;

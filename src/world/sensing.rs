@@ -33,7 +33,11 @@ impl ObstacleIndex {
     pub fn new(obstacles: &[Obstacle], reach: f64) -> ObstacleIndex {
         let (mut small, mut big) = (Vec::new(), Vec::new());
         for (l, o) in obstacles.iter().enumerate() {
-            if o.radius <= reach { small.push(l as u32) } else { big.push(l as u32) }
+            if o.radius <= reach {
+                small.push(l as u32)
+            } else {
+                big.push(l as u32)
+            }
         }
         let mut grid = Grid::default();
         grid.build(small.iter().map(|&l| obstacles[l as usize].center), cell_for_reach(2.0 * reach));
@@ -49,7 +53,9 @@ impl ObstacleIndex {
     pub fn candidates(&self, p: [f64; 3], n_obstacles: usize, out: &mut Vec<u32>) {
         out.clear();
         match self.grid.key(p).filter(|_| !self.small.is_empty()) {
-            Some(key) => self.grid.for_each_adjacent(key, |items| out.extend(items.iter().map(|&s| self.small[s as usize]))),
+            Some(key) => {
+                self.grid.for_each_adjacent(key, |items| out.extend(items.iter().map(|&s| self.small[s as usize])))
+            }
             None if self.small.is_empty() => {}
             None => out.extend((0..n_obstacles as u32).filter(|l| self.big.binary_search(l).is_err())),
         }
@@ -179,7 +185,13 @@ impl SphereFit {
     /// The reconstruction for a solved (centre, radius) of this fit: the RMS residual
     /// over the kept points.
     pub fn reconstruction(&self, id: usize, center: [f64; 3], radius: f64) -> ReconstructedObstacle {
-        ReconstructedObstacle { id, center, radius, n_points: self.n_points, rms_residual: self.rms_residual(center, radius) }
+        ReconstructedObstacle {
+            id,
+            center,
+            radius,
+            n_points: self.n_points,
+            rms_residual: self.rms_residual(center, radius),
+        }
     }
 
     /// RMS distance of the kept points to the sphere (circle) (centre, radius).
@@ -268,7 +280,13 @@ impl Known {
         Some(if residual {
             self.fit.reconstruction(self.obstacle, center, radius)
         } else {
-            ReconstructedObstacle { id: self.obstacle, center, radius, n_points: self.fit.n_points, rms_residual: f64::NAN }
+            ReconstructedObstacle {
+                id: self.obstacle,
+                center,
+                radius,
+                n_points: self.fit.n_points,
+                rms_residual: f64::NAN,
+            }
         })
     }
 }
@@ -472,7 +490,11 @@ mod tests {
                 .map(|s| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
             };
             assert_eq!(got, reference, "case {k}");
-            if got.is_some() { some += 1 } else { none += 1 }
+            if got.is_some() {
+                some += 1
+            } else {
+                none += 1
+            }
         }
         assert!(some > 2000 && none > 2000, "{some} {none}");
     }

@@ -220,7 +220,13 @@ impl World {
         }
         let all = key.is_none();
         let candidates = (0..if all { self.n_agents() } else { near.len() }).map(|k| if all { k } else { near[k] });
-        view.fill(&self.scenario, i, self, candidates, self.known[i].iter().filter_map(|k| k.reconstruction(residuals)));
+        view.fill(
+            &self.scenario,
+            i,
+            self,
+            candidates,
+            self.known[i].iter().filter_map(|k| k.reconstruction(residuals)),
+        );
     }
 
     /// Rebuild the agent grid (large worlds only) after the positions changed.
