@@ -110,6 +110,11 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
         check(r, join(&index("obstacles", l), "radius"), o.radius, &limits::RADIUS);
         check_each(r, &join(&index("obstacles", l), "center"), &o.center, &limits::COORDINATE);
     }
+    if s.agents.len() > limits::MAX_AGENTS {
+        // before the estimates and the pairwise checks, which grow with N·L and N²
+        r.err("agents", format!("must contain at most {} agents, got {}", limits::MAX_AGENTS, s.agents.len()));
+        return;
+    }
     check_memory(r, s);
     if s.agents.is_empty() {
         r.err("agents", "must contain at least 2 agents (the paper's N >= 2), got 0");
@@ -121,9 +126,10 @@ pub(super) fn validate(r: &mut Reader, s: &Scenario) {
     let model0 = s.agents[0].dynamics.as_dyn().name();
     check_disturbance(r, "disturbance", &s.disturbance, s.agents[0].dynamics.as_dyn().disturbance_dim(), model0);
 
-    // Names unique.
+    // Names unique (a set: N can be 10⁴).
+    let mut seen = std::collections::BTreeSet::new();
     for (i, a) in s.agents.iter().enumerate() {
-        if s.agents[..i].iter().any(|b| b.name == a.name) {
+        if !seen.insert(a.name.as_str()) {
             r.err(join(&index("agents", i), "name"), format!("`{}` is used by another agent", a.name));
         }
     }
