@@ -193,8 +193,8 @@ def grid_config(k: int, substeps: int = 1000) -> dict:
     }
 
 
-def slow_world(k: int = 16, substeps: int = 1000) -> _core.World:
-    """A world whose step takes long (k = 16: about 2 s on one core)."""
+def slow_world(k: int = 64, substeps: int = 1000) -> _core.World:
+    """A world whose step takes long (k = 64, 4096 agents: about 2 s on one core)."""
     return _core.World(_core.Config.from_json(json.dumps(grid_config(k, substeps))))
 
 
