@@ -238,7 +238,7 @@ fn conditioned_solve<const D: usize>(
     eigen: impl FnOnce() -> Option<SVector<f64, D>>,
 ) -> Option<SVector<f64, D>> {
     let trace = m.trace();
-    if let Some(c) = m.clone().cholesky() {
+    if let Some(c) = (*m).cholesky() {
         if let Some(inv) = c.l().try_inverse() {
             let bound = 1.0 / (inv.norm_squared() * trace);
             if bound.is_finite() && bound > 1e-8 {
@@ -294,7 +294,7 @@ impl Known {
 /// Agent i's entry for obstacle l in its list sorted by obstacle, created empty on the
 /// first hit (an obstacle never hit holds nothing: memory grows with what an agent has
 /// sensed, not with N × L).
-fn known_entry<'a>(known: &'a mut Vec<Known>, l: usize, planar: bool, capacity: usize) -> &'a mut Known {
+fn known_entry(known: &mut Vec<Known>, l: usize, planar: bool, capacity: usize) -> &mut Known {
     let at = match known.binary_search_by_key(&l, |k| k.obstacle) {
         Ok(at) => at,
         Err(at) => {
@@ -333,13 +333,16 @@ impl World {
                 continue;
             }
             self.ray_targets.clear();
-            self.ray_targets.extend(near.iter().map(|&l| (l as usize, &obstacles[l as usize])).filter_map(|(l, o)| {
-                (dist(p, o.center) - o.radius < reach).then(|| {
-                    let oc = [p[0] - o.center[0], p[1] - o.center[1], p[2] - o.center[2]];
-                    let c = (oc[0] * oc[0] + oc[1] * oc[1] + oc[2] * oc[2]) - o.radius * o.radius;
-                    RayTarget { obstacle: l, hit: false, oc, c }
-                })
-            }));
+            self.ray_targets.extend(
+                near.iter()
+                    .map(|&l| (l as usize, &obstacles[l as usize]))
+                    .filter(|(_, o)| dist(p, o.center) - o.radius < reach)
+                    .map(|(l, o)| {
+                        let oc = [p[0] - o.center[0], p[1] - o.center[1], p[2] - o.center[2]];
+                        let c = (oc[0] * oc[0] + oc[1] * oc[1] + oc[2] * oc[2]) - o.radius * o.radius;
+                        RayTarget { obstacle: l, hit: false, oc, c }
+                    }),
+            );
             let (cap, known) = (self.scenario.sensing.max_points as usize, &mut self.known[i]);
             for (d, &a) in self.directions.iter().zip(&self.direction_norms) {
                 // solid = false: an agent inside an obstacle still sees its surface.
