@@ -58,6 +58,10 @@ class Preset:
     #: How a policy output a ∈ [-1, 1] becomes u / ū: "linear" (a) or "signed_square"
     #: (a·|a|: fine inputs near zero, so exploration noise stays small at the goal).
     action_map: str = "linear"
+    #: Per input component, a factor on the mapped action (None: all 1). Rigid bodies share
+    #: one ‖u‖ ≤ ū ball between force and torque, and a torque of ū turns a body at tens of
+    #: rad/s²; a small torque factor keeps exploration from spinning the bodies.
+    action_scale: tuple[float, ...] | None = None
     num_worlds: int = 16
     ppo: Mapping[str, Any] = field(default_factory=dict)
     sac: Mapping[str, Any] = field(default_factory=dict)
@@ -109,22 +113,27 @@ PRESETS: dict[str, Preset] = {
             "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5},
         },
     ),
+    # Rigid bodies: torques scaled to a tenth of the mapped action (see `action_scale`), a
+    # wider net and a smaller step size; without these PPO learned neither to hold the
+    # bodies' attitude nor to settle at the goals within 1.5 M steps.
     "rigid3d_swap4": Preset(
         env={
             "reward": {"q": 0.1, "collision": 1.0, "obstacle": 1.0, "boundary": 1.0, "connectivity": 0.1},
             "start_perturbation": {"toward_goal": [0.0, 0.9], "position_std": 0.1, "angle_std": 0.05},
         },
-        goal_hold_bonus=0.5,
+        goal_hold_bonus=2.0,
         distance_weight=2.0,
-        angle_weight=0.5,
+        angle_weight=2.0,
         speed_weight=1.0,
         action_map="signed_square",
+        action_scale=(1.0, 1.0, 1.0, 0.1, 0.1, 0.1),
         num_worlds=12,
         ppo={
-            "n_steps": 80,
-            "batch_size": 960,
-            "n_epochs": 10,
-            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5},
+            "n_steps": 128,
+            "batch_size": 1536,
+            "n_epochs": 5,
+            "learning_rate": 3e-4,
+            "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -1.0},
         },
     ),
 }
@@ -201,7 +210,7 @@ def make_train_env(cfg: _core.Config, env_options: Mapping[str, Any], seed: int,
             setattr(self.venv, "step", capture)  # noqa: B010 (an instance attribute over the method)
 
         def step_async(self, actions: np.ndarray) -> None:
-            a = map_actions(np.asarray(actions, dtype=np.float64), preset.action_map)
+            a = map_actions(np.asarray(actions, dtype=np.float64), preset.action_map, preset.action_scale)
             super().step_async(a.reshape(self.n_worlds, self.n_agents, -1) * self.scale)
 
         def step_wait(self) -> Any:
@@ -497,6 +506,7 @@ def train(
             k: getattr(preset, k) for k in ("goal_hold_bonus", "distance_weight", "angle_weight", "speed_weight")
         },
         "action_map": preset.action_map,
+        "action_scale": None if preset.action_scale is None else list(preset.action_scale),
         "hyperparameters": hp,
         "observation_settings": obs_settings,
         "wall_time_s": round(wall, 1),
@@ -525,7 +535,8 @@ def card_markdown(card: Mapping[str, Any]) -> str:
         f"- stable-baselines3 {v['stable_baselines3']}, torch {v['torch']}, gymnasium {v['gymnasium']}, "
         f"numpy {v['numpy']}, swarmpc {v['swarmpc']}, Python {v['python']}",
         f"- training task options: `{json.dumps(card['train_env'])}`; shaping `{json.dumps(card['shaping'])}`; "
-        f"action map `{card['action_map']}`",
+        f"action map `{card['action_map']}`"
+        + (f", action scale `{card['action_scale']}`" if card.get("action_scale") is not None else ""),
         f"- hyperparameters: `{json.dumps(card['hyperparameters'])}`",
     ]
     for ev in [card.get("evaluation"), *card.get("extra_evaluations", [])]:

@@ -81,3 +81,17 @@ def test_reward_weight_defaults_are_the_cores():
     for kind in ("collision", "connectivity", "obstacle", "boundary", "singularity", "goal_bonus"):
         assert getattr(w, kind) == d[kind], kind
     assert w.to_settings() == d
+
+
+def test_learned_action_maps_clip_square_and_scale_per_component():
+    from swarmpc.policies.learned import map_actions
+
+    a = np.array([[2.0, -0.5, 0.5, -3.0, 0.2, 1.0]])
+    np.testing.assert_array_equal(map_actions(a, "linear"), [[1.0, -0.5, 0.5, -1.0, 0.2, 1.0]])
+    np.testing.assert_allclose(map_actions(a, "signed_square"), [[1.0, -0.25, 0.25, -1.0, 0.04, 1.0]])
+    scaled = map_actions(a, "linear", [1.0, 1.0, 1.0, 0.1, 0.1, 0.1])
+    np.testing.assert_allclose(scaled, [[1.0, -0.5, 0.5, -0.1, 0.02, 0.1]])
+    with pytest.raises(ValueError, match="action_scale has 2 entries, the actions have 6"):
+        map_actions(a, "linear", [1.0, 0.1])
+    with pytest.raises(ValueError, match="unknown action_map"):
+        map_actions(a, "cubic")

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,14 +39,22 @@ def require_sb3() -> Any:
     return stable_baselines3
 
 
-def map_actions(a: np.ndarray, action_map: str) -> np.ndarray:
-    """Policy outputs (clipped to [-1, 1]) as fractions of ū: "linear" or "signed_square"."""
+def map_actions(a: np.ndarray, action_map: str, action_scale: Sequence[float] | None = None) -> np.ndarray:
+    """Policy outputs (clipped to [-1, 1]) as fractions of ū: "linear" or "signed_square",
+    then times `action_scale` per input component (last axis) when given."""
     a = np.clip(a, -1.0, 1.0)
     if action_map == "linear":
-        return a
-    if action_map == "signed_square":
-        return a * np.abs(a)
-    raise ValueError(f"unknown action_map {action_map!r}; expected linear or signed_square")
+        out = a
+    elif action_map == "signed_square":
+        out = a * np.abs(a)
+    else:
+        raise ValueError(f"unknown action_map {action_map!r}; expected linear or signed_square")
+    if action_scale is None:
+        return out
+    scale = np.asarray(action_scale, dtype=np.float64)
+    if scale.ndim != 1 or scale.shape[0] != out.shape[-1]:
+        raise ValueError(f"action_scale has {scale.size} entries, the actions have {out.shape[-1]} components")
+    return out * scale
 
 
 def world_behind(env_or_world: Any) -> Any:
@@ -159,6 +167,8 @@ class SB3Policy:
         self.path = path
         self.algo = str(card.get("algo", "sb3"))
         self.action_map = str(card.get("action_map", "linear"))
+        scale = card.get("action_scale")
+        self.action_scale = None if scale is None else [float(x) for x in scale]
         self.settings_json = json.dumps(card["observation_settings"])
         self.obs_mean = np.asarray(normalization["mean"], dtype=np.float64)
         self.obs_var = np.asarray(normalization["var"], dtype=np.float64)
@@ -211,7 +221,9 @@ class SB3Policy:
             raise RuntimeError(f"{type(self).__name__}.act called before reset")
         obs = self._observations(observations)
         a, _ = self.model.predict(self.normalize(obs), deterministic=True)
-        actions = map_actions(np.asarray(a, dtype=np.float64), self.action_map) * self._bounds[:, None]
+        actions = (
+            map_actions(np.asarray(a, dtype=np.float64), self.action_map, self.action_scale) * self._bounds[:, None]
+        )
         self._observer.record(actions)
         self._calls += 1
         return actions
