@@ -90,6 +90,8 @@ def generated() -> dict[str, Any]:
                         "path_obstacle_radius": [0.4, 0.8],
                         "ranges": {"workspace_radius": radius},
                     },
+                    # 16 unicycles with 5 path obstacles: about 1 draw in 30 fits
+                    "perturb": {"max_tries": 1000},
                     "episode": {"duration": 30.0},
                 }
             )

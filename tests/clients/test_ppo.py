@@ -197,12 +197,17 @@ def test_checkpoint_set_picks_the_checkpoint_of_the_world(tiny_checkpoint: Path,
         make_policy(f"sac:{root}")
 
 
-def test_shipped_paper_checkpoint_beats_zero_and_random() -> None:
-    """The shipped PPO checkpoint solves the paper scenario as given and most of 10 seeded
-    start perturbations (0.1 m, 0.05 rad), where `zero` and `random` solve none."""
-    folder = ROOT / "baselines" / "checkpoints" / "ppo_paper_unicycle"
+@pytest.mark.parametrize(
+    ("checkpoint", "min_noisy"),
+    # measured with 20 seeds: 13/20 and 20/20 (bench/RESULTS.md, "Learned baselines")
+    [("ppo_paper_unicycle", 4), ("ppo_rigid3d_swap4", 8)],
+)
+def test_shipped_checkpoint_beats_zero_and_random(checkpoint: str, min_noisy: int) -> None:
+    """Each shipped PPO checkpoint solves its scenario as given and most of 10 seeded start
+    perturbations (0.1 m, 0.05 rad), where `zero` and `random` solve none."""
+    folder = ROOT / "baselines" / "checkpoints" / checkpoint
     nominal = sb3_common.evaluate_checkpoint(folder, None, 1, 0, ["zero", "random"])["policies"]
     assert nominal["ppo"]["successes"] == 1
     noisy = sb3_common.evaluate_checkpoint(folder, None, 10, 0, ["zero", "random"], (0.1, 0.05))["policies"]
-    assert noisy["ppo"]["successes"] >= 4, noisy["ppo"]
+    assert noisy["ppo"]["successes"] >= min_noisy, noisy["ppo"]
     assert noisy["zero"]["successes"] == 0 and noisy["random"]["successes"] == 0

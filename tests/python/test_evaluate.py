@@ -393,6 +393,16 @@ def test_the_shipped_suites_validate():
     assert multiples[-1] > 1.0  # beyond the certified bound
 
 
+@pytest.mark.parametrize("name", ["smoke", "standard", "generated"])
+def test_every_shipped_suite_has_an_instance_for_twenty_seeds(name):
+    """The documented sweeps use 20 seeds: no scenario of a shipped suite may run out of
+    draws on one of them (crowded generated scenarios need many); `build_instance` raises
+    a ConfigError naming the seed if one does."""
+    for entry in load_suite(name).scenarios:
+        for seed in range(20):
+            build_instance(entry, seed)
+
+
 # -- the command -----------------------------------------------------------------------
 
 
