@@ -18,12 +18,12 @@ use serde::Serialize;
 use super::certificate::design_agent;
 use super::config::{Communication, ControllerConfig, FlowMode};
 use super::deadlock::DeadlockResolver;
-use super::fhocp::{DnmpcController, SolveReport};
+use super::fhocp::{Capacity, DnmpcController, SolveReport};
 use super::plans::{Plan, PlanInbox};
 use super::MpcError;
 use crate::config::Scenario;
 use crate::rng::Rng;
-use crate::world::LocalView;
+use crate::world::{view_capacity, LocalView};
 
 /// Per-step diagnostics of all agents (indexed by agent).
 #[derive(Clone, Debug, Serialize)]
@@ -68,7 +68,12 @@ impl DnmpcPolicy {
         for i in 0..n_agents {
             let design = design_agent(cfg, scenario, i)?;
             let mut c = DnmpcController::new(cfg, scenario.agents[i].dynamics.clone(), design)?;
-            c.reserve(n_agents, scenario.obstacles.len());
+            // sized for what agent i can sense, not for N (see `view_capacity`)
+            c.reserve_for(Capacity {
+                others: view_capacity(scenario, i),
+                neighbours: scenario.neighbours[i].len(),
+                obstacles: scenario.obstacles.len(),
+            });
             controllers.push(c);
         }
         // check_against made `order` a permutation of the agents

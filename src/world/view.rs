@@ -13,6 +13,27 @@ use crate::safety::grid::cell_for_reach;
 /// Worlds with more agents than this find the agents within d_i through a uniform grid.
 const GRID_MIN_AGENTS: usize = 64;
 
+/// The most other agents agent i's local view can hold while no two agents overlap:
+/// N_i plus the agents within d_i, capped at N − 1. Disjoint spheres of radius r (the
+/// smallest agent radius) with centres within d_i of p_i, agent i's own included, lie in
+/// the ball of radius d_i + r, so at most ((d_i + r)/r)^dim − 1 others are in range (dim
+/// 2 for planar models). It depends on the agent's neighbourhood, not on N: what the
+/// DNMPC sizes each agent's workspace for. A view with more (overlapping agents) is
+/// still handled; the buffers then grow.
+pub fn view_capacity(scenario: &Scenario, i: usize) -> usize {
+    let others = scenario.n_agents().saturating_sub(1);
+    let r = scenario.agents.iter().map(|a| a.radius).fold(f64::INFINITY, f64::min);
+    let dim = if scenario.model().planar() { 2 } else { 3 };
+    let ratio = (scenario.agents[i].sensing_range + r) / r;
+    let packed = ratio.powi(dim).floor() - 1.0;
+    let bound = scenario.neighbours[i].len() as f64 + packed.max(0.0);
+    if bound.is_finite() && bound < others as f64 {
+        bound as usize
+    } else {
+        others
+    }
+}
+
 /// The measured state of another agent j ∈ R_i(t) ∪ N_i (Assumption 4, item 1).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SensedAgent {

@@ -327,19 +327,27 @@ impl ControllerConfig {
 
     /// Bytes the controllers of every agent of `scenario` would hold at a horizon of
     /// `steps` stages: each agent's FHOCP workspace (`fhocp::workspace_bytes`, the
-    /// buffers `reserve` sizes) plus the QP solver's copy of its data and factor (×3).
+    /// buffers the policy reserves: a local view of at most `world::view_capacity`
+    /// agents, every obstacle) plus the QP solver's copy of its data and factor (×3).
     pub fn memory_estimate(&self, scenario: &Scenario, steps: usize) -> f64 {
         let model = scenario.model();
-        let per_agent = crate::mpc::fhocp::workspace_bytes(
-            model.n_state(),
-            model.n_input(),
-            steps,
-            steps * self.intersample_points + 1,
-            model.position_indices().len(),
-            scenario.n_agents(),
-            scenario.obstacles.len(),
-        );
-        3.0 * per_agent * scenario.n_agents() as f64
+        let per_agent = |i: usize| {
+            let cap = crate::mpc::fhocp::Capacity {
+                others: crate::world::view_capacity(scenario, i),
+                neighbours: scenario.neighbours[i].len(),
+                obstacles: scenario.obstacles.len(),
+            };
+            crate::mpc::fhocp::workspace_bytes(
+                model.n_state(),
+                model.n_input(),
+                steps,
+                steps * self.intersample_points + 1,
+                model.position_indices().len(),
+                cap,
+                self.solver.qp_lifted_states,
+            )
+        };
+        3.0 * (0..scenario.n_agents()).map(per_agent).sum::<f64>()
     }
 
     /// The config as JSON (resolved values; matrices written out; h and T_p as given,

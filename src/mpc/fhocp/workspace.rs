@@ -73,15 +73,33 @@ pub(super) struct Workspace {
     pub(super) stage_nb: Vec<usize>,
 }
 
+/// What one agent's workspace is sized for: the other agents its local view can hold
+/// (each an inter-agent constraint), its neighbours (each a connectivity constraint too)
+/// and the obstacles it can know.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Capacity {
+    pub others: usize,
+    pub neighbours: usize,
+    pub obstacles: usize,
+}
+
 impl DnmpcController {
     /// Size the workspace for up to `n_agents` agents (this one included) and
-    /// `n_obstacles` obstacles, so that the buffers never grow during a run (the
-    /// policy calls it with the scenario's counts). Without it they grow on first use.
+    /// `n_obstacles` obstacles, every other agent a neighbour, so that the buffers never
+    /// grow during a run. Without it they grow on first use.
     pub fn reserve(&mut self, n_agents: usize, n_obstacles: usize) {
+        let others = n_agents.saturating_sub(1);
+        self.reserve_for(Capacity { others, neighbours: others, obstacles: n_obstacles });
+    }
+
+    /// Size the workspace for a local view of at most `cap` (the policy passes
+    /// [`crate::world::view_capacity`]: what agent i can sense, not the scenario's N).
+    pub fn reserve_for(&mut self, cap: Capacity) {
         let pts = self.points();
         let dim = self.model.as_dyn().position_indices().len();
+        let lifted = self.cfg.solver.qp_lifted_states;
         let Sizes { inst, nv, rows, entries, cones, p_nnz, .. } =
-            Sizes::new(self.n, self.m, self.horizon, pts, dim, n_agents, n_obstacles);
+            Sizes::new(self.n, self.m, self.horizon, pts, dim, cap, lifted);
         let big_n = self.horizon;
         let ws = &mut self.ws;
         let grow = |v: &mut Vec<usize>, k: usize| v.reserve(k.saturating_sub(v.len()));
@@ -124,16 +142,18 @@ struct Sizes {
 }
 
 impl Sizes {
-    fn new(n: usize, m: usize, big_n: usize, pts: usize, dim: usize, n_agents: usize, n_obstacles: usize) -> Sizes {
+    fn new(n: usize, m: usize, big_n: usize, pts: usize, dim: usize, cap: Capacity, lifted: bool) -> Sizes {
         let nu = big_n * m;
-        // Inter-agent + connectivity per other agent, obstacles, workspace, pitch.
-        let inst = 2 * n_agents.saturating_sub(1) + n_obstacles + 2;
+        // Inter-agent per other agent, connectivity per neighbour, obstacles, workspace, pitch.
+        let inst = cap.others + cap.neighbours + cap.obstacles + 2;
         // (+ the lifted states and their dynamics rows, whether used or not.)
         let nv = nu + 2 * inst * big_n + 1 + big_n * n;
         // At most a tightened and an untightened row group of dim + 1 rows per point.
         let point_rows = inst * pts * 2 * (dim + 1);
         let rows = 2 * nu + (nv - nu) + point_rows + big_n * (m + 1) + n + 1 + big_n * n;
-        let per_row = nu.max(n + m) + 2;
+        // A row of the lifted QP reads z_k and u_k of its interval (and two slacks); a
+        // condensed row, every input.
+        let per_row = if lifted { n + m + 2 } else { nu.max(n + m) + 2 };
         let entries =
             2 * nu + (nv - nu) + point_rows * per_row + big_n * m + n * nu.max(n) + 1 + big_n * n * (1 + n + m);
         let cones = 3 + big_n + inst * pts * 2;
@@ -145,27 +165,20 @@ impl Sizes {
 
 /// Bytes one agent's FHOCP workspace holds once reserved (every count × 8 bytes): for
 /// the model's n states and m inputs, a horizon of `big_n` stages with `pts` constrained
-/// points, and a scenario of `n_agents` agents and `n_obstacles` obstacles. Computed in
-/// f64 so that a config far beyond memory gives a large number, not an overflow.
-pub fn workspace_bytes(
-    n: usize,
-    m: usize,
-    big_n: usize,
-    pts: usize,
-    dim: usize,
-    n_agents: usize,
-    n_obstacles: usize,
-) -> f64 {
+/// points, a local view of at most `cap`, and the lifted or the condensed QP. Computed
+/// in f64 so that a config far beyond memory gives a large number, not an overflow.
+pub fn workspace_bytes(n: usize, m: usize, big_n: usize, pts: usize, dim: usize, cap: Capacity, lifted: bool) -> f64 {
     // saturating counts: beyond usize the estimate is already far above any limit
     let nu = (big_n as f64) * m as f64;
-    let inst = 2.0 * (n_agents.max(1) - 1) as f64 + n_obstacles as f64 + 2.0;
+    let inst = cap.others as f64 + cap.neighbours as f64 + cap.obstacles as f64 + 2.0;
     let (nf, mf, bn, pf, df) = (n as f64, m as f64, big_n as f64, pts as f64, dim as f64);
     if inst * pf * nu < 1e15 {
-        let s = Sizes::new(n, m, big_n, pts, dim, n_agents, n_obstacles);
+        let s = Sizes::new(n, m, big_n, pts, dim, cap, lifted);
         // rows/cols/values of A twice (triplets and CSC), b, q, cones, P, the row lists
         let words = 5 * s.entries + s.rows + 4 * (s.nv + 1) + 2 * s.cones + 2 * s.p_nnz + 5 * s.inst * pts + s.fixed;
         return 8.0 * words as f64;
     }
     let point_rows = inst * pf * 2.0 * (df + 1.0);
-    8.0 * (5.0 * point_rows * (nu.max(nf + mf) + 2.0) + pf * nf * nu + bn * nf * nf)
+    let per_row = if lifted { nf + mf + 2.0 } else { nu.max(nf + mf) + 2.0 };
+    8.0 * (5.0 * point_rows * per_row + pf * nf * nu + bn * nf * nf)
 }
