@@ -45,35 +45,40 @@ impl Plan {
 }
 
 /// The plans one agent holds, by sender index: the latest delivered plan of each
-/// agent it has heard from (stale plans stay until replaced).
+/// agent it has heard from (stale plans stay until replaced). Sparse: it holds the
+/// senders it heard from, sorted by index, so its size is the agent's neighbourhood,
+/// not the scenario's N.
 #[derive(Clone, Debug, Default)]
 pub struct PlanInbox {
-    plans: Vec<Option<Plan>>,
+    plans: Vec<Plan>,
 }
 
 impl PlanInbox {
-    pub fn new(n_agents: usize) -> Self {
-        PlanInbox { plans: vec![None; n_agents] }
+    /// An empty inbox (`n_agents` is the scenario's count; senders of any index are
+    /// accepted).
+    pub fn new(_n_agents: usize) -> Self {
+        PlanInbox::default()
     }
     pub fn get(&self, sender: usize) -> Option<&Plan> {
-        self.plans.get(sender).and_then(|p| p.as_ref())
+        self.plans.binary_search_by_key(&sender, |p| p.agent).ok().map(|k| &self.plans[k])
     }
     /// Store `plan` if it is newer than what is held; returns the bytes received.
     pub fn deliver(&mut self, plan: &Plan) -> usize {
-        if plan.agent >= self.plans.len() {
-            self.plans.resize(plan.agent + 1, None);
-        }
-        let slot = &mut self.plans[plan.agent];
-        match slot {
-            Some(old) if old.step >= plan.step => 0,
-            _ => {
-                *slot = Some(plan.clone());
+        match self.plans.binary_search_by_key(&plan.agent, |p| p.agent) {
+            Ok(k) if self.plans[k].step >= plan.step => 0,
+            Ok(k) => {
+                // reuses the held plan's buffer
+                self.plans[k].clone_from(plan);
+                plan.wire_bytes()
+            }
+            Err(k) => {
+                self.plans.insert(k, plan.clone());
                 plan.wire_bytes()
             }
         }
     }
     pub fn clear(&mut self) {
-        self.plans.iter_mut().for_each(|p| *p = None);
+        self.plans.clear();
     }
 }
 
@@ -100,5 +105,17 @@ mod tests {
         assert_eq!(inbox.deliver(&p), p.wire_bytes());
         assert_eq!(inbox.deliver(&p), 0);
         assert_eq!(inbox.get(1).unwrap().step, 3);
+        assert!(inbox.get(0).is_none() && inbox.get(7).is_none());
+        // senders arrive in any order and are found by index; an older plan is ignored
+        let later = Plan { agent: 0, step: 4, ..p.clone() };
+        let older = Plan { agent: 1, step: 2, ..p.clone() };
+        assert_eq!(inbox.deliver(&later), later.wire_bytes());
+        assert_eq!(inbox.deliver(&older), 0);
+        assert_eq!((inbox.get(0).unwrap().step, inbox.get(1).unwrap().step), (4, 3));
+        let newer = Plan { agent: 1, step: 5, positions: vec![[9.0; 3]], ..p.clone() };
+        assert_eq!(inbox.deliver(&newer), newer.wire_bytes());
+        assert_eq!(inbox.get(1), Some(&newer));
+        inbox.clear();
+        assert!(inbox.get(0).is_none());
     }
 }
