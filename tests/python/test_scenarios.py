@@ -3,13 +3,14 @@ returns valid configs, is deterministic per seed, and fails clearly when it cann
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 
 import numpy as np
 import pytest
 import swarmpc
-from conftest import SCENARIOS, SHIPPED
+from conftest import REPO, SCENARIOS, SHIPPED
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from swarmpc.scenarios import random_scenario
@@ -84,6 +85,49 @@ def test_a_3d_scenario_with_eight_agents_and_gravity_is_shipped():
             # hovering must be possible within the input bound
             assert np.all(cfg.input_bounds > cfg.masses * 9.81)
     assert found
+
+
+def _make_scenarios():
+    spec = importlib.util.spec_from_file_location("make_scenarios", REPO / "scripts" / "make_scenarios.py")
+    assert spec and spec.loader
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_shipped_scenarios_are_what_make_scenarios_writes():
+    gen = _make_scenarios()
+    swarms = [gen.swarm(model, n) for model in gen.SWARM_SHAPES for n in gen.SHIPPED_SWARMS]
+    for scenario in (gen.swap4(), gen.gravity_ring8(), *swarms):
+        path = SCENARIOS / f"{scenario['name']}.json"
+        assert path.read_text() == gen.dumps(scenario) + "\n", path.name
+
+
+@pytest.mark.parametrize("model", ["unicycle", "rigid_body"])
+def test_swarm_scenarios_keep_each_agents_local_situation_at_every_size(model):
+    gen = _make_scenarios()
+    for n in gen.SWARM_SHAPES[model]:
+        cfg = swarmpc.load_config(gen.swarm(model, n))
+        assert cfg.n_agents == n
+        # one obstacle per four agents on lattices of even sides (all but the 3 in a row)
+        assert n == 3 or 4 * len(cfg.obstacles) == n
+        dim = 2 if model == "unicycle" else 3
+        # N_i = R_i(0) are lattice neighbours 1.5 m away
+        p = cfg.initial_states[:, :dim]
+        for i, nb in enumerate(cfg.neighbours):
+            assert 1 <= len(nb) <= 2 * dim
+            np.testing.assert_allclose(np.linalg.norm(p[nb] - p[i], axis=1), 1.5)
+        # every agent passes one obstacle 0.75 m beside its straight path, closer than
+        # r_i + r_O + eps, and no start or goal is that close to an obstacle
+        goals = cfg.goals[:, :dim]
+        obs, r_o = cfg.obstacles[:, :dim], cfg.obstacles[:, 3]
+        need = cfg.radii[0] + r_o + cfg.epsilon
+        for i in range(n):
+            t = np.clip(((obs - p[i]) @ (goals[i] - p[i])) / np.sum((goals[i] - p[i]) ** 2), 0.0, 1.0)
+            closest = np.linalg.norm(p[i] + t[:, None] * (goals[i] - p[i]) - obs, axis=1)
+            assert np.sum(closest < need) == 1, (n, i)
+            assert np.all(np.linalg.norm(obs - p[i], axis=1) > need)
+            assert np.all(np.linalg.norm(obs - goals[i], axis=1) > need)
 
 
 # --- the generator -----------------------------------------------------------------
