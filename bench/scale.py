@@ -1,8 +1,9 @@
-"""Cost of one world step and one task step against the number of agents N, for both models.
+"""Cost of one world step, one task step and one DNMPC step against the number of agents N.
 
-    python bench/scale.py                    # N = 3 ... 10,000 (about 3-5 minutes on 2 cores)
+    python bench/scale.py                    # N = 3 ... 10,000, DNMPC 3 ... 64 (about 8 minutes on 2 cores)
     python bench/scale.py --quick            # fewer steps per N
     python bench/scale.py --max-n 3000 --plot out/scale.png
+    python bench/scale.py --part dnmpc       # the DNMPC section alone (about a minute; --quick: 15 s)
 
 Scenarios are generated lattices with obstacles at a fixed density, so that every agent
 meets the same local situation at every N (a swarm tiled, not a swarm compressed):
@@ -16,8 +17,21 @@ Prints per N the seconds per `World.step` and per `Task.step` (world step plus
 observations and rewards, arrays out), the cost per agent-step, and the log-log slope of
 both from N = 100 to the largest N (least squares over the measured N in that range)
 with the per-agent cost at the largest N against N = 100. Targets: slope <= 1.1 and the
-per-agent cost at N = 10,000 within 1.5x of N = 100. A plot goes to --plot (matplotlib,
-Agg). This is a benchmark, not a test: it asserts nothing.
+per-agent cost at N = 10,000 within 1.5x of N = 100.
+
+DNMPC section: the swarm scenarios of scripts/make_scenarios.py (`swarm`; the 16, 32 and
+64 agent ones are configs/scenarios/{unicycle,rigid3d}_swarm*.json) at N = 3, 8, 16, 32,
+64, each model with its default controller (`unicycle`, `rigid_body`; h = 0.1 s) in the
+sequential flow it ships with and in the concurrent flow (rayon, all cores), in closed loop
+with the world. The first step (cold start, no previous plan) is run untimed; the next
+steps are timed. Prints per N the seconds per `Dnmpc.act` (all agents' solves, plan
+exchange and diagnostics), the median and p90 of the per-agent solve times (each solve's
+`wall_time_s`), their ratio to h/20, and the log-log slope of the per-agent solve median
+from N = 8 to 64 (0: flat), with the mean QP rows per solve (the local problem's size)
+and the solve median of the corner agents alone (fewest lattice neighbours: the same local
+situations at every N >= 8, where the whole swarm's median also moves with the share of
+agents on the lattice's border). A plot goes to --plot (matplotlib, Agg). This is a benchmark,
+not a test: it asserts nothing.
 """
 
 from __future__ import annotations
@@ -27,13 +41,20 @@ import json
 import math
 import os
 import platform
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import swarmpc
 from swarmpc import _core
+from swarmpc.controllers import resolve_controller
 
 SIZES = (3, 10, 30, 100, 300, 1000, 3000, 10000)
+DNMPC_SIZES = (3, 8, 16, 32, 64)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+from make_scenarios import swarm  # noqa: E402
 
 
 def lattice(n: int, model: str) -> dict:
@@ -124,8 +145,59 @@ def measure(n: int, model: str, steps: int) -> dict:
     }
 
 
-def slope(rows: list[dict], key: str, lo: int) -> float | None:
-    pts = [(math.log(r["n"]), math.log(r[key])) for r in rows if r["n"] >= lo]
+def measure_dnmpc(n: int, model: str, flow: str, steps: int) -> dict:
+    """Closed-loop DNMPC steps on the swarm scenario of n agents (see the module doc)."""
+    cfg = swarmpc.load_config(swarm(model, n))
+    text, name = resolve_controller("auto", cfg)
+    controller = json.loads(text)
+    if flow == "concurrent":
+        controller["flow"] = {"mode": "concurrent"}
+    world = swarmpc.World(cfg)
+    t0 = time.perf_counter()
+    dnmpc = _core.Dnmpc(cfg, json.dumps(controller))
+    t_build = time.perf_counter() - t0
+    dnmpc.reset()
+    u, _ = dnmpc.act(world)  # cold start: untimed
+    world.step(u)
+    # the corner agents (fewest lattice neighbours): the same local situations at every N >= 8
+    fewest = min(len(nb) for nb in cfg.neighbours)
+    corner = [len(nb) == fewest for nb in cfg.neighbours]
+    step_s, solves, corner_solves, rows = [], [], [], []
+    for _ in range(steps):
+        t = time.perf_counter()
+        u, diag = dnmpc.act(world)
+        step_s.append(time.perf_counter() - t)
+        for i, r in enumerate(diag["reports"]):
+            solves.append(r["wall_time_s"])
+            rows.append(r["qp_rows"])
+            if corner[i]:
+                corner_solves.append(r["wall_time_s"])
+        world.step(u)
+    h = cfg.control_period
+    med = float(np.median(solves))
+    return {
+        "n": n,
+        "model": model,
+        "flow": flow,
+        "controller": name,
+        "obstacles": len(cfg.obstacles),
+        "build_s": t_build,
+        "step_s": float(np.median(step_s)),
+        "solve_median_s": med,
+        "solve_p90_s": float(np.percentile(solves, 90)),
+        "solve_max_s": float(np.max(solves)),
+        "corner_agents": sum(corner),
+        "corner_solve_median_s": float(np.median(corner_solves)),
+        "qp_rows_mean": float(np.mean(rows)),
+        "per_agent_step_s": float(np.median(step_s)) / n,
+        "h": h,
+        "ratio_h20": med / (h / 20.0),
+        "steps": steps,
+    }
+
+
+def slope(rows: list[dict], key: str, lo: int, hi: int | None = None) -> float | None:
+    pts = [(math.log(r["n"]), math.log(r[key])) for r in rows if r["n"] >= lo and (hi is None or r["n"] <= hi)]
     if len(pts) < 2:
         return None
     x = np.array([p[0] for p in pts])
@@ -138,30 +210,95 @@ def steps_for(n: int, quick: bool) -> int:
     return max(3, min(400, int(budget / n)))
 
 
-def plot(results: dict, path: str) -> None:
+def plot(results: dict, dnmpc: dict, path: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    panels = (2 if results else 0) + (1 if dnmpc else 0)
+    fig, ax = plt.subplots(1, panels, figsize=(5 * panels, 4), squeeze=False)
+    ax = ax[0]
     for model, rows in results.items():
         ns = [r["n"] for r in rows]
         for key, style in (("world_s", "-o"), ("task_s", "--s")):
             ax[0].loglog(ns, [r[key] * 1e3 for r in rows], style, label=f"{model} {key[:-2]}")
             ax[1].semilogx(ns, [r[key] * 1e6 / r["n"] for r in rows], style, label=f"{model} {key[:-2]}")
-    ax[0].set_xlabel("agents N")
-    ax[0].set_ylabel("ms per step")
-    ax[1].set_xlabel("agents N")
-    ax[1].set_ylabel("µs per agent-step")
+    if results:
+        ax[0].set_xlabel("agents N")
+        ax[0].set_ylabel("ms per step")
+        ax[1].set_xlabel("agents N")
+        ax[1].set_ylabel("µs per agent-step")
+    if dnmpc:
+        a = ax[-1]
+        for (model, flow), rows in dnmpc.items():
+            ns = [r["n"] for r in rows]
+            style = "-o" if flow == "sequential" else "--s"
+            (line,) = a.loglog(ns, [r["solve_median_s"] * 1e3 for r in rows], style, label=f"{model} {flow}: solve median")
+            a.loglog(
+                ns,
+                [r["per_agent_step_s"] * 1e3 for r in rows],
+                style,
+                color=line.get_color(),
+                alpha=0.35,
+                label=f"{model} {flow}: step / N",
+            )
+        a.set_xticks(DNMPC_SIZES, [str(n) for n in DNMPC_SIZES])
+        a.minorticks_off()
+        h = next(iter(dnmpc.values()))[0]["h"]
+        a.axhline(h / 20 * 1e3, color="k", lw=0.8, ls=":", label="h/20")
+        a.set_xlabel("agents N")
+        a.set_ylabel("DNMPC ms per agent")
+        a.set_title("DNMPC swarms")
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
-        a.legend()
-    fig.suptitle("swarmpc: one step against N (h 0.1 s, 2 substeps, 12 rays)")
+        a.legend(fontsize=7)
+    fig.suptitle("swarmpc: one step against N (h 0.1 s)")
     fig.tight_layout()
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     fig.savefig(path, dpi=120)
     print(f"plot written to {path}")
+
+
+def dnmpc_section(quick: bool, models: list[str], max_n: int) -> dict:
+    steps = 3 if quick else 20
+    print(
+        f"\n## DNMPC step against N: swarm scenarios (scripts/make_scenarios.py), default controllers, "
+        f"{steps} timed steps after an untimed first one"
+    )
+    out: dict = {}
+    for model in models:
+        for flow in ("sequential", "concurrent"):
+            print(f"\n### {model}, {flow} flow")
+            print(
+                f"{'N':>4s} {'obst':>5s} {'step ms':>9s} {'step/N ms':>10s} {'solve med ms':>13s} {'p90 ms':>8s} "
+                f"{'max ms':>8s} {'med/(h/20)':>11s} {'QP rows':>8s} {'corners':>8s} {'corner med ms':>14s}"
+            )
+            rows = []
+            for n in (s for s in DNMPC_SIZES if s <= max_n):
+                r = measure_dnmpc(n, model, flow, steps)
+                rows.append(r)
+                print(
+                    f"{n:4d} {r['obstacles']:5d} {1e3 * r['step_s']:9.2f} {1e3 * r['per_agent_step_s']:10.3f} "
+                    f"{1e3 * r['solve_median_s']:13.3f} {1e3 * r['solve_p90_s']:8.3f} {1e3 * r['solve_max_s']:8.2f} "
+                    f"{r['ratio_h20']:11.2f} {r['qp_rows_mean']:8.0f} {r['corner_agents']:8d} "
+                    f"{1e3 * r['corner_solve_median_s']:14.3f}",
+                    flush=True,
+                )
+            out[(model, flow)] = rows
+            s_med = slope(rows, "solve_median_s", 8, 64)
+            s_step = slope(rows, "per_agent_step_s", 8, 64)
+            s_corner = slope(rows, "corner_solve_median_s", 8, 64)
+            s_rows = slope(rows, "qp_rows_mean", 8, 64)
+            if s_med is not None and s_step is not None and s_corner is not None and s_rows is not None:
+                big = rows[-1]
+                print(
+                    f"per-agent cost, log-log slope N = 8..{big['n']}: solve median {s_med:+.3f}, step / N {s_step:+.3f}, "
+                    f"corner agents' solve median {s_corner:+.3f}, QP rows {s_rows:+.3f} "
+                    f"(0: flat); solve median at N = {big['n']}: {1e3 * big['solve_median_s']:.2f} ms = "
+                    f"{big['ratio_h20']:.2f} x h/20 (h/20 = {1e3 * big['h'] / 20:.1f} ms)"
+                )
+    return out
 
 
 def main() -> None:
@@ -171,6 +308,7 @@ def main() -> None:
     ap.add_argument("--models", default="unicycle,rigid_body")
     ap.add_argument("--plot", default="out/scale.png", help="where the plot goes ('' for none)")
     ap.add_argument("--json", default="", help="write the measured rows to this file")
+    ap.add_argument("--part", choices=("all", "world", "dnmpc"), default="all", help="which sections to run")
     args = ap.parse_args()
     print(
         f"# swarmpc {swarmpc.__version__} scale, {platform.processor() or platform.machine()}, "
@@ -178,7 +316,7 @@ def main() -> None:
         + " ".join(f"{x:.2f}" for x in os.getloadavg())
     )
     results: dict[str, list[dict]] = {}
-    for model in args.models.split(","):
+    for model in args.models.split(",") if args.part != "dnmpc" else []:
         print(f"\n## {model}: lattice swarm, h 0.1 s, 2 substeps, 12 rays")
         print(
             f"{'N':>6s} {'obst':>5s} {'build s':>8s} {'world ms':>10s} {'task ms':>10s} {'world us/ag':>12s} {'task us/ag':>11s}"
@@ -206,18 +344,15 @@ def main() -> None:
                 f"per-agent cost at N = {big['n']} / N = 100: {per:.2f}x (target <= 1.5x: {'met' if per <= 1.5 else 'missed'})"
             )
 
-    # ---------------------------------------------------------------------------------
-    # DNMPC step against N (3 ... 64 agents, per-agent solve cost, concurrent flow):
-    # its measurement and rows belong in this section, beside the world and task steps.
-    # ---------------------------------------------------------------------------------
-    print("\n## DNMPC step against N (3 ... 64 agents): not measured by this script")
+    dnmpc = dnmpc_section(args.quick, args.models.split(","), args.max_n) if args.part != "world" else {}
 
     if args.json:
         os.makedirs(os.path.dirname(args.json) or ".", exist_ok=True)
         with open(args.json, "w") as f:
-            json.dump(results, f, indent=1)
+            json.dump({"world": results, "dnmpc": {f"{m} {fl}": rows for (m, fl), rows in dnmpc.items()}}, f, indent=1)
     if args.plot:
-        plot(results, args.plot)
+        plot(results, dnmpc, args.plot)
+    print("load average at the end: " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
 
 
 if __name__ == "__main__":
