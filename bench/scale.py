@@ -54,7 +54,7 @@ SIZES = (3, 10, 30, 100, 300, 1000, 3000, 10000)
 DNMPC_SIZES = (3, 8, 16, 32, 64)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
-from make_scenarios import swarm  # noqa: E402
+from make_scenarios import swarm
 
 
 def lattice(n: int, model: str) -> dict:
@@ -234,7 +234,9 @@ def plot(results: dict, dnmpc: dict, path: str) -> None:
         for (model, flow), rows in dnmpc.items():
             ns = [r["n"] for r in rows]
             style = "-o" if flow == "sequential" else "--s"
-            (line,) = a.loglog(ns, [r["solve_median_s"] * 1e3 for r in rows], style, label=f"{model} {flow}: solve median")
+            (line,) = a.loglog(
+                ns, [r["solve_median_s"] * 1e3 for r in rows], style, label=f"{model} {flow}: solve median"
+            )
             a.loglog(
                 ns,
                 [r["per_agent_step_s"] * 1e3 for r in rows],

@@ -238,8 +238,12 @@ def swarm(model, n):
             z0, zg, ubar = [p[0], p[1], 0.0], [g[0], g[1], 0.0], 5.0
         else:
             mass = 2.0
-            dyn = {"model": "rigid_body", "mass": mass, "inertia": [round(0.4 * mass * radius**2, 9)] * 3,
-                   "gravity": [0.0, 0.0, 0.0]}
+            dyn = {
+                "model": "rigid_body",
+                "mass": mass,
+                "inertia": [round(0.4 * mass * radius**2, 9)] * 3,
+                "gravity": [0.0, 0.0, 0.0],
+            }
             z0, zg, ubar = p + [0.0] * 3, g + [0.0] * 3, 10.0
         agents.append(
             {
@@ -253,12 +257,9 @@ def swarm(model, n):
                 "goal": rounded(zg),
             }
         )
-    reach = max(
-        math.sqrt(sum(x * x for x in q)) + r
-        for q, r in [(ag["initial"][:3] if not planar else ag["initial"][:2] + [0.0], radius) for ag in agents]
-        + [(ag["goal"][:3] if not planar else ag["goal"][:2] + [0.0], radius) for ag in agents]
-        + [(o["center"], o["radius"]) for o in obstacles]
-    )
+    bodies = [(point(i + di, j, k), radius) for (i, j, k) in cells for di in (0, shift)]
+    bodies += [(o["center"], o["radius"]) for o in obstacles]
+    reach = max(math.sqrt(sum(x * x for x in q)) + r for q, r in bodies)
     dims = "x".join(str(s) for s in shape)
     kind = "unicycles" if planar else "rigid-body spheres (2 kg, no gravity)"
     lattice = "square" if planar else "cubic"
@@ -288,6 +289,7 @@ def swarm(model, n):
         },
         "sensing": {"rays": 64 if planar else 128, "noise_std": 0.0, "max_points": 256},
     }
+
 
 #: The shipped swarm scenarios: both models at these agent counts.
 SHIPPED_SWARMS = (16, 32, 64)
