@@ -8,7 +8,7 @@ use std::path::Path;
 
 use swarmpc::mpc::config::FlowMode;
 use swarmpc::mpc::{ControllerConfig, DnmpcPolicy};
-use swarmpc::world::World;
+use swarmpc::world::{view_capacity, World};
 use swarmpc::Scenario;
 
 /// (scenario prefix, default controller of the model, lattice dimension).
@@ -50,6 +50,23 @@ fn swarm_scenarios_have_local_neighbour_sets_and_a_fixed_obstacle_density() {
         // the 64-agent lattice has interior agents: all 2·dim lattice neighbours
         let full = scenario(prefix, 64).neighbours.iter().map(Vec::len).max().unwrap();
         assert_eq!(full, 2 * dim, "{prefix}");
+    }
+}
+
+#[test]
+fn the_view_capacity_is_local_where_the_packing_bound_is_below_n() {
+    // unicycles r 0.5, d 2: at most ((2 + 0.5)/0.5)^2 - 1 = 24 agents in range, plus N_i
+    let s = scenario("unicycle_swarm", 64);
+    for i in 0..64 {
+        assert_eq!(view_capacity(&s, i), 24 + s.neighbours[i].len(), "agent {i}");
+    }
+    // rigid bodies r 0.4, d 2: 215 in range, above the 63 others of the scenario
+    let s = scenario("rigid3d_swarm", 64);
+    assert!((0..64).all(|i| view_capacity(&s, i) == 63));
+    // what the world senses stays within it
+    let world = World::new(scenario("unicycle_swarm", 64));
+    for i in 0..64 {
+        assert!(world.local_view(i).sensed.len() <= view_capacity(world.scenario(), i));
     }
 }
 
