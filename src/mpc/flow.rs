@@ -23,7 +23,7 @@ use super::plans::{Plan, PlanInbox};
 use super::MpcError;
 use crate::config::Scenario;
 use crate::rng::Rng;
-use crate::world::{view_capacity, LocalView};
+use crate::world::{view_capacities, LocalView};
 
 /// Per-step diagnostics of all agents (indexed by agent).
 #[derive(Clone, Debug, Serialize)]
@@ -65,12 +65,13 @@ impl DnmpcPolicy {
         let n_agents = scenario.n_agents();
         let horizon = cfg.check_against(scenario)?;
         let mut controllers = Vec::with_capacity(n_agents);
+        let capacity = view_capacities(scenario);
         for i in 0..n_agents {
             let design = design_agent(cfg, scenario, i)?;
             let mut c = DnmpcController::new(cfg, scenario.agents[i].dynamics.clone(), design)?;
-            // sized for what agent i can sense, not for N (see `view_capacity`)
+            // sized for what agent i can sense, not for N (see `world::view_capacity`)
             c.reserve_for(Capacity {
-                others: view_capacity(scenario, i),
+                others: capacity[i],
                 neighbours: scenario.neighbours[i].len(),
                 obstacles: scenario.obstacles.len(),
             });

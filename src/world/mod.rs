@@ -54,7 +54,7 @@ use rapier3d_f64::prelude::*;
 pub use contacts::{ContactEvent, ContactInterval, ContactKind, CONTACT_DISTANCE};
 pub use episode::{AgentMargins, AgentMetrics, EpisodeMetrics, EpisodeRecord, KindMargin, KindTotals};
 pub use plant::{ActionError, StepReport};
-pub use view::{view_capacity, AgentStates, LocalView, ReconstructedObstacle, SensedAgent};
+pub use view::{view_capacities, view_capacity, AgentStates, LocalView, ReconstructedObstacle, SensedAgent};
 
 use crate::config::Scenario;
 use crate::dynamics::rigid_body::euler_from_quaternion;

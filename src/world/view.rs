@@ -21,8 +21,21 @@ const GRID_MIN_AGENTS: usize = 64;
 /// DNMPC sizes each agent's workspace for. A view with more (overlapping agents) is
 /// still handled; the buffers then grow.
 pub fn view_capacity(scenario: &Scenario, i: usize) -> usize {
+    capacity_with(scenario, i, smallest_radius(scenario))
+}
+
+/// [`view_capacity`] of every agent (the smallest radius found once).
+pub fn view_capacities(scenario: &Scenario) -> Vec<usize> {
+    let r = smallest_radius(scenario);
+    (0..scenario.n_agents()).map(|i| capacity_with(scenario, i, r)).collect()
+}
+
+fn smallest_radius(scenario: &Scenario) -> f64 {
+    scenario.agents.iter().map(|a| a.radius).fold(f64::INFINITY, f64::min)
+}
+
+fn capacity_with(scenario: &Scenario, i: usize, r: f64) -> usize {
     let others = scenario.n_agents().saturating_sub(1);
-    let r = scenario.agents.iter().map(|a| a.radius).fold(f64::INFINITY, f64::min);
     let dim = if scenario.model().planar() { 2 } else { 3 };
     let ratio = (scenario.agents[i].sensing_range + r) / r;
     let packed = ratio.powi(dim).floor() - 1.0;

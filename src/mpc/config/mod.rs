@@ -331,9 +331,10 @@ impl ControllerConfig {
     /// agents, every obstacle) plus the QP solver's copy of its data and factor (×3).
     pub fn memory_estimate(&self, scenario: &Scenario, steps: usize) -> f64 {
         let model = scenario.model();
+        let capacity = crate::world::view_capacities(scenario);
         let per_agent = |i: usize| {
             let cap = crate::mpc::fhocp::Capacity {
-                others: crate::world::view_capacity(scenario, i),
+                others: capacity[i],
                 neighbours: scenario.neighbours[i].len(),
                 obstacles: scenario.obstacles.len(),
             };
