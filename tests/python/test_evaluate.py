@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import csv
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -187,6 +188,17 @@ def test_spawned_workers_give_the_records_of_the_in_process_run(tmp_path, hold_p
     )
     assert spawned.ran == 4
     assert [strip_timing(r) for r in local.records] == [strip_timing(r) for r in spawned.records]
+
+
+def test_spawned_workers_pin_math_thread_pools_unless_the_caller_chose(monkeypatch):
+    from swarmpc.evaluation.backends import THREAD_VARIABLES, _one_thread_per_worker
+
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
+    env["MKL_NUM_THREADS"] = "3"
+    monkeypatch.setattr(os, "environ", env)
+    _one_thread_per_worker()
+    assert os.environ["OMP_NUM_THREADS"] == "1" and os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    assert os.environ["MKL_NUM_THREADS"] == "3"
 
 
 # -- aggregation -----------------------------------------------------------------------

@@ -91,6 +91,18 @@ def _clock(seconds: float) -> str:
     return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
 
 
+#: Thread pools of the math libraries a policy may bring (torch, NumPy's BLAS), pinned to one
+#: thread in each spawned worker unless the caller set them: K workers then use K cores
+#: instead of fighting over them (a learned policy's step got 5-10x slower that way).
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def _one_thread_per_worker() -> None:
+    """Worker initializer: runs before the worker imports torch or NumPy's BLAS."""
+    for name in THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+
+
 def run_local(tasks: Sequence[EpisodeTask], workers: int) -> Iterator[dict[str, Any]]:
     """The tasks in this process (``workers`` 1) or in ``workers`` spawned processes."""
     if workers <= 1 or len(tasks) <= 1:
@@ -100,7 +112,9 @@ def run_local(tasks: Sequence[EpisodeTask], workers: int) -> Iterator[dict[str, 
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=_one_thread_per_worker
+    ) as pool:
         pending: set[Future[dict[str, Any]]] = {pool.submit(run_episode, t) for t in tasks}
         try:
             while pending:
