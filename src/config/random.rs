@@ -172,6 +172,21 @@ fn random_direction(rng: &mut Rng, planar: bool) -> Option<[f64; 3]> {
     None
 }
 
+/// Whether an obstacle (centre `c`, radius `ro`) keeps 0.1 m beyond the clearance
+/// r_i + r_O + ε from every point of `sets` (each agent's start, goal: radius `radii[i]`)
+/// and does not overlap the obstacles already placed.
+fn obstacle_fits(
+    c: [f64; 3],
+    ro: f64,
+    sets: &[&[[f64; 3]]],
+    radii: &[f64],
+    placed: &[([f64; 3], f64)],
+    eps: f64,
+) -> bool {
+    sets.iter().all(|pts| pts.iter().zip(radii).all(|(p, r)| crate::geometry::dist(*p, c) >= r + ro + eps + 0.1))
+        && placed.iter().all(|(oc, orad)| crate::geometry::dist(*oc, c) >= ro + orad)
+}
+
 fn random_in_ball(rng: &mut Rng, planar: bool, radius: f64) -> [f64; 3] {
     let mut v = [0.0; 3];
     rng.in_ball(if planar { 2 } else { 3 }, radius, &mut v);
@@ -230,11 +245,7 @@ fn candidate(rng: &mut Rng, n_agents: usize, n_obstacles: usize, g: &RandomRange
         for _ in 0..200 {
             let ro = rng.range(g.obstacle_radius[0], g.obstacle_radius[1]);
             let c = random_in_ball(rng, planar, 0.85 * rw);
-            let clear = |p: &[f64; 3], r: f64| dist(*p, c) >= r + ro + eps + 0.1;
-            let ok = starts.iter().zip(&radii).all(|(p, r)| clear(p, *r))
-                && goals.iter().zip(&radii).all(|(p, r)| clear(p, *r))
-                && obstacles.iter().all(|(oc, orad)| dist(*oc, c) >= ro + orad);
-            if ok {
+            if obstacle_fits(c, ro, &[&starts, &goals], &radii, &obstacles, eps) {
                 placed = Some((c, ro));
                 break;
             }
@@ -249,11 +260,7 @@ fn candidate(rng: &mut Rng, n_agents: usize, n_obstacles: usize, g: &RandomRange
             let t = rng.range(PATH_FRACTION[0], PATH_FRACTION[1]);
             let c = add(starts[i], crate::geometry::scale(sub(goals[i], starts[i]), t));
             let ro = rng.range(g.path_obstacle_radius[0], g.path_obstacle_radius[1]);
-            let clear = |p: &[f64; 3], r: f64| dist(*p, c) >= r + ro + eps + 0.1;
-            let ok = starts.iter().zip(&radii).all(|(p, r)| clear(p, *r))
-                && goals.iter().zip(&radii).all(|(p, r)| clear(p, *r))
-                && obstacles.iter().all(|(oc, orad)| dist(*oc, c) >= ro + orad);
-            if ok {
+            if obstacle_fits(c, ro, &[&starts, &goals], &radii, &obstacles, eps) {
                 placed = Some((c, ro));
                 break;
             }
