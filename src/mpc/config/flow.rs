@@ -2,12 +2,33 @@
 //!
 //! ```json
 //! "flow": {"mode": "sequential", "order": [2, 0, 1]}     // or {"mode": "concurrent"}
+//! "flow": {"mode": "concurrent", "consistency_bound": 0.1}
 //! ```
+//!
+//! `consistency_bound` δ [m] (the compatibility constraint of the plan exchange): each
+//! agent's new plan stays within δ of the plan it published one step earlier, at every
+//! inter-sample point the two plans share, and each pairwise constraint (collision,
+//! connectivity) against another agent's plan that is a ≥ 1 steps old is tightened by
+//! a·δ — that agent may have moved its plan by up to δ per step since. A number in
+//! (0, [`MAX_CONSISTENCY_BOUND`]], or null or `"off"` (off; `"off"` survives a JSON
+//! merge patch, where null deletes the key). Default:
+//! [`DEFAULT_CONSISTENCY_BOUND`] in the concurrent flow, off in the sequential flow.
 
 use serde_json::{json, Map, Value};
 
 use crate::config::reader::{type_name, Reader};
 use crate::config::ConfigIssue;
+
+/// Default `flow.consistency_bound` of the concurrent flow [m]: a tenth of the paper
+/// scenario's neighbour annulus width (d − ε − (2r + ε) = 0.98 m), so that a plan one
+/// step old still leaves the annulus [1.01 + δ, 1.99 − δ] 0.78 m wide, and about 6× the
+/// tube radius after one interval (ρ(h) = 0.016 m), the deviation from the published plan
+/// the disturbance alone forces on the first stage.
+pub const DEFAULT_CONSISTENCY_BOUND: f64 = 0.1;
+
+/// Upper bound of `flow.consistency_bound` [m] (beyond it the constraint constrains
+/// nothing in any shipped scenario, while the tightening closes every gap).
+pub const MAX_CONSISTENCY_BOUND: f64 = 10.0;
 
 /// The solve order of the agents (`flow`, default `{"mode": "sequential"}` in index order).
 #[derive(Clone, Debug, PartialEq)]
@@ -28,11 +49,27 @@ impl Default for FlowMode {
 }
 
 /// The `flow` section (repeated indices are reported here, the permutation by
-/// [`order_issues`]).
-pub(super) fn parse_flow(w: &mut Reader, top: &Map<String, Value>) -> FlowMode {
+/// [`order_issues`]): the mode and `consistency_bound` (resolved to its default).
+pub(super) fn parse_flow(w: &mut Reader, top: &Map<String, Value>) -> (FlowMode, Option<f64>) {
     let mut flow = FlowMode::default();
+    let mut bound: Option<Option<f64>> = None;
     if let Some(f) = top.get("flow") {
-        if let Some(m) = w.object(f, "flow", &["mode", "order"]) {
+        if let Some(m) = w.object(f, "flow", &["mode", "order", "consistency_bound"]) {
+            bound = match m.get("consistency_bound") {
+                None => None,
+                Some(Value::Null) => Some(None),
+                Some(Value::String(x)) if x == "off" => Some(None),
+                Some(v) => match v.as_f64() {
+                    Some(x) if x > 0.0 && x <= MAX_CONSISTENCY_BOUND => Some(Some(x)),
+                    _ => {
+                        w.err(
+                            "flow.consistency_bound",
+                            format!("must be null or \"off\" (off) or a distance in (0, {MAX_CONSISTENCY_BOUND}] m, got {v}"),
+                        );
+                        Some(None)
+                    }
+                },
+            };
             match w.string_or(m, "flow", "mode", "sequential").as_str() {
                 "sequential" => {
                     let order = match m.get("order") {
@@ -72,7 +109,11 @@ pub(super) fn parse_flow(w: &mut Reader, top: &Map<String, Value>) -> FlowMode {
             }
         }
     }
-    flow
+    let bound = bound.unwrap_or(match flow {
+        FlowMode::Concurrent => Some(DEFAULT_CONSISTENCY_BOUND),
+        FlowMode::Sequential { .. } => None,
+    });
+    (flow, bound)
 }
 
 /// A sequential order must name every agent of a scenario of `n_agents` exactly once.
@@ -100,10 +141,15 @@ pub(super) fn order_issues(flow: &FlowMode, n_agents: usize) -> Vec<ConfigIssue>
     issues
 }
 
-/// The `flow` section as JSON.
-pub(super) fn flow_to_json(flow: &FlowMode) -> Value {
-    match flow {
-        FlowMode::Sequential { order } => json!({"mode": "sequential", "order": order}),
-        FlowMode::Concurrent => json!({"mode": "concurrent"}),
+/// The `flow` section as JSON (`consistency_bound` where it differs from the mode's
+/// default, so that a default config writes what it always wrote).
+pub(super) fn flow_to_json(flow: &FlowMode, consistency_bound: Option<f64>) -> Value {
+    let (mut v, default) = match flow {
+        FlowMode::Sequential { order } => (json!({"mode": "sequential", "order": order}), None),
+        FlowMode::Concurrent => (json!({"mode": "concurrent"}), Some(DEFAULT_CONSISTENCY_BOUND)),
+    };
+    if consistency_bound != default {
+        v["consistency_bound"] = json!(consistency_bound);
     }
+    v
 }

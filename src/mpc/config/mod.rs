@@ -24,6 +24,7 @@
 //!   "intersample_points": 4,         // constrained points per sampling interval
 //!   "inter_agent_stages": null,      // null: whole horizon; k: only the first k stages
 //!   "flow": {"mode": "sequential", "order": [2, 0, 1]},                   // flow.rs
+//!           // + "consistency_bound": δ [m] or null (default 0.1 concurrent, off sequential)
 //!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},  // communication.rs
 //!   "deadlock": {"resolution": "off"},                                    // deadlock.rs
 //!   "solver": {"max_iterations": 3, "tube_penalty": 0.02, ..}             // solver.rs
@@ -41,7 +42,7 @@ mod weights;
 
 pub use communication::{Communication, MAX_DELAY_STEPS};
 pub use deadlock::DeadlockResolution;
-pub use flow::FlowMode;
+pub use flow::{FlowMode, DEFAULT_CONSISTENCY_BOUND, MAX_CONSISTENCY_BOUND};
 pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
 pub use terminal::TerminalConstraint;
 pub use theory::{Constant, Theory, MAX_GROWTH_EXPONENT, MAX_THEORY_SAMPLES};
@@ -121,6 +122,11 @@ pub struct ControllerConfig {
     pub inter_agent_stages: Option<usize>,
     /// `flow` (default sequential in index order).
     pub flow: FlowMode,
+    /// `flow.consistency_bound` δ [m]: the compatibility constraint between an agent's
+    /// consecutive plans and the tightening of the constraints against older plans
+    /// (see `flow.rs`); `None`: off. Default [`DEFAULT_CONSISTENCY_BOUND`] in the
+    /// concurrent flow, off in the sequential flow.
+    pub consistency_bound: Option<f64>,
     /// `communication` (default: no faults).
     pub communication: Communication,
     /// `deadlock` (default off).
@@ -363,7 +369,7 @@ impl ControllerConfig {
             "theory": theory::theory_to_json(&self.theory),
             "intersample_points": self.intersample_points,
             "inter_agent_stages": self.inter_agent_stages,
-            "flow": flow::flow_to_json(&self.flow),
+            "flow": flow::flow_to_json(&self.flow, self.consistency_bound),
             "communication": communication::communication_to_json(&self.communication),
             "deadlock": deadlock::deadlock_to_json(&self.deadlock),
             "solver": solver::solver_to_json(&self.solver),
@@ -442,7 +448,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
             }
         },
     };
-    let flow = flow::parse_flow(w, top);
+    let (flow, consistency_bound) = flow::parse_flow(w, top);
     let communication = communication::parse_communication(w, top);
     let deadlock = deadlock::parse_deadlock(w, top);
     let solver = solver::parse_solver(w, top);
@@ -464,6 +470,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
         intersample_points,
         inter_agent_stages,
         flow,
+        consistency_bound,
         communication,
         deadlock,
         solver,

@@ -3,7 +3,9 @@
 //! b_restricted_constraint_set) that keeps the agent near a point.
 //!
 //! - Connectivity ‖p − p_j(s)‖ ≤ d_i − ε − ρ to every neighbour (Problem 1 item 3);
-//! - workspace containment ‖p − p_W‖ ≤ r_W − r_i − ε − ρ (Problem 1 item 5).
+//! - workspace containment ‖p − p_W‖ ≤ r_W − r_i − ε − ρ (Problem 1 item 5);
+//! - plan consistency ‖p − p̄_prev(s)‖ ≤ δ (`flow.consistency_bound`, untightened rows
+//!   only: a bound between two nominal plans, not on the disturbed state).
 //!
 //! Both are convex in p, so the QP keeps them as cones in the linearised position:
 //! ‖p̄ + ∂p(x − x̄) − c‖ ≤ bound − ρ_s + t + w (tightened) and ≤ bound + w (untightened).
@@ -35,7 +37,7 @@ pub(crate) fn write_rows(sink: &mut RowSink, lin: &Linearisation, rows: &StateRo
     let mut unit = [0.0; crate::dynamics::MAX_STATE];
     for inst in 0..rows.instances.len() {
         let kind = rows.instances[inst].kind;
-        if !matches!(kind, Kind::Connectivity | Kind::Workspace) {
+        if !matches!(kind, Kind::Connectivity | Kind::Workspace | Kind::Consistency) {
             continue;
         }
         let active = rows.instances[inst].active_points;

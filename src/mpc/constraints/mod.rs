@@ -45,6 +45,10 @@ pub(crate) enum Kind {
     Connectivity,
     Workspace,
     Pitch,
+    /// ‖p(s) − p̄_prev(s)‖ ≤ δ: the plan stays within `flow.consistency_bound` of the
+    /// plan this agent published one step earlier (a cone like connectivity; not a
+    /// safety constraint: the safe-application rule does not check it).
+    Consistency,
 }
 
 #[derive(Clone, Debug)]
@@ -56,9 +60,27 @@ pub(crate) struct Instance {
     pub(crate) active_points: usize,
     /// Largest displacement of the other body between consecutive points [m].
     pub(crate) other_step: f64,
+    /// How much `bound` is tightened for the age of the other agent's plan (a·δ with
+    /// `flow.consistency_bound` δ; 0 otherwise) [m]: the QP and the merit use `bound`,
+    /// the safe-application rule and the reported margins the untightened Z_i.
+    pub(crate) plan_margin: f64,
 }
 
 impl Instance {
+    /// The `rho` at which [`Self::margin`] is the margin to the untightened Z_i (the
+    /// plan-age tightening undone: separation bounds add ρ, distance bounds subtract it).
+    pub(crate) fn untightened_rho(&self) -> f64 {
+        -self.plan_margin
+    }
+
+    /// The bound of Z_i without the plan-age tightening.
+    pub(crate) fn nominal_bound(&self) -> f64 {
+        match self.kind {
+            Kind::InterAgent | Kind::Obstacle => self.bound - self.plan_margin,
+            _ => self.bound + self.plan_margin,
+        }
+    }
+
     /// Signed margin of this constraint for state z with the other body (or the
     /// workspace centre) at `c`, tightened by `rho` (0: the untightened Z_i); ≥ 0: met.
     pub(crate) fn margin(&self, model: &dyn Dynamics, z: &[f64], c: [f64; 3], own_step: f64, rho: f64) -> f64 {
@@ -66,7 +88,9 @@ impl Instance {
             Kind::InterAgent | Kind::Obstacle => {
                 halfspace::separation_margin(self, model.position(z), c, own_step, rho)
             }
-            Kind::Connectivity | Kind::Workspace => cone::distance_margin(self, model.position(z), c, rho),
+            Kind::Connectivity | Kind::Workspace | Kind::Consistency => {
+                cone::distance_margin(self, model.position(z), c, rho)
+            }
             Kind::Pitch => halfspace::pitch_margin(self, z[model.pitch_index().unwrap_or(0)], rho),
         }
     }
@@ -90,7 +114,9 @@ impl Instance {
             Kind::InterAgent | Kind::Obstacle => {
                 halfspace::separation_violation(self, model.position_indices().len(), pl, pbar, c, own_step, rho, slack)
             }
-            Kind::Connectivity | Kind::Workspace => cone::distance_violation(self, pl, c, rho, slack),
+            Kind::Connectivity | Kind::Workspace | Kind::Consistency => {
+                cone::distance_violation(self, pl, c, rho, slack)
+            }
             Kind::Pitch => halfspace::pitch_violation(self, zl[model.pitch_index().unwrap_or(0)], rho, slack),
         }
     }

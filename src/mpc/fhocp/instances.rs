@@ -20,8 +20,18 @@ impl DnmpcController {
         self.ws.instances.clear();
         self.ws.centers.clear();
         let all = pts - 1;
+        let h = self.sample_period();
+        let now = (view.time / h).round().max(0.0) as u64;
+        let delta = self.cfg.consistency_bound;
         for other in &view.sensed {
             let plan = inbox.get(other.index).filter(|p| p.agent == other.index);
+            // A plan a ≥ 1 steps old may have moved by up to a·δ since (each of the
+            // other's re-plans within δ of its previous one on their overlap); a plan
+            // older than the horizon predicts nothing more.
+            let plan_margin = match (delta, plan) {
+                (Some(d), Some(p)) => d * now.saturating_sub(p.step).min(self.horizon as u64) as f64,
+                _ => 0.0,
+            };
             let start = self.ws.centers.len();
             for s in 0..pts {
                 let t = view.time + s as f64 * self.dt_sub;
@@ -30,19 +40,29 @@ impl DnmpcController {
             let step = (start..start + pts - 1)
                 .map(|i| crate::geometry::dist(self.ws.centers[i], self.ws.centers[i + 1]))
                 .fold(0.0, f64::max);
+            let mut bound = view.radius + other.radius + eps;
+            if plan_margin > 0.0 {
+                bound += plan_margin;
+            }
             self.ws.instances.push(Instance {
                 kind: Kind::InterAgent,
-                bound: view.radius + other.radius + eps,
+                bound,
                 active_points: inter_points,
                 other_step: step,
+                plan_margin,
             });
             if other.is_neighbour {
                 self.ws.centers.extend_from_within(start..start + pts);
+                let mut bound = view.sensing_range - eps;
+                if plan_margin > 0.0 {
+                    bound -= plan_margin;
+                }
                 self.ws.instances.push(Instance {
                     kind: Kind::Connectivity,
-                    bound: view.sensing_range - eps,
+                    bound,
                     active_points: inter_points,
                     other_step: step,
+                    plan_margin,
                 });
             }
         }
@@ -67,6 +87,7 @@ impl DnmpcController {
                 bound: view.radius + o.radius + eps,
                 active_points: all,
                 other_step: 0.0,
+                plan_margin: 0.0,
             });
         }
         let ws_bound = view.workspace.radius - view.radius - eps;
@@ -79,6 +100,7 @@ impl DnmpcController {
                 bound: ws_bound,
                 active_points: all,
                 other_step: 0.0,
+                plan_margin: 0.0,
             });
         }
         if self.model.as_dyn().pitch_index().is_some() {
@@ -88,7 +110,25 @@ impl DnmpcController {
                 bound: std::f64::consts::FRAC_PI_2 - eps,
                 active_points: all,
                 other_step: 0.0,
+                plan_margin: 0.0,
             });
+        }
+        // The compatibility constraint: within δ of this agent's previous published plan
+        // at the points both plans cover (the new plan's s is the old one's s + off).
+        if let (Some(d), Some(prev)) = (delta, self.previous) {
+            let off = ((view.time - prev) / self.dt_sub).round().max(0.0) as usize;
+            let old = &self.ws.published;
+            if off < pts - 1 && old.len() == pts {
+                let overlap = pts - 1 - off;
+                self.ws.centers.extend((0..pts).map(|s| old[(s + off).min(pts - 1)]));
+                self.ws.instances.push(Instance {
+                    kind: Kind::Consistency,
+                    bound: d,
+                    active_points: overlap,
+                    other_step: 0.0,
+                    plan_margin: 0.0,
+                });
+            }
         }
     }
 
@@ -115,7 +155,10 @@ impl DnmpcController {
             for s in 1..=ins.active_points.min(pts - 1) {
                 let k = (s - 1) / self.sub;
                 let rho = self.rho[s];
-                let mut mask = if k < hard || rho <= 0.0 {
+                let mut mask = if ins.kind == Kind::Consistency {
+                    // between two nominal plans: never tightened by the tube
+                    ROW_NOMINAL
+                } else if k < hard || rho <= 0.0 {
                     ROW_TIGHT
                 } else if s % self.sub == 0 {
                     ROW_TIGHT | ROW_TUBE_SLACK | ROW_NOMINAL
@@ -131,6 +174,7 @@ impl DnmpcController {
                             d - reach <= req + intersample_margin(req, own_step + ins.other_step)
                         }
                         Kind::Connectivity | Kind::Workspace => d + reach >= ins.bound - r,
+                        Kind::Consistency => d + reach >= ins.bound,
                         Kind::Pitch => true,
                     };
                     if mask & ROW_TIGHT != 0 && !needed(rho) {

@@ -70,7 +70,8 @@ impl DnmpcController {
                     }
                 }
                 penalty += self.tube_penalty_at(k) * (tight - w).max(0.0) + lam_nominal * w;
-                if k < self.cfg.solver.hard_tube_intervals.max(1) {
+                // (the consistency bound is no safety constraint of the applied interval)
+                if k < self.cfg.solver.hard_tube_intervals.max(1) && self.ws.instances[inst].kind != Kind::Consistency {
                     first = first.max(w);
                 }
             }
@@ -121,19 +122,24 @@ impl DnmpcController {
         let mut worst_nominal: f64 = 0.0;
         let upd = |slot: &mut Option<f64>, v: f64| *slot = Some(slot.map_or(v, |x: f64| x.min(v)));
         for (inst, ins) in self.ws.instances.iter().enumerate() {
+            if ins.kind == Kind::Consistency {
+                continue;
+            }
+            let bound = ins.nominal_bound();
             for s in 1..=ins.active_points.min(pts - 1) {
                 let z = &self.ws.zbar[s * n..(s + 1) * n];
                 worst_tight = worst_tight.max(-self.tightened_margin(inst, s, z, own_step));
-                let nominal = -self.margin_with(inst, s, z, own_step, 0.0);
+                let nominal = -self.margin_with(inst, s, z, own_step, ins.untightened_rho());
                 worst_nominal = worst_nominal.max(nominal);
                 let c = self.ws.centers[inst * pts + s];
                 let d = crate::geometry::dist(dynm.position(z), c);
                 match ins.kind {
-                    Kind::InterAgent => upd(&mut mg.inter_agent, d - ins.bound),
-                    Kind::Obstacle => upd(&mut mg.obstacle, d - ins.bound),
-                    Kind::Connectivity => upd(&mut mg.connectivity, ins.bound - d),
-                    Kind::Workspace => upd(&mut mg.workspace, ins.bound - d),
-                    Kind::Pitch => upd(&mut mg.pitch, ins.bound - z[dynm.pitch_index().unwrap_or(0)].abs()),
+                    Kind::InterAgent => upd(&mut mg.inter_agent, d - bound),
+                    Kind::Obstacle => upd(&mut mg.obstacle, d - bound),
+                    Kind::Connectivity => upd(&mut mg.connectivity, bound - d),
+                    Kind::Workspace => upd(&mut mg.workspace, bound - d),
+                    Kind::Pitch => upd(&mut mg.pitch, bound - z[dynm.pitch_index().unwrap_or(0)].abs()),
+                    Kind::Consistency => {}
                 }
             }
         }

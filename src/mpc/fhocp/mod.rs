@@ -546,6 +546,9 @@ impl DnmpcController {
         plan.positions.clear();
         plan.positions.extend((0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])));
         self.ws.uprev.copy_from_slice(&self.ws.ubar);
+        if self.cfg.consistency_bound.is_some() {
+            self.ws.published.clone_from(&plan.positions);
+        }
         // after a safe stop the next solve starts from the hold input, not from this plan
         self.previous = if report.fallback_reason == FallbackReason::NotFinite { None } else { Some(view.time) };
         report.wall_time_s = t0.elapsed().as_secs_f64();

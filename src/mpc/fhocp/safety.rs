@@ -16,6 +16,7 @@
 
 use super::report::{Fallback, FallbackReason, SolveReport};
 use super::DnmpcController;
+use crate::mpc::constraints::Kind;
 use crate::world::LocalView;
 
 /// Which input of the chain is applied.
@@ -53,8 +54,14 @@ impl DnmpcController {
             .fold(0.0, f64::max);
         let mut worst: f64 = 0.0;
         for (inst, ins) in self.ws.instances.iter().enumerate() {
+            // Z_i itself: neither the plan-consistency bound nor the tightening for the
+            // age of another agent's plan
+            if ins.kind == Kind::Consistency {
+                continue;
+            }
+            let rho = ins.untightened_rho();
             for s in 1..=ins.active_points.min(last) {
-                worst = worst.max(-self.margin_with(inst, s, &zs[s * n..(s + 1) * n], own_step, 0.0));
+                worst = worst.max(-self.margin_with(inst, s, &zs[s * n..(s + 1) * n], own_step, rho));
             }
         }
         worst

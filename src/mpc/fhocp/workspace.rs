@@ -29,6 +29,9 @@ pub(super) struct Workspace {
     pub(super) gam: Vec<f64>,
     pub(super) instances: Vec<Instance>,
     pub(super) centers: Vec<[f64; 3]>,
+    /// The positions of the plan this agent published last (kept with
+    /// `flow.consistency_bound` only; valid when `DnmpcController::previous` is set).
+    pub(super) published: Vec<[f64; 3]>,
     /// Per (instance, point): which rows the FHOCP has (ROW_* bits); the merit and the
     /// margins read these.
     pub(super) rows: Vec<u8>,
@@ -109,6 +112,7 @@ impl DnmpcController {
         ws.qp_rows.reserve((inst * pts).saturating_sub(ws.qp_rows.len()));
         ws.near.reserve((inst * pts).saturating_sub(ws.near.len()));
         ws.moved.reserve(pts.saturating_sub(ws.moved.len()));
+        ws.published.reserve(pts.saturating_sub(ws.published.len()));
         grow(&mut ws.tcol, inst * big_n);
         grow(&mut ws.wcol, inst * big_n);
         grow(&mut ws.a_rows, entries);
@@ -144,8 +148,9 @@ struct Sizes {
 impl Sizes {
     fn new(n: usize, m: usize, big_n: usize, pts: usize, dim: usize, cap: Capacity, lifted: bool) -> Sizes {
         let nu = big_n * m;
-        // Inter-agent per other agent, connectivity per neighbour, obstacles, workspace, pitch.
-        let inst = cap.others + cap.neighbours + cap.obstacles + 2;
+        // Inter-agent per other agent, connectivity per neighbour, obstacles, workspace,
+        // pitch, plan consistency.
+        let inst = cap.others + cap.neighbours + cap.obstacles + 3;
         // (+ the lifted states and their dynamics rows, whether used or not.)
         let nv = nu + 2 * inst * big_n + 1 + big_n * n;
         // At most a tightened and an untightened row group of dim + 1 rows per point.

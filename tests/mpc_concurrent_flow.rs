@@ -1,0 +1,94 @@
+//! The concurrent flow with the plan-consistency constraint (`flow.consistency_bound`):
+//! each agent's applied plan stays within δ of the plan it published one step earlier,
+//! and the paper scenario in the concurrent flow, judged by the world at substep
+//! resolution.
+
+mod common;
+
+use swarmpc::mpc::config::{FlowMode, DEFAULT_CONSISTENCY_BOUND};
+use swarmpc::mpc::{ControllerConfig, DnmpcPolicy};
+use swarmpc::rollout::{run, Plant};
+use swarmpc::safety::Kind;
+use swarmpc::world::World;
+
+/// The paper controller with `flow` replaced by `flow` (JSON).
+fn paper_with_flow(flow: serde_json::Value) -> ControllerConfig {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/controllers/paper_dnmpc.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+    v["flow"] = flow;
+    ControllerConfig::from_value(&v).unwrap()
+}
+
+#[test]
+fn the_consistency_bound_defaults_on_in_the_concurrent_flow_only() {
+    let c = paper_with_flow(serde_json::json!({"mode": "concurrent"}));
+    assert_eq!((c.flow.clone(), c.consistency_bound), (FlowMode::Concurrent, Some(DEFAULT_CONSISTENCY_BOUND)));
+    let off = paper_with_flow(serde_json::json!({"mode": "concurrent", "consistency_bound": null}));
+    assert_eq!(off.consistency_bound, None);
+    let seq = paper_with_flow(serde_json::json!({"mode": "sequential", "order": [2, 0, 1]}));
+    assert_eq!(seq.consistency_bound, None);
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/controllers/paper_dnmpc.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+    for bad in [serde_json::json!(0.0), serde_json::json!(-0.1), serde_json::json!(11.0), serde_json::json!("big")] {
+        v["flow"] = serde_json::json!({"mode": "concurrent", "consistency_bound": bad});
+        let err = ControllerConfig::from_value(&v).unwrap_err().to_string();
+        assert!(err.contains("flow.consistency_bound"), "{err}");
+    }
+    // the JSON form reads back to the same config
+    let back = ControllerConfig::from_value(&c.to_json()).unwrap();
+    assert_eq!(back.consistency_bound, c.consistency_bound);
+    let custom = paper_with_flow(serde_json::json!({"mode": "sequential", "consistency_bound": 0.2}));
+    assert_eq!(ControllerConfig::from_value(&custom.to_json()).unwrap().consistency_bound, Some(0.2));
+}
+
+/// In the concurrent flow on the paper scenario, every agent's applied plan stays within
+/// δ of its previous published plan at every inter-sample point the two share (the
+/// shift by one interval), step after step.
+#[test]
+fn each_applied_plan_stays_within_the_bound_of_the_previous_published_plan() {
+    let s = common::paper_scenario(10.0);
+    let cfg = paper_with_flow(serde_json::json!({"mode": "concurrent"}));
+    let delta = cfg.consistency_bound.unwrap();
+    let mut policy = DnmpcPolicy::new(&s, &cfg).unwrap();
+    policy.reset(None);
+    let mut world = World::new(s.clone());
+    world.reset(None);
+    let mut prev: Vec<Option<Vec<[f64; 3]>>> = vec![None; s.n_agents()];
+    let mut checked = 0usize;
+    let mut worst: f64 = 0.0;
+    for _ in 0..40 {
+        let views: Vec<_> = (0..s.n_agents()).map(|i| world.local_view(i)).collect();
+        let (u, diag) = policy.act(&views).unwrap();
+        let plans: Vec<Vec<[f64; 3]>> =
+            policy.published_plans().into_iter().map(|p| p.unwrap().positions.clone()).collect();
+        for (i, plan) in plans.iter().enumerate() {
+            if let Some(old) = &prev[i] {
+                let shift = 4; // intersample_points: one sampling interval
+                for s in 1..plan.len() - shift {
+                    let d = swarmpc::geometry::dist(plan[s], old[s + shift]);
+                    worst = worst.max(d);
+                    checked += 1;
+                    assert!(d <= delta + 1e-6, "step {}: agent {i} point {s}: {d} > {delta} ({:?})", diag.time, diag.reports[i].fallback);
+                }
+            }
+        }
+        prev = plans.into_iter().map(Some).collect();
+        world.step(&u).unwrap();
+    }
+    assert!(checked > 1000, "{checked}");
+    eprintln!("worst deviation {worst}");
+}
+
+/// The paper scenario (10 s) in the concurrent flow with the default consistency bound:
+/// every goal reached, no hard violation of any kind at substep resolution.
+#[test]
+fn paper_scenario_in_the_concurrent_flow_has_no_hard_violations() {
+    let cfg = paper_with_flow(serde_json::json!({"mode": "concurrent"}));
+    let log = run(&common::paper_scenario(10.0), &cfg, Plant::World, Some(100), None).unwrap();
+    let m = log.episode_metrics.as_ref().unwrap();
+    eprintln!("{m}");
+    assert!(m.all_goals_reached, "{m}");
+    for kind in [Kind::Boundary, Kind::Collision, Kind::Connectivity, Kind::Obstacle] {
+        assert_eq!(m.totals.get(kind).hard_violating_substeps, 0, "{}: {:?}", kind.name(), m.totals.get(kind));
+    }
+}
