@@ -41,13 +41,15 @@ fn the_consistency_bound_defaults_on_in_the_concurrent_flow_only() {
     assert_eq!(ControllerConfig::from_value(&custom.to_json()).unwrap().consistency_bound, Some(0.2));
 }
 
-/// In the concurrent flow on the paper scenario, every agent's applied plan stays within
-/// δ of its previous published plan at every inter-sample point the two share (the
-/// shift by one interval), step after step.
+/// In the concurrent flow on the paper scenario, with the consistency bound enforced (a
+/// penalty of 1e5 per metre), every agent's applied plan stays within δ of its previous
+/// published plan at every inter-sample point the two share (the shift by one
+/// interval), step after step, up to the SCP's linearisation error (2 mm). (With the
+/// default penalty of 10 the bound yields: up to 1.2 m on this run; bench/RESULTS.md.)
 #[test]
 fn each_applied_plan_stays_within_the_bound_of_the_previous_published_plan() {
     let s = common::paper_scenario(10.0);
-    let cfg = paper_with_flow(serde_json::json!({"mode": "concurrent"}));
+    let cfg = paper_with_flow(serde_json::json!({"mode": "concurrent", "consistency_penalty": 1e5}));
     let delta = cfg.consistency_bound.unwrap();
     let mut policy = DnmpcPolicy::new(&s, &cfg).unwrap();
     policy.reset(None);
@@ -59,6 +61,7 @@ fn each_applied_plan_stays_within_the_bound_of_the_previous_published_plan() {
     for _ in 0..40 {
         let views: Vec<_> = (0..s.n_agents()).map(|i| world.local_view(i)).collect();
         let (u, diag) = policy.act(&views).unwrap();
+        assert!(diag.reports.iter().all(|r| r.fallback == swarmpc::mpc::Fallback::None), "t = {}", diag.time);
         let plans: Vec<Vec<[f64; 3]>> =
             policy.published_plans().into_iter().map(|p| p.unwrap().positions.clone()).collect();
         for (i, plan) in plans.iter().enumerate() {
@@ -68,7 +71,7 @@ fn each_applied_plan_stays_within_the_bound_of_the_previous_published_plan() {
                     let d = swarmpc::geometry::dist(plan[s], old[s + shift]);
                     worst = worst.max(d);
                     checked += 1;
-                    assert!(d <= delta + 1e-6, "step {}: agent {i} point {s}: {d} > {delta} ({:?})", diag.time, diag.reports[i].fallback);
+                    assert!(d <= delta + 2e-3, "t = {}: agent {i} point {s}: {d} > {delta}", diag.time);
                 }
             }
         }
@@ -76,7 +79,8 @@ fn each_applied_plan_stays_within_the_bound_of_the_previous_published_plan() {
         world.step(&u).unwrap();
     }
     assert!(checked > 1000, "{checked}");
-    eprintln!("worst deviation {worst}");
+    // the bound is active: the plans do move by about δ
+    assert!(worst > 0.5 * delta, "{worst}");
 }
 
 /// The paper scenario (10 s) in the concurrent flow with the default consistency bound:
@@ -86,7 +90,6 @@ fn paper_scenario_in_the_concurrent_flow_has_no_hard_violations() {
     let cfg = paper_with_flow(serde_json::json!({"mode": "concurrent"}));
     let log = run(&common::paper_scenario(10.0), &cfg, Plant::World, Some(100), None).unwrap();
     let m = log.episode_metrics.as_ref().unwrap();
-    eprintln!("{m}");
     assert!(m.all_goals_reached, "{m}");
     for kind in [Kind::Boundary, Kind::Collision, Kind::Connectivity, Kind::Obstacle] {
         assert_eq!(m.totals.get(kind).hard_violating_substeps, 0, "{}: {:?}", kind.name(), m.totals.get(kind));

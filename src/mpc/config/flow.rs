@@ -13,6 +13,8 @@
 //! (0, [`MAX_CONSISTENCY_BOUND`]], or null or `"off"` (off; `"off"` survives a JSON
 //! merge patch, where null deletes the key). Default:
 //! [`DEFAULT_CONSISTENCY_BOUND`] in the concurrent flow, off in the sequential flow.
+//! `consistency_penalty`: the penalty per metre on a violation of that bound (default
+//! [`DEFAULT_CONSISTENCY_PENALTY`]).
 
 use serde_json::{json, Map, Value};
 
@@ -25,6 +27,19 @@ use crate::config::ConfigIssue;
 /// tube radius after one interval (ρ(h) = 0.016 m), the deviation from the published plan
 /// the disturbance alone forces on the first stage.
 pub const DEFAULT_CONSISTENCY_BOUND: f64 = 0.1;
+
+/// Default `flow.consistency_penalty`: the L1 penalty per metre on a violation of the
+/// consistency bound (the bound is soft, like every state constraint of the FHOCP).
+/// 10, a hundredth of the paper controller's `solver.slack_penalty`: the bound yields
+/// to the safety constraints (an obstacle or a neighbour ahead bends the plan at once)
+/// but outweighs the cost's pull. At 1000 or 100 the paper scenario's agents in the
+/// concurrent flow stall in front of the obstacles (none of the 4 concurrent cases of
+/// `paper_perturbations` reaches its goals); at 10 all four do, without a hard
+/// violation, while the bound itself is exceeded on part of the plans (bench/RESULTS.md).
+pub const DEFAULT_CONSISTENCY_PENALTY: f64 = 10.0;
+
+/// Upper bound of `flow.consistency_penalty` (per metre).
+pub const MAX_CONSISTENCY_PENALTY: f64 = 1e9;
 
 /// Upper bound of `flow.consistency_bound` [m] (beyond it the constraint constrains
 /// nothing in any shipped scenario, while the tightening closes every gap).
@@ -50,11 +65,12 @@ impl Default for FlowMode {
 
 /// The `flow` section (repeated indices are reported here, the permutation by
 /// [`order_issues`]): the mode and `consistency_bound` (resolved to its default).
-pub(super) fn parse_flow(w: &mut Reader, top: &Map<String, Value>) -> (FlowMode, Option<f64>) {
+pub(super) fn parse_flow(w: &mut Reader, top: &Map<String, Value>) -> (FlowMode, Option<f64>, f64) {
     let mut flow = FlowMode::default();
     let mut bound: Option<Option<f64>> = None;
+    let mut penalty = DEFAULT_CONSISTENCY_PENALTY;
     if let Some(f) = top.get("flow") {
-        if let Some(m) = w.object(f, "flow", &["mode", "order", "consistency_bound"]) {
+        if let Some(m) = w.object(f, "flow", &["mode", "order", "consistency_bound", "consistency_penalty"]) {
             bound = match m.get("consistency_bound") {
                 None => None,
                 Some(Value::Null) => Some(None),
@@ -70,6 +86,15 @@ pub(super) fn parse_flow(w: &mut Reader, top: &Map<String, Value>) -> (FlowMode,
                     }
                 },
             };
+            if let Some(v) = m.get("consistency_penalty") {
+                match v.as_f64() {
+                    Some(x) if x > 0.0 && x <= MAX_CONSISTENCY_PENALTY => penalty = x,
+                    _ => w.err(
+                        "flow.consistency_penalty",
+                        format!("must be a penalty per metre in (0, {MAX_CONSISTENCY_PENALTY:e}], got {v}"),
+                    ),
+                }
+            }
             match w.string_or(m, "flow", "mode", "sequential").as_str() {
                 "sequential" => {
                     let order = match m.get("order") {
@@ -113,7 +138,7 @@ pub(super) fn parse_flow(w: &mut Reader, top: &Map<String, Value>) -> (FlowMode,
         FlowMode::Concurrent => Some(DEFAULT_CONSISTENCY_BOUND),
         FlowMode::Sequential { .. } => None,
     });
-    (flow, bound)
+    (flow, bound, penalty)
 }
 
 /// A sequential order must name every agent of a scenario of `n_agents` exactly once.
@@ -143,13 +168,16 @@ pub(super) fn order_issues(flow: &FlowMode, n_agents: usize) -> Vec<ConfigIssue>
 
 /// The `flow` section as JSON (`consistency_bound` where it differs from the mode's
 /// default, so that a default config writes what it always wrote).
-pub(super) fn flow_to_json(flow: &FlowMode, consistency_bound: Option<f64>) -> Value {
+pub(super) fn flow_to_json(flow: &FlowMode, consistency_bound: Option<f64>, penalty: f64) -> Value {
     let (mut v, default) = match flow {
         FlowMode::Sequential { order } => (json!({"mode": "sequential", "order": order}), None),
         FlowMode::Concurrent => (json!({"mode": "concurrent"}), Some(DEFAULT_CONSISTENCY_BOUND)),
     };
     if consistency_bound != default {
-        v["consistency_bound"] = json!(consistency_bound);
+        v["consistency_bound"] = json!(consistency_bound.map_or(json!("off"), |x| json!(x)));
+    }
+    if penalty != DEFAULT_CONSISTENCY_PENALTY {
+        v["consistency_penalty"] = json!(penalty);
     }
     v
 }

@@ -42,7 +42,9 @@ mod weights;
 
 pub use communication::{Communication, MAX_DELAY_STEPS};
 pub use deadlock::DeadlockResolution;
-pub use flow::{FlowMode, DEFAULT_CONSISTENCY_BOUND, MAX_CONSISTENCY_BOUND};
+pub use flow::{
+    FlowMode, DEFAULT_CONSISTENCY_BOUND, DEFAULT_CONSISTENCY_PENALTY, MAX_CONSISTENCY_BOUND, MAX_CONSISTENCY_PENALTY,
+};
 pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
 pub use terminal::TerminalConstraint;
 pub use theory::{Constant, Theory, MAX_GROWTH_EXPONENT, MAX_THEORY_SAMPLES};
@@ -127,6 +129,9 @@ pub struct ControllerConfig {
     /// (see `flow.rs`); `None`: off. Default [`DEFAULT_CONSISTENCY_BOUND`] in the
     /// concurrent flow, off in the sequential flow.
     pub consistency_bound: Option<f64>,
+    /// `flow.consistency_penalty`: the penalty per metre on a violation of the
+    /// consistency bound; in (0, 1e9], default [`DEFAULT_CONSISTENCY_PENALTY`].
+    pub consistency_penalty: f64,
     /// `communication` (default: no faults).
     pub communication: Communication,
     /// `deadlock` (default off).
@@ -369,7 +374,7 @@ impl ControllerConfig {
             "theory": theory::theory_to_json(&self.theory),
             "intersample_points": self.intersample_points,
             "inter_agent_stages": self.inter_agent_stages,
-            "flow": flow::flow_to_json(&self.flow, self.consistency_bound),
+            "flow": flow::flow_to_json(&self.flow, self.consistency_bound, self.consistency_penalty),
             "communication": communication::communication_to_json(&self.communication),
             "deadlock": deadlock::deadlock_to_json(&self.deadlock),
             "solver": solver::solver_to_json(&self.solver),
@@ -448,7 +453,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
             }
         },
     };
-    let (flow, consistency_bound) = flow::parse_flow(w, top);
+    let (flow, consistency_bound, consistency_penalty) = flow::parse_flow(w, top);
     let communication = communication::parse_communication(w, top);
     let deadlock = deadlock::parse_deadlock(w, top);
     let solver = solver::parse_solver(w, top);
@@ -471,6 +476,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
         inter_agent_stages,
         flow,
         consistency_bound,
+        consistency_penalty,
         communication,
         deadlock,
         solver,

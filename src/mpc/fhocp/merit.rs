@@ -41,10 +41,10 @@ impl DnmpcController {
         dynm.error(zn, &view.goal, &mut e[..n]);
         cost += quad(&self.p, &e[..n], n);
         let mut penalty = 0.0;
-        let lam_nominal = self.penalties().1;
         let mut first: f64 = 0.0;
         for inst in 0..self.ws.instances.len() {
             let active = self.ws.instances[inst].active_points;
+            let lam_nominal = self.nominal_penalty(inst);
             for k in 0..self.horizon {
                 // The QP's slacks at their optimum for these inputs: w (violation of
                 // the untightened Z_i, full penalty) and t (the rest of the tightened

@@ -103,6 +103,7 @@ use super::qp;
 use super::tube::TighteningProfile;
 use super::MpcError;
 use crate::dynamics::DynamicsModel;
+use crate::mpc::constraints::Kind;
 use crate::world::LocalView;
 
 /// Cap on the tightening ρ(s) [m] (see [`DnmpcController::new`]).
@@ -258,6 +259,17 @@ impl DnmpcController {
     fn penalties(&self) -> (f64, f64) {
         let nominal = self.cfg.solver.slack_penalty;
         (self.cfg.solver.tube_penalty.min(nominal), nominal)
+    }
+
+    /// The penalty per metre on the untightened violation (slack w) of instance `inst`:
+    /// `solver.slack_penalty`, and `flow.consistency_penalty` on the plan-consistency
+    /// bound.
+    fn nominal_penalty(&self, inst: usize) -> f64 {
+        if self.ws.instances[inst].kind == Kind::Consistency {
+            self.cfg.consistency_penalty
+        } else {
+            self.cfg.solver.slack_penalty
+        }
     }
 
     /// The tube penalty of sampling interval k (the full penalty on the first
@@ -444,16 +456,22 @@ impl DnmpcController {
             let n_slack = self.ws.instances.len() * self.horizon;
             let col = |c: usize| if c == NO_COL { 0.0 } else { sol_x[c].max(0.0) };
             let (tcol, wcol) = (&self.ws.tcol, &self.ws.wcol);
-            let slack_max = (0..n_slack).map(|i| col(tcol[i]) + col(wcol[i])).fold(0.0f64, f64::max);
+            // (the reported slacks are those of Z_i: the consistency bound's are left out)
+            let consistency = |i: usize| self.ws.instances[i / self.horizon].kind == Kind::Consistency;
+            let slack_max =
+                (0..n_slack).filter(|&i| !consistency(i)).map(|i| col(tcol[i]) + col(wcol[i])).fold(0.0f64, f64::max);
             let slack_sum: f64 = (0..n_slack).map(|i| self.tube_penalty_at(i % self.horizon) * col(tcol[i])).sum();
-            let excess_sum: f64 = (0..n_slack).map(|i| col(wcol[i])).sum();
-            let excess_max = (0..n_slack).map(|i| col(wcol[i])).fold(0.0f64, f64::max);
+            let excess_sum: f64 = (0..n_slack).filter(|&i| !consistency(i)).map(|i| col(wcol[i])).sum();
+            let consistency_sum: f64 =
+                (0..n_slack).filter(|&i| consistency(i)).map(|i| self.nominal_penalty(i / self.horizon) * col(wcol[i])).sum();
+            let excess_max = (0..n_slack).filter(|&i| !consistency(i)).map(|i| col(wcol[i])).fold(0.0f64, f64::max);
             let t_slack =
                 if terminal == TerminalConstraint::Soft { sol_x[nu + self.ws.n_slack_cols].max(0.0) } else { 0.0 };
             let lam_nominal = self.penalties().1;
             let model_merit = self.model_cost(view)
                 + slack_sum
                 + lam_nominal * excess_sum
+                + consistency_sum
                 + self.cfg.solver.terminal_penalty * t_slack;
             let step = self.ws.ucand.iter().zip(&self.ws.ubar).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             self.rollout_candidate(&view.state);

@@ -24,7 +24,7 @@ use super::workspace::NO_COL;
 use super::DnmpcController;
 use crate::mpc::config::TerminalConstraint;
 use crate::mpc::constraints::terminal::TerminalSet;
-use crate::mpc::constraints::{self, Linearisation, RowSink, StateRows, ROW_TUBE_SLACK};
+use crate::mpc::constraints::{self, Kind, Linearisation, RowSink, StateRows, ROW_TUBE_SLACK};
 use crate::world::LocalView;
 
 impl DnmpcController {
@@ -198,11 +198,15 @@ impl DnmpcController {
         let n_slack = self.ws.instances.len() * big_n;
         let (lam_tube, lam_nominal) = self.penalties();
         let hard_tube = self.cfg.solver.hard_tube_intervals;
+        let lam_consistency = self.cfg.consistency_penalty;
         let ws = &mut self.ws;
         for idx in (0..n_slack).filter(|&i| ws.tcol[i] != NO_COL) {
             ws.q.push(if idx % big_n < hard_tube { lam_nominal } else { lam_tube });
         }
-        ws.q.extend(ws.wcol.iter().filter(|&&c| c != NO_COL).map(|_| lam_nominal));
+        for idx in (0..n_slack).filter(|&i| ws.wcol[i] != NO_COL) {
+            let inst = idx / big_n;
+            ws.q.push(if ws.instances[inst].kind == Kind::Consistency { lam_consistency } else { lam_nominal });
+        }
         if soft {
             ws.q.push(self.cfg.solver.terminal_penalty);
         }
