@@ -462,8 +462,10 @@ impl DnmpcController {
                 (0..n_slack).filter(|&i| !consistency(i)).map(|i| col(tcol[i]) + col(wcol[i])).fold(0.0f64, f64::max);
             let slack_sum: f64 = (0..n_slack).map(|i| self.tube_penalty_at(i % self.horizon) * col(tcol[i])).sum();
             let excess_sum: f64 = (0..n_slack).filter(|&i| !consistency(i)).map(|i| col(wcol[i])).sum();
-            let consistency_sum: f64 =
-                (0..n_slack).filter(|&i| consistency(i)).map(|i| self.nominal_penalty(i / self.horizon) * col(wcol[i])).sum();
+            let consistency_sum: f64 = (0..n_slack)
+                .filter(|&i| consistency(i))
+                .map(|i| self.nominal_penalty(i / self.horizon) * col(wcol[i]))
+                .sum();
             let excess_max = (0..n_slack).filter(|&i| !consistency(i)).map(|i| col(wcol[i])).fold(0.0f64, f64::max);
             let t_slack =
                 if terminal == TerminalConstraint::Soft { sol_x[nu + self.ws.n_slack_cols].max(0.0) } else { 0.0 };
