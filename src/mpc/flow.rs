@@ -6,7 +6,10 @@
 //!   receives the plans its predecessors published this step and the previous plans
 //!   of the others.
 //! - `concurrent`: every agent solves on the previous step's plans (in parallel threads,
-//!   rayon); deterministic because nothing solved this step is shared.
+//!   rayon); deterministic because nothing solved this step is shared. Each agent's
+//!   plan then stays near its previous one (`flow.consistency_bound` δ, on by default
+//!   here) and the constraints against the others' one-step-old plans are tightened by δ
+//!   (by a·δ for plans a steps old: delays, drops), in the FHOCP's constraint instances.
 //!
 //! Each agent receives plans only from the agents in its local view (R_i(t_k) ∪ N_i).
 
