@@ -25,6 +25,17 @@ fn bool_array<'py>(py: Python<'py>, data: Vec<bool>, shape: &[usize]) -> PyResul
     Ok(PyArray1::from_vec(py, data).reshape(shape.to_vec())?.into_any())
 }
 
+/// Arrays copied from slices of the core's reused buffers (one copy, no intermediate Vec).
+fn f32_slice<'py>(py: Python<'py>, data: &[f32], shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    Ok(PyArray1::from_slice(py, data).reshape(shape.to_vec())?.into_any())
+}
+fn f64_slice<'py>(py: Python<'py>, data: &[f64], shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    Ok(PyArray1::from_slice(py, data).reshape(shape.to_vec())?.into_any())
+}
+fn bool_slice<'py>(py: Python<'py>, data: &[bool], shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    Ok(PyArray1::from_slice(py, data).reshape(shape.to_vec())?.into_any())
+}
+
 /// Row-major (n, 5) from a per-kind array of per-agent vectors.
 fn by_agent<T: Copy>(per_kind: &[Vec<T>; 5], n: usize) -> Vec<T> {
     (0..n).flat_map(|i| KINDS.map(|k| per_kind[k as usize][i])).collect()
@@ -117,25 +128,24 @@ fn contacts_to_py<'py>(py: Python<'py>, r: &StepReport) -> PyResult<Bound<'py, P
     Ok(l)
 }
 
-fn step_out_to_py<'py>(py: Python<'py>, o: StepOut, n: usize, m: usize, d: usize) -> PyResult<Bound<'py, PyDict>> {
+fn step_out_to_py<'py>(py: Python<'py>, o: &StepOut, n: usize, m: usize, d: usize) -> PyResult<Bound<'py, PyDict>> {
     let r = &o.report;
     let out = PyDict::new(py);
     out.set_item("violations_tight", bool_array(py, by_agent(&r.violations_tight, n), &[n, 5])?)?;
     out.set_item("in_contact", bool_array(py, by_agent(&r.in_contact, n), &[n, 5])?)?;
     out.set_item("contacts", contacts_to_py(py, r)?)?;
-    out.set_item("saturated", bool_array(py, r.saturated.clone(), &[n])?)?;
+    out.set_item("saturated", bool_slice(py, &r.saturated, &[n])?)?;
     out.set_item("time", r.time)?;
     out.set_item("step", r.step)?;
-    let StepOut { obs, reward, cost, costs, margins, terminated, truncated, goal_reached, report } = o;
-    out.set_item("applied", f64_array(py, report.applied, &[n, m])?)?;
-    out.set_item("obs", f32_array(py, obs, &[n, d])?)?;
-    out.set_item("reward", f64_array(py, reward, &[n])?)?;
-    out.set_item("cost", f64_array(py, cost, &[n])?)?;
-    out.set_item("costs", f64_array(py, costs, &[n, 5])?)?;
-    out.set_item("margins", f64_array(py, margins, &[n, 5])?)?;
-    out.set_item("terminated", bool_array(py, terminated, &[n])?)?;
-    out.set_item("truncated", bool_array(py, truncated, &[n])?)?;
-    out.set_item("goal_reached", bool_array(py, goal_reached, &[n])?)?;
+    out.set_item("applied", f64_slice(py, &r.applied, &[n, m])?)?;
+    out.set_item("obs", f32_slice(py, &o.obs, &[n, d])?)?;
+    out.set_item("reward", f64_slice(py, &o.reward, &[n])?)?;
+    out.set_item("cost", f64_slice(py, &o.cost, &[n])?)?;
+    out.set_item("costs", f64_slice(py, &o.costs, &[n, 5])?)?;
+    out.set_item("margins", f64_slice(py, &o.margins, &[n, 5])?)?;
+    out.set_item("terminated", bool_slice(py, &o.terminated, &[n])?)?;
+    out.set_item("truncated", bool_slice(py, &o.truncated, &[n])?)?;
+    out.set_item("goal_reached", bool_slice(py, &o.goal_reached, &[n])?)?;
     Ok(out)
 }
 
@@ -219,11 +229,13 @@ impl PyTask {
             let mut ws = world.get().state.usable(py)?;
             let d = ts.v.obs_dim(&ws.v.inner);
             let (task, w) = (&mut ts.v, &mut ws.v.inner);
-            match core(py, "Task.step", || task.step(w, &flat)) {
-                Ok(Ok(o)) => step_out_to_py(py, o, n, m, d),
-                Ok(Err(e)) => Err(step_error(py, &e)),
-                Err(fault) => Err(mark_both(&mut ts, &mut ws, fault, "Task.step", py)),
+            match core(py, "Task.step", || task.step_in_place(w, &flat).map(|_| ())) {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => return Err(step_error(py, &e)),
+                Err(fault) => return Err(mark_both(&mut ts, &mut ws, fault, "Task.step", py)),
             }
+            drop(ws);
+            step_out_to_py(py, ts.v.last_out(), n, m, d)
         })
     }
 
@@ -276,7 +288,7 @@ impl PyTask {
             }
             let w = world.state.usable(py)?;
             let (n, m, d) = (w.v.inner.n_agents(), w.v.inner.n_input(), ts.v.obs_dim(&w.v.inner));
-            Ok(step_out_to_py(py, o.clone(), n, m, d)?.into_any())
+            Ok(step_out_to_py(py, o, n, m, d)?.into_any())
         })
     }
 
@@ -338,7 +350,7 @@ fn agents_out<'py>(
     d: usize,
     live: &Bound<'py, PyList>,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    let obs_all = f32_array(py, o.obs.clone(), &[n, d])?;
+    let obs_all = f32_slice(py, &o.obs, &[n, d])?;
     let obs = PyDict::new(py);
     let rewards = PyDict::new(py);
     let terms = PyDict::new(py);

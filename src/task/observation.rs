@@ -81,6 +81,14 @@ pub fn spatial_dim(model: &dyn Dynamics) -> usize {
     }
 }
 
+/// Scratch of [`Observer::observe_view_with`]: (distance, index) of the sensed agents
+/// in range and of the reconstructed obstacles, sorted per observation.
+#[derive(Clone, Debug, Default)]
+pub struct ObserveScratch {
+    agents: Vec<(f64, usize)>,
+    obstacles: Vec<(f64, usize)>,
+}
+
 /// What an observation needs beyond the local view: each agent's own last input and
 /// the velocity estimate of kinematic agents. Updated by the caller around each step.
 #[derive(Clone, Debug)]
@@ -149,6 +157,12 @@ impl Observer {
 
     /// [`Observer::observe`] from agent i's local view (`view.agent`), already built.
     pub fn observe_view(&self, world: &World, view: &LocalView, out: &mut [f32]) {
+        self.observe_view_with(world, view, out, &mut ObserveScratch::default());
+    }
+
+    /// [`Observer::observe_view`] with caller-kept scratch for the distance orderings (no
+    /// allocation per observation once it has grown).
+    pub fn observe_view_with(&self, world: &World, view: &LocalView, out: &mut [f32], scratch: &mut ObserveScratch) {
         let i = view.agent;
         let model_enum = &world.scenario().agents[i].dynamics;
         let model = world.model();
@@ -186,13 +200,11 @@ impl Observer {
         }
         k = base + self.spec.max_neighbours * agent_slot;
         // nearest agents within d_i
-        let mut near: Vec<(f64, usize)> = view
-            .sensed
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| s.in_range)
-            .map(|(n, s)| (norm(sub(s.position, p_i)), n))
-            .collect();
+        let near = &mut scratch.agents;
+        near.clear();
+        near.extend(
+            view.sensed.iter().enumerate().filter(|(_, s)| s.in_range).map(|(n, s)| (norm(sub(s.position, p_i)), n)),
+        );
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let base = k;
         for (slot, &(dist, n)) in near.iter().take(self.spec.k_agents).enumerate() {
@@ -205,12 +217,11 @@ impl Observer {
         k = base + self.spec.k_agents * agent_slot;
         // nearest reconstructed obstacles by clearance
         let obstacle_slot = 3 + d;
-        let mut obs: Vec<(f64, usize)> = view
-            .obstacles
-            .iter()
-            .enumerate()
-            .map(|(n, o)| (norm(sub(o.center, p_i)) - view.radius - o.radius, n))
-            .collect();
+        let obs = &mut scratch.obstacles;
+        obs.clear();
+        obs.extend(
+            view.obstacles.iter().enumerate().map(|(n, o)| (norm(sub(o.center, p_i)) - view.radius - o.radius, n)),
+        );
         obs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let base = k;
         for (slot, &(clearance, n)) in obs.iter().take(self.spec.k_obstacles).enumerate() {

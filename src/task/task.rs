@@ -9,7 +9,7 @@ use crate::rng::Rng;
 use crate::safety::KINDS;
 use crate::world::{ActionError, LocalView, StepReport, World};
 
-use super::observation::{ObservationSpec, Observer};
+use super::observation::{ObservationSpec, ObserveScratch, Observer};
 use super::settings::{Resolved, TaskSettings};
 
 /// What one step of the task returns, per agent (row-major over agents).
@@ -70,6 +70,9 @@ pub struct Task {
     out: StepOut,
     /// Scratch local view for the observations.
     view: Option<LocalView>,
+    /// Scratch of the views' candidate agents and of the observations' orderings.
+    near: Vec<usize>,
+    order: ObserveScratch,
 }
 
 impl Task {
@@ -98,6 +101,8 @@ impl Task {
             scratch: vec![0.0; n * world.n_input()],
             out: StepOut::empty(),
             view: None,
+            near: Vec::new(),
+            order: ObserveScratch::default(),
             settings,
             resolved,
         })
@@ -205,19 +210,6 @@ impl Task {
         out
     }
 
-    /// Observations of every agent into `out` (n_agents × obs_dim), reusing a scratch view.
-    fn observe_into(observer: &Observer, view: &mut Option<LocalView>, world: &World, out: &mut Vec<f32>) {
-        let d = observer.dim(world);
-        out.clear();
-        out.resize(world.n_agents() * d, 0.0);
-        for (i, o) in out.chunks_mut(d).enumerate() {
-            // the observation reads the reconstructions' centres and radii, not their residuals
-            let v = view.get_or_insert_with(|| LocalView::empty(i, world.scenario().workspace.clone()));
-            world.local_view_without_residuals_into(i, v);
-            observer.observe_view(world, view.as_ref().expect("view set above"), o);
-        }
-    }
-
     /// The outputs of the last [`Task::step_in_place`] (or [`Task::step`]).
     pub fn last_out(&self) -> &StepOut {
         &self.out
@@ -248,11 +240,16 @@ impl Task {
         let rs = &self.resolved;
         let h = world.scenario().timing.control_period;
         let settled = world.settled_since();
+        let d = self.observer.dim(world);
         let out = &mut self.out;
-        Self::observe_into(&self.observer, &mut self.view, world, &mut out.obs);
         fn fill<T: Copy>(v: &mut Vec<T>, n: usize, x: T) {
             v.clear();
             v.resize(n, x);
+        }
+        // every row is overwritten whole (observe_view_with zeroes it first): only a
+        // change of size needs the buffer filled
+        if out.obs.len() != n * d {
+            fill(&mut out.obs, n * d, 0.0);
         }
         fill(&mut out.reward, n, 0.0);
         fill(&mut out.cost, n, 0.0);
@@ -266,7 +263,13 @@ impl Task {
         let mut z = [0.0; MAX_STATE];
         let mut e = [0.0; MAX_STATE];
         let truncate = world.step_count() >= rs.max_cycles;
+        // one pass over the agents: agent i's observation, then its reward (what both
+        // read of agent i is still in cache)
         for i in 0..n {
+            // the observation reads the reconstructions' centres and radii, not their residuals
+            let v = self.view.get_or_insert_with(|| LocalView::empty(i, world.scenario().workspace.clone()));
+            world.local_view_without_residuals_into_with(i, v, &mut self.near);
+            self.observer.observe_view_with(world, v, &mut out.obs[i * d..(i + 1) * d], &mut self.order);
             for k in KINDS {
                 out.margins[i * 5 + k as usize] = out.report.margins.get(k, i);
             }

@@ -229,23 +229,29 @@ impl World {
 
     /// [`World::local_view`] written into `view`, reusing its buffers.
     pub fn local_view_into(&self, i: usize, view: &mut LocalView) {
-        self.view_into(i, view, true);
+        self.view_into(i, view, true, &mut Vec::new());
     }
 
     /// [`World::local_view_into`] with each obstacle's `rms_residual` left out (NaN): for
     /// readers that use the reconstructions' centres and radii only (the RL observation),
     /// since the residual reads every kept point of every fit.
     pub fn local_view_without_residuals_into(&self, i: usize, view: &mut LocalView) {
-        self.view_into(i, view, false);
+        self.view_into(i, view, false, &mut Vec::new());
     }
 
-    fn view_into(&self, i: usize, view: &mut LocalView, residuals: bool) {
+    /// [`World::local_view_without_residuals_into`] with a caller-kept scratch buffer for
+    /// the grid's candidate agents (no allocation per view once it has grown).
+    pub fn local_view_without_residuals_into_with(&self, i: usize, view: &mut LocalView, near: &mut Vec<usize>) {
+        self.view_into(i, view, false, near);
+    }
+
+    fn view_into(&self, i: usize, view: &mut LocalView, residuals: bool, near: &mut Vec<usize>) {
         let neighbours = &self.scenario.neighbours[i];
         let p_i = self.positions[i];
         // candidates j in index order: every agent, or (large worlds) those in the 27
         // cells around i and N_i
         let key = if self.grid.usable() { self.grid.key(p_i) } else { None };
-        let mut near = Vec::new();
+        near.clear();
         if let Some(key) = key {
             self.grid.for_each_adjacent(key, |items| near.extend(items.iter().map(|&j| j as usize)));
             near.extend_from_slice(neighbours);
