@@ -194,10 +194,16 @@ impl World {
             let stopped: Vec<_> =
                 self.open_contacts.keys().filter(|k| active.binary_search(k).is_err()).copied().collect();
             for key in stopped {
-                self.open_contacts.remove(&key);
-                if let Some(iv) =
-                    self.contact_log.iter_mut().rev().find(|iv| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none())
-                {
+                let at = self.open_contacts.remove(&key).expect("a key of the open contacts");
+                let open = |iv: &ContactInterval| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none();
+                // the interval pushed when the contact opened; the log may have been taken
+                // since (`take_episode`), and then the latest open interval of this key is
+                // searched as before (none in a fresh log)
+                let iv = match self.contact_log.get(at) {
+                    Some(iv) if open(iv) => self.contact_log.get_mut(at),
+                    _ => self.contact_log.iter_mut().rev().find(|iv| open(iv)),
+                };
+                if let Some(iv) = iv {
                     iv.stop = Some(t);
                 }
                 out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: false, time: t });
@@ -205,7 +211,7 @@ impl World {
         }
         for &key in active.iter() {
             if let std::collections::btree_map::Entry::Vacant(e) = self.open_contacts.entry(key) {
-                e.insert(t);
+                e.insert(self.contact_log.len());
                 self.contact_log.push(ContactInterval { kind: key.0, a: key.1, b: key.2, start: t, stop: None });
                 out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: true, time: t });
             }

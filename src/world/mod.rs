@@ -92,7 +92,8 @@ pub struct World {
     known: Vec<Vec<sensing::Known>>,
     last_scan: Vec<Vec<[f64; 3]>>,
     monitor: SafetyMonitor,
-    open_contacts: BTreeMap<(ContactKind, usize, usize), f64>,
+    /// The contacts open now, each with the index of its interval in `contact_log`.
+    open_contacts: BTreeMap<(ContactKind, usize, usize), usize>,
     contact_log: Vec<ContactInterval>,
     effort: Vec<f64>,
     /// `contact_substeps[kind][i]`.
