@@ -2,8 +2,6 @@
 //! world (bodies, colliders, integration parameters) in a fixed insertion order, so that
 //! the same seed replays bit for bit.
 
-use std::collections::BTreeMap;
-
 use rapier3d_f64::prelude::*;
 
 use super::contacts::ColliderKind;
@@ -47,7 +45,8 @@ impl World {
             directions,
             known: Vec::new(),
             last_scan: vec![Vec::new(); n],
-            open_contacts: BTreeMap::new(),
+            open_contacts: Vec::new(),
+            open_scratch: Vec::new(),
             contact_log: Vec::new(),
             effort: vec![0.0; n],
             contact_substeps: std::array::from_fn(|_| vec![0; n]),

@@ -190,32 +190,49 @@ impl World {
     ) {
         active.sort_unstable();
         active.dedup();
-        if !self.open_contacts.is_empty() {
-            let stopped: Vec<_> =
-                self.open_contacts.keys().filter(|k| active.binary_search(k).is_err()).copied().collect();
-            for key in stopped {
-                let at = self.open_contacts.remove(&key).expect("a key of the open contacts");
-                let open = |iv: &ContactInterval| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none();
-                // the interval pushed when the contact opened; the log may have been taken
-                // since (`take_episode`), and then the latest open interval of this key is
-                // searched as before (none in a fresh log)
-                let iv = match self.contact_log.get(at) {
-                    Some(iv) if open(iv) => self.contact_log.get_mut(at),
-                    _ => self.contact_log.iter_mut().rev().find(|iv| open(iv)),
-                };
-                if let Some(iv) = iv {
-                    iv.stop = Some(t);
-                }
-                out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: false, time: t });
+        // Both lists are sorted by key: one merge finds the contacts that stopped (open,
+        // not active) and those that started (active, not open), in key order.
+        let open = std::mem::take(&mut self.open_contacts);
+        let mut a = 0;
+        for &(key, at) in &open {
+            while a < active.len() && active[a] < key {
+                a += 1;
             }
+            if active.get(a) == Some(&key) {
+                continue;
+            }
+            let is_open = |iv: &ContactInterval| (iv.kind, iv.a, iv.b) == key && iv.stop.is_none();
+            // the interval pushed when the contact opened; the log may have been taken
+            // since (`take_episode`), and then the latest open interval of this key is
+            // searched (none in a fresh log)
+            let iv = match self.contact_log.get(at) {
+                Some(iv) if is_open(iv) => self.contact_log.get_mut(at),
+                _ => self.contact_log.iter_mut().rev().find(|iv| is_open(iv)),
+            };
+            if let Some(iv) = iv {
+                iv.stop = Some(t);
+            }
+            out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: false, time: t });
         }
+        let mut next = std::mem::take(&mut self.open_scratch);
+        next.clear();
+        let mut o = 0;
         for &key in active.iter() {
-            if let std::collections::btree_map::Entry::Vacant(e) = self.open_contacts.entry(key) {
-                e.insert(self.contact_log.len());
-                self.contact_log.push(ContactInterval { kind: key.0, a: key.1, b: key.2, start: t, stop: None });
-                out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: true, time: t });
+            while o < open.len() && open[o].0 < key {
+                o += 1;
             }
+            if let Some(&(k, at)) = open.get(o) {
+                if k == key {
+                    next.push((key, at));
+                    continue;
+                }
+            }
+            next.push((key, self.contact_log.len()));
+            self.contact_log.push(ContactInterval { kind: key.0, a: key.1, b: key.2, start: t, stop: None });
+            out.push(ContactEvent { kind: key.0, a: key.1, b: key.2, started: true, time: t });
         }
+        self.open_contacts = next;
+        self.open_scratch = open;
     }
 
     /// Count this substep's contacts: each (kind, agent) in an open contact once, into
@@ -223,7 +240,7 @@ impl World {
     pub(super) fn count_touches(&mut self, in_contact: &mut [Vec<bool>; 5]) {
         // (kind, agent) pairs in contact at this substep, each counted once
         self.touch_scratch.clear();
-        for &(kind, a, b) in self.open_contacts.keys() {
+        for &((kind, a, b), _) in &self.open_contacts {
             let k = contact_kind_to_safety(kind) as usize;
             self.touch_scratch.push((k, a));
             if kind == ContactKind::Agent {

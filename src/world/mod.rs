@@ -47,8 +47,6 @@ pub mod sensing;
 pub mod stall;
 pub mod view;
 
-use std::collections::BTreeMap;
-
 use rapier3d_f64::prelude::*;
 
 pub use contacts::{ContactEvent, ContactInterval, ContactKind, CONTACT_DISTANCE};
@@ -92,8 +90,11 @@ pub struct World {
     known: Vec<Vec<sensing::Known>>,
     last_scan: Vec<Vec<[f64; 3]>>,
     monitor: SafetyMonitor,
-    /// The contacts open now, each with the index of its interval in `contact_log`.
-    open_contacts: BTreeMap<(ContactKind, usize, usize), usize>,
+    /// The contacts open now, sorted by key, each with the index of its interval in
+    /// `contact_log`.
+    open_contacts: Vec<((ContactKind, usize, usize), usize)>,
+    /// Scratch of the open contacts' update (the previous substep's list).
+    open_scratch: Vec<((ContactKind, usize, usize), usize)>,
     contact_log: Vec<ContactInterval>,
     effort: Vec<f64>,
     /// `contact_substeps[kind][i]`.
