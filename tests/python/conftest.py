@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import copy
+import importlib.util
 import math
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -89,3 +91,12 @@ def issues_of(cfg) -> list[tuple[str, str]]:
 def has_issue(issues, path: str, *words: str) -> bool:
     """True when some issue is at exactly `path` and its message contains every word."""
     return any(p == path and all(w.lower() in m.lower() for w in words) for p, m in issues)
+
+
+def load_script(name: str) -> ModuleType:
+    """scripts/NAME.py as a module (the scripts are not a package)."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "scripts" / f"{name}.py")
+    assert spec and spec.loader
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

@@ -4,34 +4,22 @@ names resolve to them."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 import swarmpc
+from conftest import REPO, load_script
 from swarmpc.controllers import available_controllers, resolve_controller
 from swarmpc.scenarios import DATA_DIR, available_scenarios, find_scenario
 
-REPO = Path(__file__).resolve().parents[2]
-
-
-def sync_module():
-    spec = importlib.util.spec_from_file_location("sync_package_data", REPO / "scripts" / "sync_package_data.py")
-    assert spec and spec.loader
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
 
 def test_package_data_is_identical_to_configs():
-    sync = sync_module()
+    sync = load_script("sync_package_data")
     assert sync.differences() == [], "run: python scripts/sync_package_data.py"
     for sub in sync.MIRRORED:
         assert sorted(p.name for p in (REPO / "configs" / sub).glob("*.json")), sub
 
 
 def test_the_check_sees_a_changed_copy(tmp_path, monkeypatch):
-    sync = sync_module()
+    sync = load_script("sync_package_data")
     for sub in sync.MIRRORED:
         (tmp_path / "src" / sub).mkdir(parents=True)
         (tmp_path / "dst" / sub).mkdir(parents=True)

@@ -3,14 +3,13 @@ returns valid configs, is deterministic per seed, and fails clearly when it cann
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 
 import numpy as np
 import pytest
 import swarmpc
-from conftest import REPO, SCENARIOS, SHIPPED
+from conftest import SCENARIOS, SHIPPED, load_script
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from swarmpc.scenarios import random_scenario
@@ -87,16 +86,8 @@ def test_a_3d_scenario_with_eight_agents_and_gravity_is_shipped():
     assert found
 
 
-def _make_scenarios():
-    spec = importlib.util.spec_from_file_location("make_scenarios", REPO / "scripts" / "make_scenarios.py")
-    assert spec and spec.loader
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_the_shipped_scenarios_are_what_make_scenarios_writes():
-    gen = _make_scenarios()
+    gen = load_script("make_scenarios")
     swarms = [gen.swarm(model, n) for model in gen.SWARM_SHAPES for n in gen.SHIPPED_SWARMS]
     for scenario in (gen.swap4(), gen.gravity_ring8(), *swarms):
         path = SCENARIOS / f"{scenario['name']}.json"
@@ -105,7 +96,7 @@ def test_the_shipped_scenarios_are_what_make_scenarios_writes():
 
 @pytest.mark.parametrize("model", ["unicycle", "rigid_body"])
 def test_swarm_scenarios_keep_each_agents_local_situation_at_every_size(model):
-    gen = _make_scenarios()
+    gen = load_script("make_scenarios")
     for n in gen.SWARM_SHAPES[model]:
         cfg = swarmpc.load_config(gen.swarm(model, n))
         assert cfg.n_agents == n
