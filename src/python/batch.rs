@@ -167,6 +167,32 @@ fn mark_both(task: &mut Slot<Task>, world: &mut Slot<WorldState>, fault: Fault, 
     fault.into_py(py, entry)
 }
 
+impl PyTask {
+    /// One step of the task and its world with the flat actions `u` under the core's
+    /// guard (a bad action: the world unchanged; a fault: both marked), then `out` of the
+    /// task's outputs and the observation size.
+    fn step_then<'py, T>(
+        &self,
+        py: Python<'py>,
+        world: &Bound<'py, PyWorld>,
+        u: &[f64],
+        entry: &str,
+        out: impl FnOnce(&crate::task::StepOut, usize) -> PyResult<T>,
+    ) -> PyResult<T> {
+        let mut ts = self.state.usable(py)?;
+        let mut ws = world.get().state.usable(py)?;
+        let d = ts.v.obs_dim(&ws.v.inner);
+        let (task, w) = (&mut ts.v, &mut ws.v.inner);
+        match core(py, entry, || task.step_in_place(w, u).map(|_| ())) {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(step_error(py, &e)),
+            Err(fault) => return Err(mark_both(&mut ts, &mut ws, fault, entry, py)),
+        }
+        drop(ws);
+        out(ts.v.last_out(), d)
+    }
+}
+
 #[pymethods]
 impl PyTask {
     #[new]
@@ -225,17 +251,7 @@ impl PyTask {
                 (w.v.inner.n_agents(), w.v.inner.n_input())
             };
             let flat = extract_actions(py, actions, &[n, m], "n_agents, n_input")?;
-            let mut ts = self.state.usable(py)?;
-            let mut ws = world.get().state.usable(py)?;
-            let d = ts.v.obs_dim(&ws.v.inner);
-            let (task, w) = (&mut ts.v, &mut ws.v.inner);
-            match core(py, "Task.step", || task.step_in_place(w, &flat).map(|_| ())) {
-                Ok(Ok(())) => {}
-                Ok(Err(e)) => return Err(step_error(py, &e)),
-                Err(fault) => return Err(mark_both(&mut ts, &mut ws, fault, "Task.step", py)),
-            }
-            drop(ws);
-            step_out_to_py(py, ts.v.last_out(), n, m, d)
+            self.step_then(py, world, &flat, "Task.step", |out, d| step_out_to_py(py, out, n, m, d))
         })
     }
 
@@ -264,17 +280,7 @@ impl PyTask {
                     read_action(py, &act, &mut u[i * m..(i + 1) * m], &key)?;
                 }
             }
-            let mut ts = self.state.usable(py)?;
-            let mut ws = world.get().state.usable(py)?;
-            let d = ts.v.obs_dim(&ws.v.inner);
-            let (task, w) = (&mut ts.v, &mut ws.v.inner);
-            match core(py, "Task.step_agents", || task.step_in_place(w, &u).map(|_| ())) {
-                Ok(Ok(())) => {}
-                Ok(Err(e)) => return Err(step_error(py, &e)),
-                Err(fault) => return Err(mark_both(&mut ts, &mut ws, fault, "Task.step_agents", py)),
-            }
-            drop(ws);
-            agents_out(py, ts.v.last_out(), n, d, live)
+            self.step_then(py, world, &u, "Task.step_agents", |out, d| agents_out(py, out, n, d, live))
         })
     }
 
