@@ -2,6 +2,7 @@
 
     python bench/scale.py                    # N = 3 ... 10,000, DNMPC 3 ... 64 (about 8 minutes on 2 cores)
     python bench/scale.py --quick            # fewer steps per N
+    python bench/scale.py --part world --warm 160   # a later stretch of the episode
     python bench/scale.py --max-n 3000 --plot out/scale.png
     python bench/scale.py --part dnmpc       # the DNMPC section alone (about a minute; --quick: 15 s)
 
@@ -12,6 +13,12 @@ meets the same local situation at every N (a swarm tiled, not a swarm compressed
   - rigid body: agents on a cubic lattice (spacing 1.5 m, r 0.4 m, d_i 2 m, b_i 3 m, mass
     2 kg, no gravity), one obstacle (r 0.3 m) in every 27th lattice cube;
 h = 0.1 s, 2 physics substeps, 12 rays, random actions in [-ū/5, ū/5] drawn up front.
+
+Every N is timed over the same stretch of an episode: each timed segment resets the task
+and world (seed 0), runs --warm steps (default 10) untimed and times the next --window
+steps (default 40), with as many segments per window as make about 4e5 timed agent-steps
+(1e5 with --quick); best of three windows. A stretch later in the episode (e.g. --warm
+160) costs more per agent at every N, as contacts open during the random walk.
 
 Prints per N the seconds per `World.step` and per `Task.step` (world step plus
 observations and rewards, arrays out), the cost per agent-step, and the log-log slope of
@@ -112,26 +119,37 @@ def lattice(n: int, model: str) -> dict:
     }
 
 
-def measure(n: int, model: str, steps: int) -> dict:
+def measure(n: int, model: str, window: int, warm: int, reps: int) -> dict:
+    """Seconds per `World.step` and per `Task.step` on the lattice of n agents.
+
+    Every timed segment starts from the same state: the task and world are reset (seed 0),
+    `warm` steps run untimed, then `window` steps are timed, so that every N is measured
+    over the same stretch of episode time (contacts open as the random walk goes on, so a
+    later stretch costs more per agent at every N). A window is `reps` such segments; the
+    figure is the best of three windows."""
     t0 = time.perf_counter()
     cfg = swarmpc.load_config(lattice(n, model))
     world = swarmpc.World(cfg)
     t_build = time.perf_counter() - t0
     task = _core.Task(world, json.dumps({"max_cycles": 10**6}))
-    task.reset(world, 0)
     ubar = np.asarray(cfg.input_bounds)[:, None]
     m = world.n_input
     rng = np.random.default_rng(0)
-    plan = [rng.uniform(-0.2, 0.2, (n, m)) * ubar for _ in range(steps)]
+    plan = [rng.uniform(-0.2, 0.2, (n, m)) * ubar for _ in range(warm + window)]
 
     def rate(fn) -> float:
-        fn(plan[0])  # warm-up
         best = math.inf
         for _ in range(3):  # best of three windows: the least disturbed by other load
-            t = time.perf_counter()
-            for a in plan:
-                fn(a)
-            best = min(best, (time.perf_counter() - t) / len(plan))
+            spent = 0.0
+            for _ in range(reps):
+                task.reset(world, 0)
+                for a in plan[:warm]:
+                    fn(a)
+                t = time.perf_counter()
+                for a in plan[warm:]:
+                    fn(a)
+                spent += time.perf_counter() - t
+            best = min(best, spent / (reps * window))
         return best
 
     t_world = rate(world.step)
@@ -142,6 +160,9 @@ def measure(n: int, model: str, steps: int) -> dict:
         "build_s": t_build,
         "world_s": t_world,
         "task_s": t_task,
+        "warm_steps": warm,
+        "window_steps": window,
+        "segments": reps,
     }
 
 
@@ -205,9 +226,10 @@ def slope(rows: list[dict], key: str, lo: int, hi: int | None = None) -> float |
     return float(np.polyfit(x, y, 1)[0])
 
 
-def steps_for(n: int, quick: bool) -> int:
-    budget = 1.0e5 if quick else 4.0e5  # agent-steps per window
-    return max(3, min(400, int(budget / n)))
+def segments_for(n: int, window: int, quick: bool) -> int:
+    """Segments per window: about `budget` timed agent-steps per window at every N."""
+    budget = 1.0e5 if quick else 4.0e5
+    return max(1, min(1000, round(budget / (n * window))))
 
 
 def plot(results: dict, dnmpc: dict, path: str) -> None:
@@ -311,6 +333,8 @@ def main() -> None:
     ap.add_argument("--plot", default="out/scale.png", help="where the plot goes ('' for none)")
     ap.add_argument("--json", default="", help="write the measured rows to this file")
     ap.add_argument("--part", choices=("all", "world", "dnmpc"), default="all", help="which sections to run")
+    ap.add_argument("--warm", type=int, default=10, help="untimed steps after each reset (world and task step)")
+    ap.add_argument("--window", type=int, default=40, help="timed steps per segment (world and task step)")
     args = ap.parse_args()
     print(
         f"# swarmpc {swarmpc.__version__} scale, {platform.processor() or platform.machine()}, "
@@ -319,13 +343,16 @@ def main() -> None:
     )
     results: dict[str, list[dict]] = {}
     for model in args.models.split(",") if args.part != "dnmpc" else []:
-        print(f"\n## {model}: lattice swarm, h 0.1 s, 2 substeps, 12 rays")
+        print(
+            f"\n## {model}: lattice swarm, h 0.1 s, 2 substeps, 12 rays; steps {args.warm + 1}..{args.warm + args.window} "
+            "of an episode timed at every N"
+        )
         print(
             f"{'N':>6s} {'obst':>5s} {'build s':>8s} {'world ms':>10s} {'task ms':>10s} {'world us/ag':>12s} {'task us/ag':>11s}"
         )
         rows = []
         for n in (s for s in SIZES if s <= args.max_n):
-            r = measure(n, model, steps_for(n, args.quick))
+            r = measure(n, model, args.window, args.warm, segments_for(n, args.window, args.quick))
             r["obstacles"] = len(lattice(n, model)["obstacles"])
             rows.append(r)
             print(

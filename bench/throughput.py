@@ -136,9 +136,10 @@ def rss_bytes() -> int | None:
         return None
 
 
-def bench_vector(cfg, num_envs: int, steps: int, min_time: float) -> tuple[float, float | None]:
-    """(agent-steps/s, bytes per world): the memory is the growth of the resident set from
-    before the VectorEnv's construction to after the timed steps, divided by num_envs."""
+def vector_runner(cfg, num_envs: int, steps: int):
+    """(run, bytes per world): run() steps a VectorEnv through `steps` sampled actions and
+    returns the agent-steps done; the memory is the growth of the resident set from before
+    the VectorEnv's construction to after a first run, divided by num_envs."""
     before = rss_bytes()
     venv = swarmpc.VectorEnv(cfg, num_envs=num_envs, seed=0, max_cycles=100)
     venv.reset()
@@ -151,25 +152,37 @@ def bench_vector(cfg, num_envs: int, steps: int, min_time: float) -> tuple[float
             venv.step(a)
         return len(plan) * n
 
-    rate = timed(run, min_time)[0]
+    run()  # warm-up
     after = rss_bytes()
     plan_bytes = sum(a.nbytes for a in plan)
     per_world = (after - before - plan_bytes) / num_envs if before is not None and after is not None else None
-    return rate, per_world
+    return run, per_world
+
+
+def window_rate(fn, seconds: float) -> float:
+    """Rate of fn() (which returns the agent-steps it did) over one window of at least
+    `seconds`."""
+    done, t0 = 0, time.perf_counter()
+    while True:
+        done += fn()
+        dt = time.perf_counter() - t0
+        if dt >= seconds:
+            return done / dt
 
 
 def kib(x: float | None) -> str:
     return "n/a" if x is None else f"{x / 1024:.1f} KiB"
 
 
-def bench_vmas(n_agents: int, num_envs: int, steps: int, min_time: float, threads: int) -> float:
+def vmas_runner(n_agents: int, num_envs: int, steps: int, threads: int):
+    """run() steps VMAS's navigation through `steps` sampled actions with `threads` torch
+    threads and returns the agent-steps done."""
     import torch
     import vmas
 
     # Flush denormals (VMAS's damped velocities decay into them, slowing CPU math
-    # many-fold) and pin the thread count: both in the peer's favour.
+    # many-fold) and pin the thread count per window: both in the peer's favour.
     torch.set_flush_denormal(True)
-    torch.set_num_threads(threads)
     env = vmas.make_env(
         "navigation",
         num_envs=num_envs,
@@ -185,6 +198,7 @@ def bench_vmas(n_agents: int, num_envs: int, steps: int, min_time: float, thread
     plan = [[torch.rand((num_envs, 2), generator=g) * 2 - 1 for _ in range(n_agents)] for _ in range(steps)]
 
     def run():
+        torch.set_num_threads(threads)
         for actions in plan:
             _, _, dones, _ = env.step(actions)
             if dones.all():
@@ -195,7 +209,8 @@ def bench_vmas(n_agents: int, num_envs: int, steps: int, min_time: float, thread
         return len(plan) * num_envs * n_agents
 
     assert env.world.dt == 0.1 and env.world._substeps == 2, "VMAS navigation: dt 0.1, 2 substeps"
-    return timed(run, min_time)[0]
+    run()  # warm-up
+    return run
 
 
 def scaling_row(n: int, steps: int) -> dict:
@@ -283,28 +298,48 @@ def main() -> None:
         peer = bench_parallel_api(mpe2_parallel(n, 25), steps, t_min) if peers["mpe2"] else None
         print(f"{label:44s} {ours:12.0f} {peer if peer is None else round(peer):>12} {ratio(ours, peer):>8s}")
 
-    print(f"\n## 2. batched, {args.num_envs} envs, N=4, h 0.1 s, 2 substeps, 12 rays, no obstacles, agent-steps/s")
-    nav4 = light(swarmpc.scenarios.random_scenario(4, 0, seed=0, model="unicycle"))
+    print(f"\n## 2. batched, {args.num_envs} envs, N=4, h 0.1 s, 2 substeps, 12 rays, agent-steps/s")
     b_steps = 10 if args.quick else 30
-    ours, mem = bench_vector(nav4, args.num_envs, b_steps, t_min)
-    print(f"{'swarmpc.VectorEnv (rayon, all cores)':44s} {ours:12.0f}   memory per world {kib(mem)}")
+    nav4 = light(swarmpc.scenarios.random_scenario(4, 0, seed=0, model="unicycle"))
     # swarmpc's rays sense obstacles only and are skipped when none is within reach, while
     # VMAS's lidar senses agents: the same with 2 obstacles, so that rays do work.
     nav4o = light(swarmpc.scenarios.random_scenario(4, 2, seed=0, model="unicycle"))
-    ours_o, mem_o = bench_vector(nav4o, args.num_envs, b_steps, t_min)
-    print(f"{'swarmpc.VectorEnv, 2 obstacles (rays cast)':44s} {ours_o:12.0f}   memory per world {kib(mem_o)}")
-    peer = None
+    run_ours, mem = vector_runner(nav4, args.num_envs, b_steps)
+    run_obst, mem_o = vector_runner(nav4o, args.num_envs, b_steps)
+    contenders = {"ours": run_ours, "obstacles": run_obst}
+    # torch's OpenMP threads spin at barriers: on a loaded machine one thread can beat
+    # all cores, so both are measured and the better one is the peer's figure.
+    threads = sorted({1, os.cpu_count() or 1})
     if peers["vmas"]:
-        # torch's OpenMP threads spin at barriers: on a loaded machine one thread can beat
-        # all cores, so both are measured and the better one is the peer's figure.
-        for threads in sorted({1, os.cpu_count() or 1}):
-            rate = bench_vmas(4, args.num_envs, b_steps, t_min, threads)
-            print(f"{f'VMAS navigation (CPU, torch, {threads} thread(s))':44s} {rate:12.0f}")
-            peer = max(peer or 0.0, rate)
+        for t in threads:
+            contenders[f"vmas{t}"] = vmas_runner(4, args.num_envs, b_steps, t)
+    # Interleaved windows: every round times each contender once (in a rotated order), so
+    # that swarmpc and VMAS see the same machine; a ratio is taken within each round.
+    rounds = 3 if args.quick else 7
+    seconds = 0.4 if args.quick else 1.0
+    rates: dict[str, list[float]] = {k: [] for k in contenders}
+    keys = list(contenders)
+    for r in range(rounds):
+        for k in keys[r % len(keys) :] + keys[: r % len(keys)]:
+            rates[k].append(window_rate(contenders[k], seconds))
+            if k.startswith("vmas"):
+                time.sleep(0.3)  # let torch's spinning OpenMP threads park before the next window
+    print(f"{rounds} rounds of interleaved {seconds:.1f} s windows; best window, and median [min, max] over the rounds")
+    print(f"{'swarmpc.VectorEnv, no obstacles (rayon)':44s} {max(rates['ours']):12.0f}   memory per world {kib(mem)}")
+    print(f"{'swarmpc.VectorEnv, 2 obstacles (rays cast)':44s} {max(rates['obstacles']):12.0f}   memory per world {kib(mem_o)}")
+    if peers["vmas"]:
+        for t in threads:
+            print(f"{f'VMAS navigation (CPU, torch, {t} thread(s))':44s} {max(rates[f'vmas{t}']):12.0f}")
+        peer = [max(rates[f"vmas{t}"][r] for t in threads) for r in range(rounds)]
+        for key, label, target in (("ours", "", 8.0), ("obstacles", " (2 obstacles)", 5.0)):
+            per_round = sorted(o / p for o, p in zip(rates[key], peer))
+            med = float(np.median(per_round))
+            print(
+                f"{f'ratio swarmpc{label} / best VMAS':44s} {med:11.2f}x   [{per_round[0]:.2f}, {per_round[-1]:.2f}] "
+                f"(target >= {target:.0f}x: {'met' if med >= target else 'missed'})"
+            )
     else:
         print(f"{'VMAS navigation':44s} {'n/a':>12s}")
-    print(f"{'ratio swarmpc / best VMAS':44s} {ratio(ours, peer):>12s}   (target >= 8x)")
-    print(f"{'ratio swarmpc (2 obstacles) / best VMAS':44s} {ratio(ours_o, peer):>12s}   (target >= 5x)")
 
     print("\n## 3. scaling: one world step (grid of unicycles, 2 substeps, 12 rays)")
     print(f"{'N':>6s} {'world ms':>10s} {'world+task ms':>14s} {'us/agent-step':>14s}")
