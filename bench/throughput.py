@@ -326,7 +326,9 @@ def main() -> None:
                 time.sleep(0.3)  # let torch's spinning OpenMP threads park before the next window
     print(f"{rounds} rounds of interleaved {seconds:.1f} s windows; best window, and median [min, max] over the rounds")
     print(f"{'swarmpc.VectorEnv, no obstacles (rayon)':44s} {max(rates['ours']):12.0f}   memory per world {kib(mem)}")
-    print(f"{'swarmpc.VectorEnv, 2 obstacles (rays cast)':44s} {max(rates['obstacles']):12.0f}   memory per world {kib(mem_o)}")
+    print(
+        f"{'swarmpc.VectorEnv, 2 obstacles (rays cast)':44s} {max(rates['obstacles']):12.0f}   memory per world {kib(mem_o)}"
+    )
     if peers["vmas"]:
         for t in threads:
             print(f"{f'VMAS navigation (CPU, torch, {t} thread(s))':44s} {max(rates[f'vmas{t}']):12.0f}")
