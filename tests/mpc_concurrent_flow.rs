@@ -22,11 +22,22 @@ fn paper_with_flow(flow: serde_json::Value) -> ControllerConfig {
 #[test]
 fn the_consistency_bound_defaults_on_in_the_concurrent_flow_only() {
     let c = paper_with_flow(serde_json::json!({"mode": "concurrent"}));
-    assert_eq!((c.flow.clone(), c.consistency_bound), (FlowMode::Concurrent, Some(DEFAULT_CONSISTENCY_BOUND)));
+    assert_eq!((c.flow.clone(), c.consistency_bound()), (FlowMode::Concurrent, Some(DEFAULT_CONSISTENCY_BOUND)));
     let off = paper_with_flow(serde_json::json!({"mode": "concurrent", "consistency_bound": null}));
-    assert_eq!(off.consistency_bound, None);
+    assert_eq!(off.consistency_bound(), None);
     let seq = paper_with_flow(serde_json::json!({"mode": "sequential", "order": [2, 0, 1]}));
-    assert_eq!(seq.consistency_bound, None);
+    assert_eq!(seq.consistency_bound(), None);
+    // the default follows the flow the config holds, also when the flow is set in code
+    let mut switched = seq.clone();
+    switched.flow = FlowMode::Concurrent;
+    assert_eq!(switched.consistency_bound(), Some(DEFAULT_CONSISTENCY_BOUND));
+    let mut back_to_seq = c.clone();
+    back_to_seq.flow = FlowMode::Sequential { order: None };
+    assert_eq!(back_to_seq.consistency_bound(), None);
+    // an explicit choice stays in either flow
+    let mut off_seq = off.clone();
+    off_seq.flow = FlowMode::Sequential { order: None };
+    assert_eq!((off.consistency_bound(), off_seq.consistency_bound()), (None, None));
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/controllers/paper_dnmpc.json");
     let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
     for bad in [serde_json::json!(0.0), serde_json::json!(-0.1), serde_json::json!(11.0), serde_json::json!("big")] {
@@ -38,7 +49,9 @@ fn the_consistency_bound_defaults_on_in_the_concurrent_flow_only() {
     let back = ControllerConfig::from_value(&c.to_json()).unwrap();
     assert_eq!(back.consistency_bound, c.consistency_bound);
     let custom = paper_with_flow(serde_json::json!({"mode": "sequential", "consistency_bound": 0.2}));
-    assert_eq!(ControllerConfig::from_value(&custom.to_json()).unwrap().consistency_bound, Some(0.2));
+    assert_eq!(ControllerConfig::from_value(&custom.to_json()).unwrap().consistency_bound(), Some(0.2));
+    let back_off = ControllerConfig::from_value(&off.to_json()).unwrap();
+    assert_eq!((back_off.consistency_bound, back_off.consistency_bound()), (off.consistency_bound, None));
 }
 
 /// In the concurrent flow on the paper scenario, with the consistency bound enforced (a
@@ -50,7 +63,7 @@ fn the_consistency_bound_defaults_on_in_the_concurrent_flow_only() {
 fn each_applied_plan_stays_within_the_bound_of_the_previous_published_plan() {
     let s = common::paper_scenario(10.0);
     let cfg = paper_with_flow(serde_json::json!({"mode": "concurrent", "consistency_penalty": 1e5}));
-    let delta = cfg.consistency_bound.unwrap();
+    let delta = cfg.consistency_bound().unwrap();
     let mut policy = DnmpcPolicy::new(&s, &cfg).unwrap();
     policy.reset(None);
     let mut world = World::new(s.clone());

@@ -45,6 +45,30 @@ pub const MAX_CONSISTENCY_PENALTY: f64 = 1e9;
 /// nothing in any shipped scenario, while the tightening closes every gap).
 pub const MAX_CONSISTENCY_BOUND: f64 = 10.0;
 
+/// `flow.consistency_bound` as configured; [`ConsistencyBound::resolve`] gives δ for a
+/// flow, so that a config whose `flow` is changed in code gets the new mode's default.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum ConsistencyBound {
+    /// Absent: [`DEFAULT_CONSISTENCY_BOUND`] in the concurrent flow, off in the sequential.
+    #[default]
+    ModeDefault,
+    /// null or `"off"`.
+    Off,
+    /// δ [m].
+    Metres(f64),
+}
+
+impl ConsistencyBound {
+    /// δ [m] in `flow`; `None`: off.
+    pub fn resolve(self, flow: &FlowMode) -> Option<f64> {
+        match (self, flow) {
+            (ConsistencyBound::ModeDefault, FlowMode::Concurrent) => Some(DEFAULT_CONSISTENCY_BOUND),
+            (ConsistencyBound::ModeDefault, FlowMode::Sequential { .. }) | (ConsistencyBound::Off, _) => None,
+            (ConsistencyBound::Metres(d), _) => Some(d),
+        }
+    }
+}
+
 /// The solve order of the agents (`flow`, default `{"mode": "sequential"}` in index order).
 #[derive(Clone, Debug, PartialEq)]
 pub enum FlowMode {
@@ -64,25 +88,25 @@ impl Default for FlowMode {
 }
 
 /// The `flow` section (repeated indices are reported here, the permutation by
-/// [`order_issues`]): the mode and `consistency_bound` (resolved to its default).
-pub(super) fn parse_flow(w: &mut Reader, top: &Map<String, Value>) -> (FlowMode, Option<f64>, f64) {
+/// [`order_issues`]): the mode, `consistency_bound` and `consistency_penalty`.
+pub(super) fn parse_flow(w: &mut Reader, top: &Map<String, Value>) -> (FlowMode, ConsistencyBound, f64) {
     let mut flow = FlowMode::default();
-    let mut bound: Option<Option<f64>> = None;
+    let mut bound = ConsistencyBound::ModeDefault;
     let mut penalty = DEFAULT_CONSISTENCY_PENALTY;
     if let Some(f) = top.get("flow") {
         if let Some(m) = w.object(f, "flow", &["mode", "order", "consistency_bound", "consistency_penalty"]) {
             bound = match m.get("consistency_bound") {
-                None => None,
-                Some(Value::Null) => Some(None),
-                Some(Value::String(x)) if x == "off" => Some(None),
+                None => ConsistencyBound::ModeDefault,
+                Some(Value::Null) => ConsistencyBound::Off,
+                Some(Value::String(x)) if x == "off" => ConsistencyBound::Off,
                 Some(v) => match v.as_f64() {
-                    Some(x) if x > 0.0 && x <= MAX_CONSISTENCY_BOUND => Some(Some(x)),
+                    Some(x) if x > 0.0 && x <= MAX_CONSISTENCY_BOUND => ConsistencyBound::Metres(x),
                     _ => {
                         w.err(
                             "flow.consistency_bound",
                             format!("must be null or \"off\" (off) or a distance in (0, {MAX_CONSISTENCY_BOUND}] m, got {v}"),
                         );
-                        Some(None)
+                        ConsistencyBound::Off
                     }
                 },
             };
@@ -134,10 +158,6 @@ pub(super) fn parse_flow(w: &mut Reader, top: &Map<String, Value>) -> (FlowMode,
             }
         }
     }
-    let bound = bound.unwrap_or(match flow {
-        FlowMode::Concurrent => Some(DEFAULT_CONSISTENCY_BOUND),
-        FlowMode::Sequential { .. } => None,
-    });
     (flow, bound, penalty)
 }
 
@@ -166,15 +186,17 @@ pub(super) fn order_issues(flow: &FlowMode, n_agents: usize) -> Vec<ConfigIssue>
     issues
 }
 
-/// The `flow` section as JSON (`consistency_bound` where it differs from the mode's
-/// default, so that a default config writes what it always wrote).
-pub(super) fn flow_to_json(flow: &FlowMode, consistency_bound: Option<f64>, penalty: f64) -> Value {
-    let (mut v, default) = match flow {
-        FlowMode::Sequential { order } => (json!({"mode": "sequential", "order": order}), None),
-        FlowMode::Concurrent => (json!({"mode": "concurrent"}), Some(DEFAULT_CONSISTENCY_BOUND)),
+/// The `flow` section as JSON (`consistency_bound` unless it is the mode's default, so
+/// that a default config writes what it always wrote and reads back the same).
+pub(super) fn flow_to_json(flow: &FlowMode, consistency_bound: ConsistencyBound, penalty: f64) -> Value {
+    let mut v = match flow {
+        FlowMode::Sequential { order } => json!({"mode": "sequential", "order": order}),
+        FlowMode::Concurrent => json!({"mode": "concurrent"}),
     };
-    if consistency_bound != default {
-        v["consistency_bound"] = json!(consistency_bound.map_or(json!("off"), |x| json!(x)));
+    match consistency_bound {
+        ConsistencyBound::ModeDefault => {}
+        ConsistencyBound::Off => v["consistency_bound"] = json!("off"),
+        ConsistencyBound::Metres(x) => v["consistency_bound"] = json!(x),
     }
     if penalty != DEFAULT_CONSISTENCY_PENALTY {
         v["consistency_penalty"] = json!(penalty);

@@ -43,7 +43,7 @@ mod weights;
 pub use communication::{Communication, MAX_DELAY_STEPS};
 pub use deadlock::DeadlockResolution;
 pub use flow::{
-    FlowMode, DEFAULT_CONSISTENCY_BOUND, DEFAULT_CONSISTENCY_PENALTY, MAX_CONSISTENCY_BOUND, MAX_CONSISTENCY_PENALTY,
+    ConsistencyBound, FlowMode, DEFAULT_CONSISTENCY_BOUND, DEFAULT_CONSISTENCY_PENALTY, MAX_CONSISTENCY_BOUND, MAX_CONSISTENCY_PENALTY,
 };
 pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
 pub use terminal::TerminalConstraint;
@@ -126,9 +126,11 @@ pub struct ControllerConfig {
     pub flow: FlowMode,
     /// `flow.consistency_bound` δ [m]: the compatibility constraint between an agent's
     /// consecutive plans and the tightening of the constraints against older plans
-    /// (see `flow.rs`); `None`: off. Default [`DEFAULT_CONSISTENCY_BOUND`] in the
-    /// concurrent flow, off in the sequential flow.
-    pub consistency_bound: Option<f64>,
+    /// (see `flow.rs`). Default ([`ConsistencyBound::ModeDefault`]):
+    /// [`DEFAULT_CONSISTENCY_BOUND`] in the concurrent flow, off in the sequential flow,
+    /// whichever `flow` holds when the controller is built; δ itself:
+    /// [`ControllerConfig::consistency_bound`].
+    pub consistency_bound: ConsistencyBound,
     /// `flow.consistency_penalty`: the penalty per metre on a violation of the
     /// consistency bound; in (0, 1e9], default [`DEFAULT_CONSISTENCY_PENALTY`].
     pub consistency_penalty: f64,
@@ -162,6 +164,11 @@ fn issue(path: &str, message: String) -> ConfigIssue {
 }
 
 impl ControllerConfig {
+    /// `flow.consistency_bound` δ [m] in the current `flow`; `None`: off.
+    pub fn consistency_bound(&self) -> Option<f64> {
+        self.consistency_bound.resolve(&self.flow)
+    }
+
     pub fn from_json_str(text: &str) -> Result<ControllerConfig, ConfigError> {
         // a repeated key is an issue at its path (serde_json alone keeps the last)
         let value = crate::config::reader::parse_json(text, "")?;

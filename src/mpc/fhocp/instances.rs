@@ -22,7 +22,7 @@ impl DnmpcController {
         let all = pts - 1;
         let h = self.sample_period();
         let now = (view.time / h).round().max(0.0) as u64;
-        let delta = self.cfg.consistency_bound;
+        let delta = self.cfg.consistency_bound();
         for other in &view.sensed {
             let plan = inbox.get(other.index).filter(|p| p.agent == other.index);
             // A plan a ≥ 1 steps old may have moved by up to a·δ since (each of the

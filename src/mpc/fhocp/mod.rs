@@ -566,7 +566,7 @@ impl DnmpcController {
         plan.positions.clear();
         plan.positions.extend((0..self.points()).map(|s| dynm.position(&self.ws.zbar[s * n..(s + 1) * n])));
         self.ws.uprev.copy_from_slice(&self.ws.ubar);
-        if self.cfg.consistency_bound.is_some() {
+        if self.cfg.consistency_bound().is_some() {
             self.ws.published.clone_from(&plan.positions);
         }
         // after a safe stop the next solve starts from the hold input, not from this plan
