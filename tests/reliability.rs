@@ -121,9 +121,11 @@ fn every_solve_reports_the_applied_intervals_violation() {
     assert!(v > 1.0 && v <= out.report.max_nominal_violation, "{v} {:?}", out.report);
 }
 
-/// Safety is not traded against cost: an obstacle appears right ahead of the previous
-/// plan, and with penalties so low that the optimum keeps driving into it, the iterate's
-/// applied interval violates Z_i, so it is not applied; ũ (the old plan, shifted)
+/// Safety is not traded against cost: with penalties so low that the optimum drives into
+/// trouble, a first iterate that leaves Z_i in its second interval gives way to ũ (the
+/// default `solver.safety_intervals` 2). With the one-interval rule: an obstacle appears
+/// right ahead of the previous plan, the iterate's applied interval violates Z_i, so it
+/// is not applied; ũ (the old plan, shifted)
 /// violates too, so the brake is applied; at the next sample ũ (the brake plan, shifted)
 /// is safe and applied. Each is reported, and the run summary counts them.
 #[test]
@@ -134,6 +136,14 @@ fn an_unsafe_iterate_is_not_applied_and_the_chain_is_reported() {
     cheap.solver.slack_penalty = 1e-3;
     cheap.solver.tube_penalty = 1e-3;
     let view = common::first_view(&scenario, 0);
+    // Looking two intervals ahead (the default), the first iterate already leaves Z_i in
+    // its second interval, so ũ (the hold input at a cold start) is applied instead.
+    let mut ahead = common::controller(&cheap, &scenario, 0);
+    let r = ahead.solve(&view, &PlanInbox::new(3)).unwrap().report;
+    assert_eq!((r.fallback, r.fallback_reason), (Fallback::HoldInput, FallbackReason::UnsafeIterate), "{r:?}");
+    assert!(r.applied_safe && r.candidate_violation == 0.0, "{r:?}");
+    // The one-interval chain from here on.
+    cheap.solver.safety_intervals = 1;
     let mut c = common::controller(&cheap, &scenario, 0);
     let first = c.solve(&view, &PlanInbox::new(3)).unwrap();
     assert_eq!(first.report.fallback, Fallback::None, "{:?}", first.report);

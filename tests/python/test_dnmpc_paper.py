@@ -19,10 +19,9 @@ from conftest import SCENARIOS
 
 PAPER = SCENARIOS / "paper_unicycle.json"
 EPS = 0.01
-# A claim the DNMPC does not meet is xfail(strict=True) with the measured numbers, so that
-# meeting it fails the marker and the marker goes. The assertions are the paper's, not
-# loosened.
-NOT_MET = "not met by the DNMPC with the structured QP solver: "
+# A claim the DNMPC does not meet is marked xfail(strict=True) with the measured numbers,
+# so that meeting it fails the marker and the marker goes. The assertions are the paper's,
+# not loosened.
 
 # ‖u‖ ≤ ū up to the interior-point solver's feasibility tolerance (the world projects
 # anything beyond onto the ball and counts it as saturation).
@@ -175,14 +174,12 @@ def _assert_every_10s_claim(run):
     _assert_enters_and_stays(run)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=NOT_MET
-    + "authors'-code variant: obstacle min margin 0.00992 < ε (1 tight substep, agent 3 passing its obstacle near 0.7 s; no hard violation): the paper's w̄ = 0.1 sizes the tube, but w = 0.1 sin(2t)[1,1,1] has 2-norm up to 0.1·√3, so the real deviation can exceed ρ(s); with w̄ = 0.1·√3 the variant meets every claim (next test)",
-)
 def test_the_authors_code_variant_meets_every_10s_claim(config):
     # The authors' MATLAB choice: inter-agent constraints on the first 2 of 6 stages only
     # (configs/controllers/paper_dnmpc_authors_code.json). Every other value is the paper's.
+    # Its tube is sized for w̄ = 0.1 while ‖0.1 sin(2t)[1,1,1]‖ reaches 0.1·√3: with the
+    # one-interval safe-application rule (solver.safety_intervals 1) agent 3 passes its
+    # obstacle at margin 0.0099 < ε near 0.7 s (bench/RESULTS.md).
     _assert_every_10s_claim(swarmpc.run_dnmpc(config, controller="paper_dnmpc_authors_code"))
 
 

@@ -140,6 +140,12 @@ pub struct SolverSettings {
     /// iterate's applied interval violates Z_i, in 0..=[`MAX_SCP_ITERATIONS`], default 10.
     /// They run only in that case, so a solve whose iterate is safe is unchanged by them.
     pub safety_iterations: usize,
+    /// `safety_intervals`: sampling intervals k over which the safe-application rule
+    /// first judges the iterate and ũ (an iterate that leaves Z_i within k intervals gives
+    /// way to a ũ that does not; `fhocp/safety.rs`), in 1..=100, more than N meaning the
+    /// whole horizon; default 2 (1: the applied interval only). The safety iterations
+    /// run while the iterate violates Z_i within those k intervals.
+    pub safety_intervals: usize,
 }
 
 impl Default for SolverSettings {
@@ -163,6 +169,7 @@ impl Default for SolverSettings {
             qp_solver: QpSolver::Riccati,
             qp_screening: Some(0.1),
             feasibility_tolerance: 1e-6,
+            safety_intervals: 2,
             safety_iterations: 10,
         }
     }
@@ -188,6 +195,7 @@ const KEYS: &[&str] = &[
     "qp_screening",
     "feasibility_tolerance",
     "safety_iterations",
+    "safety_intervals",
 ];
 
 fn qp_solver_name(s: QpSolver) -> &'static str {
@@ -262,6 +270,13 @@ pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSe
         w.limited_or(m, "solver", "feasibility_tolerance", d.feasibility_tolerance, &FEASIBILITY);
     solver.safety_iterations =
         w.count_or(m, "solver", "safety_iterations", d.safety_iterations as u64, 0..=MAX_SCP_ITERATIONS) as usize;
+    solver.safety_intervals = w.count_or(
+        m,
+        "solver",
+        "safety_intervals",
+        d.safety_intervals as u64,
+        1..=super::MAX_HORIZON_STEPS as u64,
+    ) as usize;
     if solver.tube_penalty > solver.slack_penalty {
         w.err(
             "solver.tube_penalty",
@@ -292,5 +307,6 @@ pub(super) fn solver_to_json(s: &SolverSettings) -> Value {
         "qp_iterative_refinement": s.qp_iterative_refinement, "qp_tolerance": s.qp_tolerance,
         "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance,
         "qp_lifted_states": s.qp_lifted_states, "qp_solver": s.qp_solver, "qp_screening": s.qp_screening,
-        "feasibility_tolerance": s.feasibility_tolerance, "safety_iterations": s.safety_iterations})
+        "feasibility_tolerance": s.feasibility_tolerance, "safety_iterations": s.safety_iterations,
+        "safety_intervals": s.safety_intervals})
 }

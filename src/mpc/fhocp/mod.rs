@@ -379,7 +379,8 @@ impl DnmpcController {
             // Beyond max_iterations the SCP goes on only while the iterate's applied
             // interval violates Z_i (safety iterations).
             if it >= max_iterations {
-                if self.nominal_violation(&self.ws.zbar, 1) <= feasibility_tol {
+                let k = self.cfg.solver.safety_intervals.min(self.horizon);
+                if self.nominal_violation(&self.ws.zbar, k) <= feasibility_tol {
                     break;
                 }
                 report.safety_iterations += 1;

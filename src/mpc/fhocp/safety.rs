@@ -11,6 +11,11 @@
 //! 3. when none of them is safe, the least violating of the iterate, ũ and the brake
 //!    (`SolveReport::applied_safe` false).
 //!
+//! With `solver.safety_intervals` k > 1 the rule looks k intervals ahead first: an iterate
+//! that leaves Z_i within its first k intervals gives way to ũ when ũ stays inside Z_i over
+//! them (a plan whose applied interval is safe but whose next intervals collide would
+//! leave the next solve with no safe input); when neither does, the rule above decides.
+//!
 //! Each fallback is reported (`fallback`, `fallback_reason`), and the rule also reports
 //! ũ's violations, so that recursive feasibility can be checked run by run.
 
@@ -106,6 +111,26 @@ impl DnmpcController {
         if start_only {
             report.fallback_reason = FallbackReason::QpFailed;
             report.fallback = shifted_kind;
+        }
+        let k = self.cfg.solver.safety_intervals.min(self.horizon);
+        if k > 1 {
+            // judged over the first k intervals: an iterate whose later intervals leave
+            // Z_i gives way to a ũ that stays inside it over them
+            let v_iter_k = self.nominal_violation(&self.ws.zbar, k);
+            if v_iter_k <= tol {
+                return;
+            }
+            let v_cand_k = self.nominal_violation(&self.ws.zcand, k);
+            if v_cand_k <= tol {
+                if !start_only {
+                    report.fallback_reason = FallbackReason::UnsafeIterate;
+                }
+                self.shifted_candidate(view);
+                report.fallback = shifted_kind;
+                std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
+                std::mem::swap(&mut self.ws.zbar, &mut self.ws.zcand);
+                return;
+            }
         }
         if v_iter <= tol {
             return;
