@@ -119,6 +119,17 @@ def lattice(n: int, model: str) -> dict:
     }
 
 
+def lattice_neighbours(n: int, model: str) -> float:
+    """Mean number of agents within d_i (2 m) of an agent of the lattice: its occupied
+    axis neighbours (1.5 m; the diagonals are 2.12 m away). Lower at small N, where more
+    of the agents lie on the lattice's border (in 3D most of them at N = 100)."""
+    dims = 2 if model == "unicycle" else 3
+    cols = math.ceil(n ** (1 / dims))
+    sites = {(k % cols, (k // cols) % cols, k // (cols * cols)) for k in range(n)}
+    steps = [tuple(int(a == b) * s for b in range(3)) for a in range(dims) for s in (-1, 1)]
+    return sum((i + di, j + dj, k + dk) in sites for i, j, k in sites for di, dj, dk in steps) / n
+
+
 def measure(n: int, model: str, window: int, warm: int, reps: int) -> dict:
     """Seconds per `World.step` and per `Task.step` on the lattice of n agents.
 
@@ -348,15 +359,17 @@ def main() -> None:
             "of an episode timed at every N"
         )
         print(
-            f"{'N':>6s} {'obst':>5s} {'build s':>8s} {'world ms':>10s} {'task ms':>10s} {'world us/ag':>12s} {'task us/ag':>11s}"
+            f"{'N':>6s} {'obst':>5s} {'nbrs':>5s} {'build s':>8s} {'world ms':>10s} {'task ms':>10s} {'world us/ag':>12s} "
+            f"{'task us/ag':>11s}"
         )
         rows = []
         for n in (s for s in SIZES if s <= args.max_n):
             r = measure(n, model, args.window, args.warm, segments_for(n, args.window, args.quick))
             r["obstacles"] = len(lattice(n, model)["obstacles"])
+            r["neighbours_per_agent"] = lattice_neighbours(n, model)
             rows.append(r)
             print(
-                f"{n:6d} {r['obstacles']:5d} {r['build_s']:8.2f} {1e3 * r['world_s']:10.3f} {1e3 * r['task_s']:10.3f} "
+                f"{n:6d} {r['obstacles']:5d} {r['neighbours_per_agent']:5.2f} {r['build_s']:8.2f} {1e3 * r['world_s']:10.3f} {1e3 * r['task_s']:10.3f} "
                 f"{1e6 * r['world_s'] / n:12.2f} {1e6 * r['task_s'] / n:11.2f}",
                 flush=True,
             )
