@@ -43,7 +43,8 @@ mod weights;
 pub use communication::{Communication, MAX_DELAY_STEPS};
 pub use deadlock::DeadlockResolution;
 pub use flow::{
-    ConsistencyBound, FlowMode, DEFAULT_CONSISTENCY_BOUND, DEFAULT_CONSISTENCY_PENALTY, MAX_CONSISTENCY_BOUND, MAX_CONSISTENCY_PENALTY,
+    ConsistencyBound, FlowMode, DEFAULT_CONSISTENCY_BOUND, DEFAULT_CONSISTENCY_PENALTY, MAX_CONSISTENCY_BOUND,
+    MAX_CONSISTENCY_PENALTY,
 };
 pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
 pub use terminal::TerminalConstraint;

@@ -270,13 +270,9 @@ pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSe
         w.limited_or(m, "solver", "feasibility_tolerance", d.feasibility_tolerance, &FEASIBILITY);
     solver.safety_iterations =
         w.count_or(m, "solver", "safety_iterations", d.safety_iterations as u64, 0..=MAX_SCP_ITERATIONS) as usize;
-    solver.safety_intervals = w.count_or(
-        m,
-        "solver",
-        "safety_intervals",
-        d.safety_intervals as u64,
-        1..=super::MAX_HORIZON_STEPS as u64,
-    ) as usize;
+    solver.safety_intervals =
+        w.count_or(m, "solver", "safety_intervals", d.safety_intervals as u64, 1..=super::MAX_HORIZON_STEPS as u64)
+            as usize;
     if solver.tube_penalty > solver.slack_penalty {
         w.err(
             "solver.tube_penalty",
