@@ -16,8 +16,8 @@ h = 0.1 s, 2 physics substeps, 12 rays, random actions in [-ū/5, ū/5] drawn up
 
 Every N is timed over the same stretch of an episode: each timed segment resets the task
 and world (seed 0), runs --warm steps (default 10) untimed and times the next --window
-steps (default 40), with as many segments per window as make about 4e5 timed agent-steps
-(1e5 with --quick); best of three windows. A stretch later in the episode (e.g. --warm
+steps (default 40), with as many segments per window (at most 200) as make about 4e5
+agent-steps, warm-up included (1e5 with --quick); best of three windows. A stretch later in the episode (e.g. --warm
 160) costs more per agent at every N, as contacts open during the random walk.
 
 Prints per N the seconds per `World.step` and per `Task.step` (world step plus
@@ -237,10 +237,11 @@ def slope(rows: list[dict], key: str, lo: int, hi: int | None = None) -> float |
     return float(np.polyfit(x, y, 1)[0])
 
 
-def segments_for(n: int, window: int, quick: bool) -> int:
-    """Segments per window: about `budget` timed agent-steps per window at every N."""
+def segments_for(n: int, window: int, warm: int, quick: bool) -> int:
+    """Segments per window: about `budget` agent-steps (warm-up and timed) per window at
+    every N, at most 200 segments."""
     budget = 1.0e5 if quick else 4.0e5
-    return max(1, min(1000, round(budget / (n * window))))
+    return max(1, min(200, round(budget / (n * (window + warm)))))
 
 
 def plot(results: dict, dnmpc: dict, path: str) -> None:
@@ -364,7 +365,7 @@ def main() -> None:
         )
         rows = []
         for n in (s for s in SIZES if s <= args.max_n):
-            r = measure(n, model, args.window, args.warm, segments_for(n, args.window, args.quick))
+            r = measure(n, model, args.window, args.warm, segments_for(n, args.window, args.warm, args.quick))
             r["obstacles"] = len(lattice(n, model)["obstacles"])
             r["neighbours_per_agent"] = lattice_neighbours(n, model)
             rows.append(r)
