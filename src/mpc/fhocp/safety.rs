@@ -125,7 +125,7 @@ impl DnmpcController {
                 if !start_only {
                     report.fallback_reason = FallbackReason::UnsafeIterate;
                 }
-                self.shifted_candidate(view);
+                // ucand/zcand still hold ũ and its rollout from above
                 report.fallback = shifted_kind;
                 std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
                 std::mem::swap(&mut self.ws.zbar, &mut self.ws.zcand);
