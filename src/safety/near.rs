@@ -33,10 +33,14 @@ pub(super) struct Near {
     keys: Vec<Option<Key>>,
     /// Per agent a: (b, minimum) of its listed pairs with b > a, sorted by b.
     pub pair_mins: Vec<Vec<(u32, f64)>>,
-    /// Obstacles of radius at most `r_cut`, gridded by centre; `big` lists the others.
+    /// Obstacles of radius at most `obstacle_reach`, gridded by centre; `big` lists the
+    /// others.
     obstacles: Grid,
     small: Vec<u32>,
     big: Vec<u32>,
+    /// The largest radius of the gridded obstacles: a gridded obstacle within reach of an
+    /// agent has its centre within `obstacle_reach + r_max + r_cut` of it (the cell width),
+    /// so the cells are as small as the obstacles allow.
     r_cut: f64,
     /// Per agent: (obstacle, statistics) of its listed obstacle pairs, sorted by obstacle.
     pub obstacle_stats: Vec<Vec<(u32, MarginStats)>>,
@@ -71,11 +75,12 @@ impl Near {
         let b_max = spec.detection_ranges.iter().cloned().fold(0.0, f64::max);
         let reach = d_max.max(2.0 * r_max + eps + super::CLOSE_REACH);
         let obstacle_reach = b_max.max(eps);
-        let r_cut = obstacle_reach;
         let (mut small, mut big) = (Vec::new(), Vec::new());
+        let mut r_cut: f64 = 0.0;
         for (l, (_, r)) in spec.obstacles.iter().enumerate() {
-            if *r <= r_cut {
-                small.push(l as u32)
+            if *r <= obstacle_reach {
+                small.push(l as u32);
+                r_cut = r_cut.max(*r);
             } else {
                 big.push(l as u32)
             }

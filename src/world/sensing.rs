@@ -20,7 +20,8 @@ use crate::safety::grid::{cell_for_reach, Grid};
 pub const GRID_MIN_OBSTACLES: usize = 16;
 
 /// The obstacles of a world in a uniform grid, for the "within reach of b_i" query:
-/// obstacles of radius at most the largest reach by centre, the larger ones listed apart.
+/// obstacles of radius at most the largest reach by centre (in cells as wide as the reach
+/// plus the largest of their radii), the larger ones listed apart.
 #[derive(Clone, Debug, Default)]
 pub struct ObstacleIndex {
     grid: Grid,
@@ -32,15 +33,19 @@ impl ObstacleIndex {
     /// The index for rays up to `reach` long (every agent's b_i with its rounding room).
     pub fn new(obstacles: &[Obstacle], reach: f64) -> ObstacleIndex {
         let (mut small, mut big) = (Vec::new(), Vec::new());
+        let mut r_small: f64 = 0.0;
         for (l, o) in obstacles.iter().enumerate() {
             if o.radius <= reach {
-                small.push(l as u32)
+                small.push(l as u32);
+                r_small = r_small.max(o.radius);
             } else {
                 big.push(l as u32)
             }
         }
+        // a gridded obstacle whose surface lies within reach of p has its centre within
+        // reach + r_small of p: cells that wide keep it in the adjacent ones
         let mut grid = Grid::default();
-        grid.build(small.iter().map(|&l| obstacles[l as usize].center), cell_for_reach(2.0 * reach));
+        grid.build(small.iter().map(|&l| obstacles[l as usize].center), cell_for_reach(reach + r_small));
         if !grid.usable() {
             big = (0..obstacles.len() as u32).collect();
             small.clear();
