@@ -64,6 +64,36 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 from make_scenarios import swarm
 
 
+def obstacle_centres(idx, n: int, cols: int, dims: int, spacing: float, centre) -> list[list[float]]:
+    """round(n / 16) obstacles (2D; n / 27 in 3D) at centres of lattice squares (cubes)
+    whose corners are all agents: the same number of obstacles per agent at every N. The
+    squares (cubes) are taken in the order of the key (i + 4 j) mod 16 ((i + 3 j + 9 k)
+    mod 27), each key's cells spread by a golden-ratio stride, so that every 4 x 4 block
+    of squares (3 x 3 x 3 of cubes) holds one obstacle of the first key, the next keys
+    fill in evenly, and nothing clusters at a corner of the lattice."""
+    side = 4 if dims == 2 else 3
+    per = side**dims
+    sites = set(idx)
+    corners = list(np.ndindex(*([2] * dims)))
+    cells = []
+    for cell in np.ndindex(*([cols - 1] * dims)):
+        if all(tuple(cell[a] + d[a] if a < dims else 0 for a in range(3)) in sites for d in corners):
+            cells.append(cell)
+    keyed: dict[int, list[tuple]] = {}
+    for cell in cells:
+        keyed.setdefault(sum(c * side**a for a, c in enumerate(cell)) % per, []).append(cell)
+    ordered = []
+    phi = (math.sqrt(5) - 1) / 2
+    # the first key is the one in the middle of a block; the others in order after it
+    for k in sorted(keyed, key=lambda k: (k - per // 2) % per):
+        group = keyed[k]
+        ordered += [group[j] for j in sorted(range(len(group)), key=lambda j: (j * phi) % 1.0)]
+    return [
+        [spacing * (cell[a] + 0.5) - centre[a] if a < dims else 0.0 for a in range(3)]
+        for cell in ordered[: round(n / per)]
+    ]
+
+
 def lattice(n: int, model: str) -> dict:
     """The scenario of n agents of `model` (see the module doc)."""
     planar = model == "unicycle"
@@ -76,14 +106,7 @@ def lattice(n: int, model: str) -> dict:
     pts = [[p[a] - centre[a] for a in range(3)] for p in pts]
     if planar:
         pts = [[x, y, 0.0] for x, y, _ in pts]
-    # obstacles at the centres of every 4th square (3rd cube) between lattice points
-    every = 4 if planar else 3
-    obstacles = []
-    for ijk in idx:
-        if all(c % every == every - 1 for c in ijk[:dims]) and all(c + 1 < cols for c in ijk[:dims]):
-            base = [spacing * c - centre[a] for a, c in enumerate(ijk)]
-            c = [base[a] + (spacing / 2 if a < dims else 0.0) for a in range(3)]
-            obstacles.append({"center": c, "radius": 0.3})
+    obstacles = [{"center": c, "radius": 0.3} for c in obstacle_centres(idx, n, cols, dims, spacing, centre)]
     extent = max(math.sqrt(sum(x * x for x in p)) for p in pts)
     shift = 2 * spacing  # goals two lattice columns ahead: lattice points again
     agents = []
