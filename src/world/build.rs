@@ -95,9 +95,15 @@ impl World {
         // obstacle balls directly.
         let kinematic = self.kinematic;
         // Fixed obstacles.
+        // One shape per distinct radius, shared by the colliders that have it: Rapier's
+        // broad and narrow phases read every collider's shape at every substep, and 10,000
+        // balls each in their own heap block are 10,000 cache misses where one shared
+        // ball is none (the shapes are never mutated, so the simulation is the same).
+        let mut balls: std::collections::HashMap<u64, SharedShape> = std::collections::HashMap::new();
+        let mut ball = |r: f64| balls.entry(r.to_bits()).or_insert_with(|| SharedShape::ball(r)).clone();
         for (l, o) in s.obstacles.iter().enumerate().filter(|_| !kinematic) {
             let body = physics.insert_body(RigidBodyBuilder::fixed().translation(v3(o.center)));
-            let col = ColliderBuilder::ball(o.radius)
+            let col = ColliderBuilder::new(ball(o.radius))
                 .density(0.0)
                 .user_data(ColliderKind::Obstacle(l).encode())
                 .friction(0.0);
@@ -159,7 +165,7 @@ impl World {
                 }
             };
             let body = physics.insert_body(builder.user_data(i as u128));
-            let col = ColliderBuilder::ball(a.radius)
+            let col = ColliderBuilder::new(ball(a.radius))
                 .density(0.0)
                 .friction(0.0)
                 .restitution(0.0)
