@@ -185,8 +185,8 @@ fn rigid_body_metrics_serialise_to_the_documented_json() {
     let collision = world.monitor().collision_pair(0, 1).unwrap().min;
     assert!(collision < 1e-3);
     // the monitor's own statistics of the agents' collision margins
-    let s0 = world.monitor().agents[Kind::Collision as usize][0].clone();
-    let s1 = world.monitor().agents[Kind::Collision as usize][1].clone();
+    let s0 = world.monitor().agent(Kind::Collision, 0);
+    let s1 = world.monitor().agent(Kind::Collision, 1);
     let first = match (s0.hard.first_violation_time, s1.hard.first_violation_time) {
         (Some(a), Some(b)) => Some(a.min(b)),
         (a, b) => a.or(b),

@@ -86,7 +86,9 @@ impl Twin {
     fn check_episode(&self) {
         let n = self.all.spec().radii.len();
         for kind in KINDS {
-            assert_eq!(self.all.agents[kind as usize], self.near.agents[kind as usize], "{}", kind.name());
+            for i in 0..n {
+                assert_eq!(self.all.agent(kind, i), self.near.agent(kind, i), "{} agent {i}", kind.name());
+            }
             assert_eq!(self.all.total(kind), self.near.total(kind));
         }
         let (pa, pn) = (self.all.pairs(), self.near.pairs());

@@ -184,15 +184,24 @@ pub fn pair_index(n: usize, i: usize, j: usize) -> usize {
 pub struct SafetyMonitor {
     spec: SafetySpec,
     n: usize,
-    /// `agents[kind][i]`.
-    pub agents: [Vec<MarginStats>; 5],
+    /// `agent_min[kind][i]`: agent i's minimum margin of the kind so far (+∞: never
+    /// evaluated). Dense f64 rows, apart from the violation counts, so that a substep
+    /// streams 8 bytes per agent and kind (the counts are written on a violation only).
+    agent_min: [Vec<f64>; 5],
+    /// `agent_violations[kind][i]`: (hard, tight) violation counts.
+    agent_violations: [Vec<(ViolationStats, ViolationStats)>; 5],
     /// Minimum collision margin of each agent pair (i < j), indexed by [`pair_index`]:
     /// a dense f64 per pair, so that the all-pairs loop streams 8 bytes per pair.
     pair_min: Vec<f64>,
     /// (hard, tight) violation counts of the pairs that ever violated, by pair index.
     pair_violations: BTreeMap<usize, (ViolationStats, ViolationStats)>,
-    /// (i, j, stats) for j ∈ N_i.
-    pub connectivity_pairs: Vec<(usize, usize, MarginStats)>,
+    /// (i, j) for j ∈ N_i, in the order of i and N_i.
+    connectivity_pairs: Vec<(u32, u32)>,
+    /// Each connectivity pair's minimum margin (dense, as `agent_min`).
+    connectivity_min: Vec<f64>,
+    /// (hard, tight) violation counts of the connectivity pairs that ever violated, by
+    /// pair (written on a violation only).
+    connectivity_violations: BTreeMap<usize, (ViolationStats, ViolationStats)>,
     /// `obstacle_pairs[i * L + l]`.
     pub obstacle_pairs: Vec<MarginStats>,
     pub substeps: u64,
@@ -212,18 +221,21 @@ impl SafetyMonitor {
     pub fn with_pair_table(spec: SafetySpec, table: PairTable) -> Self {
         let n = spec.radii.len();
         let all = table == PairTable::All;
-        let connectivity_pairs = spec
+        let connectivity_pairs: Vec<(u32, u32)> = spec
             .neighbours
             .iter()
             .enumerate()
-            .flat_map(|(i, set)| set.iter().map(move |&j| (i, j, MarginStats::default())))
+            .flat_map(|(i, set)| set.iter().map(move |&j| (i as u32, j as u32)))
             .collect();
         let l = spec.obstacles.len();
         SafetyMonitor {
             n,
-            agents: std::array::from_fn(|_| vec![MarginStats::default(); n]),
+            agent_min: std::array::from_fn(|_| vec![f64::INFINITY; n]),
+            agent_violations: std::array::from_fn(|_| vec![Default::default(); n]),
             pair_min: if all { vec![f64::INFINITY; n * n.saturating_sub(1) / 2] } else { Vec::new() },
             pair_violations: BTreeMap::new(),
+            connectivity_min: vec![f64::INFINITY; connectivity_pairs.len()],
+            connectivity_violations: BTreeMap::new(),
             connectivity_pairs,
             obstacle_pairs: if all { vec![MarginStats::default(); n * l] } else { Vec::new() },
             substeps: 0,
@@ -315,11 +327,20 @@ impl SafetyMonitor {
         }
         let cur = &mut self.current.per_agent;
         // Spec. 3: connectivity with N_i (judged against agent i's own d_i).
-        for (i, j, stats) in self.connectivity_pairs.iter_mut() {
-            let m = self.spec.sensing_ranges[*i] - dist(positions[*i], positions[*j]);
-            stats.record(m, eps, t, dt);
-            let c = &mut cur[Kind::Connectivity as usize];
-            c[*i] = c[*i].min(m);
+        let c = &mut cur[Kind::Connectivity as usize];
+        for (k, (&(i, j), min)) in self.connectivity_pairs.iter().zip(self.connectivity_min.iter_mut()).enumerate() {
+            let (i, j) = (i as usize, j as usize);
+            let m = self.spec.sensing_ranges[i] - dist(positions[i], positions[j]);
+            // MarginStats::record, split as for the agents
+            if m < *min {
+                *min = m;
+            }
+            if m <= 0.0 || m < eps {
+                let v = self.connectivity_violations.entry(k).or_default();
+                v.0.record(m <= 0.0, t, dt);
+                v.1.record(m < eps, t, dt);
+            }
+            c[i] = c[i].min(m);
         }
         // Spec. 4: obstacles (all pairs; `Near` has evaluated them above).
         let l = if self.near.is_some() { 0 } else { self.spec.obstacles.len() };
@@ -339,10 +360,20 @@ impl SafetyMonitor {
             }
         }
         for kind in KINDS {
-            let row = &cur[kind as usize][..n];
-            for (stats, &m) in self.agents[kind as usize].iter_mut().zip(row) {
-                if m.is_finite() {
-                    stats.record(m, eps, t, dt);
+            let k = kind as usize;
+            let row = &cur[k][..n];
+            for (i, (min, &m)) in self.agent_min[k].iter_mut().zip(row).enumerate() {
+                // MarginStats::record, split (a margin that is not finite is not recorded)
+                if !m.is_finite() {
+                    continue;
+                }
+                if m < *min {
+                    *min = m;
+                }
+                if m <= 0.0 || m < eps {
+                    let v = &mut self.agent_violations[k][i];
+                    v.0.record(m <= 0.0, t, dt);
+                    v.1.record(m < eps, t, dt);
                 }
             }
         }
@@ -414,17 +445,25 @@ impl SafetyMonitor {
         }
     }
 
+    /// Agent i's episode statistics of one kind.
+    pub fn agent(&self, kind: Kind, i: usize) -> MarginStats {
+        let k = kind as usize;
+        let (hard, tight) = self.agent_violations[k][i].clone();
+        MarginStats { min: self.agent_min[k][i], hard, tight }
+    }
+
     /// One kind's totals over all agents (`contact_substeps` is the world's to fill).
     pub fn total(&self, kind: Kind) -> KindTotal {
-        let stats = &self.agents[kind as usize];
+        let k = kind as usize;
+        let v = &self.agent_violations[k];
         KindTotal {
-            min: stats.iter().map(|s| s.min).fold(f64::INFINITY, f64::min),
-            hard_violating_substeps: stats.iter().map(|s| s.hard.violating_substeps).sum::<u64>(),
-            tight_violating_substeps: stats.iter().map(|s| s.tight.violating_substeps).sum::<u64>(),
-            hard_violation_time: stats.iter().map(|s| s.hard.violation_time).sum::<f64>(),
-            first_violation_time: stats
+            min: self.agent_min[k].iter().copied().fold(f64::INFINITY, f64::min),
+            hard_violating_substeps: v.iter().map(|s| s.0.violating_substeps).sum::<u64>(),
+            tight_violating_substeps: v.iter().map(|s| s.1.violating_substeps).sum::<u64>(),
+            hard_violation_time: v.iter().map(|s| s.0.violation_time).sum::<f64>(),
+            first_violation_time: v
                 .iter()
-                .filter_map(|s| s.hard.first_violation_time)
+                .filter_map(|s| s.0.first_violation_time)
                 .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.min(t)))),
             contact_substeps: None,
         }
@@ -435,7 +474,15 @@ impl SafetyMonitor {
     pub fn pairs(&self) -> PairMetrics {
         let n = self.n;
         let mut collision = Vec::new();
-        let connectivity = self.connectivity_pairs.iter().map(|(i, j, s)| AgentPair::new(*i, *j, s.clone())).collect();
+        let connectivity = self
+            .connectivity_pairs
+            .iter()
+            .enumerate()
+            .map(|(k, &(i, j))| {
+                let (hard, tight) = self.connectivity_violations.get(&k).cloned().unwrap_or_default();
+                AgentPair::new(i as usize, j as usize, MarginStats { min: self.connectivity_min[k], hard, tight })
+            })
+            .collect();
         let mut obstacle = Vec::new();
         let pair = |i: usize, j: usize, min: f64| {
             let (hard, tight) = self.pair_violations.get(&pair_index(n, i, j)).cloned().unwrap_or_default();
@@ -587,18 +634,18 @@ mod tests {
         assert!((cur.get(Kind::Connectivity, 0) - (2.0 - 1.005)).abs() < 1e-12);
         assert!((cur.get(Kind::Boundary, 2) - (10.0 - 0.25 - 3.6)).abs() < 1e-12);
         assert!((cur.get(Kind::Singularity, 2) - (FRAC_PI_2 - 1.6)).abs() < 1e-12);
-        let a0 = &m.agents[Kind::Collision as usize][0];
+        let a0 = m.agent(Kind::Collision, 0);
         assert_eq!(a0.hard.violating_substeps, 0);
         assert_eq!(a0.tight.violating_substeps, 1);
-        let a2 = &m.agents[Kind::Connectivity as usize][2];
+        let a2 = m.agent(Kind::Connectivity, 2);
         assert_eq!(a2.hard.violating_substeps, 1);
         assert_eq!(a2.hard.first_violation_time, Some(0.01));
-        assert_eq!(m.agents[Kind::Singularity as usize][2].hard.violating_substeps, 1);
+        assert_eq!(m.agent(Kind::Singularity, 2).hard.violating_substeps, 1);
         // exactly touching is a hard violation (Problem 1's inequalities are strict)
         let p2 = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [3.6, 0.0, 0.0]];
         m.record(&p2, None, 0.02, 0.01);
-        assert_eq!(m.agents[Kind::Collision as usize][1].hard.violating_substeps, 1);
-        assert!((m.agents[Kind::Collision as usize][1].hard.violation_time - 0.01).abs() < 1e-15);
+        assert_eq!(m.agent(Kind::Collision, 1).hard.violating_substeps, 1);
+        assert!((m.agent(Kind::Collision, 1).hard.violation_time - 0.01).abs() < 1e-15);
         assert_eq!(m.substeps, 2);
     }
 }

@@ -246,12 +246,12 @@ impl MetricsParts<'_> {
                 stall_time: self.stall.stall_time[i],
                 first_stall_time: self.stall.first_stall[i],
                 margins: PerKind::from_fn(|kind| {
-                    let s = &self.monitor.agents[kind as usize][i];
+                    let s = self.monitor.agent(kind, i);
                     let contact = CONTACT_KINDS.contains(&kind).then(|| self.contact_substeps[kind as usize][i]);
                     KindMargin {
                         min: s.min,
-                        hard: s.hard.clone(),
-                        tight: s.tight.clone(),
+                        hard: s.hard,
+                        tight: s.tight,
                         contact_substeps: contact,
                         contact_time: contact.map(|c| c as f64 * dt),
                     }
