@@ -232,6 +232,26 @@ impl Grid {
         }
     }
 
+    /// Calls `f` with the items of the 13 occupied cells around `c` whose key offset is
+    /// lexicographically after (0, 0, 0): with c's own cell, each pair of adjacent cells
+    /// once.
+    #[inline]
+    pub fn for_each_forward(&self, c: Key, mut f: impl FnMut(&[u32])) {
+        for dx in 0..=1i64 {
+            for dy in -1..=1i64 {
+                for dz in -1..=1i64 {
+                    if (dx, dy, dz) <= (0, 0, 0) {
+                        continue;
+                    }
+                    let items = self.items(Key([c.0[0] + dx, c.0[1] + dy, c.0[2] + dz]));
+                    if !items.is_empty() {
+                        f(items);
+                    }
+                }
+            }
+        }
+    }
+
     /// Calls `f` with the items of every occupied cell at Chebyshev key distance exactly
     /// `k` from `c`, cell by cell; returns the work done (cell positions looked up and
     /// columns passed).
@@ -364,6 +384,38 @@ mod tests {
                 k += 1;
             }
             assert!(seen.iter().all(|&s| s == 1), "every item exactly once");
+        }
+    }
+
+    /// The own cell (j > i) and the 13 forward cells give every pair of points in
+    /// adjacent cells exactly once.
+    #[test]
+    fn forward_cells_give_each_adjacent_pair_once() {
+        let mut rng = Rng::new(5);
+        for planar in [true, false] {
+            let pts: Vec<[f64; 3]> = (0..300)
+                .map(|_| [rng.range(-6.0, 6.0), rng.range(-6.0, 6.0), if planar { 0.0 } else { rng.range(-3.0, 3.0) }])
+                .collect();
+            let mut g = Grid::default();
+            g.build(pts.iter().copied(), 1.1);
+            let n = pts.len();
+            let mut seen = vec![0u8; n * n];
+            for i in 0..n {
+                let key = g.key(pts[i]).unwrap();
+                let mut mark = |j: usize| {
+                    let (a, b) = (i.min(j), i.max(j));
+                    seen[a * n + b] += 1;
+                };
+                g.items(key).iter().filter(|&&j| j as usize > i).for_each(|&j| mark(j as usize));
+                g.for_each_forward(key, |items| items.iter().for_each(|&j| mark(j as usize)));
+            }
+            for a in 0..n {
+                for b in a + 1..n {
+                    let (ka, kb) = (g.key(pts[a]).unwrap(), g.key(pts[b]).unwrap());
+                    let adjacent = (0..3).all(|x| (ka.0[x] - kb.0[x]).abs() <= 1);
+                    assert_eq!(seen[a * n + b], adjacent as u8, "pair ({a}, {b})");
+                }
+            }
         }
     }
 

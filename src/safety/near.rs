@@ -136,9 +136,11 @@ impl Near {
         self.keys.extend(positions.iter().map(|p| if grid { self.agents.key(*p) } else { None }));
         let Near { agents, keys, pair_mins, .. } = self;
         for i in 0..n {
-            let (p_i, r_i) = (positions[i], radii[i]);
+            let p_i = positions[i];
             let mut c_i = c[i];
-            let close_from = close.as_ref().map_or(0, |(_, l)| l.len());
+            // every pair once: j > i in i's own cell, every j in the 13 cells after it
+            // (the pair's margin, minimum and counts are keyed by (min, max), and the
+            // distance is symmetric bit for bit, so the visiting order changes nothing)
             let mut visit = |j: usize| {
                 let p_j = positions[j];
                 let (dx, dy, dz) = (p_i[0] - p_j[0], p_i[1] - p_j[1], p_i[2] - p_j[2]);
@@ -149,38 +151,40 @@ impl Near {
                 if d > reach {
                     return;
                 }
-                let m = d - (r_i + radii[j]);
-                let min = entry(&mut pair_mins[i], j as u32, || f64::INFINITY);
+                let (a, b) = if i < j { (i, j) } else { (j, i) };
+                let m = d - (radii[a] + radii[b]);
+                let min = entry(&mut pair_mins[a], b as u32, || f64::INFINITY);
                 if m < *min {
                     *min = m;
                 }
                 if m <= 0.0 || m < eps {
-                    let v = violations.entry(pair_index(n, i, j)).or_default();
+                    let v = violations.entry(pair_index(n, a, b)).or_default();
                     v.0.record(m <= 0.0, t, dt);
                     v.1.record(m < eps, t, dt);
                 }
                 if let Some((th, list)) = close.as_mut() {
                     if m <= *th {
-                        list.push((i, j));
+                        list.push((a, b));
                     }
                 }
                 c_i = c_i.min(m);
                 c[j] = c[j].min(m);
             };
             match keys[i] {
-                Some(key) => agents.for_each_adjacent(key, |items| {
-                    for &j in items {
+                Some(key) => {
+                    for &j in agents.items(key) {
                         if j as usize > i {
                             visit(j as usize);
                         }
                     }
-                }),
+                    agents.for_each_forward(key, |items| items.iter().for_each(|&j| visit(j as usize)));
+                }
                 None => (i + 1..n).for_each(visit),
             }
             c[i] = c_i;
-            if let Some((_, list)) = close.as_mut() {
-                list[close_from..].sort_unstable();
-            }
+        }
+        if let Some((_, list)) = close.as_mut() {
+            list.sort_unstable();
         }
         // agents with no partner within reach: the exact minimum over every partner
         for i in 0..n {
