@@ -6,12 +6,15 @@
     python bench/scale.py --max-n 3000 --plot out/scale.png
     python bench/scale.py --part dnmpc       # the DNMPC section alone (about a minute; --quick: 15 s)
 
-Scenarios are generated lattices with obstacles at a fixed density, so that every agent
-meets the same local situation at every N (a swarm tiled, not a swarm compressed):
-  - unicycle: agents on a square lattice (spacing 1.5 m, r 0.5 m, d_i 2 m, b_i 3 m), one
-    obstacle (r 0.3 m) in every 16th lattice square;
+Scenarios are generated lattices with the same number of obstacles per agent at every N,
+so that every agent meets the same local situation at every N (a swarm tiled, not a swarm
+compressed):
+  - unicycle: agents on a square lattice (spacing 1.5 m, r 0.5 m, d_i 2 m, b_i 3 m),
+    round(N/16) obstacles (r 0.3 m) at centres of lattice squares, one in every 4 x 4
+    block of squares first (`obstacle_centres`);
   - rigid body: agents on a cubic lattice (spacing 1.5 m, r 0.4 m, d_i 2 m, b_i 3 m, mass
-    2 kg, no gravity), one obstacle (r 0.3 m) in every 27th lattice cube;
+    2 kg, no gravity), round(N/27) obstacles (r 0.3 m) at centres of lattice cubes, one
+    in every 3 x 3 x 3 block first;
 h = 0.1 s, 2 physics substeps, 12 rays, random actions in [-ū/5, ū/5] drawn up front.
 
 Every N is timed over the same stretch of an episode: each timed segment resets the task
