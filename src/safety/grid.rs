@@ -218,11 +218,15 @@ impl Grid {
 
     /// Calls `f` with the items of every occupied cell whose key differs from `c` by at
     /// most 1 on each axis (the 27 cells around c), cell by cell.
+    ///
+    /// Offsets that leave the occupied keys' bounds are skipped (their cells are empty):
+    /// a planar grid looks at 9 cells, not 27.
     #[inline]
     pub fn for_each_adjacent(&self, c: Key, mut f: impl FnMut(&[u32])) {
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
+        let [rx, ry, rz] = self.offsets(c, -1);
+        for dx in rx.0..=rx.1 {
+            for dy in ry.0..=ry.1 {
+                for dz in rz.0..=rz.1 {
                     let items = self.items(Key([c.0[0] + dx, c.0[1] + dy, c.0[2] + dz]));
                     if !items.is_empty() {
                         f(items);
@@ -232,14 +236,22 @@ impl Grid {
         }
     }
 
+    /// Per axis, the offsets from `lo_offset` (−1 or 0) to 1 that keep c's key within the
+    /// occupied bounds (an empty range when none does).
+    #[inline]
+    fn offsets(&self, c: Key, lo_offset: i64) -> [(i64, i64); 3] {
+        [0, 1, 2].map(|a| ((self.lo[a] - c.0[a]).max(lo_offset), (self.hi[a] - c.0[a]).min(1)))
+    }
+
     /// Calls `f` with the items of the 13 occupied cells around `c` whose key offset is
     /// lexicographically after (0, 0, 0): with c's own cell, each pair of adjacent cells
     /// once.
     #[inline]
     pub fn for_each_forward(&self, c: Key, mut f: impl FnMut(&[u32])) {
-        for dx in 0..=1i64 {
-            for dy in -1..=1i64 {
-                for dz in -1..=1i64 {
+        let [rx, ry, rz] = self.offsets(c, -1);
+        for dx in rx.0.max(0)..=rx.1 {
+            for dy in ry.0..=ry.1 {
+                for dz in rz.0..=rz.1 {
                     if (dx, dy, dz) <= (0, 0, 0) {
                         continue;
                     }
@@ -388,7 +400,7 @@ mod tests {
     }
 
     /// The own cell (j > i) and the 13 forward cells give every pair of points in
-    /// adjacent cells exactly once.
+    /// adjacent cells exactly once, and the adjacent cells every point around a key.
     #[test]
     fn forward_cells_give_each_adjacent_pair_once() {
         let mut rng = Rng::new(5);
@@ -415,6 +427,17 @@ mod tests {
                     let adjacent = (0..3).all(|x| (ka.0[x] - kb.0[x]).abs() <= 1);
                     assert_eq!(seen[a * n + b], adjacent as u8, "pair ({a}, {b})");
                 }
+            }
+            // the 27 cells around any key, inside the bounds, on their edge or far out
+            for q in [[0.0, 0.0, 0.0], [6.5, -6.6, 0.0], [7.5, 0.0, 3.2], [40.0, 40.0, -9.0], [-6.9, 6.9, -3.9]] {
+                let key = g.key(q).unwrap();
+                let mut got = Vec::new();
+                g.for_each_adjacent(key, |items| got.extend_from_slice(items));
+                got.sort_unstable();
+                let want: Vec<u32> = (0..n as u32)
+                    .filter(|&j| (0..3).all(|x| (g.key(pts[j as usize]).unwrap().0[x] - key.0[x]).abs() <= 1))
+                    .collect();
+                assert_eq!(got, want, "around {q:?}");
             }
         }
     }
