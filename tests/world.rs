@@ -206,6 +206,51 @@ fn kinematic_unicycles_pass_through_obstacles_and_the_metrics_show_it() {
     assert_eq!(m.agents[1].margins.obstacle.hard.violating_substeps, 0);
 }
 
+/// Kinematic worlds with many obstacles (the rays' obstacle grid) find every
+/// agent–obstacle contact: at each step (one substep) an agent is reported in contact with
+/// an obstacle exactly when some obstacle's exact clearance is within CONTACT_DISTANCE.
+#[test]
+fn kinematic_obstacle_contacts_of_worlds_with_many_obstacles_are_all_found() {
+    use swarmpc::rng::Rng;
+    use swarmpc::world::CONTACT_DISTANCE;
+    let mut rng = Rng::new(11);
+    let obstacles: Vec<_> = (0..40)
+        .map(|k| json!({"center": [-18.0 + 0.9 * k as f64, rng.range(-1.5, 1.5), 0.0], "radius": rng.range(0.1, 0.4)}))
+        .collect();
+    let agents: Vec<_> = (0..12)
+        .map(|k| {
+            json!({"name": format!("a{k}"), "radius": 0.3, "sensing_range": 40.0, "detection_range": 2.0,
+            "input_bound": 3.0, "dynamics": {"model": "unicycle"},
+            "initial": [-16.0 + 3.0 * k as f64, if k % 2 == 0 { 4.0 } else { -4.0 }, 0.0],
+            "goal": [-15.0 + 3.0 * k as f64, if k % 2 == 0 { 5.0 } else { -5.0 }, 0.0]})
+        })
+        .collect();
+    let v = json!({"workspace": {"center": [0, 0, 0], "radius": 30.0}, "obstacles": obstacles, "agents": agents,
+        "timing": {"control_period": 0.05, "substeps": 1}, "sensing": {"rays": 8}});
+    let s = scenario(&v);
+    let mut world = World::new(s.clone());
+    let n = world.n_agents();
+    let mut touching = 0;
+    for step in 0..400 {
+        // towards the row of obstacles and back (headings turn slowly)
+        let u: Vec<f64> = (0..n)
+            .flat_map(|i| [if (step / 100) % 2 == 0 { 1.5 } else { -1.5 }, if i % 2 == 0 { -0.4 } else { 0.4 }])
+            .collect();
+        let r = world.step(&u).unwrap();
+        for i in 0..n {
+            let p = world.positions()[i];
+            let want = s.obstacles.iter().any(|o| {
+                let d =
+                    ((p[0] - o.center[0]).powi(2) + (p[1] - o.center[1]).powi(2) + (p[2] - o.center[2]).powi(2)).sqrt();
+                d - 0.3 - o.radius <= CONTACT_DISTANCE
+            });
+            assert_eq!(r.in_contact[Kind::Obstacle as usize][i], want, "agent {i} at step {step}");
+            touching += want as usize;
+        }
+    }
+    assert!(touching > 50, "agents touched obstacles ({touching})");
+}
+
 #[test]
 fn obstacle_reconstruction_is_accurate_range_limited_and_respects_occlusion() {
     let v = json!({

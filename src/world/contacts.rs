@@ -164,19 +164,33 @@ impl World {
         }
         let boundary = &self.monitor.current().per_agent[Kind::Boundary as usize];
         let obstacle = &self.monitor.current().per_agent[Kind::Obstacle as usize];
+        let mut candidates = std::mem::take(&mut self.near_obstacles);
         for i in 0..self.n_agents() {
             // the agent's exact minimum over its obstacles rules out a contact unless it is
             // within reach (the slack covers the other order of the subtraction)
-            let near = obstacle[i] <= CONTACT_DISTANCE + CLOSE_SLACK;
-            for (l, o) in self.scenario.obstacles.iter().enumerate().filter(|_| near) {
-                if dist(self.positions[i], o.center) - radius(i) - o.radius <= CONTACT_DISTANCE {
-                    active.push((ContactKind::Obstacle, i, l));
+            if obstacle[i] <= CONTACT_DISTANCE + CLOSE_SLACK {
+                let p = self.positions[i];
+                let mut touch = |l: usize| {
+                    let o = &self.scenario.obstacles[l];
+                    if dist(p, o.center) - radius(i) - o.radius <= CONTACT_DISTANCE {
+                        active.push((ContactKind::Obstacle, i, l));
+                    }
+                };
+                // an obstacle in contact has its surface within r_i + CONTACT_DISTANCE of
+                // p: among the rays' candidates when that is inside their reach
+                match &self.obstacle_index {
+                    Some(index) if radius(i) + 2.0 * CONTACT_DISTANCE < index.reach() => {
+                        index.candidates(p, self.scenario.obstacles.len(), &mut candidates);
+                        candidates.iter().for_each(|&l| touch(l as usize));
+                    }
+                    _ => (0..self.scenario.obstacles.len()).for_each(touch),
                 }
             }
             if boundary[i] <= CONTACT_DISTANCE {
                 active.push((ContactKind::Boundary, i, 0));
             }
         }
+        self.near_obstacles = candidates;
         self.apply_active_contacts(&mut active, t, out);
         self.active_scratch = active;
     }

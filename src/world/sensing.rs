@@ -27,6 +27,8 @@ pub struct ObstacleIndex {
     grid: Grid,
     small: Vec<u32>,
     big: Vec<u32>,
+    /// The reach the index was built for.
+    reach: f64,
 }
 
 impl ObstacleIndex {
@@ -50,7 +52,12 @@ impl ObstacleIndex {
             big = (0..obstacles.len() as u32).collect();
             small.clear();
         }
-        ObstacleIndex { grid, small, big }
+        ObstacleIndex { grid, small, big, reach }
+    }
+
+    /// The reach the index answers [`ObstacleIndex::candidates`] for.
+    pub fn reach(&self) -> f64 {
+        self.reach
     }
 
     /// Every obstacle whose surface may lie within `reach` (the index's) of p, in
