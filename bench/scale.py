@@ -20,14 +20,18 @@ h = 0.1 s, 2 physics substeps, 12 rays, random actions in [-ū/5, ū/5] drawn up
 Every N is timed over the same stretch of an episode: each timed segment resets the task
 and world (seed 0), runs --warm steps (default 10) untimed and times the next --window
 steps (default 40), with as many segments per window (at most 200) as make about 4e5
-agent-steps, warm-up included (1e5 with --quick); best of three windows. A stretch later in the episode (e.g. --warm
-160) costs more per agent at every N, as contacts open during the random walk.
+agent-steps, warm-up included (1e5 with --quick). The windows run in three interleaved
+rounds (each round times every N once, in turn, so that every N sees the machine over the
+whole run instead of during its own minute); an N's figure is its best window. A stretch
+later in the episode (e.g. --warm 160) costs more per agent at every N, as contacts open
+during the random walk.
 
 Prints per N the seconds per `World.step` and per `Task.step` (world step plus
 observations and rewards, arrays out), the cost per agent-step, and the log-log slope of
 both from N = 100 to the largest N (least squares over the measured N in that range)
-with the per-agent cost at the largest N against N = 100. Targets: slope <= 1.1 and the
-per-agent cost at N = 10,000 within 1.5x of N = 100.
+with the per-agent cost at the largest N against N = 100, and the slope of each round
+alone (how much the machine moves it). Targets: slope <= 1.1 and the per-agent cost at
+N = 10,000 within 1.5x of N = 100.
 
 DNMPC section: the swarm scenarios of scripts/make_scenarios.py (`swarm`; the 16, 32 and
 64 agent ones are configs/scenarios/{unicycle,rigid3d}_swarm*.json) at N = 3, 8, 16, 32,
@@ -156,51 +160,68 @@ def lattice_neighbours(n: int, model: str) -> float:
     return sum((i + di, j + dj, k + dk) in sites for i, j, k in sites for di, dj, dk in steps) / n
 
 
-def measure(n: int, model: str, window: int, warm: int, reps: int) -> dict:
-    """Seconds per `World.step` and per `Task.step` on the lattice of n agents.
+ROUNDS = 3
+
+
+class Case:
+    """The lattice of n agents with its world, task and random actions, for timing windows
+    of `World.step` and `Task.step`.
 
     Every timed segment starts from the same state: the task and world are reset (seed 0),
     `warm` steps run untimed, then `window` steps are timed, so that every N is measured
     over the same stretch of episode time (contacts open as the random walk goes on, so a
-    later stretch costs more per agent at every N). A window is `reps` such segments; the
-    figure is the best of three windows."""
-    t0 = time.perf_counter()
-    cfg = swarmpc.load_config(lattice(n, model))
-    world = swarmpc.World(cfg)
-    t_build = time.perf_counter() - t0
-    task = _core.Task(world, json.dumps({"max_cycles": 10**6}))
-    ubar = np.asarray(cfg.input_bounds)[:, None]
-    m = world.n_input
-    rng = np.random.default_rng(0)
-    plan = [rng.uniform(-0.2, 0.2, (n, m)) * ubar for _ in range(warm + window)]
+    later stretch costs more per agent at every N). A window is `reps` such segments."""
 
-    def rate(fn) -> float:
-        best = math.inf
-        for _ in range(3):  # best of three windows: the least disturbed by other load
-            spent = 0.0
-            for _ in range(reps):
-                task.reset(world, 0)
-                for a in plan[:warm]:
-                    fn(a)
-                t = time.perf_counter()
-                for a in plan[warm:]:
-                    fn(a)
-                spent += time.perf_counter() - t
-            best = min(best, spent / (reps * window))
-        return best
+    def __init__(self, n: int, model: str, window: int, warm: int, reps: int):
+        t0 = time.perf_counter()
+        cfg = swarmpc.load_config(lattice(n, model))
+        self.world = swarmpc.World(cfg)
+        self.build_s = time.perf_counter() - t0
+        self.task = _core.Task(self.world, json.dumps({"max_cycles": 10**6}))
+        ubar = np.asarray(cfg.input_bounds)[:, None]
+        rng = np.random.default_rng(0)
+        self.plan = [rng.uniform(-0.2, 0.2, (n, self.world.n_input)) * ubar for _ in range(warm + window)]
+        self.n, self.model, self.window, self.warm, self.reps = n, model, window, warm, reps
 
-    t_world = rate(world.step)
-    t_task = rate(lambda a: task.step(world, a))
-    return {
-        "n": n,
-        "model": model,
-        "build_s": t_build,
-        "world_s": t_world,
-        "task_s": t_task,
-        "warm_steps": warm,
-        "window_steps": window,
-        "segments": reps,
-    }
+    def seconds_per_step(self, part: str) -> float:
+        """One window's seconds per step of `part` ("world" or "task")."""
+        world, task = self.world, self.task
+        fn = world.step if part == "world" else (lambda a: task.step(world, a))
+        spent = 0.0
+        for _ in range(self.reps):
+            task.reset(world, 0)
+            for a in self.plan[: self.warm]:
+                fn(a)
+            t = time.perf_counter()
+            for a in self.plan[self.warm :]:
+                fn(a)
+            spent += time.perf_counter() - t
+        return spent / (self.reps * self.window)
+
+
+def measure_all(cases: list[Case]) -> list[dict]:
+    """Seconds per world and task step of every case, in ROUNDS interleaved rounds (each
+    round times every N once, in turn), so that every N sees the machine over the whole
+    run; a case's figure is its best window, and each round also gives its own slopes."""
+    rounds: list[dict[int, dict[str, float]]] = []
+    for _ in range(ROUNDS):
+        rounds.append({c.n: {part: c.seconds_per_step(part) for part in ("world", "task")} for c in cases})
+    rows = []
+    for c in cases:
+        rows.append(
+            {
+                "n": c.n,
+                "model": c.model,
+                "build_s": c.build_s,
+                "world_s": min(r[c.n]["world"] for r in rounds),
+                "task_s": min(r[c.n]["task"] for r in rounds),
+                "rounds": [r[c.n] for r in rounds],
+                "warm_steps": c.warm,
+                "window_steps": c.window,
+                "segments": c.reps,
+            }
+        )
+    return rows
 
 
 def measure_dnmpc(n: int, model: str, flow: str, steps: int) -> dict:
@@ -389,17 +410,21 @@ def main() -> None:
             f"{'N':>6s} {'obst':>5s} {'nbrs':>5s} {'build s':>8s} {'world ms':>10s} {'task ms':>10s} {'world us/ag':>12s} "
             f"{'task us/ag':>11s}"
         )
-        rows = []
-        for n in (s for s in SIZES if s <= args.max_n):
-            r = measure(n, model, args.window, args.warm, segments_for(n, args.window, args.warm, args.quick))
+        sizes = [s for s in SIZES if s <= args.max_n]
+        cases = [
+            Case(n, model, args.window, args.warm, segments_for(n, args.window, args.warm, args.quick)) for n in sizes
+        ]
+        rows = measure_all(cases)
+        for r in rows:
+            n = r["n"]
             r["obstacles"] = len(lattice(n, model)["obstacles"])
             r["neighbours_per_agent"] = lattice_neighbours(n, model)
-            rows.append(r)
             print(
                 f"{n:6d} {r['obstacles']:5d} {r['neighbours_per_agent']:5.2f} {r['build_s']:8.2f} {1e3 * r['world_s']:10.3f} {1e3 * r['task_s']:10.3f} "
                 f"{1e6 * r['world_s'] / n:12.2f} {1e6 * r['task_s'] / n:11.2f}",
                 flush=True,
             )
+        del cases
         results[model] = rows
         big = rows[-1]
         base = next((r for r in rows if r["n"] == 100), None)
@@ -408,9 +433,14 @@ def main() -> None:
             if s is None or base is None:
                 continue
             per = (big[key] / big["n"]) / (base[key] / base["n"])
+            part = key.removesuffix("_s")
+            by_round = [
+                slope([{"n": r["n"], key: r["rounds"][k][part]} for r in rows], key, 100) for k in range(ROUNDS)
+            ]
             print(
                 f"{label}: log-log slope N = 100..{big['n']}: {s:.3f} (target <= 1.1: {'met' if s <= 1.1 else 'missed'}); "
-                f"per-agent cost at N = {big['n']} / N = 100: {per:.2f}x (target <= 1.5x: {'met' if per <= 1.5 else 'missed'})"
+                f"per-agent cost at N = {big['n']} / N = 100: {per:.2f}x (target <= 1.5x: {'met' if per <= 1.5 else 'missed'}); "
+                f"slope of each round: " + ", ".join(f"{x:.3f}" for x in by_round if x is not None)
             )
 
     dnmpc = dnmpc_section(args.quick, args.models.split(","), args.max_n) if args.part != "world" else {}
