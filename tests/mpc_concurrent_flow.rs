@@ -20,13 +20,19 @@ fn paper_with_flow(flow: serde_json::Value) -> ControllerConfig {
 }
 
 #[test]
-fn the_consistency_bound_defaults_on_in_the_concurrent_flow_only() {
+fn the_consistency_bound_defaults_on_where_every_plan_read_is_old() {
     let c = paper_with_flow(serde_json::json!({"mode": "concurrent"}));
     assert_eq!((c.flow.clone(), c.consistency_bound()), (FlowMode::Concurrent, Some(DEFAULT_CONSISTENCY_BOUND)));
     let off = paper_with_flow(serde_json::json!({"mode": "concurrent", "consistency_bound": null}));
     assert_eq!(off.consistency_bound(), None);
     let seq = paper_with_flow(serde_json::json!({"mode": "sequential", "order": [2, 0, 1]}));
     assert_eq!(seq.consistency_bound(), None);
+    // delayed plans: in the sequential flow too, every plan an agent reads is old
+    let mut delayed = seq.clone();
+    delayed.communication.delay_steps = 1;
+    assert_eq!(delayed.consistency_bound(), Some(DEFAULT_CONSISTENCY_BOUND));
+    delayed.consistency_bound = swarmpc::mpc::config::ConsistencyBound::Off;
+    assert_eq!(delayed.consistency_bound(), None);
     // the default follows the flow the config holds, also when the flow is set in code
     let mut switched = seq.clone();
     switched.flow = FlowMode::Concurrent;
@@ -107,4 +113,29 @@ fn paper_scenario_in_the_concurrent_flow_has_no_hard_violations() {
     for kind in [Kind::Boundary, Kind::Collision, Kind::Connectivity, Kind::Obstacle] {
         assert_eq!(m.totals.get(kind).hard_violating_substeps, 0, "{}: {:?}", kind.name(), m.totals.get(kind));
     }
+}
+
+/// The paper scenario (10 s) in its sequential order with every plan one step late
+/// (`communication.delay_steps` 1): with the default consistency bound (on with delayed
+/// plans) every goal is reached without a hard violation; with the bound off the agents
+/// plan against each other's stale plans and collide.
+#[test]
+fn paper_scenario_with_delayed_plans_has_no_hard_violations() {
+    let run_with = |bound: Option<serde_json::Value>| {
+        let mut flow = serde_json::json!({"mode": "sequential", "order": [2, 0, 1]});
+        if let Some(b) = bound {
+            flow["consistency_bound"] = b;
+        }
+        let mut cfg = paper_with_flow(flow);
+        cfg.communication.delay_steps = 1;
+        let log = run(&common::paper_scenario(10.0), &cfg, Plant::World, Some(100), None).unwrap();
+        log.episode_metrics.unwrap()
+    };
+    let m = run_with(None);
+    assert!(m.all_goals_reached, "{m}");
+    for kind in [Kind::Boundary, Kind::Collision, Kind::Connectivity, Kind::Obstacle] {
+        assert_eq!(m.totals.get(kind).hard_violating_substeps, 0, "{}: {:?}", kind.name(), m.totals.get(kind));
+    }
+    let off = run_with(Some(serde_json::json!("off")));
+    assert!(off.totals.get(Kind::Collision).hard_violating_substeps > 0, "{off}");
 }

@@ -8,8 +8,9 @@
 //! - `concurrent`: every agent solves on the previous step's plans (in parallel threads,
 //!   rayon); deterministic because nothing solved this step is shared. Each agent's
 //!   plan then stays near its previous one (`flow.consistency_bound` δ, on by default
-//!   here) and the constraints against the others' one-step-old plans are tightened by δ
-//!   (by a·δ for plans a steps old: delays, drops), in the FHOCP's constraint instances.
+//!   here and in the sequential flow with delayed plans) and the constraints against the
+//!   others' one-step-old plans are tightened by δ (by a·δ for plans a steps old: delays,
+//!   drops), in the FHOCP's constraint instances.
 //!
 //! Each agent receives plans only from the agents in its local view (R_i(t_k) ∪ N_i).
 

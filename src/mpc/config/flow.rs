@@ -12,7 +12,10 @@
 //! a·δ — that agent may have moved its plan by up to δ per step since. A number in
 //! (0, [`MAX_CONSISTENCY_BOUND`]], or null or `"off"` (off; `"off"` survives a JSON
 //! merge patch, where null deletes the key). Default:
-//! [`DEFAULT_CONSISTENCY_BOUND`] in the concurrent flow, off in the sequential flow.
+//! [`DEFAULT_CONSISTENCY_BOUND`] wherever an agent plans against plans of the previous
+//! step only — the concurrent flow, and the sequential flow with delayed plans
+//! (`communication.delay_steps` ≥ 1, where even the predecessors' plans are a step old
+//! or more) — and off in the sequential flow without delay.
 //! `consistency_penalty`: the penalty per metre on a violation of that bound (default
 //! [`DEFAULT_CONSISTENCY_PENALTY`]).
 
@@ -49,7 +52,8 @@ pub const MAX_CONSISTENCY_BOUND: f64 = 10.0;
 /// flow, so that a config whose `flow` is changed in code gets the new mode's default.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum ConsistencyBound {
-    /// Absent: [`DEFAULT_CONSISTENCY_BOUND`] in the concurrent flow, off in the sequential.
+    /// Absent: [`DEFAULT_CONSISTENCY_BOUND`] in the concurrent flow and in the sequential
+    /// flow with delayed plans, off in the sequential flow without delay.
     #[default]
     ModeDefault,
     /// null or `"off"`.
@@ -59,10 +63,14 @@ pub enum ConsistencyBound {
 }
 
 impl ConsistencyBound {
-    /// δ [m] in `flow`; `None`: off.
-    pub fn resolve(self, flow: &FlowMode) -> Option<f64> {
+    /// δ [m] in `flow` with plans delayed by `delay_steps` sampling steps
+    /// (`communication.delay_steps`); `None`: off.
+    pub fn resolve(self, flow: &FlowMode, delay_steps: usize) -> Option<f64> {
         match (self, flow) {
             (ConsistencyBound::ModeDefault, FlowMode::Concurrent) => Some(DEFAULT_CONSISTENCY_BOUND),
+            (ConsistencyBound::ModeDefault, FlowMode::Sequential { .. }) if delay_steps > 0 => {
+                Some(DEFAULT_CONSISTENCY_BOUND)
+            }
             (ConsistencyBound::ModeDefault, FlowMode::Sequential { .. }) | (ConsistencyBound::Off, _) => None,
             (ConsistencyBound::Metres(d), _) => Some(d),
         }

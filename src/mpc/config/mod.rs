@@ -128,8 +128,9 @@ pub struct ControllerConfig {
     /// `flow.consistency_bound` δ [m]: the compatibility constraint between an agent's
     /// consecutive plans and the tightening of the constraints against older plans
     /// (see `flow.rs`). Default ([`ConsistencyBound::ModeDefault`]):
-    /// [`DEFAULT_CONSISTENCY_BOUND`] in the concurrent flow, off in the sequential flow,
-    /// whichever `flow` holds when the controller is built; δ itself:
+    /// [`DEFAULT_CONSISTENCY_BOUND`] in the concurrent flow and in the sequential flow
+    /// with `communication.delay_steps` ≥ 1, off in the sequential flow without delay,
+    /// whichever `flow` and `communication` hold when the controller is built; δ itself:
     /// [`ControllerConfig::consistency_bound`].
     pub consistency_bound: ConsistencyBound,
     /// `flow.consistency_penalty`: the penalty per metre on a violation of the
@@ -167,7 +168,7 @@ fn issue(path: &str, message: String) -> ConfigIssue {
 impl ControllerConfig {
     /// `flow.consistency_bound` δ [m] in the current `flow`; `None`: off.
     pub fn consistency_bound(&self) -> Option<f64> {
-        self.consistency_bound.resolve(&self.flow)
+        self.consistency_bound.resolve(&self.flow, self.communication.delay_steps)
     }
 
     pub fn from_json_str(text: &str) -> Result<ControllerConfig, ConfigError> {
