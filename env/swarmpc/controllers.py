@@ -86,6 +86,16 @@ def _read(path: Path, label: str) -> tuple[str, str]:
         raise _controller_error(not_utf8_message(path, e)) from None
 
 
+def _is_file(path: Path) -> bool:
+    """Whether `path` names a file; False where the name cannot be one at all (too long
+    for the file system, or holding a NUL), so that such a string is reported as an
+    unknown controller rather than as an OSError."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER, config: Any = None) -> tuple[str, str]:
     """``(json_text, label)`` of a controller config given by name, path or dict.
 
@@ -111,7 +121,7 @@ def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER, config
             raise _controller_error(f"controller dict is not JSON-serialisable: {e}") from None
         return text, str(controller.get("name", "<dict>"))
     if isinstance(controller, os.PathLike) or (
-        isinstance(controller, str) and (controller.endswith(".json") or Path(controller).is_file())
+        isinstance(controller, str) and (controller.endswith(".json") or _is_file(Path(controller)))
     ):
         path = Path(controller)
         return _read(path, str(path))
@@ -128,7 +138,7 @@ def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER, config
     for d in dirs:
         for stem in (f"{controller}_dnmpc", controller):
             path = d / f"{stem}.json"
-            if path.is_file():
+            if _is_file(path):
                 return _read(path, controller)
     where = ", ".join(str(d) for d in dirs) or "no folder found"
     raise _controller_error(
