@@ -116,3 +116,24 @@ def test_swarmpc_run_takes_the_scenario_controller_and_rejects_the_paper_order_a
     capsys.readouterr()
     assert main(["run", str(path), "--policy", "dnmpc", "--controller", "paper", "--out", str(tmp_path / "o2")]) == 2
     assert "flow.order" in capsys.readouterr().err
+
+
+def test_the_rigid_body_controller_judges_iterates_over_its_whole_horizon():
+    # The generated rigid_body_8 case, seed 2 (30 s): judged over its first two intervals
+    # only, an applied input leaves a neighbour pair splitting around an obstacle a few
+    # intervals later (hard connectivity and obstacle substeps); judged over the whole
+    # horizon (the shipped rigid_body controller), every goal is reached without one.
+    inst = build_instance(load_suite("generated").scenario("rigid_body_8"), 2)
+    assert inst.controller["solver"]["safety_intervals"] == 10
+
+    def run(controller, steps=inst.steps):
+        r = swarmpc.run_dnmpc(inst.config, controller, steps=steps, seed=inst.world_seed)
+        m = r.episode_metrics
+        return m["all_goals_reached"], {k: v["hard_violating_substeps"] for k, v in m["totals"].items()}
+
+    goals, hard = run(inst.controller)
+    assert goals and not any(hard.values()), hard
+    two = json.loads(json.dumps(inst.controller))
+    two["solver"]["safety_intervals"] = 2
+    _, hard_two = run(two, steps=20)  # the pair splits within the first 2 s
+    assert hard_two["connectivity"] > 0, hard_two
