@@ -5,7 +5,9 @@
 mod common;
 
 use swarmpc::mpc::config::{FlowMode, TerminalConstraint};
-use swarmpc::mpc::{certify, design_agent, ControllerConfig, DnmpcController, Fallback, PlanInbox, SolveStatus};
+use swarmpc::mpc::{
+    certify, design_agent, ControllerConfig, DnmpcController, Fallback, FallbackReason, PlanInbox, SolveStatus,
+};
 use swarmpc::rollout::{ideal_local_view, run, Plant};
 use swarmpc::Scenario;
 
@@ -163,7 +165,25 @@ fn rigid_bodies_move_towards_their_goals_without_violations() {
     for i in 0..2 {
         assert!(log.lyapunov.last().unwrap()[i] < log.lyapunov[0][i]);
     }
-    assert_eq!(m.fallback_solves, 0);
+    // The one fallback: agent 0 solves first at t = 0, before agent 1 has published a
+    // plan, so agent 1 is taken to stand still; the whole-horizon rule of the controller
+    // (`solver.safety_intervals` = N) rejects the plan that would drive into that standing
+    // position late in the horizon and holds. From the next step on both plan normally.
+    let fallbacks: Vec<(f64, usize, Fallback, FallbackReason)> = log
+        .diagnostics
+        .iter()
+        .flat_map(|d| d.reports.iter().map(move |r| (d.time, r.agent, r.fallback, r.fallback_reason)))
+        .filter(|f| f.2 != Fallback::None)
+        .collect();
+    assert_eq!(fallbacks, vec![(0.0, 0, Fallback::HoldInput, FallbackReason::UnsafeIterate)]);
+    assert_eq!(m.fallback_solves, 1);
+    // judged over two intervals only, the first plan passes and no solve falls back
+    let mut two = cfg.clone();
+    two.solver.safety_intervals = 2;
+    let log2 = run(&scenario, &two, Plant::Nominal { fine_substeps: 10 }, Some(15), None).unwrap();
+    let m2 = log2.nominal_metrics.as_ref().unwrap();
+    assert!(m2.min_pair_gap > 0.0 && m2.min_obstacle_gap > 0.0);
+    assert_eq!(m2.fallback_solves, 0);
 }
 
 /// The lifted QP (stage states as variables, `solver.qp_lifted_states`) is the condensed
