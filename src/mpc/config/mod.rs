@@ -166,7 +166,7 @@ fn issue(path: &str, message: String) -> ConfigIssue {
 }
 
 impl ControllerConfig {
-    /// `flow.consistency_bound` δ [m] in the current `flow`; `None`: off.
+    /// `flow.consistency_bound` δ [m] in the current `flow` and `communication`; `None`: off.
     pub fn consistency_bound(&self) -> Option<f64> {
         self.consistency_bound.resolve(&self.flow, self.communication.delay_steps)
     }
