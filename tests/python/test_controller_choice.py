@@ -137,3 +137,31 @@ def test_the_rigid_body_controller_judges_iterates_over_its_whole_horizon():
     two["solver"]["safety_intervals"] = 2
     _, hard_two = run(two, steps=20)  # the pair splits within the first 2 s
     assert hard_two["connectivity"] > 0, hard_two
+
+
+def test_the_unicycle_controller_retries_rejected_steps_and_the_swarm_moves():
+    # The shipped unicycle controller retries a rejected SCP step with a halved trust
+    # region without using up an iteration (3 per solve) and judges iterates over its
+    # whole horizon (6 intervals). On the 16-unicycle swarm, whose agents start at rest
+    # in front of obstacles, that reaches every goal in 6 s without a hard violation; a
+    # report's QP count (retries included) then exceeds max_iterations.
+    text, label = resolve_controller("auto", SCENARIOS / "unicycle_swarm16.json")
+    ctrl = json.loads(text)
+    assert label == "unicycle"
+    assert ctrl["solver"]["trust_region_retries"] == 3 and ctrl["solver"]["safety_intervals"] == 6
+    run = swarmpc.run_dnmpc(SCENARIOS / "unicycle_swarm16.json", "auto")
+    m = run.episode_metrics
+    assert m["all_goals_reached"]
+    assert not any(v["hard_violating_substeps"] for v in m["totals"].values()), m["totals"]
+    assert max(r["scp_iterations"] for r in run.reports()) > ctrl["solver"]["max_iterations"]
+
+
+@pytest.mark.parametrize("bad", [-1, 1001, 0.5, "3", None])
+def test_trust_region_retries_outside_its_range_is_a_config_error_naming_it(bad):
+    text, _ = resolve_controller("unicycle")
+    ctrl = json.loads(text)
+    ctrl["solver"]["trust_region_retries"] = bad
+    cfg = random_scenario(3, 1, seed=1, model="unicycle")
+    with pytest.raises(ConfigError) as e:
+        swarmpc.run_dnmpc(cfg, ctrl, steps=1)
+    assert "solver.trust_region_retries" in dict(e.value.issues), e.value.issues

@@ -146,6 +146,15 @@ pub struct SolverSettings {
     /// whole horizon; default 2 (1: the applied interval only). The safety iterations
     /// run while the iterate violates Z_i within those k intervals.
     pub safety_intervals: usize,
+    /// `trust_region_retries`: rejected steps per solve that do not use up one of the
+    /// `max_iterations` (or `safety_iterations`), in 0..=[`MAX_SCP_ITERATIONS`], default
+    /// 0. A rejected step halves the trust region and the SCP solves again from the same
+    /// iterate; without retries a solve that starts with steps too long for the nonlinear
+    /// merit can spend every iteration shrinking the region and end where it began (a
+    /// unicycle at rest: the first QP steps from standing are rejected, the solve keeps
+    /// u = 0, and so does the next one). Every QP still counts in
+    /// `SolveReport::scp_iterations`.
+    pub trust_region_retries: usize,
 }
 
 impl Default for SolverSettings {
@@ -171,6 +180,7 @@ impl Default for SolverSettings {
             feasibility_tolerance: 1e-6,
             safety_intervals: 2,
             safety_iterations: 10,
+            trust_region_retries: 0,
         }
     }
 }
@@ -196,6 +206,7 @@ const KEYS: &[&str] = &[
     "feasibility_tolerance",
     "safety_iterations",
     "safety_intervals",
+    "trust_region_retries",
 ];
 
 fn qp_solver_name(s: QpSolver) -> &'static str {
@@ -273,6 +284,9 @@ pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSe
     solver.safety_intervals =
         w.count_or(m, "solver", "safety_intervals", d.safety_intervals as u64, 1..=super::MAX_HORIZON_STEPS as u64)
             as usize;
+    solver.trust_region_retries =
+        w.count_or(m, "solver", "trust_region_retries", d.trust_region_retries as u64, 0..=MAX_SCP_ITERATIONS)
+            as usize;
     if solver.tube_penalty > solver.slack_penalty {
         w.err(
             "solver.tube_penalty",
@@ -304,5 +318,5 @@ pub(super) fn solver_to_json(s: &SolverSettings) -> Value {
         "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance,
         "qp_lifted_states": s.qp_lifted_states, "qp_solver": s.qp_solver, "qp_screening": s.qp_screening,
         "feasibility_tolerance": s.feasibility_tolerance, "safety_iterations": s.safety_iterations,
-        "safety_intervals": s.safety_intervals})
+        "safety_intervals": s.safety_intervals, "trust_region_retries": s.trust_region_retries})
 }

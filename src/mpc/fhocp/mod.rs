@@ -375,7 +375,16 @@ impl DnmpcController {
         let mut failed = false;
         let max_iterations = self.cfg.solver.max_iterations;
         let feasibility_tol = self.cfg.solver.feasibility_tolerance;
-        for it in 0..max_iterations + self.cfg.solver.safety_iterations {
+        let max_retries = self.cfg.solver.trust_region_retries;
+        // it_total counts every QP of the loop, `it` those that use up an iteration (a
+        // rejected step within `trust_region_retries` does not).
+        let (mut it_total, mut retries) = (0usize, 0usize);
+        loop {
+            let it = it_total - retries;
+            if it >= max_iterations + self.cfg.solver.safety_iterations {
+                break;
+            }
+            it_total += 1;
             // Beyond max_iterations the SCP goes on only while the iterate's applied
             // interval violates Z_i (safety iterations).
             if it >= max_iterations {
@@ -386,11 +395,11 @@ impl DnmpcController {
                 report.safety_iterations += 1;
             }
             crate::interrupt::checkpoint();
-            if it > 0 && self.cfg.solver.time_budget.is_some_and(|b| t0.elapsed().as_secs_f64() > b) {
+            if it_total > 1 && self.cfg.solver.time_budget.is_some_and(|b| t0.elapsed().as_secs_f64() > b) {
                 report.status = SolveStatus::TimeBudget;
                 break;
             }
-            report.scp_iterations = it + 1;
+            report.scp_iterations = it_total;
             self.screen_rows(own_step);
             let mut resolves = 0;
             let run = loop {
@@ -519,6 +528,9 @@ impl DnmpcController {
                 if delta < self.cfg.solver.min_trust_region {
                     report.status = SolveStatus::TrustRegionCollapsed;
                     break;
+                }
+                if retries < max_retries {
+                    retries += 1;
                 }
             }
         }

@@ -80,6 +80,8 @@ pub struct SolveReport {
     pub status: SolveStatus,
     /// Clarabel's status of the last QP.
     pub qp_status: String,
+    /// QPs solved by the SCP, retried rejected steps (`solver.trust_region_retries`)
+    /// included.
     pub scp_iterations: usize,
     pub qp_iterations: u32,
     pub wall_time_s: f64,
@@ -102,7 +104,8 @@ pub struct SolveReport {
     /// ∞-norm of the last QP's step [input units] (compared with `solver.tolerance`).
     pub step_norm: f64,
     /// SCP iterations beyond `solver.max_iterations` spent because the iterate's applied
-    /// interval violated Z_i (`solver.safety_iterations`).
+    /// interval violated Z_i (`solver.safety_iterations`; each retried rejected step
+    /// among them counts too).
     pub safety_iterations: usize,
     /// Violation of Z_i by ũ (the shifted candidate, nonlinear rollout) over the applied
     /// interval and over the whole horizon [m; rad for pitch].
