@@ -26,8 +26,7 @@ fn unicycle_controller(retries: Option<serde_json::Value>) -> Result<ControllerC
 }
 
 fn swarm16() -> Scenario {
-    Scenario::from_path(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenarios/unicycle_swarm16.json"))
-        .unwrap()
+    Scenario::from_path(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/scenarios/unicycle_swarm16.json")).unwrap()
 }
 
 #[test]

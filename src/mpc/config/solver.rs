@@ -285,8 +285,7 @@ pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSe
         w.count_or(m, "solver", "safety_intervals", d.safety_intervals as u64, 1..=super::MAX_HORIZON_STEPS as u64)
             as usize;
     solver.trust_region_retries =
-        w.count_or(m, "solver", "trust_region_retries", d.trust_region_retries as u64, 0..=MAX_SCP_ITERATIONS)
-            as usize;
+        w.count_or(m, "solver", "trust_region_retries", d.trust_region_retries as u64, 0..=MAX_SCP_ITERATIONS) as usize;
     if solver.tube_penalty > solver.slack_penalty {
         w.err(
             "solver.tube_penalty",
