@@ -9,6 +9,7 @@ pub mod dynamics;
 pub mod geometry;
 pub mod interrupt;
 pub mod linalg;
+pub mod prefetch;
 pub mod rng;
 pub mod safety;
 

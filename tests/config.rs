@@ -582,14 +582,17 @@ fn a_world_estimated_above_the_memory_limit_is_refused_at_load() {
     let (n, pts) = (4, 10_000);
     let sensed = |l| Scenario::from_value(&row_scenario(n, l, 64, 1)).unwrap().sensed_obstacles_estimate();
     assert_eq!(sensed(10), n * 10, "every obstacle is within reach of every route");
-    let l = (1..).find(|&l| world_memory(n, l, n * l, 64, pts).0 > limit).unwrap();
-    assert!(world_memory(n, l - 1, n * (l - 1), 64, pts).0 <= limit);
+    let l = (1..).find(|&l| world_memory(n, l, n * l, 64, pts, 0).0 > limit).unwrap();
+    assert!(world_memory(n, l - 1, n * (l - 1), 64, pts, 0).0 <= limit);
     let err = Scenario::from_value(&row_scenario(n, l, 64, pts)).unwrap_err();
     assert_issue(&err, "sensing.max_points", &["above the limit of 4.00 GiB", "would hold about 4.00 GiB"]);
     assert!(Scenario::from_value(&row_scenario(n, l - 1, 64, pts)).is_ok());
     // the agents' count is bounded by MAX_AGENTS, below the memory limit of their own data
     let max = swarmpc::config::limits::MAX_AGENTS;
-    assert!(world_memory(max, 0, 0, 64, 256).0 < limit / 8.0);
+    assert!(world_memory(max, 0, 0, 64, 256, 8 * max).0 < limit / 8.0);
+    // dense range statistics per (i, j ∈ N_i): a large explicit N_i is named as the cause
+    let (bytes, field) = world_memory(100, 0, 0, 12, 16, 60_000_000);
+    assert!(bytes > limit && field == "neighbours", "{bytes} {field}");
     let err = Scenario::from_value(&row_scenario(max + 1, 0, 64, 256)).unwrap_err();
     assert_issue(&err, "agents", &[&format!("must contain at most {max} agents, got {}", max + 1)]);
 }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 /// Top-level modules in layer order; modules on one line of this list are peers that must
 /// not import each other.
 const LAYERS: &[&[&str]] = &[
-    &["geometry", "rng", "linalg", "interrupt"],
+    &["geometry", "rng", "linalg", "interrupt", "prefetch"],
     &["dynamics"],
     &["config"],
     &["safety"],

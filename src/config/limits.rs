@@ -169,6 +169,7 @@ impl super::Scenario {
             self.sensed_obstacles_estimate(),
             self.sensing.rays as usize,
             self.sensing.max_points as usize,
+            self.neighbours.iter().map(Vec::len).sum(),
         )
     }
 
@@ -207,13 +208,15 @@ impl super::Scenario {
 /// sensed obstacle's), per sensed (agent, obstacle) pair (`sensed`, see
 /// [`Scenario::sensed_obstacles_estimate`](super::Scenario::sensed_obstacles_estimate))
 /// its sphere fit with up to `max_points` kept points, per agent the last scan of up to
-/// `rays` points, and the rays' directions. The largest term names the field to lower.
+/// `rays` points, the rays' directions, and per (i, j ∈ N_i) pair its range statistics.
+/// The largest term names the field to lower.
 pub fn world_memory(
     n_agents: usize,
     n_obstacles: usize,
     sensed: usize,
     rays: usize,
     max_points: usize,
+    neighbour_pairs: usize,
 ) -> (f64, &'static str) {
     let (n, l, sensed, rays, pts) =
         (n_agents as f64, n_obstacles as f64, sensed as f64, rays as f64, max_points as f64);
@@ -227,9 +230,17 @@ pub fn world_memory(
     let fits = sensed * (64.0 + 256.0 + 24.0 * pts);
     let scans = 24.0 * rays * (n + 1.0);
     let bodies = WORLD_BASE_BYTES + 4096.0 * n + 1024.0 * l;
-    let terms = [(pairs, "agents"), (fits, "sensing.max_points"), (scans, "sensing.rays"), (bodies, "agents")];
+    // the pair, its minimum and its (hard, tight) counts
+    let ranges = 80.0 * neighbour_pairs as f64;
+    let terms = [
+        (pairs, "agents"),
+        (fits, "sensing.max_points"),
+        (scans, "sensing.rays"),
+        (bodies, "agents"),
+        (ranges, "neighbours"),
+    ];
     let worst = terms.iter().fold(terms[0], |a, b| if b.0 > a.0 { *b } else { a });
-    (pairs + fits + scans + bodies, worst.1)
+    (pairs + fits + scans + bodies + ranges, worst.1)
 }
 
 #[cfg(test)]

@@ -11,7 +11,7 @@ use super::convert::json_to_py;
 use super::errors::{action_error, config_error, field_error, internal_error, step_error, step_error_in};
 use super::guard::{call, core, core_py, count_arg, index_arg, seed_arg, Fault, Shared, Slot};
 use super::world::{PyWorld, WorldState};
-use crate::safety::{kind_names, KINDS};
+use crate::safety::{kind_names, KindRows, KINDS};
 use crate::task::{Batch, BatchError, StepOut, Task, TaskSettings};
 use crate::world::{ContactKind, StepReport};
 
@@ -37,7 +37,7 @@ fn bool_slice<'py>(py: Python<'py>, data: &[bool], shape: &[usize]) -> PyResult<
 }
 
 /// Row-major (n, 5) from a per-kind array of per-agent vectors.
-fn by_agent<T: Copy>(per_kind: &[Vec<T>; 5], n: usize) -> Vec<T> {
+fn by_agent<T: Copy>(per_kind: &KindRows<T>, n: usize) -> Vec<T> {
     (0..n).flat_map(|i| KINDS.map(|k| per_kind[k as usize][i])).collect()
 }
 

@@ -32,10 +32,10 @@ pub(crate) fn report_to_py<'py>(py: Python<'py>, r: StepReport, n: usize, m: usi
     let viol = PyDict::new(py);
     let tight = PyDict::new(py);
     let contact = PyDict::new(py);
-    let mut hard = r.violations;
-    let mut margins_v = r.margins.per_agent;
-    let mut tight_v = r.violations_tight;
-    let mut in_contact = r.in_contact;
+    let mut hard = r.violations.into_rows();
+    let mut margins_v = r.margins.per_agent.into_rows();
+    let mut tight_v = r.violations_tight.into_rows();
+    let mut in_contact = r.in_contact.into_rows();
     for kind in KINDS {
         let k = kind as usize;
         margins.set_item(kind.name(), array1(py, std::mem::take(&mut margins_v[k])))?;

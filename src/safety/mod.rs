@@ -94,22 +94,87 @@ impl<T> PerKind<T> {
     }
 }
 
+/// One row of n values per [`Kind`], the five rows in one block: `rows[kind as usize][i]`.
+/// A world keeps several such tables per agent; one block each instead of five keeps the
+/// memory a step touches in fewer cache lines.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct KindRows<T> {
+    n: usize,
+    data: Vec<T>,
+}
+
+impl<T: Clone> KindRows<T> {
+    /// Five rows of `n` copies of `v`.
+    pub fn new(n: usize, v: T) -> Self {
+        KindRows { n, data: vec![v; 5 * n] }
+    }
+    /// Five rows of `n` copies of `v`, keeping the buffer.
+    pub fn reset(&mut self, n: usize, v: T) {
+        self.n = n;
+        self.data.clear();
+        self.data.resize(5 * n, v);
+    }
+    pub fn fill(&mut self, v: T) {
+        self.data.iter_mut().for_each(|x| *x = v.clone());
+    }
+}
+
+impl<T> KindRows<T> {
+    /// The row length (agents).
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// The rows in kind order, kind-major: `as_slice()[kind * n + i]`.
+    pub fn as_slice(&self) -> &[T] {
+        &self.data
+    }
+    pub fn as_mut_slice(&mut self) -> &mut [T] {
+        &mut self.data
+    }
+    /// The five rows, mutable at once.
+    pub fn rows_mut(&mut self) -> [&mut [T]; 5] {
+        let n = self.n;
+        let (a, rest) = self.data.split_at_mut(n);
+        let (b, rest) = rest.split_at_mut(n);
+        let (c, rest) = rest.split_at_mut(n);
+        let (d, e) = rest.split_at_mut(n);
+        [a, b, c, d, e]
+    }
+    /// The five rows as vectors, in kind order.
+    pub fn into_rows(self) -> [Vec<T>; 5] {
+        let n = self.n;
+        let mut it = self.data.into_iter();
+        std::array::from_fn(|_| it.by_ref().take(n).collect())
+    }
+}
+
+impl<T> std::ops::Index<usize> for KindRows<T> {
+    type Output = [T];
+    fn index(&self, k: usize) -> &[T] {
+        &self.data[k * self.n..(k + 1) * self.n]
+    }
+}
+
+impl<T> std::ops::IndexMut<usize> for KindRows<T> {
+    fn index_mut(&mut self, k: usize) -> &mut [T] {
+        &mut self.data[k * self.n..(k + 1) * self.n]
+    }
+}
+
 /// Margins of one substep, per agent and kind (min over the agent's partners), with
 /// +∞ where a kind has no partner (no neighbours, no obstacles, no pitch).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Margins {
     /// `per_agent[kind][i]`.
-    pub per_agent: [Vec<f64>; 5],
+    pub per_agent: KindRows<f64>,
 }
 
 impl Margins {
     pub fn new(n: usize) -> Self {
-        Margins { per_agent: std::array::from_fn(|_| vec![f64::INFINITY; n]) }
+        Margins { per_agent: KindRows::new(n, f64::INFINITY) }
     }
     pub fn fill(&mut self, v: f64) {
-        for k in self.per_agent.iter_mut() {
-            k.iter_mut().for_each(|x| *x = v);
-        }
+        self.per_agent.fill(v);
     }
     pub fn get(&self, kind: Kind, i: usize) -> f64 {
         self.per_agent[kind as usize][i]
@@ -187,9 +252,9 @@ pub struct SafetyMonitor {
     /// `agent_min[kind][i]`: agent i's minimum margin of the kind so far (+∞: never
     /// evaluated). Dense f64 rows, apart from the violation counts, so that a substep
     /// streams 8 bytes per agent and kind (the counts are written on a violation only).
-    agent_min: [Vec<f64>; 5],
+    agent_min: KindRows<f64>,
     /// `agent_violations[kind][i]`: (hard, tight) violation counts.
-    agent_violations: [Vec<(ViolationStats, ViolationStats)>; 5],
+    agent_violations: KindRows<(ViolationStats, ViolationStats)>,
     /// Minimum collision margin of each agent pair (i < j), indexed by [`pair_index`]:
     /// a dense f64 per pair, so that the all-pairs loop streams 8 bytes per pair.
     pair_min: Vec<f64>,
@@ -199,9 +264,10 @@ pub struct SafetyMonitor {
     connectivity_pairs: Vec<(u32, u32)>,
     /// Each connectivity pair's minimum margin (dense, as `agent_min`).
     connectivity_min: Vec<f64>,
-    /// (hard, tight) violation counts of the connectivity pairs that ever violated, by
-    /// pair (written on a violation only).
-    connectivity_violations: BTreeMap<usize, (ViolationStats, ViolationStats)>,
+    /// (hard, tight) violation counts of each connectivity pair (dense, as
+    /// `agent_violations`: a broken range is common under exploration, and a lookup per
+    /// violating pair and substep in a sparse map cost more than the memory).
+    connectivity_violations: Vec<(ViolationStats, ViolationStats)>,
     /// `obstacle_pairs[i * L + l]`.
     pub obstacle_pairs: Vec<MarginStats>,
     pub substeps: u64,
@@ -212,6 +278,23 @@ pub struct SafetyMonitor {
 }
 
 impl SafetyMonitor {
+    /// Hint the blocks a substep's record reads into cache (see [`crate::prefetch`]).
+    pub fn prefetch(&self) {
+        use crate::prefetch::slice;
+        slice(&self.spec.radii);
+        slice(&self.spec.sensing_ranges);
+        slice(&self.spec.detection_ranges);
+        slice(&self.spec.obstacles);
+        slice(self.agent_min.as_slice());
+        slice(self.agent_violations.as_slice());
+        slice(self.current.per_agent.as_slice());
+        slice(&self.pair_min);
+        slice(&self.connectivity_pairs);
+        slice(&self.connectivity_min);
+        slice(&self.connectivity_violations);
+        slice(&self.obstacle_pairs);
+    }
+
     /// A monitor with the pair table of its size ([`PairTable::for_agents`]).
     pub fn new(spec: SafetySpec) -> Self {
         let table = PairTable::for_agents(spec.radii.len());
@@ -230,12 +313,12 @@ impl SafetyMonitor {
         let l = spec.obstacles.len();
         SafetyMonitor {
             n,
-            agent_min: std::array::from_fn(|_| vec![f64::INFINITY; n]),
-            agent_violations: std::array::from_fn(|_| vec![Default::default(); n]),
+            agent_min: KindRows::new(n, f64::INFINITY),
+            agent_violations: KindRows::new(n, Default::default()),
             pair_min: if all { vec![f64::INFINITY; n * n.saturating_sub(1) / 2] } else { Vec::new() },
             pair_violations: BTreeMap::new(),
             connectivity_min: vec![f64::INFINITY; connectivity_pairs.len()],
-            connectivity_violations: BTreeMap::new(),
+            connectivity_violations: vec![Default::default(); connectivity_pairs.len()],
             connectivity_pairs,
             obstacle_pairs: if all { vec![MarginStats::default(); n * l] } else { Vec::new() },
             substeps: 0,
@@ -318,7 +401,7 @@ impl SafetyMonitor {
         let eps = self.spec.epsilon;
         self.current.fill(f64::INFINITY);
         if let Some(near) = self.near.as_mut() {
-            let [c, _, o, ..] = &mut self.current.per_agent;
+            let [c, _, o, ..] = self.current.per_agent.rows_mut();
             let radii = &self.spec.radii;
             near.collisions(positions, radii, eps, t, dt, c, &mut self.pair_violations, close);
             near.obstacles(positions, radii, &self.spec.obstacles, eps, t, dt, o);
@@ -336,7 +419,7 @@ impl SafetyMonitor {
                 *min = m;
             }
             if m <= 0.0 || m < eps {
-                let v = self.connectivity_violations.entry(k).or_default();
+                let v = &mut self.connectivity_violations[k];
                 v.0.record(m <= 0.0, t, dt);
                 v.1.record(m < eps, t, dt);
             }
@@ -479,7 +562,7 @@ impl SafetyMonitor {
             .iter()
             .enumerate()
             .map(|(k, &(i, j))| {
-                let (hard, tight) = self.connectivity_violations.get(&k).cloned().unwrap_or_default();
+                let (hard, tight) = self.connectivity_violations[k].clone();
                 AgentPair::new(i as usize, j as usize, MarginStats { min: self.connectivity_min[k], hard, tight })
             })
             .collect();
@@ -529,6 +612,26 @@ impl SafetyMonitor {
 #[cfg(test)]
 mod tests {
     use super::*;
+    #[test]
+    fn kind_rows_are_five_rows_of_n_in_one_block() {
+        let mut r = KindRows::new(3, 0u32);
+        r[Kind::Obstacle as usize][1] = 7;
+        {
+            let [c, k, ..] = r.rows_mut();
+            c[2] = 1;
+            k[0] = 2;
+        }
+        assert_eq!(r.as_slice(), &[0, 0, 1, 2, 0, 0, 0, 7, 0, 0, 0, 0, 0, 0, 0]);
+        assert_eq!(&r[Kind::Connectivity as usize], &[2, 0, 0]);
+        let rows = r.clone().into_rows();
+        assert_eq!(rows[2], vec![0, 7, 0]);
+        assert!(rows.iter().all(|row| row.len() == 3));
+        r.reset(2, 5);
+        assert_eq!((r.n(), r.as_slice().len()), (2, 10));
+        assert!(r.as_slice().iter().all(|&x| x == 5));
+        let empty = KindRows::<f64>::default();
+        assert!(empty[Kind::Singularity as usize].is_empty());
+    }
 
     fn spec() -> SafetySpec {
         SafetySpec {

@@ -278,34 +278,27 @@ impl Batch {
             final_obs: self.final_obs.chunks_mut(n * d),
             final_metrics: self.final_metrics.iter_mut(),
         };
-        let jobs: Vec<_> = self.envs.iter_mut().zip(actions.chunks(n * m)).zip(rows).collect();
+        let mut jobs: Vec<_> = self.envs.iter_mut().zip(actions.chunks(n * m)).zip(rows).map(Some).collect();
         let results: Vec<Result<(), ActionError>> = interrupt::parallel(|| {
             let tok = interrupt::token();
-            jobs.into_par_iter()
-                .with_min_len(ENVS_PER_TASK)
-                .map(|((e, a), r)| {
-                    tok.enter(|| {
-                        let out = e.task.step_in_place(&mut e.world, a)?;
-                        r.obs.copy_from_slice(&out.obs);
-                        r.reward.copy_from_slice(&out.reward);
-                        r.cost.copy_from_slice(&out.cost);
-                        r.costs.copy_from_slice(&out.costs);
-                        r.margins.copy_from_slice(&out.margins);
-                        r.terminated.copy_from_slice(&out.terminated);
-                        r.truncated.copy_from_slice(&out.truncated);
-                        r.goal_reached.copy_from_slice(&out.goal_reached);
-                        if e.task.all_done() {
-                            // Checked above: the next episode's scenario exists, so this
-                            // reset cannot fail (an error here is a broken invariant).
-                            let start = e.start(None).expect("next episode checked before the step");
-                            *r.final_metrics = Some(Arc::new(e.world.take_episode()));
-                            r.final_obs.copy_from_slice(r.obs);
-                            let reset_obs = e.reset_with(None, start);
-                            r.obs.copy_from_slice(&reset_obs);
-                            *r.done = true;
+            let per_task = (nb / (4 * rayon::current_num_threads())).clamp(MIN_ENVS_PER_TASK, MAX_ENVS_PER_TASK);
+            jobs.par_chunks_mut(per_task)
+                .flat_map_iter(|chunk| {
+                    let mut done = Vec::with_capacity(chunk.len());
+                    for k in 0..chunk.len() {
+                        // The memory of the envs after this one is fetched while it steps:
+                        // the fields two envs ahead, then the blocks they point to one env
+                        // ahead (their headers are in cache by then).
+                        if let Some(((e2, _), _)) = chunk.get(k + 2).and_then(|j| j.as_ref()) {
+                            e2.task.prefetch_fields(&e2.world);
                         }
-                        Ok(())
-                    })
+                        if let Some(((e1, _), _)) = chunk.get(k + 1).and_then(|j| j.as_ref()) {
+                            e1.task.prefetch(&e1.world);
+                        }
+                        let ((e, a), r) = chunk[k].take().expect("each job runs once");
+                        done.push(tok.enter(|| step_env(e, a, r)));
+                    }
+                    done
                 })
                 .collect()
         });
@@ -316,8 +309,35 @@ impl Batch {
     }
 }
 
-/// Envs per rayon task in [`Batch::step`].
-const ENVS_PER_TASK: usize = 8;
+/// One env's step in [`Batch::step`], writing its rows (and resetting it when done).
+fn step_env(e: &mut Env, a: &[f64], r: Row<'_>) -> Result<(), ActionError> {
+    let out = e.task.step_in_place(&mut e.world, a)?;
+    r.obs.copy_from_slice(&out.obs);
+    r.reward.copy_from_slice(&out.reward);
+    r.cost.copy_from_slice(&out.cost);
+    r.costs.copy_from_slice(&out.costs);
+    r.margins.copy_from_slice(&out.margins);
+    r.terminated.copy_from_slice(&out.terminated);
+    r.truncated.copy_from_slice(&out.truncated);
+    r.goal_reached.copy_from_slice(&out.goal_reached);
+    if e.task.all_done() {
+        // Checked before the step: the next episode's scenario exists, so this reset
+        // cannot fail (an error here is a broken invariant).
+        let start = e.start(None).expect("next episode checked before the step");
+        *r.final_metrics = Some(Arc::new(e.world.take_episode()));
+        r.final_obs.copy_from_slice(r.obs);
+        let reset_obs = e.reset_with(None, start);
+        r.obs.copy_from_slice(&reset_obs);
+        *r.done = true;
+    }
+    Ok(())
+}
+
+/// Envs per rayon task in [`Batch::step`]: about four tasks per thread, within these
+/// bounds (a task steps its envs in turn, prefetching ahead, so longer runs of envs lose
+/// fewer prefetches at their starts; shorter ones balance the threads better).
+const MIN_ENVS_PER_TASK: usize = 8;
+const MAX_ENVS_PER_TASK: usize = 64;
 
 /// One env's rows of a batched step's outputs, as iterators over all envs' rows.
 struct Rows<'a> {
@@ -375,16 +395,23 @@ mod tests {
 
     #[test]
     fn batch_equals_single_envs_bit_for_bit() {
+        // 3 envs: one rayon task; 37: several tasks of several envs, each prefetching ahead
+        for nb in [3, 37] {
+            batch_equals_single_envs(nb);
+        }
+    }
+
+    fn batch_equals_single_envs(nb: usize) {
         let settings = TaskSettings { max_cycles: Some(7), ..Default::default() };
-        let mut batch = Batch::new(paper_scenario(), settings.clone(), 3, 11).unwrap();
-        let mut singles: Vec<Env> = (0..3).map(|_| Env::new(paper_scenario(), settings.clone()).unwrap()).collect();
+        let mut batch = Batch::new(paper_scenario(), settings.clone(), nb, 11).unwrap();
+        let mut singles: Vec<Env> = (0..nb).map(|_| Env::new(paper_scenario(), settings.clone()).unwrap()).collect();
         for (b, e) in singles.iter_mut().enumerate() {
             e.task.reset(&mut e.world, Some(11 + b as u64)).unwrap();
         }
         let (n, m) = (batch.n_agents(), batch.n_input());
         let mut rng = Rng::new(5);
         for step in 0..16 {
-            let actions: Vec<f64> = (0..3 * n * m).map(|_| rng.range(-3.0, 3.0)).collect();
+            let actions: Vec<f64> = (0..nb * n * m).map(|_| rng.range(-3.0, 3.0)).collect();
             let bo = batch.step(&actions).unwrap();
             let per = n * batch.obs_dim();
             for (b, e) in singles.iter_mut().enumerate() {

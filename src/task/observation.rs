@@ -89,6 +89,13 @@ pub struct ObserveScratch {
     obstacles: Vec<(f64, usize)>,
 }
 
+impl ObserveScratch {
+    pub fn prefetch(&self) {
+        crate::prefetch::slice(&self.agents);
+        crate::prefetch::slice(&self.obstacles);
+    }
+}
+
 /// What an observation needs beyond the local view: each agent's own last input and
 /// the velocity estimate of kinematic agents. Updated by the caller around each step.
 #[derive(Clone, Debug)]
@@ -102,6 +109,13 @@ pub struct Observer {
 }
 
 impl Observer {
+    pub fn prefetch(&self) {
+        use crate::prefetch::slice;
+        slice(&self.last_input);
+        slice(&self.velocities);
+        slice(&self.positions_before);
+    }
+
     pub fn new(spec: ObservationSpec, world: &World) -> Observer {
         let n = world.n_agents();
         Observer {

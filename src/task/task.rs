@@ -76,6 +76,45 @@ pub struct Task {
 }
 
 impl Task {
+    /// Hint this task's and its world's fields into cache, reading nothing: the first
+    /// stage of [`crate::prefetch`].
+    pub fn prefetch_fields(&self, world: &World) {
+        crate::prefetch::value(self);
+        world.prefetch_fields();
+    }
+
+    /// Hint the blocks a step of this task and its world reads into cache: the second
+    /// stage of [`crate::prefetch`], best issued a while after [`Task::prefetch_fields`].
+    pub fn prefetch(&self, world: &World) {
+        use crate::prefetch::slice;
+        slice(&self.done);
+        slice(&self.goal_paid);
+        slice(&self.scratch);
+        let o = &self.out;
+        slice(&o.obs);
+        slice(&o.reward);
+        slice(&o.cost);
+        slice(&o.costs);
+        slice(&o.margins);
+        slice(&o.terminated);
+        slice(&o.truncated);
+        slice(&o.goal_reached);
+        let r = &o.report;
+        slice(&r.applied);
+        slice(&r.saturated);
+        slice(r.margins.per_agent.as_slice());
+        slice(r.violations.as_slice());
+        slice(r.violations_tight.as_slice());
+        slice(r.in_contact.as_slice());
+        slice(&self.near);
+        if let Some(v) = &self.view {
+            v.prefetch();
+        }
+        self.order.prefetch();
+        self.observer.prefetch();
+        world.prefetch();
+    }
+
     pub fn new(settings: TaskSettings, world: &World) -> Result<Task, ConfigError> {
         let sc = world.scenario();
         let resolved = Resolved::new(&settings, sc)?;

@@ -12,7 +12,7 @@ use crate::dynamics::DynamicsModel;
 use crate::geometry::{fibonacci_directions, ring_directions};
 use crate::rng::Rng;
 use crate::safety::grid::Grid;
-use crate::safety::{SafetyMonitor, SafetySpec};
+use crate::safety::{KindRows, SafetyMonitor, SafetySpec};
 
 /// Natural frequency [Hz] of contacts with fixed bodies (Rapier's default is 60).
 const STATIC_CONTACT_FREQUENCY: f64 = 240.0;
@@ -49,7 +49,7 @@ impl World {
             open_scratch: Vec::new(),
             contact_log: Vec::new(),
             effort: vec![0.0; n],
-            contact_substeps: std::array::from_fn(|_| vec![0; n]),
+            contact_substeps: KindRows::new(n, 0),
             touch_scratch: Vec::new(),
             active_scratch: Vec::new(),
             close_pairs: Vec::new(),
@@ -192,7 +192,7 @@ impl World {
         self.open_contacts.clear();
         self.contact_log.clear();
         self.effort = vec![0.0; n];
-        self.contact_substeps = std::array::from_fn(|_| vec![0; n]);
+        self.contact_substeps = KindRows::new(n, 0);
         self.saturation_count = vec![0; n];
         self.settled_since = vec![None; n];
         self.stall = super::stall::StallTracker::new(n, s.timing.control_period);

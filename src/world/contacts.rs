@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use super::World;
 use crate::geometry::dist;
-use crate::safety::Kind;
+use crate::safety::{Kind, KindRows};
 
 /// A pair is in contact when Rapier's deepest contact point is closer than this [m]
 /// (the solver's allowed penetration is 1 mm; resting bodies sit at ~1e-4).
@@ -251,7 +251,7 @@ impl World {
 
     /// Count this substep's contacts: each (kind, agent) in an open contact once, into
     /// the episode's `contact_substeps` and the step's `in_contact`.
-    pub(super) fn count_touches(&mut self, in_contact: &mut [Vec<bool>; 5]) {
+    pub(super) fn count_touches(&mut self, in_contact: &mut KindRows<bool>) {
         // (kind, agent) pairs in contact at this substep, each counted once
         self.touch_scratch.clear();
         for &((kind, a, b), _) in &self.open_contacts {

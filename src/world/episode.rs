@@ -17,7 +17,7 @@ use serde_json::Value;
 use super::contacts::CONTACT_KINDS;
 use super::stall::StallTracker;
 use super::{ContactInterval, World};
-use crate::safety::{finite_or_null, KindTotal, PairMetrics, PerKind, SafetyMonitor, ViolationStats};
+use crate::safety::{finite_or_null, KindRows, KindTotal, PairMetrics, PerKind, SafetyMonitor, ViolationStats};
 
 /// An episode's metrics so far ([`World::episode_metrics`], [`EpisodeRecord::metrics`]).
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -162,7 +162,7 @@ impl World {
 #[derive(Clone, Debug)]
 pub struct EpisodeRecord {
     monitor: SafetyMonitor,
-    contact_substeps: [Vec<u64>; 5],
+    contact_substeps: KindRows<u64>,
     contact_log: Vec<ContactInterval>,
     effort: Vec<f64>,
     saturation_count: Vec<u64>,
@@ -198,7 +198,7 @@ impl EpisodeRecord {
 
 struct MetricsParts<'a> {
     monitor: &'a SafetyMonitor,
-    contact_substeps: &'a [Vec<u64>; 5],
+    contact_substeps: &'a KindRows<u64>,
     contact_log: &'a [ContactInterval],
     effort: &'a [f64],
     saturation_count: &'a [u64],

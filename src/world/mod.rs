@@ -98,7 +98,7 @@ pub struct World {
     contact_log: Vec<ContactInterval>,
     effort: Vec<f64>,
     /// `contact_substeps[kind][i]`.
-    contact_substeps: [Vec<u64>; 5],
+    contact_substeps: crate::safety::KindRows<u64>,
     /// Scratch for the (kind, agent) pairs in contact at one substep.
     touch_scratch: Vec<(usize, usize)>,
     /// Scratch for the pairs in contact at the end of one substep (sorted).
@@ -131,6 +131,77 @@ pub struct World {
 }
 
 impl World {
+    /// Hint the façade's own fields (apart from Rapier's sets) into cache: the first
+    /// stage of [`crate::prefetch`], which reads nothing, so that [`World::prefetch`]
+    /// later finds the vectors' headers in cache.
+    pub fn prefetch_fields(&self) {
+        use crate::prefetch::value;
+        value(&self.scenario);
+        value(&self.model);
+        value(&self.plants);
+        value(&self.boundary);
+        value(&self.seed);
+        value(&self.time);
+        value(&self.step_count);
+        value(&self.disturbance_rngs);
+        value(&self.sensing_rngs);
+        value(&self.directions);
+        value(&self.direction_norms);
+        value(&self.known);
+        value(&self.last_scan);
+        value(&self.monitor);
+        value(&self.open_contacts);
+        value(&self.open_scratch);
+        value(&self.contact_log);
+        value(&self.effort);
+        value(&self.contact_substeps);
+        value(&self.touch_scratch);
+        value(&self.active_scratch);
+        value(&self.close_pairs);
+        value(&self.kinematic);
+        value(&self.obstacle_index);
+        value(&self.near_obstacles);
+        value(&self.ray_targets);
+        value(&self.saturation_count);
+        value(&self.settled_since);
+        value(&self.stall);
+        value(&self.stall_scratch);
+        value(&self.positions);
+        value(&self.pitches);
+        value(&self.grid);
+        value(&self.failed);
+    }
+
+    /// Hint the per-agent blocks a step of this world reads into cache: the second stage
+    /// of [`crate::prefetch`] (after [`World::prefetch_fields`]).
+    pub fn prefetch(&self) {
+        use crate::prefetch::slice;
+        slice(&self.scenario.agents);
+        slice(&self.plants);
+        slice(&self.disturbance_rngs);
+        slice(&self.sensing_rngs);
+        slice(&self.directions);
+        slice(&self.direction_norms);
+        slice(&self.known);
+        slice(&self.last_scan);
+        slice(&self.open_contacts);
+        slice(&self.open_scratch);
+        slice(&self.effort);
+        slice(self.contact_substeps.as_slice());
+        slice(&self.touch_scratch);
+        slice(&self.active_scratch);
+        slice(&self.close_pairs);
+        slice(&self.near_obstacles);
+        slice(&self.ray_targets);
+        slice(&self.saturation_count);
+        slice(&self.settled_since);
+        slice(&self.stall_scratch);
+        slice(&self.positions);
+        slice(&self.pitches);
+        self.stall.prefetch();
+        self.monitor.prefetch();
+    }
+
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
     }

@@ -8,7 +8,7 @@ use super::contacts::{ContactEvent, CLOSE_SLACK, CONTACT_DISTANCE};
 use super::{disturbance, v3, World};
 use crate::dynamics::rigid_body::euler_from_quaternion;
 use crate::dynamics::{DynamicsModel, MAX_STATE};
-use crate::safety::{Margins, KINDS};
+use crate::safety::{KindRows, Margins};
 
 /// Why a step was refused (`Shape`, `NonFinite`: the world is unchanged) or stopped
 /// (`NonFiniteState`: the world needs `reset()`).
@@ -44,12 +44,12 @@ pub struct StepReport {
     /// Minimum over this step's substeps of each agent's margin per kind.
     pub margins: Margins,
     /// `violations[kind][i]`: a hard limit of Problem 1 was violated at some substep.
-    pub violations: [Vec<bool>; 5],
+    pub violations: KindRows<bool>,
     /// Same against the ε-tightened set Z_i.
-    pub violations_tight: [Vec<bool>; 5],
+    pub violations_tight: KindRows<bool>,
     /// `in_contact[kind][i]`: Rapier reported agent i in contact (kinds collision,
     /// obstacle, boundary) at some substep of this step.
-    pub in_contact: [Vec<bool>; 5],
+    pub in_contact: KindRows<bool>,
     pub contacts: Vec<ContactEvent>,
 }
 
@@ -62,9 +62,9 @@ impl StepReport {
             applied: Vec::new(),
             saturated: Vec::new(),
             margins: Margins::new(0),
-            violations: Default::default(),
-            violations_tight: Default::default(),
-            in_contact: Default::default(),
+            violations: KindRows::default(),
+            violations_tight: KindRows::default(),
+            in_contact: KindRows::default(),
             contacts: Vec::new(),
         }
     }
@@ -77,12 +77,10 @@ impl StepReport {
         }
         self.applied.clear();
         fill(&mut self.saturated, n, false);
-        for k in 0..5 {
-            fill(&mut self.margins.per_agent[k], n, f64::INFINITY);
-            fill(&mut self.violations[k], n, false);
-            fill(&mut self.violations_tight[k], n, false);
-            fill(&mut self.in_contact[k], n, false);
-        }
+        self.margins.per_agent.reset(n, f64::INFINITY);
+        self.violations.reset(n, false);
+        self.violations_tight.reset(n, false);
+        self.in_contact.reset(n, false);
         self.contacts.clear();
     }
 }
@@ -214,20 +212,17 @@ impl World {
                 self.monitor.record(&self.positions, pitches, t_end, dt);
             }
             self.count_touches(&mut report.in_contact);
-            let cur = self.monitor.current();
-            for kind in KINDS {
-                let k = kind as usize;
-                let row = &cur.per_agent[k];
-                let (mins, hard, tight) =
-                    (&mut report.margins.per_agent[k], &mut report.violations[k], &mut report.violations_tight[k]);
-                for i in 0..n {
-                    let v = row[i];
-                    if v < mins[i] {
-                        mins[i] = v;
-                    }
-                    hard[i] |= v <= 0.0;
-                    tight[i] |= v < eps;
+            // Every (kind, agent) at once: the tables share their kind-major layout.
+            let cur = self.monitor.current().per_agent.as_slice();
+            let mins = report.margins.per_agent.as_mut_slice();
+            let hard = report.violations.as_mut_slice();
+            let tight = report.violations_tight.as_mut_slice();
+            for (j, &v) in cur.iter().enumerate() {
+                if v < mins[j] {
+                    mins[j] = v;
                 }
+                hard[j] |= v <= 0.0;
+                tight[j] |= v < eps;
             }
         }
         self.step_count += 1;

@@ -40,6 +40,14 @@ pub struct StallTracker {
 }
 
 impl StallTracker {
+    pub(super) fn prefetch(&self) {
+        use crate::prefetch::slice;
+        slice(&self.stalled);
+        slice(&self.off_goal);
+        slice(&self.stalled_steps);
+        slice(&self.first_stall);
+    }
+
     pub(super) fn new(n_agents: usize, control_period: f64) -> StallTracker {
         let window = ((STALL_WINDOW / control_period).round() as usize).max(1);
         StallTracker {

@@ -102,6 +102,18 @@ pub struct LocalView {
     pub workspace: Workspace,
 }
 
+impl LocalView {
+    /// Hint the view's blocks into cache (see [`crate::prefetch`]).
+    pub fn prefetch(&self) {
+        use crate::prefetch::slice;
+        slice(&self.state);
+        slice(&self.goal);
+        slice(&self.neighbours);
+        slice(&self.sensed);
+        slice(&self.obstacles);
+    }
+}
+
 /// The agents' states at one time, as [`LocalView::fill`] reads them: the world's plant,
 /// or the nominal plant's true states.
 pub trait AgentStates {
