@@ -15,7 +15,7 @@ use crate::interrupt;
 use crate::world::{ActionError, EpisodeRecord, World};
 
 use super::settings::{invalid, TaskSettings};
-use super::task::Task;
+use super::task::{StepRows, Task};
 
 /// One world and its task.
 pub struct Env {
@@ -311,15 +311,17 @@ impl Batch {
 
 /// One env's step in [`Batch::step`], writing its rows (and resetting it when done).
 fn step_env(e: &mut Env, a: &[f64], r: Row<'_>) -> Result<(), ActionError> {
-    let out = e.task.step_in_place(&mut e.world, a)?;
-    r.obs.copy_from_slice(&out.obs);
-    r.reward.copy_from_slice(&out.reward);
-    r.cost.copy_from_slice(&out.cost);
-    r.costs.copy_from_slice(&out.costs);
-    r.margins.copy_from_slice(&out.margins);
-    r.terminated.copy_from_slice(&out.terminated);
-    r.truncated.copy_from_slice(&out.truncated);
-    r.goal_reached.copy_from_slice(&out.goal_reached);
+    let rows = StepRows {
+        obs: &mut *r.obs,
+        reward: r.reward,
+        cost: r.cost,
+        costs: r.costs,
+        margins: r.margins,
+        terminated: r.terminated,
+        truncated: r.truncated,
+        goal_reached: r.goal_reached,
+    };
+    e.task.step_rows(&mut e.world, a, rows)?;
     if e.task.all_done() {
         // Checked before the step: the next episode's scenario exists, so this reset
         // cannot fail (an error here is a broken invariant).

@@ -25,7 +25,7 @@ mod task;
 pub use batch::{Batch, BatchError, BatchOut, Env};
 pub use observation::{ObservationSpec, Observer};
 pub use settings::{ObservationSettings, RandomizeSettings, RewardSettings, TaskSettings};
-pub use task::{StepOut, Task};
+pub use task::{StepOut, StepRows, Task};
 
 /// The paper's scenario, for the unit tests.
 #[cfg(test)]

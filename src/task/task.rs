@@ -261,6 +261,53 @@ impl Task {
 
     /// [`Task::step`] into the task's own output buffers (no allocation once sized).
     pub fn step_in_place(&mut self, world: &mut World, actions: &[f64]) -> Result<&StepOut, ActionError> {
+        let (n, d) = (world.n_agents(), self.observer.dim(world));
+        let out = &mut self.out;
+        fn sized<T: Copy>(v: &mut Vec<T>, len: usize, x: T) -> Vec<T> {
+            let mut v = std::mem::take(v);
+            v.resize(len, x);
+            v
+        }
+        // every row is overwritten whole (observe_view_with zeroes it first, `step_rows`
+        // fills the others): only a change of size needs new elements
+        let (mut obs, mut reward, mut cost, mut costs, mut margins) = (
+            sized(&mut out.obs, n * d, 0.0),
+            sized(&mut out.reward, n, 0.0),
+            sized(&mut out.cost, n, 0.0),
+            sized(&mut out.costs, n * 5, 0.0),
+            sized(&mut out.margins, n * 5, 0.0),
+        );
+        let (mut terminated, mut truncated, mut goal_reached) = (
+            sized(&mut out.terminated, n, false),
+            sized(&mut out.truncated, n, false),
+            sized(&mut out.goal_reached, n, false),
+        );
+        let r = self.step_rows(
+            world,
+            actions,
+            StepRows {
+                obs: &mut obs,
+                reward: &mut reward,
+                cost: &mut cost,
+                costs: &mut costs,
+                margins: &mut margins,
+                terminated: &mut terminated,
+                truncated: &mut truncated,
+                goal_reached: &mut goal_reached,
+            },
+        );
+        let out = &mut self.out;
+        (out.obs, out.reward, out.cost, out.costs, out.margins) = (obs, reward, cost, costs, margins);
+        (out.terminated, out.truncated, out.goal_reached) = (terminated, truncated, goal_reached);
+        r.map(|()| &self.out)
+    }
+
+    /// One control step writing its per-agent outputs into `rows` (a batch's rows of its
+    /// output arrays: one copy fewer than stepping in place and copying). The step's
+    /// report is the task's own ([`Task::last_out`]`.report`), but the other fields of
+    /// `last_out` keep the values of the last [`Task::step_in_place`]. On an error nothing
+    /// is written to `rows`.
+    pub fn step_rows(&mut self, world: &mut World, actions: &[f64], rows: StepRows<'_>) -> Result<(), ActionError> {
         let n = world.n_agents();
         let m = world.n_input();
         let ns = world.n_state();
@@ -280,24 +327,22 @@ impl Task {
         let h = world.scenario().timing.control_period;
         let settled = world.settled_since();
         let d = self.observer.dim(world);
-        let out = &mut self.out;
-        fn fill<T: Copy>(v: &mut Vec<T>, n: usize, x: T) {
-            v.clear();
-            v.resize(n, x);
+        let report = &self.out.report;
+        let StepRows { obs, reward, cost, costs, margins, terminated, truncated, goal_reached } = rows;
+        assert!(
+            obs.len() == n * d
+                && [reward.len(), cost.len(), terminated.len(), truncated.len(), goal_reached.len()] == [n; 5],
+            "step rows sized for {n} agents and observations of {d}"
+        );
+        assert!(costs.len() == n * 5 && margins.len() == n * 5, "step rows sized for {n} agents");
+        reward.fill(0.0);
+        cost.fill(0.0);
+        costs.fill(0.0);
+        terminated.fill(false);
+        truncated.fill(false);
+        for (g, s) in goal_reached.iter_mut().zip(settled) {
+            *g = s.is_some();
         }
-        // every row is overwritten whole (observe_view_with zeroes it first): only a
-        // change of size needs the buffer filled
-        if out.obs.len() != n * d {
-            fill(&mut out.obs, n * d, 0.0);
-        }
-        fill(&mut out.reward, n, 0.0);
-        fill(&mut out.cost, n, 0.0);
-        fill(&mut out.costs, n * 5, 0.0);
-        fill(&mut out.margins, n * 5, 0.0);
-        fill(&mut out.terminated, n, false);
-        fill(&mut out.truncated, n, false);
-        out.goal_reached.clear();
-        out.goal_reached.extend(settled.iter().map(Option::is_some));
         let model = world.model();
         let mut z = [0.0; MAX_STATE];
         let mut e = [0.0; MAX_STATE];
@@ -308,9 +353,9 @@ impl Task {
             // the observation reads the reconstructions' centres and radii, not their residuals
             let v = self.view.get_or_insert_with(|| LocalView::empty(i, world.scenario().workspace.clone()));
             world.local_view_without_residuals_into_with(i, v, &mut self.near);
-            self.observer.observe_view_with(world, v, &mut out.obs[i * d..(i + 1) * d], &mut self.order);
+            self.observer.observe_view_with(world, v, &mut obs[i * d..(i + 1) * d], &mut self.order);
             for k in KINDS {
-                out.margins[i * 5 + k as usize] = out.report.margins.get(k, i);
+                margins[i * 5 + k as usize] = report.margins.get(k, i);
             }
             if self.done[i] {
                 continue;
@@ -318,43 +363,94 @@ impl Task {
             let sc = world.scenario();
             world.state_into_slice(i, &mut z[..ns]);
             model.error(&z[..ns], &sc.agents[i].goal, &mut e[..ns]);
-            let u = &out.report.applied[i * m..(i + 1) * m];
+            let u = &report.applied[i * m..(i + 1) * m];
             let running: f64 = (0..ns).map(|c| rs.q[c] * e[c] * e[c]).sum::<f64>()
                 + (0..m).map(|c| rs.r[c] * u[c] * u[c]).sum::<f64>();
-            let mut reward = -running * h;
+            let mut r = -running * h;
             let mut terminate = false;
             for k in KINDS {
                 let kk = k as usize;
-                if out.report.violations[kk][i] {
-                    reward -= rs.penalty[kk];
+                if report.violations[kk][i] {
+                    r -= rs.penalty[kk];
                     terminate |= rs.terminate_kinds[kk];
                     if rs.cost_kinds[kk] {
-                        out.costs[i * 5 + kk] = 1.0;
-                        out.cost[i] += 1.0;
+                        costs[i * 5 + kk] = 1.0;
+                        cost[i] += 1.0;
                     }
                 }
             }
-            if out.goal_reached[i] && !self.goal_paid[i] {
+            if goal_reached[i] && !self.goal_paid[i] {
                 self.goal_paid[i] = true;
-                reward += rs.goal_bonus;
+                r += rs.goal_bonus;
             }
             if rs.terminate_on_goal {
                 if let Some(t0) = settled[i] {
                     terminate |= world.time() - t0 >= rs.settle_time - 1e-9;
                 }
             }
-            out.reward[i] = reward;
-            out.terminated[i] = terminate;
-            out.truncated[i] = !terminate && truncate;
+            reward[i] = r;
+            terminated[i] = terminate;
+            truncated[i] = !terminate && truncate;
             self.done[i] = terminate || truncate;
         }
-        Ok(&self.out)
+        Ok(())
     }
+}
+
+/// Where [`Task::step_rows`] writes one step's per-agent outputs (the fields of
+/// [`StepOut`] without the report), each sized for the world's agents.
+pub struct StepRows<'a> {
+    /// n_agents × obs_dim.
+    pub obs: &'a mut [f32],
+    pub reward: &'a mut [f64],
+    pub cost: &'a mut [f64],
+    /// n_agents × 5.
+    pub costs: &'a mut [f64],
+    /// n_agents × 5.
+    pub margins: &'a mut [f64],
+    pub terminated: &'a mut [bool],
+    pub truncated: &'a mut [bool],
+    pub goal_reached: &'a mut [bool],
 }
 
 #[cfg(test)]
 mod tests {
     use crate::task::{paper_scenario, Env, TaskSettings};
+
+    #[test]
+    fn step_rows_writes_what_step_in_place_gives_and_nothing_on_a_refused_action() {
+        let mut a = Env::new(paper_scenario(), TaskSettings::default()).unwrap();
+        let mut b = Env::new(paper_scenario(), TaskSettings::default()).unwrap();
+        a.task.reset(&mut a.world, Some(4)).unwrap();
+        b.task.reset(&mut b.world, Some(4)).unwrap();
+        let (n, d) = (a.world.n_agents(), a.task.obs_dim(&a.world));
+        let (mut obs, mut reward, mut cost, mut costs, mut margins) =
+            (vec![7.0f32; n * d], vec![7.0; n], vec![7.0; n], vec![7.0; n * 5], vec![7.0; n * 5]);
+        let (mut terminated, mut truncated, mut goal) = (vec![true; n], vec![true; n], vec![true; n]);
+        macro_rules! rows {
+            () => {
+                super::StepRows {
+                    obs: &mut obs,
+                    reward: &mut reward,
+                    cost: &mut cost,
+                    costs: &mut costs,
+                    margins: &mut margins,
+                    terminated: &mut terminated,
+                    truncated: &mut truncated,
+                    goal_reached: &mut goal,
+                }
+            };
+        }
+        assert!(a.task.step_rows(&mut a.world, &[0.0; 3], rows!()).is_err());
+        assert!(obs.iter().all(|&x| x == 7.0) && reward.iter().all(|&x| x == 7.0) && terminated.iter().all(|&x| x));
+        for k in 0..5 {
+            let u: Vec<f64> = (0..2 * n).map(|c| ((c + k) % 3) as f64 - 1.0).collect();
+            a.task.step_rows(&mut a.world, &u, rows!()).unwrap();
+            let o = b.task.step_in_place(&mut b.world, &u).unwrap();
+            assert_eq!((&obs, &reward, &cost, &costs, &margins), (&o.obs, &o.reward, &o.cost, &o.costs, &o.margins));
+            assert_eq!((&terminated, &truncated, &goal), (&o.terminated, &o.truncated, &o.goal_reached));
+        }
+    }
 
     #[test]
     fn randomised_resets_are_seeded() {
