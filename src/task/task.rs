@@ -83,23 +83,16 @@ impl Task {
         world.prefetch_fields();
     }
 
-    /// Hint the blocks a step of this task and its world reads into cache: the second
-    /// stage of [`crate::prefetch`], best issued a while after [`Task::prefetch_fields`].
+    /// Hint the blocks a [`Task::step_rows`] of this task and its world reads into cache:
+    /// the second stage of [`crate::prefetch`], best issued a while after
+    /// [`Task::prefetch_fields`].
     pub fn prefetch(&self, world: &World) {
         use crate::prefetch::slice;
         slice(&self.done);
         slice(&self.goal_paid);
         slice(&self.scratch);
-        let o = &self.out;
-        slice(&o.obs);
-        slice(&o.reward);
-        slice(&o.cost);
-        slice(&o.costs);
-        slice(&o.margins);
-        slice(&o.terminated);
-        slice(&o.truncated);
-        slice(&o.goal_reached);
-        let r = &o.report;
+        // a batch steps with `step_rows`, which writes its rows, not `out`'s: the report only
+        let r = &self.out.report;
         slice(&r.applied);
         slice(&r.saturated);
         slice(r.margins.per_agent.as_slice());
