@@ -403,6 +403,30 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_batch_gives_the_same_bits_on_any_number_of_threads() {
+        let settings = TaskSettings { max_cycles: Some(5), ..Default::default() };
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut batch = Batch::new(paper_scenario(), settings.clone(), 37, 3).unwrap();
+                let mut rng = Rng::new(9);
+                let mut bits = Vec::new();
+                for _ in 0..12 {
+                    let actions: Vec<f64> = (0..37 * 6).map(|_| rng.range(-3.0, 3.0)).collect();
+                    let o = batch.step(&actions).unwrap();
+                    bits.extend(o.obs.iter().map(|x| x.to_bits() as u64));
+                    bits.extend(o.reward.iter().chain(&o.cost).chain(&o.margins).map(|x| x.to_bits()));
+                    bits.extend(o.done.iter().chain(&o.terminated).map(|&d| d as u64));
+                }
+                bits
+            })
+        };
+        let one = run(1);
+        assert_eq!(one, run(3));
+        assert_eq!(one, run(8));
+    }
+
     fn batch_equals_single_envs(nb: usize) {
         let settings = TaskSettings { max_cycles: Some(7), ..Default::default() };
         let mut batch = Batch::new(paper_scenario(), settings.clone(), nb, 11).unwrap();
