@@ -15,6 +15,9 @@ status=0
 bash scripts/lint.sh || status=1
 echo "== cargo test --release"
 cargo test --release </dev/null || status=1
+# the fixtures again on one thread: no trajectory may depend on the rayon pool's size
+echo "== RAYON_NUM_THREADS=1 cargo test --release --test bit_identity"
+RAYON_NUM_THREADS=1 cargo test --release --test bit_identity </dev/null || status=1
 echo "== pytest tests/python"
 .venv/bin/python -m pytest -q tests/python </dev/null || status=1
 # The wheel as users install it, then the real RL libraries against it (own venvs).
