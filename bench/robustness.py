@@ -7,7 +7,8 @@ Each case (suite entry × seed) is the evaluation harness's instance (the same s
 perturbation draws and world seed as `swarmpc evaluate`), run with the entry's controller
 by the Rust closed loop (`swarmpc.run_dnmpc`, the world as plant). Printed per suite:
 success rate (every agent within its goal tolerances at the end), hard violating
-substeps per kind (summed, and the cases with any), deadlocks (episodes whose every
+substeps per kind (summed, and the cases with any), the cases whose colliding pair was
+beyond sensing range at one of the three samples before the collision, deadlocks (episodes whose every
 off-goal agent is stalled at the end) and stalled agents, fallbacks and unconverged
 solves (per-agent solver reports whose fallback is not ``none`` / whose status is not
 ``converged``), deadlock-resolution detours, and the per-agent solve time median / p90 /
@@ -74,6 +75,7 @@ def run_case(entry: Any, seed: int, patch: dict[str, Any] | None = None) -> dict
     mins = {k: em["totals"][k]["min"] for k in _core.kind_names()}
     agents = em["agents"]
     return {
+        "unsensed_encounters": unsensed_encounters(cfg, run),
         "suite_entry": entry.id,
         "seed": seed,
         "model": cfg.model,
@@ -97,6 +99,32 @@ def run_case(entry: Any, seed: int, patch: dict[str, Any] | None = None) -> dict
     }
 
 
+def unsensed_encounters(cfg: Any, run: Any) -> list[dict[str, Any]]:
+    """Colliding pairs that were beyond each other's sensing range at one of the last three
+    samples before their first hard collision substep (so that they were first sensed at
+    most two periods before it): an agent beyond d_i is in none of i's constraints until
+    the next sample (``certify``'s ``unsensed_encounter``)."""
+    h = float(cfg.control_period)
+    pos = np.asarray(run.states)[:, :, list(cfg.position_indices)]
+    ranges = np.asarray(cfg.sensing_ranges, dtype=float)
+    out = []
+    for p in run.episode_metrics["pairs"]["collision"]:
+        t = p["hard"]["first_violation_time"]
+        if t is None:
+            continue
+        a, b = int(p["a"]), int(p["b"])
+        k = min(int(np.floor(t / h + 1e-9)), pos.shape[0] - 1)
+        for back in (0, 1, 2):
+            j = k - back
+            if j < 0:
+                break
+            d = float(np.linalg.norm(pos[j, a] - pos[j, b]))
+            if d >= min(ranges[a], ranges[b]):
+                out.append({"a": a, "b": b, "time": j * h, "distance": d, "collision_time": float(t)})
+                break
+    return out
+
+
 def summarise(cases: list[dict[str, Any]]) -> dict[str, Any]:
     kinds = list(_core.kind_names())
     times = np.asarray([t for c in cases for t in c["solve_times_s"]])
@@ -114,6 +142,7 @@ def summarise(cases: list[dict[str, Any]]) -> dict[str, Any]:
         "hard_violating_substeps": {k: sum(c["hard_violating_substeps"][k] for c in cases) for k in kinds},
         "cases_with_hard_violations": {k: sum(c["hard_violating_substeps"][k] > 0 for c in cases) for k in kinds},
         "cases_without_hard_violations": sum(not any(c["hard_violating_substeps"].values()) for c in cases),
+        "cases_with_unsensed_encounters": sum(bool(c["unsensed_encounters"]) for c in cases),
         "deadlocks": sum(c["deadlock"] for c in cases),
         "stalled_agents": sum(c["stalled_agents"] for c in cases),
         "fallbacks": fallbacks,
@@ -136,6 +165,11 @@ def explain(c: dict[str, Any]) -> str:
     bad = {k: v for k, v in c["hard_violating_substeps"].items() if v}
     if bad:
         parts.append("hard " + ", ".join(f"{k} {v} (min {c['min_margin'][k]:+.3f} m)" for k, v in bad.items()))
+    for e in c.get("unsensed_encounters", []):
+        parts.append(
+            f"agents {e['a']}–{e['b']} {e['distance']:.2f} m apart (beyond sensing) at t = {e['time']:.1f} s, "
+            f"colliding at {e['collision_time']:.2f} s"
+        )
     if c["stalled_agents"]:
         parts.append(f"{'deadlock' if c['deadlock'] else 'stalled'}: {c['stalled_agents']} agents")
     if c["fallbacks"]:
@@ -160,6 +194,7 @@ def report(name: str, s: dict[str, Any], cases: list[dict[str, Any]]) -> list[st
         f"  success rate           {s['success_rate']:.3f} ({s['successes']}/{s['cases']})",
         f"  hard violating substeps {kinds}",
         f"  cases without any      {s['cases_without_hard_violations']}/{s['cases']}",
+        f"  collisions of pairs beyond sensing range ≤ 2 samples before: {s['cases_with_unsensed_encounters']} cases",
         f"  deadlocks              {s['deadlocks']} episodes, {s['stalled_agents']} stalled agents at the end",
         f"  fallbacks              {s['fallback_solves']} of {s['solves']} solves ({fb})",
         f"  unconverged solves     {s['unconverged_solves']} of {s['solves']} "

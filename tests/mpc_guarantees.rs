@@ -4,7 +4,7 @@
 
 mod common;
 
-use swarmpc::mpc::config::{FlowMode, TerminalConstraint};
+use swarmpc::mpc::config::{FlowMode, SpeedLimit, TerminalConstraint};
 use swarmpc::mpc::{
     certify, design_agent, ControllerConfig, DnmpcController, Fallback, FallbackReason, PlanInbox, SolveStatus,
 };
@@ -406,4 +406,50 @@ fn incremental_tightening_keeps_the_tightened_sets_non_empty_and_certify_says_wh
     rigid.tightening = Tightening::Incremental;
     let err = certify(&rigid_scenario(), &rigid).unwrap_err().to_string();
     assert!(err.contains("tightening") && err.contains("rigid_body"), "{err}");
+}
+
+#[test]
+fn certificate_says_whether_an_agent_not_yet_sensed_can_collide_within_a_period() {
+    let scenario = paper_scenario();
+    let mut cfg = ControllerConfig::paper();
+    let (ub, w, h) = (8.0 * 2f64.sqrt(), 0.1 * 3f64.sqrt(), 0.1);
+    // d − r_i − r_j − ε = 2 − 1 − 0.01; both agents at ū plus ‖w‖ close 2.297 m per period
+    let e = certify(&scenario, &cfg).unwrap().agents[0].unsensed_encounter.clone();
+    assert_eq!(e.holds, Some(false), "{}", e.statement);
+    assert!((e.room - 0.99).abs() < 1e-12);
+    assert!((e.closing_per_period.unwrap() - 2.0 * (ub + w) * h).abs() < 1e-12);
+    let limit = e.speed_limit_that_holds.unwrap();
+    assert!((limit - 0.5 * (0.99 - 2.0 * w * h) / h).abs() < 1e-12, "{limit}");
+    assert!(e.statement.contains("FAILS") && e.statement.contains("speed_limit"));
+    // `"sensing"` resolves to that limit, and the condition then holds for every agent
+    cfg.speed_limit = SpeedLimit::Sensing;
+    for a in certify(&scenario, &cfg).unwrap().agents {
+        let e = a.unsensed_encounter;
+        assert_eq!(e.holds, Some(true), "{}", e.statement);
+        assert!((e.speed_bound.unwrap() - (limit + w)).abs() < 1e-12);
+    }
+    assert_eq!(design_agent(&cfg, &scenario, 0).unwrap().speed_limit, Some(limit));
+    // 1 % above it fails again
+    cfg.speed_limit = SpeedLimit::Fixed(1.01 * limit);
+    assert_eq!(certify(&scenario, &cfg).unwrap().agents[0].unsensed_encounter.holds, Some(false));
+    // a rigid body has no a-priori speed bound: not checked, and said so
+    let rigid = certify(&rigid_scenario(), &ControllerConfig::rigid_body()).unwrap();
+    let e = &rigid.agents[0].unsensed_encounter;
+    assert_eq!(e.holds, None);
+    assert!(e.statement.contains("no a-priori speed bound"), "{}", e.statement);
+}
+
+#[test]
+fn a_speed_limit_bounds_every_applied_speed() {
+    let scenario = paper_scenario();
+    let mut cfg = ControllerConfig::paper();
+    cfg.speed_limit = SpeedLimit::Sensing;
+    let limit = design_agent(&cfg, &scenario, 0).unwrap().speed_limit.unwrap();
+    let log = run(&scenario, &cfg, Plant::Nominal { fine_substeps: 4 }, Some(30), None).unwrap();
+    let fastest = log.applied.iter().flat_map(|u| u.chunks(2).map(|a| a[0].abs())).fold(0.0, f64::max);
+    assert!(fastest <= limit + 1e-12, "applied |v| {fastest} above the limit {limit}");
+    // the limit binds: without it the same run goes faster
+    let free = run(&scenario, &ControllerConfig::paper(), Plant::Nominal { fine_substeps: 4 }, Some(30), None).unwrap();
+    let fastest_free = free.applied.iter().flat_map(|u| u.chunks(2).map(|a| a[0].abs())).fold(0.0, f64::max);
+    assert!(fastest_free > limit + 1.0, "{fastest_free}");
 }

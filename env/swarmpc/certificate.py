@@ -18,7 +18,9 @@ def certify(config: ConfigSource, controller: ControllerSource = DEFAULT_CONTROL
     stabilizable, else a statement that it is not and that user values are used),
     L_g, L_V, ε_Ψ, ε_Ω (each with its source), the tube radius ρ(s) per stage and
     whether the tightened sets are empty, Theorem condition 3 (the largest admissible
-    w̄ and whether the configured w̄ satisfies it) and the ultimate error bound.
+    w̄ and whether the configured w̄ satisfies it), the ultimate error bound, and
+    whether an agent outside the sensing range can reach the collision distance within
+    one period (``unsensed_encounter``).
     """
     cfg = load_config(config)
     text, _ = resolve_controller(controller, cfg)
@@ -72,6 +74,9 @@ def format_certificate(cert: Mapping[str, Any]) -> list[str]:
             f"    ultimate error bound sqrt(eps_Omega / lambda_max(P)) = {num(a.get('ultimate_bound'))} "
             "(the paper's Remark; the radius of the largest ball inside Omega)"
         )
+        enc = a.get("unsensed_encounter")
+        if enc:
+            lines.append(f"    agents not yet sensed: {enc['statement']}")
         lam_min = term.get("lambda_min_p")
         eps_omega = a["eps_omega"]["value"]
         if lam_min and eps_omega is not None and lam_min > 0:

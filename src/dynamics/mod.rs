@@ -51,6 +51,12 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
         None
     }
 
+    /// The input component that is the agent's speed (|ṗ| = |u_c| without disturbance),
+    /// if the model has one: a controller's `speed_limit` bounds it.
+    fn speed_input(&self) -> Option<usize> {
+        None
+    }
+
     /// Coefficients [a, b] of a bound ρ(s) = a·s + b·s² on how far the constrained
     /// outputs (the position; the pitch where the model has one) of a trajectory with a
     /// disturbance ‖w‖ ≤ `disturbance_bound` can be from the nominal one under the same

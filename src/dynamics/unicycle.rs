@@ -61,6 +61,10 @@ impl Dynamics for Unicycle {
     fn speed_bound(&self, input_bound: f64) -> Option<f64> {
         Some(input_bound)
     }
+    /// v.
+    fn speed_input(&self) -> Option<usize> {
+        Some(0)
+    }
     /// Same inputs, so both trajectories have the same v (|v| ≤ ū): the heading error
     /// obeys |Δθ̇| = |w_θ| ≤ w̄, so |Δθ(s)| ≤ w̄s; the position error obeys
     /// ‖Δṗ‖ ≤ |v|·‖(cos θ', sin θ') − (cos θ, sin θ)‖ + ‖w_p‖ ≤ ū|Δθ| + w̄ (the chord

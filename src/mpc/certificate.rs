@@ -6,11 +6,11 @@
 use nalgebra::DMatrix;
 use serde::Serialize;
 
-use super::config::{Constant, ControllerConfig, Horizon, TerminalWeight, MAX_GROWTH_EXPONENT};
+use super::config::{Constant, ControllerConfig, Horizon, SpeedLimit, TerminalWeight, MAX_GROWTH_EXPONENT};
 use super::terminal::{discrete_lqr, equilibrium_input, linearise_at_goal, Lqr};
 use super::tube::{guarantee, largest_admissible_disturbance, TighteningProfile};
 use super::MpcError;
-use crate::config::Scenario;
+use crate::config::{ConfigError, ConfigIssue, Scenario};
 use crate::dynamics::{rk4_step, Dynamics};
 use crate::geometry::dist;
 use crate::rng::Rng;
@@ -39,6 +39,8 @@ pub struct AgentDesign {
     pub disturbance_bound_source: String,
     /// ū, the agent's input bound (read by the `incremental` tightening).
     pub input_bound: f64,
+    /// The controller's `speed_limit` resolved on the scenario [m/s] (`None`: off).
+    pub speed_limit: Option<f64>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -105,6 +107,151 @@ pub struct AgentCertificate {
     pub condition3_holds: Option<bool>,
     /// sqrt(ε_Ω / λ_max(P)) (Remark after Theorem 2).
     pub ultimate_bound: f64,
+    /// Whether an agent outside the sensing range at a sample can reach the collision
+    /// distance before the next one.
+    pub unsensed_encounter: EncounterReport,
+}
+
+/// Encounters with agents not yet sensed. R_i(t_k) holds the agents within d_i at the
+/// sample, so an agent j beyond d_i is in none of i's constraints until t_{k+1}. With
+/// speeds ‖ṗ‖ ≤ v̄ + w̄ (the model's speed bound, or the controller's `speed_limit`, plus
+/// the disturbance), the distance can fall by at most (v̄_i + w̄_i + v̄_j + w̄_j)·h in one
+/// period: the encounter is safe before it is sensed when that is at most
+/// d_i − r_i − r_j − ε for every j. Where it is not, no input chosen at t_k accounts for
+/// an agent that collides before t_{k+1}, which no controller with this information can
+/// rule out; the paper's guarantees assume it away.
+#[derive(Clone, Debug, Serialize)]
+pub struct EncounterReport {
+    /// v̄_i + w̄_i [m/s]; `None` for a model without an a-priori speed bound.
+    pub speed_bound: Option<f64>,
+    /// The largest (v̄_i + w̄_i + v̄_j + w̄_j)·h over j [m].
+    pub closing_per_period: Option<f64>,
+    /// min over j of d_i − r_i − r_j − ε [m]: the room between the sensing range and the
+    /// collision distance.
+    pub room: f64,
+    pub holds: Option<bool>,
+    /// The largest `speed_limit` shared by every agent for which it holds [m/s]
+    /// (`None`: no such limit, or no speed bound).
+    pub speed_limit_that_holds: Option<f64>,
+    pub statement: String,
+}
+
+/// The largest v̄ shared by every agent for which agent `i`'s encounter condition holds:
+/// (v̄ + w̄_i)·h + (v̄ + w̄_j)·h ≤ d_i − r_i − r_j − ε for every j ≠ i (`None`: no other
+/// agent). May be ≤ 0: no limit does it.
+fn sensing_limit_of(scenario: &Scenario, i: usize, h: f64) -> Option<f64> {
+    sensing_limits(scenario, h).nth(i).flatten()
+}
+
+/// [`sensing_limit_of`] for every agent in turn, in O(N) (each agent's worst other j is
+/// the largest or, for that agent itself, the second largest r_j + w̄_j·h).
+fn sensing_limits(scenario: &Scenario, h: f64) -> impl Iterator<Item = Option<f64>> + '_ {
+    let x = |j: usize| scenario.agents[j].radius + scenario.disturbance_of(j).bound() * h;
+    let (mut first, mut second) = ((f64::NEG_INFINITY, usize::MAX), f64::NEG_INFINITY);
+    for j in 0..scenario.n_agents() {
+        let v = x(j);
+        if v > first.0 {
+            second = first.0;
+            first = (v, j);
+        } else if v > second {
+            second = v;
+        }
+    }
+    (0..scenario.n_agents()).map(move |i| {
+        let worst = if i == first.1 { second } else { first.0 };
+        let a = &scenario.agents[i];
+        let own = a.radius + scenario.epsilon + scenario.disturbance_of(i).bound() * h;
+        worst.is_finite().then(|| 0.5 * (a.sensing_range - own - worst) / h)
+    })
+}
+
+/// The controller's `speed_limit` on `scenario` at sample period `h` (`None`: off);
+/// `"sensing"` is the smallest of the agents' [`sensing_limit_of`] (off for one agent).
+pub(crate) fn resolve_speed_limit(
+    cfg: &ControllerConfig,
+    scenario: &Scenario,
+    h: f64,
+) -> Result<Option<f64>, MpcError> {
+    match cfg.speed_limit {
+        SpeedLimit::Off => Ok(None),
+        SpeedLimit::Fixed(v) => Ok(Some(v)),
+        SpeedLimit::Sensing => {
+            let limit = sensing_limits(scenario, h).flatten().reduce(f64::min);
+            match limit {
+                Some(l) if l <= 0.0 => Err(MpcError::Config(ConfigError::Invalid(vec![ConfigIssue {
+                    path: "speed_limit".into(),
+                    message: format!(
+                        "\"sensing\": no positive speed keeps an agent outside the sensing range from reaching the collision distance within one period on this scenario (d_i − r_i − r_j − ε is within the disturbance's drift over h; the bound works out to {l:.4} m/s)"
+                    ),
+                }]))),
+                l => Ok(l),
+            }
+        }
+    }
+}
+
+/// The [`EncounterReport`] of agent `i` (`speed_limit`: the controller's).
+fn encounter_report(scenario: &Scenario, i: usize, h: f64, speed_limit: Option<f64>) -> EncounterReport {
+    let eps = scenario.epsilon;
+    let a = &scenario.agents[i];
+    let disturbance = |j: usize| scenario.disturbance_of(j).bound();
+    let speed = |j: usize| {
+        let b = &scenario.agents[j];
+        b.dynamics.as_dyn().speed_bound(b.input_bound).map(|v| speed_limit.map_or(v, |l| v.min(l)) + disturbance(j))
+    };
+    let others = (0..scenario.n_agents()).filter(|&j| j != i);
+    // every j's part of the slack enters as r_j (+ its own speed term): the worst j maximises it
+    let r_max = others.clone().map(|j| scenario.agents[j].radius).fold(f64::NEG_INFINITY, f64::max);
+    let room = if r_max.is_finite() { a.sensing_range - a.radius - r_max - eps } else { f64::INFINITY };
+    let none = |statement: String| EncounterReport {
+        speed_bound: None,
+        closing_per_period: None,
+        room,
+        holds: None,
+        speed_limit_that_holds: None,
+        statement,
+    };
+    if !room.is_finite() {
+        return none("a single agent: no encounters".into());
+    }
+    let Some(vi) = speed(i) else {
+        return none(format!(
+            "the `{}` model has no a-priori speed bound (its speed is a state): not checked",
+            a.dynamics.as_dyn().name()
+        ));
+    };
+    let mut worst = f64::NEG_INFINITY; // max over j of r_j + (v̄_j + w̄_j)·h
+    let mut vmax = f64::NEG_INFINITY;
+    for j in others {
+        let Some(vj) = speed(j) else {
+            return none(format!("agent {j} has no a-priori speed bound: not checked"));
+        };
+        worst = worst.max(scenario.agents[j].radius + vj * h);
+        vmax = vmax.max(vj);
+    }
+    let slack = a.sensing_range - a.radius - eps - vi * h - worst;
+    let closing = (vi + vmax) * h;
+    let limit = sensing_limit_of(scenario, i, h).filter(|l| *l > 0.0);
+    // round-off: the `"sensing"` limit meets the condition with equality
+    let holds = slack >= -1e-9 * (1.0 + room.abs());
+    let statement = if holds {
+        format!(
+            "holds: an agent beyond d_i closes at most {closing:.4} m per period against {room:.4} m of room; it cannot reach the collision distance before it is sensed"
+        )
+    } else {
+        format!(
+            "FAILS: an agent beyond d_i can close up to {closing:.4} m in one period against {room:.4} m of room, so it can reach the collision distance before any input accounts for it{}",
+            limit.map_or(String::new(), |l| format!("; a speed_limit of {l:.4} m/s for every agent makes it hold"))
+        )
+    };
+    EncounterReport {
+        speed_bound: Some(vi),
+        closing_per_period: Some(closing),
+        room,
+        holds: Some(holds),
+        speed_limit_that_holds: limit,
+        statement,
+    }
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -325,6 +472,7 @@ pub fn design_agent(cfg: &ControllerConfig, scenario: &Scenario, agent: usize) -
         disturbance_bound,
         disturbance_bound_source,
         input_bound: a.input_bound,
+        speed_limit: resolve_speed_limit(cfg, scenario, h)?,
     })
 }
 
@@ -519,6 +667,7 @@ pub fn certify(scenario: &Scenario, cfg: &ControllerConfig) -> Result<Certificat
             largest_admissible_disturbance: largest,
             condition3_holds: holds,
             ultimate_bound: (d.eps_omega / lmax).sqrt(),
+            unsensed_encounter: encounter_report(scenario, i, h, d.speed_limit),
         });
     }
     let mut notes = vec![

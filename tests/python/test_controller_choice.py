@@ -165,3 +165,22 @@ def test_trust_region_retries_outside_its_range_is_a_config_error_naming_it(bad)
     with pytest.raises(ConfigError) as e:
         swarmpc.run_dnmpc(cfg, ctrl, steps=1)
     assert "solver.trust_region_retries" in dict(e.value.issues), e.value.issues
+
+
+def test_a_sensing_speed_limit_holds_the_encounter_condition_and_every_applied_speed():
+    cfg = swarmpc.load_config(SCENARIOS / "paper_unicycle.json")
+    base = json.loads(resolve_controller("paper", cfg)[0])
+    assert base.get("speed_limit") is None
+    plain = swarmpc.certify(cfg, base)["agents"][0]["unsensed_encounter"]
+    assert plain["holds"] is False and plain["room"] == pytest.approx(0.99)
+    limited = dict(base, speed_limit="sensing")
+    for a in swarmpc.certify(cfg, limited)["agents"]:
+        assert a["unsensed_encounter"]["holds"] is True
+    run = swarmpc.run_dnmpc(cfg, limited, steps=20, seed=0)
+    assert abs(run.applied[:, :, 0]).max() <= plain["speed_limit_that_holds"] + 1e-12
+    with pytest.raises(ConfigError, match="speed_limit"):
+        swarmpc.run_dnmpc(cfg, dict(base, speed_limit=-1.0), steps=1, seed=0)
+    rigid = swarmpc.load_config(SCENARIOS / "rigid3d_swap4.json")
+    rigid_ctrl = dict(json.loads(resolve_controller("rigid3d", rigid)[0]), speed_limit=1.0)
+    with pytest.raises(ConfigError, match="speed is an input"):
+        swarmpc.certify(rigid, rigid_ctrl)

@@ -29,6 +29,9 @@ def test_certify_prints_the_theorem_condition_and_the_tube(capsys):
     assert "tube radius at T_p: 2.002" in out
     assert "not stabilizable" in out.lower() or "no lqr" in out.lower()
     assert out.count("Theorem condition 3") == 3
+    # ū = 8√2 m/s and d = 2 m: an agent beyond d closes 2.297 m per period against 0.99 m
+    assert out.count("agents not yet sensed: FAILS") == 3
+    assert "speed_limit of 4.7768 m/s" in out
 
 
 def test_certify_json_is_standard_json(capsys):

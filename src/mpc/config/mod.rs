@@ -23,6 +23,7 @@
 //!   "theory": {"lipschitz_g": 8.5883, "lipschitz_v": "estimate", ..},     // theory.rs
 //!   "intersample_points": 4,         // constrained points per sampling interval
 //!   "inter_agent_stages": null,      // null: whole horizon; k: only the first k stages
+//!   "speed_limit": null,             // |v| ≤ v̄ [m/s], or "sensing"; models whose speed is an input
 //!   "flow": {"mode": "sequential", "order": [2, 0, 1]},                   // flow.rs
 //!           // + "consistency_bound": δ [m] or null (default 0.1 concurrent, off sequential)
 //!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},  // communication.rs
@@ -123,6 +124,10 @@ pub struct ControllerConfig {
     /// `inter_agent_stages`: collision and connectivity constraints on the first k stages
     /// only, k in 1..=N (1..=100 at load); `None` (null, the default): on every stage.
     pub inter_agent_stages: Option<usize>,
+    /// `speed_limit`: a bound |u_c| ≤ v̄ on the input component c that is the agent's
+    /// speed ([`crate::dynamics::Dynamics::speed_input`]: the unicycle's v), on every
+    /// input the controller plans or applies, in addition to ‖u‖ ≤ ū (default off).
+    pub speed_limit: SpeedLimit,
     /// `flow` (default sequential in index order).
     pub flow: FlowMode,
     /// `flow.consistency_bound` δ [m]: the compatibility constraint between an agent's
@@ -144,6 +149,20 @@ pub struct ControllerConfig {
     pub solver: SolverSettings,
 }
 
+/// `speed_limit` (see [`ControllerConfig::speed_limit`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SpeedLimit {
+    /// null or absent: only ‖u‖ ≤ ū.
+    Off,
+    /// A number v̄ [m/s] in (0, 1e5].
+    Fixed(f64),
+    /// `"sensing"`: the largest v̄ shared by every agent of the scenario for which an
+    /// agent outside the sensing range at a sample cannot reach the collision distance
+    /// before the next one (`certify`'s `unsensed_encounter`; resolved when the
+    /// controller is bound to a scenario, refused where no positive v̄ does it).
+    Sensing,
+}
+
 const TOP_KEYS: &[&str] = &[
     "name",
     "description",
@@ -155,6 +174,7 @@ const TOP_KEYS: &[&str] = &[
     "theory",
     "intersample_points",
     "inter_agent_stages",
+    "speed_limit",
     "flow",
     "communication",
     "deadlock",
@@ -308,6 +328,14 @@ impl ControllerConfig {
         }
         issues.extend(flow::order_issues(&self.flow, scenario.n_agents()));
         issues.extend(tightening::model_issue(&self.tightening, model));
+        if self.speed_limit != SpeedLimit::Off && model.speed_input().is_none() {
+            issues.push(issue(
+                "speed_limit",
+                format!(
+                    "needs a model whose speed is an input (the unicycle's v); the scenario's `{name}` model has none: leave it out or null"
+                ),
+            ));
+        }
         let horizon = self.horizon_into(scenario.timing.control_period, &mut issues);
         if let Some(h) = &horizon {
             if let Constant::User(lg) = self.theory.lipschitz_g {
@@ -383,6 +411,11 @@ impl ControllerConfig {
             "theory": theory::theory_to_json(&self.theory),
             "intersample_points": self.intersample_points,
             "inter_agent_stages": self.inter_agent_stages,
+            "speed_limit": match self.speed_limit {
+                SpeedLimit::Off => Value::Null,
+                SpeedLimit::Fixed(v) => Value::from(v),
+                SpeedLimit::Sensing => Value::from("sensing"),
+            },
             "flow": flow::flow_to_json(&self.flow, self.consistency_bound, self.consistency_penalty),
             "communication": communication::communication_to_json(&self.communication),
             "deadlock": deadlock::deadlock_to_json(&self.deadlock),
@@ -430,6 +463,9 @@ fn optional_limited(w: &mut Reader, top: &Map<String, Value>, key: &str, limit: 
     }
 }
 
+/// `speed_limit` [m/s].
+const SPEED_LIMIT: limits::Limit = limits::Limit { lo: 0.0, lo_open: true, hi: 1e5, unit: "m/s" };
+
 /// `prediction_horizon` at load: at most [`MAX_HORIZON_STEPS`] of the longest h.
 const PREDICTION_HORIZON: limits::Limit =
     limits::Limit { lo: 0.0, lo_open: true, hi: MAX_HORIZON_STEPS as f64 * CONTROL_PERIOD.hi, unit: "s" };
@@ -462,6 +498,17 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
             }
         },
     };
+    let speed_limit = match top.get("speed_limit") {
+        Some(Value::String(s)) if s == "sensing" => SpeedLimit::Sensing,
+        Some(Value::String(s)) => {
+            w.err(
+                "speed_limit",
+                format!("unknown value `{s}`; expected a number in {SPEED_LIMIT}, \"sensing\" or null"),
+            );
+            SpeedLimit::Off
+        }
+        _ => optional_limited(w, top, "speed_limit", &SPEED_LIMIT).map_or(SpeedLimit::Off, SpeedLimit::Fixed),
+    };
     let (flow, consistency_bound, consistency_penalty) = flow::parse_flow(w, top);
     let communication = communication::parse_communication(w, top);
     let deadlock = deadlock::parse_deadlock(w, top);
@@ -483,6 +530,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
         theory,
         intersample_points,
         inter_agent_stages,
+        speed_limit,
         flow,
         consistency_bound,
         consistency_penalty,

@@ -8,13 +8,25 @@ use clarabel::solver::SupportedConeT;
 use super::{Linearisation, RowSink};
 
 /// The trust region ū_j − δ ≤ u_j ≤ ū_j + δ of every input column, as two rows of the
-/// nonnegative cone the caller closes.
-pub(crate) fn trust_region_rows(sink: &mut RowSink, lin: &Linearisation, delta: f64) {
+/// nonnegative cone the caller closes. With a speed limit (`speed` = (component c, v̄)),
+/// the columns of component c are also held to [−v̄, v̄]: the box becomes its
+/// intersection with that interval (the same two rows; a linearisation point beyond v̄ + δ
+/// leaves the one point v̄ or −v̄).
+pub(crate) fn trust_region_rows(sink: &mut RowSink, lin: &Linearisation, delta: f64, speed: Option<(usize, f64)>) {
     for j in 0..lin.nu() {
+        // (upper bound, minus the lower bound), as the rows read them
+        let (mut hi, mut neg_lo) = (lin.ubar[j] + delta, -lin.ubar[j] + delta);
+        if let Some((c, v)) = speed {
+            if j % lin.m == c {
+                let lo = (-neg_lo).max(-v).min(v);
+                hi = hi.min(v).max(lo);
+                neg_lo = -lo;
+            }
+        }
         sink.entry(j, 1.0);
-        sink.end_row(lin.ubar[j] + delta);
+        sink.end_row(hi);
         sink.entry(j, -1.0);
-        sink.end_row(-lin.ubar[j] + delta);
+        sink.end_row(neg_lo);
     }
 }
 

@@ -101,6 +101,7 @@ impl DnmpcController {
         let lifted = self.cfg.solver.qp_lifted_states;
         let soft = terminal == TerminalConstraint::Soft;
         let dynm = self.model.as_dyn();
+        let speed = self.speed_limit();
         let ws = &mut self.ws;
         ws.a_rows.clear();
         ws.a_cols.clear();
@@ -147,7 +148,7 @@ impl DnmpcController {
         }
         // --- nonnegative block ---
         let nonneg_start = sink.row;
-        constraints::input::trust_region_rows(&mut sink, &lin, delta);
+        constraints::input::trust_region_rows(&mut sink, &lin, delta, speed);
         // t, w and the terminal slack are ≥ 0
         for c in nu..nv_base {
             sink.entry(c, -1.0);

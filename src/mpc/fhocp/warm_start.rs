@@ -55,18 +55,36 @@ impl DnmpcController {
             // overflow-safe: a huge κ tail saturates along its direction instead of to 0
             crate::linalg::project_onto_ball(&mut self.ws.ubar[k * m..(k + 1) * m], ub);
         }
+        limit_speed(self.speed_limit(), m, &mut self.ws.ubar);
+    }
+
+    /// (the speed input's component, `speed_limit`) when the controller has a limit.
+    pub(super) fn speed_limit(&self) -> Option<(usize, f64)> {
+        self.design.speed_limit.and_then(|v| self.model.as_dyn().speed_input().map(|c| (c, v)))
     }
 
     /// Fill `ucand` with the model's goal-directed input sequence, if it has one
     /// ([`crate::dynamics::Dynamics::goal_directed_inputs`]); false when it has none.
     pub(super) fn goal_directed_candidate(&mut self, view: &LocalView) -> bool {
-        self.model.as_dyn().goal_directed_inputs(
+        let found = self.model.as_dyn().goal_directed_inputs(
             &view.state,
             &view.goal,
             view.input_bound,
             self.sample_period(),
             self.sub,
             &mut self.ws.ucand,
-        )
+        );
+        limit_speed(self.speed_limit(), self.m, &mut self.ws.ucand);
+        found
+    }
+}
+
+/// Clip the speed component of every interval's input in `u` (intervals of `m`) to
+/// [−v̄, v̄] (`limit` = (component, v̄); `None`: unchanged).
+pub(super) fn limit_speed(limit: Option<(usize, f64)>, m: usize, u: &mut [f64]) {
+    if let Some((c, v)) = limit {
+        for x in u.iter_mut().skip(c).step_by(m) {
+            *x = x.clamp(-v, v);
+        }
     }
 }
