@@ -129,7 +129,8 @@ pub struct SolverSettings {
     /// with the solution's slacks), and the ones it violates are added and the QP solved
     /// again. The QP without a row is a relaxation of the full one, so a solution that
     /// meets every row left out is the full QP's optimum: the step is unchanged, only its
-    /// cost. `None` (JSON `null`): every row is in the QP.
+    /// cost. The plan-consistency rows (`flow.consistency_bound` δ), whose margin never
+    /// exceeds δ, are screened at min(τ, δ/2). `None` (JSON `null`): every row is in the QP.
     pub qp_screening: Option<f64>,
     /// `feasibility_tolerance`: the largest violation of the untightened Z_i by the
     /// nonlinear rollout over the applied interval that still counts as safe [m; rad for

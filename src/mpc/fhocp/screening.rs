@@ -1,5 +1,6 @@
 //! QP-row screening (`solver.qp_screening` = τ): a row whose margin at the
-//! linearisation point exceeds τ plus how far the previous QP moved that point is left
+//! linearisation point exceeds τ (min(τ, δ/2) for the plan-consistency rows, whose
+//! margin never exceeds δ) plus how far the previous QP moved that point is left
 //! out of the QP; the solution is then checked against every row left out, in the
 //! QP's own linearised form with its slacks, and violated rows go back in with the
 //! near-active ones for a re-solve. A relaxation whose solution is feasible for the
@@ -9,7 +10,7 @@
 
 use super::workspace::NO_COL;
 use super::DnmpcController;
-use crate::mpc::constraints::{ROW_NOMINAL, ROW_TIGHT, ROW_TUBE_SLACK};
+use crate::mpc::constraints::{Kind, ROW_NOMINAL, ROW_TIGHT, ROW_TUBE_SLACK};
 
 /// Violation of a screened row at the QP's solution above which it goes back in.
 const SCREENING_TOL: f64 = 1e-9;
@@ -25,12 +26,16 @@ impl DnmpcController {
         let (n, pts) = (self.n, self.points());
         self.ws.moved.resize(pts, 0.0);
         for inst in 0..self.ws.instances.len() {
+            // a consistency row's margin is at most its bound δ (at the previous plan's
+            // own point), so τ ≥ δ would keep every one: those rows use min(τ, δ/2)
+            let ins = &self.ws.instances[inst];
+            let tau_kind = if ins.kind == Kind::Consistency { tau.min(0.5 * ins.bound) } else { tau };
             for s in 1..pts {
                 let mask = self.ws.rows[inst * pts + s];
                 if mask == 0 {
                     continue;
                 }
-                let tau = tau + self.ws.moved[s];
+                let tau = tau_kind + self.ws.moved[s];
                 let z = &self.ws.zbar[s * n..(s + 1) * n];
                 let mut keep = mask;
                 if mask & ROW_TIGHT != 0 && self.tightened_margin(inst, s, z, own_step) > tau {
@@ -121,6 +126,7 @@ impl DnmpcController {
                     let rho = if tight { self.rho[s] } else { 0.0 };
                     let slack = w + if tight && full & ROW_TUBE_SLACK != 0 { t } else { 0.0 };
                     let violation = ins.linearised_violation(dynm, &zl[..n], pl, pbar, c, own_step, rho, slack);
+                    let near = if ins.kind == Kind::Consistency { near.min(0.5 * ins.bound) } else { near };
                     if violation > -near {
                         let add = if tight { ROW_TIGHT | (full & ROW_TUBE_SLACK) } else { ROW_NOMINAL };
                         ws.near[inst * pts + s] |= add;
