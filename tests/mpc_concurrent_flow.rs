@@ -60,46 +60,65 @@ fn the_consistency_bound_defaults_on_where_every_plan_read_is_old() {
     assert_eq!((back_off.consistency_bound, back_off.consistency_bound()), (off.consistency_bound, None));
 }
 
-/// In the concurrent flow on the paper scenario, with the consistency bound enforced (a
-/// penalty of 1e5 per metre), every agent's applied plan stays within δ of its previous
-/// published plan at every inter-sample point the two share (the shift by one
-/// interval), step after step, up to the SCP's linearisation error (2 mm). (With the
-/// default penalty of 10 the bound yields: up to 1.2 m on this run; bench/RESULTS.md.)
-#[test]
-fn each_applied_plan_stays_within_the_bound_of_the_previous_published_plan() {
+/// Over `steps` control steps of the paper scenario in the concurrent flow with
+/// `flow.consistency_penalty` = `penalty`: the largest distance between an agent's applied
+/// plan and its previous published plan at the inter-sample points the two share (the
+/// shift by one interval), the number of points compared, and the solves that fell back.
+fn largest_plan_change(penalty: f64, steps: usize) -> (f64, usize, usize) {
     let s = common::paper_scenario(10.0);
-    let cfg = paper_with_flow(serde_json::json!({"mode": "concurrent", "consistency_penalty": 1e5}));
-    let delta = cfg.consistency_bound().unwrap();
+    let cfg = paper_with_flow(serde_json::json!({"mode": "concurrent", "consistency_penalty": penalty}));
     let mut policy = DnmpcPolicy::new(&s, &cfg).unwrap();
     policy.reset(None);
     let mut world = World::new(s.clone());
     world.reset(None);
     let mut prev: Vec<Option<Vec<[f64; 3]>>> = vec![None; s.n_agents()];
-    let mut checked = 0usize;
-    let mut worst: f64 = 0.0;
-    for _ in 0..40 {
+    let (mut worst, mut checked, mut fallbacks): (f64, usize, usize) = (0.0, 0, 0);
+    for _ in 0..steps {
         let views: Vec<_> = (0..s.n_agents()).map(|i| world.local_view(i)).collect();
         let (u, diag) = policy.act(&views).unwrap();
-        assert!(diag.reports.iter().all(|r| r.fallback == swarmpc::mpc::Fallback::None), "t = {}", diag.time);
+        fallbacks += diag.reports.iter().filter(|r| r.fallback != swarmpc::mpc::Fallback::None).count();
         let plans: Vec<Vec<[f64; 3]>> =
             policy.published_plans().into_iter().map(|p| p.unwrap().positions.clone()).collect();
         for (i, plan) in plans.iter().enumerate() {
             if let Some(old) = &prev[i] {
                 let shift = 4; // intersample_points: one sampling interval
                 for s in 1..plan.len() - shift {
-                    let d = swarmpc::geometry::dist(plan[s], old[s + shift]);
-                    worst = worst.max(d);
+                    worst = worst.max(swarmpc::geometry::dist(plan[s], old[s + shift]));
                     checked += 1;
-                    assert!(d <= delta + 2e-3, "t = {}: agent {i} point {s}: {d} > {delta}", diag.time);
                 }
             }
         }
         prev = plans.into_iter().map(Some).collect();
         world.step(&u).unwrap();
     }
+    (worst, checked, fallbacks)
+}
+
+/// In the concurrent flow on the paper scenario, with the consistency bound enforced (a
+/// penalty of 1e5 per metre), every agent's applied plan stays within δ of its previous
+/// published plan at every inter-sample point the two share, step after step, up to the
+/// SCP's linearisation error (2 mm), and no solve falls back. (With the default penalty
+/// of 10 the bound yields; `print_largest_plan_changes`, bench/RESULTS.md.)
+#[test]
+fn each_applied_plan_stays_within_the_bound_of_the_previous_published_plan() {
+    let delta = DEFAULT_CONSISTENCY_BOUND;
+    let (worst, checked, fallbacks) = largest_plan_change(1e5, 40);
+    assert_eq!(fallbacks, 0);
     assert!(checked > 1000, "{checked}");
+    assert!(worst <= delta + 2e-3, "{worst} > {delta}");
     // the bound is active: the plans do move by about δ
     assert!(worst > 0.5 * delta, "{worst}");
+}
+
+/// The largest plan change over the 10 s run for the penalties of bench/RESULTS.md:
+/// `cargo test --release --test mpc_concurrent_flow -- --ignored --nocapture`.
+#[test]
+#[ignore = "prints the table's numbers; not an assertion"]
+fn print_largest_plan_changes() {
+    for penalty in [10.0, 30.0, 100.0, 1000.0, 1e5] {
+        let (worst, checked, fallbacks) = largest_plan_change(penalty, 100);
+        println!("consistency_penalty {penalty}: largest plan change {worst:.4} m over {checked} points, {fallbacks} fallbacks");
+    }
 }
 
 /// The paper scenario (10 s) in the concurrent flow with the default consistency bound:
