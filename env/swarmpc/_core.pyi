@@ -271,7 +271,10 @@ def certify(config: Config, controller_json: str) -> dict[str, Any]:
     "tightening" (the option's name), "tightening_guarantee" (what its radius guarantees),
     "tube" (per stage {"time", "radius", "tightened_set_empty", "empty_because"}),
     "tightened_sets_empty_at_any_stage", "first_empty_stage",
-    "largest_admissible_disturbance", "condition3_holds", "ultimate_bound"), "notes"}."""
+    "largest_admissible_disturbance", "condition3_holds", "ultimate_bound",
+    "unsensed_encounter" ({"speed_bound", "closing_per_period", "room", "holds",
+    "speed_limit_that_holds", "statement"}: whether an agent beyond the sensing range can
+    reach the collision distance within one period)), "notes"}."""
 
 def controller_settings(controller_json: str) -> dict[str, Any]:
     """The controller config as the core reads it: every default filled in, matrices
