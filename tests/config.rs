@@ -650,3 +650,13 @@ fn a_speed_limit_is_a_positive_number_or_sensing_on_a_model_whose_speed_is_an_in
         r.err()
     );
 }
+
+#[test]
+fn escape_inputs_is_a_boolean_on_by_default() {
+    assert!(ControllerConfig::paper().solver.escape_inputs);
+    let off = paper_controller_with("solver.escape_inputs", json!(false)).unwrap();
+    assert!(!off.solver.escape_inputs);
+    assert_eq!(off.to_json()["solver"]["escape_inputs"], json!(false));
+    let err = paper_controller_with("solver.escape_inputs", json!(1)).unwrap_err();
+    assert!(err.issues().iter().any(|i| i.path == "solver.escape_inputs"), "{:?}", err.issues());
+}

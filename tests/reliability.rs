@@ -218,3 +218,45 @@ fn an_estimated_lipschitz_constant_whose_tube_overflows_is_a_design_error_not_a_
     assert!(err.to_string().contains("overflows"), "{err}");
     assert!(t.elapsed().as_secs_f64() < 30.0);
 }
+
+/// When neither the iterate, ũ nor the brake keeps Z_i over the applied interval, the
+/// model's escape inputs are tried before the least violating input is applied: a
+/// unicycle standing with its heading across the direction in which a neighbour's plan
+/// leaves it (at v = 0 its linearisation cannot see the turn) follows by turning while
+/// it moves, where braking lets the neighbour's range break.
+#[test]
+fn an_escape_input_is_applied_when_no_input_of_the_chain_keeps_z() {
+    use swarmpc::mpc::{FallbackReason, Plan};
+    let scenario = paper();
+    let mut cheap = ControllerConfig::paper();
+    cheap.solver.slack_penalty = 1e-3;
+    cheap.solver.tube_penalty = 1e-3;
+    cheap.solver.safety_intervals = 1;
+    let view = common::first_view(&scenario, 0);
+    // neighbour 1 (1.2 m away along −y) leaves along −y at 8.6 m/s: after one interval it
+    // is 2.06 m away, beyond the bound d − ε = 1.99 m
+    let speed = 8.6;
+    let plan = Plan {
+        agent: 1,
+        step: 0,
+        start_time: 0.0,
+        dt: 0.025,
+        dim: 2,
+        positions: (0..=24).map(|s| [-6.0, 2.3 - speed * 0.025 * s as f64, 0.0]).collect(),
+    };
+    let mut inbox = PlanInbox::new(3);
+    inbox.deliver(&plan);
+    let mut c = common::controller(&cheap, &scenario, 0);
+    let r = c.solve(&view, &inbox).unwrap().report;
+    assert_eq!((r.fallback, r.fallback_reason), (Fallback::Escape, FallbackReason::UnsafeIterate), "{r:?}");
+    // ũ is the hold input at a cold start, i.e. the brake: the escape breaks the range less
+    assert!(r.candidate_violation > 0.05, "{r:?}");
+    assert!(r.applied_interval_violation < 0.5 * r.candidate_violation, "{r:?}");
+    // without escape inputs the chain ends at the least violating of the other three
+    cheap.solver.escape_inputs = false;
+    let mut c = common::controller(&cheap, &scenario, 0);
+    let r0 = c.solve(&view, &inbox).unwrap().report;
+    assert_ne!(r0.fallback, Fallback::Escape, "{r0:?}");
+    assert!(r0.applied_interval_violation > r.applied_interval_violation, "{r0:?} {r:?}");
+    assert_eq!(serde_json::to_value(Fallback::Escape).unwrap(), "escape");
+}

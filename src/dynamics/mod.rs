@@ -51,6 +51,14 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
         None
     }
 
+    /// The k-th of a few constant inputs that leave the current position in different
+    /// directions within one sampling interval (into `u`; false past the last): the
+    /// fallback chain's escape when no input meets Z_i
+    /// ([`crate::mpc::Fallback::Escape`]). None by default.
+    fn escape_input(&self, _k: usize, _input_bound: f64, _u: &mut [f64]) -> bool {
+        false
+    }
+
     /// The input component that is the agent's speed (|ṗ| = |u_c| without disturbance),
     /// if the model has one: a controller's `speed_limit` bounds it.
     fn speed_input(&self) -> Option<usize> {

@@ -65,6 +65,19 @@ impl Dynamics for Unicycle {
     fn speed_input(&self) -> Option<usize> {
         Some(0)
     }
+    /// v ∈ ±{0.1, 0.2}·ū with ω ∈ {0, ±0.4, ±0.8}·ū (‖u‖ ≤ 0.83 ū): forwards and backwards,
+    /// straight and turning, so that one of them moves a standing unicycle away from a
+    /// constraint its heading is tangent to (at v ≈ 0 the linearisation cannot see that).
+    fn escape_input(&self, k: usize, input_bound: f64, u: &mut [f64]) -> bool {
+        const V: [f64; 4] = [-0.2, -0.1, 0.1, 0.2];
+        const W: [f64; 5] = [-0.8, -0.4, 0.0, 0.4, 0.8];
+        if k >= V.len() * W.len() {
+            return false;
+        }
+        u[0] = V[k / W.len()] * input_bound;
+        u[1] = W[k % W.len()] * input_bound;
+        true
+    }
     /// Same inputs, so both trajectories have the same v (|v| ≤ ū): the heading error
     /// obeys |Δθ̇| = |w_θ| ≤ w̄, so |Δθ(s)| ≤ w̄s; the position error obeys
     /// ‖Δṗ‖ ≤ |v|·‖(cos θ', sin θ') − (cos θ, sin θ)‖ + ‖w_p‖ ≤ ū|Δθ| + w̄ (the chord

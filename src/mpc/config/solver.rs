@@ -156,6 +156,12 @@ pub struct SolverSettings {
     /// u = 0, and so does the next one). Every QP still counts in
     /// `SolveReport::scp_iterations`.
     pub trust_region_retries: usize,
+    /// `escape_inputs`: when neither the iterate, ũ nor the brake meets Z_i over the
+    /// applied interval, try the model's escape inputs (constant over that interval, the
+    /// brake after it; [`crate::dynamics::Dynamics::escape_input`]) before the least
+    /// violating input is applied (default true; the unicycle has them, the rigid body
+    /// none).
+    pub escape_inputs: bool,
 }
 
 impl Default for SolverSettings {
@@ -182,6 +188,7 @@ impl Default for SolverSettings {
             safety_intervals: 2,
             safety_iterations: 10,
             trust_region_retries: 0,
+            escape_inputs: true,
         }
     }
 }
@@ -208,6 +215,7 @@ const KEYS: &[&str] = &[
     "safety_iterations",
     "safety_intervals",
     "trust_region_retries",
+    "escape_inputs",
 ];
 
 fn qp_solver_name(s: QpSolver) -> &'static str {
@@ -287,6 +295,7 @@ pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSe
             as usize;
     solver.trust_region_retries =
         w.count_or(m, "solver", "trust_region_retries", d.trust_region_retries as u64, 0..=MAX_SCP_ITERATIONS) as usize;
+    solver.escape_inputs = w.bool_or(m, "solver", "escape_inputs", d.escape_inputs);
     if solver.tube_penalty > solver.slack_penalty {
         w.err(
             "solver.tube_penalty",
@@ -318,5 +327,6 @@ pub(super) fn solver_to_json(s: &SolverSettings) -> Value {
         "qp_equilibrate_iterations": s.qp_equilibrate_iterations, "predicted_tolerance": s.predicted_tolerance,
         "qp_lifted_states": s.qp_lifted_states, "qp_solver": s.qp_solver, "qp_screening": s.qp_screening,
         "feasibility_tolerance": s.feasibility_tolerance, "safety_iterations": s.safety_iterations,
-        "safety_intervals": s.safety_intervals, "trust_region_retries": s.trust_region_retries})
+        "safety_intervals": s.safety_intervals, "trust_region_retries": s.trust_region_retries,
+        "escape_inputs": s.escape_inputs})
 }

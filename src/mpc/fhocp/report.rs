@@ -42,6 +42,11 @@ pub enum Fallback {
     /// applied interval and the brake does, or when the plan to apply is not finite (then
     /// the next solve starts from the hold input).
     SafeStop,
+    /// One of the model's escape inputs ([`crate::dynamics::Dynamics::escape_input`]) over
+    /// the applied interval, then the brake: applied when neither the iterate, ũ nor the
+    /// brake meets Z_i over the applied interval and an escape input does, or violates it
+    /// least (`solver.escape_inputs`).
+    Escape,
 }
 
 /// Why the SCP's iterate was not applied.

@@ -8,8 +8,11 @@
 //!    its tail — the paper's admissible candidate (feasibility appendix), safe on the
 //!    nominal model whenever the previous plan was;
 //! 2. the model's brake ([`crate::dynamics::Dynamics::safe_stop_input`]) over the horizon;
-//! 3. when none of them is safe, the least violating of the iterate, ũ and the brake
-//!    (`SolveReport::applied_safe` false).
+//! 3. the model's escape inputs ([`crate::dynamics::Dynamics::escape_input`], with
+//!    `solver.escape_inputs`): each constant over the applied interval, the brake after
+//!    it; the least violating of them;
+//! 4. when none of them is safe, the least violating of the iterate, ũ, the brake and
+//!    that escape (`SolveReport::applied_safe` false).
 //!
 //! With `solver.safety_intervals` k > 1 the rule looks k intervals ahead first: an iterate
 //! that leaves Z_i within its first k intervals gives way to ũ when ũ stays inside Z_i over
@@ -30,6 +33,7 @@ enum Choice {
     Iterate,
     Candidate,
     Stop,
+    Escape,
 }
 
 impl DnmpcController {
@@ -83,6 +87,37 @@ impl DnmpcController {
             self.ws.ucand[k * m..(k + 1) * m].copy_from_slice(u);
         }
         self.rollout_candidate(&view.state);
+    }
+
+    /// The least violating (over the applied interval) of the model's escape inputs, each
+    /// held over the first interval with the brake after it, into `ucand` and its rollout
+    /// into `zcand`; returns its violation (+∞: the model has none, or escapes are off).
+    fn escape_candidate(&mut self, view: &LocalView) -> f64 {
+        let m = self.m;
+        let mut best = (f64::INFINITY, [0.0; crate::dynamics::MAX_INPUT]);
+        if !self.cfg.solver.escape_inputs {
+            return best.0;
+        }
+        let limit = self.speed_limit();
+        let mut u = [0.0; crate::dynamics::MAX_INPUT];
+        let mut k = 0;
+        while self.model.as_dyn().escape_input(k, view.input_bound, &mut u[..m]) {
+            k += 1;
+            super::warm_start::limit_speed(limit, m, &mut u[..m]);
+            self.brake_candidate(view);
+            self.ws.ucand[..m].copy_from_slice(&u[..m]);
+            self.rollout_candidate(&view.state);
+            let v = self.nominal_violation(&self.ws.zcand, 1);
+            if v < best.0 {
+                best = (v, u);
+            }
+        }
+        if best.0.is_finite() {
+            self.brake_candidate(view);
+            self.ws.ucand[..m].copy_from_slice(&best.1[..m]);
+            self.rollout_candidate(&view.state);
+        }
+        best.0
     }
 
     /// ũ (kept in `ushift`) into `ucand`, and its rollout into `zcand`.
@@ -146,14 +181,22 @@ impl DnmpcController {
             if v_stop <= tol {
                 Choice::Stop
             } else {
-                // the least violating, in the chain's order on ties
-                let least = v_iter.min(v_cand).min(v_stop);
-                if v_iter == least {
-                    Choice::Iterate
-                } else if v_cand == least {
-                    Choice::Candidate
+                // ucand/zcand hold the best escape (if any) from here on
+                let v_escape = self.escape_candidate(view);
+                if v_escape <= tol {
+                    Choice::Escape
                 } else {
-                    Choice::Stop
+                    // the least violating, in the chain's order on ties
+                    let least = v_iter.min(v_cand).min(v_stop).min(v_escape);
+                    if v_iter == least {
+                        Choice::Iterate
+                    } else if v_cand == least {
+                        Choice::Candidate
+                    } else if v_stop == least {
+                        Choice::Stop
+                    } else {
+                        Choice::Escape
+                    }
                 }
             }
         };
@@ -164,9 +207,13 @@ impl DnmpcController {
                 report.fallback = shifted_kind;
             }
             Choice::Stop => {
-                // zcand holds the brake's rollout unless ũ was evaluated after it
+                // zcand may hold an escape's rollout
                 self.brake_candidate(view);
                 report.fallback = Fallback::SafeStop;
+            }
+            Choice::Escape => {
+                // ucand/zcand hold the best escape and its rollout
+                report.fallback = Fallback::Escape;
             }
         }
         std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
