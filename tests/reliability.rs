@@ -12,6 +12,14 @@ use swarmpc::mpc::{certify, ControllerConfig, Fallback, MpcError, PlanInbox};
 use swarmpc::world::{ActionError, World};
 use swarmpc::Scenario;
 
+/// The paper controller with penalties so small that its iterates ignore the constraints.
+fn cheap_paper_controller() -> ControllerConfig {
+    let mut cheap = ControllerConfig::paper();
+    cheap.solver.slack_penalty = 1e-3;
+    cheap.solver.tube_penalty = 1e-3;
+    cheap
+}
+
 fn paper() -> Scenario {
     common::paper_scenario(10.0)
 }
@@ -132,9 +140,7 @@ fn every_solve_reports_the_applied_intervals_violation() {
 fn an_unsafe_iterate_is_not_applied_and_the_chain_is_reported() {
     use swarmpc::mpc::{FallbackReason, SolveStatus};
     let scenario = paper();
-    let mut cheap = ControllerConfig::paper();
-    cheap.solver.slack_penalty = 1e-3;
-    cheap.solver.tube_penalty = 1e-3;
+    let mut cheap = cheap_paper_controller();
     let view = common::first_view(&scenario, 0);
     // Looking two intervals ahead (the default), the first iterate already leaves Z_i in
     // its second interval, so ũ (the hold input at a cold start) is applied instead.
@@ -228,9 +234,7 @@ fn an_estimated_lipschitz_constant_whose_tube_overflows_is_a_design_error_not_a_
 fn an_escape_input_is_applied_when_no_input_of_the_chain_keeps_z() {
     use swarmpc::mpc::{FallbackReason, Plan};
     let scenario = paper();
-    let mut cheap = ControllerConfig::paper();
-    cheap.solver.slack_penalty = 1e-3;
-    cheap.solver.tube_penalty = 1e-3;
+    let mut cheap = cheap_paper_controller();
     cheap.solver.safety_intervals = 1;
     let view = common::first_view(&scenario, 0);
     // neighbour 1 (1.2 m away along −y) leaves along −y at 8.6 m/s: after one interval it
