@@ -79,6 +79,12 @@ impl DnmpcController {
     /// The model's brake from the measured state over the whole horizon, into `ucand`,
     /// and its rollout into `zcand`.
     pub(super) fn brake_candidate(&mut self, view: &LocalView) {
+        self.brake_inputs(view);
+        self.rollout_candidate(&view.state);
+    }
+
+    /// The model's brake from the measured state over the whole horizon, into `ucand`.
+    fn brake_inputs(&mut self, view: &LocalView) {
         let m = self.m;
         let mut u = [0.0; crate::dynamics::MAX_INPUT];
         let u = &mut u[..m];
@@ -86,7 +92,6 @@ impl DnmpcController {
         for k in 0..self.horizon {
             self.ws.ucand[k * m..(k + 1) * m].copy_from_slice(u);
         }
-        self.rollout_candidate(&view.state);
     }
 
     /// The least violating (over the applied interval) of the model's escape inputs, each
@@ -104,7 +109,7 @@ impl DnmpcController {
         while self.model.as_dyn().escape_input(k, view.input_bound, &mut u[..m]) {
             k += 1;
             super::warm_start::limit_speed(limit, m, &mut u[..m]);
-            self.brake_candidate(view);
+            self.brake_inputs(view);
             self.ws.ucand[..m].copy_from_slice(&u[..m]);
             self.rollout_candidate(&view.state);
             let v = self.nominal_violation(&self.ws.zcand, 1);
@@ -113,7 +118,7 @@ impl DnmpcController {
             }
         }
         if best.0.is_finite() {
-            self.brake_candidate(view);
+            self.brake_inputs(view);
             self.ws.ucand[..m].copy_from_slice(&best.1[..m]);
             self.rollout_candidate(&view.state);
         }
