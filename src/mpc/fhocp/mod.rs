@@ -35,7 +35,7 @@
 //! step with κ as its tail. After the SCP, the safe-application rule (`safety`) holds the
 //! applied interval to the untightened Z_i on the nonlinear rollout: an iterate that
 //! violates it gets up to `solver.safety_iterations` more iterations and is otherwise
-//! replaced by ũ, the model's brake, or the least violating of the three (reported).
+//! replaced by ũ, the model's brake, an escape input, or the least violating of them (reported).
 //!
 //! Speed and memory:
 //! - `solver.qp_lifted_states` (on in the paper controllers) writes the same SOCP with

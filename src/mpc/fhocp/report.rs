@@ -27,7 +27,8 @@ pub enum SolveStatus {
 }
 
 /// What was applied instead of the SCP's iterate (the fallback chain: ũ, then the
-/// model's brake, then the least violating of the three; see [`FallbackReason`]).
+/// model's brake, then its escape inputs, then the least violating of them all; see
+/// [`FallbackReason`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Fallback {
