@@ -48,6 +48,7 @@ REPORT_FIELDS = (
     "step_norm",
     "safety_iterations",
     "candidate_violation",
+    "disturbance_estimate",
     "fallback",
     "fallback_reason",
     "cost",

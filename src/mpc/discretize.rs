@@ -10,12 +10,15 @@ use crate::dynamics::{rk4_step, Dynamics, MAX_INPUT, MAX_STATE};
 const NN: usize = MAX_STATE * MAX_STATE;
 const NM: usize = MAX_STATE * MAX_INPUT;
 
-/// One RK4 step of length `dt` from (z, u), with ∂z⁺/∂z (n×n) and ∂z⁺/∂u (n×m),
-/// row-major. The state `out` equals `rk4_step(model, z, u, None, dt)` bit for bit.
+/// One RK4 step of length `dt` from (z, u) under the constant disturbance `w` (None: 0),
+/// with ∂z⁺/∂z (n×n) and ∂z⁺/∂u (n×m), row-major. The state `out` equals
+/// `rk4_step(model, z, u, w, dt)` bit for bit.
+#[allow(clippy::too_many_arguments, reason = "the step's inputs and its three outputs")]
 pub fn rk4_step_with_jacobians(
     model: &dyn Dynamics,
     z: &[f64],
     u: &[f64],
+    w: Option<&[f64]>,
     dt: f64,
     out: &mut [f64],
     phi_z: &mut [f64],
@@ -23,7 +26,7 @@ pub fn rk4_step_with_jacobians(
 ) {
     let n = model.n_state();
     let m = model.n_input();
-    rk4_step(model, z, u, None, dt, out);
+    rk4_step(model, z, u, w, dt, out);
 
     let mut k = [0.0; MAX_STATE];
     let mut zs = [0.0; MAX_STATE];
@@ -65,6 +68,13 @@ pub fn rk4_step_with_jacobians(
             }
         }
         model.f(&zs[..n], u, &mut k[..n]);
+        if let Some(w) = w {
+            // the next stage point moves with w; the Jacobians of f do not see it
+            let off = model.disturbance_offset();
+            for (j, wj) in w.iter().enumerate() {
+                k[off + j] += wj;
+            }
+        }
         model.jacobians(&zs[..n], u, &mut a[..n * n], &mut b[..n * m]);
         // dk/dz = A · d(stage point)/dz ; dk/du = A · d(stage point)/du + B
         for i in 0..n {
@@ -106,15 +116,15 @@ mod tests {
     use super::*;
     use crate::dynamics::{RigidBody, Unicycle};
 
-    fn fd_check(model: &dyn Dynamics, z: &[f64], u: &[f64], dt: f64) -> f64 {
+    fn fd_check(model: &dyn Dynamics, z: &[f64], u: &[f64], w: Option<&[f64]>, dt: f64) -> f64 {
         let n = model.n_state();
         let m = model.n_input();
         let mut out = vec![0.0; n];
         let mut pz = vec![0.0; n * n];
         let mut pu = vec![0.0; n * m];
-        rk4_step_with_jacobians(model, z, u, dt, &mut out, &mut pz, &mut pu);
+        rk4_step_with_jacobians(model, z, u, w, dt, &mut out, &mut pz, &mut pu);
         let mut plain = vec![0.0; n];
-        rk4_step(model, z, u, None, dt, &mut plain);
+        rk4_step(model, z, u, w, dt, &mut plain);
         assert_eq!(out, plain);
         let eps = 1e-6;
         let mut worst: f64 = 0.0;
@@ -128,8 +138,8 @@ mod tests {
                 up[j - n] += eps;
                 um[j - n] -= eps;
             }
-            rk4_step(model, &zp, &up, None, dt, &mut op);
-            rk4_step(model, &zm, &um, None, dt, &mut om);
+            rk4_step(model, &zp, &up, w, dt, &mut op);
+            rk4_step(model, &zm, &um, w, dt, &mut om);
             for i in 0..n {
                 let fd = (op[i] - om[i]) / (2.0 * eps);
                 let an = if j < n { pz[i * n + j] } else { pu[i * m + j - n] };
@@ -141,10 +151,13 @@ mod tests {
 
     #[test]
     fn rk4_jacobians_match_finite_differences_of_the_rk4_map() {
-        assert!(fd_check(&Unicycle, &[0.3, -1.0, 0.9], &[7.0, -3.0], 0.1) < 1e-7);
-        let rb = RigidBody::solid_sphere(1.3, 0.5);
-        let z = [0.1, 0.2, -0.3, 0.2, -0.4, 1.0, 0.5, -0.2, 0.1, 0.7, -0.3, 0.4];
-        let u = [1.0, -2.0, 0.5, 0.1, 0.2, -0.3];
-        assert!(fd_check(&rb, &z, &u, 0.05) < 1e-6);
+        // without and with a disturbance (the estimate's), which moves the stage points
+        for (wu, wr) in [(None, None), (Some(&[0.05, -0.03, 0.2][..]), Some(&[0.1, -0.2, 0.3, 0.05, 0.0, -0.1][..]))] {
+            assert!(fd_check(&Unicycle, &[0.3, -1.0, 0.9], &[7.0, -3.0], wu, 0.1) < 1e-7);
+            let rb = RigidBody::solid_sphere(1.3, 0.5);
+            let z = [0.1, 0.2, -0.3, 0.2, -0.4, 1.0, 0.5, -0.2, 0.1, 0.7, -0.3, 0.4];
+            let u = [1.0, -2.0, 0.5, 0.1, 0.2, -0.3];
+            assert!(fd_check(&rb, &z, &u, wr, 0.05) < 1e-6);
+        }
     }
 }

@@ -76,7 +76,7 @@ pub fn linearise_at_goal(
     let mut b = DMatrix::<f64>::zeros(n, m);
     let (mut out, mut pz, mut pu) = (vec![0.0; n], vec![0.0; n * n], vec![0.0; n * m]);
     for _ in 0..substeps {
-        rk4_step_with_jacobians(model, &z, u_eq, dt, &mut out, &mut pz, &mut pu);
+        rk4_step_with_jacobians(model, &z, u_eq, None, dt, &mut out, &mut pz, &mut pu);
         let phz = DMatrix::from_row_slice(n, n, &pz);
         let phu = DMatrix::from_row_slice(n, m, &pu);
         b = &phz * &b + phu;

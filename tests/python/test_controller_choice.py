@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import swarmpc
 from conftest import SCENARIOS
@@ -184,3 +185,20 @@ def test_a_sensing_speed_limit_holds_the_encounter_condition_and_every_applied_s
     rigid_ctrl = dict(json.loads(resolve_controller("rigid3d", rigid)[0]), speed_limit=1.0)
     with pytest.raises(ConfigError, match="speed is an input"):
         swarmpc.certify(rigid, rigid_ctrl)
+
+
+def test_the_disturbance_estimate_is_reported_per_solve_and_its_gain_is_checked():
+    cfg = swarmpc.load_config(SCENARIOS / "paper_unicycle.json")
+    base = json.loads(resolve_controller("paper", cfg)[0])
+    assert base.get("disturbance_estimate") is None
+    off = swarmpc.run_dnmpc(cfg, base, steps=5, seed=0)
+    assert all(r["disturbance_estimate"] == 0.0 for r in off.reports())
+    on = swarmpc.run_dnmpc(cfg, dict(base, disturbance_estimate=1.0), steps=5, seed=0)
+    est = [r["disturbance_estimate"] for r in on.reports() if r["agent"] == 0]
+    # none at the first solve, then the paper's w = 0.1 sin(2t) [1, 1, 1] capped at w̄ = 0.1
+    assert est[0] == 0.0 and all(0.0 < e <= 0.1 + 1e-12 for e in est[1:]), est
+    assert not np.array_equal(on.states, off.states)
+    for bad in (0.0, 2.0, "yes"):
+        with pytest.raises(ConfigError) as e:
+            swarmpc.run_dnmpc(cfg, dict(base, disturbance_estimate=bad), steps=1, seed=0)
+        assert "disturbance_estimate" in dict(e.value.issues), e.value.issues

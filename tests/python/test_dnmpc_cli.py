@@ -119,6 +119,7 @@ def test_run_dnmpc_writes_trajectories_diagnostics_metrics_and_figures(tmp_path,
         "qp_solver_fallbacks",
         "qp_screening_resolves",
         "qp_screened_rows",
+        "disturbance_estimate",
     } <= set(rows[0])
     with (out / "trajectory.csv").open() as f:
         assert len(list(csv.DictReader(f))) == 13 * 3

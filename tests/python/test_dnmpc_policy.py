@@ -81,6 +81,7 @@ def test_diagnostics_carry_every_solve_report_field(config):
             "qp_screening_resolves",
             "qp_screened_rows",
             "qp_rows",
+            "disturbance_estimate",
         }
         # the shipped controller's structured QP solver takes these QPs itself
         assert r["qp_solver_fallbacks"] == 0 and r["qp_status"] in {"Solved", "AlmostSolved"}

@@ -24,6 +24,7 @@
 //!   "intersample_points": 4,         // constrained points per sampling interval
 //!   "inter_agent_stages": null,      // null: whole horizon; k: only the first k stages
 //!   "speed_limit": null,             // |v| ≤ v̄ [m/s], or "sensing"; models whose speed is an input
+//!   "disturbance_estimate": null,    // α in (0, 1]: predict with the filtered estimate ŵ; null: off
 //!   "flow": {"mode": "sequential", "order": [2, 0, 1]},                   // flow.rs
 //!           // + "consistency_bound": δ [m] or null (default 0.1 concurrent, off sequential)
 //!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},  // communication.rs
@@ -128,6 +129,11 @@ pub struct ControllerConfig {
     /// speed ([`crate::dynamics::Dynamics::speed_input`]: the unicycle's v), on every
     /// input the controller plans or applies, in addition to ‖u‖ ≤ ū (default off).
     pub speed_limit: SpeedLimit,
+    /// `disturbance_estimate`: α in (0, 1], the gain of the filter ŵ ← (1 − α) ŵ + α ŵ_raw
+    /// of the disturbance read off each interval's prediction error; every prediction
+    /// then integrates ż = f(z, u) + ŵ over its first sampling interval
+    /// (`fhocp/estimate.rs`). `None` (null, the default): the nominal model.
+    pub disturbance_estimate: Option<f64>,
     /// `flow` (default sequential in index order).
     pub flow: FlowMode,
     /// `flow.consistency_bound` δ [m]: the compatibility constraint between an agent's
@@ -175,6 +181,7 @@ const TOP_KEYS: &[&str] = &[
     "intersample_points",
     "inter_agent_stages",
     "speed_limit",
+    "disturbance_estimate",
     "flow",
     "communication",
     "deadlock",
@@ -416,6 +423,7 @@ impl ControllerConfig {
                 SpeedLimit::Fixed(v) => Value::from(v),
                 SpeedLimit::Sensing => Value::from("sensing"),
             },
+            "disturbance_estimate": self.disturbance_estimate,
             "flow": flow::flow_to_json(&self.flow, self.consistency_bound, self.consistency_penalty),
             "communication": communication::communication_to_json(&self.communication),
             "deadlock": deadlock::deadlock_to_json(&self.deadlock),
@@ -463,6 +471,9 @@ fn optional_limited(w: &mut Reader, top: &Map<String, Value>, key: &str, limit: 
     }
 }
 
+/// `disturbance_estimate`: the filter gain α.
+const ESTIMATE_GAIN: limits::Limit = limits::Limit { lo: 0.0, lo_open: true, hi: 1.0, unit: "" };
+
 /// `speed_limit` [m/s].
 const SPEED_LIMIT: limits::Limit = limits::Limit { lo: 0.0, lo_open: true, hi: 1e5, unit: "m/s" };
 
@@ -509,6 +520,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
         }
         _ => optional_limited(w, top, "speed_limit", &SPEED_LIMIT).map_or(SpeedLimit::Off, SpeedLimit::Fixed),
     };
+    let disturbance_estimate = optional_limited(w, top, "disturbance_estimate", &ESTIMATE_GAIN);
     let (flow, consistency_bound, consistency_penalty) = flow::parse_flow(w, top);
     let communication = communication::parse_communication(w, top);
     let deadlock = deadlock::parse_deadlock(w, top);
@@ -531,6 +543,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
         intersample_points,
         inter_agent_stages,
         speed_limit,
+        disturbance_estimate,
         flow,
         consistency_bound,
         consistency_penalty,

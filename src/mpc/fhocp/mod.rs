@@ -73,6 +73,7 @@
 //! and its fallback chain). This file holds the
 //! controller, its construction and the SCP loop.
 
+mod estimate;
 mod instances;
 mod merit;
 mod qp_build;
@@ -140,6 +141,8 @@ pub struct DnmpcController {
     rho: Vec<f64>,
     /// t_k of the previous optimum (its inputs are in `ws.uprev`).
     previous: Option<f64>,
+    /// The disturbance estimate ŵ (`disturbance_estimate`; `estimate.rs`).
+    est: estimate::Estimate,
     ws: Workspace,
     cache: Option<CachedSolver>,
     ipm: qp::StageIpm,
@@ -225,6 +228,7 @@ impl DnmpcController {
             gain,
             rho,
             previous: None,
+            est: Default::default(),
             ws,
             cache: None,
             ipm: Default::default(),
@@ -251,6 +255,7 @@ impl DnmpcController {
     /// Forget the previous optimum (episode reset).
     pub fn reset(&mut self) {
         self.previous = None;
+        self.est = Default::default();
         // the screening margins adapt to the last QP's moves: episode state too
         self.ws.moved.iter_mut().for_each(|x| *x = 0.0);
     }
@@ -335,6 +340,7 @@ impl DnmpcController {
         }
         let nu = self.horizon * m;
         let ubound = view.input_bound;
+        self.update_estimate(view);
         self.set_warm_start(view);
         self.ws.ushift.copy_from_slice(&self.ws.ubar);
         let fallback_kind = if self.previous.is_some() { Fallback::ShiftedCandidate } else { Fallback::HoldInput };
@@ -584,6 +590,8 @@ impl DnmpcController {
         }
         // after a safe stop the next solve starts from the hold input, not from this plan
         self.previous = if report.fallback_reason == FallbackReason::NotFinite { None } else { Some(view.time) };
+        self.record_for_estimate(view);
+        report.disturbance_estimate = self.est.norm();
         report.wall_time_s = t0.elapsed().as_secs_f64();
         Ok(())
     }

@@ -117,6 +117,9 @@ pub struct SolveReport {
     /// interval and over the whole horizon [m; rad for pitch].
     pub candidate_violation: f64,
     pub candidate_horizon_violation: f64,
+    /// ‖ŵ‖, the disturbance estimate this solve predicted with (`disturbance_estimate`;
+    /// 0 when off or before the first estimate).
+    pub disturbance_estimate: f64,
     pub terminal_slack: f64,
     /// A hard terminal cone made the QP infeasible and was softened.
     pub terminal_softened: bool,
@@ -178,6 +181,7 @@ impl SolveReport {
             safety_iterations: 0,
             candidate_violation: 0.0,
             candidate_horizon_violation: 0.0,
+            disturbance_estimate: 0.0,
             terminal_slack: 0.0,
             terminal_softened: false,
             fallback: Fallback::None,

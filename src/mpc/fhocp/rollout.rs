@@ -11,10 +11,12 @@ use crate::mpc::discretize::rk4_step_with_jacobians;
 impl DnmpcController {
     /// z̄ and its input sensitivities along the current plan ū from z0.
     pub(super) fn rollout_plan(&mut self, z0: &[f64]) {
+        let w = self.disturbance_estimate();
         rollout(
             self.model.as_dyn(),
             z0,
             &self.ws.ubar,
+            w.slice(),
             self.horizon,
             self.sub,
             self.dt_sub,
@@ -25,11 +27,15 @@ impl DnmpcController {
 
     /// The states along the candidate inputs from z0 (no sensitivities).
     pub(super) fn rollout_candidate(&mut self, z0: &[f64]) {
-        rollout(self.model.as_dyn(), z0, &self.ws.ucand, self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
+        let w = self.disturbance_estimate();
+        let (model, u) = (self.model.as_dyn(), &self.ws.ucand);
+        rollout(model, z0, u, w.slice(), self.horizon, self.sub, self.dt_sub, &mut self.ws.zcand, None);
     }
 }
 
-/// Roll the RK4 model out over the horizon (M sub-steps per interval), optionally with
+/// Roll the RK4 model out over the horizon (M sub-steps per interval), under the
+/// disturbance `w` over the first interval (None: the nominal model throughout),
+/// optionally with
 /// the sensitivities S_s = ∂z_s/∂u (n × N·m per point, row-major) and the local ones
 /// Φ_s = ∂z_s/∂z_k, Γ_s = ∂z_s/∂u_k from the stage point k starting s's interval.
 #[allow(clippy::too_many_arguments, reason = "the horizon's shape and the output buffers are separate borrows")]
@@ -37,6 +43,7 @@ fn rollout(
     model: &dyn Dynamics,
     z0: &[f64],
     u: &[f64],
+    w: Option<&[f64]>,
     horizon: usize,
     sub: usize,
     dt: f64,
@@ -46,6 +53,8 @@ fn rollout(
     let n = model.n_state();
     let m = model.n_input();
     let nu = horizon * m;
+    // w acts over the first sampling interval only
+    let w_at = |k: usize| if k == 0 { w } else { None };
     zs[..n].copy_from_slice(&z0[..n]);
     match sens {
         None => {
@@ -53,7 +62,7 @@ fn rollout(
                 for j in 0..sub {
                     let s = k * sub + j;
                     let (head, tail) = zs.split_at_mut((s + 1) * n);
-                    rk4_step(model, &head[s * n..], &u[k * m..(k + 1) * m], None, dt, &mut tail[..n]);
+                    rk4_step(model, &head[s * n..], &u[k * m..(k + 1) * m], w_at(k), dt, &mut tail[..n]);
                 }
             }
         }
@@ -73,6 +82,7 @@ fn rollout(
                             model,
                             &head[s * n..],
                             &u[k * m..(k + 1) * m],
+                            w_at(k),
                             dt,
                             &mut tail[..n],
                             &mut pz[..n * n],
@@ -144,15 +154,15 @@ mod tests {
         let mut sens = vec![0.0; pts * n * nu];
         let mut phi = vec![0.0; pts * n * n];
         let mut gam = vec![0.0; pts * n * m];
-        rollout(&model, &z0, &u, h, sub, 0.05, &mut zs, Some((&mut sens, &mut phi, &mut gam)));
+        rollout(&model, &z0, &u, None, h, sub, 0.05, &mut zs, Some((&mut sens, &mut phi, &mut gam)));
         let mut zp = vec![0.0; pts * n];
         let mut zm = vec![0.0; pts * n];
         for j in 0..nu {
             let (mut up, mut um) = (u.clone(), u.clone());
             up[j] += 1e-6;
             um[j] -= 1e-6;
-            rollout(&model, &z0, &up, h, sub, 0.05, &mut zp, None);
-            rollout(&model, &z0, &um, h, sub, 0.05, &mut zm, None);
+            rollout(&model, &z0, &up, None, h, sub, 0.05, &mut zp, None);
+            rollout(&model, &z0, &um, None, h, sub, 0.05, &mut zm, None);
             for s in 0..pts {
                 for i in 0..n {
                     let fd = (zp[s * n + i] - zm[s * n + i]) / 2e-6;

@@ -32,13 +32,15 @@ impl DnmpcController {
         tail.copy_from_slice(&self.design.u_eq);
         if let (Some(k_gain), true) = (&self.gain, shifted) {
             let dynm = self.model.as_dyn();
+            let est = self.disturbance_estimate();
             let mut zbuf = [0.0; crate::dynamics::MAX_STATE];
             let mut nbuf = [0.0; crate::dynamics::MAX_STATE];
             let (z, next) = (&mut zbuf[..n], &mut nbuf[..n]);
             z.copy_from_slice(&view.state);
             for k in 0..big_n - 1 {
                 for _ in 0..self.sub {
-                    rk4_step(dynm, z, &self.ws.ubar[k * m..(k + 1) * m], None, self.dt_sub, next);
+                    let w = if k == 0 { est.slice() } else { None };
+                    rk4_step(dynm, z, &self.ws.ubar[k * m..(k + 1) * m], w, self.dt_sub, next);
                     z.copy_from_slice(next);
                 }
             }
