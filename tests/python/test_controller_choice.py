@@ -202,3 +202,18 @@ def test_the_disturbance_estimate_is_reported_per_solve_and_its_gain_is_checked(
         with pytest.raises(ConfigError) as e:
             swarmpc.run_dnmpc(cfg, dict(base, disturbance_estimate=bad), steps=1, seed=0)
         assert "disturbance_estimate" in dict(e.value.issues), e.value.issues
+
+
+def test_paper_robust_is_the_paper_controller_with_the_sensing_limit_and_the_estimate():
+    cfg = swarmpc.load_config(SCENARIOS / "paper_unicycle.json")
+    paper = json.loads(resolve_controller("paper", cfg)[0])
+    robust = json.loads(resolve_controller("paper_robust", cfg)[0])
+    assert (robust["speed_limit"], robust["disturbance_estimate"]) == ("sensing", 1.0)
+    extra = {"name", "description", "speed_limit", "disturbance_estimate"}
+    assert {k: v for k, v in robust.items() if k not in extra} == {k: v for k, v in paper.items() if k not in extra}
+    limit = swarmpc.certify(cfg, "paper")["agents"][0]["unsensed_encounter"]["speed_limit_that_holds"]
+    assert all(a["unsensed_encounter"]["holds"] for a in swarmpc.certify(cfg, "paper_robust")["agents"])
+    run = swarmpc.run_dnmpc(cfg, "paper_robust", steps=30, seed=0)
+    assert abs(run.applied[:, :, 0]).max() <= limit + 1e-12
+    est = [r["disturbance_estimate"] for r in run.reports()]
+    assert max(est) > 0.0
