@@ -46,6 +46,9 @@ pub(super) struct Near {
     pub obstacle_stats: Vec<Vec<(u32, MarginStats)>>,
 }
 
+/// How many agents ahead the per-agent pair lists are prefetched.
+const PREFETCH_AHEAD: usize = 4;
+
 /// Insert-or-get in a list sorted by its first member.
 #[inline]
 fn entry<T>(list: &mut Vec<(u32, T)>, key: u32, fresh: impl FnOnce() -> T) -> &mut T {
@@ -136,6 +139,11 @@ impl Near {
         self.keys.extend(positions.iter().map(|p| if grid { self.agents.key(*p) } else { None }));
         let Near { agents, keys, pair_mins, .. } = self;
         for i in 0..n {
+            // most of i's listed pairs have a = i: its list a few agents ahead is fetched
+            // while this one's pairs are visited (a hint; large worlds miss it otherwise)
+            if let Some(ahead) = pair_mins.get(i + PREFETCH_AHEAD) {
+                crate::prefetch::slice(ahead);
+            }
             let p_i = positions[i];
             let mut c_i = c[i];
             // every pair once: j > i in i's own cell, every j in the 13 cells after it
@@ -220,6 +228,9 @@ impl Near {
         let reach = self.obstacle_reach;
         let Near { obstacles: grid, small, big, obstacle_stats, r_cut, .. } = self;
         for (i, &p) in positions.iter().enumerate() {
+            if let Some(ahead) = obstacle_stats.get(i + PREFETCH_AHEAD) {
+                crate::prefetch::slice(ahead);
+            }
             let r_i = radii[i];
             let margin = |l: usize| dist(p, obstacles[l].0) - (r_i + obstacles[l].1);
             let stats = &mut obstacle_stats[i];
