@@ -10,7 +10,8 @@
 //!   plan then stays near its previous one (`flow.consistency_bound` δ, on by default
 //!   here and in the sequential flow with delayed plans) and the constraints against the
 //!   others' one-step-old plans are tightened by δ (by a·δ for plans a steps old: delays,
-//!   drops), in the FHOCP's constraint instances.
+//!   drops; from two steps on also by how far the plan misses the other's measured
+//!   position), in the FHOCP's constraint instances.
 //!
 //! Each agent receives plans only from the agents in its local view (R_i(t_k) ∪ N_i).
 

@@ -9,6 +9,13 @@ use crate::mpc::constraints::{intersample_margin, Instance, Kind, ROW_NOMINAL, R
 use crate::mpc::plans::PlanInbox;
 use crate::world::LocalView;
 
+/// The plan age (steps) from which the constraints against another agent's plan are also
+/// tightened by how far the plan misses the agent's measured position. A plan one step old
+/// (the concurrent flow) misses it by the last interval's disturbance, which the tube
+/// covers; tightening those too closed the obstacle gap of the paper scenario in the
+/// concurrent flow (bench/RESULTS.md).
+const MISSED_MIN_AGE: u64 = 2;
+
 impl DnmpcController {
     /// The constraint instances of this solve and the other bodies' positions at every
     /// inter-sample point (from their published plans; a sensed agent without a plan is
@@ -26,10 +33,21 @@ impl DnmpcController {
         for other in &view.sensed {
             let plan = inbox.get(other.index).filter(|p| p.agent == other.index);
             // A plan a ≥ 1 steps old may have moved by up to a·δ since (each of the
-            // other's re-plans within δ of its previous one on their overlap); a plan
-            // older than the horizon predicts nothing more.
+            // other's re-plans within δ of its previous one on their overlap; a plan
+            // older than the horizon predicts nothing more) ...
             let plan_margin = match (delta, plan) {
-                (Some(d), Some(p)) => d * now.saturating_sub(p.step).min(self.horizon as u64) as f64,
+                (Some(d), Some(p)) => {
+                    let age = now.saturating_sub(p.step).min(self.horizon as u64);
+                    if age < MISSED_MIN_AGE {
+                        d * age as f64
+                    } else {
+                        // ... and a plan two or more steps old already misses the other's
+                        // measured position by `missed`, which its re-plans since have
+                        // changed: the other plans from where it is
+                        let missed = crate::geometry::dist(p.position_at(view.time), other.position);
+                        d * age as f64 + missed
+                    }
+                }
                 _ => 0.0,
             };
             let start = self.ws.centers.len();
