@@ -158,3 +158,19 @@ fn paper_scenario_with_delayed_plans_has_no_hard_violations() {
     let off = run_with(Some(serde_json::json!("off")));
     assert!(off.totals.get(Kind::Collision).hard_violating_substeps > 0, "{off}");
 }
+
+/// Plans two steps late (`communication.delay_steps` 2): the constraints against a plan
+/// two or more steps old are tightened also by how far it misses its agent's measured
+/// position, and the paper scenario has no collision and no obstacle contact (before that
+/// tightening, 140 collision substeps down to −0.68 m). Not solved: connectivity still
+/// breaks (16 substeps, down to −0.28 m) and no goal is reached (bench/RESULTS.md).
+#[test]
+fn with_plans_two_steps_late_the_paper_scenario_does_not_collide() {
+    let mut cfg = paper_with_flow(serde_json::json!({"mode": "sequential", "order": [2, 0, 1]}));
+    cfg.communication.delay_steps = 2;
+    let log = run(&common::paper_scenario(10.0), &cfg, Plant::World, Some(100), None).unwrap();
+    let m = log.episode_metrics.unwrap();
+    for kind in [Kind::Collision, Kind::Obstacle, Kind::Boundary] {
+        assert_eq!(m.totals.get(kind).hard_violating_substeps, 0, "{}: {:?}", kind.name(), m.totals.get(kind));
+    }
+}
