@@ -65,11 +65,13 @@ impl Dynamics for Unicycle {
     fn speed_input(&self) -> Option<usize> {
         Some(0)
     }
-    /// v ∈ ±{0.1, 0.2}·ū with ω ∈ {0, ±0.4, ±0.8}·ū (‖u‖ ≤ 0.83 ū): forwards and backwards,
-    /// straight and turning, so that one of them moves a standing unicycle away from a
-    /// constraint its heading is tangent to (at v ≈ 0 the linearisation cannot see that).
+    /// v ∈ ±{0.02, 0.1, 0.2}·ū with ω ∈ {0, ±0.4, ±0.8}·ū (‖u‖ ≤ 0.83 ū): forwards and
+    /// backwards, straight and turning, so that one of them moves a standing unicycle away
+    /// from a constraint its heading is tangent to (at v ≈ 0 the linearisation cannot see
+    /// that). The slow ones (0.02 ū: 2.3 cm per interval on the paper scenario) serve an
+    /// agent wedged between an obstacle and a neighbour, where the others overshoot.
     fn escape_input(&self, k: usize, input_bound: f64, u: &mut [f64]) -> bool {
-        const V: [f64; 4] = [-0.2, -0.1, 0.1, 0.2];
+        const V: [f64; 6] = [-0.2, -0.1, -0.02, 0.02, 0.1, 0.2];
         const W: [f64; 5] = [-0.8, -0.4, 0.0, 0.4, 0.8];
         if k >= V.len() * W.len() {
             return false;
