@@ -627,18 +627,17 @@ fn a_batch_of_worlds_above_the_memory_limit_is_refused() {
 }
 
 #[test]
-fn a_speed_limit_is_a_positive_number_or_sensing_on_a_model_whose_speed_is_an_input() {
+fn a_speed_limit_is_a_positive_number_or_sensing() {
     for bad in [json!(0.0), json!(-1.0), json!("fast"), json!(true)] {
         let err = paper_controller_with("speed_limit", bad.clone()).unwrap_err();
         assert!(err.issues().iter().any(|i| i.path == "speed_limit"), "{bad}: {:?}", err.issues());
     }
     assert!(paper_controller_with("speed_limit", json!(4.5)).is_ok());
     bound_paper_controller_with("speed_limit", json!("sensing")).unwrap();
-    // the rigid body's speed is a state, not an input
+    // the rigid body's speed is a state: the limit binds as a cone on ṗ
     let mut rigid = json_file("configs/controllers/rigid_body_dnmpc.json");
     rigid["speed_limit"] = json!(1.0);
-    let err = ControllerConfig::from_value(&rigid).unwrap().check_against(&load("rigid3d_swap4.json")).unwrap_err();
-    assert_issue(&err, "speed_limit", &["speed is an input", "rigid_body"]);
+    ControllerConfig::from_value(&rigid).unwrap().check_against(&load("rigid3d_swap4.json")).unwrap();
     // "sensing" where the disturbance alone drifts two agents through the room between d_i
     // and the collision distance within one period (2 · 10√3 · 0.1 m > 0.99 m): no positive
     // limit, refused when the controller is designed

@@ -65,6 +65,13 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
         None
     }
 
+    /// The state components that are the agent's velocity ṗ (same order as
+    /// [`Dynamics::position_indices`]), for models whose speed is a state rather than an
+    /// input: a controller's `speed_limit` bounds ‖ṗ‖ along its plans.
+    fn velocity_indices(&self) -> Option<&'static [usize]> {
+        None
+    }
+
     /// Coefficients [a, b] of a bound ρ(s) = a·s + b·s² on how far the constrained
     /// outputs (the position; the pitch where the model has one) of a trajectory with a
     /// disturbance ‖w‖ ≤ `disturbance_bound` can be from the nominal one under the same

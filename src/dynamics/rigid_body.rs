@@ -130,6 +130,10 @@ impl Dynamics for RigidBody {
     fn position_indices(&self) -> &'static [usize] {
         &[0, 1, 2]
     }
+    /// ṗ (world frame).
+    fn velocity_indices(&self) -> Option<&'static [usize]> {
+        Some(&[6, 7, 8])
+    }
     fn wrapped_angle_indices(&self) -> &'static [usize] {
         // φ and ψ wrap; θ lives in (−π/2, π/2) by Problem 1 spec. 6.
         &[3, 5]

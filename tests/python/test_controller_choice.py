@@ -181,10 +181,20 @@ def test_a_sensing_speed_limit_holds_the_encounter_condition_and_every_applied_s
     assert abs(run.applied[:, :, 0]).max() <= plain["speed_limit_that_holds"] + 1e-12
     with pytest.raises(ConfigError, match="speed_limit"):
         swarmpc.run_dnmpc(cfg, dict(base, speed_limit=-1.0), steps=1, seed=0)
+    # on the rigid body the limit is a cone on the state's velocity ṗ
     rigid = swarmpc.load_config(SCENARIOS / "rigid3d_swap4.json")
-    rigid_ctrl = dict(json.loads(resolve_controller("rigid3d", rigid)[0]), speed_limit=1.0)
-    with pytest.raises(ConfigError, match="speed is an input"):
-        swarmpc.certify(rigid, rigid_ctrl)
+    rigid_base = json.loads(resolve_controller("rigid3d", rigid)[0])
+    free = swarmpc.run_dnmpc(rigid, rigid_base, steps=30, seed=0)
+    slow = swarmpc.run_dnmpc(rigid, dict(rigid_base, speed_limit=1.0), steps=30, seed=0)
+
+    def top_speed(r: swarmpc.RunResult) -> float:
+        return float(np.linalg.norm(np.asarray(r.states)[:, :, 6:9], axis=2).max())
+
+    assert top_speed(free) > 2.0
+    # the plans keep ‖ṗ‖ ≤ 1; two bodies are 10 % lighter than the model and w is bounded
+    # by 0.05, so within one interval (h = 0.05 s, ū = 10 N, m = 2 kg) the world's speed
+    # exceeds the plan's by at most (ū/(0.9 m) − ū/m + w̄)·h ≈ 0.030 m/s
+    assert top_speed(slow) <= 1.0 + (10 / 1.8 - 10 / 2 + 0.05) * 0.05
 
 
 def test_the_disturbance_estimate_is_reported_per_solve_and_its_gain_is_checked():

@@ -23,7 +23,7 @@
 //!   "theory": {"lipschitz_g": 8.5883, "lipschitz_v": "estimate", ..},     // theory.rs
 //!   "intersample_points": 4,         // constrained points per sampling interval
 //!   "inter_agent_stages": null,      // null: whole horizon; k: only the first k stages
-//!   "speed_limit": null,             // |v| ≤ v̄ [m/s], or "sensing"; models whose speed is an input
+//!   "speed_limit": null,             // |v| ≤ v̄ [m/s] (unicycle input; rigid body ‖ṗ‖), or "sensing"
 //!   "disturbance_estimate": null,    // α in (0, 1]: predict with the filtered estimate ŵ; null: off
 //!   "flow": {"mode": "sequential", "order": [2, 0, 1]},                   // flow.rs
 //!           // + "consistency_bound": δ [m] or null (default 0.1 concurrent, off sequential)
@@ -127,7 +127,10 @@ pub struct ControllerConfig {
     pub inter_agent_stages: Option<usize>,
     /// `speed_limit`: a bound |u_c| ≤ v̄ on the input component c that is the agent's
     /// speed ([`crate::dynamics::Dynamics::speed_input`]: the unicycle's v), on every
-    /// input the controller plans or applies, in addition to ‖u‖ ≤ ū (default off).
+    /// input the controller plans or applies, in addition to ‖u‖ ≤ ū; on a model whose
+    /// velocity is a state ([`crate::dynamics::Dynamics::velocity_indices`]: the rigid
+    /// body's ṗ) a soft cone ‖ṗ(s)‖ ≤ v̄ at every point of the plan, penalised like Z_i
+    /// but not part of it (default off).
     pub speed_limit: SpeedLimit,
     /// `disturbance_estimate`: α in (0, 1], the gain of the filter ŵ ← (1 − α) ŵ + α ŵ_raw
     /// of the disturbance read off each interval's prediction error; every prediction
@@ -335,11 +338,11 @@ impl ControllerConfig {
         }
         issues.extend(flow::order_issues(&self.flow, scenario.n_agents()));
         issues.extend(tightening::model_issue(&self.tightening, model));
-        if self.speed_limit != SpeedLimit::Off && model.speed_input().is_none() {
+        if self.speed_limit != SpeedLimit::Off && model.speed_input().is_none() && model.velocity_indices().is_none() {
             issues.push(issue(
                 "speed_limit",
                 format!(
-                    "needs a model whose speed is an input (the unicycle's v); the scenario's `{name}` model has none: leave it out or null"
+                    "needs a model whose speed is an input (the unicycle's v) or a state (the rigid body's ṗ); the scenario's `{name}` model has neither: leave it out or null"
                 ),
             ));
         }

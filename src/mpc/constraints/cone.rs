@@ -5,7 +5,9 @@
 //! - Connectivity ‖p − p_j(s)‖ ≤ d_i − ε − ρ to every neighbour (Problem 1 item 3);
 //! - workspace containment ‖p − p_W‖ ≤ r_W − r_i − ε − ρ (Problem 1 item 5);
 //! - plan consistency ‖p − p̄_prev(s)‖ ≤ δ (`flow.consistency_bound`, untightened rows
-//!   only: a bound between two nominal plans, not on the disturbed state).
+//!   only: a bound between two nominal plans, not on the disturbed state);
+//! - the speed limit ‖ṗ‖ ≤ v̄ of models whose velocity is a state (`speed_limit`,
+//!   untightened rows only: a design bound of the plan).
 //!
 //! Both are convex in p, so the QP keeps them as cones in the linearised position:
 //! ‖p̄ + ∂p(x − x̄) − c‖ ≤ bound − ρ_s + t + w (tightened) and ≤ bound + w (untightened).
@@ -33,13 +35,14 @@ pub(crate) fn write_rows(sink: &mut RowSink, lin: &Linearisation, rows: &StateRo
     let pts = rows.points;
     let dynm = rows.model;
     let pidx = dynm.position_indices();
-    let dim = pidx.len();
     let mut unit = [0.0; crate::dynamics::MAX_STATE];
     for inst in 0..rows.instances.len() {
         let kind = rows.instances[inst].kind;
-        if !matches!(kind, Kind::Connectivity | Kind::Workspace | Kind::Consistency) {
+        if !matches!(kind, Kind::Connectivity | Kind::Workspace | Kind::Consistency | Kind::Speed) {
             continue;
         }
+        // the components the cone bounds: ṗ for the speed limit, p otherwise
+        let comps = if kind == Kind::Speed { dynm.velocity_indices().unwrap_or(pidx) } else { pidx };
         let active = rows.instances[inst].active_points;
         for s in 1..=active.min(pts - 1) {
             let mask = rows.mask[inst * pts + s];
@@ -51,7 +54,7 @@ pub(crate) fn write_rows(sink: &mut RowSink, lin: &Linearisation, rows: &StateRo
             let sens = lin.sens_at(s);
             let z = lin.z(s);
             let c = rows.centers[inst * pts + s];
-            let p = dynm.position(z);
+            let p = rows.instances[inst].point(dynm, z);
             let rho = rows.rho[s];
             // ‖p − c‖ ≤ bound − ρ_s + t + w, and ‖p − c‖ ≤ bound + w.
             for tube in [true, false] {
@@ -63,7 +66,7 @@ pub(crate) fn write_rows(sink: &mut RowSink, lin: &Linearisation, rows: &StateRo
                 }
                 sink.entry(rows.nominal_col(inst, k), -1.0);
                 sink.end_row(rows.instances[inst].bound - if tube { rho } else { 0.0 });
-                for (d, &pi) in pidx.iter().enumerate() {
+                for (d, &pi) in comps.iter().enumerate() {
                     let mut su = 0.0;
                     if lifted {
                         unit[..n].iter_mut().for_each(|x| *x = 0.0);
@@ -77,7 +80,7 @@ pub(crate) fn write_rows(sink: &mut RowSink, lin: &Linearisation, rows: &StateRo
                     }
                     sink.end_row(p[d] - su - c[d]);
                 }
-                sink.cone(SupportedConeT::SecondOrderConeT(dim + 1), dim + 1);
+                sink.cone(SupportedConeT::SecondOrderConeT(comps.len() + 1), comps.len() + 1);
             }
         }
     }

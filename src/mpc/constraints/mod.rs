@@ -49,6 +49,18 @@ pub(crate) enum Kind {
     /// plan this agent published one step earlier (a cone like connectivity; not a
     /// safety constraint: the safe-application rule does not check it).
     Consistency,
+    /// ‖ṗ(s)‖ ≤ v̄: the controller's `speed_limit` on a model whose velocity is a state
+    /// (the rigid body; a cone on the velocity components, centre 0). A design bound of
+    /// the plans, not a safety constraint: the safe-application rule does not check it.
+    Speed,
+}
+
+impl Kind {
+    /// Whether the constraint is part of Z_i (what the safe-application rule, the
+    /// applied-interval residual and the reported margins judge).
+    pub(crate) fn is_safety(self) -> bool {
+        !matches!(self, Kind::Consistency | Kind::Speed)
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -81,6 +93,20 @@ impl Instance {
         }
     }
 
+    /// The point of state z that this constraint bounds: the velocity ṗ for
+    /// [`Kind::Speed`], the position otherwise.
+    pub(crate) fn point(&self, model: &dyn Dynamics, z: &[f64]) -> [f64; 3] {
+        if self.kind == Kind::Speed {
+            let mut v = [0.0; 3];
+            for (k, &j) in model.velocity_indices().unwrap_or(&[]).iter().enumerate() {
+                v[k] = z[j];
+            }
+            v
+        } else {
+            model.position(z)
+        }
+    }
+
     /// Signed margin of this constraint for state z with the other body (or the
     /// workspace centre) at `c`, tightened by `rho` (0: the untightened Z_i); ≥ 0: met.
     pub(crate) fn margin(&self, model: &dyn Dynamics, z: &[f64], c: [f64; 3], own_step: f64, rho: f64) -> f64 {
@@ -88,8 +114,8 @@ impl Instance {
             Kind::InterAgent | Kind::Obstacle => {
                 halfspace::separation_margin(self, model.position(z), c, own_step, rho)
             }
-            Kind::Connectivity | Kind::Workspace | Kind::Consistency => {
-                cone::distance_margin(self, model.position(z), c, rho)
+            Kind::Connectivity | Kind::Workspace | Kind::Consistency | Kind::Speed => {
+                cone::distance_margin(self, self.point(model, z), c, rho)
             }
             Kind::Pitch => halfspace::pitch_margin(self, z[model.pitch_index().unwrap_or(0)], rho),
         }
@@ -117,6 +143,7 @@ impl Instance {
             Kind::Connectivity | Kind::Workspace | Kind::Consistency => {
                 cone::distance_violation(self, pl, c, rho, slack)
             }
+            Kind::Speed => cone::distance_violation(self, self.point(model, zl), c, rho, slack),
             Kind::Pitch => halfspace::pitch_violation(self, zl[model.pitch_index().unwrap_or(0)], rho, slack),
         }
     }

@@ -131,6 +131,17 @@ impl DnmpcController {
                 plan_margin: 0.0,
             });
         }
+        // The speed limit of a model whose velocity is a state: ‖ṗ‖ ≤ v̄ at every point.
+        if let (Some(v), Some(_)) = (self.design.speed_limit, self.model.as_dyn().velocity_indices()) {
+            self.ws.centers.extend(std::iter::repeat_n([0.0; 3], pts));
+            self.ws.instances.push(Instance {
+                kind: Kind::Speed,
+                bound: v,
+                active_points: all,
+                other_step: 0.0,
+                plan_margin: 0.0,
+            });
+        }
         // The compatibility constraint: within δ of this agent's previous published plan
         // at the points both plans cover (the new plan's s is the old one's s + off).
         if let (Some(d), Some(prev)) = (delta, self.previous) {
@@ -173,8 +184,9 @@ impl DnmpcController {
             for s in 1..=ins.active_points.min(pts - 1) {
                 let k = (s - 1) / self.sub;
                 let rho = self.rho[s];
-                let mut mask = if ins.kind == Kind::Consistency {
-                    // between two nominal plans: never tightened by the tube
+                let mut mask = if !ins.kind.is_safety() {
+                    // between two nominal plans, or a design bound of the plan: never
+                    // tightened by the tube
                     ROW_NOMINAL
                 } else if k < hard || rho <= 0.0 {
                     ROW_TIGHT
@@ -193,7 +205,7 @@ impl DnmpcController {
                         }
                         Kind::Connectivity | Kind::Workspace => d + reach >= ins.bound - r,
                         Kind::Consistency => d + reach >= ins.bound,
-                        Kind::Pitch => true,
+                        Kind::Pitch | Kind::Speed => true,
                     };
                     if mask & ROW_TIGHT != 0 && !needed(rho) {
                         mask &= !(ROW_TIGHT | ROW_TUBE_SLACK);

@@ -70,8 +70,9 @@ impl DnmpcController {
                     }
                 }
                 penalty += self.tube_penalty_at(k) * (tight - w).max(0.0) + lam_nominal * w;
-                // (the consistency bound is no safety constraint of the applied interval)
-                if k < self.cfg.solver.hard_tube_intervals.max(1) && self.ws.instances[inst].kind != Kind::Consistency {
+                // (the consistency bound and the speed limit are no safety constraints of
+                // the applied interval)
+                if k < self.cfg.solver.hard_tube_intervals.max(1) && self.ws.instances[inst].kind.is_safety() {
                     first = first.max(w);
                 }
             }
@@ -122,7 +123,7 @@ impl DnmpcController {
         let mut worst_nominal: f64 = 0.0;
         let upd = |slot: &mut Option<f64>, v: f64| *slot = Some(slot.map_or(v, |x: f64| x.min(v)));
         for (inst, ins) in self.ws.instances.iter().enumerate() {
-            if ins.kind == Kind::Consistency {
+            if !ins.kind.is_safety() {
                 continue;
             }
             let bound = ins.nominal_bound();
@@ -139,7 +140,7 @@ impl DnmpcController {
                     Kind::Connectivity => upd(&mut mg.connectivity, bound - d),
                     Kind::Workspace => upd(&mut mg.workspace, bound - d),
                     Kind::Pitch => upd(&mut mg.pitch, bound - z[dynm.pitch_index().unwrap_or(0)].abs()),
-                    Kind::Consistency => {}
+                    Kind::Consistency | Kind::Speed => {}
                 }
             }
         }

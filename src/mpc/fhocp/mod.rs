@@ -472,17 +472,19 @@ impl DnmpcController {
             let n_slack = self.ws.instances.len() * self.horizon;
             let col = |c: usize| if c == NO_COL { 0.0 } else { sol_x[c].max(0.0) };
             let (tcol, wcol) = (&self.ws.tcol, &self.ws.wcol);
-            // (the reported slacks are those of Z_i: the consistency bound's are left out)
+            // (the reported slacks are those of Z_i: the consistency bound's and the speed
+            // limit's are left out; the speed limit's excess costs `slack_penalty`)
             let consistency = |i: usize| self.ws.instances[i / self.horizon].kind == Kind::Consistency;
+            let safety = |i: usize| self.ws.instances[i / self.horizon].kind.is_safety();
             let slack_max =
-                (0..n_slack).filter(|&i| !consistency(i)).map(|i| col(tcol[i]) + col(wcol[i])).fold(0.0f64, f64::max);
+                (0..n_slack).filter(|&i| safety(i)).map(|i| col(tcol[i]) + col(wcol[i])).fold(0.0f64, f64::max);
             let slack_sum: f64 = (0..n_slack).map(|i| self.tube_penalty_at(i % self.horizon) * col(tcol[i])).sum();
             let excess_sum: f64 = (0..n_slack).filter(|&i| !consistency(i)).map(|i| col(wcol[i])).sum();
             let consistency_sum: f64 = (0..n_slack)
                 .filter(|&i| consistency(i))
                 .map(|i| self.nominal_penalty(i / self.horizon) * col(wcol[i]))
                 .sum();
-            let excess_max = (0..n_slack).filter(|&i| !consistency(i)).map(|i| col(wcol[i])).fold(0.0f64, f64::max);
+            let excess_max = (0..n_slack).filter(|&i| safety(i)).map(|i| col(wcol[i])).fold(0.0f64, f64::max);
             let t_slack =
                 if terminal == TerminalConstraint::Soft { sol_x[nu + self.ws.n_slack_cols].max(0.0) } else { 0.0 };
             let lam_nominal = self.penalties().1;

@@ -24,7 +24,6 @@
 
 use super::report::{Fallback, FallbackReason, SolveReport};
 use super::DnmpcController;
-use crate::mpc::constraints::Kind;
 use crate::world::LocalView;
 
 /// Which input of the chain is applied.
@@ -63,9 +62,9 @@ impl DnmpcController {
             .fold(0.0, f64::max);
         let mut worst: f64 = 0.0;
         for (inst, ins) in self.ws.instances.iter().enumerate() {
-            // Z_i itself: neither the plan-consistency bound nor the tightening for the
-            // age of another agent's plan
-            if ins.kind == Kind::Consistency {
+            // Z_i itself: neither the plan-consistency bound, the speed limit nor the
+            // tightening for the age of another agent's plan
+            if !ins.kind.is_safety() {
                 continue;
             }
             let rho = ins.untightened_rho();
