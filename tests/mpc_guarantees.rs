@@ -235,7 +235,7 @@ fn lifted_and_condensed_qps_give_the_same_step() {
 #[test]
 fn structured_and_clarabel_qp_solvers_give_the_same_step() {
     use swarmpc::dynamics::rk4_step;
-    use swarmpc::mpc::config::QpSolver;
+    use swarmpc::mpc::config::{QpSolver, SpeedLimit};
     let mut total_resolves = 0;
     for (scenario, base, steps) in
         [(paper_scenario(), ControllerConfig::paper(), 40), (rigid_scenario(), ControllerConfig::rigid_body(), 20)]
@@ -285,11 +285,22 @@ fn structured_and_clarabel_qp_solvers_give_the_same_step() {
                         // Tight QP tolerance: inputs at an active trust-region bound sit
                         // ~tol·1e2 inside it, and the merit's sensitivity there (slack
                         // penalty 1000 through the geometry) is ~1e4 per unit input.
-                        one.solver.qp_tolerance = 1e-10;
+                        // With the rigid body's speed cones (‖ṗ‖ ≤ v̄, at rest at their
+                        // apex) Clarabel stops short of 1e-10 (InsufficientProgress at
+                        // t = 0.1 s); 1e-9 is as tight as it gets there.
+                        one.solver.qp_tolerance = if base.speed_limit == SpeedLimit::Off { 1e-10 } else { 1e-9 };
                         let mut c = DnmpcController::new(&one, scenario.agents[i].dynamics.clone(), designs[i].clone())
                             .unwrap();
                         let out = c.solve(&views[i], &inbox).unwrap();
-                        assert_eq!(out.report.fallback, Fallback::None, "{} agent {i} t {t:.1}", base.name);
+                        assert_eq!(
+                            out.report.fallback,
+                            Fallback::None,
+                            "{} agent {i} t {t:.1} {:?} {:?}: {}",
+                            base.name,
+                            cfg.solver.qp_solver,
+                            cfg.solver.qp_screening,
+                            out.report.qp_status
+                        );
                         assert_eq!(out.report.qp_solver_fallbacks, 0, "{} agent {i} t {t:.1}", base.name);
                         let c = step.len();
                         left_out[c] += out.report.qp_screened_rows;

@@ -120,23 +120,33 @@ def test_swarmpc_run_takes_the_scenario_controller_and_rejects_the_paper_order_a
 
 
 def test_the_rigid_body_controller_judges_iterates_over_its_whole_horizon():
-    # The generated rigid_body_8 case, seed 2 (30 s): judged over its first two intervals
-    # only, an applied input leaves a neighbour pair splitting around an obstacle a few
-    # intervals later (hard connectivity and obstacle substeps); judged over the whole
-    # horizon (the shipped rigid_body controller), every goal is reached without one.
+    # The generated rigid_body_8 case, seed 2 (30 s). Without the speed limit (bodies
+    # coasting at several m/s) and judged over its first two intervals only, an applied
+    # input leaves a neighbour pair splitting around an obstacle a few intervals later
+    # (hard connectivity and obstacle substeps); judged over the whole horizon, every goal
+    # is reached without one. The shipped controller (whole horizon, ‖ṗ‖ ≤ 2 m/s) reaches
+    # every goal without one, and so does the speed limit with the two-interval rule.
     inst = build_instance(load_suite("generated").scenario("rigid_body_8"), 2)
     assert inst.controller["solver"]["safety_intervals"] == 10
+    assert inst.controller["speed_limit"] == 2.0
 
     def run(controller, steps=inst.steps):
         r = swarmpc.run_dnmpc(inst.config, controller, steps=steps, seed=inst.world_seed)
         m = r.episode_metrics
         return m["all_goals_reached"], {k: v["hard_violating_substeps"] for k, v in m["totals"].items()}
 
-    goals, hard = run(inst.controller)
-    assert goals and not any(hard.values()), hard
-    two = json.loads(json.dumps(inst.controller))
-    two["solver"]["safety_intervals"] = 2
-    _, hard_two = run(two, steps=20)  # the pair splits within the first 2 s
+    def variant(**changes):
+        c = json.loads(json.dumps(inst.controller))
+        if "safety_intervals" in changes:
+            c["solver"]["safety_intervals"] = changes["safety_intervals"]
+        if "speed_limit" in changes:
+            c["speed_limit"] = changes["speed_limit"]
+        return c
+
+    for controller in (inst.controller, variant(speed_limit=None), variant(safety_intervals=2)):
+        goals, hard = run(controller)
+        assert goals and not any(hard.values()), hard
+    _, hard_two = run(variant(speed_limit=None, safety_intervals=2), steps=20)  # splits within 2 s
     assert hard_two["connectivity"] > 0, hard_two
 
 
