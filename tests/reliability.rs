@@ -106,6 +106,51 @@ fn a_plan_that_is_not_finite_is_replaced_by_the_models_brake() {
     assert!(out.input.iter().all(|x| x.is_finite()));
 }
 
+/// The rigid body's brake, held over one interval as a controller's brake plan holds it:
+/// a body that can stop within the interval is brought to rest there (not driven
+/// backwards), and a faster one decelerates at the bound along its momentum.
+#[test]
+fn the_rigid_body_brake_stops_within_an_interval_instead_of_reversing() {
+    use swarmpc::dynamics::{rk4_step, Dynamics, RigidBody};
+    let body = RigidBody { mass: 2.0, inertia: [0.1, 0.1, 0.1], gravity: [0.0; 3] };
+    let (h, ubar) = (0.1, 10.0);
+    let hold = [0.0; 6];
+    let step = |z: &[f64], u: &[f64]| {
+        let mut z = z.to_vec();
+        let mut next = vec![0.0; 12];
+        for _ in 0..4 {
+            rk4_step(&body, &z, u, None, h / 4.0, &mut next);
+            z.copy_from_slice(&next);
+        }
+        z
+    };
+    let speed = |z: &[f64]| (z[6] * z[6] + z[7] * z[7] + z[8] * z[8]).sqrt();
+    // 0.3 m/s along x and y: the brake needs m·v/h = 6 N, within the bound
+    let mut slow = vec![0.0; 12];
+    slow[6] = 0.3;
+    slow[7] = 0.3;
+    let mut u = [0.0; 6];
+    body.safe_stop_input(&slow, &hold, ubar, h, &mut u);
+    let after = step(&slow, &u);
+    assert!(speed(&after) < 1e-12, "{after:?}");
+    // 4 m/s: the full bound against ṗ, Δv = ū·h/m = 0.5 m/s, no reversal; then on to rest
+    let mut fast = vec![0.0; 12];
+    fast[6] = 4.0;
+    body.safe_stop_input(&fast, &hold, ubar, h, &mut u);
+    assert!((u[0] + ubar).abs() < 1e-12 && u[1..].iter().all(|x| *x == 0.0), "{u:?}");
+    let mut z = step(&fast, &u);
+    assert!((z[6] - 3.5).abs() < 1e-12, "{z:?}");
+    let mut intervals = 1;
+    while speed(&z) > 1e-12 {
+        body.safe_stop_input(&z, &hold, ubar, h, &mut u);
+        z = step(&z, &u);
+        assert!(z[6] >= -1e-12, "reversed: {z:?}");
+        intervals += 1;
+        assert!(intervals <= 8, "{z:?}");
+    }
+    assert_eq!(intervals, 8, "4 m/s at 5 m/s² stops in 0.8 s");
+}
+
 #[test]
 fn every_solve_reports_the_applied_intervals_violation() {
     let scenario = paper();

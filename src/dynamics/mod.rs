@@ -67,7 +67,10 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
 
     /// The state components that are the agent's velocity ṗ (same order as
     /// [`Dynamics::position_indices`]), for models whose speed is a state rather than an
-    /// input: a controller's `speed_limit` bounds ‖ṗ‖ along its plans.
+    /// input: a controller's `speed_limit` bounds ‖ṗ‖ along its plans. ṗ must be affine in
+    /// time over a sampling interval of constant input (as the rigid body's is): the limit
+    /// is imposed at the stage points only, where the convex ‖ṗ‖ of such an interval is
+    /// largest.
     fn velocity_indices(&self) -> Option<&'static [usize]> {
         None
     }
@@ -99,10 +102,12 @@ pub trait Dynamics: Send + Sync + std::fmt::Debug {
         false
     }
 
-    /// The last resort of a controller without a finite plan: an input that brings the
-    /// agent to rest, with ‖u‖ ≤ `input_bound`, from `state` and the hold input `hold`
-    /// (u_eq). The default, for kinematic models, is u = 0: zero speed, no turning.
-    fn safe_stop_input(&self, _state: &[f64], _hold: &[f64], _input_bound: f64, u: &mut [f64]) {
+    /// The brake: an input, held over one sampling interval of length `h`, that brings the
+    /// agent towards rest without passing it, with ‖u‖ ≤ `input_bound`, from `state` and
+    /// the hold input `hold` (u_eq). A controller's brake plan applies it afresh at every
+    /// interval of its rollout. The default, for kinematic models, is u = 0: zero speed,
+    /// no turning.
+    fn safe_stop_input(&self, _state: &[f64], _hold: &[f64], _input_bound: f64, _h: f64, u: &mut [f64]) {
         u.iter_mut().for_each(|x| *x = 0.0);
     }
 

@@ -38,16 +38,24 @@ impl Dynamics for RigidBody {
         "rigid_body"
     }
 
-    /// Brake: the hold input (gravity compensation) minus the full bound along the
-    /// velocities [ṗ, ω], projected onto ‖u‖ ≤ ū; the hold input alone at rest or when
-    /// the velocities are not finite.
-    fn safe_stop_input(&self, state: &[f64], hold: &[f64], input_bound: f64, u: &mut [f64]) {
+    /// Brake: the hold input (gravity compensation) minus b = [m ṗ; I_b ω] / h, the
+    /// force and torque that stop the body within the interval (gyroscopic coupling
+    /// aside), with b shortened to the bound ū where it is longer; the result projected
+    /// onto ‖u‖ ≤ ū. The hold input alone at rest or when the velocities are not finite.
+    /// Held over an interval it decelerates at the bound until the body can stop, and
+    /// then stops it instead of reversing it.
+    fn safe_stop_input(&self, state: &[f64], hold: &[f64], input_bound: f64, h: f64, u: &mut [f64]) {
         u.copy_from_slice(hold);
-        let vel = &state[6..12];
-        let speed = crate::linalg::norm(vel);
-        if speed.is_finite() && speed > 0.0 {
-            for (x, v) in u.iter_mut().zip(vel) {
-                *x -= input_bound * (v / speed);
+        let mut b = [0.0; 6];
+        for i in 0..3 {
+            b[i] = self.mass * state[6 + i] / h;
+            b[3 + i] = self.inertia[i] * state[9 + i] / h;
+        }
+        let size = crate::linalg::norm(&b);
+        if size.is_finite() && size > 0.0 {
+            let scale = if size > input_bound { input_bound / size } else { 1.0 };
+            for (x, bi) in u.iter_mut().zip(&b) {
+                *x -= scale * bi;
             }
         }
         if !u.iter().all(|x| x.is_finite()) {

@@ -129,7 +129,7 @@ pub struct ControllerConfig {
     /// speed ([`crate::dynamics::Dynamics::speed_input`]: the unicycle's v), on every
     /// input the controller plans or applies, in addition to ‖u‖ ≤ ū; on a model whose
     /// velocity is a state ([`crate::dynamics::Dynamics::velocity_indices`]: the rigid
-    /// body's ṗ) a soft cone ‖ṗ(s)‖ ≤ v̄ at every point of the plan, penalised like Z_i
+    /// body's ṗ) a soft cone ‖ṗ‖ ≤ v̄ at every stage point of the plan, penalised like Z_i
     /// but not part of it (default off).
     pub speed_limit: SpeedLimit,
     /// `disturbance_estimate`: α in (0, 1], the gain of the filter ŵ ← (1 − α) ŵ + α ŵ_raw

@@ -131,7 +131,8 @@ impl DnmpcController {
                 plan_margin: 0.0,
             });
         }
-        // The speed limit of a model whose velocity is a state: ‖ṗ‖ ≤ v̄ at every point.
+        // The speed limit of a model whose velocity is a state: ‖ṗ‖ ≤ v̄ (rows at the
+        // stage points, `select_rows`).
         if let (Some(v), Some(_)) = (self.design.speed_limit, self.model.as_dyn().velocity_indices()) {
             self.ws.centers.extend(std::iter::repeat_n([0.0; 3], pts));
             self.ws.instances.push(Instance {
@@ -184,7 +185,12 @@ impl DnmpcController {
             for s in 1..=ins.active_points.min(pts - 1) {
                 let k = (s - 1) / self.sub;
                 let rho = self.rho[s];
-                let mut mask = if !ins.kind.is_safety() {
+                let mut mask = if ins.kind == Kind::Speed && s % self.sub != 0 {
+                    // the rigid body's ṗ is linear in time over an interval of constant
+                    // force, so ‖ṗ‖ (convex) is largest at the interval's ends: the stage
+                    // points bound it exactly
+                    0
+                } else if !ins.kind.is_safety() {
                     // between two nominal plans, or a design bound of the plan: never
                     // tightened by the tube
                     ROW_NOMINAL

@@ -598,17 +598,14 @@ impl DnmpcController {
         Ok(())
     }
 
-    /// The last resort when the plan to apply is not finite: the model's brake from the
-    /// measured state over the whole horizon, and its rollout as the published plan (the
+    /// The last resort when the plan to apply is not finite: the model's brake over the
+    /// whole horizon (as a feedback along its rollout, `brake_sequence`), and its rollout as the published plan (the
     /// measured position held where even that rollout is not finite).
     fn safe_stop(&mut self, view: &LocalView) {
-        let (n, m) = (self.n, self.m);
-        let mut u = [0.0; crate::dynamics::MAX_INPUT];
-        let u = &mut u[..m];
-        self.model.as_dyn().safe_stop_input(&view.state, &self.design.u_eq, view.input_bound, u);
-        for k in 0..self.horizon {
-            self.ws.ubar[k * m..(k + 1) * m].copy_from_slice(u);
-        }
+        let n = self.n;
+        let mut u = std::mem::take(&mut self.ws.ubar);
+        self.brake_sequence(view, None, &mut u);
+        self.ws.ubar = u;
         self.rollout_plan(&view.state);
         if !self.ws.zbar.iter().all(|x| x.is_finite()) {
             for s in 0..self.points() {

@@ -37,9 +37,10 @@ pub enum Fallback {
     ShiftedCandidate,
     /// No previous optimum: the hold input (u_eq: zero for the unicycle) over the horizon.
     HoldInput,
-    /// The model's brake ([`crate::dynamics::Dynamics::safe_stop_input`]; rigid body:
-    /// the hold input minus the bound along the velocities; unicycle: zero speed) over
-    /// the whole horizon: applied when neither the iterate nor ũ meets Z_i over the
+    /// The model's brake ([`crate::dynamics::Dynamics::safe_stop_input`], applied afresh
+    /// at each interval of its rollout; rigid body: the hold input minus the force and
+    /// torque that stop it within an interval, shortened to the bound; unicycle: zero
+    /// speed) over the whole horizon: applied when neither the iterate nor ũ meets Z_i over the
     /// applied interval and the brake does, or when the plan to apply is not finite (then
     /// the next solve starts from the hold input).
     SafeStop,

@@ -75,21 +75,50 @@ impl DnmpcController {
         worst
     }
 
-    /// The model's brake from the measured state over the whole horizon, into `ucand`,
-    /// and its rollout into `zcand`.
+    /// The model's brake over the whole horizon, into `ucand`, and its rollout into
+    /// `zcand`.
     pub(super) fn brake_candidate(&mut self, view: &LocalView) {
-        self.brake_inputs(view);
+        self.brake_inputs(view, None);
         self.rollout_candidate(&view.state);
     }
 
-    /// The model's brake from the measured state over the whole horizon, into `ucand`.
-    fn brake_inputs(&mut self, view: &LocalView) {
-        let m = self.m;
-        let mut u = [0.0; crate::dynamics::MAX_INPUT];
-        let u = &mut u[..m];
-        self.model.as_dyn().safe_stop_input(&view.state, &self.design.u_eq, view.input_bound, u);
+    /// The model's brake over the whole horizon, into `ucand` (`first`: that input over the first interval, the brake from the second on).
+    fn brake_inputs(&mut self, view: &LocalView, first: Option<&[f64]>) {
+        let mut u = std::mem::take(&mut self.ws.ucand);
+        self.brake_sequence(view, first, &mut u);
+        self.ws.ucand = u;
+    }
+
+    /// The brake as a feedback along its own rollout: each interval's input is the
+    /// model's brake ([`crate::dynamics::Dynamics::safe_stop_input`]) at the predicted
+    /// state that starts it, so that a body that can stop within an interval stops there
+    /// instead of being driven backwards by a brake held from the measured state.
+    pub(super) fn brake_sequence(&self, view: &LocalView, first: Option<&[f64]>, u: &mut [f64]) {
+        let (n, m) = (self.n, self.m);
+        let dynm = self.model.as_dyn();
+        let h = self.sample_period();
+        let est = self.disturbance_estimate();
+        let mut zbuf = [0.0; crate::dynamics::MAX_STATE];
+        let mut nbuf = [0.0; crate::dynamics::MAX_STATE];
+        let (z, next) = (&mut zbuf[..n], &mut nbuf[..n]);
+        z.copy_from_slice(&view.state);
         for k in 0..self.horizon {
-            self.ws.ucand[k * m..(k + 1) * m].copy_from_slice(u);
+            let uk = &mut u[k * m..(k + 1) * m];
+            match first {
+                Some(f) if k == 0 => uk.copy_from_slice(f),
+                _ => dynm.safe_stop_input(z, &self.design.u_eq, view.input_bound, h, uk),
+            }
+            if k + 1 < self.horizon {
+                for _ in 0..self.sub {
+                    let w = if k == 0 { est.slice() } else { None };
+                    crate::dynamics::rk4_step(dynm, z, uk, w, self.dt_sub, next);
+                    z.copy_from_slice(next);
+                }
+                if !z.iter().all(|x| x.is_finite()) {
+                    // a prediction that overflows: brake from the measured state again
+                    z.copy_from_slice(&view.state);
+                }
+            }
         }
     }
 
@@ -108,8 +137,7 @@ impl DnmpcController {
         while self.model.as_dyn().escape_input(k, view.input_bound, &mut u[..m]) {
             k += 1;
             super::warm_start::limit_speed(limit, m, &mut u[..m]);
-            self.brake_inputs(view);
-            self.ws.ucand[..m].copy_from_slice(&u[..m]);
+            self.brake_inputs(view, Some(&u[..m]));
             self.rollout_candidate(&view.state);
             let v = self.nominal_violation(&self.ws.zcand, 1);
             if v < best.0 {
@@ -117,8 +145,7 @@ impl DnmpcController {
             }
         }
         if best.0.is_finite() {
-            self.brake_inputs(view);
-            self.ws.ucand[..m].copy_from_slice(&best.1[..m]);
+            self.brake_inputs(view, Some(&best.1[..m]));
             self.rollout_candidate(&view.state);
         }
         best.0
