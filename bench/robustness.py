@@ -11,7 +11,7 @@ substeps per kind (summed, and the cases with any), the cases whose colliding pa
 beyond sensing range at one of the three samples before the collision, deadlocks (episodes whose every
 off-goal agent is stalled at the end) and stalled agents, fallbacks and unconverged
 solves (per-agent solver reports whose fallback is not ``none`` / whose status is not
-``converged``), deadlock-resolution detours, and the per-agent solve time median / p90 /
+``converged``), deadlock-resolution detours and guidance steps, and the per-agent solve time median / p90 /
 max over every solve of the suite; then each failed case with what the run reports about
 it. Each case's line goes to stderr as it finishes. ``--json OUT`` writes every number
 and every case.
@@ -93,6 +93,7 @@ def run_case(entry: Any, seed: int, patch: dict[str, Any] | None = None) -> dict
         "unconverged_solves": sum(v for k, v in statuses.items() if k != "converged"),
         "solver_status": statuses,
         "detour_steps": sum(int(x) for d in run.diagnostics for x in d.get("detour", [])),
+        "guided_steps": sum(int(x) for d in run.diagnostics for x in d.get("guided", [])),
         "final_error_norms": [float(x) for x in run.core_summary.get("final_error_norms", [])],
         "solve_times_s": [float(r.get("wall_time_s", 0.0)) for r in reports],
         "wall_s": wall,
@@ -151,6 +152,7 @@ def summarise(cases: list[dict[str, Any]]) -> dict[str, Any]:
         "solver_status": statuses,
         "solves": int(times.size),
         "detour_steps": sum(c["detour_steps"] for c in cases),
+        "guided_steps": sum(c["guided_steps"] for c in cases),
         "solve_time_s": {
             "median": float(np.median(times)) if times.size else None,
             "p90": float(np.quantile(times, 0.9)) if times.size else None,
@@ -200,6 +202,7 @@ def report(name: str, s: dict[str, Any], cases: list[dict[str, Any]]) -> list[st
         f"  unconverged solves     {s['unconverged_solves']} of {s['solves']} "
         f"({', '.join(f'{k} {v}' for k, v in sorted(s['solver_status'].items()))})",
         f"  detour steps           {s['detour_steps']}",
+        f"  guided steps           {s['guided_steps']}",
     ]
     if t["median"] is not None:
         lines.append(

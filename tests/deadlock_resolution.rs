@@ -61,6 +61,8 @@ fn bad_settings_are_config_errors_at_their_field() {
         (json!({"resolution": "rotate_goal", "window": 0.0}), "deadlock.window"),
         (json!({"resolution": "off", "hold": 1.0}), "deadlock.hold"),
         (json!({"resolution": "rotate_goal", "speed": 1.0}), "deadlock.speed"),
+        (json!({"resolution": "rotate_goal", "yield": 1}), "deadlock.yield"),
+        (json!({"resolution": "off", "yield": true}), "deadlock.yield"),
     ] {
         let mut v = shipped("unicycle_dnmpc.json");
         v["deadlock"] = section.clone();
@@ -77,7 +79,14 @@ fn a_stalled_agent_steers_to_the_rotated_goal_for_the_hold_time() {
     let mut view = first_view(&s, 0);
     assert_eq!(
         cfg.deadlock,
-        DeadlockResolution::RotateGoal { window: 2.0, displacement: 0.1, angle: 2.0, distance: 2.0, hold: 3.0 }
+        DeadlockResolution::RotateGoal {
+            window: 2.0,
+            displacement: 0.1,
+            angle: 2.0,
+            distance: 2.0,
+            hold: 3.0,
+            yield_parked: false
+        }
     );
     // standing still at (-5, 0.6), 10 m from the goal: no detour before the 2 s window
     let mut first = None;
@@ -123,5 +132,49 @@ fn a_blocked_pair_deadlocks_without_the_resolution_and_reaches_its_goals_with_it
     assert!(m_on.all_goals_reached && !m_on.deadlock && m_on.stalled_agents == 0, "{m_on}");
     for kind in [&m_on.totals.collision, &m_on.totals.obstacle, &m_on.totals.connectivity] {
         assert!(kind.min > 0.0 && kind.hard_violating_substeps == 0, "{m_on}");
+    }
+}
+
+#[test]
+fn with_yield_an_agent_parked_on_its_goal_steps_aside_for_a_stalled_neighbour() {
+    let s = blocked();
+    let mut v = shipped("unicycle_dnmpc.json");
+    v["deadlock"] = json!({"resolution": "rotate_goal", "yield": true});
+    let on = ControllerConfig::from_value(&v).unwrap();
+    assert!(matches!(on.deadlock, DeadlockResolution::RotateGoal { yield_parked: true, .. }));
+    assert_eq!(ControllerConfig::from_value(&on.to_json()).unwrap().deadlock, on.deadlock);
+    let off = with_resolution(shipped("unicycle_dnmpc.json"));
+    // b parked on its goal (5, -0.6); a standing 0.1 m from it (surface gap), off its goal
+    let mut b = first_view(&s, 1);
+    b.state[..2].copy_from_slice(&[5.0, -0.6]);
+    let mut a = first_view(&s, 0);
+    a.state[..2].copy_from_slice(&[3.9, -0.6]);
+    let sensed_a = b.sensed.iter_mut().find(|o| o.index == 0).expect("b senses its neighbour");
+    sensed_a.position = [3.9, -0.6, 0.0];
+    sensed_a.state[..2].copy_from_slice(&[3.9, -0.6]);
+    for (cfg, yields) in [(&off, false), (&on, true)] {
+        let mut r = DeadlockResolver::new(&cfg.deadlock, &s).unwrap();
+        let mut steps = Vec::new();
+        for k in 0..=65 {
+            a.time = k as f64 * 0.1;
+            b.time = a.time;
+            r.view_for(&a);
+            if let Some(y) = r.view_for(&b) {
+                steps.push((b.time, y.goal.clone()));
+            }
+        }
+        if !yields {
+            assert!(steps.is_empty(), "a parked agent without `yield` keeps its goal");
+            continue;
+        }
+        // from the step a is flagged stalled (the 2 s window) for `hold` = 3 s
+        let (t0, goal) = steps[0].clone();
+        assert!((t0 - 2.0).abs() < 1e-9, "yield at {t0}");
+        assert!((steps[steps.len() - 1].0 - (2.0 + 3.0 - 0.1)).abs() < 1e-9, "{:?}", steps.last());
+        assert_eq!(steps.len(), 30);
+        // r_a + r_b = 1 m sideways: from a to b is +x, turned counter-clockwise is +y
+        assert!((goal[0] - 5.0).abs() < 1e-12 && (goal[1] - 0.4).abs() < 1e-12, "{goal:?}");
+        assert!((goal[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-12, "{goal:?}");
+        assert_eq!(r.detours[1], 1);
     }
 }

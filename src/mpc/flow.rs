@@ -24,6 +24,7 @@ use super::certificate::design_agent;
 use super::config::{Communication, ControllerConfig, FlowMode};
 use super::deadlock::DeadlockResolver;
 use super::fhocp::{Capacity, DnmpcController, SolveReport};
+use super::guidance::Guide;
 use super::plans::{Plan, PlanInbox};
 use super::MpcError;
 use crate::config::Scenario;
@@ -46,6 +47,9 @@ pub struct StepDiagnostics {
     /// Per agent: it solved for a deadlock-resolution detour goal this step (all false
     /// with `deadlock.resolution` off).
     pub detour: Vec<bool>,
+    /// Per agent: it solved for a guidance goal on the path around its obstacles this
+    /// step (all false with `guidance.mode` off).
+    pub guided: Vec<bool>,
 }
 
 /// The DNMPC of all agents of a scenario: one controller per agent plus the plan
@@ -59,6 +63,7 @@ pub struct DnmpcPolicy {
     comm: Communication,
     rng: Rng,
     deadlock: Option<DeadlockResolver>,
+    guide: Option<Guide>,
     step: u64,
     n_input: usize,
     horizon_ratio: f64,
@@ -96,6 +101,7 @@ impl DnmpcPolicy {
             comm: cfg.communication.clone(),
             rng: Rng::derive(cfg.communication.seed, 0xD809),
             deadlock: DeadlockResolver::new(&cfg.deadlock, scenario),
+            guide: Guide::new(&cfg.guidance, scenario),
             step: 0,
             n_input: scenario.agents[0].dynamics.as_dyn().n_input(),
             horizon_ratio: horizon.steps as f64,
@@ -173,12 +179,19 @@ impl DnmpcPolicy {
         let mut reports: Vec<Option<SolveReport>> = vec![None; n_agents];
         let mut inputs = vec![0.0; n_agents * self.n_input];
         // Detour goals of the deadlock resolution (none when it is off).
-        let edited: Vec<Option<LocalView>> = match &mut self.deadlock {
-            Some(d) => views.iter().map(|v| d.view_for(v)).collect(),
+        // Guidance goals first, then the deadlock resolution's detours from those.
+        let guided: Vec<Option<LocalView>> = match &self.guide {
+            Some(g) => views.iter().map(|v| g.view_for(v)).collect(),
             None => Vec::new(),
         };
-        let detour: Vec<bool> = (0..n_agents).map(|i| edited.get(i).is_some_and(Option::is_some)).collect();
-        let view_of = |i: usize| edited.get(i).and_then(Option::as_ref).unwrap_or(&views[i]);
+        let after_guide = |i: usize| guided.get(i).and_then(Option::as_ref).unwrap_or(&views[i]);
+        let detoured: Vec<Option<LocalView>> = match &mut self.deadlock {
+            Some(d) => (0..n_agents).map(|i| d.view_for(after_guide(i))).collect(),
+            None => Vec::new(),
+        };
+        let detour: Vec<bool> = (0..n_agents).map(|i| detoured.get(i).is_some_and(Option::is_some)).collect();
+        let guided_flags: Vec<bool> = (0..n_agents).map(|i| guided.get(i).is_some_and(Option::is_some)).collect();
+        let view_of = |i: usize| detoured.get(i).and_then(Option::as_ref).unwrap_or_else(|| after_guide(i));
         match self.mode {
             FlowMode::Sequential { .. } => {
                 for idx in 0..n_agents {
@@ -231,6 +244,7 @@ impl DnmpcPolicy {
             measured_bandwidth_bits_per_s: measured,
             dropped_messages: dropped,
             detour,
+            guided: guided_flags,
         };
         Ok((inputs, diag))
     }

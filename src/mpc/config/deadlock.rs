@@ -3,7 +3,7 @@
 //! ```json
 //! "deadlock": {"resolution": "off"}                     // the default
 //! "deadlock": {"resolution": "rotate_goal", "window": 2.0, "displacement": 0.1,
-//!              "angle": 2.0, "distance": 2.0, "hold": 3.0}
+//!              "angle": 2.0, "distance": 2.0, "hold": 3.0, "yield": false}
 //! ```
 //!
 //! `rotate_goal` (`mpc::deadlock`): an agent off its goal position that moved less than
@@ -14,6 +14,13 @@
 //! along the detour, its other components are kept. Each agent decides from
 //! its own state only. Every agent turning the same way breaks the symmetric standoffs
 //! of a pair or a formation in front of an obstacle (a right-of-way rule).
+//!
+//! With `yield` on, an agent parked on its goal also gives way: when an agent it senses
+//! within r_i + r_j + r_i of it (surface gap at most r_i) is stalled by the rule above,
+//! it steps r_i + r_j sideways for `hold` seconds (the direction from the stalled agent
+//! to it, turned 90° counter-clockwise about z) and then returns to its goal. The stall
+//! is the one fact an agent learns of another beyond its sensing: a flag sent with its
+//! plan.
 
 use serde_json::{json, Map, Value};
 
@@ -53,10 +60,13 @@ pub enum DeadlockResolution {
         /// `deadlock.hold`: how long the agent keeps the intermediate goal [s], in
         /// (0, 1e4], default 3.
         hold: f64,
+        /// `deadlock.yield`: agents parked on their goals step aside for a stalled
+        /// agent next to them; default false.
+        yield_parked: bool,
     },
 }
 
-const KEYS: &[&str] = &["resolution", "window", "displacement", "angle", "distance", "hold"];
+const KEYS: &[&str] = &["resolution", "window", "displacement", "angle", "distance", "hold", "yield"];
 
 /// The `deadlock` section.
 pub(super) fn parse_deadlock(w: &mut Reader, top: &Map<String, Value>) -> DeadlockResolution {
@@ -78,6 +88,7 @@ pub(super) fn parse_deadlock(w: &mut Reader, top: &Map<String, Value>) -> Deadlo
             angle: w.limited_or(m, p, "angle", 2.0, &ANGLE),
             distance: w.limited_or(m, p, "distance", 2.0, &DISTANCE),
             hold: w.limited_or(m, p, "hold", 3.0, &HOLD),
+            yield_parked: w.bool_or(m, p, "yield", false),
         },
         other => {
             w.err("deadlock.resolution", format!("unknown resolution `{other}`; expected off or rotate_goal"));
@@ -90,9 +101,9 @@ pub(super) fn parse_deadlock(w: &mut Reader, top: &Map<String, Value>) -> Deadlo
 pub(super) fn deadlock_to_json(d: &DeadlockResolution) -> Value {
     match d {
         DeadlockResolution::Off => json!({"resolution": "off"}),
-        DeadlockResolution::RotateGoal { window, displacement, angle, distance, hold } => json!({
+        DeadlockResolution::RotateGoal { window, displacement, angle, distance, hold, yield_parked } => json!({
             "resolution": "rotate_goal", "window": window, "displacement": displacement,
-            "angle": angle, "distance": distance, "hold": hold
+            "angle": angle, "distance": distance, "hold": hold, "yield": yield_parked
         }),
     }
 }

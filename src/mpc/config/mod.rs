@@ -6,7 +6,7 @@
 //!
 //! One file per section of the JSON, each with the section's types (a doc line per
 //! field: meaning, unit, default, valid range) and its parser: `weights` (`cost`),
-//! `terminal`, `tightening`, `theory`, `flow`, `communication`, `deadlock` and `solver`. This file
+//! `terminal`, `tightening`, `theory`, `flow`, `communication`, `deadlock`, `guidance` and `solver`. This file
 //! holds the top level and the checks against the scenario a controller is bound to
 //! ([`ControllerConfig::check_against`], which also resolves the time grid
 //! [`Horizon`]).
@@ -29,6 +29,7 @@
 //!           // + "consistency_bound": δ [m] or null (default 0.1 concurrent, off sequential)
 //!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},  // communication.rs
 //!   "deadlock": {"resolution": "off"},                                    // deadlock.rs
+//!   "guidance": {"mode": "off"},                                          // guidance.rs
 //!   "solver": {"max_iterations": 3, "tube_penalty": 0.02, ..}             // solver.rs
 //! }
 //! ```
@@ -36,6 +37,7 @@
 mod communication;
 mod deadlock;
 mod flow;
+mod guidance;
 mod solver;
 mod terminal;
 mod theory;
@@ -48,6 +50,7 @@ pub use flow::{
     ConsistencyBound, FlowMode, DEFAULT_CONSISTENCY_BOUND, DEFAULT_CONSISTENCY_PENALTY, MAX_CONSISTENCY_BOUND,
     MAX_CONSISTENCY_PENALTY,
 };
+pub use guidance::Guidance;
 pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
 pub use terminal::TerminalConstraint;
 pub use theory::{Constant, Theory, MAX_GROWTH_EXPONENT, MAX_THEORY_SAMPLES};
@@ -154,6 +157,8 @@ pub struct ControllerConfig {
     pub communication: Communication,
     /// `deadlock` (default off).
     pub deadlock: DeadlockResolution,
+    /// `guidance` (default off).
+    pub guidance: Guidance,
     /// `solver`.
     pub solver: SolverSettings,
 }
@@ -188,6 +193,7 @@ const TOP_KEYS: &[&str] = &[
     "flow",
     "communication",
     "deadlock",
+    "guidance",
     "solver",
 ];
 
@@ -430,6 +436,7 @@ impl ControllerConfig {
             "flow": flow::flow_to_json(&self.flow, self.consistency_bound, self.consistency_penalty),
             "communication": communication::communication_to_json(&self.communication),
             "deadlock": deadlock::deadlock_to_json(&self.deadlock),
+            "guidance": guidance::guidance_to_json(&self.guidance),
             "solver": solver::solver_to_json(&self.solver),
         })
     }
@@ -527,6 +534,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
     let (flow, consistency_bound, consistency_penalty) = flow::parse_flow(w, top);
     let communication = communication::parse_communication(w, top);
     let deadlock = deadlock::parse_deadlock(w, top);
+    let guidance = guidance::parse_guidance(w, top);
     let solver = solver::parse_solver(w, top);
 
     let (q, r, p) = (q?, r?, p?);
@@ -552,6 +560,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
         consistency_penalty,
         communication,
         deadlock,
+        guidance,
         solver,
     };
     if let Some(steps) = steps {
