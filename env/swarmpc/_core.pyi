@@ -233,7 +233,8 @@ def run_dnmpc(
     n_agents × n_state), "inputs" (per step), "applied" and "saturated" (per step, what
     the world applied), "lyapunov" (V_i per step), "eps_omega" (per agent), "diagnostics"
     (per step: {"time", "reports" (per agent), "bytes_received",
-    "paper_bandwidth_bits_per_s", "measured_bandwidth_bits_per_s", "dropped_messages"}),
+    "paper_bandwidth_bits_per_s", "measured_bandwidth_bits_per_s", "dropped_messages",
+    "detour" and "guided" (per agent: solved for a deadlock detour goal / a guidance goal)}),
     "scans" (with `scans`: per step and agent, the sensed points of the last scan; else
     None), "episode_metrics" (the world's, substep resolution), "nominal_metrics" (None),
     "solve_time_median_s", "solve_time_p90_s", "solve_time_max_s", "summary" (the run

@@ -128,7 +128,13 @@ def write_run(run: RunResult, out_dir: str | Path, certificate: Mapping[str, Any
                     m = r.get("margins") or {}
                     extra = [
                         d.get(key, [None] * run.n_agents)[i] if i < len(d.get(key, [])) else None
-                        for key in ("bytes_received", "paper_bandwidth_bits_per_s", "measured_bandwidth_bits_per_s")
+                        for key in (
+                            "bytes_received",
+                            "paper_bandwidth_bits_per_s",
+                            "measured_bandwidth_bits_per_s",
+                            "detour",
+                            "guided",
+                        )
                     ]
                     yield [
                         k,
@@ -152,6 +158,8 @@ def write_run(run: RunResult, out_dir: str | Path, certificate: Mapping[str, Any
                     "bytes_received",
                     "paper_bandwidth_bits_per_s",
                     "measured_bandwidth_bits_per_s",
+                    "detour",
+                    "guided",
                     "dropped_messages",
                 ],
                 diag_rows(),

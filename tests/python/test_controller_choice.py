@@ -88,6 +88,7 @@ def test_the_acceptance_suites_cover_what_they_promise():
     assert min(counts) == 3 and max(counts) == 16
     assert all(e.generate and e.generate["obstacles_on_paths"] >= 1 for e in gen.scenarios)
     assert all(e.controller["deadlock"]["resolution"] == "rotate_goal" for e in gen.scenarios)
+    assert all(e.controller["guidance"]["mode"] == "visibility" for e in gen.scenarios)
     # every generated case of seed 0 builds a valid instance
     for e in gen.scenarios:
         inst = build_instance(e, 0)
@@ -126,9 +127,13 @@ def test_the_rigid_body_controller_judges_iterates_over_its_whole_horizon():
     # (hard connectivity and obstacle substeps); judged over the whole horizon, every goal
     # is reached without one. The shipped controller (whole horizon, ‖ṗ‖ ≤ 2 m/s) reaches
     # every goal without one, and so does the speed limit with the two-interval rule.
+    # The suite's guidance is turned off here (the controller as shipped): guidance keeps
+    # the pair from splitting even with the two-interval rule and no limit.
     inst = build_instance(load_suite("generated").scenario("rigid_body_8"), 2)
     assert inst.controller["solver"]["safety_intervals"] == 10
     assert inst.controller["speed_limit"] == 2.0
+    shipped = json.loads(json.dumps(inst.controller))
+    shipped["guidance"] = {"mode": "off"}
 
     def run(controller, steps=inst.steps):
         r = swarmpc.run_dnmpc(inst.config, controller, steps=steps, seed=inst.world_seed)
@@ -136,18 +141,22 @@ def test_the_rigid_body_controller_judges_iterates_over_its_whole_horizon():
         return m["all_goals_reached"], {k: v["hard_violating_substeps"] for k, v in m["totals"].items()}
 
     def variant(**changes):
-        c = json.loads(json.dumps(inst.controller))
+        c = json.loads(json.dumps(shipped))
+        if "guidance" in changes:
+            c["guidance"] = changes["guidance"]
         if "safety_intervals" in changes:
             c["solver"]["safety_intervals"] = changes["safety_intervals"]
         if "speed_limit" in changes:
             c["speed_limit"] = changes["speed_limit"]
         return c
 
-    for controller in (inst.controller, variant(speed_limit=None), variant(safety_intervals=2)):
+    for controller in (shipped, variant(speed_limit=None), variant(safety_intervals=2)):
         goals, hard = run(controller)
         assert goals and not any(hard.values()), hard
     _, hard_two = run(variant(speed_limit=None, safety_intervals=2), steps=20)  # splits within 2 s
     assert hard_two["connectivity"] > 0, hard_two
+    _, hard_guided = run(variant(speed_limit=None, safety_intervals=2, guidance=inst.controller["guidance"]), steps=20)
+    assert not any(hard_guided.values()), hard_guided
 
 
 def test_the_unicycle_controller_retries_rejected_steps_and_the_swarm_moves():

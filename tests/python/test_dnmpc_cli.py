@@ -120,7 +120,10 @@ def test_run_dnmpc_writes_trajectories_diagnostics_metrics_and_figures(tmp_path,
         "qp_screening_resolves",
         "qp_screened_rows",
         "disturbance_estimate",
+        "detour",
+        "guided",
     } <= set(rows[0])
+    assert {r["guided"] for r in rows} == {"false"}
     with (out / "trajectory.csv").open() as f:
         assert len(list(csv.DictReader(f))) == 13 * 3
     metrics = json.loads((out / "metrics.json").read_text())

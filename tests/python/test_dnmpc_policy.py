@@ -65,7 +65,11 @@ def test_diagnostics_carry_every_solve_report_field(config):
         "paper_bandwidth_bits_per_s",
         "measured_bandwidth_bits_per_s",
         "dropped_messages",
+        "detour",
+        "guided",
     }
+    # the paper controller has neither option on
+    assert d["detour"] == [False] * 3 and d["guided"] == [False] * 3
     for r in d["reports"]:
         assert set(r) >= {
             "status",
