@@ -141,8 +141,10 @@ def resolve_controller(controller: ControllerSource = DEFAULT_CONTROLLER, config
             if _is_file(path):
                 return _read(path, controller)
     where = ", ".join(str(d) for d in dirs) or "no folder found"
+    # a long "name" (JSON text passed as a string, say) is shown by its start only
+    name = controller if len(controller) <= 60 else controller[:57] + "..."
     raise _controller_error(
-        f"unknown controller {controller!r}: no {controller}_dnmpc.json or {controller}.json in {where}; "
+        f"unknown controller {name!r}: no {name}_dnmpc.json or {name}.json in {where}; "
         f"known names: {', '.join(available_controllers()) or 'none'} "
         f"(set ${CONTROLLERS_ENV} to a folder of controller configs, or pass a path or a dict)"
     )

@@ -212,11 +212,13 @@ def test_controller_dicts_and_files_fail_the_same_way(tmp_path):
 @pytest.mark.parametrize("name", ["x" * 5000, "a\x00b", json.dumps({"name": "inline", "pad": "y" * 4000})])
 def test_controller_names_no_file_can_have_are_unknown_controllers(name):
     # too long for a file name, or holding a NUL: reported as an unknown name, not an OSError
-    from swarmpc.controllers import resolve_controller
+    from swarmpc.controllers import controller_dirs, resolve_controller
 
     with pytest.raises(swarmpc.ConfigError, match="unknown controller") as err:
         resolve_controller(name)
     assert [p for p, _ in err.value.issues] == ["controller"]
+    # the message shows a long name by its start, not thousands of characters
+    assert len(str(err.value)) < 1000 + len(" ".join(str(d) for d in controller_dirs()))
 
 
 # -- command line ----------------------------------------------------------------------
