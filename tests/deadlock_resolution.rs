@@ -12,11 +12,6 @@ use swarmpc::mpc::deadlock::DeadlockResolver;
 use swarmpc::mpc::ControllerConfig;
 use swarmpc::rollout::{run, Plant};
 
-fn shipped(name: &str) -> Value {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/controllers").join(name);
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-}
-
 /// The controller `v` with the resolution on at its defaults.
 fn with_resolution(mut v: Value) -> ControllerConfig {
     v["deadlock"] = json!({"resolution": "rotate_goal"});
@@ -44,12 +39,12 @@ fn blocked() -> swarmpc::Scenario {
 #[test]
 fn resolution_is_off_by_default_and_in_the_paper_controller() {
     assert_eq!(ControllerConfig::paper().deadlock, DeadlockResolution::Off);
-    let mut v = shipped("paper_dnmpc.json");
+    let mut v = shipped_controller("paper_dnmpc.json");
     v.as_object_mut().unwrap().remove("deadlock");
     assert_eq!(ControllerConfig::from_value(&v).unwrap().deadlock, DeadlockResolution::Off);
     assert!(DeadlockResolver::new(&DeadlockResolution::Off, &blocked()).is_none());
     // the round trip keeps the settings
-    let c = with_resolution(shipped("unicycle_dnmpc.json"));
+    let c = with_resolution(shipped_controller("unicycle_dnmpc.json"));
     assert_eq!(ControllerConfig::from_value(&c.to_json()).unwrap().deadlock, c.deadlock);
 }
 
@@ -64,7 +59,7 @@ fn bad_settings_are_config_errors_at_their_field() {
         (json!({"resolution": "rotate_goal", "yield": 1}), "deadlock.yield"),
         (json!({"resolution": "off", "yield": true}), "deadlock.yield"),
     ] {
-        let mut v = shipped("unicycle_dnmpc.json");
+        let mut v = shipped_controller("unicycle_dnmpc.json");
         v["deadlock"] = section.clone();
         let err = ControllerConfig::from_value(&v).unwrap_err();
         assert!(err.issues().iter().any(|i| i.path == path), "{section}: {err:?}");
@@ -74,7 +69,7 @@ fn bad_settings_are_config_errors_at_their_field() {
 #[test]
 fn a_stalled_agent_steers_to_the_rotated_goal_for_the_hold_time() {
     let s = blocked();
-    let cfg = with_resolution(shipped("unicycle_dnmpc.json"));
+    let cfg = with_resolution(shipped_controller("unicycle_dnmpc.json"));
     let mut r = DeadlockResolver::new(&cfg.deadlock, &s).unwrap();
     let mut view = first_view(&s, 0);
     assert_eq!(
@@ -119,8 +114,8 @@ fn a_stalled_agent_steers_to_the_rotated_goal_for_the_hold_time() {
 #[test]
 fn a_blocked_pair_deadlocks_without_the_resolution_and_reaches_its_goals_with_it() {
     let s = blocked();
-    let off = ControllerConfig::from_value(&shipped("unicycle_dnmpc.json")).unwrap();
-    let on = with_resolution(shipped("unicycle_dnmpc.json"));
+    let off = ControllerConfig::from_value(&shipped_controller("unicycle_dnmpc.json")).unwrap();
+    let on = with_resolution(shipped_controller("unicycle_dnmpc.json"));
     let log_off = run(&s, &off, Plant::World, None, None).unwrap();
     let log_on = run(&s, &on, Plant::World, None, None).unwrap();
     let (m_off, m_on) = (log_off.episode_metrics.unwrap(), log_on.episode_metrics.unwrap());
@@ -138,12 +133,12 @@ fn a_blocked_pair_deadlocks_without_the_resolution_and_reaches_its_goals_with_it
 #[test]
 fn with_yield_an_agent_parked_on_its_goal_steps_aside_for_a_stalled_neighbour() {
     let s = blocked();
-    let mut v = shipped("unicycle_dnmpc.json");
+    let mut v = shipped_controller("unicycle_dnmpc.json");
     v["deadlock"] = json!({"resolution": "rotate_goal", "yield": true});
     let on = ControllerConfig::from_value(&v).unwrap();
     assert!(matches!(on.deadlock, DeadlockResolution::RotateGoal { yield_parked: true, .. }));
     assert_eq!(ControllerConfig::from_value(&on.to_json()).unwrap().deadlock, on.deadlock);
-    let off = with_resolution(shipped("unicycle_dnmpc.json"));
+    let off = with_resolution(shipped_controller("unicycle_dnmpc.json"));
     // b parked on its goal (5, -0.6); a standing 0.1 m from it (surface gap), off its goal
     let mut b = first_view(&s, 1);
     b.state[..2].copy_from_slice(&[5.0, -0.6]);

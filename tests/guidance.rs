@@ -14,11 +14,6 @@ use swarmpc::mpc::ControllerConfig;
 use swarmpc::rollout::{run, Plant};
 use swarmpc::world::ReconstructedObstacle;
 
-fn shipped(name: &str) -> Value {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/controllers").join(name);
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-}
-
 fn with_guidance(mut v: Value) -> ControllerConfig {
     v["guidance"] = json!({"mode": "visibility"});
     ControllerConfig::from_value(&v).unwrap()
@@ -55,10 +50,10 @@ fn view_with_obstacle(s: &swarmpc::Scenario) -> swarmpc::world::LocalView {
 fn guidance_is_off_by_default_and_bad_settings_are_config_errors() {
     assert_eq!(ControllerConfig::paper().guidance, Guidance::Off);
     for name in ["paper_dnmpc.json", "unicycle_dnmpc.json", "rigid_body_dnmpc.json"] {
-        assert_eq!(ControllerConfig::from_value(&shipped(name)).unwrap().guidance, Guidance::Off, "{name}");
+        assert_eq!(ControllerConfig::from_value(&shipped_controller(name)).unwrap().guidance, Guidance::Off, "{name}");
     }
     assert!(Guide::new(&Guidance::Off, &one_blocked()).is_none());
-    let c = with_guidance(shipped("unicycle_dnmpc.json"));
+    let c = with_guidance(shipped_controller("unicycle_dnmpc.json"));
     assert_eq!(c.guidance, Guidance::Visibility { clearance: 0.2, lookahead: 1.5 });
     assert_eq!(ControllerConfig::from_value(&c.to_json()).unwrap().guidance, c.guidance);
     for (section, path) in [
@@ -68,7 +63,7 @@ fn guidance_is_off_by_default_and_bad_settings_are_config_errors() {
         (json!({"mode": "off", "lookahead": 1.0}), "guidance.lookahead"),
         (json!({"mode": "visibility", "side": "left"}), "guidance.side"),
     ] {
-        let mut v = shipped("unicycle_dnmpc.json");
+        let mut v = shipped_controller("unicycle_dnmpc.json");
         v["guidance"] = section.clone();
         let err = ControllerConfig::from_value(&v).unwrap_err();
         assert!(err.issues().iter().any(|i| i.path == path), "{section}: {err:?}");
@@ -78,7 +73,7 @@ fn guidance_is_off_by_default_and_bad_settings_are_config_errors() {
 #[test]
 fn the_target_lies_on_the_shortest_path_around_the_grown_obstacle() {
     let s = one_blocked();
-    let cfg = with_guidance(shipped("unicycle_dnmpc.json"));
+    let cfg = with_guidance(shipped_controller("unicycle_dnmpc.json"));
     let g = Guide::new(&cfg.guidance, &s).unwrap();
     // nothing reconstructed yet: the agent keeps its goal
     assert!(g.target(&first_view(&s, 0)).is_none());
@@ -131,8 +126,8 @@ fn the_target_lies_on_the_shortest_path_around_the_grown_obstacle() {
 #[test]
 fn unicycles_that_stall_in_front_of_an_obstacle_reach_their_goals_with_guidance() {
     let s = one_blocked();
-    let off = ControllerConfig::from_value(&shipped("unicycle_dnmpc.json")).unwrap();
-    let on = with_guidance(shipped("unicycle_dnmpc.json"));
+    let off = ControllerConfig::from_value(&shipped_controller("unicycle_dnmpc.json")).unwrap();
+    let on = with_guidance(shipped_controller("unicycle_dnmpc.json"));
     let log_off = run(&s, &off, Plant::World, None, None).unwrap();
     let log_on = run(&s, &on, Plant::World, None, None).unwrap();
     let (m_off, m_on) = (log_off.episode_metrics.unwrap(), log_on.episode_metrics.unwrap());

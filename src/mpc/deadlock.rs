@@ -9,6 +9,7 @@
 use std::collections::VecDeque;
 
 use super::config::DeadlockResolution;
+use super::goal_frame::GoalFrame;
 use crate::config::Scenario;
 use crate::world::LocalView;
 
@@ -33,10 +34,7 @@ pub struct DeadlockResolver {
     yield_parked: bool,
     /// The scenario's goal position tolerance [m].
     tolerance: f64,
-    position_indices: &'static [usize],
-    /// The heading's index in the state of planar models (unicycle), which can move
-    /// along it only: the detour goal's heading points along the detour.
-    heading_index: Option<usize>,
+    frame: GoalFrame,
     /// Per agent: (time, position) of the control steps within the window.
     history: Vec<VecDeque<(f64, [f64; 3])>>,
     /// Per agent: the detour's end time, position goal and heading, while one is active.
@@ -63,15 +61,7 @@ impl DeadlockResolver {
             hold,
             yield_parked,
             tolerance: scenario.episode.goal_position_tolerance,
-            position_indices: scenario.agents[0].dynamics.as_dyn().position_indices(),
-            heading_index: {
-                let m = scenario.agents[0].dynamics.as_dyn();
-                if m.planar() {
-                    m.wrapped_angle_indices().first().copied()
-                } else {
-                    None
-                }
-            },
+            frame: GoalFrame::new(scenario),
             history: vec![VecDeque::new(); n],
             detour: vec![None; n],
             stalled: vec![false; n],
@@ -92,19 +82,11 @@ impl DeadlockResolver {
         self.detour[i].is_some()
     }
 
-    fn position(&self, z: &[f64]) -> [f64; 3] {
-        let mut p = [0.0; 3];
-        for (k, &j) in self.position_indices.iter().enumerate() {
-            p[k] = z[j];
-        }
-        p
-    }
-
     /// Agent `view.agent`'s view with its goal replaced by the detour goal, or `None`
     /// when it keeps its own goal this step. Call once per agent and sampling step.
     pub fn view_for(&mut self, view: &LocalView) -> Option<LocalView> {
         let i = view.agent;
-        let (t, p, g) = (view.time, self.position(&view.state), self.position(&view.goal));
+        let (t, p, g) = (view.time, self.frame.position(&view.state), self.frame.position(&view.goal));
         let to_goal = crate::geometry::sub(g, p);
         let dist = crate::geometry::norm(to_goal);
         if let Some(d) = self.detour[i] {
@@ -153,13 +135,6 @@ impl DeadlockResolver {
             }
         }
         let Detour { target, heading, .. } = self.detour[i]?;
-        let mut out = view.clone();
-        for (k, &j) in self.position_indices.iter().enumerate() {
-            out.goal[j] = target[k];
-        }
-        if let Some(j) = self.heading_index {
-            out.goal[j] = heading;
-        }
-        Some(out)
+        Some(self.frame.with_goal(view, target, heading))
     }
 }

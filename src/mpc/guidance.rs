@@ -13,6 +13,7 @@
 //! from the view alone; nothing is remembered.
 
 use super::config::Guidance;
+use super::goal_frame::GoalFrame;
 use crate::config::Scenario;
 use crate::world::LocalView;
 
@@ -36,9 +37,7 @@ const PLANAR_VERTICES: usize = 8;
 pub struct Guide {
     clearance: f64,
     lookahead: f64,
-    position_indices: &'static [usize],
-    /// The heading's index in the state of planar models (see `deadlock`).
-    heading_index: Option<usize>,
+    frame: GoalFrame,
     /// Unit directions of the vertices around a grown obstacle and the factor on R
     /// that puts the polygon's (polyhedron's) edges outside the ball.
     directions: Vec<[f64; 3]>,
@@ -76,45 +75,23 @@ impl Guide {
             // chords' midpoints lie at R cos(27.4°) at least
             (d, 1.02 / (0.5 * (1.0f64 / 3.0f64.sqrt()).acos()).cos())
         };
-        Some(Guide {
-            clearance,
-            lookahead,
-            position_indices: m.position_indices(),
-            heading_index: if planar { m.wrapped_angle_indices().first().copied() } else { None },
-            directions,
-            scale,
-        })
-    }
-
-    fn position(&self, z: &[f64]) -> [f64; 3] {
-        let mut p = [0.0; 3];
-        for (k, &j) in self.position_indices.iter().enumerate() {
-            p[k] = z[j];
-        }
-        p
+        Some(Guide { clearance, lookahead, frame: GoalFrame::new(scenario), directions, scale })
     }
 
     /// Agent `view.agent`'s view with its goal moved onto the guidance path, or `None`
     /// when the straight line to its goal is clear (or no path exists).
     pub fn view_for(&self, view: &LocalView) -> Option<LocalView> {
         let (target, heading) = self.target(view)?;
-        let mut out = view.clone();
-        for (k, &j) in self.position_indices.iter().enumerate() {
-            out.goal[j] = target[k];
-        }
-        if let Some(j) = self.heading_index {
-            out.goal[j] = heading;
-        }
-        Some(out)
+        Some(self.frame.with_goal(view, target, heading))
     }
 
     /// The farthest point of the shortest path within `lookahead` along it that lies
     /// in clear sight of the agent, and the path's heading there.
     pub fn target(&self, view: &LocalView) -> Option<([f64; 3], f64)> {
         use crate::geometry::{norm, sub};
-        let p = self.position(&view.state);
-        let g = self.position(&view.goal);
-        let planar = self.position_indices.len() < 3;
+        let p = self.frame.position(&view.state);
+        let g = self.frame.position(&view.goal);
+        let planar = self.frame.position_indices.len() < 3;
         let balls: Vec<Ball> = view
             .obstacles
             .iter()

@@ -18,6 +18,7 @@ pub mod deadlock;
 pub mod discretize;
 pub mod fhocp;
 pub mod flow;
+mod goal_frame;
 pub mod guidance;
 pub mod plans;
 pub mod qp;

@@ -7,6 +7,12 @@ use swarmpc::rollout::ideal_local_view;
 use swarmpc::world::LocalView;
 use swarmpc::Scenario;
 
+/// The shipped controller config `configs/controllers/<name>` as JSON.
+pub fn shipped_controller(name: &str) -> Value {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/controllers").join(name);
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
 /// Two rigid-body agents far apart in a big workspace, no obstacles, no disturbance.
 pub fn two_rigid_bodies() -> Value {
     json!({
