@@ -139,3 +139,27 @@ fn unicycles_that_stall_in_front_of_an_obstacle_reach_their_goals_with_guidance(
         assert!(kind.min > 0.0 && kind.hard_violating_substeps == 0, "{m_on}");
     }
 }
+
+#[test]
+fn a_rigid_body_steers_around_a_sphere_on_its_line_in_3d() {
+    let mut v = two_rigid_bodies();
+    v["obstacles"] = json!([{"center": [0, 0, 0], "radius": 0.8}]);
+    let s = scenario(&v);
+    let cfg = with_guidance(shipped_controller("rigid_body_dnmpc.json"));
+    let g = Guide::new(&cfg.guidance, &s).unwrap();
+    let view = view_with_obstacle(&s);
+    let (t, _) = g.target(&view).expect("the line to the goal is blocked");
+    // within the look-ahead, off the blocked axis, on a line from (-5, 0, 0) that passes
+    // outside the sphere grown to R = 0.8 + 0.5 + 0.2 = 1.5 m
+    let e = [t[0] + 5.0, t[1], t[2]];
+    let len = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+    assert!(len <= 1.5 + 1e-9 && (t[1] * t[1] + t[2] * t[2]).sqrt() > 0.1, "{t:?}");
+    let along = (5.0 * e[0] / (len * len)).clamp(0.0, 1.0);
+    let q = [-5.0 + e[0] * along, e[1] * along, e[2] * along];
+    assert!((q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt() > 1.5, "the line to {t:?} cuts the grown ball");
+    // the agent 2 m above the sphere's top sees its goal over it: no guidance
+    let mut over = view.clone();
+    over.state[2] = 2.0;
+    over.goal[2] = 2.0;
+    assert!(g.target(&over).is_none());
+}
