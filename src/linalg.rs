@@ -223,9 +223,60 @@ pub fn chol_solve(l: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
+/// Solve (L Lᵀ) X = B in place for an n × m row-major B, with L from [`cholesky`]: each
+/// column gets the operations of [`chol_solve`] in the same order, so the result is that
+/// of m calls, bit for bit, with the rows read contiguously.
+pub fn chol_solve_rows(l: &[f64], n: usize, b: &mut [f64], m: usize) {
+    if m == 0 {
+        return;
+    }
+    for i in 0..n {
+        let (done, rest) = b.split_at_mut(i * m);
+        let bi = &mut rest[..m];
+        for j in 0..i {
+            let lij = l[i * n + j];
+            for (v, bj) in bi.iter_mut().zip(&done[j * m..(j + 1) * m]) {
+                *v -= lij * bj;
+            }
+        }
+        let d = l[i * n + i];
+        bi.iter_mut().for_each(|v| *v *= d);
+    }
+    for i in (0..n).rev() {
+        let (head, later) = b.split_at_mut((i + 1) * m);
+        let bi = &mut head[i * m..];
+        for j in i + 1..n {
+            let lji = l[j * n + i];
+            for (v, bj) in bi.iter_mut().zip(&later[(j - i - 1) * m..(j - i) * m]) {
+                *v -= lji * bj;
+            }
+        }
+        let d = l[i * n + i];
+        bi.iter_mut().for_each(|v| *v *= d);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_row_solve_equals_column_solves_bit_for_bit() {
+        let mut tmp = Vec::new();
+        let (n, m) = (4, 3);
+        let mut l = vec![5.0, 1.0, 0.3, 0.2, 1.0, 4.0, 0.7, 0.1, 0.3, 0.7, 3.0, 0.4, 0.2, 0.1, 0.4, 2.0];
+        assert!(cholesky_regularised(&mut l, n, &mut tmp));
+        let b: Vec<f64> = (0..n * m).map(|k| (k as f64 * 0.37).sin() * 1e3).collect();
+        let mut rows = b.clone();
+        chol_solve_rows(&l, n, &mut rows, m);
+        for c in 0..m {
+            let mut col: Vec<f64> = (0..n).map(|r| b[r * m + c]).collect();
+            chol_solve(&l, n, &mut col);
+            for r in 0..n {
+                assert_eq!(rows[r * m + c].to_bits(), col[r].to_bits(), "row {r} column {c}");
+            }
+        }
+    }
 
     #[test]
     fn small_spd_inverses_are_inverses() {

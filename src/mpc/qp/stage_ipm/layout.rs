@@ -93,6 +93,8 @@ pub(super) struct Layout {
     pub(super) boff: Vec<usize>,
     pub(super) coff: Vec<usize>,
     pub(super) doff: Vec<usize>,
+    /// First row of D_k in `Data::d_ptr`.
+    pub(super) drow: Vec<usize>,
     /// Stage of each inequality row; the first `n_lin` rows are nonnegative, the cones
     /// follow.
     pub(super) row_stage: Vec<usize>,
@@ -151,6 +153,11 @@ pub(super) struct Data {
     pub(super) c_dyn: Vec<f64>,
     /// D_k = [A_k B_k] (nx_{k+1} × (nx_k + nb_k), row-major), for the Riccati factorization.
     pub(super) d_dyn: Vec<f64>,
+    /// The nonzeros of each row of the D_k (rows of all stages in order, at
+    /// `Layout::drow`): (column, value). A rigid body's D_k has 30 of its 216 entries
+    /// nonzero, and the Riccati products skip the rest.
+    pub(super) d_ptr: Vec<usize>,
+    pub(super) d_nz: Vec<(usize, f64)>,
     /// Inequality rows G (CSR over stage-ordered columns, each row's entries sorted by
     /// column) and h; nonnegative rows first.
     pub(super) g_ptr: Vec<usize>,
@@ -184,6 +191,7 @@ impl Layout {
             &self.boff,
             &self.coff,
             &self.doff,
+            &self.drow,
             &self.row_stage,
             &self.gcols,
             &self.sig_idx,
@@ -235,10 +243,11 @@ impl Data {
             &self.gdense,
             &self.hq0,
         ];
-        let indices = [&self.p_ptr, &self.p_col, &self.g_ptr, &self.g_col, &self.gt_ptr];
+        let indices = [&self.p_ptr, &self.p_col, &self.g_ptr, &self.g_col, &self.gt_ptr, &self.d_ptr];
         values.iter().map(|v| v.capacity()).sum::<usize>()
             + indices.iter().map(|v| v.capacity()).sum::<usize>()
             + self.gt_entry.capacity()
+            + self.d_nz.capacity()
             + self.hq_terms.capacity()
     }
 }
@@ -502,6 +511,18 @@ impl StageIpm {
                 for c in 0..nbk {
                     data.d_dyn[lay.doff[k] + i * ny + nxk + c] = data.b_dyn[lay.boff[k] + i * nbk + c];
                 }
+            }
+        }
+        lay.drow.clear();
+        data.d_ptr.clear();
+        data.d_nz.clear();
+        data.d_ptr.push(0);
+        for k in 0..ns - 1 {
+            lay.drow.push(data.d_ptr.len() - 1);
+            let ny = nx[k] + nb[k];
+            for row in data.d_dyn[lay.doff[k]..][..nx[k + 1] * ny].chunks_exact(ny.max(1)) {
+                data.d_nz.extend(row.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(j, &v)| (j, v)));
+                data.d_ptr.push(data.d_nz.len());
             }
         }
         Ok((t, n_eq))

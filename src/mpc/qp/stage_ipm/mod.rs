@@ -143,8 +143,7 @@ struct Scratch {
     gsig: Vec<f64>,
     pv: Vec<f64>,
     kff: Vec<f64>,
-    /// A column of the Riccati gain; the Hessian's and the factorization's dense blocks.
-    t1: Vec<f64>,
+    /// The Hessian's and the factorization's dense blocks.
     tm: Vec<f64>,
     tm2: Vec<f64>,
     chol_tmp: Vec<f64>,
@@ -158,7 +157,6 @@ impl Scratch {
             + self.gsig.capacity()
             + self.pv.capacity()
             + self.kff.capacity()
-            + self.t1.capacity()
             + self.tm.capacity()
             + self.tm2.capacity()
             + self.chol_tmp.capacity()
@@ -216,7 +214,6 @@ impl StageIpm {
         self.it.size(o, n_eq, m_rows);
         self.nt.size(self.lay.n_lin, m_rows, self.lay.socs.len());
         self.kkt.size(o, n_eq, m_rows);
-        reset(&mut self.work.t1, o);
     }
 
     fn n_eq(&self) -> usize {

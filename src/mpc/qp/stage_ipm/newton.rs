@@ -452,23 +452,20 @@ pub(super) fn add_product(
         }
         *ox += acc;
     }
+    // The dynamics rows over the nonzeros of D_k = [A_k B_k] (column j of D_k is
+    // variable off[k] + j).
     let mut e = 0;
     for k in 0..ns - 1 {
-        let (nxk, nx1, nbk) = (lay.nx[k], lay.nx[k + 1], lay.nb[k]);
-        let a = &data.a_dyn[lay.aoff[k]..];
-        let b = &data.b_dyn[lay.boff[k]..];
+        let nx1 = lay.nx[k + 1];
         let (ok, o1) = (lay.off[k], lay.off[k + 1]);
+        let rows = &data.d_ptr[lay.drow[k]..][..nx1 + 1];
         for i in 0..nx1 {
             let yi = y[e + i];
             let mut acc = x[o1 + i];
             out_x[o1 + i] += yi;
-            for l in 0..nxk {
-                acc -= a[i * nxk + l] * x[ok + l];
-                out_x[ok + l] -= a[i * nxk + l] * yi;
-            }
-            for c in 0..nbk {
-                acc -= b[i * nbk + c] * x[ok + nxk + c];
-                out_x[ok + nxk + c] -= b[i * nbk + c] * yi;
+            for &(j, d) in &data.d_nz[rows[i]..rows[i + 1]] {
+                acc -= d * x[ok + j];
+                out_x[ok + j] -= d * yi;
             }
             out_y[e + i] += acc;
         }

@@ -14,7 +14,7 @@
 use super::cones::MAX_SOC;
 use super::layout::Layout;
 use super::{reset, StageIpm};
-use crate::linalg::{chol_solve, cholesky_regularised, invert_spd};
+use crate::linalg::{chol_solve, chol_solve_rows, cholesky_regularised, invert_spd};
 
 /// Added to the diagonal of every slack block H_σσ and every input block Q_uu before
 /// they are factored (in the units of the Hessian, whose entries here are O(1) to
@@ -125,26 +125,29 @@ impl StageIpm {
             if k + 1 < ns {
                 let nx1 = lay.nx[k + 1];
                 let f = &fac.pk[lay.xoff_p[k + 1]..lay.xoff_p[k + 1] + nx1 * nx1];
-                // D = [A B] (nx1 × ny, row-major, built at load); add Dᵀ F D.
-                let dm = &data.d_dyn[lay.doff[k]..lay.doff[k] + nx1 * ny];
+                // D = [A B] (nx1 × ny, built at load; its nonzeros by row); add Dᵀ F D.
+                // Every product skips the zero entries of F and D: each sum gets the same
+                // nonzero terms in the same order.
+                let rows = &data.d_ptr[lay.drow[k]..][..nx1 + 1];
+                let drow = |l: usize| &data.d_nz[rows[l]..rows[l + 1]];
                 work.tm[..nx1 * ny].iter_mut().for_each(|x| *x = 0.0);
-                for i in 0..nx1 {
-                    for l in 0..nx1 {
-                        let fil = f[i * nx1 + l];
-                        let (tr, dr) = (&mut work.tm[i * ny..(i + 1) * ny], &dm[l * ny..(l + 1) * ny]);
-                        for (t, d) in tr.iter_mut().zip(dr) {
-                            *t += fil * d;
+                for (i, tr) in work.tm[..nx1 * ny].chunks_exact_mut(ny.max(1)).enumerate() {
+                    for (l, &fil) in f[i * nx1..(i + 1) * nx1].iter().enumerate() {
+                        if fil == 0.0 {
+                            continue;
+                        }
+                        for &(j, d) in drow(l) {
+                            tr[j] += fil * d;
                         }
                     }
                 }
+                // Rows of the state part need only their Q_xx columns: the block Q_xu is
+                // never read (K and P_k read Q_ux, Q_uu and Q_xx).
                 for l in 0..nx1 {
                     let tr = &work.tm[l * ny..(l + 1) * ny];
-                    for i in 0..ny {
-                        let di = dm[l * ny + i];
-                        if di == 0.0 {
-                            continue;
-                        }
-                        let qr = &mut work.tm2[i * ny..(i + 1) * ny];
+                    for &(i, di) in drow(l) {
+                        let width = if i < nxk { nxk } else { ny };
+                        let qr = &mut work.tm2[i * ny..i * ny + width];
                         for (q, t) in qr.iter_mut().zip(tr) {
                             *q += di * t;
                         }
@@ -161,27 +164,23 @@ impl StageIpm {
             if !cholesky_regularised(lvv, nbk, &mut work.chol_tmp) {
                 return false;
             }
-            // K = −Quu⁻¹ Qux (nb × nx), column by column.
+            // K = −Quu⁻¹ Qux (nb × nx): the rows of Qux solved in place.
             let kk = &mut fac.kk[lay.koff[k]..][..nbk * nxk];
-            let col = &mut work.t1[..nbk];
-            for j in 0..nxk {
-                for (i, c) in col.iter_mut().enumerate() {
-                    *c = q[(nxk + i) * ny + j];
-                }
-                chol_solve(lvv, nbk, col);
-                for (i, c) in col.iter().enumerate() {
-                    kk[i * nxk + j] = -c;
-                }
+            for (i, krow) in kk.chunks_exact_mut(nxk.max(1)).enumerate() {
+                krow.copy_from_slice(&q[(nxk + i) * ny..(nxk + i) * ny + nxk]);
             }
-            // P_k = Qxx + Quxᵀ K
+            chol_solve_rows(lvv, nbk, kk, nxk);
+            kk.iter_mut().for_each(|x| *x = -*x);
+            // P_k = Qxx + Quxᵀ K, row by row: each entry adds its terms in the order of l,
+            // the rows of K read contiguously.
             let pk = &mut fac.pk[lay.xoff_p[k]..][..nxk * nxk];
-            for i in 0..nxk {
-                for j in 0..nxk {
-                    let mut acc = q[i * ny + j];
-                    for l in 0..nbk {
-                        acc += q[(nxk + l) * ny + i] * kk[l * nxk + j];
+            for (i, prow) in pk.chunks_exact_mut(nxk.max(1)).enumerate() {
+                prow.copy_from_slice(&q[i * ny..i * ny + nxk]);
+                for (l, krow) in kk.chunks_exact(nxk.max(1)).enumerate() {
+                    let a = q[(nxk + l) * ny + i];
+                    for (p, kv) in prow.iter_mut().zip(krow) {
+                        *p += a * kv;
                     }
-                    pk[i * nxk + j] = acc;
                 }
             }
             for i in 0..nxk {
