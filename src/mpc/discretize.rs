@@ -76,21 +76,23 @@ pub fn rk4_step_with_jacobians(
             }
         }
         model.jacobians(&zs[..n], u, &mut a[..n * n], &mut b[..n * m]);
-        // dk/dz = A · d(stage point)/dz ; dk/du = A · d(stage point)/du + B
+        // dk/dz = A · d(stage point)/dz ; dk/du = A · d(stage point)/du + B, row by row
+        // over the nonzeros of A (a rigid body's A is mostly zero): each entry adds its
+        // nonzero terms in the order of l.
         for i in 0..n {
-            for j in 0..n {
-                let mut s = 0.0;
-                for l in 0..n {
-                    s += a[i * n + l] * tmp_z[l * n + j];
+            let (dz_row, du_row) = (&mut dkz[i * n..(i + 1) * n], &mut dku[i * m..(i + 1) * m]);
+            dz_row.iter_mut().for_each(|x| *x = 0.0);
+            du_row.copy_from_slice(&b[i * m..(i + 1) * m]);
+            for (l, &ail) in a[i * n..(i + 1) * n].iter().enumerate() {
+                if ail == 0.0 {
+                    continue;
                 }
-                dkz[i * n + j] = s;
-            }
-            for j in 0..m {
-                let mut s = b[i * m + j];
-                for l in 0..n {
-                    s += a[i * n + l] * tmp_u[l * m + j];
+                for (d, t) in dz_row.iter_mut().zip(&tmp_z[l * n..(l + 1) * n]) {
+                    *d += ail * t;
                 }
-                dku[i * m + j] = s;
+                for (d, t) in du_row.iter_mut().zip(&tmp_u[l * m..(l + 1) * m]) {
+                    *d += ail * t;
+                }
             }
         }
         let w = weight[stage];
