@@ -87,10 +87,8 @@ pub(super) struct Layout {
     /// Original variable index → stage-ordered index.
     pub(super) perm: Vec<usize>,
     /// Offsets of stage k's dense Hessian in `Data::h0` and of its dynamics blocks
-    /// A_k, B_k, c_k, D_k in `Data`.
+    /// c_k, D_k in `Data`.
     pub(super) hoff: Vec<usize>,
-    pub(super) aoff: Vec<usize>,
-    pub(super) boff: Vec<usize>,
     pub(super) coff: Vec<usize>,
     pub(super) doff: Vec<usize>,
     /// First row of D_k in `Data::d_ptr`.
@@ -147,11 +145,9 @@ pub(super) struct Data {
     pub(super) p_col: Vec<usize>,
     pub(super) p_val: Vec<f64>,
     pub(super) q: Vec<f64>,
-    /// Dynamics blocks: A_k (nx_{k+1} × nx_k), B_k (nx_{k+1} × nb_k), c_k.
-    pub(super) a_dyn: Vec<f64>,
-    pub(super) b_dyn: Vec<f64>,
+    /// Dynamics x_{k+1} = D_k (x_k, u_k) + c_k: D_k = [A_k B_k] (nx_{k+1} × (nx_k + nb_k),
+    /// row-major) and c_k.
     pub(super) c_dyn: Vec<f64>,
-    /// D_k = [A_k B_k] (nx_{k+1} × (nx_k + nb_k), row-major), for the Riccati factorization.
     pub(super) d_dyn: Vec<f64>,
     /// The nonzeros of each row of the D_k (rows of all stages in order, at
     /// `Layout::drow`): (column, value). A rigid body's D_k has 30 of its 216 entries
@@ -187,8 +183,6 @@ impl Layout {
             &self.off,
             &self.perm,
             &self.hoff,
-            &self.aoff,
-            &self.boff,
             &self.coff,
             &self.doff,
             &self.drow,
@@ -230,19 +224,8 @@ impl Layout {
 
 impl Data {
     pub(super) fn capacity(&self) -> usize {
-        let values = [
-            &self.h0,
-            &self.p_val,
-            &self.q,
-            &self.a_dyn,
-            &self.b_dyn,
-            &self.c_dyn,
-            &self.d_dyn,
-            &self.g_val,
-            &self.g_h,
-            &self.gdense,
-            &self.hq0,
-        ];
+        let values =
+            [&self.h0, &self.p_val, &self.q, &self.c_dyn, &self.d_dyn, &self.g_val, &self.g_h, &self.gdense, &self.hq0];
         let indices = [&self.p_ptr, &self.p_col, &self.g_ptr, &self.g_col, &self.gt_ptr, &self.d_ptr];
         values.iter().map(|v| v.capacity()).sum::<usize>()
             + indices.iter().map(|v| v.capacity()).sum::<usize>()
@@ -426,20 +409,16 @@ impl StageIpm {
     ) -> Result<(usize, usize), QpRefusal> {
         let (lay, data) = (&mut self.lay, &mut self.data);
         let (ns, nx, nb) = (lay.n_stages, &lay.nx, &lay.nb);
-        lay.aoff.clear();
-        lay.boff.clear();
+        lay.doff.clear();
         lay.coff.clear();
-        let (mut ao, mut bo, mut co) = (0, 0, 0);
+        let (mut dof, mut co) = (0, 0);
         for k in 0..ns - 1 {
-            lay.aoff.push(ao);
-            lay.boff.push(bo);
+            lay.doff.push(dof);
             lay.coff.push(co);
-            ao += nx[k + 1] * nx[k];
-            bo += nx[k + 1] * nb[k];
+            dof += nx[k + 1] * (nx[k] + nb[k]);
             co += nx[k + 1];
         }
-        reset(&mut data.a_dyn, ao);
-        reset(&mut data.b_dyn, bo);
+        reset(&mut data.d_dyn, dof);
         reset(&mut data.c_dyn, co);
         let n_eq: usize = nx[1..].iter().sum();
         let (arow, acol, aval) = a;
@@ -483,34 +462,10 @@ impl StageIpm {
                 if kk == k1 {
                     continue;
                 }
-                if l < nx[k] {
-                    data.a_dyn[lay.aoff[k] + i * nx[k] + l] = -aval[idx];
-                } else {
-                    let v = l - nx[k];
-                    if v >= nb[k] {
-                        return Err(QpRefusal::SlackInDynamics { row: r, var: acol[idx] });
-                    }
-                    data.b_dyn[lay.boff[k] + i * nb[k] + v] = -aval[idx];
+                if l >= nx[k] + nb[k] {
+                    return Err(QpRefusal::SlackInDynamics { row: r, var: acol[idx] });
                 }
-            }
-        }
-        lay.doff.clear();
-        let mut dof = 0;
-        for k in 0..ns - 1 {
-            lay.doff.push(dof);
-            dof += nx[k + 1] * (nx[k] + nb[k]);
-        }
-        reset(&mut data.d_dyn, dof);
-        for k in 0..ns - 1 {
-            let (nxk, nx1, nbk) = (nx[k], nx[k + 1], nb[k]);
-            let ny = nxk + nbk;
-            for i in 0..nx1 {
-                for l in 0..nxk {
-                    data.d_dyn[lay.doff[k] + i * ny + l] = data.a_dyn[lay.aoff[k] + i * nxk + l];
-                }
-                for c in 0..nbk {
-                    data.d_dyn[lay.doff[k] + i * ny + nxk + c] = data.b_dyn[lay.boff[k] + i * nbk + c];
-                }
+                data.d_dyn[lay.doff[k] + i * (nx[k] + nb[k]) + l] = -aval[idx];
             }
         }
         lay.drow.clear();
