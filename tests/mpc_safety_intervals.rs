@@ -60,3 +60,56 @@ fn looking_two_intervals_ahead_keeps_the_order_120_safe() {
         assert_eq!(paper, (true, 0), "k = {k}");
     }
 }
+
+#[test]
+fn prefer_horizon_safe_is_a_boolean_off_by_default() {
+    assert!(!paper_with([2, 0, 1], serde_json::json!({})).solver.prefer_horizon_safe);
+    let on = paper_with([2, 0, 1], serde_json::json!({"prefer_horizon_safe": true}));
+    assert!(on.solver.prefer_horizon_safe);
+    assert!(ControllerConfig::from_value(&on.to_json()).unwrap().solver.prefer_horizon_safe);
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/controllers/paper_dnmpc.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+    for bad in [serde_json::json!(1), serde_json::json!("yes"), serde_json::json!(null)] {
+        v["solver"]["prefer_horizon_safe"] = bad.clone();
+        let err = ControllerConfig::from_value(&v).unwrap_err().to_string();
+        assert!(err.contains("solver.prefer_horizon_safe"), "{bad}: {err}");
+    }
+}
+
+/// The paper scenario under w = 0.0289 sin(2t + π)[1, 1, 1] (the `phase4pi4_w0.5` case of
+/// the `paper_perturbations` suite: half the certified bound in norm): with the two-interval
+/// rule agents 1 and 2 collide, each having applied a plan that was safe over two
+/// intervals and ran into the other later in its horizon; preferring the horizon-safe ũ to
+/// such an iterate, the run has no hard violation. On the unperturbed paper scenario the
+/// option changes nothing.
+#[test]
+fn preferring_the_horizon_safe_candidate_removes_the_phase_pi_collision() {
+    let mut sc = common::paper_scenario(10.0);
+    if let swarmpc::config::Disturbance::Sinusoidal { amplitude, phase, .. } = &mut sc.disturbance {
+        *amplitude = 0.028_886_275_964_552_19;
+        #[allow(
+            clippy::approx_constant,
+            reason = "the suite's phase: π rounded to 11 decimals, as scripts/make_suites.py writes it"
+        )]
+        {
+            *phase = 3.14159265359;
+        }
+    } else {
+        panic!("the paper scenario's disturbance is sinusoidal");
+    }
+    let outcome = |solver: serde_json::Value, sc: &swarmpc::config::Scenario| {
+        let log = run(sc, &paper_with([2, 0, 1], solver), Plant::World, Some(100), None).unwrap();
+        let m = log.episode_metrics.as_ref().unwrap();
+        let hard = |k: Kind| m.totals.get(k).hard_violating_substeps;
+        (hard(Kind::Collision), hard(Kind::Connectivity) + hard(Kind::Obstacle) + hard(Kind::Boundary), log.applied)
+    };
+    let two = outcome(serde_json::json!({}), &sc);
+    assert!(two.0 > 0, "the two-interval rule no longer collides here: {:?}", (two.0, two.1));
+    let horizon = outcome(serde_json::json!({"prefer_horizon_safe": true}), &sc);
+    assert_eq!((horizon.0, horizon.1), (0, 0));
+    let paper = common::paper_scenario(10.0);
+    assert_eq!(
+        outcome(serde_json::json!({}), &paper).2,
+        outcome(serde_json::json!({"prefer_horizon_safe": true}), &paper).2
+    );
+}

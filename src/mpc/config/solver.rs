@@ -162,6 +162,13 @@ pub struct SolverSettings {
     /// violating input is applied (default true; the unicycle has them, the rigid body
     /// none).
     pub escape_inputs: bool,
+    /// `prefer_horizon_safe`: before the judgment over `safety_intervals` k < N, an
+    /// iterate that leaves Z_i anywhere in the horizon gives way to a ũ that stays
+    /// inside it over the whole horizon (default false). ũ of a horizon-safe plan is the
+    /// candidate that recursive feasibility rests on, so this keeps that chain wherever
+    /// it exists, while an iterate that is safe over k intervals only is still applied
+    /// when ũ is not horizon-safe either. No effect when k ≥ N.
+    pub prefer_horizon_safe: bool,
 }
 
 impl Default for SolverSettings {
@@ -189,6 +196,7 @@ impl Default for SolverSettings {
             safety_iterations: 10,
             trust_region_retries: 0,
             escape_inputs: true,
+            prefer_horizon_safe: false,
         }
     }
 }
@@ -216,6 +224,7 @@ const KEYS: &[&str] = &[
     "safety_intervals",
     "trust_region_retries",
     "escape_inputs",
+    "prefer_horizon_safe",
 ];
 
 fn qp_solver_name(s: QpSolver) -> &'static str {
@@ -296,6 +305,7 @@ pub(super) fn parse_solver(w: &mut Reader, top: &Map<String, Value>) -> SolverSe
     solver.trust_region_retries =
         w.count_or(m, "solver", "trust_region_retries", d.trust_region_retries as u64, 0..=MAX_SCP_ITERATIONS) as usize;
     solver.escape_inputs = w.bool_or(m, "solver", "escape_inputs", d.escape_inputs);
+    solver.prefer_horizon_safe = w.bool_or(m, "solver", "prefer_horizon_safe", d.prefer_horizon_safe);
     if solver.tube_penalty > solver.slack_penalty {
         w.err(
             "solver.tube_penalty",
@@ -328,5 +338,5 @@ pub(super) fn solver_to_json(s: &SolverSettings) -> Value {
         "qp_lifted_states": s.qp_lifted_states, "qp_solver": s.qp_solver, "qp_screening": s.qp_screening,
         "feasibility_tolerance": s.feasibility_tolerance, "safety_iterations": s.safety_iterations,
         "safety_intervals": s.safety_intervals, "trust_region_retries": s.trust_region_retries,
-        "escape_inputs": s.escape_inputs})
+        "escape_inputs": s.escape_inputs, "prefer_horizon_safe": s.prefer_horizon_safe})
 }

@@ -58,8 +58,10 @@ pub enum FallbackReason {
     None,
     /// No QP step was accepted (a QP failed first).
     QpFailed,
-    /// The iterate's applied interval violates the untightened Z_i (nonlinear rollout,
-    /// beyond `solver.feasibility_tolerance`).
+    /// The iterate violates the untightened Z_i (nonlinear rollout, beyond
+    /// `solver.feasibility_tolerance`) over the intervals the safe-application rule
+    /// judges: the applied one, the first `solver.safety_intervals`, or with
+    /// `solver.prefer_horizon_safe` the whole horizon.
     UnsafeIterate,
     /// The plan to apply was not finite.
     NotFinite,

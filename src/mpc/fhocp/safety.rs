@@ -18,6 +18,9 @@
 //! that leaves Z_i within its first k intervals gives way to ũ when ũ stays inside Z_i over
 //! them (a plan whose applied interval is safe but whose next intervals collide would
 //! leave the next solve with no safe input); when neither does, the rule above decides.
+//! With `solver.prefer_horizon_safe` (and k < N) the rule looks over the whole horizon
+//! before that: an iterate that leaves Z_i anywhere in it gives way to a ũ that stays
+//! inside it throughout, the candidate whose shift stays admissible at the next sample.
 //!
 //! Each fallback is reported (`fallback`, `fallback_reason`), and the rule also reports
 //! ũ's violations, so that recursive feasibility can be checked run by run.
@@ -179,6 +182,21 @@ impl DnmpcController {
             report.fallback = shifted_kind;
         }
         let k = self.cfg.solver.safety_intervals.min(self.horizon);
+        if self.cfg.solver.prefer_horizon_safe
+            && k > 1
+            && k < self.horizon
+            && report.candidate_horizon_violation <= tol
+            && self.nominal_violation(&self.ws.zbar, self.horizon) > tol
+        {
+            // ũ stays inside Z_i over the whole horizon and the iterate does not
+            if !start_only {
+                report.fallback_reason = FallbackReason::UnsafeIterate;
+            }
+            report.fallback = shifted_kind;
+            std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
+            std::mem::swap(&mut self.ws.zbar, &mut self.ws.zcand);
+            return;
+        }
         if k > 1 {
             // judged over the first k intervals: an iterate whose later intervals leave
             // Z_i gives way to a ũ that stays inside it over them
