@@ -16,12 +16,16 @@ max over every solve of the suite; then each failed case with what the run repor
 it. Each case's line goes to stderr as it finishes. ``--json OUT`` writes every number
 and every case.
 
-    nice -n 10 python bench/robustness.py [--suite NAME ...] [--seeds K] [--json OUT]
-        [--only TEXT] [--patch JSON]
+    nice -n 10 python bench/robustness.py [--suite NAME ...] [--seeds K] [--first-seed S]
+        [--json OUT] [--only TEXT] [--controller NAME] [--patch JSON]
 
 ``--only TEXT`` keeps the entries whose id contains TEXT; ``--patch JSON`` applies a JSON
 merge patch to every case's controller (``'{"deadlock": {"resolution": "off"}}'``
-measures the generated suite without the deadlock resolution).
+measures the generated suite without the deadlock resolution). ``--first-seed S`` runs
+seeds S..S+K-1 instead of 0..K-1 (held-out seeds for a setting chosen on the first ones).
+``--controller NAME`` (a shipped name or a file) replaces every case's controller, keeping
+the case's own patch on it (the flow, delays and drops of the fault cases) and applying
+``--patch`` after (``--suite paper_perturbations --controller paper_guided``).
 
 Defaults: both suites; seeds: 1 for ``paper_perturbations`` (one case per entry), 3 for
 ``generated``. Solve times are wall-clock (machine and load dependent); every other
@@ -52,11 +56,14 @@ from swarmpc.evaluation.suite import load_suite, merge_patch
 SUITES = {"paper_perturbations": 1, "generated": 3}
 
 
-def run_case(entry: Any, seed: int, patch: dict[str, Any] | None = None) -> dict[str, Any]:
-    """One case: its instance, the closed loop, and the numbers the report needs."""
+def run_case(
+    entry: Any, seed: int, patch: dict[str, Any] | None = None, replacement: tuple[Any, str] | None = None
+) -> dict[str, Any]:
+    """One case: its instance, the closed loop, and the numbers the report needs
+    (``replacement``: the controller and label that replace the case's own)."""
     inst = build_instance(entry, seed)
     cfg = inst.config
-    controller = inst.controller
+    controller, label = replacement if replacement is not None else (inst.controller, inst.controller_label)
     if patch:
         controller = merge_patch(json.loads(resolve_controller(controller, cfg)[0]), patch)
     t0 = time.perf_counter()
@@ -81,7 +88,7 @@ def run_case(entry: Any, seed: int, patch: dict[str, Any] | None = None) -> dict
         "model": cfg.model,
         "agents": cfg.n_agents,
         "steps": inst.steps,
-        "controller": inst.controller_label,
+        "controller": label,
         "success": bool(em["all_goals_reached"]),
         "goals_reached": sum(bool(a["goal_reached"]) for a in agents),
         "hard_violating_substeps": hard,
@@ -98,6 +105,16 @@ def run_case(entry: Any, seed: int, patch: dict[str, Any] | None = None) -> dict
         "solve_times_s": [float(r.get("wall_time_s", 0.0)) for r in reports],
         "wall_s": wall,
     }
+
+
+def replaced_controller(suite: Any, entry: Any, name: str) -> tuple[Any, str]:
+    """Controller ``name`` in place of ``entry``'s, with the entry's own patch on it (the
+    flow, delays and drops of the perturbation suite's fault cases live in such patches)."""
+    raw = suite.document["scenarios"][entry.index].get("controller")
+    own = raw.get("patch") if isinstance(raw, dict) else None
+    if not own:
+        return name, name
+    return merge_patch(json.loads(resolve_controller(name)[0]), own), f"{name} (patched)"
 
 
 def unsensed_encounters(cfg: Any, run: Any) -> list[dict[str, Any]]:
@@ -219,23 +236,38 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--suite", action="append", choices=sorted(SUITES), help="a suite (repeatable; default both)")
     ap.add_argument("--seeds", type=int, default=None, help="seeds 0..K-1 per entry (default per suite)")
+    ap.add_argument("--first-seed", type=int, default=0, metavar="S", help="start the seeds at S (default 0)")
     ap.add_argument("--json", metavar="OUT", default=None, help="write every number and case as JSON")
     ap.add_argument("--only", metavar="TEXT", default=None, help="only the entries whose id contains TEXT")
+    ap.add_argument("--controller", metavar="NAME", default=None, help="run every case with this controller")
     ap.add_argument("--patch", metavar="JSON", default=None, help="a JSON merge patch for every controller")
     args = ap.parse_args(argv)
+    if args.first_seed < 0:
+        ap.error(f"--first-seed must be >= 0, got {args.first_seed}")
+    if args.seeds is not None and args.seeds < 1:
+        ap.error(f"--seeds must be >= 1, got {args.seeds}")
     patch = json.loads(args.patch) if args.patch else None
-    out_patch = {"patch": patch} if patch else {}
+    out_patch: dict[str, Any] = {"patch": patch} if patch else {}
+    if args.controller:
+        out_patch["controller"] = args.controller
     out: dict[str, Any] = {"machine": platform.platform(), "python": platform.python_version(), "suites": {}}
     out.update(out_patch)
     for name in args.suite or list(SUITES):
         suite = load_suite(name)
-        seeds = range(args.seeds if args.seeds is not None else SUITES[name])
+        if args.controller:
+            try:
+                resolve_controller(args.controller)
+            except swarmpc.ConfigError as e:
+                ap.error(f"--controller: {e}")
+        count = args.seeds if args.seeds is not None else SUITES[name]
+        seeds = range(args.first_seed, args.first_seed + count)
         cases = []
         for entry in suite.scenarios:
             if args.only and args.only not in entry.id:
                 continue
             for seed in seeds:
-                c = run_case(entry, seed, patch)
+                swap = replaced_controller(suite, entry, args.controller) if args.controller else None
+                c = run_case(entry, seed, patch, swap)
                 cases.append(c)
                 ok = "ok" if c["success"] and not any(c["hard_violating_substeps"].values()) else explain(c)
                 print(f"  [{name}] {entry.id} seed {seed} ({c['wall_s']:.1f} s): {ok}", file=sys.stderr, flush=True)

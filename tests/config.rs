@@ -345,6 +345,7 @@ fn every_shipped_pairing_binds_and_no_shipped_controller_repeats_h() {
         ("paper_dnmpc.json", "paper_unicycle.json"),
         ("paper_dnmpc_authors_code.json", "paper_unicycle.json"),
         ("paper_robust_dnmpc.json", "paper_unicycle.json"),
+        ("paper_guided_dnmpc.json", "paper_unicycle.json"),
         ("rigid3d_dnmpc.json", "rigid3d_swap4.json"),
         ("rigid3d_dnmpc.json", "rigid3d_gravity_ring8.json"),
     ];

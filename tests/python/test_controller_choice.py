@@ -246,3 +246,26 @@ def test_paper_robust_is_the_paper_controller_with_the_sensing_limit_and_the_est
     assert abs(run.applied[:, :, 0]).max() <= limit + 1e-12
     est = [r["disturbance_estimate"] for r in run.reports()]
     assert max(est) > 0.0
+
+
+def test_paper_guided_is_paper_robust_with_guidance_and_the_horizon_rule():
+    cfg = swarmpc.load_config(SCENARIOS / "paper_unicycle.json")
+    robust = json.loads(resolve_controller("paper_robust", cfg)[0])
+    guided = json.loads(resolve_controller("paper_guided", cfg)[0])
+    # resolve_controller gives the files as written: an absent key is its code default
+    assert guided["guidance"] == {"mode": "visibility"} and "guidance" not in robust
+    assert guided["solver"]["prefer_horizon_safe"] is True and "prefer_horizon_safe" not in robust["solver"]
+
+    def rest(c: dict) -> dict:
+        out = {k: v for k, v in c.items() if k not in {"name", "description", "guidance"}}
+        out["solver"] = {k: v for k, v in c["solver"].items() if k != "prefer_horizon_safe"}
+        return out
+
+    assert rest(guided) == rest(robust)
+    run = swarmpc.run_dnmpc(cfg, "paper_guided", steps=100, seed=0)
+    em = run.episode_metrics
+    assert em["all_goals_reached"]
+    for kind in ("collision", "connectivity", "obstacle", "boundary"):
+        assert em["totals"][kind]["tight_violating_substeps"] == 0, (kind, em["totals"][kind])
+    # the guidance steers around the obstacles on the agents' lines to their goals
+    assert sum(int(x) for d in run.diagnostics for x in d.get("guided", [])) > 0

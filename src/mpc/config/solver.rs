@@ -167,7 +167,7 @@ pub struct SolverSettings {
     /// inside it over the whole horizon (default false). ũ of a horizon-safe plan is the
     /// candidate that recursive feasibility rests on, so this keeps that chain wherever
     /// it exists, while an iterate that is safe over k intervals only is still applied
-    /// when ũ is not horizon-safe either. No effect when k ≥ N.
+    /// when ũ is not horizon-safe either. No effect when k ≥ N. On in `paper_guided`.
     pub prefer_horizon_safe: bool,
 }
 
