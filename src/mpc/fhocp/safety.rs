@@ -160,6 +160,17 @@ impl DnmpcController {
         self.rollout_candidate(&view.state);
     }
 
+    /// ũ in place of the iterate: `ucand`/`zcand` still hold it and its rollout
+    /// (`shifted_candidate`), reported as the fallback `shifted_kind`.
+    fn apply_candidate(&mut self, start_only: bool, shifted_kind: Fallback, report: &mut SolveReport) {
+        if !start_only {
+            report.fallback_reason = FallbackReason::UnsafeIterate;
+        }
+        report.fallback = shifted_kind;
+        std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
+        std::mem::swap(&mut self.ws.zbar, &mut self.ws.zcand);
+    }
+
     /// Apply the rule to the SCP's result in `ubar`/`zbar` (`start_only`: a QP failed
     /// before any step was accepted, so `ubar` is the SCP's start point, reported as the
     /// fallback `shifted_kind` when it is applied). On return `ubar`/`zbar` hold what is
@@ -189,12 +200,7 @@ impl DnmpcController {
             && self.nominal_violation(&self.ws.zbar, self.horizon) > tol
         {
             // ũ stays inside Z_i over the whole horizon and the iterate does not
-            if !start_only {
-                report.fallback_reason = FallbackReason::UnsafeIterate;
-            }
-            report.fallback = shifted_kind;
-            std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
-            std::mem::swap(&mut self.ws.zbar, &mut self.ws.zcand);
+            self.apply_candidate(start_only, shifted_kind, report);
             return;
         }
         if k > 1 {
@@ -206,13 +212,7 @@ impl DnmpcController {
             }
             let v_cand_k = self.nominal_violation(&self.ws.zcand, k);
             if v_cand_k <= tol {
-                if !start_only {
-                    report.fallback_reason = FallbackReason::UnsafeIterate;
-                }
-                // ucand/zcand still hold ũ and its rollout from above
-                report.fallback = shifted_kind;
-                std::mem::swap(&mut self.ws.ubar, &mut self.ws.ucand);
-                std::mem::swap(&mut self.ws.zbar, &mut self.ws.zcand);
+                self.apply_candidate(start_only, shifted_kind, report);
                 return;
             }
         }
