@@ -78,10 +78,10 @@ fn prefer_horizon_safe_is_a_boolean_off_by_default() {
 
 /// The paper scenario under w = 0.0289 sin(2t + π)[1, 1, 1] (the `phase4pi4_w0.5` case of
 /// the `paper_perturbations` suite: half the certified bound in norm): with the two-interval
-/// rule agents 1 and 2 collide, each having applied a plan that was safe over two
-/// intervals and ran into the other later in its horizon; preferring the horizon-safe ũ to
-/// such an iterate, the run has no hard violation. On the unperturbed paper scenario the
-/// option changes nothing.
+/// rule agents 1 and 2 collide (−0.011 m, a pair that was beyond sensing range 0.2 s
+/// before); preferring the horizon-safe ũ to an iterate that leaves Z_i later in its
+/// horizon, the run has no hard violation. On the unperturbed paper scenario the option
+/// changes nothing.
 #[test]
 fn preferring_the_horizon_safe_candidate_removes_the_phase_pi_collision() {
     let mut sc = common::paper_scenario(10.0);
