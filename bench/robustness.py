@@ -11,7 +11,9 @@ substeps per kind (summed, and the cases with any), the cases whose colliding pa
 beyond sensing range at one of the three samples before the collision, deadlocks (episodes whose every
 off-goal agent is stalled at the end) and stalled agents, fallbacks and unconverged
 solves (per-agent solver reports whose fallback is not ``none`` / whose status is not
-``converged``), deadlock-resolution detours and guidance steps, and the per-agent solve time median / p90 /
+``converged``), deadlock-resolution detours and guidance steps, the inputs the shield moved
+(controllers with ``shield`` on: per status, and those left outside the one-step rows),
+and the per-agent solve time median / p90 /
 max over every solve of the suite; then each failed case with what the run reports about
 it. Each case's line goes to stderr as it finishes. ``--json OUT`` writes every number
 and every case.
@@ -73,7 +75,13 @@ def run_case(
     reports = [r for d in run.diagnostics for r in d.get("reports", [])]
     statuses: dict[str, int] = {}
     fallbacks: dict[str, int] = {}
+    shield: dict[str, int] = {}
+    shield_unsafe = 0
     for r in reports:
+        if r.get("shield"):
+            st = str(r["shield"]["status"])
+            shield[st] = shield.get(st, 0) + 1
+            shield_unsafe += not r["shield"]["safe"]
         statuses[str(r.get("status"))] = statuses.get(str(r.get("status")), 0) + 1
         fb = str(r.get("fallback", "none"))
         if fb != "none":
@@ -97,6 +105,8 @@ def run_case(
         "stalled_agents": int(em["stalled_agents"]),
         "stall_time": float(sum(a["stall_time"] for a in agents)),
         "fallbacks": fallbacks,
+        "shield": shield,
+        "shield_unsafe_inputs": shield_unsafe,
         "unconverged_solves": sum(v for k, v in statuses.items() if k != "converged"),
         "solver_status": statuses,
         "detour_steps": sum(int(x) for d in run.diagnostics for x in d.get("detour", [])),
@@ -148,9 +158,12 @@ def summarise(cases: list[dict[str, Any]]) -> dict[str, Any]:
     times = np.asarray([t for c in cases for t in c["solve_times_s"]])
     fallbacks: dict[str, int] = {}
     statuses: dict[str, int] = {}
+    shield: dict[str, int] = {}
     for c in cases:
         for k, v in c["fallbacks"].items():
             fallbacks[k] = fallbacks.get(k, 0) + v
+        for k, v in c.get("shield", {}).items():
+            shield[k] = shield.get(k, 0) + v
         for k, v in c["solver_status"].items():
             statuses[k] = statuses.get(k, 0) + v
     return {
@@ -165,6 +178,8 @@ def summarise(cases: list[dict[str, Any]]) -> dict[str, Any]:
         "stalled_agents": sum(c["stalled_agents"] for c in cases),
         "fallbacks": fallbacks,
         "fallback_solves": sum(fallbacks.values()),
+        "shield": shield,
+        "shield_unsafe_inputs": sum(c.get("shield_unsafe_inputs", 0) for c in cases),
         "unconverged_solves": sum(c["unconverged_solves"] for c in cases),
         "solver_status": statuses,
         "solves": int(times.size),
@@ -193,6 +208,9 @@ def explain(c: dict[str, Any]) -> str:
         parts.append(f"{'deadlock' if c['deadlock'] else 'stalled'}: {c['stalled_agents']} agents")
     if c["fallbacks"]:
         parts.append("fallbacks " + ", ".join(f"{k} {v}" for k, v in c["fallbacks"].items()))
+    moved = {k: v for k, v in c.get("shield", {}).items() if k not in ("nominal", "projected")}
+    if moved:
+        parts.append("shield " + ", ".join(f"{k} {v}" for k, v in sorted(moved.items())))
     if c["unconverged_solves"]:
         parts.append(f"unconverged {c['unconverged_solves']}")
     errs = c["final_error_norms"]
@@ -219,6 +237,16 @@ def report(name: str, s: dict[str, Any], cases: list[dict[str, Any]]) -> list[st
         f"  unconverged solves     {s['unconverged_solves']} of {s['solves']} "
         f"({', '.join(f'{k} {v}' for k, v in sorted(s['solver_status'].items()))})",
         f"  detour steps           {s['detour_steps']}",
+        *(
+            [
+                f"  shield                 {sum(v for k, v in s['shield'].items() if k != 'nominal')} of "
+                f"{sum(s['shield'].values())} inputs moved "
+                f"({', '.join(f'{k} {v}' for k, v in sorted(s['shield'].items()))}), "
+                f"{s['shield_unsafe_inputs']} left outside the one-step rows"
+            ]
+            if s["shield"]
+            else []
+        ),
         f"  guided steps           {s['guided_steps']}",
     ]
     if t["median"] is not None:

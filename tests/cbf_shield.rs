@@ -14,7 +14,8 @@
 //! Promises: (1) an output the filter reports `safe` for every agent is safe; (2) for
 //! unicycles, whose v = 0 is safe in every safe state, the output is always safe;
 //! (3) for a rigid body alone among obstacles, whenever any of many sampled inputs is
-//! safe, so is the filter's output.
+//! safe, so is the filter's output; (4) without the soft barriers (the DNMPC's `shield`)
+//! promises (1) and (2) hold and an input reported `nominal` passes unchanged.
 
 mod common;
 
@@ -262,7 +263,21 @@ fn predicted_margin(s: &Scenario, states: &States, u: &[f64], obstacles: &Obstac
 /// Random states and inputs; returns (trials, agent fallbacks). `always_safe`: assert that
 /// every output is safe and no agent falls back.
 fn check_joint(s: &Scenario, rigid: bool, always_safe: bool, trials: usize, seed: u64) -> (usize, usize) {
-    let f = CbfFilter::new(s, CbfOptions::default());
+    check_joint_with(s, rigid, always_safe, trials, seed, CbfOptions::default())
+}
+
+/// [`check_joint`] with `options`; without soft barriers also: an input reported
+/// `nominal` is the nominal one, bit for bit.
+fn check_joint_with(
+    s: &Scenario,
+    rigid: bool,
+    always_safe: bool,
+    trials: usize,
+    seed: u64,
+    options: CbfOptions,
+) -> (usize, usize) {
+    let soft = options.soft_barriers;
+    let f = CbfFilter::new(s, options);
     let mut rng = Rng::new(seed);
     let (mut done, mut fallbacks, mut safe_trials) = (0, 0, 0);
     while done < trials {
@@ -281,6 +296,21 @@ fn check_joint(s: &Scenario, rigid: bool, always_safe: bool, trials: usize, seed
             let m = u.len() / s.n_agents();
             let norm = u[i * m..(i + 1) * m].iter().map(|x| x * x).sum::<f64>().sqrt();
             assert!(norm <= s.agents[i].input_bound * (1.0 + 1e-12), "input bound of agent {i}");
+        }
+        if !soft {
+            let m = u.len() / s.n_agents();
+            for (i, r) in reports.iter().enumerate() {
+                let (a, b) = (&u[i * m..(i + 1) * m], &u_nom[i * m..(i + 1) * m]);
+                // (a nominal input beyond ū is first scaled onto the input ball)
+                if b.iter().map(|x| x * x).sum::<f64>().sqrt() <= s.agents[i].input_bound {
+                    let kept = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+                    if r.status == FilterStatus::Nominal {
+                        assert!(kept && r.correction == 0.0, "trial {done}, agent {i}: {r:?}");
+                    } else if !kept {
+                        assert!(r.correction > 0.0, "trial {done}, agent {i}: {r:?}");
+                    }
+                }
+            }
         }
         safe_trials += usize::from(all_safe);
         if all_safe {
@@ -316,6 +346,60 @@ fn unicycle_outputs_are_always_one_step_safe() {
 fn unicycle_outputs_reported_safe_are_safe_with_a_one_sided_link() {
     let (n, fallbacks) = check_joint(&base(false, 0.0, true), false, false, 800, 4);
     assert!(fallbacks > 0 && fallbacks < n, "{fallbacks} fallbacks in {n} trials");
+}
+
+/// Without the soft barriers (the DNMPC's `shield`): the same promises, and a nominal
+/// input that meets every one-step row passes unchanged.
+#[test]
+fn without_soft_barriers_safe_inputs_pass_unchanged_and_outputs_stay_safe() {
+    let veto = CbfOptions { soft_barriers: false, ..CbfOptions::default() };
+    let (n, _) = check_joint_with(&base(false, 0.0, false), false, true, 1500, 11, veto.clone());
+    assert_eq!(n, 1500);
+    let (n, fallbacks) = check_joint_with(&base(false, 0.0, true), false, false, 800, 14, veto.clone());
+    assert!(fallbacks < n, "{fallbacks} fallbacks in {n} trials");
+    let (n, fallbacks) = check_joint_with(&base(true, 0.0, true), true, false, 600, 12, veto.clone());
+    assert!(fallbacks < n, "{fallbacks} fallbacks in {n} trials of 4 agents");
+    check_joint_with(&base(true, 9.81, false), true, false, 400, 13, veto);
+}
+
+/// A unicycle skimming an obstacle under a disturbance that pushes it in: standing still
+/// is not safe (the disturbance's reach over one period exceeds the gap), and neither is
+/// any speed along its tangent heading at ω = 0; another heading rate is (`turned`), and
+/// the output keeps the limit against the worst disturbance.
+#[test]
+fn a_unicycle_that_cannot_stop_safely_turns_away() {
+    let v = json!({"workspace": {"center": [0, 0, 0], "radius": 10.0},
+        "obstacles": [{"center": [0.0, 0.0, 0.0], "radius": 1.0}],
+        "agents": [{"name": "a", "radius": 0.4, "sensing_range": 2.0, "detection_range": 3.0,
+            "dynamics": {"model": "unicycle"}, "input_bound": 4.0,
+            "initial": [0.0, -1.5, 0.0], "goal": [3.0, -1.5, 0.0]},
+            {"name": "b", "radius": 0.4, "sensing_range": 2.0, "detection_range": 3.0,
+            "dynamics": {"model": "unicycle"}, "input_bound": 4.0,
+            "initial": [1.5, -2.2, 0.0], "goal": [4.5, -2.2, 0.0]}],
+        "disturbance": {"model": "sinusoidal", "amplitude": 0.1, "frequency": 2.0, "phase": 0.0,
+            "direction": [1.0, 1.0, 1.0]},
+        "timing": {"control_period": 0.1, "substeps": 10}});
+    let s = common::scenario(&v);
+    // 5 mm from the obstacle, heading along its tangent; its neighbour 1.7 m away
+    let states = States { z: vec![vec![0.0, -1.405, 0.0], vec![1.5, -2.2, 0.0]], rigid: false };
+    let obstacles = vec![([0.0, 0.0, 0.0], 1.0)];
+    let vs = views(&s, &states, &obstacles);
+    let f = CbfFilter::new(&s, CbfOptions { soft_barriers: false, ..CbfOptions::default() });
+    let w_bar = s.disturbance_of(0).bound();
+    assert!(w_bar * 0.1 > 0.005, "the disturbance's reach over h exceeds the 5 mm gap");
+    let (u, r) = f.filter_agent(&vs[0], &[0.0, 0.0]);
+    assert_eq!(r.status, FilterStatus::Turned, "{r:?}");
+    assert!(r.safe && r.one_step_margin >= 0.0, "{r:?}");
+    assert!(u[1] != 0.0 && (u[0] * u[0] + u[1] * u[1]).sqrt() <= 4.0 * (1.0 + 1e-12), "{u:?}");
+    // the planar clearance after the period, the disturbance's whole reach taken against it
+    let mut z = [0.0, -1.405, 0.0];
+    let dt = 0.01;
+    for _ in 0..10 {
+        let mid = z[2] + 0.5 * u[1] * dt;
+        z = [z[0] + dt * u[0] * mid.cos(), z[1] + dt * u[0] * mid.sin(), z[2] + u[1] * dt];
+    }
+    let clearance = (z[0] * z[0] + z[1] * z[1]).sqrt() - 1.4;
+    assert!(clearance > w_bar * 0.1, "clearance {clearance}");
 }
 
 #[test]

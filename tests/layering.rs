@@ -15,7 +15,9 @@ const LAYERS: &[&[&str]] = &[
     &["config"],
     &["safety"],
     &["world"],
-    &["mpc", "cbf"],
+    // the one-step safety filter, which the DNMPC's `shield` applies to its inputs
+    &["cbf"],
+    &["mpc"],
     &["rollout", "task"],
     &["python"],
 ];

@@ -315,8 +315,8 @@ class CbfFilter:
         """The options as read, every default filled in."""
     def filter(self, world: World, u_nom: npt.ArrayLike) -> tuple[_F64, list[dict[str, Any]]]:
         """Filter the nominal inputs (n_agents, n_input) on each agent's local view of
-        `world`: (inputs, one report per agent: status "qp" | "projected" | "relaxed" |
-        "brake" | "stop", fallback, safe, one_step_margin, qp_status, qp_iterations,
+        `world`: (inputs, one report per agent: status "qp" | "nominal" (soft_barriers
+        off: kept as it is) | "projected" | "turned" | "relaxed" | "brake" | "stop", fallback, safe, one_step_margin, qp_status, qp_iterations,
         qp_solves, soft_rows, hard_rows, max_slack, correction, solve_time_s)."""
     def one_step_margins(self, world: World, u: npt.ArrayLike) -> list[float]:
         """Each agent's smallest slack of its one-step rows (no margin) for the inputs `u`:

@@ -27,6 +27,11 @@
 //! (`relaxed`), then a braking law takes over (`brake`). Unicycle: the QP holds the soft
 //! rows; with its ω fixed the one-step rows are convex in v, and v is moved towards the
 //! feasible interval (`projected`); v = 0 is in it whenever the state is safe and w̄ = 0.
+//! Where no speed is safe at the QP's ω (a disturbance pushing the agent towards a limit
+//! it can only leave by turning), the safe (v, ω) closest to the QP's input over a grid of
+//! heading rates is taken (`turned`), then the same without the connectivity rows
+//! (`relaxed`), else the least-violating speed (`stop`). With `soft_barriers` off there
+//! is no QP: the nominal input is kept wherever it meets every one-step row.
 //! Every output is checked against the one-step rows with no margin; the report says
 //! whether it holds (`safe`). Deterministic: no time budget, no randomness.
 
@@ -50,14 +55,22 @@ use crate::world::LocalView;
 pub enum FilterStatus {
     /// The QP's solution, which satisfies every one-step row.
     Qp,
+    /// `soft_barriers` off: the nominal input, which satisfies every one-step row, as it
+    /// is (no QP).
+    Nominal,
     /// Unicycle: the QP's v moved into the feasible interval at the QP's ω.
     Projected,
-    /// Rigid body: the QP with every hard row was infeasible; the hard connectivity rows
-    /// (the lowest priority) were dropped.
+    /// No input met every hard row (rigid body: the QP was infeasible; unicycle: no speed
+    /// at any heading rate tried); the hard connectivity rows (the lowest priority) were
+    /// dropped.
     Relaxed,
     /// Rigid body: no QP was feasible; the braking law (stop within one period).
     Brake,
-    /// Unicycle: no v is safe at the QP's ω; the least-violating v.
+    /// Unicycle: no v is safe at the QP's ω, but one is at another heading rate of a
+    /// grid over [−ū, ū]: the safe (v, ω) of that grid closest to the nominal input.
+    Turned,
+    /// Unicycle: no v is safe at the QP's ω nor at any rate of that grid; the
+    /// least-violating v at the QP's ω.
     Stop,
 }
 
@@ -65,9 +78,11 @@ impl FilterStatus {
     pub fn name(self) -> &'static str {
         match self {
             FilterStatus::Qp => "qp",
+            FilterStatus::Nominal => "nominal",
             FilterStatus::Projected => "projected",
             FilterStatus::Relaxed => "relaxed",
             FilterStatus::Brake => "brake",
+            FilterStatus::Turned => "turned",
             FilterStatus::Stop => "stop",
         }
     }

@@ -53,17 +53,19 @@ impl RigidRow {
 }
 
 /// One unicycle row in v at a fixed ω: `Half`: g v − e |v| + s ≥ 0; `Ball`:
-/// ‖w + v G‖ + e |v| ≤ r (planar vectors).
+/// ‖w + v G‖ + e |v| ≤ r; `Outside`: ‖w + v G‖ − e |v| ≥ r (planar vectors). `Outside`,
+/// the exact obstacle limit, is not convex in v; the others are.
 #[derive(Clone, Debug)]
 pub enum SpeedRow {
     Half { kind: Kind, g: f64, e: f64, s: f64 },
     Ball { kind: Kind, w: [f64; 2], gk: [f64; 2], e: f64, r: f64 },
+    Outside { kind: Kind, w: [f64; 2], gk: [f64; 2], e: f64, r: f64 },
 }
 
 impl SpeedRow {
     pub fn kind(&self) -> Kind {
         match self {
-            SpeedRow::Half { kind, .. } | SpeedRow::Ball { kind, .. } => *kind,
+            SpeedRow::Half { kind, .. } | SpeedRow::Ball { kind, .. } | SpeedRow::Outside { kind, .. } => *kind,
         }
     }
     pub fn violation(&self, v: f64) -> f64 {
@@ -72,6 +74,10 @@ impl SpeedRow {
             SpeedRow::Ball { w, gk, e, r, .. } => {
                 let x = [w[0] + v * gk[0], w[1] + v * gk[1]];
                 (x[0] * x[0] + x[1] * x[1]).sqrt() + e * v.abs() - r
+            }
+            SpeedRow::Outside { w, gk, e, r, .. } => {
+                let x = [w[0] + v * gk[0], w[1] + v * gk[1]];
+                r + e * v.abs() - (x[0] * x[0] + x[1] * x[1]).sqrt()
             }
         }
     }
@@ -174,15 +180,30 @@ pub fn unicycle_displacements(f: &CbfFilter, theta: f64, omega: f64) -> Vec<[f64
         .collect()
 }
 
+/// Which rows [`unicycle_rows`] writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UnicycleRows {
+    /// The connectivity rows (false: the relaxation leaves them out).
+    pub connectivity: bool,
+    /// Obstacles as the exact limit `Outside` (not convex in v) instead of the tangent
+    /// half-space at the current direction (convex, an inner approximation).
+    pub exact_obstacles: bool,
+}
+
+impl UnicycleRows {
+    /// Every row, obstacles by their tangent half-spaces: the convex rows.
+    pub const CONVEX: UnicycleRows = UnicycleRows { connectivity: true, exact_obstacles: false };
+}
+
 /// The unicycle's rows in v at the heading rate `omega`, at `margin` beyond the limits.
-pub fn unicycle_rows(f: &CbfFilter, view: &LocalView, omega: f64, margin: f64) -> Vec<SpeedRow> {
+pub fn unicycle_rows(f: &CbfFilter, view: &LocalView, omega: f64, margin: f64, which: UnicycleRows) -> Vec<SpeedRow> {
     let i = view.agent;
     let me = &f.agents[i];
     let z = &view.state;
     let p = [z[0], z[1], 0.0];
     let gks = unicycle_displacements(f, z[2], omega);
     let collisions: Vec<Pair> = f.pairs(view, Kind::Collision);
-    let links: Vec<Pair> = f.pairs(view, Kind::Connectivity);
+    let links: Vec<Pair> = if which.connectivity { f.pairs(view, Kind::Connectivity) } else { Vec::new() };
     let mut rows = Vec::new();
     for (k, gk) in gks.iter().enumerate() {
         let t = (k + 1) as f64 * f.period / f.substeps as f64;
@@ -190,9 +211,15 @@ pub fn unicycle_rows(f: &CbfFilter, view: &LocalView, omega: f64, margin: f64) -
         let e = me.w_bar * 0.5 * t * t;
         let g3 = [gk[0], gk[1], 0.0];
         for o in &view.obstacles {
-            let (n, d) = direction(sub(p, [o.center[0], o.center[1], 0.0]));
-            let s = d - (me.radius + o.radius) - margin - wr;
-            rows.push(SpeedRow::Half { kind: Kind::Obstacle, g: dot(n, g3), e, s });
+            let rel = sub(p, [o.center[0], o.center[1], 0.0]);
+            if which.exact_obstacles {
+                let r = me.radius + o.radius + margin + wr;
+                rows.push(SpeedRow::Outside { kind: Kind::Obstacle, w: [rel[0], rel[1]], gk: *gk, e, r });
+            } else {
+                let (n, d) = direction(rel);
+                let s = d - (me.radius + o.radius) - margin - wr;
+                rows.push(SpeedRow::Half { kind: Kind::Obstacle, g: dot(n, g3), e, s });
+            }
         }
         for pair in &collisions {
             let sa = &view.sensed[pair.sensed];
@@ -226,11 +253,12 @@ pub fn unicycle_rows(f: &CbfFilter, view: &LocalView, omega: f64, margin: f64) -
 }
 
 /// The smallest slack of agent i's one-step rows (no margin) at input `u`: ≥ 0 when
-/// every row holds (+∞ without rows).
+/// every row holds (+∞ without rows). Obstacles count by their exact limit.
 pub fn one_step_margin(f: &CbfFilter, view: &LocalView, u: &[f64]) -> f64 {
     if f.rigid {
         rigid_rows(f, view, 0.0, true).iter().map(|r| -r.violation(u)).fold(f64::INFINITY, f64::min)
     } else {
-        unicycle_rows(f, view, u[1], 0.0).iter().map(|r| -r.violation(u[0])).fold(f64::INFINITY, f64::min)
+        let which = UnicycleRows { connectivity: true, exact_obstacles: true };
+        unicycle_rows(f, view, u[1], 0.0, which).iter().map(|r| -r.violation(u[0])).fold(f64::INFINITY, f64::min)
     }
 }

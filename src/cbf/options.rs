@@ -59,6 +59,10 @@ pub struct CbfOptions {
     pub qp_tolerance: f64,
     /// Clarabel's iteration limit; in 1..=1000, default 100.
     pub qp_max_iterations: u32,
+    /// Use the soft (continuous-time) barriers; default true. Off, the filter keeps a
+    /// nominal input that satisfies every exact one-step row unchanged and only moves one
+    /// that does not (the shield of a planner that already keeps clear of the limits).
+    pub soft_barriers: bool,
 }
 
 impl Default for CbfOptions {
@@ -74,6 +78,7 @@ impl Default for CbfOptions {
             slack_weights: SlackWeights { collision: 1e4, obstacle: 1e4, boundary: 1e4, connectivity: 1e2 },
             qp_tolerance: 1e-9,
             qp_max_iterations: 100,
+            soft_barriers: true,
         }
     }
 }
@@ -89,6 +94,7 @@ const KEYS: &[&str] = &[
     "slack_weights",
     "qp_tolerance",
     "qp_max_iterations",
+    "soft_barriers",
 ];
 const WEIGHT_KEYS: &[&str] = &["collision", "obstacle", "boundary", "connectivity"];
 
@@ -155,6 +161,7 @@ impl CbfOptions {
         }
         let qp_tolerance = ranged(&mut r, m, "", "qp_tolerance", d.qp_tolerance, (1e-12, 1e-4), false);
         let qp_max_iterations = r.count_or(m, "", "qp_max_iterations", d.qp_max_iterations as u64, 1..=1000) as u32;
+        let soft_barriers = r.bool_or(m, "", "soft_barriers", d.soft_barriers);
         if !r.issues.is_empty() {
             return Err(ConfigError::Invalid(r.issues));
         }
@@ -169,6 +176,7 @@ impl CbfOptions {
             slack_weights,
             qp_tolerance,
             qp_max_iterations,
+            soft_barriers,
         })
     }
 
@@ -182,6 +190,7 @@ impl CbfOptions {
             "slack_weights": {"collision": w.collision, "obstacle": w.obstacle, "boundary": w.boundary,
                 "connectivity": w.connectivity},
             "qp_tolerance": self.qp_tolerance, "qp_max_iterations": self.qp_max_iterations,
+            "soft_barriers": self.soft_barriers,
         })
     }
 }

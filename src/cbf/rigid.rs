@@ -120,6 +120,10 @@ fn solve(
     (out.x.map(|x| x[..M].to_vec()), max_slack, out.status, out.iterations)
 }
 
+fn norm_of(u: &[f64]) -> f64 {
+    u.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
 /// Stop within one period where the input bound allows: f = m (−v / h − g), τ = 0.
 fn brake(f: &CbfFilter, view: &LocalView) -> Vec<f64> {
     let me = &f.agents[view.agent];
@@ -134,7 +138,7 @@ fn brake(f: &CbfFilter, view: &LocalView) -> Vec<f64> {
 
 pub(super) fn filter(f: &CbfFilter, view: &LocalView, u_nom: &[f64]) -> (Vec<f64>, AgentReport) {
     let bound = f.agents[view.agent].input_bound;
-    let soft = soft_rows(f, view);
+    let soft = if f.options.soft_barriers { soft_rows(f, view) } else { Vec::new() };
     let rows = rigid_rows(f, view, f.options.hard_margin, true);
     let active: Vec<&RigidRow> = rows.iter().filter(|r| !r.slack_for_all(bound)).collect();
     let check = |u: &[f64]| super::one_step::one_step_margin(f, view, u);
@@ -151,6 +155,13 @@ pub(super) fn filter(f: &CbfFilter, view: &LocalView, u_nom: &[f64]) -> (Vec<f64
         correction: 0.0,
         solve_time_s: 0.0,
     };
+    if !f.options.soft_barriers && norm_of(u_nom) <= bound && active.iter().all(|r| r.violation(u_nom) <= 0.0) {
+        // a nominal input that keeps every one-step row is kept as it is
+        report.status = FilterStatus::Nominal;
+        report.one_step_margin = check(u_nom);
+        report.safe = report.one_step_margin >= 0.0;
+        return (u_nom.to_vec(), report);
+    }
     let stages: [(FilterStatus, bool); 2] = [(FilterStatus::Qp, true), (FilterStatus::Relaxed, false)];
     for (status, connectivity) in stages {
         if !connectivity && !active.iter().any(|r| r.kind() == Kind::Connectivity) {

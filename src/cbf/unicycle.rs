@@ -3,7 +3,7 @@
 //! r + ℓ around q contains the agent), then the exact one-step rows at the QP's ω, which
 //! are convex in v: v moves from the QP's value towards the feasible interval.
 
-use super::one_step::{unicycle_rows, SpeedRow};
+use super::one_step::{unicycle_rows, SpeedRow, UnicycleRows};
 use super::qp::SmallQp;
 use super::{clip_to_ball, AgentReport, CbfFilter, FilterStatus};
 use crate::geometry::{dot, norm, scale, sub};
@@ -128,23 +128,122 @@ fn least_violating(rows: &[SpeedRow], v_max: f64) -> f64 {
     }
 }
 
+/// Heading rates tried when no speed is safe at the nominal one: a uniform grid over
+/// [−ū, ū] (endpoints included).
+const TURN_RATES: usize = 41;
+/// Speeds per heading rate of the search with the exact obstacle rows: a uniform grid
+/// over [−v_max, v_max].
+const EXACT_SPEEDS: usize = 41;
+
+/// The safe speed at heading rate `omega` closest to `v_nom` under the convex rows, None
+/// when no |v| ≤ v_max is safe there.
+fn safe_speed(f: &CbfFilter, view: &LocalView, omega: f64, v_nom: f64, bound: f64, which: UnicycleRows) -> Option<f64> {
+    let rows = unicycle_rows(f, view, omega, f.options.hard_margin, which);
+    let v_max = (bound * bound - omega * omega).max(0.0).sqrt();
+    let target = v_nom.clamp(-v_max, v_max);
+    if worst(&rows, target) <= 0.0 {
+        return Some(target);
+    }
+    let anchor = if worst(&rows, 0.0) <= 0.0 { 0.0 } else { least_violating(&rows, v_max) };
+    (worst(&rows, anchor) <= 0.0).then(|| bisect(&rows, anchor, target))
+}
+
+/// The rate of grid point k.
+fn grid_rate(bound: f64, k: usize) -> f64 {
+    bound * (2.0 * k as f64 / (TURN_RATES - 1) as f64 - 1.0)
+}
+
+/// The safe (v, ω) closest to `u_nom` with ω on the rate grid: by the convex rows (v from
+/// [`safe_speed`]), or with `which.exact_obstacles` by every row on a speed grid too (the
+/// exact obstacle limit is not convex in v). None when no grid point is safe.
+fn turn(f: &CbfFilter, view: &LocalView, u_nom: &[f64], bound: f64, which: UnicycleRows) -> Option<Vec<f64>> {
+    let mut best: Option<(f64, [f64; 2])> = None;
+    let mut consider = |v: f64, omega: f64| {
+        let d = (v - u_nom[0]).powi(2) + (omega - u_nom[1]).powi(2);
+        if best.is_none_or(|(b, _)| d < b) {
+            best = Some((d, [v, omega]));
+        }
+    };
+    for k in 0..TURN_RATES {
+        let omega = grid_rate(bound, k);
+        if !which.exact_obstacles {
+            if let Some(v) = safe_speed(f, view, omega, u_nom[0], bound, which) {
+                consider(v, omega);
+            }
+            continue;
+        }
+        let rows = unicycle_rows(f, view, omega, f.options.hard_margin, which);
+        let v_max = (bound * bound - omega * omega).max(0.0).sqrt();
+        for j in 0..EXACT_SPEEDS {
+            let v = v_max * (2.0 * j as f64 / (EXACT_SPEEDS - 1) as f64 - 1.0);
+            if worst(&rows, v) <= 0.0 {
+                consider(v, omega);
+            }
+        }
+    }
+    best.map(|(_, u)| u.to_vec())
+}
+
+/// No grid point is safe even without the connectivity rows: the input of the rate and
+/// speed grids (and the nominal input) whose worst exact collision, obstacle and boundary
+/// row is least violated, the nominal input's on ties.
+fn least_violating_turn(f: &CbfFilter, view: &LocalView, u_nom: &[f64], bound: f64) -> Vec<f64> {
+    let which = UnicycleRows { connectivity: false, exact_obstacles: true };
+    let rows = unicycle_rows(f, view, u_nom[1], f.options.hard_margin, which);
+    let mut best = (worst(&rows, u_nom[0]), [u_nom[0], u_nom[1]]);
+    for k in 0..TURN_RATES {
+        let omega = grid_rate(bound, k);
+        let rows = unicycle_rows(f, view, omega, f.options.hard_margin, which);
+        let v_max = (bound * bound - omega * omega).max(0.0).sqrt();
+        for j in 0..EXACT_SPEEDS {
+            let v = v_max * (2.0 * j as f64 / (EXACT_SPEEDS - 1) as f64 - 1.0);
+            let w = worst(&rows, v);
+            if w < best.0 {
+                best = (w, [v, omega]);
+            }
+        }
+    }
+    best.1.to_vec()
+}
+
 pub(super) fn filter(f: &CbfFilter, view: &LocalView, u_nom: &[f64]) -> (Vec<f64>, AgentReport) {
     let bound = f.agents[view.agent].input_bound;
-    let soft = soft_rows(f, view);
-    let (u, max_slack, qp_status, iterations) = solve(f, u_nom, bound, &soft);
+    let soft = if f.options.soft_barriers { soft_rows(f, view) } else { Vec::new() };
+    let (u, max_slack, qp_status, iterations) =
+        if f.options.soft_barriers { solve(f, u_nom, bound, &soft) } else { (None, 0.0, "none", 0) };
     let mut u = u.unwrap_or_else(|| u_nom.to_vec());
     clip_to_ball(&mut u, bound);
-    let rows = unicycle_rows(f, view, u[1], f.options.hard_margin);
-    let mut status = FilterStatus::Qp;
+    let rows = unicycle_rows(f, view, u[1], f.options.hard_margin, UnicycleRows::CONVEX);
+    let mut status = if f.options.soft_barriers { FilterStatus::Qp } else { FilterStatus::Nominal };
     if worst(&rows, u[0]) > 0.0 {
-        let v_max = (bound * bound - u[1] * u[1]).max(0.0).sqrt();
-        let anchor = if worst(&rows, 0.0) <= 0.0 { 0.0 } else { least_violating(&rows, v_max) };
-        if worst(&rows, anchor) <= 0.0 {
-            u[0] = bisect(&rows, anchor, u[0]);
-            status = FilterStatus::Projected;
-        } else {
-            u[0] = anchor;
-            status = FilterStatus::Stop;
+        // every row at the QP's ω, then at other rates, then with the exact obstacle
+        // limits on a grid of speeds too; the same without the connectivity rows (the
+        // lowest priority); else the least-violating speed at the QP's ω
+        let mut found = None;
+        for connectivity in [true, false] {
+            if !connectivity && f.pairs(view, Kind::Connectivity).is_empty() {
+                break;
+            }
+            let convex = UnicycleRows { connectivity, exact_obstacles: false };
+            let exact = UnicycleRows { connectivity, exact_obstacles: true };
+            let moved = if connectivity { FilterStatus::Turned } else { FilterStatus::Relaxed };
+            found = safe_speed(f, view, u[1], u[0], bound, convex)
+                .map(|v| (if connectivity { FilterStatus::Projected } else { FilterStatus::Relaxed }, vec![v, u[1]]))
+                .or_else(|| turn(f, view, &u, bound, convex).map(|x| (moved, x)))
+                .or_else(|| turn(f, view, &u, bound, exact).map(|x| (moved, x)));
+            if found.is_some() {
+                break;
+            }
+        }
+        match found {
+            Some((st, x)) => {
+                u = x;
+                status = st;
+            }
+            None => {
+                u = least_violating_turn(f, view, &u, bound);
+                status = FilterStatus::Stop;
+            }
         }
     }
     let margin = super::one_step::one_step_margin(f, view, &u);
@@ -154,7 +253,7 @@ pub(super) fn filter(f: &CbfFilter, view: &LocalView, u_nom: &[f64]) -> (Vec<f64
         one_step_margin: margin,
         qp_status,
         qp_iterations: iterations,
-        qp_solves: 1,
+        qp_solves: u32::from(f.options.soft_barriers),
         soft_rows: soft.len(),
         hard_rows: rows.len(),
         max_slack,

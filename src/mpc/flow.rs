@@ -23,10 +23,12 @@ use serde::Serialize;
 use super::certificate::design_agent;
 use super::config::{Communication, ControllerConfig, FlowMode};
 use super::deadlock::DeadlockResolver;
+use super::fhocp::ShieldReport;
 use super::fhocp::{Capacity, DnmpcController, SolveReport};
 use super::guidance::Guide;
 use super::plans::{Plan, PlanInbox};
 use super::MpcError;
+use crate::cbf::CbfFilter;
 use crate::config::Scenario;
 use crate::rng::Rng;
 use crate::world::{view_capacities, LocalView};
@@ -68,6 +70,8 @@ pub struct DnmpcPolicy {
     n_input: usize,
     horizon_ratio: f64,
     frequency: f64,
+    /// The one-step safety filter of every applied input (`shield`; None: off).
+    shield: Option<CbfFilter>,
 }
 
 impl DnmpcPolicy {
@@ -106,6 +110,7 @@ impl DnmpcPolicy {
             n_input: scenario.agents[0].dynamics.as_dyn().n_input(),
             horizon_ratio: horizon.steps as f64,
             frequency: 1.0 / horizon.sample_period,
+            shield: cfg.shield.clone().map(|o| CbfFilter::new(scenario, o)),
         })
     }
 
@@ -223,6 +228,26 @@ impl DnmpcPolicy {
                     inputs[i * self.n_input..(i + 1) * self.n_input].copy_from_slice(&out.input);
                     reports[i] = Some(out.report);
                     self.publish(out.plan);
+                }
+            }
+        }
+        if let Some(shield) = &self.shield {
+            // each agent's input through the one-step rows of its own (true) view
+            let m = self.n_input;
+            for (i, report) in reports.iter_mut().enumerate() {
+                let u = &mut inputs[i * m..(i + 1) * m];
+                let (x, r) = shield.filter_agent(&views[i], u);
+                if r.correction > 0.0 {
+                    self.controllers[i].set_applied_input(&x);
+                }
+                u.copy_from_slice(&x);
+                if let Some(report) = report {
+                    report.shield = Some(ShieldReport {
+                        status: r.status.name(),
+                        correction: r.correction,
+                        one_step_margin: r.one_step_margin,
+                        safe: r.safe,
+                    });
                 }
             }
         }

@@ -125,6 +125,13 @@ pub struct RunSummary {
     /// SCP iterations spent beyond `solver.max_iterations` on unsafe iterates.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub safety_iterations: Option<usize>,
+    /// With the controller's `shield` on: how often each shield status occurred
+    /// (`nominal`: the solve's input applied as it is; `projected`, `turned`, `relaxed`,
+    /// `stop`: moved), and the inputs whose one-step rows did not all hold.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shield_status: Option<BTreeMap<String, usize>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shield_unsafe_inputs: Option<usize>,
 }
 
 fn finite(x: f64) -> Option<f64> {
@@ -258,6 +265,8 @@ struct SolverStats {
     unsafe_applied: usize,
     max_applied_violation: f64,
     safety_iterations: usize,
+    /// None without a shield.
+    shield: Option<(BTreeMap<String, usize>, usize)>,
 }
 
 fn solver_stats(log: &RunLog) -> SolverStats {
@@ -290,6 +299,15 @@ fn solver_stats(log: &RunLog) -> SolverStats {
         unsafe_applied: count(|r| !r.applied_safe),
         max_applied_violation: max_of(|r| r.applied_interval_violation),
         safety_iterations: reports.iter().map(|r| r.safety_iterations).sum(),
+        shield: reports.iter().any(|r| r.shield.is_some()).then(|| {
+            let mut by_status = BTreeMap::new();
+            let mut unsafe_inputs = 0;
+            for s in reports.iter().filter_map(|r| r.shield.as_ref()) {
+                *by_status.entry(s.status.to_string()).or_insert(0) += 1;
+                unsafe_inputs += usize::from(!s.safe);
+            }
+            (by_status, unsafe_inputs)
+        }),
     }
 }
 
@@ -357,6 +375,8 @@ impl RunSummary {
             unsafe_applied_solves: solver.as_ref().map(|s| s.unsafe_applied),
             max_applied_violation: solver.as_ref().map(|s| s.max_applied_violation),
             safety_iterations: solver.as_ref().map(|s| s.safety_iterations),
+            shield_status: solver.as_ref().and_then(|s| s.shield.as_ref().map(|x| x.0.clone())),
+            shield_unsafe_inputs: solver.as_ref().and_then(|s| s.shield.as_ref().map(|x| x.1)),
         }
     }
 

@@ -269,3 +269,29 @@ def test_paper_guided_is_paper_robust_with_guidance_and_the_horizon_rule():
         assert em["totals"][kind]["tight_violating_substeps"] == 0, (kind, em["totals"][kind])
     # the guidance steers around the obstacles on the agents' lines to their goals
     assert sum(int(x) for d in run.diagnostics for x in d.get("guided", [])) > 0
+
+
+def test_paper_shielded_is_paper_guided_with_the_shield():
+    cfg = swarmpc.load_config(SCENARIOS / "paper_unicycle.json")
+    guided = json.loads(resolve_controller("paper_guided", cfg)[0])
+    shielded = json.loads(resolve_controller("paper_shielded", cfg)[0])
+    assert shielded["shield"] == {} and "shield" not in guided
+    drop = {"name", "description", "shield"}
+    assert {k: v for k, v in shielded.items() if k not in drop} == {k: v for k, v in guided.items() if k not in drop}
+    run = swarmpc.run_dnmpc(cfg, "paper_shielded", steps=100, seed=0)
+    em = run.episode_metrics
+    assert em["all_goals_reached"]
+    for kind in ("collision", "connectivity", "obstacle", "boundary"):
+        assert em["totals"][kind]["hard_violating_substeps"] == 0, (kind, em["totals"][kind])
+    shields = [r["shield"] for d in run.diagnostics for r in d["reports"]]
+    assert len(shields) == 300 and all(s["safe"] for s in shields)
+    # the summary counts what the shield did; an input it kept is the solve's own
+    counts = run.core_summary["shield_status"]
+    assert sum(counts.values()) == 300 and counts.get("nominal", 0) > 0
+    assert run.core_summary["shield_unsafe_inputs"] == 0
+    assert all(s["correction"] == 0.0 for s in shields if s["status"] == "nominal")
+    assert all(s["correction"] > 0.0 for s in shields if s["status"] != "nominal")
+    # without a shield the reports and the summary carry none
+    plain = swarmpc.run_dnmpc(cfg, "paper_guided", steps=5, seed=0)
+    assert all("shield" not in r for d in plain.diagnostics for r in d["reports"])
+    assert "shield_status" not in plain.core_summary

@@ -6,7 +6,7 @@
 //!
 //! One file per section of the JSON, each with the section's types (a doc line per
 //! field: meaning, unit, default, valid range) and its parser: `weights` (`cost`),
-//! `terminal`, `tightening`, `theory`, `flow`, `communication`, `deadlock`, `guidance` and `solver`. This file
+//! `terminal`, `tightening`, `theory`, `flow`, `communication`, `deadlock`, `guidance`, `shield` and `solver`. This file
 //! holds the top level and the checks against the scenario a controller is bound to
 //! ([`ControllerConfig::check_against`], which also resolves the time grid
 //! [`Horizon`]).
@@ -30,6 +30,7 @@
 //!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},  // communication.rs
 //!   "deadlock": {"resolution": "off"},                                    // deadlock.rs
 //!   "guidance": {"mode": "off"},                                          // guidance.rs
+//!   "shield": null,                  // {}: the one-step safety filter on every input; shield.rs
 //!   "solver": {"max_iterations": 3, "tube_penalty": 0.02, ..}             // solver.rs
 //! }
 //! ```
@@ -38,6 +39,7 @@ mod communication;
 mod deadlock;
 mod flow;
 mod guidance;
+mod shield;
 mod solver;
 mod terminal;
 mod theory;
@@ -159,6 +161,9 @@ pub struct ControllerConfig {
     pub deadlock: DeadlockResolution,
     /// `guidance` (default off).
     pub guidance: Guidance,
+    /// `shield`: the one-step safety filter of every applied input (`shield.rs`);
+    /// `None` (null or absent, the default): off.
+    pub shield: Option<crate::cbf::CbfOptions>,
     /// `solver`.
     pub solver: SolverSettings,
 }
@@ -194,6 +199,7 @@ const TOP_KEYS: &[&str] = &[
     "communication",
     "deadlock",
     "guidance",
+    "shield",
     "solver",
 ];
 
@@ -418,7 +424,7 @@ impl ControllerConfig {
     /// The config as JSON (resolved values; matrices written out; h and T_p as given,
     /// null when taken from the scenario).
     pub fn to_json(&self) -> Value {
-        serde_json::json!({
+        let mut v = serde_json::json!({
             "name": self.name, "description": self.description,
             "sample_period": self.sample_period, "prediction_horizon": self.prediction_horizon,
             "cost": weights::cost_to_json(&self.q, &self.r, &self.p),
@@ -438,7 +444,11 @@ impl ControllerConfig {
             "deadlock": deadlock::deadlock_to_json(&self.deadlock),
             "guidance": guidance::guidance_to_json(&self.guidance),
             "solver": solver::solver_to_json(&self.solver),
-        })
+        });
+        if let Some(o) = &self.shield {
+            v["shield"] = o.to_json();
+        }
+        v
     }
 }
 
@@ -535,6 +545,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
     let communication = communication::parse_communication(w, top);
     let deadlock = deadlock::parse_deadlock(w, top);
     let guidance = guidance::parse_guidance(w, top);
+    let shield = shield::parse_shield(w, top);
     let solver = solver::parse_solver(w, top);
 
     let (q, r, p) = (q?, r?, p?);
@@ -561,6 +572,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
         communication,
         deadlock,
         guidance,
+        shield,
         solver,
     };
     if let Some(steps) = steps {

@@ -116,6 +116,16 @@ impl DnmpcController {
         self.est.last = Some((view.time, z, u));
     }
 
+    /// The input actually applied from the last solve's t_k, when something after the
+    /// solve (the `shield`) changed it: the next estimate then reads the disturbance off
+    /// the input the plant received, not the one the solve chose.
+    pub fn set_applied_input(&mut self, u: &[f64]) {
+        if let Some((_, _, last)) = &mut self.est.last {
+            let m = self.m.min(u.len());
+            last[..m].copy_from_slice(&u[..m]);
+        }
+    }
+
     /// ŵ for this solve's predictions (a copy, so that rollouts can borrow the workspace).
     pub(super) fn disturbance_estimate(&self) -> Estimate {
         self.est

@@ -89,7 +89,7 @@ use std::time::Instant;
 
 use clarabel::solver::SolverStatus;
 
-pub use self::report::{Fallback, FallbackReason, Margins, SolveOutput, SolveReport, SolveStatus};
+pub use self::report::{Fallback, FallbackReason, Margins, ShieldReport, SolveOutput, SolveReport, SolveStatus};
 pub use self::workspace::{workspace_bytes, Capacity};
 pub use crate::mpc::constraints::intersample_margin;
 

@@ -160,6 +160,25 @@ pub struct SolveReport {
     pub qp_rows: usize,
     pub qp_cones: usize,
     pub qp_nonzeros: usize,
+    /// What the `shield` did with this solve's input (absent with the shield off).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shield: Option<ShieldReport>,
+}
+
+/// The one-step safety filter's outcome for one agent's input (`shield`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ShieldReport {
+    /// `nominal` (the input met every one-step row and was applied as it is), `qp` (the
+    /// filter's QP, with `shield.soft_barriers` on), `projected`, `turned`, `relaxed`,
+    /// `brake` or `stop` ([`crate::cbf::FilterStatus`]).
+    pub status: &'static str,
+    /// ‖u_applied − u_solve‖: 0 when the shield kept the input.
+    pub correction: f64,
+    /// Smallest slack of the one-step rows at the applied input [m], ≥ 0 when every row
+    /// holds.
+    pub one_step_margin: f64,
+    /// Every one-step row holds at the applied input.
+    pub safe: bool,
 }
 
 impl SolveReport {
@@ -204,6 +223,7 @@ impl SolveReport {
             qp_rows: 0,
             qp_cones: 0,
             qp_nonzeros: 0,
+            shield: None,
         }
     }
 }
