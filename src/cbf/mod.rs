@@ -24,7 +24,10 @@
 //!
 //! Rigid body: the rows are linear / conic in the force and go into the QP as hard
 //! constraints; if that QP is infeasible the hard connectivity rows are dropped
-//! (`relaxed`), then a braking law takes over (`brake`). Unicycle: the QP holds the soft
+//! (`relaxed`), then a braking law takes over (`brake`); with `soft_barriers` off the
+//! infeasible QP gives way instead to the input violating the rows least, each kind's
+//! violation weighted by its slack weight (`relaxed` when only connectivity rows are
+//! violated, `stop` otherwise). Unicycle: the QP holds the soft
 //! rows; with its ω fixed the one-step rows are convex in v, and v is moved towards the
 //! feasible interval (`projected`); v = 0 is in it whenever the state is safe and w̄ = 0.
 //! Where no speed is safe at the QP's ω (a disturbance pushing the agent towards a limit
@@ -69,8 +72,9 @@ pub enum FilterStatus {
     /// Unicycle: no v is safe at the QP's ω, but one is at another heading rate of a
     /// grid over [−ū, ū]: the safe (v, ω) of that grid closest to the nominal input.
     Turned,
-    /// Unicycle: no v is safe at the QP's ω nor at any rate of that grid; the
-    /// least-violating v at the QP's ω.
+    /// No input met the collision, obstacle and boundary rows even without the
+    /// connectivity rows: the least-violating one (unicycle: over the rate and speed grids;
+    /// rigid body with `soft_barriers` off: the least-violation QP).
     Stop,
 }
 

@@ -124,6 +124,69 @@ fn norm_of(u: &[f64]) -> f64 {
     u.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
+/// min ½‖u − u_nom‖² + Σ_kind w_kind t_kind over u and one slack t_kind ≥ 0 per kind, every
+/// row relaxed by its kind's slack (weights: `slack_weights`, so connectivity gives way
+/// first): the input that violates the one-step rows least. None if the solver fails.
+fn least_violating(
+    f: &CbfFilter,
+    u_nom: &[f64],
+    bound: f64,
+    rows: &[&RigidRow],
+) -> Option<(Vec<f64>, &'static str, u32)> {
+    let mut qp = SmallQp::new(M);
+    qp.p_diag = vec![1.0; M];
+    qp.q = u_nom.iter().map(|x| -x).collect();
+    let kinds = [Kind::Collision, Kind::Obstacle, Kind::Boundary, Kind::Connectivity];
+    let slack: Vec<usize> = kinds
+        .iter()
+        .map(|&k| {
+            let w = f.options.slack_weights.of(k);
+            qp.add_variable(0.0, w)
+        })
+        .collect();
+    let n = qp.nv;
+    for &t in &slack {
+        let mut nonneg = vec![0.0; n];
+        nonneg[t] = -1.0;
+        qp.linear.push((nonneg, 0.0));
+    }
+    for row in rows {
+        let t = slack[kinds.iter().position(|&k| k == row.kind()).unwrap_or(3)];
+        match row {
+            RigidRow::Half { a, b, .. } => {
+                let mut r = force_row(*a);
+                r.resize(n, 0.0);
+                r[t] = -1.0;
+                qp.linear.push((r, *b));
+            }
+            RigidRow::Ball { w, c, r, .. } => {
+                let mut head = vec![0.0; n];
+                head[t] = -1.0;
+                let mut cone = vec![(head, *r)];
+                for k in 0..3 {
+                    let mut a = vec![0.0; n];
+                    a[k] = -c;
+                    cone.push((a, w[k]));
+                }
+                qp.cones.push(cone);
+            }
+        }
+    }
+    let mut ball = vec![(vec![0.0; n], bound)];
+    for k in 0..M {
+        let mut a = vec![0.0; n];
+        a[k] = -1.0;
+        ball.push((a, 0.0));
+    }
+    qp.cones.push(ball);
+    let out = qp.solve(f.options.qp_tolerance, f.options.qp_max_iterations);
+    out.x.map(|x| {
+        let mut u = x[..M].to_vec();
+        clip_to_ball(&mut u, bound);
+        (u, out.status, out.iterations)
+    })
+}
+
 /// Stop within one period where the input bound allows: f = m (−v / h − g), τ = 0.
 fn brake(f: &CbfFilter, view: &LocalView) -> Vec<f64> {
     let me = &f.agents[view.agent];
@@ -165,6 +228,21 @@ pub(super) fn filter(f: &CbfFilter, view: &LocalView, u_nom: &[f64]) -> (Vec<f64
     let stages: [(FilterStatus, bool); 2] = [(FilterStatus::Qp, true), (FilterStatus::Relaxed, false)];
     for (status, connectivity) in stages {
         if !connectivity && !active.iter().any(|r| r.kind() == Kind::Connectivity) {
+            break;
+        }
+        if !connectivity && !f.options.soft_barriers {
+            // a shield gives way by the least it can: every row stays, violated at least
+            // cost (connectivity first, by the slack weights)
+            if let Some((u, qp_status, iters)) = least_violating(f, u_nom, bound, &active) {
+                report.qp_status = qp_status;
+                report.qp_iterations = iters;
+                report.qp_solves += 1;
+                let others_ok = rigid_rows(f, view, 0.0, false).iter().all(|r| r.violation(&u) <= 0.0);
+                report.status = if others_ok { FilterStatus::Relaxed } else { FilterStatus::Stop };
+                report.one_step_margin = check(&u);
+                report.safe = report.one_step_margin >= 0.0;
+                return (u, report);
+            }
             break;
         }
         let hard: Vec<&RigidRow> =
