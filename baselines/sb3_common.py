@@ -463,6 +463,7 @@ def train(
     normalization.json, card.json, tb/) and evaluate it against `compare`."""
     sb3 = require_sb3()
     import torch
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     torch.set_num_threads(1)
@@ -483,6 +484,7 @@ def train(
     wall = time.perf_counter() - t0
     model.save(out / "model.zip", exclude=["replay_buffer"])
     rms = venv.obs_rms
+    assert isinstance(rms, RunningMeanStd), "a Box observation space has one running mean"
     normalization = {
         "mean": rms.mean.tolist(),
         "var": rms.var.tolist(),

@@ -506,3 +506,39 @@ fn options_out_of_range_are_config_errors() {
     let e = CbfFilter::from_json(&s, r#"{"gain": -1}"#).unwrap_err();
     assert_eq!(e.issues()[0].path, "gain");
 }
+
+/// A follower 0.3 m behind a leader, both at 2.5 m/s along the line: splitting the gap, the
+/// follower may close only half of it per period and is slowed; knowing the leader's input
+/// (the sequential flow's predecessor), it keeps its own, and the pair stays apart.
+#[test]
+fn a_known_leader_input_lets_the_follower_keep_its_speed() {
+    let v = json!({"workspace": {"center": [0, 0, 0], "radius": 10.0},
+        "agents": [{"name": "follower", "radius": 0.4, "sensing_range": 2.0, "detection_range": 3.0,
+            "dynamics": {"model": "unicycle"}, "input_bound": 4.0,
+            "initial": [0.0, 0.0, 0.0], "goal": [5.0, 0.0, 0.0]},
+            {"name": "leader", "radius": 0.4, "sensing_range": 2.0, "detection_range": 3.0,
+            "dynamics": {"model": "unicycle"}, "input_bound": 4.0,
+            "initial": [1.1, 0.0, 0.0], "goal": [6.1, 0.0, 0.0]}],
+        "timing": {"control_period": 0.1, "substeps": 10}});
+    let s = common::scenario(&v);
+    let states = States { z: vec![vec![0.0, 0.0, 0.0], vec![1.1, 0.0, 0.0]], rigid: false };
+    let vs = views(&s, &states, &Vec::new());
+    let f = CbfFilter::new(&s, CbfOptions { soft_barriers: false, ..CbfOptions::default() });
+    let u_nom = [2.5, 0.0];
+    let (split, r) = f.filter_agent(&vs[0], &u_nom);
+    assert_eq!(r.status, FilterStatus::Projected, "{r:?}");
+    assert!(split[0] < 1.6 && split[0] > 1.4, "half of the 0.3 m gap per 0.1 s: {split:?}");
+    let known = [None, Some([2.5, 0.0])];
+    let (u, r) = f.filter_agent_known(&vs[0], &u_nom, &known);
+    assert_eq!((r.status, u.as_slice()), (FilterStatus::Nominal, &u_nom[..]), "{r:?}");
+    assert!(r.safe);
+    let margin = predicted_margin(&s, &states, &[u[0], u[1], 2.5, 0.0], &Vec::new(), false);
+    assert!(margin > 0.29, "{margin}");
+    // a leader known to stand still leaves the follower the whole gap, not half of it:
+    // 3.5 m/s is slowed to the 3 m/s that close 0.3 m in 0.1 s
+    let (u, r) = f.filter_agent_known(&vs[0], &[3.5, 0.0], &[None, Some([0.0, 0.0])]);
+    assert_eq!(r.status, FilterStatus::Projected);
+    assert!((u[0] - 3.0).abs() < 1e-4, "{u:?}");
+    let margin = predicted_margin(&s, &states, &[u[0], u[1], 0.0, 0.0], &Vec::new(), false);
+    assert!((0.0..1e-3).contains(&margin), "the whole gap used: {margin}");
+}

@@ -89,7 +89,7 @@ class SB3VecEnv(VecEnv):
         return [None if seed is None else seed + b for b in range(self.n_worlds) for _ in range(self.n_agents)]
 
     def get_attr(self, attr_name: str, indices: _Indices = None) -> list[Any]:
-        return [getattr(self, attr_name)] * len(self._get_indices(indices))
+        return [getattr(self, attr_name)] * len(list(self._get_indices(indices)))
 
     def set_attr(self, attr_name: str, value: Any, indices: _Indices = None) -> None:
         setattr(self, attr_name, value)
@@ -98,4 +98,4 @@ class SB3VecEnv(VecEnv):
         raise NotImplementedError("SB3VecEnv has no per-env Python objects; use .venv")
 
     def env_is_wrapped(self, wrapper_class: type[Wrapper], indices: _Indices = None) -> list[bool]:
-        return [False] * len(self._get_indices(indices))
+        return [False] * len(list(self._get_indices(indices)))

@@ -237,9 +237,22 @@ impl CbfFilter {
 
     /// One agent's filter (see the module doc).
     pub fn filter_agent(&self, view: &LocalView, u_nom: &[f64]) -> (Vec<f64>, AgentReport) {
+        self.filter_agent_known(view, u_nom, &[])
+    }
+
+    /// [`CbfFilter::filter_agent`] knowing the inputs other agents apply over this
+    /// period: `known[j]` for agent j (unicycles: a pair with a known partner is held
+    /// against the partner's predicted motion with the whole budget; rigid bodies ignore
+    /// it and split every pair).
+    pub fn filter_agent_known(
+        &self,
+        view: &LocalView,
+        u_nom: &[f64],
+        known: &[Option<[f64; 2]>],
+    ) -> (Vec<f64>, AgentReport) {
         let start = Instant::now();
         let (u, mut report) =
-            if self.rigid { rigid::filter(self, view, u_nom) } else { unicycle::filter(self, view, u_nom) };
+            if self.rigid { rigid::filter(self, view, u_nom) } else { unicycle::filter(self, view, u_nom, known) };
         report.correction = u.iter().zip(u_nom).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
         report.solve_time_s = start.elapsed().as_secs_f64();
         (u, report)

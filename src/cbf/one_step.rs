@@ -181,22 +181,43 @@ pub fn unicycle_displacements(f: &CbfFilter, theta: f64, omega: f64) -> Vec<[f64
 }
 
 /// Which rows [`unicycle_rows`] writes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct UnicycleRows {
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UnicycleRows<'a> {
     /// The connectivity rows (false: the relaxation leaves them out).
     pub connectivity: bool,
     /// Obstacles as the exact limit `Outside` (not convex in v) instead of the tangent
     /// half-space at the current direction (convex, an inner approximation).
     pub exact_obstacles: bool,
+    /// `known[j]`: the input agent j applies over this period, when agent i has it (empty:
+    /// none known). A pair with a known partner is held against the partner's predicted
+    /// positions, its worst disturbance included, with the whole budget instead of half.
+    pub known: &'a [Option<[f64; 2]>],
 }
 
-impl UnicycleRows {
+impl UnicycleRows<'_> {
     /// Every row, obstacles by their tangent half-spaces: the convex rows.
-    pub const CONVEX: UnicycleRows = UnicycleRows { connectivity: true, exact_obstacles: false };
+    pub fn convex(known: &[Option<[f64; 2]>]) -> UnicycleRows<'_> {
+        UnicycleRows { connectivity: true, exact_obstacles: false, known }
+    }
+}
+
+/// A sensed unicycle's planar positions at the substeps of the coming period under its
+/// known input `u` (the world's midpoint-heading update).
+fn predicted_partner(f: &CbfFilter, state: &[f64], u: [f64; 2]) -> Vec<[f64; 3]> {
+    unicycle_displacements(f, state[2], u[1])
+        .iter()
+        .map(|g| [state[0] + u[0] * g[0], state[1] + u[0] * g[1], 0.0])
+        .collect()
 }
 
 /// The unicycle's rows in v at the heading rate `omega`, at `margin` beyond the limits.
-pub fn unicycle_rows(f: &CbfFilter, view: &LocalView, omega: f64, margin: f64, which: UnicycleRows) -> Vec<SpeedRow> {
+pub fn unicycle_rows(
+    f: &CbfFilter,
+    view: &LocalView,
+    omega: f64,
+    margin: f64,
+    which: UnicycleRows<'_>,
+) -> Vec<SpeedRow> {
     let i = view.agent;
     let me = &f.agents[i];
     let z = &view.state;
@@ -204,6 +225,12 @@ pub fn unicycle_rows(f: &CbfFilter, view: &LocalView, omega: f64, margin: f64, w
     let gks = unicycle_displacements(f, z[2], omega);
     let collisions: Vec<Pair> = f.pairs(view, Kind::Collision);
     let links: Vec<Pair> = if which.connectivity { f.pairs(view, Kind::Connectivity) } else { Vec::new() };
+    // the predicted positions of the sensed agents whose input is known
+    let ahead: Vec<Option<Vec<[f64; 3]>>> = view
+        .sensed
+        .iter()
+        .map(|sa| which.known.get(sa.index).copied().flatten().map(|u| predicted_partner(f, &sa.state, u)))
+        .collect();
     let mut rows = Vec::new();
     for (k, gk) in gks.iter().enumerate() {
         let t = (k + 1) as f64 * f.period / f.substeps as f64;
@@ -223,6 +250,16 @@ pub fn unicycle_rows(f: &CbfFilter, view: &LocalView, omega: f64, margin: f64, w
         }
         for pair in &collisions {
             let sa = &view.sensed[pair.sensed];
+            if let Some(pj) = &ahead[pair.sensed] {
+                // the partner's own reach: its disturbance and its heading's drift
+                let other = &f.agents[sa.index];
+                let vj = which.known[sa.index].map_or(0.0, |u| u[0].abs());
+                let reach_j = other.w_bar * t + other.w_bar * 0.5 * t * t * vj;
+                let (n, d) = direction(sub(p, pj[k]));
+                let s = d - (me.radius + sa.radius) - margin - wr - reach_j;
+                rows.push(SpeedRow::Half { kind: Kind::Collision, g: dot(n, g3), e, s });
+                continue;
+            }
             let (n, d) = direction(sub(p, sa.position));
             let gap = d - (me.radius + sa.radius);
             let s = if pair.mutual {
@@ -239,6 +276,15 @@ pub fn unicycle_rows(f: &CbfFilter, view: &LocalView, omega: f64, margin: f64, w
         for pair in &links {
             let sa = &view.sensed[pair.sensed];
             let big_d = pair_range(f, i, sa.index);
+            if let Some(pj) = &ahead[pair.sensed] {
+                let other = &f.agents[sa.index];
+                let vj = which.known[sa.index].map_or(0.0, |u| u[0].abs());
+                let reach_j = other.w_bar * t + other.w_bar * 0.5 * t * t * vj;
+                let x = sub(p, pj[k]);
+                let r = big_d - margin - wr - reach_j;
+                rows.push(SpeedRow::Ball { kind: Kind::Connectivity, w: [x[0], x[1]], gk: *gk, e, r });
+                continue;
+            }
             let x = sub(p, sa.position);
             let (w, r) = if pair.mutual {
                 ([0.5 * x[0], 0.5 * x[1]], 0.5 * (big_d - margin) - wr)
@@ -255,10 +301,16 @@ pub fn unicycle_rows(f: &CbfFilter, view: &LocalView, omega: f64, margin: f64, w
 /// The smallest slack of agent i's one-step rows (no margin) at input `u`: ≥ 0 when
 /// every row holds (+∞ without rows). Obstacles count by their exact limit.
 pub fn one_step_margin(f: &CbfFilter, view: &LocalView, u: &[f64]) -> f64 {
+    one_step_margin_known(f, view, u, &[])
+}
+
+/// [`one_step_margin`] with the inputs `known` of other agents (unicycles; see
+/// [`UnicycleRows::known`]).
+pub fn one_step_margin_known(f: &CbfFilter, view: &LocalView, u: &[f64], known: &[Option<[f64; 2]>]) -> f64 {
     if f.rigid {
         rigid_rows(f, view, 0.0, true).iter().map(|r| -r.violation(u)).fold(f64::INFINITY, f64::min)
     } else {
-        let which = UnicycleRows { connectivity: true, exact_obstacles: true };
+        let which = UnicycleRows { connectivity: true, exact_obstacles: true, known };
         unicycle_rows(f, view, u[1], 0.0, which).iter().map(|r| -r.violation(u[0])).fold(f64::INFINITY, f64::min)
     }
 }

@@ -137,7 +137,14 @@ const EXACT_SPEEDS: usize = 41;
 
 /// The safe speed at heading rate `omega` closest to `v_nom` under the convex rows, None
 /// when no |v| ≤ v_max is safe there.
-fn safe_speed(f: &CbfFilter, view: &LocalView, omega: f64, v_nom: f64, bound: f64, which: UnicycleRows) -> Option<f64> {
+fn safe_speed(
+    f: &CbfFilter,
+    view: &LocalView,
+    omega: f64,
+    v_nom: f64,
+    bound: f64,
+    which: UnicycleRows<'_>,
+) -> Option<f64> {
     let rows = unicycle_rows(f, view, omega, f.options.hard_margin, which);
     let v_max = (bound * bound - omega * omega).max(0.0).sqrt();
     let target = v_nom.clamp(-v_max, v_max);
@@ -156,7 +163,7 @@ fn grid_rate(bound: f64, k: usize) -> f64 {
 /// The safe (v, ω) closest to `u_nom` with ω on the rate grid: by the convex rows (v from
 /// [`safe_speed`]), or with `which.exact_obstacles` by every row on a speed grid too (the
 /// exact obstacle limit is not convex in v). None when no grid point is safe.
-fn turn(f: &CbfFilter, view: &LocalView, u_nom: &[f64], bound: f64, which: UnicycleRows) -> Option<Vec<f64>> {
+fn turn(f: &CbfFilter, view: &LocalView, u_nom: &[f64], bound: f64, which: UnicycleRows<'_>) -> Option<Vec<f64>> {
     let mut best: Option<(f64, [f64; 2])> = None;
     let mut consider = |v: f64, omega: f64| {
         let d = (v - u_nom[0]).powi(2) + (omega - u_nom[1]).powi(2);
@@ -187,8 +194,14 @@ fn turn(f: &CbfFilter, view: &LocalView, u_nom: &[f64], bound: f64, which: Unicy
 /// No grid point is safe even without the connectivity rows: the input of the rate and
 /// speed grids (and the nominal input) whose worst exact collision, obstacle and boundary
 /// row is least violated, the nominal input's on ties.
-fn least_violating_turn(f: &CbfFilter, view: &LocalView, u_nom: &[f64], bound: f64) -> Vec<f64> {
-    let which = UnicycleRows { connectivity: false, exact_obstacles: true };
+fn least_violating_turn(
+    f: &CbfFilter,
+    view: &LocalView,
+    u_nom: &[f64],
+    bound: f64,
+    known: &[Option<[f64; 2]>],
+) -> Vec<f64> {
+    let which = UnicycleRows { connectivity: false, exact_obstacles: true, known };
     let rows = unicycle_rows(f, view, u_nom[1], f.options.hard_margin, which);
     let mut best = (worst(&rows, u_nom[0]), [u_nom[0], u_nom[1]]);
     for k in 0..TURN_RATES {
@@ -206,47 +219,81 @@ fn least_violating_turn(f: &CbfFilter, view: &LocalView, u_nom: &[f64], bound: f
     best.1.to_vec()
 }
 
-pub(super) fn filter(f: &CbfFilter, view: &LocalView, u_nom: &[f64]) -> (Vec<f64>, AgentReport) {
+/// No grid point meets every row: of the grid points (and the nominal input) that meet
+/// the collision, obstacle and boundary rows (exact obstacle limits), the one violating
+/// the connectivity rows least, then the closest to `u_nom`; None when none does.
+fn relax(f: &CbfFilter, view: &LocalView, u_nom: &[f64], bound: f64, known: &[Option<[f64; 2]>]) -> Option<Vec<f64>> {
+    if f.pairs(view, Kind::Connectivity).is_empty() {
+        return None;
+    }
+    let safety = UnicycleRows { connectivity: false, exact_obstacles: true, known };
+    let every = UnicycleRows { connectivity: true, exact_obstacles: true, known };
+    let mut best: Option<(f64, f64, [f64; 2])> = None;
+    let mut consider = |safety_rows: &[SpeedRow], rows: &[SpeedRow], v: f64, omega: f64| {
+        if worst(safety_rows, v) > 0.0 {
+            return;
+        }
+        let c = worst(rows, v).max(0.0);
+        let d = (v - u_nom[0]).powi(2) + (omega - u_nom[1]).powi(2);
+        if best.is_none_or(|(bc, bd, _)| c < bc || (c == bc && d < bd)) {
+            best = Some((c, d, [v, omega]));
+        }
+    };
+    let (s0, r0) = (
+        unicycle_rows(f, view, u_nom[1], f.options.hard_margin, safety),
+        unicycle_rows(f, view, u_nom[1], f.options.hard_margin, every),
+    );
+    consider(&s0, &r0, u_nom[0], u_nom[1]);
+    for k in 0..TURN_RATES {
+        let omega = grid_rate(bound, k);
+        let sr = unicycle_rows(f, view, omega, f.options.hard_margin, safety);
+        let rr = unicycle_rows(f, view, omega, f.options.hard_margin, every);
+        let v_max = (bound * bound - omega * omega).max(0.0).sqrt();
+        for j in 0..EXACT_SPEEDS {
+            let v = v_max * (2.0 * j as f64 / (EXACT_SPEEDS - 1) as f64 - 1.0);
+            consider(&sr, &rr, v, omega);
+        }
+    }
+    best.map(|(_, _, u)| u.to_vec())
+}
+
+pub(super) fn filter(
+    f: &CbfFilter,
+    view: &LocalView,
+    u_nom: &[f64],
+    known: &[Option<[f64; 2]>],
+) -> (Vec<f64>, AgentReport) {
     let bound = f.agents[view.agent].input_bound;
     let soft = if f.options.soft_barriers { soft_rows(f, view) } else { Vec::new() };
     let (u, max_slack, qp_status, iterations) =
         if f.options.soft_barriers { solve(f, u_nom, bound, &soft) } else { (None, 0.0, "none", 0) };
     let mut u = u.unwrap_or_else(|| u_nom.to_vec());
     clip_to_ball(&mut u, bound);
-    let rows = unicycle_rows(f, view, u[1], f.options.hard_margin, UnicycleRows::CONVEX);
+    let rows = unicycle_rows(f, view, u[1], f.options.hard_margin, UnicycleRows::convex(known));
     let mut status = if f.options.soft_barriers { FilterStatus::Qp } else { FilterStatus::Nominal };
     if worst(&rows, u[0]) > 0.0 {
         // every row at the QP's ω, then at other rates, then with the exact obstacle
-        // limits on a grid of speeds too; the same without the connectivity rows (the
-        // lowest priority); else the least-violating speed at the QP's ω
-        let mut found = None;
-        for connectivity in [true, false] {
-            if !connectivity && f.pairs(view, Kind::Connectivity).is_empty() {
-                break;
-            }
-            let convex = UnicycleRows { connectivity, exact_obstacles: false };
-            let exact = UnicycleRows { connectivity, exact_obstacles: true };
-            let moved = if connectivity { FilterStatus::Turned } else { FilterStatus::Relaxed };
-            found = safe_speed(f, view, u[1], u[0], bound, convex)
-                .map(|v| (if connectivity { FilterStatus::Projected } else { FilterStatus::Relaxed }, vec![v, u[1]]))
-                .or_else(|| turn(f, view, &u, bound, convex).map(|x| (moved, x)))
-                .or_else(|| turn(f, view, &u, bound, exact).map(|x| (moved, x)));
-            if found.is_some() {
-                break;
-            }
-        }
+        // limits on a grid of speeds too; then the connectivity rows (the lowest
+        // priority) give way; else the least-violating input
+        let convex = UnicycleRows::convex(known);
+        let exact = UnicycleRows { connectivity: true, exact_obstacles: true, known };
+        let found = safe_speed(f, view, u[1], u[0], bound, convex)
+            .map(|v| (FilterStatus::Projected, vec![v, u[1]]))
+            .or_else(|| turn(f, view, &u, bound, convex).map(|x| (FilterStatus::Turned, x)))
+            .or_else(|| turn(f, view, &u, bound, exact).map(|x| (FilterStatus::Turned, x)))
+            .or_else(|| relax(f, view, &u, bound, known).map(|x| (FilterStatus::Relaxed, x)));
         match found {
             Some((st, x)) => {
                 u = x;
                 status = st;
             }
             None => {
-                u = least_violating_turn(f, view, &u, bound);
+                u = least_violating_turn(f, view, &u, bound, known);
                 status = FilterStatus::Stop;
             }
         }
     }
-    let margin = super::one_step::one_step_margin(f, view, &u);
+    let margin = super::one_step::one_step_margin_known(f, view, &u, known);
     let report = AgentReport {
         status,
         safe: margin >= 0.0,

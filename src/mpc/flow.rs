@@ -14,6 +14,11 @@
 //!   position), in the FHOCP's constraint instances.
 //!
 //! Each agent receives plans only from the agents in its local view (R_i(t_k) ∪ N_i).
+//!
+//! With the controller's `shield`, each applied input passes the one-step safety filter
+//! on the agent's own view: in the sequential flow right after the agent's solve, knowing
+//! the inputs of the predecessors whose plan of this step it received; in the concurrent
+//! flow after every solve, knowing none.
 
 use std::collections::VecDeque;
 
@@ -170,6 +175,34 @@ impl DnmpcPolicy {
         }
     }
 
+    /// Agent i's input (in `inputs`) through the shield on its own (true) view, knowing
+    /// the inputs `known` of others; its report records what the shield did.
+    fn shield_input(
+        &mut self,
+        i: usize,
+        view: &LocalView,
+        inputs: &mut [f64],
+        reports: &mut [Option<SolveReport>],
+        known: &[Option<[f64; 2]>],
+    ) {
+        let Some(shield) = &self.shield else { return };
+        let m = self.n_input;
+        let u = &mut inputs[i * m..(i + 1) * m];
+        let (x, r) = shield.filter_agent_known(view, u, known);
+        if r.correction > 0.0 {
+            self.controllers[i].set_applied_input(&x);
+        }
+        u.copy_from_slice(&x);
+        if let Some(report) = &mut reports[i] {
+            report.shield = Some(ShieldReport {
+                status: r.status.name(),
+                correction: r.correction,
+                one_step_margin: r.one_step_margin,
+                safe: r.safe,
+            });
+        }
+    }
+
     /// One sampling step: every agent solves its FHOCP from its local view; returns the
     /// inputs (n_agents × n_input, row-major) and the diagnostics.
     pub fn act(&mut self, views: &[LocalView]) -> Result<(Vec<f64>, StepDiagnostics), MpcError> {
@@ -199,6 +232,7 @@ impl DnmpcPolicy {
         let view_of = |i: usize| detoured.get(i).and_then(Option::as_ref).unwrap_or_else(|| after_guide(i));
         match self.mode {
             FlowMode::Sequential { .. } => {
+                let mut known: Vec<Option<[f64; 2]>> = Vec::new();
                 for idx in 0..n_agents {
                     let i = self.order[idx];
                     bytes[i] = self.deliver(i, &views[i], &mut dropped);
@@ -206,6 +240,22 @@ impl DnmpcPolicy {
                     inputs[i * self.n_input..(i + 1) * self.n_input].copy_from_slice(&out.input);
                     reports[i] = Some(out.report);
                     self.publish(out.plan);
+                    if self.shield.is_some() {
+                        // the inputs of the predecessors whose plan of this step i holds
+                        // (sent with the plan; planar models only)
+                        known.clear();
+                        if self.n_input == 2 {
+                            known.resize(n_agents, None);
+                            for &j in &self.order[..idx] {
+                                if self.inboxes[i].get(j).is_some_and(|p| p.step == self.step) {
+                                    let u = &inputs[j * 2..j * 2 + 2];
+                                    known[j] = Some([u[0], u[1]]);
+                                    bytes[i] += 16;
+                                }
+                            }
+                        }
+                        self.shield_input(i, &views[i], &mut inputs, &mut reports, &known);
+                    }
                 }
             }
             FlowMode::Concurrent => {
@@ -231,24 +281,10 @@ impl DnmpcPolicy {
                 }
             }
         }
-        if let Some(shield) = &self.shield {
-            // each agent's input through the one-step rows of its own (true) view
-            let m = self.n_input;
-            for (i, report) in reports.iter_mut().enumerate() {
-                let u = &mut inputs[i * m..(i + 1) * m];
-                let (x, r) = shield.filter_agent(&views[i], u);
-                if r.correction > 0.0 {
-                    self.controllers[i].set_applied_input(&x);
-                }
-                u.copy_from_slice(&x);
-                if let Some(report) = report {
-                    report.shield = Some(ShieldReport {
-                        status: r.status.name(),
-                        correction: r.correction,
-                        one_step_margin: r.one_step_margin,
-                        safe: r.safe,
-                    });
-                }
+        if matches!(self.mode, FlowMode::Concurrent) {
+            // nobody knows another's input of this period: every pair is split
+            for i in 0..n_agents {
+                self.shield_input(i, &views[i], &mut inputs, &mut reports, &[]);
             }
         }
         let paper: Vec<f64> = views

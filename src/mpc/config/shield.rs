@@ -13,7 +13,11 @@
 //! (collision, obstacle, boundary, connectivity). A pair of agents that see each other
 //! splits the pair's budget in halves, so the pair's limit holds for the two shielded
 //! agents together whatever plans they hold of each other: stale, delayed or dropped.
-//! An input that meets every row is applied unchanged. The keys are those of the CBF
+//! In the sequential flow an agent also has the inputs its predecessors apply over this
+//! period, sent with their plans of this step (16 bytes each, counted in
+//! `bytes_received`; none arrive with delayed or dropped plans): a unicycle pair with such
+//! a partner is held against the partner's predicted motion, its worst disturbance
+//! included, with the whole budget. An input that meets every row is applied unchanged. The keys are those of the CBF
 //! filter's options (`CbfOptions`), with `soft_barriers` false by default here: the
 //! planner already shapes the motion, the shield only vetoes.
 
