@@ -136,6 +136,7 @@ def write_run(run: RunResult, out_dir: str | Path, certificate: Mapping[str, Any
                             "guided",
                         )
                     ]
+                    sh = r.get("shield") or {}
                     yield [
                         k,
                         d.get("time"),
@@ -144,6 +145,9 @@ def write_run(run: RunResult, out_dir: str | Path, certificate: Mapping[str, Any
                         *(m.get(f) for f in MARGIN_FIELDS),
                         *extra,
                         d.get("dropped_messages"),
+                        sh.get("status", "off"),
+                        sh.get("correction"),
+                        sh.get("one_step_margin"),
                     ]
 
         written.append(
@@ -161,6 +165,9 @@ def write_run(run: RunResult, out_dir: str | Path, certificate: Mapping[str, Any
                     "detour",
                     "guided",
                     "dropped_messages",
+                    "shield_status",
+                    "shield_correction",
+                    "shield_one_step_margin",
                 ],
                 diag_rows(),
             )
@@ -248,6 +255,13 @@ def format_summary(s: Mapping[str, Any]) -> list[str]:
             + f"; applied inputs violating Z_i {s.get('unsafe_applied_solves', 0)}"
             + f"; max applied residual {s.get('max_applied_violation', 0.0):.3g}"
         )
+        shield = s.get("shield_status")
+        if shield:
+            lines.append(
+                "  shield: "
+                + ", ".join(f"{k} {v}" for k, v in sorted(shield.items()))
+                + f"; inputs left outside the one-step rows {s.get('shield_unsafe_inputs', 0)}"
+            )
     lines.append(
         "  substep-resolution margins and violating substeps (hard: margin <= 0, tight: margin < eps = "
         f"{s['epsilon']:g}):"

@@ -291,7 +291,13 @@ def test_paper_shielded_is_paper_guided_with_the_shield():
     assert run.core_summary["shield_unsafe_inputs"] == 0
     assert all(s["correction"] == 0.0 for s in shields if s["status"] == "nominal")
     assert all(s["correction"] > 0.0 for s in shields if s["status"] != "nominal")
+    # `swarmpc run` prints the counts, and diagnostics.csv has the shield's columns
+    from swarmpc.runlog import format_summary
+
+    line = next(x for x in format_summary(run.summary()) if x.strip().startswith("shield:"))
+    assert f"nominal {counts['nominal']}" in line and "left outside the one-step rows 0" in line
     # without a shield the reports and the summary carry none
     plain = swarmpc.run_dnmpc(cfg, "paper_guided", steps=5, seed=0)
+    assert not any(x.strip().startswith("shield:") for x in format_summary(plain.summary()))
     assert all("shield" not in r for d in plain.diagnostics for r in d["reports"])
     assert "shield_status" not in plain.core_summary

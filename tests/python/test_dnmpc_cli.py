@@ -124,6 +124,8 @@ def test_run_dnmpc_writes_trajectories_diagnostics_metrics_and_figures(tmp_path,
         "guided",
     } <= set(rows[0])
     assert {r["guided"] for r in rows} == {"false"}
+    # the paper controller runs without the shield
+    assert {r["shield_status"] for r in rows} == {"off"}
     with (out / "trajectory.csv").open() as f:
         assert len(list(csv.DictReader(f))) == 13 * 3
     metrics = json.loads((out / "metrics.json").read_text())
