@@ -290,7 +290,9 @@ class Dnmpc:
         """Forget plans and warm starts; reseed the communication-fault draws."""
     def act(self, world: World) -> tuple[_F64, dict[str, Any]]:
         """Solve every agent's FHOCP on its local view of `world` (in the configured flow):
-        (inputs of shape (n_agents, n_input), the step's diagnostics dict)."""
+        (inputs of shape (n_agents, n_input), the step's diagnostics dict). With the
+        controller's `shield` on, the inputs are the shielded ones and each report holds
+        "shield": {"status", "correction", "one_step_margin", "safe"}."""
     def plans(self) -> list[dict[str, Any] | None]:
         """The plan each agent published at the last `act` (None before): `agent`,
         `step`, `start_time`, `dt`, `times` (P,), `positions` (P, dim), `inputs`
@@ -316,8 +318,9 @@ class CbfFilter:
     def filter(self, world: World, u_nom: npt.ArrayLike) -> tuple[_F64, list[dict[str, Any]]]:
         """Filter the nominal inputs (n_agents, n_input) on each agent's local view of
         `world`: (inputs, one report per agent: status "qp" | "nominal" (soft_barriers
-        off: kept as it is) | "projected" | "turned" | "relaxed" | "brake" | "stop", fallback, safe, one_step_margin, qp_status, qp_iterations,
-        qp_solves, soft_rows, hard_rows, max_slack, correction, solve_time_s)."""
+        off: kept as it is) | "projected" | "turned" | "relaxed" | "brake" | "stop",
+        fallback, safe, one_step_margin, qp_status, qp_iterations, qp_solves, soft_rows,
+        hard_rows, max_slack, correction, solve_time_s)."""
     def one_step_margins(self, world: World, u: npt.ArrayLike) -> list[float]:
         """Each agent's smallest slack of its one-step rows (no margin) for the inputs `u`:
         >= 0 where its share of every hard limit holds over the coming control period."""
