@@ -107,3 +107,16 @@ fn shielded_runs_repeat_bit_for_bit() {
     assert_eq!(a.states, b.states);
     assert_eq!(a.applied, b.applied);
 }
+
+/// In the concurrent flow nobody has another's input of this period, so every pair is
+/// split: the paper scenario (and the suite's concurrent disturbance) runs shielded
+/// without a hard violation, and every solve reports its shield.
+#[test]
+fn the_concurrent_flow_runs_shielded_without_a_hard_violation() {
+    let cfg = shipped_with("paper_guided", json!({"flow": {"mode": "concurrent"}, "shield": {}})).unwrap();
+    for sc in [common::paper_scenario(10.0), delay2_0()] {
+        let log = run(&sc, &cfg, Plant::World, Some(100), None).unwrap();
+        assert_eq!(hard(&log), [0; 4]);
+        assert!(log.diagnostics.iter().all(|d| d.reports.iter().all(|r| r.shield.is_some())));
+    }
+}
