@@ -3,7 +3,7 @@
 //! relaxation without the hard connectivity rows, then the braking law.
 
 use super::one_step::{rigid_rows, RigidRow};
-use super::qp::SmallQp;
+use super::qp::{Row, SmallQp};
 use super::{clip_to_ball, AgentReport, CbfFilter, FilterStatus};
 use crate::geometry::{dot, norm, scale, sub};
 use crate::safety::Kind;
@@ -72,6 +72,30 @@ fn soft_rows(f: &CbfFilter, view: &LocalView) -> Vec<(Kind, [f64; 3], f64)> {
     rows
 }
 
+/// The cone ‖w + c f‖ ≤ r − head·x of a `Ball` row (`head`: the slack's coefficient, or
+/// none).
+fn ball_cone(head: Vec<f64>, r: f64, w: &[f64; 3], c: f64) -> Vec<Row> {
+    let n = head.len();
+    let mut cone = vec![(head, r)];
+    for k in 0..3 {
+        let mut a = vec![0.0; n];
+        a[k] = -c;
+        cone.push((a, w[k]));
+    }
+    cone
+}
+
+/// The input bound ‖u‖ ≤ ū as a cone over the first M of `n` variables.
+fn input_ball(n: usize, bound: f64) -> Vec<Row> {
+    let mut ball = vec![(vec![0.0; n], bound)];
+    for k in 0..M {
+        let mut a = vec![0.0; n];
+        a[k] = -1.0;
+        ball.push((a, 0.0));
+    }
+    ball
+}
+
 /// Assemble and solve the QP with the given hard rows; returns (u, max slack, report fields).
 fn solve(
     f: &CbfFilter,
@@ -97,24 +121,10 @@ fn solve(
     for row in hard {
         match row {
             RigidRow::Half { a, b, .. } => qp.linear.push((force_row(*a), *b)),
-            RigidRow::Ball { w, c, r, .. } => {
-                let mut cone = vec![(vec![0.0; M], *r)];
-                for k in 0..3 {
-                    let mut a = vec![0.0; M];
-                    a[k] = -c;
-                    cone.push((a, w[k]));
-                }
-                qp.cones.push(cone);
-            }
+            RigidRow::Ball { w, c, r, .. } => qp.cones.push(ball_cone(vec![0.0; M], *r, w, *c)),
         }
     }
-    let mut ball = vec![(vec![0.0; M], bound)];
-    for k in 0..M {
-        let mut a = vec![0.0; M];
-        a[k] = -1.0;
-        ball.push((a, 0.0));
-    }
-    qp.cones.push(ball);
+    qp.cones.push(input_ball(M, bound));
     let out = qp.solve(f.options.qp_tolerance, f.options.qp_max_iterations);
     let max_slack = out.x.as_ref().map_or(0.0, |x| x[M..].iter().fold(0.0, |a: f64, &s| a.max(s)));
     (out.x.map(|x| x[..M].to_vec()), max_slack, out.status, out.iterations)
@@ -162,23 +172,11 @@ fn least_violating(
             RigidRow::Ball { w, c, r, .. } => {
                 let mut head = vec![0.0; n];
                 head[t] = -1.0;
-                let mut cone = vec![(head, *r)];
-                for k in 0..3 {
-                    let mut a = vec![0.0; n];
-                    a[k] = -c;
-                    cone.push((a, w[k]));
-                }
-                qp.cones.push(cone);
+                qp.cones.push(ball_cone(head, *r, w, *c));
             }
         }
     }
-    let mut ball = vec![(vec![0.0; n], bound)];
-    for k in 0..M {
-        let mut a = vec![0.0; n];
-        a[k] = -1.0;
-        ball.push((a, 0.0));
-    }
-    qp.cones.push(ball);
+    qp.cones.push(input_ball(n, bound));
     let out = qp.solve(f.options.qp_tolerance, f.options.qp_max_iterations);
     out.x.map(|x| {
         let mut u = x[..M].to_vec();
