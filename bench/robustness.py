@@ -76,11 +76,13 @@ def run_case(
     statuses: dict[str, int] = {}
     fallbacks: dict[str, int] = {}
     shield: dict[str, int] = {}
+    shield_times: dict[str, list[float]] = {}
     shield_unsafe = 0
     for r in reports:
         if r.get("shield"):
             st = str(r["shield"]["status"])
             shield[st] = shield.get(st, 0) + 1
+            shield_times.setdefault(st, []).append(float(r["shield"].get("wall_time_s", 0.0)))
             shield_unsafe += not r["shield"]["safe"]
         statuses[str(r.get("status"))] = statuses.get(str(r.get("status")), 0) + 1
         fb = str(r.get("fallback", "none"))
@@ -106,6 +108,7 @@ def run_case(
         "stall_time": float(sum(a["stall_time"] for a in agents)),
         "fallbacks": fallbacks,
         "shield": shield,
+        "shield_times_s": shield_times,
         "shield_unsafe_inputs": shield_unsafe,
         "unconverged_solves": sum(v for k, v in statuses.items() if k != "converged"),
         "solver_status": statuses,
@@ -159,11 +162,14 @@ def summarise(cases: list[dict[str, Any]]) -> dict[str, Any]:
     fallbacks: dict[str, int] = {}
     statuses: dict[str, int] = {}
     shield: dict[str, int] = {}
+    shield_times: dict[str, list[float]] = {}
     for c in cases:
         for k, v in c["fallbacks"].items():
             fallbacks[k] = fallbacks.get(k, 0) + v
         for k, v in c.get("shield", {}).items():
             shield[k] = shield.get(k, 0) + v
+        for k, v in c.get("shield_times_s", {}).items():
+            shield_times.setdefault(k, []).extend(v)
         for k, v in c["solver_status"].items():
             statuses[k] = statuses.get(k, 0) + v
     return {
@@ -180,6 +186,9 @@ def summarise(cases: list[dict[str, Any]]) -> dict[str, Any]:
         "fallback_solves": sum(fallbacks.values()),
         "shield": shield,
         "shield_unsafe_inputs": sum(c.get("shield_unsafe_inputs", 0) for c in cases),
+        "shield_time_s": {
+            k: {"median": float(np.median(v)), "max": float(np.max(v))} for k, v in sorted(shield_times.items()) if v
+        },
         "unconverged_solves": sum(c["unconverged_solves"] for c in cases),
         "solver_status": statuses,
         "solves": int(times.size),
@@ -242,7 +251,12 @@ def report(name: str, s: dict[str, Any], cases: list[dict[str, Any]]) -> list[st
                 f"  shield                 {sum(v for k, v in s['shield'].items() if k != 'nominal')} of "
                 f"{sum(s['shield'].values())} inputs moved "
                 f"({', '.join(f'{k} {v}' for k, v in sorted(s['shield'].items()))}), "
-                f"{s['shield_unsafe_inputs']} left outside the one-step rows"
+                f"{s['shield_unsafe_inputs']} left outside the one-step rows",
+                "  shield time per input  "
+                + ", ".join(
+                    f"{k} median {t['median'] * 1e6:.1f} / max {t['max'] * 1e6:.0f} µs"
+                    for k, t in s["shield_time_s"].items()
+                ),
             ]
             if s["shield"]
             else []
@@ -303,6 +317,7 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(report(name, s, cases)), flush=True)
         for c in cases:
             c.pop("solve_times_s")
+            c.pop("shield_times_s", None)
         out["suites"][name] = {"hash": suite.hash, "summary": s, "cases": cases}
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:

@@ -292,7 +292,7 @@ class Dnmpc:
         """Solve every agent's FHOCP on its local view of `world` (in the configured flow):
         (inputs of shape (n_agents, n_input), the step's diagnostics dict). With the
         controller's `shield` on, the inputs are the shielded ones and each report holds
-        "shield": {"status", "correction", "one_step_margin", "safe"}."""
+        "shield": {"status", "correction", "one_step_margin", "safe", "wall_time_s"}."""
     def plans(self) -> list[dict[str, Any] | None]:
         """The plan each agent published at the last `act` (None before): `agent`,
         `step`, `start_time`, `dt`, `times` (P,), `positions` (P, dim), `inputs`

@@ -199,6 +199,7 @@ impl DnmpcPolicy {
                 correction: r.correction,
                 one_step_margin: r.one_step_margin,
                 safe: r.safe,
+                wall_time_s: r.solve_time_s,
             });
         }
     }

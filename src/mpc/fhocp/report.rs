@@ -179,6 +179,8 @@ pub struct ShieldReport {
     pub one_step_margin: f64,
     /// Every one-step row holds at the applied input.
     pub safe: bool,
+    /// Wall time of the shield for this input [s] (machine-dependent; never feeds back).
+    pub wall_time_s: f64,
 }
 
 impl SolveReport {
