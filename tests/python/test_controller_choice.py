@@ -276,7 +276,10 @@ def test_paper_shielded_is_paper_guided_with_the_shield():
     guided = json.loads(resolve_controller("paper_guided", cfg)[0])
     shielded = json.loads(resolve_controller("paper_shielded", cfg)[0])
     assert shielded["shield"] == {} and "shield" not in guided
-    drop = {"name", "description", "shield"}
+    # besides the shield: a wider guidance clearance, and no consistency bound
+    assert shielded["guidance"] == {**guided["guidance"], "clearance": 0.3}
+    assert shielded["flow"] == {**guided["flow"], "consistency_bound": "off"}
+    drop = {"name", "description", "shield", "guidance", "flow"}
     assert {k: v for k, v in shielded.items() if k not in drop} == {k: v for k, v in guided.items() if k not in drop}
     run = swarmpc.run_dnmpc(cfg, "paper_shielded", steps=100, seed=0)
     em = run.episode_metrics
@@ -301,3 +304,47 @@ def test_paper_shielded_is_paper_guided_with_the_shield():
     assert not any(x.strip().startswith("shield:") for x in format_summary(plain.summary()))
     assert all("shield" not in r for d in plain.diagnostics for r in d["reports"])
     assert "shield_status" not in plain.core_summary
+
+
+def _shielded_on_suite_case(entry_id, seed, patch=None):
+    """paper_shielded (with `patch` merged) on a paper_perturbations case: whether every
+    goal is reached, and the hard violating substeps per kind."""
+    from swarmpc.evaluation.suite import merge_patch
+
+    inst = build_instance(load_suite("paper_perturbations").scenario(entry_id), seed)
+    c = json.loads(resolve_controller("paper_shielded", inst.config)[0])
+    base = inst.controller
+    if isinstance(base, str):
+        base = json.loads(resolve_controller(base, inst.config)[0])
+    c["communication"] = base["communication"]
+    if patch:
+        c = merge_patch(c, patch)
+    run = swarmpc.run_dnmpc(inst.config, c, steps=inst.steps, seed=inst.world_seed)
+    m = run.episode_metrics
+    return m["all_goals_reached"], {k: v["hard_violating_substeps"] for k, v in m["totals"].items()}
+
+
+def test_paper_shielded_reaches_the_goals_with_plans_two_steps_late():
+    # The suite's delay2_1 case, seed 0: plans reach the neighbours two steps late. With
+    # the shield holding each input against the measured states, the consistency bound
+    # is not needed for safety; with it (the default for delayed plans) every plan stays
+    # within 0.1 m of the one sent before and the agents are still short of their goals
+    # at 10 s.
+    inst = build_instance(load_suite("paper_perturbations").scenario("delay2_1"), 0)
+    assert inst.controller["communication"]["delay_steps"] == 2
+    goals, hard = _shielded_on_suite_case("delay2_1", 0)
+    assert goals and not any(hard.values()), hard
+    goals_bound, hard_bound = _shielded_on_suite_case("delay2_1", 0, {"flow": {"consistency_bound": None}})
+    assert not goals_bound and not any(hard_bound.values()), hard_bound
+
+
+def test_paper_shielded_passes_obstacles_as_a_formation():
+    # The suite's obstacle_radius_1 case, seed 0: obstacles of radii 0.97 and 0.94 leave
+    # a gap of 1.59 m. Grown by r + 0.2 m the gap stays open in the guidance graph: the
+    # upper agent takes it, its lower neighbour the way below the lower obstacle, and the
+    # formation stalls stretched between them. Grown by r + 0.3 m (paper_shielded) the
+    # gap is closed and all three pass below.
+    goals, hard = _shielded_on_suite_case("obstacle_radius_1", 0)
+    assert goals and not any(hard.values()), hard
+    goals_narrow, hard_narrow = _shielded_on_suite_case("obstacle_radius_1", 0, {"guidance": {"clearance": 0.2}})
+    assert not goals_narrow and not any(hard_narrow.values()), hard_narrow
