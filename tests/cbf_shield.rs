@@ -359,7 +359,11 @@ fn without_soft_barriers_safe_inputs_pass_unchanged_and_outputs_stay_safe() {
     assert!(fallbacks < n, "{fallbacks} fallbacks in {n} trials");
     let (n, fallbacks) = check_joint_with(&base(true, 0.0, true), true, false, 600, 12, veto.clone());
     assert!(fallbacks < n, "{fallbacks} fallbacks in {n} trials of 4 agents");
-    check_joint_with(&base(true, 9.81, false), true, false, 400, 13, veto);
+    check_joint_with(&base(true, 9.81, false), true, false, 400, 13, veto.clone());
+    // with a reserve tier first the unicycles' outputs stay safe
+    let reserved = CbfOptions { reserve: 0.01, ..veto };
+    let (n, _) = check_joint_with(&base(false, 0.0, false), false, true, 800, 15, reserved);
+    assert_eq!(n, 800);
 }
 
 /// A unicycle skimming an obstacle under a disturbance that pushes it in: standing still
@@ -541,4 +545,50 @@ fn a_known_leader_input_lets_the_follower_keep_its_speed() {
     assert!((u[0] - 3.0).abs() < 1e-4, "{u:?}");
     let margin = predicted_margin(&s, &states, &[u[0], u[1], 0.0, 0.0], &Vec::new(), false);
     assert!((0.0..1e-3).contains(&margin), "the whole gap used: {margin}");
+}
+
+/// Two unicycles without disturbance; agent 0 at (x0, 0) heading +x at an obstacle of
+/// radius 1 at the origin, agent 1 1.7 m to the side.
+fn facing_an_obstacle(x0: f64, input_bound: f64) -> (Scenario, States, Obstacles) {
+    let agent = |name: &str, p: [f64; 2]| {
+        json!({"name": name, "radius": 0.4, "sensing_range": 2.0, "detection_range": 3.0,
+            "dynamics": {"model": "unicycle"}, "input_bound": input_bound,
+            "initial": [p[0], p[1], 0.0], "goal": [p[0] - 3.0, p[1], 0.0]})
+    };
+    let v = json!({"workspace": {"center": [0, 0, 0], "radius": 10.0},
+        "obstacles": [{"center": [0.0, 0.0, 0.0], "radius": 1.0}],
+        "agents": [agent("a", [x0, 0.0]), agent("b", [x0, -1.7])],
+        "timing": {"control_period": 0.1, "substeps": 10}});
+    let states = States { z: vec![vec![x0, 0.0, 0.0], vec![x0, -1.7, 0.0]], rigid: false };
+    (common::scenario(&v), states, vec![([0.0, 0.0, 0.0], 1.0)])
+}
+
+/// The reserve: 3 cm from the obstacle and heading for it at 0.2 m/s, the agent may keep
+/// its input without a reserve (the gap closes by 2 cm); with a 5 cm reserve it backs
+/// off until the period ends 5 cm from the obstacle; where no input reaches the reserve
+/// (|v| ≤ 0.1 m/s gains at most 1 cm) the filter falls back to the rows without it.
+#[test]
+fn a_reserve_is_kept_at_the_period_end_where_some_input_reaches_it() {
+    let gap = 0.03;
+    let u_nom = [0.2, 0.0];
+    let plain = CbfOptions { soft_barriers: false, ..CbfOptions::default() };
+    let reserved = CbfOptions { reserve: 0.05, ..plain.clone() };
+    let (s, states, obstacles) = facing_an_obstacle(-(1.4 + gap), 4.0);
+    let vs = views(&s, &states, &obstacles);
+    let (u, r) = CbfFilter::new(&s, plain.clone()).filter_agent(&vs[0], &u_nom);
+    assert_eq!((r.status, u.as_slice()), (FilterStatus::Nominal, &u_nom[..]), "{r:?}");
+    let (u, r) = CbfFilter::new(&s, reserved.clone()).filter_agent(&vs[0], &u_nom);
+    assert_eq!(r.status, FilterStatus::Projected, "{r:?}");
+    assert!(r.safe && u[1] == 0.0 && (u[0] + 0.2).abs() < 1e-3, "{u:?}");
+    // the clearance at the period's end (straight motion at ω = 0)
+    let end = -(1.4 + gap) + u[0] * 0.1;
+    assert!(-end - 1.4 >= 0.05 - 1e-5, "end clearance {}", -end - 1.4);
+    // an input bound that cannot reach the reserve: the rows without it decide
+    let (s, states, obstacles) = facing_an_obstacle(-(1.4 + gap), 0.1);
+    let vs = views(&s, &states, &obstacles);
+    let slow = [0.05, 0.0];
+    let (u, r) = CbfFilter::new(&s, reserved).filter_agent(&vs[0], &slow);
+    assert_eq!((r.status, u.as_slice()), (FilterStatus::Nominal, &slow[..]), "{r:?}");
+    let (u_plain, _) = CbfFilter::new(&s, plain).filter_agent(&vs[0], &slow);
+    assert_eq!(u, u_plain);
 }

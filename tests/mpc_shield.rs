@@ -56,8 +56,9 @@ fn the_shield_is_off_by_default_and_its_options_are_validated_at_their_paths() {
     let back = ControllerConfig::from_value(&on.to_json()).unwrap();
     assert_eq!(back.shield, on.shield);
     assert!(ControllerConfig::paper().to_json().get("shield").is_none());
-    let bad = issue_paths(shipped_with("paper_guided", json!({"shield": {"hard_margin": -1, "gian": 2}})));
-    for want in ["shield.hard_margin", "shield.gian"] {
+    let bad =
+        issue_paths(shipped_with("paper_guided", json!({"shield": {"hard_margin": -1, "reserve": 0.5, "gian": 2}})));
+    for want in ["shield.hard_margin", "shield.reserve", "shield.gian"] {
         assert!(bad.iter().any(|p| p == want), "{want} not in {bad:?}");
     }
     assert_eq!(issue_paths(shipped_with("paper_guided", json!({"shield": true}))), vec!["shield".to_string()]);

@@ -192,12 +192,21 @@ pub struct UnicycleRows<'a> {
     /// none known). A pair with a known partner is held against the partner's predicted
     /// positions, its worst disturbance included, with the whole budget instead of half.
     pub known: &'a [Option<[f64; 2]>],
+    /// Extra clearance [m] on the obstacle and boundary rows at the period's last
+    /// substep: the filter's reserve tier (`CbfOptions::reserve`).
+    pub reserve: f64,
 }
 
 impl UnicycleRows<'_> {
     /// Every row, obstacles by their tangent half-spaces: the convex rows.
     pub fn convex(known: &[Option<[f64; 2]>]) -> UnicycleRows<'_> {
-        UnicycleRows { connectivity: true, exact_obstacles: false, known }
+        UnicycleRows { connectivity: true, exact_obstacles: false, known, reserve: 0.0 }
+    }
+
+    /// The same rows with `reserve` more clearance on the obstacle and boundary rows at
+    /// the period's end.
+    pub fn with_reserve(self, reserve: f64) -> Self {
+        UnicycleRows { reserve, ..self }
     }
 }
 
@@ -235,16 +244,19 @@ pub fn unicycle_rows(
     for (k, gk) in gks.iter().enumerate() {
         let t = (k + 1) as f64 * f.period / f.substeps as f64;
         let wr = me.w_bar * t;
+        // the static limits' margin: the reserve holds at the period's end, where the
+        // next period starts
+        let fixed = margin + if k + 1 == gks.len() { which.reserve } else { 0.0 };
         let e = me.w_bar * 0.5 * t * t;
         let g3 = [gk[0], gk[1], 0.0];
         for o in &view.obstacles {
             let rel = sub(p, [o.center[0], o.center[1], 0.0]);
             if which.exact_obstacles {
-                let r = me.radius + o.radius + margin + wr;
+                let r = me.radius + o.radius + fixed + wr;
                 rows.push(SpeedRow::Outside { kind: Kind::Obstacle, w: [rel[0], rel[1]], gk: *gk, e, r });
             } else {
                 let (n, d) = direction(rel);
-                let s = d - (me.radius + o.radius) - margin - wr;
+                let s = d - (me.radius + o.radius) - fixed - wr;
                 rows.push(SpeedRow::Half { kind: Kind::Obstacle, g: dot(n, g3), e, s });
             }
         }
@@ -271,7 +283,7 @@ pub fn unicycle_rows(
             rows.push(SpeedRow::Half { kind: Kind::Collision, g: dot(n, g3), e, s });
         }
         let rel = sub(p, view.workspace.center);
-        let r = view.workspace.radius - me.radius - margin - wr;
+        let r = view.workspace.radius - me.radius - fixed - wr;
         rows.push(SpeedRow::Ball { kind: Kind::Boundary, w: [rel[0], rel[1]], gk: *gk, e, r });
         for pair in &links {
             let sa = &view.sensed[pair.sensed];
@@ -310,7 +322,7 @@ pub fn one_step_margin_known(f: &CbfFilter, view: &LocalView, u: &[f64], known: 
     if f.rigid {
         rigid_rows(f, view, 0.0, true).iter().map(|r| -r.violation(u)).fold(f64::INFINITY, f64::min)
     } else {
-        let which = UnicycleRows { connectivity: true, exact_obstacles: true, known };
+        let which = UnicycleRows { connectivity: true, exact_obstacles: true, known, reserve: 0.0 };
         unicycle_rows(f, view, u[1], 0.0, which).iter().map(|r| -r.violation(u[0])).fold(f64::INFINITY, f64::min)
     }
 }

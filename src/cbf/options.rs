@@ -48,6 +48,13 @@ pub struct CbfOptions {
     /// Clearance the exact one-step rows keep beyond the hard limits, covering the QP
     /// solver's tolerance [m]; in [0, 0.1], default 1e-6.
     pub hard_margin: f64,
+    /// Unicycles: extra clearance [m] to the obstacles and the workspace boundary at the
+    /// end of the control period, wherever some input allows it: the filter looks for an
+    /// input with the reserve first, then without it. At w̄h, an agent that ends a
+    /// period with its reserve can stand still next to a static limit over the next one
+    /// under the worst disturbance. In [0, 0.1], default 0 (no reserve tier). The rigid
+    /// body's filter does not use it.
+    pub reserve: f64,
     /// Tighten the one-step rows by the reach of the scenario's disturbance bound w̄ (the
     /// guarantee then holds for the disturbed plant too); default true.
     pub robust_disturbance: bool,
@@ -73,6 +80,7 @@ impl Default for CbfOptions {
             lookahead: 0.05,
             margin: 0.02,
             hard_margin: 1e-6,
+            reserve: 0.0,
             robust_disturbance: true,
             mass_uncertainty: 0.0,
             slack_weights: SlackWeights { collision: 1e4, obstacle: 1e4, boundary: 1e4, connectivity: 1e2 },
@@ -89,6 +97,7 @@ const KEYS: &[&str] = &[
     "lookahead",
     "margin",
     "hard_margin",
+    "reserve",
     "robust_disturbance",
     "mass_uncertainty",
     "slack_weights",
@@ -146,6 +155,7 @@ impl CbfOptions {
         let lookahead = ranged(&mut r, m, "", "lookahead", d.lookahead, (0.0, 1.0), true);
         let margin = ranged(&mut r, m, "", "margin", d.margin, (0.0, 1.0), false);
         let hard_margin = ranged(&mut r, m, "", "hard_margin", d.hard_margin, (0.0, 0.1), false);
+        let reserve = ranged(&mut r, m, "", "reserve", d.reserve, (0.0, 0.1), false);
         let robust_disturbance = r.bool_or(m, "", "robust_disturbance", d.robust_disturbance);
         let mass_uncertainty = ranged(&mut r, m, "", "mass_uncertainty", d.mass_uncertainty, (0.0, 0.5), false);
         let mut slack_weights = d.slack_weights.clone();
@@ -171,6 +181,7 @@ impl CbfOptions {
             lookahead,
             margin,
             hard_margin,
+            reserve,
             robust_disturbance,
             mass_uncertainty,
             slack_weights,
@@ -185,7 +196,7 @@ impl CbfOptions {
         let w = &self.slack_weights;
         json!({
             "gain": self.gain, "rigid_gains": self.rigid_gains, "lookahead": self.lookahead,
-            "margin": self.margin, "hard_margin": self.hard_margin,
+            "margin": self.margin, "hard_margin": self.hard_margin, "reserve": self.reserve,
             "robust_disturbance": self.robust_disturbance, "mass_uncertainty": self.mass_uncertainty,
             "slack_weights": {"collision": w.collision, "obstacle": w.obstacle, "boundary": w.boundary,
                 "connectivity": w.connectivity},
@@ -218,7 +229,7 @@ mod tests {
     #[test]
     fn out_of_range_options_name_their_field_paths() {
         let p = paths(
-            r#"{"gain": 0, "rigid_gains": [1, -2], "lookahead": 2, "hard_margin": -1,
+            r#"{"gain": 0, "rigid_gains": [1, -2], "lookahead": 2, "hard_margin": -1, "reserve": 0.2,
                "slack_weights": {"connectivity": -1, "colision": 1}, "qp_max_iterations": 0, "gian": 1}"#,
         );
         for want in [
@@ -226,6 +237,7 @@ mod tests {
             "rigid_gains[1]",
             "lookahead",
             "hard_margin",
+            "reserve",
             "slack_weights.connectivity",
             "slack_weights.colision",
             "qp_max_iterations",

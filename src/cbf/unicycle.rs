@@ -201,7 +201,7 @@ fn least_violating_turn(
     bound: f64,
     known: &[Option<[f64; 2]>],
 ) -> Vec<f64> {
-    let which = UnicycleRows { connectivity: false, exact_obstacles: true, known };
+    let which = UnicycleRows { connectivity: false, exact_obstacles: true, known, reserve: 0.0 };
     let rows = unicycle_rows(f, view, u_nom[1], f.options.hard_margin, which);
     let mut best = (worst(&rows, u_nom[0]), [u_nom[0], u_nom[1]]);
     for k in 0..TURN_RATES {
@@ -226,8 +226,8 @@ fn relax(f: &CbfFilter, view: &LocalView, u_nom: &[f64], bound: f64, known: &[Op
     if f.pairs(view, Kind::Connectivity).is_empty() {
         return None;
     }
-    let safety = UnicycleRows { connectivity: false, exact_obstacles: true, known };
-    let every = UnicycleRows { connectivity: true, exact_obstacles: true, known };
+    let safety = UnicycleRows { connectivity: false, exact_obstacles: true, known, reserve: 0.0 };
+    let every = UnicycleRows { connectivity: true, exact_obstacles: true, known, reserve: 0.0 };
     let mut best: Option<(f64, f64, [f64; 2])> = None;
     let mut consider = |safety_rows: &[SpeedRow], rows: &[SpeedRow], v: f64, omega: f64| {
         if worst(safety_rows, v) > 0.0 {
@@ -271,21 +271,42 @@ pub(super) fn filter(
     clip_to_ball(&mut u, bound);
     let rows = unicycle_rows(f, view, u[1], f.options.hard_margin, UnicycleRows::convex(known));
     let mut status = if f.options.soft_barriers { FilterStatus::Qp } else { FilterStatus::Nominal };
-    if worst(&rows, u[0]) > 0.0 {
+    // with a reserve, every row with the reserve first, then without it
+    let reserve = f.options.reserve;
+    let tiers: &[f64] = if reserve > 0.0 { &[reserve, 0.0] } else { &[0.0] };
+    let mut resolved = false;
+    for &r in tiers {
+        let convex = UnicycleRows::convex(known).with_reserve(r);
+        let holds = if r > 0.0 {
+            worst(&unicycle_rows(f, view, u[1], f.options.hard_margin, convex), u[0]) <= 0.0
+        } else {
+            worst(&rows, u[0]) <= 0.0
+        };
+        if holds {
+            resolved = true;
+            break;
+        }
         // every row at the QP's ω, then at other rates, then with the exact obstacle
-        // limits on a grid of speeds too; then the connectivity rows (the lowest
-        // priority) give way; else the least-violating input
-        let convex = UnicycleRows::convex(known);
-        let exact = UnicycleRows { connectivity: true, exact_obstacles: true, known };
+        // limits on a grid of speeds too
+        let exact = UnicycleRows { connectivity: true, exact_obstacles: true, known, reserve: r };
         let found = safe_speed(f, view, u[1], u[0], bound, convex)
             .map(|v| (FilterStatus::Projected, vec![v, u[1]]))
             .or_else(|| turn(f, view, &u, bound, convex).map(|x| (FilterStatus::Turned, x)))
-            .or_else(|| turn(f, view, &u, bound, exact).map(|x| (FilterStatus::Turned, x)))
-            .or_else(|| relax(f, view, &u, bound, known).map(|x| (FilterStatus::Relaxed, x)));
-        match found {
-            Some((st, x)) => {
+            .or_else(|| turn(f, view, &u, bound, exact).map(|x| (FilterStatus::Turned, x)));
+        if let Some((st, x)) = found {
+            u = x;
+            status = st;
+            resolved = true;
+            break;
+        }
+    }
+    if !resolved {
+        // the connectivity rows (the lowest priority) give way; else the least-violating
+        // input
+        match relax(f, view, &u, bound, known) {
+            Some(x) => {
                 u = x;
-                status = st;
+                status = FilterStatus::Relaxed;
             }
             None => {
                 u = least_violating_turn(f, view, &u, bound, known);

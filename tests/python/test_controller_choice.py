@@ -275,11 +275,13 @@ def test_paper_shielded_is_paper_guided_with_the_shield():
     cfg = swarmpc.load_config(SCENARIOS / "paper_unicycle.json")
     guided = json.loads(resolve_controller("paper_guided", cfg)[0])
     shielded = json.loads(resolve_controller("paper_shielded", cfg)[0])
-    assert shielded["shield"] == {} and "shield" not in guided
-    # besides the shield: a wider guidance clearance, and no consistency bound
+    assert shielded["shield"] == {"reserve": 0.01} and "shield" not in guided
+    # besides the shield: a wider guidance clearance, no consistency bound, and the
+    # smaller terminal set whose Omega lies inside the goal tolerance
     assert shielded["guidance"] == {**guided["guidance"], "clearance": 0.3}
     assert shielded["flow"] == {**guided["flow"], "consistency_bound": "off"}
-    drop = {"name", "description", "shield", "guidance", "flow"}
+    assert shielded["terminal"] == {**guided["terminal"], "eps_omega": 0.0015}
+    drop = {"name", "description", "shield", "guidance", "flow", "terminal"}
     assert {k: v for k, v in shielded.items() if k not in drop} == {k: v for k, v in guided.items() if k not in drop}
     run = swarmpc.run_dnmpc(cfg, "paper_shielded", steps=100, seed=0)
     em = run.episode_metrics
