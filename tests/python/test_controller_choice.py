@@ -350,3 +350,14 @@ def test_paper_shielded_passes_obstacles_as_a_formation():
     assert goals and not any(hard.values()), hard
     goals_narrow, hard_narrow = _shielded_on_suite_case("obstacle_radius_1", 0, {"guidance": {"clearance": 0.2}})
     assert not goals_narrow and not any(hard_narrow.values()), hard_narrow
+
+
+def test_paper_shielded_keeps_a_pinned_agent_off_the_obstacle_with_its_reserve():
+    # The suite's delay2_1 case, seed 3: an agent facing the lower obstacle with a
+    # neighbour 2-3 cm behind it. Without the reserve it gets within w_bar h of the
+    # obstacle, where no input keeps every row, and touches it; with the reserve it
+    # ends each period w_bar h clear where it can, and the run has no hard violation.
+    _, hard = _shielded_on_suite_case("delay2_1", 3)
+    assert not any(hard.values()), hard
+    _, hard_without = _shielded_on_suite_case("delay2_1", 3, {"shield": {"reserve": 0}})
+    assert hard_without["obstacle"] > 0, hard_without
