@@ -278,7 +278,7 @@ def test_paper_shielded_is_paper_guided_with_the_shield():
     assert shielded["shield"] == {"reserve": 0.01} and "shield" not in guided
     # besides the shield: a wider guidance clearance, no consistency bound, and the
     # smaller terminal set whose Omega lies inside the goal tolerance
-    assert shielded["guidance"] == {**guided["guidance"], "clearance": 0.3}
+    assert shielded["guidance"] == {**guided["guidance"], "clearance": 0.5}
     assert shielded["flow"] == {**guided["flow"], "consistency_bound": "off"}
     assert shielded["terminal"] == {**guided["terminal"], "eps_omega": 0.0015}
     drop = {"name", "description", "shield", "guidance", "flow", "terminal"}
@@ -327,16 +327,16 @@ def _shielded_on_suite_case(entry_id, seed, patch=None):
 
 
 def test_paper_shielded_reaches_the_goals_with_plans_two_steps_late():
-    # The suite's delay2_1 case, seed 0: plans reach the neighbours two steps late. With
+    # The suite's delay2_0 case, seed 0: plans reach the neighbours two steps late. With
     # the shield holding each input against the measured states, the consistency bound
     # is not needed for safety; with it (the default for delayed plans) every plan stays
     # within 0.1 m of the one sent before and the agents are still short of their goals
     # at 10 s.
-    inst = build_instance(load_suite("paper_perturbations").scenario("delay2_1"), 0)
+    inst = build_instance(load_suite("paper_perturbations").scenario("delay2_0"), 0)
     assert inst.controller["communication"]["delay_steps"] == 2
-    goals, hard = _shielded_on_suite_case("delay2_1", 0)
+    goals, hard = _shielded_on_suite_case("delay2_0", 0)
     assert goals and not any(hard.values()), hard
-    goals_bound, hard_bound = _shielded_on_suite_case("delay2_1", 0, {"flow": {"consistency_bound": None}})
+    goals_bound, hard_bound = _shielded_on_suite_case("delay2_0", 0, {"flow": {"consistency_bound": None}})
     assert not goals_bound and not any(hard_bound.values()), hard_bound
 
 
@@ -344,7 +344,7 @@ def test_paper_shielded_passes_obstacles_as_a_formation():
     # The suite's obstacle_radius_1 case, seed 0: obstacles of radii 0.97 and 0.94 leave
     # a gap of 1.59 m. Grown by r + 0.2 m the gap stays open in the guidance graph: the
     # upper agent takes it, its lower neighbour the way below the lower obstacle, and the
-    # formation stalls stretched between them. Grown by r + 0.3 m (paper_shielded) the
+    # formation stalls stretched between them. Grown by r + 0.5 m (paper_shielded) the
     # gap is closed and all three pass below.
     goals, hard = _shielded_on_suite_case("obstacle_radius_1", 0)
     assert goals and not any(hard.values()), hard
@@ -353,11 +353,13 @@ def test_paper_shielded_passes_obstacles_as_a_formation():
 
 
 def test_paper_shielded_keeps_a_pinned_agent_off_the_obstacle_with_its_reserve():
-    # The suite's delay2_1 case, seed 3: an agent facing the lower obstacle with a
-    # neighbour 2-3 cm behind it. Without the reserve it gets within w_bar h of the
-    # obstacle, where no input keeps every row, and touches it; with the reserve it
-    # ends each period w_bar h clear where it can, and the run has no hard violation.
-    _, hard = _shielded_on_suite_case("delay2_1", 3)
+    # The suite's delay2_1 case, seed 3, with the guidance clearance at 0.3 m: an agent
+    # facing the lower obstacle with a neighbour 2-3 cm behind it. Without the reserve
+    # it gets within w_bar h of the obstacle, where no input keeps every row, and touches
+    # it; with the reserve it ends each period w_bar h clear where it can, and the run
+    # has no hard violation.
+    narrow = {"guidance": {"clearance": 0.3}}
+    _, hard = _shielded_on_suite_case("delay2_1", 3, narrow)
     assert not any(hard.values()), hard
-    _, hard_without = _shielded_on_suite_case("delay2_1", 3, {"shield": {"reserve": 0}})
+    _, hard_without = _shielded_on_suite_case("delay2_1", 3, {**narrow, "shield": {"reserve": 0}})
     assert hard_without["obstacle"] > 0, hard_without
