@@ -30,6 +30,7 @@ use super::config::{Communication, ControllerConfig, FlowMode};
 use super::deadlock::DeadlockResolver;
 use super::fhocp::ShieldReport;
 use super::fhocp::{Capacity, DnmpcController, SolveReport};
+use super::formation::FormationReference;
 use super::guidance::Guide;
 use super::plans::{Plan, PlanInbox};
 use super::MpcError;
@@ -71,6 +72,7 @@ pub struct DnmpcPolicy {
     rng: Rng,
     deadlock: Option<DeadlockResolver>,
     guide: Option<Guide>,
+    formation: Option<FormationReference>,
     step: u64,
     n_input: usize,
     horizon_ratio: f64,
@@ -111,6 +113,7 @@ impl DnmpcPolicy {
             rng: Rng::derive(cfg.communication.seed, 0xD809),
             deadlock: DeadlockResolver::new(&cfg.deadlock, scenario),
             guide: Guide::new(&cfg.guidance, scenario),
+            formation: FormationReference::new(&cfg.formation, scenario),
             step: 0,
             n_input: scenario.agents[0].dynamics.as_dyn().n_input(),
             horizon_ratio: horizon.steps as f64,
@@ -219,11 +222,17 @@ impl DnmpcPolicy {
         let mut inputs = vec![0.0; n_agents * self.n_input];
         // Detour goals of the deadlock resolution (none when it is off).
         // Guidance goals first, then the deadlock resolution's detours from those.
-        let guided: Vec<Option<LocalView>> = match &self.guide {
-            Some(g) => views.iter().map(|v| g.view_for(v)).collect(),
+        // The formation reference's goals before both (none when it is off).
+        let formed: Vec<Option<LocalView>> = match &self.formation {
+            Some(f) => views.iter().map(|v| f.view_for(v)).collect(),
             None => Vec::new(),
         };
-        let after_guide = |i: usize| guided.get(i).and_then(Option::as_ref).unwrap_or(&views[i]);
+        let after_formation = |i: usize| formed.get(i).and_then(Option::as_ref).unwrap_or(&views[i]);
+        let guided: Vec<Option<LocalView>> = match &self.guide {
+            Some(g) => (0..n_agents).map(|i| g.view_for(after_formation(i))).collect(),
+            None => Vec::new(),
+        };
+        let after_guide = |i: usize| guided.get(i).and_then(Option::as_ref).unwrap_or_else(|| after_formation(i));
         let detoured: Vec<Option<LocalView>> = match &mut self.deadlock {
             Some(d) => (0..n_agents).map(|i| d.view_for(after_guide(i))).collect(),
             None => Vec::new(),

@@ -18,6 +18,7 @@ pub mod deadlock;
 pub mod discretize;
 pub mod fhocp;
 pub mod flow;
+pub mod formation;
 mod goal_frame;
 pub mod guidance;
 pub mod plans;

@@ -6,7 +6,7 @@
 //!
 //! One file per section of the JSON, each with the section's types (a doc line per
 //! field: meaning, unit, default, valid range) and its parser: `weights` (`cost`),
-//! `terminal`, `tightening`, `theory`, `flow`, `communication`, `deadlock`, `guidance`, `shield` and `solver`. This file
+//! `terminal`, `tightening`, `theory`, `flow`, `communication`, `deadlock`, `guidance`, `formation`, `shield` and `solver`. This file
 //! holds the top level and the checks against the scenario a controller is bound to
 //! ([`ControllerConfig::check_against`], which also resolves the time grid
 //! [`Horizon`]).
@@ -30,6 +30,7 @@
 //!   "communication": {"delay_steps": 0, "drop_probability": 0.0, "seed": 0},  // communication.rs
 //!   "deadlock": {"resolution": "off"},                                    // deadlock.rs
 //!   "guidance": {"mode": "off"},                                          // guidance.rs
+//!   "formation": {"mode": "off"},                                         // formation.rs
 //!   "shield": null,                  // {}: the one-step safety filter on every input; shield.rs
 //!   "solver": {"max_iterations": 3, "tube_penalty": 0.02, ..}             // solver.rs
 //! }
@@ -38,6 +39,7 @@
 mod communication;
 mod deadlock;
 mod flow;
+mod formation;
 mod guidance;
 mod shield;
 mod solver;
@@ -52,6 +54,7 @@ pub use flow::{
     ConsistencyBound, FlowMode, DEFAULT_CONSISTENCY_BOUND, DEFAULT_CONSISTENCY_PENALTY, MAX_CONSISTENCY_BOUND,
     MAX_CONSISTENCY_PENALTY,
 };
+pub use formation::Formation;
 pub use guidance::Guidance;
 pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
 pub use terminal::TerminalConstraint;
@@ -161,6 +164,8 @@ pub struct ControllerConfig {
     pub deadlock: DeadlockResolution,
     /// `guidance` (default off).
     pub guidance: Guidance,
+    /// `formation` (default off).
+    pub formation: Formation,
     /// `shield`: the one-step safety filter of every applied input (`shield.rs`);
     /// `None` (null or absent, the default): off.
     pub shield: Option<crate::cbf::CbfOptions>,
@@ -199,6 +204,7 @@ const TOP_KEYS: &[&str] = &[
     "communication",
     "deadlock",
     "guidance",
+    "formation",
     "shield",
     "solver",
 ];
@@ -443,6 +449,7 @@ impl ControllerConfig {
             "communication": communication::communication_to_json(&self.communication),
             "deadlock": deadlock::deadlock_to_json(&self.deadlock),
             "guidance": guidance::guidance_to_json(&self.guidance),
+            "formation": formation::formation_to_json(&self.formation),
             "solver": solver::solver_to_json(&self.solver),
         });
         if let Some(o) = &self.shield {
@@ -545,6 +552,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
     let communication = communication::parse_communication(w, top);
     let deadlock = deadlock::parse_deadlock(w, top);
     let guidance = guidance::parse_guidance(w, top);
+    let formation = formation::parse_formation(w, top);
     let shield = shield::parse_shield(w, top);
     let solver = solver::parse_solver(w, top);
 
@@ -572,6 +580,7 @@ fn parse(w: &mut Reader, v: &Value) -> Option<ControllerConfig> {
         communication,
         deadlock,
         guidance,
+        formation,
         shield,
         solver,
     };

@@ -1,0 +1,114 @@
+//! Formation reference (`formation` section, `config::Formation`): the start
+//! configuration carried along the rigid motion that best maps it onto the goal
+//! configuration, and the point of it each agent steers for instead of its own goal
+//! (see the section's doc).
+//!
+//! The motion is fitted once, from the scenario, when the policy is built: the
+//! translation of the centroid and the rotation about z (through the centroid) that
+//! minimise Σ‖R(φ)(s_i − c_s) + c_g − g_i‖² over the agents' start and goal positions
+//! s_i, g_i (the planar Procrustes angle). Agent i's reference at progress σ ∈ [0, 1]
+//! is c_s + σ(c_g − c_s) + R(σφ)(s_i − c_s) + σ e_i, where e_i is the part of g_i the
+//! motion leaves unexplained, so that σ = 0 is the start and σ = 1 the goal exactly.
+//! Progress is shared time: σ(t) = t / T with T the longest reference path divided by
+//! `speed`, so every agent computes the same σ without exchanging anything.
+
+use super::config::Formation;
+use super::goal_frame::GoalFrame;
+use crate::config::Scenario;
+use crate::world::LocalView;
+
+/// Samples of a reference path when its length is measured.
+const LENGTH_SAMPLES: usize = 64;
+
+/// The formation reference of one run.
+#[derive(Clone, Debug)]
+pub struct FormationReference {
+    lead: f64,
+    frame: GoalFrame,
+    c_start: [f64; 3],
+    c_goal: [f64; 3],
+    angle: f64,
+    /// Per agent: start position relative to the start centroid.
+    rel: Vec<[f64; 3]>,
+    /// Per agent: goal position minus the fitted motion's image of its start.
+    residual: Vec<[f64; 3]>,
+    /// T: the time the motion takes [s].
+    duration: f64,
+}
+
+fn rotate_z(p: [f64; 3], angle: f64) -> [f64; 3] {
+    let (s, c) = angle.sin_cos();
+    [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
+}
+
+impl FormationReference {
+    /// The reference of `cfg` on `scenario`, `None` when it is off.
+    pub fn new(cfg: &Formation, scenario: &Scenario) -> Option<FormationReference> {
+        use crate::geometry::{add, norm, scale, sub};
+        let Formation::RigidMotion { speed, lead } = *cfg else { return None };
+        let frame = GoalFrame::new(scenario);
+        let n = scenario.n_agents();
+        let starts: Vec<[f64; 3]> = scenario.agents.iter().map(|a| frame.position(&a.initial)).collect();
+        let goals: Vec<[f64; 3]> = scenario.agents.iter().map(|a| frame.position(&a.goal)).collect();
+        let mean = |ps: &[[f64; 3]]| scale(ps.iter().fold([0.0; 3], |acc, p| add(acc, *p)), 1.0 / n as f64);
+        let (c_start, c_goal) = (mean(&starts), mean(&goals));
+        let rel: Vec<[f64; 3]> = starts.iter().map(|s| sub(*s, c_start)).collect();
+        let (mut cross, mut dot) = (0.0, 0.0);
+        for (a, g) in rel.iter().zip(&goals) {
+            let b = sub(*g, c_goal);
+            cross += a[0] * b[1] - a[1] * b[0];
+            dot += a[0] * b[0] + a[1] * b[1];
+        }
+        let angle = if cross == 0.0 && dot == 0.0 { 0.0 } else { cross.atan2(dot) };
+        let residual: Vec<[f64; 3]> =
+            rel.iter().zip(&goals).map(|(a, g)| sub(*g, add(c_goal, rotate_z(*a, angle)))).collect();
+        let mut out = FormationReference { lead, frame, c_start, c_goal, angle, rel, residual, duration: 0.0 };
+        let longest = (0..n)
+            .map(|i| {
+                (0..LENGTH_SAMPLES)
+                    .map(|k| {
+                        let (s0, s1) = (k as f64 / LENGTH_SAMPLES as f64, (k + 1) as f64 / LENGTH_SAMPLES as f64);
+                        norm(sub(out.point(i, s1), out.point(i, s0)))
+                    })
+                    .sum::<f64>()
+            })
+            .fold(0.0, f64::max);
+        out.duration = longest / speed;
+        Some(out)
+    }
+
+    /// The time the motion takes [s] (0 when every agent starts on its goal).
+    pub fn duration(&self) -> f64 {
+        self.duration
+    }
+
+    /// The fitted rotation about z [rad], in (−π, π].
+    pub fn angle(&self) -> f64 {
+        self.angle
+    }
+
+    /// Agent i's reference position at progress `sigma` ∈ [0, 1].
+    pub fn point(&self, i: usize, sigma: f64) -> [f64; 3] {
+        use crate::geometry::{add, scale, sub};
+        let moved = add(self.c_start, scale(sub(self.c_goal, self.c_start), sigma));
+        add(add(moved, rotate_z(self.rel[i], sigma * self.angle)), scale(self.residual[i], sigma))
+    }
+
+    /// Agent `view.agent`'s view with its goal moved to its reference point `lead`
+    /// seconds ahead (heading along the reference path for planar models), or `None`
+    /// once the motion is over.
+    pub fn view_for(&self, view: &LocalView) -> Option<LocalView> {
+        let t = view.time + self.lead;
+        if !(t < self.duration) {
+            return None;
+        }
+        let i = view.agent;
+        let sigma = (t / self.duration).clamp(0.0, 1.0);
+        let target = self.point(i, sigma);
+        let ahead = self.point(i, (sigma + 1e-3).min(1.0));
+        let (dx, dy) = (ahead[0] - target[0], ahead[1] - target[1]);
+        let heading =
+            if dx == 0.0 && dy == 0.0 { self.frame.heading_index.map_or(0.0, |j| view.goal[j]) } else { dy.atan2(dx) };
+        Some(self.frame.with_goal(view, target, heading))
+    }
+}

@@ -1,0 +1,126 @@
+//! Formation reference (`formation.mode = "rigid_motion"`): off by default and in the
+//! shipped controllers; with it on, the reference carries the start configuration along
+//! the fitted rigid motion (starts at σ = 0, goals at σ = 1, every distance kept where the
+//! goals are a rigid image of the starts), and a ring of unicycles that must turn half
+//! a revolution on its way, which deadlocks on the straight lines to the goals, reaches
+//! every goal with it.
+
+mod common;
+
+use common::*;
+use serde_json::{json, Value};
+use swarmpc::mpc::config::Formation;
+use swarmpc::mpc::formation::FormationReference;
+use swarmpc::mpc::ControllerConfig;
+use swarmpc::rollout::{run, Plant};
+
+fn with_formation(mut v: Value) -> ControllerConfig {
+    v["formation"] = json!({"mode": "rigid_motion"});
+    ControllerConfig::from_value(&v).unwrap()
+}
+
+/// `n` unicycles on a ring of radius 1.2 m about (−4, 0), their goals the same ring about
+/// (4, 0) turned by `turn` (d = 2 m: ring neighbours are neighbours), no obstacles.
+fn ring(n: usize, turn: f64) -> swarmpc::Scenario {
+    let agents: Vec<Value> = (0..n)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            let (s, g) = (a.sin_cos(), (a + turn).sin_cos());
+            json!({"name": format!("a{k}"), "radius": 0.3, "sensing_range": 2.0, "detection_range": 4.0,
+                   "input_bound": 5.0, "dynamics": {"model": "unicycle"},
+                   "initial": [-4.0 + 1.2 * s.1, 1.2 * s.0, 0.0], "goal": [4.0 + 1.2 * g.1, 1.2 * g.0, 0.0]})
+        })
+        .collect();
+    scenario(&json!({
+        "workspace": {"center": [0, 0, 0], "radius": 9.0},
+        "obstacles": [],
+        "agents": agents,
+        "timing": {"control_period": 0.1, "substeps": 10},
+        "episode": {"duration": 20.0}
+    }))
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+#[test]
+fn the_formation_reference_is_off_by_default_and_bad_settings_are_config_errors() {
+    assert_eq!(ControllerConfig::paper().formation, Formation::Off);
+    for name in ["paper_dnmpc.json", "paper_shielded_dnmpc.json", "unicycle_dnmpc.json", "rigid_body_dnmpc.json"] {
+        let c = ControllerConfig::from_value(&shipped_controller(name)).unwrap();
+        assert_eq!(c.formation, Formation::Off, "{name}");
+    }
+    assert!(FormationReference::new(&Formation::Off, &ring(6, 1.0)).is_none());
+    let c = with_formation(shipped_controller("unicycle_dnmpc.json"));
+    assert_eq!(c.formation, Formation::RigidMotion { speed: 1.0, lead: 1.0 });
+    assert_eq!(ControllerConfig::from_value(&c.to_json()).unwrap().formation, c.formation);
+    for (section, path) in [
+        (json!({"mode": "affine"}), "formation.mode"),
+        (json!({"mode": "rigid_motion", "speed": 0.0}), "formation.speed"),
+        (json!({"mode": "rigid_motion", "lead": -1.0}), "formation.lead"),
+        (json!({"mode": "off", "speed": 1.0}), "formation.speed"),
+        (json!({"mode": "rigid_motion", "leader": 0}), "formation.leader"),
+    ] {
+        let mut v = shipped_controller("unicycle_dnmpc.json");
+        v["formation"] = section.clone();
+        let err = ControllerConfig::from_value(&v).unwrap_err();
+        assert!(err.issues().iter().any(|i| i.path == path), "{section}: {err:?}");
+    }
+}
+
+#[test]
+fn the_reference_carries_the_starts_rigidly_onto_the_goals() {
+    let turn = 2.5;
+    let s = ring(6, turn);
+    let cfg = with_formation(shipped_controller("unicycle_dnmpc.json"));
+    let f = FormationReference::new(&cfg.formation, &s).unwrap();
+    assert!((f.angle() - turn).abs() < 1e-12, "{}", f.angle());
+    let pos = |z: &[f64]| [z[0], z[1], 0.0];
+    for (i, a) in s.agents.iter().enumerate() {
+        assert!(dist(f.point(i, 0.0), pos(&a.initial)) < 1e-12);
+        assert!(dist(f.point(i, 1.0), pos(&a.goal)) < 1e-12);
+    }
+    // every pair keeps its distance all the way (straight lines to the goals would bring
+    // the ring's opposite agents within 1.2·2·|cos(turn/2)| = 0.76 m of each other)
+    for k in 0..=20 {
+        let sigma = k as f64 / 20.0;
+        for i in 0..6 {
+            for j in i + 1..6 {
+                let d0 = dist(pos(&s.agents[i].initial), pos(&s.agents[j].initial));
+                assert!((dist(f.point(i, sigma), f.point(j, sigma)) - d0).abs() < 1e-9, "σ {sigma}, pair {i} {j}");
+            }
+        }
+    }
+    // 1 m/s along the longest path: 8 m of translation plus the turn's arc, less than
+    // their sum
+    let t = f.duration();
+    assert!(t > 8.0 && t < 8.0 + 1.2 * turn, "{t}");
+    // the steered-for point lies `lead` (1 s) ahead, heading along the reference path;
+    // once the motion is over the agent keeps its own goal
+    let v = first_view(&s, 2);
+    let moved = f.view_for(&v).expect("the motion has not ended");
+    let target = f.point(2, 1.0 / t);
+    assert!(dist([moved.goal[0], moved.goal[1], 0.0], target) < 1e-12);
+    let ahead = f.point(2, 1.0 / t + 1e-3);
+    assert!((moved.goal[2] - (ahead[1] - target[1]).atan2(ahead[0] - target[0])).abs() < 1e-12);
+    let mut late = v.clone();
+    late.time = t - 0.5;
+    assert!(f.view_for(&late).is_none());
+}
+
+#[test]
+fn a_ring_that_must_turn_half_a_revolution_reaches_its_goals_with_the_formation_reference() {
+    let s = ring(6, std::f64::consts::PI);
+    let off = ControllerConfig::from_value(&shipped_controller("unicycle_dnmpc.json")).unwrap();
+    let on = with_formation(shipped_controller("unicycle_dnmpc.json"));
+    let m_off = run(&s, &off, Plant::World, None, None).unwrap().episode_metrics.unwrap();
+    let m_on = run(&s, &on, Plant::World, None, None).unwrap().episode_metrics.unwrap();
+    assert!(m_off.deadlock && !m_off.all_goals_reached, "{m_off}");
+    assert!(m_on.all_goals_reached && !m_on.deadlock, "{m_on}");
+    for kind in [&m_on.totals.collision, &m_on.totals.connectivity, &m_on.totals.boundary] {
+        assert!(kind.min > 0.0 && kind.hard_violating_substeps == 0, "{m_on}");
+    }
+    // the ring keeps its shape: no pair comes close to touching
+    assert!(m_on.totals.collision.min > 0.3, "{m_on}");
+}
