@@ -19,13 +19,14 @@ it. Each case's line goes to stderr as it finishes. ``--json OUT`` writes every 
 and every case.
 
     nice -n 10 python bench/robustness.py [--suite NAME ...] [--seeds K] [--first-seed S]
-        [--json OUT] [--only TEXT] [--controller NAME] [--patch JSON]
+        [--json OUT] [--only TEXT] [--controller NAME] [--patch JSON] [--no-obstacles]
 
 ``--only TEXT`` keeps the entries whose id contains TEXT; ``--patch JSON`` applies a JSON
 merge patch to every case's controller (``'{"deadlock": {"resolution": "off"}}'``
 measures the generated suite without the deadlock resolution). ``--first-seed S`` runs
 seeds S..S+K-1 instead of 0..K-1 (held-out seeds for a setting chosen on the first ones).
-``--controller NAME`` (a shipped name or a file) replaces every case's controller, keeping
+``--no-obstacles`` removes every obstacle from every case's scenario (the same
+starts, goals and controllers: what the obstacles cost). ``--controller NAME`` (a shipped name or a file) replaces every case's controller, keeping
 the case's own patch on it (the flow, delays and drops of the fault cases) and applying
 ``--patch`` after (``--suite paper_perturbations --controller paper_guided``).
 
@@ -59,12 +60,21 @@ SUITES = {"paper_perturbations": 1, "generated": 3}
 
 
 def run_case(
-    entry: Any, seed: int, patch: dict[str, Any] | None = None, replacement: tuple[Any, str] | None = None
+    entry: Any,
+    seed: int,
+    patch: dict[str, Any] | None = None,
+    replacement: tuple[Any, str] | None = None,
+    no_obstacles: bool = False,
 ) -> dict[str, Any]:
     """One case: its instance, the closed loop, and the numbers the report needs
-    (``replacement``: the controller and label that replace the case's own)."""
+    (``replacement``: the controller and label that replace the case's own;
+    ``no_obstacles``: the instance's scenario with every obstacle removed)."""
     inst = build_instance(entry, seed)
     cfg = inst.config
+    if no_obstacles:
+        doc = json.loads(cfg.to_json())
+        doc["obstacles"] = []
+        cfg = swarmpc.Config.from_json(json.dumps(doc))
     controller, label = replacement if replacement is not None else (inst.controller, inst.controller_label)
     if patch:
         controller = merge_patch(json.loads(resolve_controller(controller, cfg)[0]), patch)
@@ -97,6 +107,7 @@ def run_case(
         "seed": seed,
         "model": cfg.model,
         "agents": cfg.n_agents,
+        "obstacles": int(np.asarray(cfg.obstacles).shape[0]),
         "steps": inst.steps,
         "controller": label,
         "success": bool(em["all_goals_reached"]),
@@ -283,6 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", metavar="TEXT", default=None, help="only the entries whose id contains TEXT")
     ap.add_argument("--controller", metavar="NAME", default=None, help="run every case with this controller")
     ap.add_argument("--patch", metavar="JSON", default=None, help="a JSON merge patch for every controller")
+    ap.add_argument("--no-obstacles", action="store_true", help="remove every obstacle from every case's scenario")
     args = ap.parse_args(argv)
     if args.first_seed < 0:
         ap.error(f"--first-seed must be >= 0, got {args.first_seed}")
@@ -292,6 +304,8 @@ def main(argv: list[str] | None = None) -> int:
     out_patch: dict[str, Any] = {"patch": patch} if patch else {}
     if args.controller:
         out_patch["controller"] = args.controller
+    if args.no_obstacles:
+        out_patch["no_obstacles"] = True
     out: dict[str, Any] = {"machine": platform.platform(), "python": platform.python_version(), "suites": {}}
     out.update(out_patch)
     for name in args.suite or list(SUITES):
@@ -309,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             for seed in seeds:
                 swap = replaced_controller(suite, entry, args.controller) if args.controller else None
-                c = run_case(entry, seed, patch, swap)
+                c = run_case(entry, seed, patch, swap, args.no_obstacles)
                 cases.append(c)
                 ok = "ok" if c["success"] and not any(c["hard_violating_substeps"].values()) else explain(c)
                 print(f"  [{name}] {entry.id} seed {seed} ({c['wall_s']:.1f} s): {ok}", file=sys.stderr, flush=True)

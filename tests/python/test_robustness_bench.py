@@ -1,5 +1,6 @@
-"""bench/robustness.py's case selection: held-out seeds (--first-seed) and a controller
-for every case (--controller), on one short case of the perturbation suite."""
+"""bench/robustness.py's case selection: held-out seeds (--first-seed), a controller
+for every case (--controller), on one short case of the perturbation suite, and the
+generated scenarios without their obstacles (--no-obstacles)."""
 
 from __future__ import annotations
 
@@ -59,6 +60,23 @@ def test_a_replaced_controller_keeps_the_cases_fault_patch(tmp_path, capsys):
     assert ca["controller"] == "paper_guided (patched)"
     keys = ("success", "hard_violating_substeps", "min_margin", "fallbacks", "solver_status", "final_error_norms")
     assert {k: ca[k] for k in keys} == {k: cb[k] for k in keys}
+    capsys.readouterr()
+
+
+def test_no_obstacles_runs_the_same_cases_with_every_obstacle_removed(tmp_path, capsys):
+    # unicycle_5 seed 0: five unicycles stall for good against the obstacle on their way;
+    # the same starts and goals without it are reached
+    rb = robustness()
+    args = ["--suite", "generated", "--only", "unicycle_5", "--seeds", "1"]
+    out = tmp_path / "r.json"
+    assert rb.main([*args, "--json", str(out)]) == 0
+    (with_obstacles,) = json.loads(out.read_text())["suites"]["generated"]["cases"]
+    assert rb.main([*args, "--no-obstacles", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    (without,) = doc["suites"]["generated"]["cases"]
+    assert doc["no_obstacles"] is True
+    assert with_obstacles["obstacles"] >= 2 and without["obstacles"] == 0
+    assert not with_obstacles["success"] and without["success"]
     capsys.readouterr()
 
 
