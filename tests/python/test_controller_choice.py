@@ -363,3 +363,54 @@ def test_paper_shielded_keeps_a_pinned_agent_off_the_obstacle_with_its_reserve()
     assert not any(hard.values()), hard
     _, hard_without = _shielded_on_suite_case("delay2_1", 3, {**narrow, "shield": {"reserve": 0}})
     assert hard_without["obstacle"] > 0, hard_without
+
+
+def _turning_ring(n: int = 6) -> swarmpc.Config:
+    """n unicycles on a ring about (-4, 0), their goals the ring about (4, 0) turned by π."""
+    agents = []
+    for k in range(n):
+        a = 2 * np.pi * k / n
+        agents.append(
+            {
+                "name": f"a{k}",
+                "radius": 0.3,
+                "sensing_range": 2.0,
+                "detection_range": 4.0,
+                "input_bound": 5.0,
+                "dynamics": {"model": "unicycle"},
+                "initial": [-4 + 1.2 * np.cos(a), 1.2 * np.sin(a), 0.0],
+                "goal": [4 + 1.2 * np.cos(a + np.pi), 1.2 * np.sin(a + np.pi), 0.0],
+            }
+        )
+    doc = {
+        "name": "turning_ring",
+        "workspace": {"center": [0, 0, 0], "radius": 9.0},
+        "obstacles": [],
+        "agents": agents,
+        "timing": {"control_period": 0.1, "substeps": 10},
+        "episode": {"duration": 20.0},
+    }
+    return swarmpc.Config.from_json(json.dumps(doc))
+
+
+def test_the_formation_reference_turns_a_ring_that_deadlocks_on_straight_lines():
+    cfg = _turning_ring()
+    base = json.loads(resolve_controller("unicycle", cfg)[0])
+    assert "formation" not in base  # off unless asked for
+    plain = swarmpc.run_dnmpc(cfg, base, steps=cfg.steps, seed=0).episode_metrics
+    formed = swarmpc.run_dnmpc(cfg, {**base, "formation": {"mode": "rigid_motion"}}, steps=cfg.steps, seed=0)
+    em = formed.episode_metrics
+    assert plain["deadlock"] and not plain["all_goals_reached"]
+    assert em["all_goals_reached"] and not em["deadlock"]
+    assert all(em["totals"][k]["hard_violating_substeps"] == 0 for k in ("collision", "connectivity", "boundary"))
+
+
+@pytest.mark.parametrize(
+    "section, path",
+    [({"mode": "rigid_motion", "speed": 0}, "formation.speed"), ({"mode": "turn"}, "formation.mode")],
+)
+def test_bad_formation_settings_are_config_errors_naming_the_field(section, path):
+    cfg = _turning_ring()
+    base = json.loads(resolve_controller("unicycle", cfg)[0])
+    with pytest.raises(ConfigError, match=path.replace(".", r"\.")):
+        swarmpc.run_dnmpc(cfg, {**base, "formation": section}, steps=1, seed=0)
