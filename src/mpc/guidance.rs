@@ -45,7 +45,7 @@ pub struct Guide {
 }
 
 /// A grown obstacle: centre and radius.
-type Ball = ([f64; 3], f64);
+pub(crate) type Ball = ([f64; 3], f64);
 
 impl Guide {
     /// The guide of `cfg` on `scenario`, `None` when guidance is off.
@@ -119,12 +119,53 @@ impl Guide {
             return None;
         }
         let ws = &view.workspace;
-        let room = ws.radius - view.radius;
+        let (nodes, path, length) = self.shortest_path(p, g, &balls, ws.center, ws.radius - view.radius)?;
+        // the point at arc length `at` along the path and its segment's heading
+        let point = |at: f64| {
+            let mut left = at;
+            for w in path.windows(2) {
+                let (a, b) = (nodes[w[0]], nodes[w[1]]);
+                let ab = sub(b, a);
+                let len = norm(ab);
+                if len >= left && len > 0.0 {
+                    let f = left / len;
+                    return ([a[0] + ab[0] * f, a[1] + ab[1] * f, a[2] + ab[2] * f], ab[1].atan2(ab[0]));
+                }
+                left -= len;
+            }
+            let ab = sub(g, nodes[path[path.len() - 2]]);
+            (g, ab[1].atan2(ab[0]))
+        };
+        // the farthest point within `lookahead` along the path that the agent sees
+        // along a clear line (every point of the first edge does): steering for a
+        // point past a corner would cut it into the obstacle
+        let first = norm(sub(nodes[path[1]], p));
+        let reach = self.lookahead.min(length);
+        (0..=LOOKAHEAD_SAMPLES).find_map(|k| {
+            let at = reach * (1.0 - k as f64 / LOOKAHEAD_SAMPLES as f64);
+            let (q, heading) = point(at);
+            (at <= first || clear(p, q, &balls)).then_some((q, heading))
+        })
+    }
+
+    /// The shortest path from `p` to `g` around `balls` (grown obstacles) with its
+    /// vertices inside the ball of radius `room` about `center`: the graph's nodes, the
+    /// path as node indices from p (0) to g (1), and its length (with the clockwise
+    /// bias); `None` when no path exists.
+    pub(crate) fn shortest_path(
+        &self,
+        p: [f64; 3],
+        g: [f64; 3],
+        balls: &[Ball],
+        center: [f64; 3],
+        room: f64,
+    ) -> Option<(Vec<[f64; 3]>, Vec<usize>, f64)> {
+        use crate::geometry::{norm, sub};
         let mut nodes = vec![p, g];
-        for &(c, r) in &balls {
+        for &(c, r) in balls {
             for d in &self.directions {
                 let q = [c[0] + d[0] * r * self.scale, c[1] + d[1] * r * self.scale, c[2] + d[2] * r * self.scale];
-                if norm(sub(q, ws.center)) <= room && balls.iter().all(|&(c2, r2)| norm(sub(q, c2)) > r2) {
+                if norm(sub(q, center)) <= room && balls.iter().all(|&(c2, r2)| norm(sub(q, c2)) > r2) {
                     nodes.push(q);
                 }
             }
@@ -147,8 +188,8 @@ impl Guide {
                 if done[v] {
                     continue;
                 }
-                let d = dist[u] + self.edge_cost(nodes[u], nodes[v], &balls);
-                if d < dist[v] && clear(nodes[u], nodes[v], &balls) {
+                let d = dist[u] + self.edge_cost(nodes[u], nodes[v], balls);
+                if d < dist[v] && clear(nodes[u], nodes[v], balls) {
                     dist[v] = d;
                     prev[v] = u;
                 }
@@ -162,32 +203,7 @@ impl Guide {
             path.push(prev[path[path.len() - 1]]);
         }
         path.reverse();
-        // the point at arc length `at` along the path and its segment's heading
-        let point = |at: f64| {
-            let mut left = at;
-            for w in path.windows(2) {
-                let (a, b) = (nodes[w[0]], nodes[w[1]]);
-                let ab = sub(b, a);
-                let len = norm(ab);
-                if len >= left && len > 0.0 {
-                    let f = left / len;
-                    return ([a[0] + ab[0] * f, a[1] + ab[1] * f, a[2] + ab[2] * f], ab[1].atan2(ab[0]));
-                }
-                left -= len;
-            }
-            let ab = sub(g, nodes[path[path.len() - 2]]);
-            (g, ab[1].atan2(ab[0]))
-        };
-        // the farthest point within `lookahead` along the path that the agent sees
-        // along a clear line (every point of the first edge does): steering for a
-        // point past a corner would cut it into the obstacle
-        let first = norm(sub(nodes[path[1]], p));
-        let reach = self.lookahead.min(dist[1]);
-        (0..=LOOKAHEAD_SAMPLES).find_map(|k| {
-            let at = reach * (1.0 - k as f64 / LOOKAHEAD_SAMPLES as f64);
-            let (q, heading) = point(at);
-            (at <= first || clear(p, q, &balls)).then_some((q, heading))
-        })
+        Some((nodes, path, dist[1]))
     }
 }
 
@@ -217,7 +233,7 @@ impl Guide {
 }
 
 /// Whether segment a→b misses every ball.
-fn clear(a: [f64; 3], b: [f64; 3], balls: &[Ball]) -> bool {
+pub(crate) fn clear(a: [f64; 3], b: [f64; 3], balls: &[Ball]) -> bool {
     use crate::geometry::{dot, sub};
     let ab = sub(b, a);
     let len2 = dot(ab, ab);
