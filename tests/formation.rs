@@ -3,13 +3,15 @@
 //! the fitted rigid motion (starts at σ = 0, goals at σ = 1, every distance kept where the
 //! goals are a rigid image of the starts), and a ring of unicycles that must turn half
 //! a revolution on its way, which deadlocks on the straight lines to the goals, reaches
-//! every goal with it.
+//! every goal with it. With `path: map` the formation's centroid goes around the
+//! scenario's obstacles grown by the formation's radius, and the same ring with an obstacle
+//! on its way, which the straight reference drives into a deadlock, passes it.
 
 mod common;
 
 use common::*;
 use serde_json::{json, Value};
-use swarmpc::mpc::config::Formation;
+use swarmpc::mpc::config::{Formation, FormationPath};
 use swarmpc::mpc::formation::FormationReference;
 use swarmpc::mpc::ControllerConfig;
 use swarmpc::rollout::{run, Plant};
@@ -19,9 +21,19 @@ fn with_formation(mut v: Value) -> ControllerConfig {
     ControllerConfig::from_value(&v).unwrap()
 }
 
+fn with(mut v: Value, key: &str, section: Value) -> Value {
+    v[key] = section;
+    v
+}
+
 /// `n` unicycles on a ring of radius 1.2 m about (−4, 0), their goals the same ring about
 /// (4, 0) turned by `turn` (d = 2 m: ring neighbours are neighbours), no obstacles.
 fn ring(n: usize, turn: f64) -> swarmpc::Scenario {
+    ring_around(n, turn, &[])
+}
+
+/// [`ring`] with obstacles (centre, radius).
+fn ring_around(n: usize, turn: f64, obstacles: &[([f64; 3], f64)]) -> swarmpc::Scenario {
     let agents: Vec<Value> = (0..n)
         .map(|k| {
             let a = std::f64::consts::TAU * k as f64 / n as f64;
@@ -33,10 +45,10 @@ fn ring(n: usize, turn: f64) -> swarmpc::Scenario {
         .collect();
     scenario(&json!({
         "workspace": {"center": [0, 0, 0], "radius": 9.0},
-        "obstacles": [],
+        "obstacles": obstacles.iter().map(|(c, r)| json!({"center": c, "radius": r})).collect::<Vec<_>>(),
         "agents": agents,
-        "timing": {"control_period": 0.1, "substeps": 10},
-        "episode": {"duration": 20.0}
+        "episode": {"duration": 25.0},
+        "timing": {"control_period": 0.1, "substeps": 10}
     }))
 }
 
@@ -53,7 +65,18 @@ fn the_formation_reference_is_off_by_default_and_bad_settings_are_config_errors(
     }
     assert!(FormationReference::new(&Formation::Off, &ring(6, 1.0)).is_none());
     let c = with_formation(shipped_controller("unicycle_dnmpc.json"));
-    assert_eq!(c.formation, Formation::RigidMotion { speed: 1.0, lead: 1.0 });
+    assert_eq!(c.formation, Formation::RigidMotion { speed: 1.0, lead: 1.0, path: FormationPath::Straight });
+    let m = ControllerConfig::from_value(&with(
+        shipped_controller("unicycle_dnmpc.json"),
+        "formation",
+        json!({"mode": "rigid_motion", "path": "map"}),
+    ))
+    .unwrap();
+    assert_eq!(
+        m.formation,
+        Formation::RigidMotion { speed: 1.0, lead: 1.0, path: FormationPath::Map { clearance: 0.2 } }
+    );
+    assert_eq!(ControllerConfig::from_value(&m.to_json()).unwrap().formation, m.formation);
     assert_eq!(ControllerConfig::from_value(&c.to_json()).unwrap().formation, c.formation);
     for (section, path) in [
         (json!({"mode": "affine"}), "formation.mode"),
@@ -61,6 +84,9 @@ fn the_formation_reference_is_off_by_default_and_bad_settings_are_config_errors(
         (json!({"mode": "rigid_motion", "lead": -1.0}), "formation.lead"),
         (json!({"mode": "off", "speed": 1.0}), "formation.speed"),
         (json!({"mode": "rigid_motion", "leader": 0}), "formation.leader"),
+        (json!({"mode": "rigid_motion", "path": "spline"}), "formation.path"),
+        (json!({"mode": "rigid_motion", "clearance": 0.5}), "formation.clearance"),
+        (json!({"mode": "rigid_motion", "path": "map", "clearance": -0.1}), "formation.clearance"),
     ] {
         let mut v = shipped_controller("unicycle_dnmpc.json");
         v["formation"] = section.clone();
@@ -123,4 +149,43 @@ fn a_ring_that_must_turn_half_a_revolution_reaches_its_goals_with_the_formation_
     }
     // the ring keeps its shape: no pair comes close to touching
     assert!(m_on.totals.collision.min > 0.3, "{m_on}");
+}
+
+#[test]
+fn with_the_map_path_the_formation_goes_around_an_obstacle_on_its_way() {
+    let turn = std::f64::consts::PI;
+    let obstacle = ([0.0, 0.0, 0.0], 0.8);
+    let s = ring_around(6, turn, &[obstacle]);
+    let guided = with(shipped_controller("unicycle_dnmpc.json"), "guidance", json!({"mode": "visibility"}));
+    let straight = with(guided.clone(), "formation", json!({"mode": "rigid_motion"}));
+    let map = with(guided, "formation", json!({"mode": "rigid_motion", "path": "map"}));
+    let (straight, map) =
+        (ControllerConfig::from_value(&straight).unwrap(), ControllerConfig::from_value(&map).unwrap());
+    // the reference: the formation's radius is 1.2 + 0.3 m; with the map path the
+    // centroid stays 0.8 + 1.5 + 0.2 m (less the polygon's rounding) from the obstacle's
+    // centre, where the straight path runs through it
+    let fs = FormationReference::new(&straight.formation, &s).unwrap();
+    let fm = FormationReference::new(&map.formation, &s).unwrap();
+    let centroid = |f: &FormationReference, sigma: f64| {
+        let p: Vec<[f64; 3]> = (0..6).map(|i| f.point(i, sigma)).collect();
+        [p.iter().map(|q| q[0]).sum::<f64>() / 6.0, p.iter().map(|q| q[1]).sum::<f64>() / 6.0, 0.0]
+    };
+    let closest = |f: &FormationReference| {
+        (0..=200).map(|k| dist(centroid(f, k as f64 / 200.0), obstacle.0)).fold(f64::INFINITY, f64::min)
+    };
+    assert!(closest(&fs) < 1e-9, "{}", closest(&fs));
+    assert!(closest(&fm) > 2.5 * 0.99, "{}", closest(&fm));
+    assert!(fm.duration() > fs.duration());
+    for (i, a) in s.agents.iter().enumerate() {
+        assert!(dist(fm.point(i, 1.0), [a.goal[0], a.goal[1], 0.0]) < 1e-12);
+    }
+    // closed loop: the straight reference stalls the ring in front of the obstacle, the
+    // map path brings every agent home with room to spare
+    let m_straight = run(&s, &straight, Plant::World, None, None).unwrap().episode_metrics.unwrap();
+    let m_map = run(&s, &map, Plant::World, None, None).unwrap().episode_metrics.unwrap();
+    assert!(m_straight.deadlock && !m_straight.all_goals_reached, "{m_straight}");
+    assert!(m_map.all_goals_reached && !m_map.deadlock, "{m_map}");
+    for kind in [&m_map.totals.collision, &m_map.totals.connectivity, &m_map.totals.obstacle] {
+        assert!(kind.min > 0.1 && kind.hard_violating_substeps == 0, "{m_map}");
+    }
 }

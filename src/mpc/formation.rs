@@ -11,9 +11,16 @@
 //! motion leaves unexplained, so that σ = 0 is the start and σ = 1 the goal exactly.
 //! Progress is shared time: σ(t) = t / T with T the longest reference path divided by
 //! `speed`, so every agent computes the same σ without exchanging anything.
+//!
+//! With `path: map` the centroid's part c_s + σ(c_g − c_s) is replaced by the point at
+//! the fraction σ of the shortest path from c_s to c_g around the scenario's obstacles,
+//! each grown by the formation's radius ρ = max_i ‖s_i − c_s‖ + r_i plus the clearance
+//! (the visibility graph of `mpc::guidance`; an obstacle that already holds c_s or c_g
+//! grown is shrunk to pass just inside it, as there).
 
-use super::config::Formation;
+use super::config::{Formation, FormationPath, Guidance};
 use super::goal_frame::GoalFrame;
+use super::guidance::{Ball, Guide};
 use crate::config::Scenario;
 use crate::world::LocalView;
 
@@ -34,6 +41,9 @@ pub struct FormationReference {
     residual: Vec<[f64; 3]>,
     /// T: the time the motion takes [s].
     duration: f64,
+    /// With `path: map`: the centroid's path (polyline) and its length, where it goes
+    /// around obstacles.
+    centre_path: Option<(Vec<[f64; 3]>, f64)>,
 }
 
 fn rotate_z(p: [f64; 3], angle: f64) -> [f64; 3] {
@@ -45,7 +55,7 @@ impl FormationReference {
     /// The reference of `cfg` on `scenario`, `None` when it is off.
     pub fn new(cfg: &Formation, scenario: &Scenario) -> Option<FormationReference> {
         use crate::geometry::{add, norm, scale, sub};
-        let Formation::RigidMotion { speed, lead } = *cfg else { return None };
+        let Formation::RigidMotion { speed, lead, path } = *cfg else { return None };
         let frame = GoalFrame::new(scenario);
         let n = scenario.n_agents();
         let starts: Vec<[f64; 3]> = scenario.agents.iter().map(|a| frame.position(&a.initial)).collect();
@@ -62,7 +72,11 @@ impl FormationReference {
         let angle = if cross == 0.0 && dot == 0.0 { 0.0 } else { cross.atan2(dot) };
         let residual: Vec<[f64; 3]> =
             rel.iter().zip(&goals).map(|(a, g)| sub(*g, add(c_goal, rotate_z(*a, angle)))).collect();
-        let mut out = FormationReference { lead, frame, c_start, c_goal, angle, rel, residual, duration: 0.0 };
+        let mut out =
+            FormationReference { lead, frame, c_start, c_goal, angle, rel, residual, duration: 0.0, centre_path: None };
+        if let FormationPath::Map { clearance } = path {
+            out.centre_path = centre_path(scenario, c_start, c_goal, &out.rel, clearance);
+        }
         let longest = (0..n)
             .map(|i| {
                 (0..LENGTH_SAMPLES)
@@ -90,7 +104,10 @@ impl FormationReference {
     /// Agent i's reference position at progress `sigma` ∈ [0, 1].
     pub fn point(&self, i: usize, sigma: f64) -> [f64; 3] {
         use crate::geometry::{add, scale, sub};
-        let moved = add(self.c_start, scale(sub(self.c_goal, self.c_start), sigma));
+        let moved = match &self.centre_path {
+            Some((pts, len)) => along(pts, sigma * len),
+            None => add(self.c_start, scale(sub(self.c_goal, self.c_start), sigma)),
+        };
         add(add(moved, rotate_z(self.rel[i], sigma * self.angle)), scale(self.residual[i], sigma))
     }
 
@@ -111,4 +128,67 @@ impl FormationReference {
             if dx == 0.0 && dy == 0.0 { self.frame.heading_index.map_or(0.0, |j| view.goal[j]) } else { dy.atan2(dx) };
         Some(self.frame.with_goal(view, target, heading))
     }
+}
+
+/// The point at arc length `at` along the polyline `pts` (its end beyond it).
+fn along(pts: &[[f64; 3]], at: f64) -> [f64; 3] {
+    use crate::geometry::{norm, sub};
+    let mut left = at;
+    for w in pts.windows(2) {
+        let ab = sub(w[1], w[0]);
+        let len = norm(ab);
+        if len >= left && len > 0.0 {
+            let f = left / len;
+            return [w[0][0] + ab[0] * f, w[0][1] + ab[1] * f, w[0][2] + ab[2] * f];
+        }
+        left -= len;
+    }
+    pts[pts.len() - 1]
+}
+
+/// The shortest path of the centroid from `c_start` to `c_goal` around the scenario's
+/// obstacles grown by the formation's radius plus `clearance` (planar models: their
+/// cross-sections in the plane of the start centroid), and its length; `None` when the
+/// straight line is clear or no path exists.
+fn centre_path(
+    scenario: &Scenario,
+    c_start: [f64; 3],
+    c_goal: [f64; 3],
+    rel: &[[f64; 3]],
+    clearance: f64,
+) -> Option<(Vec<[f64; 3]>, f64)> {
+    use crate::geometry::{norm, sub};
+    let rho = rel.iter().zip(&scenario.agents).map(|(r, a)| norm(*r) + a.radius).fold(0.0, f64::max);
+    let planar = scenario.agents[0].dynamics.as_dyn().planar();
+    let balls: Vec<Ball> = scenario
+        .obstacles
+        .iter()
+        .filter_map(|o| {
+            let (mut c, mut r) = (o.center, o.radius);
+            if planar {
+                let dz = c[2] - c_start[2];
+                if dz.abs() >= r {
+                    return None;
+                }
+                r = (r * r - dz * dz).sqrt();
+                c[2] = c_start[2];
+            }
+            let mut big = r + rho + clearance;
+            for q in [c_start, c_goal] {
+                big = big.min(norm(sub(q, c)) * (1.0 - 1e-9));
+            }
+            (big > 0.0).then_some((c, big))
+        })
+        .collect();
+    if balls.is_empty() || super::guidance::clear(c_start, c_goal, &balls) {
+        return None;
+    }
+    // the graph's vertices and the clockwise bias are the guidance's (its look-ahead is
+    // not used here)
+    let guide = Guide::new(&Guidance::Visibility { clearance, lookahead: 1.0 }, scenario)?;
+    let ws = &scenario.workspace;
+    let (nodes, path, _) = guide.shortest_path(c_start, c_goal, &balls, ws.center, ws.radius - rho)?;
+    let pts: Vec<[f64; 3]> = path.iter().map(|&k| nodes[k]).collect();
+    let len = pts.windows(2).map(|w| norm(sub(w[1], w[0]))).sum();
+    Some((pts, len))
 }

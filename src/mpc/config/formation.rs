@@ -3,7 +3,8 @@
 //!
 //! ```json
 //! "formation": {"mode": "off"}                                  // the default
-//! "formation": {"mode": "rigid_motion", "speed": 1.0, "lead": 1.0}
+//! "formation": {"mode": "rigid_motion", "speed": 1.0, "lead": 1.0, "path": "straight"}
+//! "formation": {"mode": "rigid_motion", "path": "map", "clearance": 0.2}
 //! ```
 //!
 //! `rigid_motion` (`mpc::formation`): when the controller is bound to a scenario, the
@@ -16,6 +17,13 @@
 //! its own goal. The FHOCP and its constraints are unchanged: only the goal of the cost
 //! moves, so that neighbours keep their relative places on the way (no pair has to pass
 //! through another where the straight lines to the goals cross) and arrive together.
+//!
+//! `path`: `straight` (default) moves the centroid along the straight line from the
+//! start centroid to the goal centroid; `map` along the shortest path around the
+//! scenario's obstacles, each grown by the formation's radius (the largest distance of an
+//! agent's surface from the start centroid) plus `clearance`, inside the workspace less
+//! that radius (the straight line where no such path exists). `map` reads the scenario's
+//! obstacle list, which the agents otherwise only know from their own sensing.
 
 use serde_json::{json, Map, Value};
 
@@ -26,6 +34,18 @@ use crate::config::reader::Reader;
 pub const SPEED: Limit = Limit { lo: 0.0, lo_open: true, hi: 1e5, unit: "m/s" };
 /// `formation.lead` [s].
 pub const LEAD: Limit = Limit { lo: 0.0, lo_open: false, hi: 1e5, unit: "s" };
+/// `formation.clearance` [m].
+pub const CLEARANCE: Limit = Limit { lo: 0.0, lo_open: false, hi: 1e3, unit: "m" };
+
+/// `formation.path`: how the formation's centroid travels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FormationPath {
+    /// The straight line from the start centroid to the goal centroid.
+    Straight,
+    /// The shortest path around the scenario's obstacles grown by the formation's
+    /// radius plus `clearance` [m] (in [0, 1e3], default 0.2).
+    Map { clearance: f64 },
+}
 
 /// The formation reference (`formation`, default off).
 #[derive(Clone, Debug, PartialEq, Default)]
@@ -41,10 +61,12 @@ pub enum Formation {
         /// `formation.lead`: how far ahead of the current time the steered-for point of
         /// the reference lies [s], in [0, 1e5], default 1.
         lead: f64,
+        /// `formation.path` (default `straight`) and, for `map`, `formation.clearance`.
+        path: FormationPath,
     },
 }
 
-const KEYS: &[&str] = &["mode", "speed", "lead"];
+const KEYS: &[&str] = &["mode", "speed", "lead", "path", "clearance"];
 
 /// The `formation` section.
 pub(super) fn parse_formation(w: &mut Reader, top: &Map<String, Value>) -> Formation {
@@ -60,10 +82,24 @@ pub(super) fn parse_formation(w: &mut Reader, top: &Map<String, Value>) -> Forma
             }
             Formation::Off
         }
-        "rigid_motion" => Formation::RigidMotion {
-            speed: w.limited_or(m, p, "speed", 1.0, &SPEED),
-            lead: w.limited_or(m, p, "lead", 1.0, &LEAD),
-        },
+        "rigid_motion" => {
+            let speed = w.limited_or(m, p, "speed", 1.0, &SPEED);
+            let lead = w.limited_or(m, p, "lead", 1.0, &LEAD);
+            let path = match w.string_or(m, p, "path", "straight").as_str() {
+                "straight" => {
+                    if m.contains_key("clearance") {
+                        w.err("formation.clearance", "applies to path `map` only");
+                    }
+                    FormationPath::Straight
+                }
+                "map" => FormationPath::Map { clearance: w.limited_or(m, p, "clearance", 0.2, &CLEARANCE) },
+                other => {
+                    w.err("formation.path", format!("unknown path `{other}`; expected straight or map"));
+                    FormationPath::Straight
+                }
+            };
+            Formation::RigidMotion { speed, lead, path }
+        }
         other => {
             w.err("formation.mode", format!("unknown mode `{other}`; expected off or rigid_motion"));
             Formation::Off
@@ -75,6 +111,11 @@ pub(super) fn parse_formation(w: &mut Reader, top: &Map<String, Value>) -> Forma
 pub(super) fn formation_to_json(f: &Formation) -> Value {
     match f {
         Formation::Off => json!({"mode": "off"}),
-        Formation::RigidMotion { speed, lead } => json!({"mode": "rigid_motion", "speed": speed, "lead": lead}),
+        Formation::RigidMotion { speed, lead, path: FormationPath::Straight } => {
+            json!({"mode": "rigid_motion", "speed": speed, "lead": lead, "path": "straight"})
+        }
+        Formation::RigidMotion { speed, lead, path: FormationPath::Map { clearance } } => {
+            json!({"mode": "rigid_motion", "speed": speed, "lead": lead, "path": "map", "clearance": clearance})
+        }
     }
 }

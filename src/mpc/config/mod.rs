@@ -54,7 +54,7 @@ pub use flow::{
     ConsistencyBound, FlowMode, DEFAULT_CONSISTENCY_BOUND, DEFAULT_CONSISTENCY_PENALTY, MAX_CONSISTENCY_BOUND,
     MAX_CONSISTENCY_PENALTY,
 };
-pub use formation::Formation;
+pub use formation::{Formation, FormationPath};
 pub use guidance::Guidance;
 pub use solver::{QpSolver, SolverSettings, MAX_EQUILIBRATE_ITERATIONS, MAX_QP_ITERATIONS, MAX_SCP_ITERATIONS};
 pub use terminal::TerminalConstraint;
