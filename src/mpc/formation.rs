@@ -20,7 +20,7 @@
 
 use super::config::{Formation, FormationPath, Guidance};
 use super::goal_frame::GoalFrame;
-use super::guidance::{Ball, Guide};
+use super::guidance::{grown_ball, Ball, Guide};
 use crate::config::Scenario;
 use crate::world::LocalView;
 
@@ -163,22 +163,7 @@ fn centre_path(
     let balls: Vec<Ball> = scenario
         .obstacles
         .iter()
-        .filter_map(|o| {
-            let (mut c, mut r) = (o.center, o.radius);
-            if planar {
-                let dz = c[2] - c_start[2];
-                if dz.abs() >= r {
-                    return None;
-                }
-                r = (r * r - dz * dz).sqrt();
-                c[2] = c_start[2];
-            }
-            let mut big = r + rho + clearance;
-            for q in [c_start, c_goal] {
-                big = big.min(norm(sub(q, c)) * (1.0 - 1e-9));
-            }
-            (big > 0.0).then_some((c, big))
-        })
+        .filter_map(|o| grown_ball(o.center, o.radius, [rho, clearance], planar, c_start, c_goal))
         .collect();
     if balls.is_empty() || super::guidance::clear(c_start, c_goal, &balls) {
         return None;

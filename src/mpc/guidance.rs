@@ -95,25 +95,7 @@ impl Guide {
         let balls: Vec<Ball> = view
             .obstacles
             .iter()
-            .filter_map(|o| {
-                let mut c = o.center;
-                let mut r = o.radius;
-                if planar {
-                    // the obstacle's cross-section in the plane of motion
-                    let dz = c[2] - p[2];
-                    if dz.abs() >= r {
-                        return None;
-                    }
-                    r = (r * r - dz * dz).sqrt();
-                    c[2] = p[2];
-                }
-                let mut big = r + view.radius + self.clearance;
-                // start or goal inside the grown ball: shrink it to just inside them
-                for q in [p, g] {
-                    big = big.min(norm(sub(q, c)) * (1.0 - 1e-9));
-                }
-                (big > 0.0).then_some((c, big))
-            })
+            .filter_map(|o| grown_ball(o.center, o.radius, [view.radius, self.clearance], planar, p, g))
             .collect();
         if balls.is_empty() || clear(p, g, &balls) {
             return None;
@@ -230,6 +212,35 @@ impl Guide {
             len
         }
     }
+}
+
+/// Obstacle B(`center`, `radius`) grown by the sum of `grow` for a path from `p` to `g`:
+/// for planar models its cross-section in the plane of `p` (`None` where it misses that
+/// plane), and where the grown ball holds `p` or `g`, shrunk to pass just inside them, so
+/// that a path out of it still exists (`None` where nothing is left).
+pub(crate) fn grown_ball(
+    center: [f64; 3],
+    radius: f64,
+    grow: [f64; 2],
+    planar: bool,
+    p: [f64; 3],
+    g: [f64; 3],
+) -> Option<Ball> {
+    use crate::geometry::{norm, sub};
+    let (mut c, mut r) = (center, radius);
+    if planar {
+        let dz = c[2] - p[2];
+        if dz.abs() >= r {
+            return None;
+        }
+        r = (r * r - dz * dz).sqrt();
+        c[2] = p[2];
+    }
+    let mut big = r + grow[0] + grow[1];
+    for q in [p, g] {
+        big = big.min(norm(sub(q, c)) * (1.0 - 1e-9));
+    }
+    (big > 0.0).then_some((c, big))
 }
 
 /// Whether segment a→b misses every ball.
