@@ -5,7 +5,10 @@
 //! a revolution on its way, which deadlocks on the straight lines to the goals, reaches
 //! every goal with it. With `path: map` the formation's centroid goes around the
 //! scenario's obstacles grown by the formation's radius, and the same ring with an obstacle
-//! on its way, which the straight reference drives into a deadlock, passes it.
+//! on its way, which the straight reference drives into a deadlock, passes it. Reference
+//! points inside a reconstructed obstacle (grown) are moved sideways onto its surface
+//! (`deflect`), which takes a line of unicycles past an obstacle on its middle agent's
+//! way that stops it without.
 
 mod common;
 
@@ -65,7 +68,10 @@ fn the_formation_reference_is_off_by_default_and_bad_settings_are_config_errors(
     }
     assert!(FormationReference::new(&Formation::Off, &ring(6, 1.0)).is_none());
     let c = with_formation(shipped_controller("unicycle_dnmpc.json"));
-    assert_eq!(c.formation, Formation::RigidMotion { speed: 1.0, lead: 1.0, path: FormationPath::Straight });
+    assert_eq!(
+        c.formation,
+        Formation::RigidMotion { speed: 1.0, lead: 1.0, path: FormationPath::Straight, deflect: Some(0.2) }
+    );
     let m = ControllerConfig::from_value(&with(
         shipped_controller("unicycle_dnmpc.json"),
         "formation",
@@ -74,8 +80,24 @@ fn the_formation_reference_is_off_by_default_and_bad_settings_are_config_errors(
     .unwrap();
     assert_eq!(
         m.formation,
-        Formation::RigidMotion { speed: 1.0, lead: 1.0, path: FormationPath::Map { clearance: 0.2 } }
+        Formation::RigidMotion {
+            speed: 1.0,
+            lead: 1.0,
+            path: FormationPath::Map { clearance: 0.2 },
+            deflect: Some(0.2)
+        }
     );
+    for (value, expected) in [(json!("off"), None), (Value::Null, None), (json!(0.5), Some(0.5)), (json!(0), Some(0.0))]
+    {
+        let v = with(
+            shipped_controller("unicycle_dnmpc.json"),
+            "formation",
+            json!({"mode": "rigid_motion", "deflect": value}),
+        );
+        let d = ControllerConfig::from_value(&v).unwrap();
+        assert!(matches!(d.formation, Formation::RigidMotion { deflect, .. } if deflect == expected), "{value}");
+        assert_eq!(ControllerConfig::from_value(&d.to_json()).unwrap().formation, d.formation, "{value}");
+    }
     assert_eq!(ControllerConfig::from_value(&m.to_json()).unwrap().formation, m.formation);
     assert_eq!(ControllerConfig::from_value(&c.to_json()).unwrap().formation, c.formation);
     for (section, path) in [
@@ -87,6 +109,10 @@ fn the_formation_reference_is_off_by_default_and_bad_settings_are_config_errors(
         (json!({"mode": "rigid_motion", "path": "spline"}), "formation.path"),
         (json!({"mode": "rigid_motion", "clearance": 0.5}), "formation.clearance"),
         (json!({"mode": "rigid_motion", "path": "map", "clearance": -0.1}), "formation.clearance"),
+        (json!({"mode": "rigid_motion", "deflect": -0.1}), "formation.deflect"),
+        (json!({"mode": "rigid_motion", "deflect": "on"}), "formation.deflect"),
+        (json!({"mode": "rigid_motion", "deflect": true}), "formation.deflect"),
+        (json!({"mode": "off", "deflect": 0.2}), "formation.deflect"),
     ] {
         let mut v = shipped_controller("unicycle_dnmpc.json");
         v["formation"] = section.clone();
@@ -133,6 +159,85 @@ fn the_reference_carries_the_starts_rigidly_onto_the_goals() {
     let mut late = v.clone();
     late.time = t - 0.5;
     assert!(f.view_for(&late).is_none());
+}
+
+#[test]
+fn a_reference_point_inside_a_reconstructed_obstacle_is_moved_sideways_onto_its_grown_surface() {
+    use swarmpc::world::ReconstructedObstacle;
+    let s = ring(6, 2.5);
+    let on = with_formation(shipped_controller("unicycle_dnmpc.json"));
+    let off = ControllerConfig::from_value(&with(
+        shipped_controller("unicycle_dnmpc.json"),
+        "formation",
+        json!({"mode": "rigid_motion", "deflect": "off"}),
+    ))
+    .unwrap();
+    let (f_on, f_off) =
+        (FormationReference::new(&on.formation, &s).unwrap(), FormationReference::new(&off.formation, &s).unwrap());
+    let sigma = 1.0 / f_on.duration();
+    let target = f_on.point(2, sigma);
+    let ahead = f_on.point(2, sigma + 1e-3);
+    let dir = [ahead[0] - target[0], ahead[1] - target[1]];
+    let len = dir[0].hypot(dir[1]);
+    let (t, n) = ([dir[0] / len, dir[1] / len], [-dir[1] / len, dir[0] / len]);
+    let goal = |f: &FormationReference, v: &swarmpc::world::LocalView| {
+        let g = f.view_for(v).expect("the motion has not ended").goal;
+        [g[0], g[1], 0.0]
+    };
+    for (along, beside) in [(0.1, 0.2), (-0.3, -0.1), (0.0, 0.05)] {
+        // an obstacle of radius 0.4 whose centre lies `along` the motion and `beside` it
+        // from the reference point; grown by the agent's 0.3 m and the clearance 0.2 m
+        let c = [target[0] - along * t[0] - beside * n[0], target[1] - along * t[1] - beside * n[1], 0.0];
+        let mut v = first_view(&s, 2);
+        v.obstacles = vec![ReconstructedObstacle { id: 0, center: c, radius: 0.4, n_points: 12, rms_residual: 0.0 }];
+        let g = goal(&f_on, &v);
+        assert!((dist(g, c) - 0.9).abs() < 1e-9, "{along} {beside}: {}", dist(g, c));
+        let shift = [g[0] - target[0], g[1] - target[1]];
+        assert!((shift[0] * t[0] + shift[1] * t[1]).abs() < 1e-9, "sideways only");
+        assert!((shift[0] * n[0] + shift[1] * n[1]) * beside > 0.0, "on the side the point lies on");
+        assert!(dist(goal(&f_off, &v), target) < 1e-12, "off: the reference point itself");
+        // an obstacle that leaves the point outside its grown surface changes nothing
+        v.obstacles[0].center = [target[0] + 0.95 * n[0], target[1] + 0.95 * n[1], 0.0];
+        assert!(dist(goal(&f_on, &v), target) < 1e-12);
+    }
+}
+
+/// `n` unicycles abreast, `gap` apart, driving 10 m along +x past an obstacle of radius
+/// `radius` on the middle one's line.
+fn abreast(n: usize, gap: f64, radius: f64) -> swarmpc::Scenario {
+    let agents: Vec<Value> = (0..n)
+        .map(|k| {
+            let y = (k as f64 - (n - 1) as f64 / 2.0) * gap;
+            json!({"name": format!("a{k}"), "radius": 0.3, "sensing_range": 2.0, "detection_range": 4.0,
+                   "input_bound": 5.0, "dynamics": {"model": "unicycle"},
+                   "initial": [-5.0, y, 0.0], "goal": [5.0, y, 0.0]})
+        })
+        .collect();
+    scenario(&json!({
+        "workspace": {"center": [0, 0, 0], "radius": 9.0},
+        "obstacles": [{"center": [0.0, 0.0, 0.0], "radius": radius}],
+        "agents": agents,
+        "episode": {"duration": 25.0},
+        "timing": {"control_period": 0.1, "substeps": 10}
+    }))
+}
+
+#[test]
+fn deflected_reference_points_take_a_formation_past_an_obstacle_that_stops_it_undeflected() {
+    let off =
+        with(shipped_controller("unicycle_dnmpc.json"), "formation", json!({"mode": "rigid_motion", "deflect": "off"}));
+    let off = ControllerConfig::from_value(&off).unwrap();
+    let on = with_formation(shipped_controller("unicycle_dnmpc.json"));
+    for (n, gap, radius) in [(3, 1.2, 0.5), (5, 1.2, 0.6)] {
+        let s = abreast(n, gap, radius);
+        let m_off = run(&s, &off, Plant::World, None, None).unwrap().episode_metrics.unwrap();
+        let m_on = run(&s, &on, Plant::World, None, None).unwrap().episode_metrics.unwrap();
+        assert!(m_off.deadlock && !m_off.all_goals_reached, "{n} abreast: {m_off}");
+        assert!(m_on.all_goals_reached && !m_on.deadlock, "{n} abreast: {m_on}");
+        for kind in [&m_on.totals.collision, &m_on.totals.connectivity, &m_on.totals.obstacle] {
+            assert!(kind.min > 0.0 && kind.hard_violating_substeps == 0, "{n} abreast: {m_on}");
+        }
+    }
 }
 
 #[test]

@@ -22,7 +22,7 @@ use super::config::{Formation, FormationPath, Guidance};
 use super::goal_frame::GoalFrame;
 use super::guidance::{grown_ball, Ball, Guide};
 use crate::config::Scenario;
-use crate::world::LocalView;
+use crate::world::{LocalView, ReconstructedObstacle};
 
 /// Samples of a reference path when its length is measured.
 const LENGTH_SAMPLES: usize = 64;
@@ -31,6 +31,9 @@ const LENGTH_SAMPLES: usize = 64;
 #[derive(Clone, Debug)]
 pub struct FormationReference {
     lead: f64,
+    /// `formation.deflect`: the clearance of the reference points from reconstructed
+    /// obstacles, `None`: off.
+    deflect: Option<f64>,
     frame: GoalFrame,
     c_start: [f64; 3],
     c_goal: [f64; 3],
@@ -55,7 +58,7 @@ impl FormationReference {
     /// The reference of `cfg` on `scenario`, `None` when it is off.
     pub fn new(cfg: &Formation, scenario: &Scenario) -> Option<FormationReference> {
         use crate::geometry::{add, norm, scale, sub};
-        let Formation::RigidMotion { speed, lead, path } = *cfg else { return None };
+        let Formation::RigidMotion { speed, lead, path, deflect } = *cfg else { return None };
         let frame = GoalFrame::new(scenario);
         let n = scenario.n_agents();
         let starts: Vec<[f64; 3]> = scenario.agents.iter().map(|a| frame.position(&a.initial)).collect();
@@ -72,8 +75,18 @@ impl FormationReference {
         let angle = if cross == 0.0 && dot == 0.0 { 0.0 } else { cross.atan2(dot) };
         let residual: Vec<[f64; 3]> =
             rel.iter().zip(&goals).map(|(a, g)| sub(*g, add(c_goal, rotate_z(*a, angle)))).collect();
-        let mut out =
-            FormationReference { lead, frame, c_start, c_goal, angle, rel, residual, duration: 0.0, centre_path: None };
+        let mut out = FormationReference {
+            lead,
+            deflect,
+            frame,
+            c_start,
+            c_goal,
+            angle,
+            rel,
+            residual,
+            duration: 0.0,
+            centre_path: None,
+        };
         if let FormationPath::Map { clearance } = path {
             out.centre_path = centre_path(scenario, c_start, c_goal, &out.rel, clearance);
         }
@@ -116,18 +129,66 @@ impl FormationReference {
     /// once the motion is over.
     pub fn view_for(&self, view: &LocalView) -> Option<LocalView> {
         let t = view.time + self.lead;
+        let i = view.agent;
+        let sigma = (t / self.duration).clamp(0.0, 1.0);
         if !(t < self.duration) {
             return None;
         }
-        let i = view.agent;
-        let sigma = (t / self.duration).clamp(0.0, 1.0);
-        let target = self.point(i, sigma);
+        let mut target = self.point(i, sigma);
         let ahead = self.point(i, (sigma + 1e-3).min(1.0));
         let (dx, dy) = (ahead[0] - target[0], ahead[1] - target[1]);
+        if let Some(clearance) = self.deflect {
+            let planar = self.frame.heading_index.is_some();
+            let dir = crate::geometry::sub(ahead, target);
+            target = deflect(target, dir, &view.obstacles, view.radius, clearance, planar);
+        }
         let heading =
             if dx == 0.0 && dy == 0.0 { self.frame.heading_index.map_or(0.0, |j| view.goal[j]) } else { dy.atan2(dx) };
         Some(self.frame.with_goal(view, target, heading))
     }
+}
+
+/// `q` moved off every obstacle grown by the agent's `radius` plus `clearance`:
+/// sideways to the motion `dir`, onto the grown surface, on the side of the line through
+/// the obstacle's centre along `dir` that `q` lies on.
+fn deflect(
+    q: [f64; 3],
+    dir: [f64; 3],
+    obstacles: &[ReconstructedObstacle],
+    radius: f64,
+    clearance: f64,
+    planar: bool,
+) -> [f64; 3] {
+    use crate::geometry::{add, dot, norm, scale, sub};
+    let flat = |p: [f64; 3]| if planar { [p[0], p[1], 0.0] } else { p };
+    let dir = flat(dir);
+    let len = norm(dir);
+    if !(len > 0.0) {
+        return q;
+    }
+    let t = scale(dir, 1.0 / len);
+    let mut out = q;
+    for o in obstacles {
+        let c = flat(o.center);
+        let big = o.radius + radius + clearance;
+        let rel = sub(flat(out), c);
+        if norm(rel) >= big {
+            continue;
+        }
+        let a = dot(rel, t);
+        let side = sub(rel, scale(t, a));
+        let b = norm(side);
+        let n = if b > 1e-9 {
+            scale(side, 1.0 / b)
+        } else if planar {
+            [-t[1], t[0], 0.0]
+        } else {
+            continue;
+        };
+        let moved = add(add(c, scale(t, a)), scale(n, (big * big - a * a).max(0.0).sqrt()));
+        out = if planar { [moved[0], moved[1], q[2]] } else { moved };
+    }
+    out
 }
 
 /// The point at arc length `at` along the polyline `pts` (its end beyond it).

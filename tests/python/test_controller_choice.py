@@ -411,6 +411,8 @@ def test_the_formation_reference_turns_a_ring_that_deadlocks_on_straight_lines()
         ({"mode": "rigid_motion", "speed": 0}, "formation.speed"),
         ({"mode": "turn"}, "formation.mode"),
         ({"mode": "rigid_motion", "path": "spline"}, "formation.path"),
+        ({"mode": "rigid_motion", "deflect": -0.5}, "formation.deflect"),
+        ({"mode": "rigid_motion", "deflect": "sometimes"}, "formation.deflect"),
     ],
 )
 def test_bad_formation_settings_are_config_errors_naming_the_field(section, path):

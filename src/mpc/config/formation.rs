@@ -5,6 +5,7 @@
 //! "formation": {"mode": "off"}                                  // the default
 //! "formation": {"mode": "rigid_motion", "speed": 1.0, "lead": 1.0, "path": "straight"}
 //! "formation": {"mode": "rigid_motion", "path": "map", "clearance": 0.2}
+//! "formation": {"mode": "rigid_motion", "deflect": "off"}
 //! ```
 //!
 //! `rigid_motion` (`mpc::formation`): when the controller is bound to a scenario, the
@@ -24,6 +25,12 @@
 //! agent's surface from the start centroid) plus `clearance`, inside the workspace less
 //! that radius (the straight line where no such path exists). `map` reads the scenario's
 //! obstacle list, which the agents otherwise only know from their own sensing.
+//!
+//! `deflect` (default 0.2 m; `"off"` or null: off): a reference point that lies inside
+//! an obstacle the agent has reconstructed from its own scans, grown by the agent's
+//! radius plus this clearance, is moved sideways to the reference's motion onto the
+//! grown surface, on the side of the obstacle it lies on: the formation parts around
+//! obstacles it meets instead of pressing its agents onto them.
 
 use serde_json::{json, Map, Value};
 
@@ -36,6 +43,10 @@ pub const SPEED: Limit = Limit { lo: 0.0, lo_open: true, hi: 1e5, unit: "m/s" };
 pub const LEAD: Limit = Limit { lo: 0.0, lo_open: false, hi: 1e5, unit: "s" };
 /// `formation.clearance` [m].
 pub const CLEARANCE: Limit = Limit { lo: 0.0, lo_open: false, hi: 1e3, unit: "m" };
+/// `formation.deflect` [m].
+pub const DEFLECT: Limit = Limit { lo: 0.0, lo_open: false, hi: 1e3, unit: "m" };
+/// Default `formation.deflect` [m].
+pub const DEFAULT_DEFLECT: f64 = 0.2;
 
 /// `formation.path`: how the formation's centroid travels.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -63,10 +74,13 @@ pub enum Formation {
         lead: f64,
         /// `formation.path` (default `straight`) and, for `map`, `formation.clearance`.
         path: FormationPath,
+        /// `formation.deflect`: the clearance [m] in [0, 1e3] by which reference points
+        /// are moved off the reconstructed obstacles (default 0.2), `None`: off.
+        deflect: Option<f64>,
     },
 }
 
-const KEYS: &[&str] = &["mode", "speed", "lead", "path", "clearance"];
+const KEYS: &[&str] = &["mode", "speed", "lead", "path", "clearance", "deflect"];
 
 /// The `formation` section.
 pub(super) fn parse_formation(w: &mut Reader, top: &Map<String, Value>) -> Formation {
@@ -98,7 +112,20 @@ pub(super) fn parse_formation(w: &mut Reader, top: &Map<String, Value>) -> Forma
                     FormationPath::Straight
                 }
             };
-            Formation::RigidMotion { speed, lead, path }
+            let deflect = match m.get("deflect") {
+                None => Some(DEFAULT_DEFLECT),
+                Some(Value::Null) => None,
+                Some(Value::String(x)) if x == "off" => None,
+                Some(Value::String(x)) => {
+                    w.err(
+                        "formation.deflect",
+                        format!("unknown value `{x}`; expected a clearance in metres or \"off\""),
+                    );
+                    None
+                }
+                Some(_) => Some(w.limited_or(m, p, "deflect", DEFAULT_DEFLECT, &DEFLECT)),
+            };
+            Formation::RigidMotion { speed, lead, path, deflect }
         }
         other => {
             w.err("formation.mode", format!("unknown mode `{other}`; expected off or rigid_motion"));
@@ -111,11 +138,17 @@ pub(super) fn parse_formation(w: &mut Reader, top: &Map<String, Value>) -> Forma
 pub(super) fn formation_to_json(f: &Formation) -> Value {
     match f {
         Formation::Off => json!({"mode": "off"}),
-        Formation::RigidMotion { speed, lead, path: FormationPath::Straight } => {
-            json!({"mode": "rigid_motion", "speed": speed, "lead": lead, "path": "straight"})
-        }
-        Formation::RigidMotion { speed, lead, path: FormationPath::Map { clearance } } => {
-            json!({"mode": "rigid_motion", "speed": speed, "lead": lead, "path": "map", "clearance": clearance})
+        Formation::RigidMotion { speed, lead, path, deflect } => {
+            let mut v = json!({"mode": "rigid_motion", "speed": speed, "lead": lead, "path": "straight"});
+            if let FormationPath::Map { clearance } = path {
+                v["path"] = json!("map");
+                v["clearance"] = json!(clearance);
+            }
+            v["deflect"] = match deflect {
+                Some(x) => json!(x),
+                None => json!("off"),
+            };
+            v
         }
     }
 }
