@@ -74,7 +74,11 @@ def paper_perturbations() -> dict[str, Any]:
 
 def generated() -> dict[str, Any]:
     cases: list[dict[str, Any]] = []
-    resolution = {"deadlock": {"resolution": "rotate_goal"}, "guidance": {"mode": "visibility"}}
+    resolution = {
+        "deadlock": {"resolution": "rotate_goal"},
+        "guidance": {"mode": "visibility"},
+        "formation": {"mode": "rigid_motion", "path": "map"},
+    }
     for model, base in (("unicycle", "unicycle"), ("rigid_body", "rigid_body")):
         for n in (3, 5, 8, 12, 16):
             radius = {3: 8.0, 5: 9.0, 8: 10.0, 12: 12.0, 16: 13.0}[n]
@@ -101,8 +105,9 @@ def generated() -> dict[str, Any]:
             "Generated scenarios (random_scenario, no disturbance) of unicycles and 6-DOF rigid bodies with 3, 5, "
             "8, 12 and 16 agents, one free obstacle and n/3 (at least 1) obstacles centred on the agents' straight "
             "start-goal segments, 30 s; the per-model controllers (unicycle, rigid_body) with the deadlock "
-            "resolution (rotate_goal) and the guidance around reconstructed obstacles (visibility) on. Cases: "
-            "entries x seeds."
+            "resolution (rotate_goal), the guidance around reconstructed obstacles (visibility) and the formation "
+            "reference (rigid_motion, its centroid's path planned on the scenario's obstacle map, its points "
+            "deflected off reconstructed obstacles) on. Cases: entries x seeds."
         ),
         "example": "unicycle_5",
         "scenarios": cases,

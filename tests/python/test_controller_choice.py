@@ -89,6 +89,7 @@ def test_the_acceptance_suites_cover_what_they_promise():
     assert all(e.generate and e.generate["obstacles_on_paths"] >= 1 for e in gen.scenarios)
     assert all(e.controller["deadlock"]["resolution"] == "rotate_goal" for e in gen.scenarios)
     assert all(e.controller["guidance"]["mode"] == "visibility" for e in gen.scenarios)
+    assert all(e.controller["formation"] == {"mode": "rigid_motion", "path": "map"} for e in gen.scenarios)
     # every generated case of seed 0 builds a valid instance
     for e in gen.scenarios:
         inst = build_instance(e, 0)
@@ -127,13 +128,15 @@ def test_the_rigid_body_controller_judges_iterates_over_its_whole_horizon():
     # (hard connectivity and obstacle substeps); judged over the whole horizon, every goal
     # is reached without one. The shipped controller (whole horizon, ‖ṗ‖ ≤ 2 m/s) reaches
     # every goal without one, and so does the speed limit with the two-interval rule.
-    # The suite's guidance is turned off here (the controller as shipped): guidance keeps
-    # the pair from splitting even with the two-interval rule and no limit.
+    # The suite's guidance and formation reference are turned off here (the controller as
+    # shipped): guidance keeps the pair from splitting even with the two-interval rule and
+    # no limit.
     inst = build_instance(load_suite("generated").scenario("rigid_body_8"), 2)
     assert inst.controller["solver"]["safety_intervals"] == 10
     assert inst.controller["speed_limit"] == 2.0
     shipped = json.loads(json.dumps(inst.controller))
     shipped["guidance"] = {"mode": "off"}
+    shipped["formation"] = {"mode": "off"}
 
     def run(controller, steps=inst.steps):
         r = swarmpc.run_dnmpc(inst.config, controller, steps=steps, seed=inst.world_seed)

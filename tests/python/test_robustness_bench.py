@@ -64,10 +64,11 @@ def test_a_replaced_controller_keeps_the_cases_fault_patch(tmp_path, capsys):
 
 
 def test_no_obstacles_runs_the_same_cases_with_every_obstacle_removed(tmp_path, capsys):
-    # unicycle_5 seed 0: five unicycles stall for good against the obstacle on their way;
-    # the same starts and goals without it are reached
+    # unicycle_5 seed 0 without the suite's formation reference: five unicycles stall for
+    # good against the obstacle on their way; the same starts and goals without it are
+    # reached
     rb = robustness()
-    args = ["--suite", "generated", "--only", "unicycle_5", "--seeds", "1"]
+    args = ["--suite", "generated", "--only", "unicycle_5", "--seeds", "1", "--patch", '{"formation": null}']
     out = tmp_path / "r.json"
     assert rb.main([*args, "--json", str(out)]) == 0
     (with_obstacles,) = json.loads(out.read_text())["suites"]["generated"]["cases"]
