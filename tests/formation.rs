@@ -202,6 +202,33 @@ fn a_reference_point_inside_a_reconstructed_obstacle_is_moved_sideways_onto_its_
     }
 }
 
+#[test]
+fn in_3d_a_reference_point_moves_off_a_reconstructed_obstacle_perpendicular_to_its_motion() {
+    use swarmpc::world::ReconstructedObstacle;
+    let s = scenario(&two_rigid_bodies());
+    let cfg = with_formation(shipped_controller("rigid_body_dnmpc.json"));
+    let f = FormationReference::new(&cfg.formation, &s).unwrap();
+    let sigma = 1.0 / f.duration();
+    let (target, ahead) = (f.point(0, sigma), f.point(0, sigma + 1e-3));
+    let d = [ahead[0] - target[0], ahead[1] - target[1], ahead[2] - target[2]];
+    let len = dist(ahead, target);
+    let t = [d[0] / len, d[1] / len, d[2] / len];
+    // a unit vector perpendicular to the motion, out of the plane of the starts and goals
+    let n = [0.0, 0.0, 1.0];
+    assert!(t[2].abs() < 1e-12);
+    let c = [target[0] - 0.2 * t[0], target[1] - 0.2 * t[1], target[2] - 0.3];
+    let mut v = first_view(&s, 0);
+    v.obstacles = vec![ReconstructedObstacle { id: 0, center: c, radius: 0.6, n_points: 20, rms_residual: 0.0 }];
+    let g = f.view_for(&v).expect("the motion has not ended").goal;
+    let g = [g[0], g[1], g[2]];
+    // grown by r = 0.5 m and the clearance 0.2 m
+    assert!((dist(g, c) - 1.3).abs() < 1e-9, "{}", dist(g, c));
+    let shift = [g[0] - target[0], g[1] - target[1], g[2] - target[2]];
+    assert!((shift[0] * t[0] + shift[1] * t[1] + shift[2] * t[2]).abs() < 1e-9, "sideways only");
+    let across = shift[0] * n[0] + shift[1] * n[1] + shift[2] * n[2];
+    assert!(across > 0.0 && (across - dist(g, target)).abs() < 1e-9, "straight away from the centre's line");
+}
+
 /// `n` unicycles abreast, `gap` apart, driving 10 m along +x past an obstacle of radius
 /// `radius` on the middle one's line.
 fn abreast(n: usize, gap: f64, radius: f64) -> swarmpc::Scenario {
