@@ -200,6 +200,23 @@ fn a_reference_point_inside_a_reconstructed_obstacle_is_moved_sideways_onto_its_
         v.obstacles[0].center = [target[0] + 0.95 * n[0], target[1] + 0.95 * n[1], 0.0];
         assert!(dist(goal(&f_on, &v), target) < 1e-12);
     }
+    // two obstacles whose grown discs overlap across the point's sideways line: the point
+    // moves past both, to the nearer free end of their union, 1.2 m to the right, where
+    // moving off the first alone (0.6 m to the left) would land inside the second
+    let at = |b: f64| [target[0] + b * n[0], target[1] + b * n[1], 0.0];
+    let mut v = first_view(&s, 2);
+    v.obstacles = vec![
+        ReconstructedObstacle { id: 0, center: at(-0.3), radius: 0.4, n_points: 12, rms_residual: 0.0 },
+        ReconstructedObstacle { id: 1, center: at(1.0), radius: 0.2, n_points: 12, rms_residual: 0.0 },
+    ];
+    let g = goal(&f_on, &v);
+    assert!(dist(g, at(-1.2)) < 1e-9, "{g:?}");
+    // a point on an obstacle's centre line goes to the left of its motion
+    v.obstacles = vec![ReconstructedObstacle { id: 0, center: target, radius: 0.4, n_points: 12, rms_residual: 0.0 }];
+    assert!(dist(goal(&f_on, &v), at(0.9)) < 1e-9);
+    for o in &v.obstacles {
+        assert!(dist(g, o.center) >= o.radius + 0.5 - 1e-9);
+    }
 }
 
 #[test]

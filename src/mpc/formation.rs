@@ -24,6 +24,9 @@ use super::guidance::{grown_ball, Ball, Guide};
 use crate::config::Scenario;
 use crate::world::{LocalView, ReconstructedObstacle};
 
+/// Offsets [m] within which the two ends of a deflection count as equally near.
+const TIE: f64 = 1e-9;
+
 /// Samples of a reference path when its length is measured.
 const LENGTH_SAMPLES: usize = 64;
 
@@ -148,9 +151,13 @@ impl FormationReference {
     }
 }
 
-/// `q` moved off every obstacle grown by the agent's `radius` plus `clearance`:
-/// sideways to the motion `dir`, onto the grown surface, on the side of the line through
-/// the obstacle's centre along `dir` that `q` lies on.
+/// `q` moved off the obstacles grown by the agent's `radius` plus `clearance`, sideways
+/// to the motion `dir`: along the line through `q` perpendicular to `dir` to the nearer
+/// end of the stretch of that line that the grown obstacles containing `q`, and those
+/// overlapping them on it, cover (for one obstacle: onto its grown surface, on the side
+/// of the line through its centre along `dir` that `q` lies on). Planar models: the line
+/// in the plane; 3D: the line towards `q` from the axis along `dir` through the centre
+/// of the first obstacle that contains `q`.
 fn deflect(
     q: [f64; 3],
     dir: [f64; 3],
@@ -167,28 +174,53 @@ fn deflect(
         return q;
     }
     let t = scale(dir, 1.0 / len);
-    let mut out = q;
-    for o in obstacles {
-        let c = flat(o.center);
-        let big = o.radius + radius + clearance;
-        let rel = sub(flat(out), c);
-        if norm(rel) >= big {
-            continue;
-        }
-        let a = dot(rel, t);
-        let side = sub(rel, scale(t, a));
+    let qf = flat(q);
+    let grown = |o: &ReconstructedObstacle| o.radius + radius + clearance;
+    let Some(first) = obstacles.iter().find(|o| norm(sub(qf, flat(o.center))) < grown(o)) else { return q };
+    let u = if planar {
+        [-t[1], t[0], 0.0]
+    } else {
+        let rel = sub(qf, flat(first.center));
+        let side = sub(rel, scale(t, dot(rel, t)));
         let b = norm(side);
-        let n = if b > 1e-9 {
-            scale(side, 1.0 / b)
-        } else if planar {
-            [-t[1], t[0], 0.0]
-        } else {
-            continue;
-        };
-        let moved = add(add(c, scale(t, a)), scale(n, (big * big - a * a).max(0.0).sqrt()));
-        out = if planar { [moved[0], moved[1], q[2]] } else { moved };
+        if !(b > 1e-9) {
+            return q;
+        }
+        scale(side, 1.0 / b)
+    };
+    // each obstacle's stretch [b_c − h, b_c + h] of the line q + b·u
+    let stretches: Vec<(f64, f64)> = obstacles
+        .iter()
+        .filter_map(|o| {
+            let rel = sub(flat(o.center), qf);
+            let (a, bc) = (dot(rel, t), dot(rel, u));
+            let off2 = (dot(rel, rel) - a * a - bc * bc).max(0.0);
+            let r = grown(o);
+            let h2 = r * r - a * a - off2;
+            (h2 > 0.0).then(|| (bc - h2.sqrt(), bc + h2.sqrt()))
+        })
+        .collect();
+    let (mut lo, mut hi) = (0.0f64, 0.0f64);
+    let mut grew = true;
+    while grew {
+        grew = false;
+        for &(a, b) in &stretches {
+            if a < hi && b > lo && (a < lo || b > hi) {
+                (lo, hi) = (lo.min(a), hi.max(b));
+                grew = true;
+            }
+        }
     }
-    out
+    // the nearer end; within 1e-9 m of a tie (a point on an obstacle's centre line) the
+    // end along +u (planar: left of the motion), whatever the rounding of the centre's
+    // offset
+    let b = if hi <= -lo + TIE { hi } else { lo };
+    let moved = add(q, scale(u, b));
+    if planar {
+        [moved[0], moved[1], q[2]]
+    } else {
+        moved
+    }
 }
 
 /// The point at arc length `at` along the polyline `pts` (its end beyond it).
