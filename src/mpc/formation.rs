@@ -152,12 +152,11 @@ impl FormationReference {
 }
 
 /// `q` moved off the obstacles grown by the agent's `radius` plus `clearance`, sideways
-/// to the motion `dir`: along the line through `q` perpendicular to `dir` to the nearer
-/// end of the stretch of that line that the grown obstacles containing `q`, and those
-/// overlapping them on it, cover (for one obstacle: onto its grown surface, on the side
-/// of the line through its centre along `dir` that `q` lies on). Planar models: the line
-/// in the plane; 3D: the line towards `q` from the axis along `dir` through the centre
-/// of the first obstacle that contains `q`.
+/// to the motion `dir`. Planar models ([`deflect_in_plane`]): to the nearest point of the
+/// line through `q` perpendicular to `dir` outside every grown obstacle on that side's
+/// way; 3D ([`deflect_radially`]): off each obstacle in turn, away from the axis along
+/// `dir` through its centre. For one obstacle both put `q` onto its grown surface, on the
+/// side of the line through its centre along `dir` that `q` lies on.
 fn deflect(
     q: [f64; 3],
     dir: [f64; 3],
@@ -166,37 +165,43 @@ fn deflect(
     clearance: f64,
     planar: bool,
 ) -> [f64; 3] {
-    use crate::geometry::{add, dot, norm, scale, sub};
-    let flat = |p: [f64; 3]| if planar { [p[0], p[1], 0.0] } else { p };
-    let dir = flat(dir);
+    use crate::geometry::{norm, scale};
+    let dir = if planar { [dir[0], dir[1], 0.0] } else { dir };
     let len = norm(dir);
     if !(len > 0.0) {
         return q;
     }
     let t = scale(dir, 1.0 / len);
-    let qf = flat(q);
-    let grown = |o: &ReconstructedObstacle| o.radius + radius + clearance;
-    let Some(first) = obstacles.iter().find(|o| norm(sub(qf, flat(o.center))) < grown(o)) else { return q };
-    let u = if planar {
-        [-t[1], t[0], 0.0]
+    if planar {
+        deflect_in_plane(q, t, obstacles, radius, clearance)
     } else {
-        let rel = sub(qf, flat(first.center));
-        let side = sub(rel, scale(t, dot(rel, t)));
-        let b = norm(side);
-        if !(b > 1e-9) {
-            return q;
-        }
-        scale(side, 1.0 / b)
-    };
-    // each obstacle's stretch [b_c − h, b_c + h] of the line q + b·u
+        deflect_radially(q, t, obstacles, radius, clearance)
+    }
+}
+
+/// Along the line q + b·u, u = t turned left by 90° about z: each grown obstacle covers a
+/// stretch of it; the stretches that contain `q`, and those that overlap them, merge, and
+/// `q` goes to the nearer end of the merged stretch (within [`TIE`] of a tie, the end
+/// along +u: the rounding of an obstacle centre that lies on `q`'s line does not pick
+/// the side).
+fn deflect_in_plane(
+    q: [f64; 3],
+    t: [f64; 3],
+    obstacles: &[ReconstructedObstacle],
+    radius: f64,
+    clearance: f64,
+) -> [f64; 3] {
+    use crate::geometry::{dot, sub};
+    let qf = [q[0], q[1], 0.0];
+    let u = [-t[1], t[0], 0.0];
+    // each obstacle's stretch [b_c − h, b_c + h] of the line
     let stretches: Vec<(f64, f64)> = obstacles
         .iter()
         .filter_map(|o| {
-            let rel = sub(flat(o.center), qf);
+            let rel = sub([o.center[0], o.center[1], 0.0], qf);
             let (a, bc) = (dot(rel, t), dot(rel, u));
-            let off2 = (dot(rel, rel) - a * a - bc * bc).max(0.0);
-            let r = grown(o);
-            let h2 = r * r - a * a - off2;
+            let r = o.radius + radius + clearance;
+            let h2 = r * r - a * a;
             (h2 > 0.0).then(|| (bc - h2.sqrt(), bc + h2.sqrt()))
         })
         .collect();
@@ -211,16 +216,38 @@ fn deflect(
             }
         }
     }
-    // the nearer end; within 1e-9 m of a tie (a point on an obstacle's centre line) the
-    // end along +u (planar: left of the motion), whatever the rounding of the centre's
-    // offset
     let b = if hi <= -lo + TIE { hi } else { lo };
-    let moved = add(q, scale(u, b));
-    if planar {
-        [moved[0], moved[1], q[2]]
-    } else {
-        moved
+    [q[0] + b * u[0], q[1] + b * u[1], q[2]]
+}
+
+/// Off each obstacle in turn (in the view's order) onto its grown surface, away from the
+/// axis along `t` through its centre, keeping the component along `t`; a point on that
+/// axis stays (no side to prefer in 3D).
+fn deflect_radially(
+    q: [f64; 3],
+    t: [f64; 3],
+    obstacles: &[ReconstructedObstacle],
+    radius: f64,
+    clearance: f64,
+) -> [f64; 3] {
+    use crate::geometry::{add, dot, norm, scale, sub};
+    let mut out = q;
+    for o in obstacles {
+        let c = o.center;
+        let big = o.radius + radius + clearance;
+        let rel = sub(out, c);
+        if norm(rel) >= big {
+            continue;
+        }
+        let a = dot(rel, t);
+        let side = sub(rel, scale(t, a));
+        let b = norm(side);
+        if !(b > 1e-9) {
+            continue;
+        }
+        out = add(add(c, scale(t, a)), scale(scale(side, 1.0 / b), (big * big - a * a).max(0.0).sqrt()));
     }
+    out
 }
 
 /// The point at arc length `at` along the polyline `pts` (its end beyond it).

@@ -29,8 +29,9 @@
 //! `deflect` (default 0.2 m; `"off"` or null: off): a reference point that lies inside
 //! an obstacle the agent has reconstructed from its own scans, grown by the agent's
 //! radius plus this clearance, is moved sideways to the reference's motion onto the
-//! grown surface, on the side of the obstacle it lies on: the formation parts around
-//! obstacles it meets instead of pressing its agents onto them.
+//! grown surface, on the side of the obstacle it lies on (planar models: past every grown
+//! obstacle overlapping that one on its sideways line, to the nearer free end): the
+//! formation parts around obstacles it meets instead of pressing its agents onto them.
 
 use serde_json::{json, Map, Value};
 
