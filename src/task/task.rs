@@ -4,7 +4,6 @@
 use crate::config::perturb::perturb_starts;
 use crate::config::random::random_scenario;
 use crate::config::{ConfigError, Scenario};
-use crate::dynamics::MAX_STATE;
 use crate::rng::Rng;
 use crate::safety::KINDS;
 use crate::world::{ActionError, LocalView, StepReport, World};
@@ -336,9 +335,6 @@ impl Task {
         for (g, s) in goal_reached.iter_mut().zip(settled) {
             *g = s.is_some();
         }
-        let model = world.model();
-        let mut z = [0.0; MAX_STATE];
-        let mut e = [0.0; MAX_STATE];
         let truncate = world.step_count() >= rs.max_cycles;
         // one pass over the agents: agent i's observation, then its reward (what both
         // read of agent i is still in cache)
@@ -353,9 +349,8 @@ impl Task {
             if self.done[i] {
                 continue;
             }
-            let sc = world.scenario();
-            world.state_into_slice(i, &mut z[..ns]);
-            model.error(&z[..ns], &sc.agents[i].goal, &mut e[..ns]);
+            // the goal error the world judged the goal status on (the same z and z_des)
+            let e = world.goal_error(i);
             let u = &report.applied[i * m..(i + 1) * m];
             let running: f64 = (0..ns).map(|c| rs.q[c] * e[c] * e[c]).sum::<f64>()
                 + (0..m).map(|c| rs.r[c] * u[c] * u[c]).sum::<f64>();

@@ -63,6 +63,7 @@ impl World {
             settled_since: vec![None; n],
             stall: Default::default(),
             stall_scratch: Vec::with_capacity(n),
+            goal_errors: Vec::new(),
             positions: vec![[0.0; 3]; n],
             pitches: vec![0.0; n],
             scenario,

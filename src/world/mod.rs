@@ -119,8 +119,11 @@ pub struct World {
     settled_since: Vec<Option<f64>>,
     /// Stall detection (`stall.rs`).
     stall: stall::StallTracker,
-    /// Scratch for the agents off their goal positions at one control step.
+    /// The agents off their goal positions at the last control step (set with the goal
+    /// status, read by the stall status).
     stall_scratch: Vec<bool>,
+    /// Each agent's goal error at the last control step (n_agents × n_state).
+    goal_errors: Vec<f64>,
     positions: Vec<[f64; 3]>,
     pitches: Vec<f64>,
     /// Uniform grid of the agents for the sensed-agent search of large worlds (more than
@@ -166,6 +169,7 @@ impl World {
         value(&self.settled_since);
         value(&self.stall);
         value(&self.stall_scratch);
+        value(&self.goal_errors);
         value(&self.positions);
         value(&self.pitches);
         value(&self.grid);
@@ -196,6 +200,7 @@ impl World {
         slice(&self.saturation_count);
         slice(&self.settled_since);
         slice(&self.stall_scratch);
+        slice(&self.goal_errors);
         slice(&self.positions);
         slice(&self.pitches);
         self.stall.prefetch();

@@ -89,23 +89,10 @@ impl World {
         &self.stall.stalled
     }
 
-    /// Stall bookkeeping at a control step (after the goal status).
+    /// Stall bookkeeping at a control step (after the goal status, which leaves in
+    /// `stall_scratch` whether each agent is off its goal position).
     pub(super) fn update_stall_status(&mut self) {
-        let n = self.n_agents();
-        let m = self.model.as_dyn();
-        let ns = m.n_state();
-        let mut z = [0.0; crate::dynamics::MAX_STATE];
-        let mut e = [0.0; crate::dynamics::MAX_STATE];
-        let mut off = std::mem::take(&mut self.stall_scratch);
-        off.clear();
-        for i in 0..n {
-            self.state_into(i, &mut z[..ns]);
-            m.error(&z[..ns], &self.scenario.agents[i].goal, &mut e[..ns]);
-            let pe = m.position_indices().iter().map(|&k| e[k] * e[k]).sum::<f64>().sqrt();
-            off.push(pe > self.scenario.episode.goal_position_tolerance);
-        }
         let radii = self.scenario.agents.iter().map(|a| a.radius);
-        self.stall.record(self.time, &self.positions, radii, &off);
-        self.stall_scratch = off;
+        self.stall.record(self.time, &self.positions, radii, &self.stall_scratch);
     }
 }
