@@ -358,7 +358,7 @@ impl SafetyMonitor {
                 v.0.record(m <= 0.0, t, dt);
                 v.1.record(m < eps, t, dt);
             }
-            c[i] = c[i].min(m);
+            c[i] = lower(c[i], m);
         }
         // Spec. 4: obstacles (all pairs; `Near` has evaluated them above).
         let l = if self.near.is_some() { 0 } else { self.spec.obstacles.len() };
@@ -367,7 +367,7 @@ impl SafetyMonitor {
                 let m = dist(positions[i], *c) - (self.spec.radii[i] + r);
                 self.obstacle_pairs[i * l + k].record(m, eps, t, dt);
                 let o = &mut cur[Kind::Obstacle as usize];
-                o[i] = o[i].min(m);
+                o[i] = lower(o[i], m);
             }
             // Spec. 5: workspace boundary.
             cur[Kind::Boundary as usize][i] =
@@ -418,8 +418,8 @@ impl SafetyMonitor {
         // from the start let the loop skip the far pairs.
         for i in 1..n {
             let m = dist(positions[i - 1], positions[i]) - (radii[i - 1] + radii[i]);
-            c[i - 1] = c[i - 1].min(m);
-            c[i] = c[i].min(m);
+            c[i - 1] = lower(c[i - 1], m);
+            c[i] = lower(c[i], m);
         }
         for i in 0..n {
             let (p_i, r_i) = (positions[i], radii[i]);
@@ -435,7 +435,7 @@ impl SafetyMonitor {
                 let p_j = positions[j];
                 let (dx, dy, dz) = (p_i[0] - p_j[0], p_i[1] - p_j[1], p_i[2] - p_j[2]);
                 let d2 = dx * dx + dy * dy + dz * dz;
-                let top = self.pair_min[k].max(c_i).max(c[j]).max(floor);
+                let top = upper(upper(upper(self.pair_min[k], c_i), c[j]), floor);
                 if top.is_finite() {
                     let bound = top + r + 1e-9 * (1.0 + r.abs() + top.abs());
                     if bound > 0.0 && d2 > bound * bound {
@@ -456,8 +456,8 @@ impl SafetyMonitor {
                         list.push((i, j));
                     }
                 }
-                c_i = c_i.min(m);
-                c[j] = c[j].min(m);
+                c_i = lower(c_i, m);
+                c[j] = lower(c[j], m);
             }
             c[i] = c_i;
         }
@@ -541,6 +541,28 @@ impl SafetyMonitor {
             }
         }
         PairMetrics { collision, connectivity, obstacle, reach: self.pair_reach() }
+    }
+}
+
+/// The smaller of two margins, where the running minimum `a` is never NaN (it starts at
+/// +∞ and only ever takes a smaller `b`): a compare and a select, the same value as
+/// `f64::min` (which also handles a NaN `a`) in the monitor's loops.
+#[inline(always)]
+fn lower(a: f64, b: f64) -> f64 {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+/// The larger of two margins that are never NaN ([`lower`]'s counterpart).
+#[inline(always)]
+fn upper(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
     }
 }
 

@@ -217,12 +217,14 @@ impl World {
             let mins = report.margins.per_agent.as_mut_slice();
             let hard = report.violations.as_mut_slice();
             let tight = report.violations_tight.as_mut_slice();
-            for (j, &v) in cur.iter().enumerate() {
-                if v < mins[j] {
-                    mins[j] = v;
+            let n = cur.len();
+            let rows = mins[..n].iter_mut().zip(&mut hard[..n]).zip(&mut tight[..n]);
+            for (&v, ((min, hard), tight)) in cur.iter().zip(rows) {
+                if v < *min {
+                    *min = v;
                 }
-                hard[j] |= v <= 0.0;
-                tight[j] |= v < eps;
+                *hard |= v <= 0.0;
+                *tight |= v < eps;
             }
         }
         self.step_count += 1;
