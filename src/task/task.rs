@@ -6,7 +6,7 @@ use crate::config::random::random_scenario;
 use crate::config::{ConfigError, Scenario};
 use crate::rng::Rng;
 use crate::safety::KINDS;
-use crate::world::{ActionError, LocalView, StepReport, World};
+use crate::world::{ActionError, StepReport, World};
 
 use super::observation::{ObservationSpec, ObserveScratch, Observer};
 use super::settings::{Resolved, TaskSettings};
@@ -67,10 +67,7 @@ pub struct Task {
     scratch: Vec<f64>,
     /// The last step's outputs (buffers reused from step to step).
     out: StepOut,
-    /// Scratch local view for the observations.
-    view: Option<LocalView>,
-    /// Scratch of the views' candidate agents and of the observations' orderings.
-    near: Vec<usize>,
+    /// Scratch of the observations' candidate agents and orderings.
     order: ObserveScratch,
 }
 
@@ -98,10 +95,6 @@ impl Task {
         slice(r.violations.as_slice());
         slice(r.violations_tight.as_slice());
         slice(r.in_contact.as_slice());
-        slice(&self.near);
-        if let Some(v) = &self.view {
-            v.prefetch();
-        }
         self.order.prefetch();
         self.observer.prefetch();
         world.prefetch();
@@ -131,8 +124,6 @@ impl Task {
             goal_paid: vec![false; n],
             scratch: vec![0.0; n * world.n_input()],
             out: StepOut::empty(),
-            view: None,
-            near: Vec::new(),
             order: ObserveScratch::default(),
             settings,
             resolved,
@@ -339,10 +330,7 @@ impl Task {
         // one pass over the agents: agent i's observation, then its reward (what both
         // read of agent i is still in cache)
         for i in 0..n {
-            // the observation reads the reconstructions' centres and radii, not their residuals
-            let v = self.view.get_or_insert_with(|| LocalView::empty(i, world.scenario().workspace.clone()));
-            world.local_view_without_residuals_into_with(i, v, &mut self.near);
-            self.observer.observe_view_with(world, v, &mut obs[i * d..(i + 1) * d], &mut self.order);
+            self.observer.observe_world_with(world, i, &mut obs[i * d..(i + 1) * d], &mut self.order);
             for k in KINDS {
                 margins[i * 5 + k as usize] = report.margins.get(k, i);
             }

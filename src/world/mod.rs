@@ -281,6 +281,21 @@ impl World {
         }
     }
 
+    /// The world's dynamics model (every agent's).
+    pub fn model_enum(&self) -> &DynamicsModel {
+        &self.model
+    }
+
+    /// ṗ_j of a rigid body (world frame), as in its state z_j; zero for kinematic agents,
+    /// whose state has no velocity.
+    pub fn linear_velocity(&self, j: usize) -> [f64; 3] {
+        if self.kinematic {
+            return [0.0; 3];
+        }
+        let v = self.physics.bodies[self.plants[j].body].linvel();
+        [v.x, v.y, v.z]
+    }
+
     pub fn positions(&self) -> &[[f64; 3]] {
         &self.positions
     }

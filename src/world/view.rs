@@ -257,20 +257,39 @@ impl World {
         self.view_into(i, view, false, near);
     }
 
-    fn view_into(&self, i: usize, view: &mut LocalView, residuals: bool, near: &mut Vec<usize>) {
-        let neighbours = &self.scenario.neighbours[i];
-        let p_i = self.positions[i];
-        // candidates j in index order: every agent, or (large worlds) those in the 27
-        // cells around i and N_i
-        let key = if self.grid.usable() { self.grid.key(p_i) } else { None };
+    /// The candidates for agent i's sensed agents, in index order: every agent (true
+    /// returned, `near` left empty) or, in large worlds, those in the 27 cells around i
+    /// and N_i (false returned, the candidates in `near`).
+    fn view_candidates(&self, i: usize, near: &mut Vec<usize>) -> bool {
+        let key = if self.grid.usable() { self.grid.key(self.positions[i]) } else { None };
         near.clear();
         if let Some(key) = key {
             self.grid.for_each_adjacent(key, |items| near.extend(items.iter().map(|&j| j as usize)));
-            near.extend_from_slice(neighbours);
+            near.extend_from_slice(&self.scenario.neighbours[i]);
             near.sort_unstable();
             near.dedup();
         }
-        let all = key.is_none();
+        key.is_none()
+    }
+
+    /// `f(j)` for each candidate j of agent i's local view, in index order (the view keeps
+    /// those in R_i(t) ∪ N_i), with `near` as scratch.
+    pub(crate) fn for_each_view_candidate(&self, i: usize, near: &mut Vec<usize>, mut f: impl FnMut(usize)) {
+        if self.view_candidates(i, near) {
+            (0..self.n_agents()).for_each(&mut f);
+        } else {
+            near.iter().for_each(|&j| f(j));
+        }
+    }
+
+    /// Centre and radius of each obstacle agent i has a fit of, in the order of its
+    /// view's `obstacles`.
+    pub(crate) fn fits(&self, i: usize) -> impl Iterator<Item = ([f64; 3], f64)> + '_ {
+        self.known[i].iter().filter_map(|k| k.solved)
+    }
+
+    fn view_into(&self, i: usize, view: &mut LocalView, residuals: bool, near: &mut Vec<usize>) {
+        let all = self.view_candidates(i, near);
         let candidates = (0..if all { self.n_agents() } else { near.len() }).map(|k| if all { k } else { near[k] });
         view.fill(
             &self.scenario,
