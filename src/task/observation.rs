@@ -89,10 +89,18 @@ pub fn spatial_dim(model: &dyn Dynamics) -> usize {
 /// candidate agents.
 #[derive(Clone, Debug, Default)]
 pub struct ObserveScratch {
-    agents: Vec<(f64, usize, [f64; 3], [f64; 3], f64)>,
-    obstacles: Vec<(f64, usize, [f64; 3], f64)>,
+    agents: Vec<NearAgent>,
+    obstacles: Vec<NearObstacle>,
     candidates: Vec<usize>,
 }
+
+/// A sensed agent in range: distance, order in the view, p_j, v_j, r_j.
+#[derive(Clone, Copy, Debug)]
+struct NearAgent(f64, usize, [f64; 3], [f64; 3], f64);
+
+/// A reconstructed obstacle: clearance, order in the view, centre, radius.
+#[derive(Clone, Copy, Debug)]
+struct NearObstacle(f64, usize, [f64; 3], f64);
 
 impl ObserveScratch {
     pub fn prefetch(&self) {
@@ -227,14 +235,14 @@ impl Observer {
         });
         scratch.agents.clear();
         scratch.agents.extend(view.sensed.iter().enumerate().filter(|(_, s)| s.in_range).map(|(n, s)| {
-            (norm(sub(s.position, p_i)), n, s.position, self.velocity(model_enum, s.index, &s.state), s.radius)
+            NearAgent(norm(sub(s.position, p_i)), n, s.position, self.velocity(model_enum, s.index, &s.state), s.radius)
         }));
         scratch.obstacles.clear();
         scratch.obstacles.extend(
             view.obstacles
                 .iter()
                 .enumerate()
-                .map(|(n, o)| (norm(sub(o.center, p_i)) - view.radius - o.radius, n, o.center, o.radius)),
+                .map(|(n, o)| NearObstacle(norm(sub(o.center, p_i)) - view.radius - o.radius, n, o.center, o.radius)),
         );
         self.write(model, &own, neighbours, scratch, out);
     }
@@ -266,16 +274,21 @@ impl Observer {
             // the view's R_i(t) test, then the observation's own distance
             if j != i && dist(p_i, pos[j]) < a.sensing_range {
                 let p_j = pos[j];
-                scratch.agents.push((norm(sub(p_j, p_i)), j, p_j, self.world_velocity(world, j), sc.agents[j].radius));
+                scratch.agents.push(NearAgent(
+                    norm(sub(p_j, p_i)),
+                    j,
+                    p_j,
+                    self.world_velocity(world, j),
+                    sc.agents[j].radius,
+                ));
             }
         });
         scratch.candidates = candidates;
         scratch.obstacles.clear();
         scratch.obstacles.extend(
-            world
-                .fits(i)
-                .enumerate()
-                .map(|(n, (center, radius))| (norm(sub(center, p_i)) - a.radius - radius, n, center, radius)),
+            world.fits(i).enumerate().map(|(n, (center, radius))| {
+                NearObstacle(norm(sub(center, p_i)) - a.radius - radius, n, center, radius)
+            }),
         );
         self.write(world.model(), &own, neighbours, scratch, out);
     }
@@ -327,7 +340,7 @@ impl Observer {
         let near = &mut scratch.agents;
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let base = k;
-        for (slot, &(dist, _, p_j, v_j, r_j)) in near.iter().take(self.spec.k_agents).enumerate() {
+        for (slot, &NearAgent(dist, _, p_j, v_j, r_j)) in near.iter().take(self.spec.k_agents).enumerate() {
             let o = &mut out[base + slot * agent_slot..base + (slot + 1) * agent_slot];
             write_agent_slot(o, d, sub(p_j, p_i), sub(v_j, v_i), dist - own.radius - r_j);
         }
@@ -337,7 +350,7 @@ impl Observer {
         let obs = &mut scratch.obstacles;
         obs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let base = k;
-        for (slot, &(clearance, _, center, radius)) in obs.iter().take(self.spec.k_obstacles).enumerate() {
+        for (slot, &NearObstacle(clearance, _, center, radius)) in obs.iter().take(self.spec.k_obstacles).enumerate() {
             let dc = sub(center, p_i);
             let o = &mut out[base + slot * obstacle_slot..base + (slot + 1) * obstacle_slot];
             o[0] = 1.0;
