@@ -95,6 +95,15 @@ fn integrate_kinematic(p: &mut [f64; 3], linvel: Vector, params: &IntegrationPar
     let max_lin = params.max_linear_velocity();
     let mut v = linvel;
     let mut t = v3(*p);
+    if max_lin == f64::MAX || v.length() <= max_lin {
+        // no substep caps v (it never changes), so each adds the same v·dt/k: the
+        // same sums without re-measuring ‖v‖ k times
+        for _ in 0..k {
+            t += v * hs;
+        }
+        *p = [t.x, t.y, t.z];
+        return;
+    }
     for _ in 0..k {
         if max_lin != f64::MAX {
             let n = v.length();
