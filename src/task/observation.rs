@@ -1,6 +1,6 @@
 //! Per-agent observation vectors for learning agents, built from the agent's
 //! [`LocalView`] only (plus its own last applied input), so an observation carries
-//! nothing the agent could not sense. The task's steps read the same data from the world
+//! nothing the agent could not sense. The task reads the same data from the world
 //! without building the views ([`Observer::observe_world_with`], equal bit for bit).
 //!
 //! Layout (float32, D = 2 for planar models, 3 otherwise; fixed size per scenario and

@@ -226,8 +226,9 @@ impl Task {
     pub fn observe_all(&self, world: &World) -> Vec<f32> {
         let d = self.obs_dim(world);
         let mut out = vec![0.0f32; world.n_agents() * d];
+        let mut scratch = ObserveScratch::default();
         for (i, o) in out.chunks_mut(d).enumerate() {
-            self.observer.observe(world, i, o);
+            self.observer.observe_world_with(world, i, o, &mut scratch);
         }
         out
     }
