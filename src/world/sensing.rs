@@ -285,21 +285,10 @@ pub(super) struct Known {
 }
 
 impl Known {
-    /// The reconstruction as views report it; with `residual` false its RMS residual is
-    /// left out (NaN).
-    pub fn reconstruction(&self, residual: bool) -> Option<ReconstructedObstacle> {
+    /// The reconstruction as views report it.
+    pub fn reconstruction(&self) -> Option<ReconstructedObstacle> {
         let (center, radius) = self.solved?;
-        Some(if residual {
-            self.fit.reconstruction(self.obstacle, center, radius)
-        } else {
-            ReconstructedObstacle {
-                id: self.obstacle,
-                center,
-                radius,
-                n_points: self.fit.n_points,
-                rms_residual: f64::NAN,
-            }
-        })
+        Some(self.fit.reconstruction(self.obstacle, center, radius))
     }
 }
 

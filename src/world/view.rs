@@ -102,18 +102,6 @@ pub struct LocalView {
     pub workspace: Workspace,
 }
 
-impl LocalView {
-    /// Hint the view's blocks into cache (see [`crate::prefetch`]).
-    pub fn prefetch(&self) {
-        use crate::prefetch::slice;
-        slice(&self.state);
-        slice(&self.goal);
-        slice(&self.neighbours);
-        slice(&self.sensed);
-        slice(&self.obstacles);
-    }
-}
-
 /// The agents' states at one time, as [`LocalView::fill`] reads them: the world's plant,
 /// or the nominal plant's true states.
 pub trait AgentStates {
@@ -241,20 +229,7 @@ impl World {
 
     /// [`World::local_view`] written into `view`, reusing its buffers.
     pub fn local_view_into(&self, i: usize, view: &mut LocalView) {
-        self.view_into(i, view, true, &mut Vec::new());
-    }
-
-    /// [`World::local_view_into`] with each obstacle's `rms_residual` left out (NaN): for
-    /// readers that use the reconstructions' centres and radii only (the RL observation),
-    /// since the residual reads every kept point of every fit.
-    pub fn local_view_without_residuals_into(&self, i: usize, view: &mut LocalView) {
-        self.view_into(i, view, false, &mut Vec::new());
-    }
-
-    /// [`World::local_view_without_residuals_into`] with a caller-kept scratch buffer for
-    /// the grid's candidate agents (no allocation per view once it has grown).
-    pub fn local_view_without_residuals_into_with(&self, i: usize, view: &mut LocalView, near: &mut Vec<usize>) {
-        self.view_into(i, view, false, near);
+        self.view_into(i, view, &mut Vec::new());
     }
 
     /// The candidates for agent i's sensed agents, in index order: every agent (true
@@ -288,16 +263,10 @@ impl World {
         self.known[i].iter().filter_map(|k| k.solved)
     }
 
-    fn view_into(&self, i: usize, view: &mut LocalView, residuals: bool, near: &mut Vec<usize>) {
+    fn view_into(&self, i: usize, view: &mut LocalView, near: &mut Vec<usize>) {
         let all = self.view_candidates(i, near);
         let candidates = (0..if all { self.n_agents() } else { near.len() }).map(|k| if all { k } else { near[k] });
-        view.fill(
-            &self.scenario,
-            i,
-            self,
-            candidates,
-            self.known[i].iter().filter_map(|k| k.reconstruction(residuals)),
-        );
+        view.fill(&self.scenario, i, self, candidates, self.known[i].iter().filter_map(|k| k.reconstruction()));
     }
 
     /// Rebuild the agent grid (large worlds only) after the positions changed.
